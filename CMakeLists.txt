@@ -1,0 +1,59 @@
+cmake_minimum_required(VERSION 3.25)
+project(hilstand VERSION 0.1.0 LANGUAGES CXX)
+
+# hilstand: hardware-in-the-loop test-stand controller for battery experiments.
+# Layout: src/ is the core library (no sockets, no main), drivers/ the device
+# layer, tools/ the executables, tests/ the GoogleTest suites and benchmarks.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(HILSTAND_WERROR "Treat warnings as errors (on in CI)" OFF)
+option(HILSTAND_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Boost 1.74 REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Threads REQUIRED)
+
+function(hilstand_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  if(HILSTAND_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+# One static library per module directory, so that a module and its tests build
+# without the rest of the tree.
+#   hilstand_module(NAME DIR dir [DEPS targets...])
+function(hilstand_module name)
+  cmake_parse_arguments(ARG "" "DIR" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*.cc)
+  add_library(${name} STATIC ${sources})
+  target_include_directories(${name} PUBLIC
+    ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/drivers
+    ${CMAKE_CURRENT_BINARY_DIR}/generated)
+  target_link_libraries(${name} PUBLIC ${ARG_DEPS})
+  hilstand_warnings(${name})
+endfunction()
+
+configure_file(src/common/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/common/version.h @ONLY)
+
+include(cmake/modules.cmake)
+
+enable_testing()
+include(GoogleTest)
+add_subdirectory(tests)
+add_subdirectory(tools)

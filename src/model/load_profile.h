@@ -1,0 +1,34 @@
+#pragma once
+// Load profiles: a time series of current (A, discharge positive) or power (W)
+// sampled at a fixed rate (10 Hz for the paper's flights), held constant
+// between samples (zero-order hold, as a cycler replays set points).
+
+#include <string>
+#include <vector>
+
+#include "common/table.h"
+
+namespace hilstand {
+
+struct LoadProfile {
+  enum class Kind { kCurrent, kPower };
+
+  std::string path;
+  Kind kind = Kind::kCurrent;
+  std::vector<double> time_s;
+  std::vector<double> value;  // A for kCurrent, W for kPower
+
+  double start_s() const { return time_s.front(); }
+  double end_s() const { return time_s.back(); }
+  double nominal_step_s() const;  // the median sample spacing
+  // The sample in force at time t (the last one at or before t; the first before the start).
+  double value_at(double t_s) const;
+};
+
+// Reads `time_s` and `current_a` or `power_w` from a CSV table and checks it:
+// at least two rows, times strictly increasing, no gaps (a spacing over 1.5x the
+// median), every value finite. Each problem names the file and the line.
+LoadProfile load_profile(const std::string& path);
+LoadProfile profile_from_table(const NumericTable& table);
+
+}  // namespace hilstand

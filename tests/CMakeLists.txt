@@ -1,0 +1,17 @@
+# One GoogleTest executable per test directory, each linked to the modules it tests.
+#   hilstand_test_suite(NAME DIR dir DEPS libs...)
+function(hilstand_test_suite name)
+  cmake_parse_arguments(ARG "" "DIR" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*_test.cc)
+  add_executable(${name} ${sources})
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    HILSTAND_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
+  hilstand_warnings(${name})
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+include(${CMAKE_CURRENT_SOURCE_DIR}/suites.cmake)
+add_subdirectory(bench)

@@ -1,0 +1,1 @@
+hilstand_test_suite(model_tests DIR model DEPS hilstand_model)

@@ -1,0 +1,66 @@
+// hilstand simulate: one battery along a current or power profile.
+
+#include <fmt/format.h>
+
+#include <memory>
+
+#include "commands.h"
+#include "common/table.h"
+#include "model/battery_file.h"
+#include "model/simulate.h"
+#include "output.h"
+
+namespace hilstand::cli {
+namespace {
+
+struct SimulateArgs {
+  std::string battery_path;
+  std::string profile_path;
+  double dt_s = 0;
+  double soc0 = 1.0;
+  std::optional<double> cutoff_v;
+  std::string out_path;
+  bool rk4 = false;
+};
+
+int run_simulate(const SimulateArgs& a) {
+  const BatteryFile battery = load_battery_file(a.battery_path);
+  const LoadProfile profile = load_profile(a.profile_path);
+  SimulationOptions options;
+  options.dt_s = a.dt_s > 0 ? a.dt_s : profile.nominal_step_s();
+  options.soc0 = a.soc0;
+  options.cutoff_v = a.cutoff_v;
+  options.integrator = a.rk4 ? Integrator::kRk4 : Integrator::kEuler;
+  const SimulationResult result = simulate(BatteryModel(battery.params), profile, options);
+  Output out(a.out_path);
+  CsvWriter csv(out.stream(), {"time_s", "current_a", "voltage_v", "soc"});
+  for (const auto& s : result.samples) csv.row({s.time_s, s.current_a, s.voltage_v, s.soc});
+  const auto& last = result.samples.back();
+  if (result.reached_cutoff) {
+    fmt::print(stderr, "reached the {:.3f} V cut-off at {:.2f} s, SOC {:.4f}\n", *a.cutoff_v, result.cutoff_time_s,
+               last.soc);
+  } else {
+    fmt::print(stderr, "profile done at {:.2f} s: {:.3f} V, SOC {:.4f}\n", last.time_s, last.voltage_v, last.soc);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void add_simulate(CLI::App& app, int& exit_code) {
+  auto args = std::make_shared<SimulateArgs>();
+  CLI::App* cmd = app.add_subcommand("simulate", "Simulate one battery along a current or power profile");
+  cmd->add_option("--battery", args->battery_path, "Battery parameter file (TOML)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--profile", args->profile_path, "Profile CSV: time_s and current_a or power_w")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--dt", args->dt_s, "Integration step in s (default: the profile's sample spacing)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--soc0", args->soc0, "Initial state of charge, 0..1")->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--cutoff-v", args->cutoff_v, "Stop when the terminal voltage reaches this (V)");
+  cmd->add_flag("--rk4", args->rk4, "Integrate with RK4 instead of forward Euler");
+  cmd->add_option("--out", args->out_path, "Output CSV (default: standard output)");
+  cmd->callback([args, &exit_code] { exit_code = run_simulate(*args); });
+}
+
+}  // namespace hilstand::cli

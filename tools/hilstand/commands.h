@@ -1,0 +1,16 @@
+#pragma once
+// Subcommands of build/bin/hilstand. Each registers itself on the app and, when
+// run, stores its exit status in `exit_code` (see README.md for the codes).
+
+#include <CLI/CLI.hpp>
+
+namespace hilstand::cli {
+
+// Exit codes shared by every subcommand (`hilstand run` adds its own, documented there).
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailure = 1;    // the command ran and failed
+inline constexpr int kExitBadInput = 2;   // bad file, argument or data; nothing was done
+
+void add_simulate(CLI::App& app, int& exit_code);
+
+}  // namespace hilstand::cli

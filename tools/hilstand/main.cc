@@ -1,0 +1,31 @@
+// build/bin/hilstand: the lab engineer's command line. Thin: parse, call the
+// core library, print. Errors in input files end with exit code 2 and a message
+// that names the file, line and key.
+
+#include <fmt/format.h>
+
+#include <exception>
+
+#include "commands.h"
+#include "common/error.h"
+#include "common/version.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"hilstand: hardware-in-the-loop test-stand controller for battery experiments"};
+  app.set_version_flag("--version", std::string(hilstand::kVersion));
+  app.require_subcommand(1);
+  int exit_code = hilstand::cli::kExitOk;
+  hilstand::cli::add_simulate(app, exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const hilstand::InputError& e) {
+    fmt::print(stderr, "hilstand: {}\n", e.what());
+    return hilstand::cli::kExitBadInput;
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "hilstand: error: {}\n", e.what());
+    return hilstand::cli::kExitFailure;
+  }
+  return exit_code;
+}
