@@ -3,7 +3,12 @@
 # Core (src/): no sockets, no main.
 hilstand_module(hilstand_common DIR src/common DEPS fmt::fmt tomlplusplus::tomlplusplus)
 hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
+
+# Drivers (drivers/): byte streams, device protocols.
+hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_common fmt::fmt)
 hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common)
+hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)
