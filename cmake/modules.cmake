@@ -3,6 +3,10 @@
 # Core (src/): no sockets, no main.
 hilstand_module(hilstand_common DIR src/common DEPS fmt::fmt tomlplusplus::tomlplusplus)
 hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
+hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
+hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_common)
+hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 
 # Drivers (drivers/): byte streams, device protocols.
 hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_common fmt::fmt nlohmann_json::nlohmann_json)

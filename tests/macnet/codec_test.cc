@@ -1,0 +1,243 @@
+#include "macnet/codec.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <vector>
+
+namespace hilstand::macnet {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::vector<Frame> drain(RequestFramer& f) {
+  std::vector<Frame> out;
+  for (;;) {
+    Frame fr = f.next();
+    if (fr.status == FrameStatus::kNeedMore) return out;
+    out.push_back(std::move(fr));
+  }
+}
+
+std::vector<Frame> drain(ReplyFramer& f) {
+  std::vector<Frame> out;
+  for (;;) {
+    Frame fr = f.next();
+    if (fr.status == FrameStatus::kNeedMore) return out;
+    out.push_back(std::move(fr));
+  }
+}
+
+const char* kReq = R"({"jsonrpc":"2.0","method":"MacNet","params":{"FClass":4,"FNum":7,"Chan":3},"id":1987})";
+
+TEST(RequestFramer, FindsRequestsWithNoDelimiterBackToBack) {
+  RequestFramer f;
+  f.feed(std::string(kReq) + kReq);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kGood);
+  EXPECT_EQ(frames[0].text, kReq);
+  EXPECT_EQ(frames[1].text, kReq);
+  EXPECT_EQ(f.buffered_bytes(), 0u);
+}
+
+TEST(RequestFramer, AcceptsPrettyPrintedJsonLikePymacnet) {
+  const std::string pretty = Json::parse(kReq).dump(4);
+  ASSERT_NE(pretty.find('\n'), std::string::npos);
+  RequestFramer f;
+  f.feed("\r\n  " + pretty + "\n" + pretty);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  auto parsed = parse_request(frames[1].text);
+  ASSERT_TRUE(parsed.ok()) << parsed.error.message;
+  EXPECT_EQ(parsed.value->params["Chan"], 3);
+}
+
+TEST(RequestFramer, IgnoresBracesAndEscapedQuotesInsideStrings) {
+  const std::string tricky = R"({"jsonrpc":"2.0","method":"MacNet","params":{"TestName":"a}b{\"}}\\"},"id":1})";
+  RequestFramer f;
+  f.feed(tricky);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(frames[0].text, tricky);
+  auto parsed = parse_request(frames[0].text);
+  ASSERT_TRUE(parsed.ok());
+  EXPECT_EQ(parsed.value->params["TestName"], "a}b{\"}}\\");
+}
+
+TEST(RequestFramer, JoinsARequestSplitIntoSingleBytes) {
+  RequestFramer f;
+  std::vector<Frame> frames;
+  for (char c : std::string(kReq)) {
+    f.feed(std::string_view(&c, 1));
+    for (auto& fr : drain(f)) frames.push_back(fr);
+  }
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(frames[0].text, kReq);
+}
+
+TEST(RequestFramer, TruncatedRequestWaitsForMore) {
+  RequestFramer f;
+  const std::string req(kReq);
+  f.feed(req.substr(0, req.size() - 1));
+  EXPECT_TRUE(drain(f).empty());
+  f.feed("}");
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(frames[0].text, req);
+}
+
+TEST(RequestFramer, ReportsGarbageOnceAndResynchronisesOnNextBrace) {
+  RequestFramer f;
+  f.feed(std::string("hello\x01\xff") + kReq);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kBad);
+  EXPECT_THAT(frames[0].error, HasSubstr("7 byte(s)"));
+  EXPECT_EQ(frames[1].status, FrameStatus::kGood);
+  EXPECT_EQ(frames[1].text, kReq);
+}
+
+TEST(RequestFramer, StrayClosingBraceIsGarbage) {
+  RequestFramer f;
+  f.feed(std::string("}") + kReq);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kBad);
+  EXPECT_EQ(frames[1].text, kReq);
+}
+
+TEST(RequestFramer, OversizedRequestIsDroppedAndTheNextOneStillFramed) {
+  RequestFramer f(128);
+  const std::string big = R"({"jsonrpc":"2.0","params":{"x":")" + std::string(500, 'a') + R"("},"id":1})";
+  // Arrives in pieces, so the limit is hit before the object ends.
+  f.feed(big.substr(0, 200));
+  auto first = drain(f);
+  ASSERT_EQ(first.size(), 1u);
+  EXPECT_EQ(first[0].status, FrameStatus::kBad);
+  EXPECT_THAT(first[0].error, HasSubstr("longer than 128 bytes"));
+  EXPECT_LE(f.buffered_bytes(), 128u);  // memory stays bounded
+  f.feed(big.substr(200) + kReq);
+  auto rest = drain(f);
+  ASSERT_EQ(rest.size(), 1u);
+  EXPECT_EQ(rest[0].status, FrameStatus::kGood);
+  EXPECT_EQ(rest[0].text, kReq);
+}
+
+TEST(RequestFramer, OversizedRequestArrivingWholeIsRefused) {
+  RequestFramer f(64);
+  f.feed(R"({"x":")" + std::string(100, 'b') + R"("})");
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kBad);
+}
+
+TEST(RequestFramer, DeepNestingIsRefused) {
+  RequestFramer f;
+  f.feed(std::string(100, '[').insert(0, "{\"a\":") + std::string(100, ']') + "}" + kReq);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kBad);
+  EXPECT_THAT(frames[0].error, HasSubstr("nested deeper"));
+  EXPECT_EQ(frames[1].text, kReq);
+}
+
+TEST(ReplyFramer, SplitsRepliesOnCrLfAcrossSplitAndMergedReads) {
+  const std::string a = encode_result(1, {{"FClass", 1}, {"FNum", 2}});
+  const std::string b = encode_result(2, {{"FClass", 4}, {"FNum", 7}});
+  ASSERT_EQ(a.substr(a.size() - 2), "\r\n");
+  ReplyFramer f;
+  const std::string stream = a + b;
+  f.feed(stream.substr(0, a.size() - 1));  // cut between \r and \n
+  EXPECT_TRUE(drain(f).empty());
+  f.feed(stream.substr(a.size() - 1));
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].text, a.substr(0, a.size() - 2));
+  EXPECT_EQ(parse_reply(frames[1].text).value->id, 2);
+}
+
+TEST(ReplyFramer, AcceptsBareLineFeedAndSkipsBlankLines) {
+  ReplyFramer f;
+  f.feed("\r\n\n{\"jsonrpc\":\"2.0\",\"result\":{},\"id\":5}\n");
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(parse_reply(frames[0].text).value->id, 5);
+}
+
+TEST(ReplyFramer, OversizedReplyIsReportedOnceThenFramingRecovers) {
+  ReplyFramer f(64);
+  f.feed(std::string(100, 'z'));
+  auto first = drain(f);
+  ASSERT_EQ(first.size(), 1u);
+  EXPECT_EQ(first[0].status, FrameStatus::kBad);
+  f.feed(std::string(100, 'z') + "\r\n" + encode_result(9, Json::object()));
+  auto rest = drain(f);
+  ASSERT_EQ(rest.size(), 1u);
+  EXPECT_EQ(rest[0].status, FrameStatus::kGood);
+  EXPECT_EQ(parse_reply(rest[0].text).value->id, 9);
+}
+
+TEST(Codec, RequestRoundTrip) {
+  Request r{42, "MacNet", macnet_params(6, 8, 0, {{"Current", 1.5}, {"ChMode", "D"}})};
+  const std::string wire = encode_request(r);
+  EXPECT_EQ(wire.find('\n'), std::string::npos);
+  auto parsed = parse_request(wire);
+  ASSERT_TRUE(parsed.ok());
+  EXPECT_EQ(parsed.value->id, 42);
+  EXPECT_EQ(parsed.value->method, "MacNet");
+  EXPECT_DOUBLE_EQ(parsed.value->params["Current"].get<double>(), 1.5);
+  auto fn = parse_function(parsed.value->params);
+  ASSERT_TRUE(fn.ok());
+  EXPECT_EQ(fn.value->fclass, 6);
+  EXPECT_EQ(fn.value->fnum, 8);
+  EXPECT_EQ(fn.value->chan, 0);
+}
+
+TEST(Codec, JsonRpcErrorRoundTrip) {
+  const std::string wire = encode_error(7, {rpc_code::kInvalidParams, "Invalid FClass", {{"FClass", 99}}});
+  auto parsed = parse_reply(wire.substr(0, wire.size() - 2));
+  ASSERT_TRUE(parsed.ok());
+  ASSERT_TRUE(parsed.value->error.has_value());
+  EXPECT_FALSE(parsed.value->result.has_value());
+  EXPECT_EQ(parsed.value->error->code, rpc_code::kInvalidParams);
+  EXPECT_EQ(parsed.value->error->message, "Invalid FClass");
+  EXPECT_EQ(parsed.value->error->data["FClass"], 99);
+}
+
+TEST(Codec, ParseErrorOnBadJsonAndIdRecoveredWhenPossible) {
+  auto bad = parse_request(R"({"jsonrpc":"2.0","method":"MacNet" "id":1})");  // missing comma, as in the manual
+  EXPECT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error.code, rpc_code::kParseError);
+  auto no_method = parse_request(R"({"jsonrpc":"2.0","id":12})");
+  EXPECT_FALSE(no_method.ok());
+  EXPECT_EQ(no_method.error.code, rpc_code::kInvalidRequest);
+  EXPECT_EQ(no_method.id, 12);
+  auto wrong_version = parse_request(R"({"jsonrpc":"1.0","method":"MacNet","id":3})");
+  EXPECT_FALSE(wrong_version.ok());
+  EXPECT_THAT(wrong_version.error.message, HasSubstr("2.0"));
+}
+
+TEST(Codec, ParseFunctionNamesTheMissingKey) {
+  auto missing = parse_function(Json{{"FClass", 4}});
+  EXPECT_FALSE(missing.ok());
+  EXPECT_THAT(missing.error.message, HasSubstr("FNum"));
+  auto wrong = parse_function(Json{{"FClass", "4"}, {"FNum", 7}});
+  EXPECT_THAT(wrong.error.message, HasSubstr("FClass"));
+}
+
+TEST(Codec, RejectsRepliesWithoutIdOrWithBothResultAndError) {
+  EXPECT_FALSE(parse_reply(R"({"jsonrpc":"2.0","result":{}})").ok());
+  EXPECT_FALSE(parse_reply(R"({"jsonrpc":"2.0","result":{},"error":{"code":1,"message":"x"},"id":1})").ok());
+  EXPECT_FALSE(parse_reply(R"({"jsonrpc":"2.0","error":"oops","id":1})").ok());
+  EXPECT_FALSE(parse_reply("[1,2]").ok());
+  EXPECT_FALSE(parse_reply("\xff\xfe garbage").ok());
+}
+
+TEST(Codec, EncodingInvalidUtf8DoesNotThrow) {
+  Request r{1, "MacNet", {{"TestName", std::string("\xff\xfe")}}};
+  EXPECT_NO_THROW(encode_request(r));
+}
+
+}  // namespace
+}  // namespace hilstand::macnet
