@@ -3,17 +3,20 @@
 # Core (src/): no sockets, no main.
 hilstand_module(hilstand_common DIR src/common DEPS fmt::fmt tomlplusplus::tomlplusplus)
 hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
+hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_common)
+hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand Eigen3::Eigen Boost::headers)
 hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 
 # Drivers (drivers/): byte streams, device protocols.
 hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_common fmt::fmt)
-hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common)
+hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
+hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)
-target_link_libraries(hilstand_cli_deps INTERFACE hilstand_model)
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_model hilstand_estimation)

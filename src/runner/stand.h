@@ -1,0 +1,89 @@
+#pragma once
+// What the runner needs of a test stand, one interface per device role
+// (STYLE habit 6). drivers/ implements these over MacNet and the relay board;
+// tests may implement them where hardware would be. No sockets here.
+
+#include <chrono>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace hilstand {
+
+// A device that stopped answering or answered nonsense: ends the run unless the
+// link can be re-established.
+class DeviceError : public std::runtime_error {
+ public:
+  DeviceError(std::string device, const std::string& what, bool link_lost = false)
+      : std::runtime_error(device + ": " + what), device_(std::move(device)), link_lost_(link_lost) {}
+  const std::string& device() const { return device_; }
+  bool link_lost() const { return link_lost_; }
+
+ private:
+  std::string device_;
+  bool link_lost_;
+};
+
+struct StandInfo {
+  std::string system_id;
+  int test_channels = 0;
+  int aux_channels = 0;
+};
+
+// One reading of the channel and its auxiliary inputs, as the stand measures it.
+struct StandReading {
+  double test_time_s = 0;           // the cycler's own clock
+  double cycler_current_a = 0;      // i_m*: what the cycler sinks, discharge positive
+  double string_voltage_v = 0;      // V*
+  double battery_current_a = 0;     // i*: external sensor on the string (includes any parasitic current)
+  std::vector<double> pack_voltage_v;  // one per pack, from the aux inputs
+  int stat = 0, rf1 = 0, rf2 = 0;   // MacNet status codes of the channel
+};
+
+// Limits the cycler enforces on its own, so the battery is protected even when
+// the controller dies (safety tier 1).
+struct CyclerLimits {
+  double v_min_v = 0;
+  double v_max_v = 0;
+  double i_max_discharge_a = 0;
+  double i_max_charge_a = 0;
+};
+
+enum class SetPointResult { kOk, kTooFast, kRejected };
+
+class Cycler {
+ public:
+  virtual ~Cycler() = default;
+  virtual StandInfo identify() = 0;
+  virtual void program_limits(const CyclerLimits& limits) = 0;
+  // Enters direct mode sinking `current_a`; the cycler's watchdog runs from here on.
+  virtual void start_direct(double current_a) = 0;
+  virtual SetPointResult set_current(double current_a) = 0;
+  virtual StandReading read() = 0;
+  // Stops the output (suspend). Must be safe to call in any state.
+  virtual void output_off() = 0;
+  // Re-establishes a lost link; false when it could not.
+  virtual bool reconnect() = 0;
+  virtual int result3_count() const = 0;
+};
+
+// The parasitic resistor bank (relays) or, later, an electronic load in constant-R mode.
+class ParasiticLoad {
+ public:
+  virtual ~ParasiticLoad() = default;
+  // Connects the channel(s) giving `resistance_ohm`; throws DeviceError when it cannot.
+  virtual void connect(double resistance_ohm) = 0;
+  // Disconnects everything. Must be safe to call in any state.
+  virtual void open_all() = 0;
+};
+
+// Paces the 10 Hz loop: in real time on a steady clock, in virtual time by
+// telling the simulated rig to advance. Returns how late the tick started.
+class Pacer {
+ public:
+  virtual ~Pacer() = default;
+  virtual std::chrono::nanoseconds wait_for_tick(long tick) = 0;
+  virtual bool real_time() const = 0;
+};
+
+}  // namespace hilstand

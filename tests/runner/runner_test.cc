@@ -1,0 +1,277 @@
+#include "runner/runner.h"
+
+#include <fmt/format.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "model/battery_file.h"
+#include "model/battery_string.h"
+
+namespace hilstand {
+namespace {
+
+using ::testing::HasSubstr;
+
+BatteryParams edge() {
+  return load_battery_file(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/edge540-pack.toml").params;
+}
+
+// A stand where the hardware would be: a two-pack string on the real model,
+// with a cycler and a relay bank that record what they were asked.
+struct FakeStand : Cycler, ParasiticLoad {
+  BatteryString string{{edge(), edge()}};
+  double setpoint_a = 0;
+  double R_p_ohm = BatteryString::kOpen;
+  bool output_on = false;
+  double time_s = 0;
+  std::vector<std::string> calls;
+  int fail_read_at_tick = -1, lose_link_at_tick = -1, too_fast_at_tick = -1;
+  int reads = 0;
+  bool reconnect_works = true;
+  int stat = 2, rf2 = 128;
+
+  StandInfo identify() override { return {"fake", 1, 3}; }
+  void program_limits(const CyclerLimits& l) override { calls.push_back(fmt::format("limits {:.1f}", l.v_min_v)); }
+  void start_direct(double current_a) override {
+    calls.push_back("start");
+    output_on = true;
+    setpoint_a = current_a;
+  }
+  SetPointResult set_current(double current_a) override {
+    if (reads == too_fast_at_tick) return SetPointResult::kTooFast;
+    setpoint_a = current_a;
+    return SetPointResult::kOk;
+  }
+  void advance(double dt_s) {
+    string.step(output_on ? setpoint_a : 0.0, R_p_ohm, dt_s);
+    time_s += dt_s;
+  }
+  StandReading read() override {
+    ++reads;
+    if (reads == fail_read_at_tick) throw DeviceError("cycler", "garbage reply");
+    if (reads == lose_link_at_tick) throw DeviceError("cycler", "connection reset", true);
+    StandReading r;
+    r.test_time_s = time_s;
+    r.cycler_current_a = output_on ? setpoint_a : 0.0;
+    r.string_voltage_v = string.voltage_v();
+    r.battery_current_a = r.cycler_current_a + string.parasitic_current_a(R_p_ohm);
+    r.pack_voltage_v = {string.pack_voltage_v(0), string.pack_voltage_v(1)};
+    r.stat = stat;
+    r.rf2 = rf2;
+    return r;
+  }
+  void output_off() override {
+    calls.push_back("off");
+    output_on = false;
+  }
+  bool reconnect() override {
+    calls.push_back("reconnect");
+    return reconnect_works;
+  }
+  int result3_count() const override { return 0; }
+  void connect(double resistance_ohm) override {
+    calls.push_back(fmt::format("connect {:g}", resistance_ohm));
+    R_p_ohm = resistance_ohm;
+  }
+  void open_all() override {
+    calls.push_back("open");
+    R_p_ohm = BatteryString::kOpen;
+  }
+};
+
+struct VirtualPacer : Pacer {
+  FakeStand& stand;
+  std::atomic<bool>* stop_at_tick_flag = nullptr;
+  long stop_tick = -1;
+  explicit VirtualPacer(FakeStand& s) : stand(s) {}
+  std::chrono::nanoseconds wait_for_tick(long tick) override {
+    stand.advance(0.1);
+    if (tick == stop_tick && stop_at_tick_flag) stop_at_tick_flag->store(true);
+    return {};
+  }
+  bool real_time() const override { return false; }
+};
+
+struct MemoryRecorder : RunRecorder {
+  std::vector<SampleRecord> samples;
+  std::vector<EventRecord> events;
+  int flushes = 0;
+  int fail_after_samples = -1;
+  void sample(const SampleRecord& s) override {
+    if (fail_after_samples >= 0 && static_cast<int>(samples.size()) >= fail_after_samples) {
+      throw std::runtime_error("disk I/O error");
+    }
+    samples.push_back(s);
+  }
+  void estimate(const PackEstimateRecord&) override {}
+  void parasitic(const ParasiticRecord&) override {}
+  void prediction(const PredictionRecord&) override {}
+  void event(const EventRecord& e) override { events.push_back(e); }
+  void flush() override {
+    if (fail_after_samples >= 0) throw std::runtime_error("disk I/O error");
+    ++flushes;
+  }
+  bool has_event(const std::string& kind) const {
+    for (const auto& e : events) {
+      if (e.kind == kind) return true;
+    }
+    return false;
+  }
+};
+
+struct NoAnalysis : LiveAnalysis {
+  int samples = 0;
+  AnalysisOutput on_sample(const SampleRecord&) override {
+    ++samples;
+    return {};
+  }
+  AnalysisOutput finish() override { return {}; }
+  std::string status_line() const override { return ""; }
+};
+
+RunPlan constant_plan(double current_a, double duration_s) {
+  RunPlan plan;
+  for (int k = 0; k <= static_cast<int>(duration_s * 10); ++k) {
+    plan.profile.time_s.push_back(k / 10.0);
+    plan.profile.value.push_back(current_a);
+  }
+  return plan;
+}
+
+struct RunnerTest : ::testing::Test {
+  FakeStand stand;
+  VirtualPacer pacer{stand};
+  MemoryRecorder recorder;
+  NoAnalysis analysis;
+  std::atomic<bool> stop{false};
+  Runner runner{stand, stand, analysis, recorder, pacer, stop};
+
+  void expect_left_safe() {
+    EXPECT_FALSE(stand.output_on);
+    EXPECT_EQ(stand.R_p_ohm, BatteryString::kOpen);
+    EXPECT_EQ(stand.calls.back(), "open");
+  }
+};
+
+TEST_F(RunnerTest, ReplaysTheWholeProfileAndFinishes) {
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
+  EXPECT_EQ(r.state, RunState::kFinished);
+  EXPECT_TRUE(r.data_complete);
+  EXPECT_EQ(recorder.samples.size(), 600u);
+  EXPECT_EQ(analysis.samples, 600);
+  EXPECT_NEAR(recorder.samples.back().time_s, 60.0, 1e-9);
+  EXPECT_GE(recorder.flushes, 1);
+  // Relays opened and limits programmed before current flowed.
+  ASSERT_GE(stand.calls.size(), 3u);
+  EXPECT_EQ(stand.calls[0], "open");
+  EXPECT_THAT(stand.calls[1], HasSubstr("limits 33.0"));
+  EXPECT_EQ(stand.calls[2], "start");
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, SwitchesTheParasiticLoadOnSchedule) {
+  RunPlan plan = constant_plan(20, 30);
+  plan.parasitic = {{10.0, 5.0, 20.0}};
+  runner.run(plan);
+  const auto& before = recorder.samples[90];  // at 9.1 s..: taken after the interval starting at 9.0 s
+  const auto& during = recorder.samples[150];
+  const auto& after = recorder.samples[250];
+  EXPECT_NEAR(before.battery_current_a, 20.0, 1e-9);
+  EXPECT_NEAR(during.battery_current_a - during.cycler_current_a, during.string_voltage_v / 5.0, 1e-9);
+  EXPECT_EQ(during.parasitic_ohm, 5.0);
+  EXPECT_NEAR(after.battery_current_a, 20.0, 1e-9);
+  EXPECT_TRUE(recorder.has_event("relay_switch"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, PackCutoffEndsTheRunAsPlanned) {
+  const RunResult r = runner.run(constant_plan(80, 2000));
+  EXPECT_EQ(r.outcome, RunOutcome::kCutoff);
+  EXPECT_EQ(r.state, RunState::kFinished);
+  EXPECT_THAT(r.reason, HasSubstr("reached"));
+  EXPECT_LE(std::min(recorder.samples.back().pack_voltage_v[0], recorder.samples.back().pack_voltage_v[1]), 17.0);
+  EXPECT_GT(recorder.samples[recorder.samples.size() - 2].pack_voltage_v[0], 17.0);  // within one sample
+  EXPECT_TRUE(recorder.has_event("cutoff"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, OperatorStopAborts) {
+  pacer.stop_at_tick_flag = &stop;
+  pacer.stop_tick = 50;
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kAborted);
+  EXPECT_EQ(r.state, RunState::kAborted);
+  EXPECT_EQ(recorder.samples.size(), 50u);
+  EXPECT_TRUE(r.data_complete);
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, DeviceErrorFailsTheRunSafely) {
+  stand.fail_read_at_tick = 20;
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.state, RunState::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("garbage reply"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, LostLinkAbortsWithoutReconnects) {
+  stand.lose_link_at_tick = 20;
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("connection reset"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, LostLinkReconnectsAndResumesWhenConfigured) {
+  stand.lose_link_at_tick = 20;
+  RunPlan plan = constant_plan(20, 60);
+  plan.max_reconnects = 3;
+  const RunResult r = runner.run(plan);
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
+  EXPECT_EQ(r.reconnects, 1);
+  EXPECT_TRUE(recorder.has_event("reconnect"));
+  EXPECT_EQ(recorder.samples.size(), 599u);  // the lost reading is missing, and said so
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, StoreFailureIsNeverReportedAsSuccess) {
+  recorder.fail_after_samples = 100;
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_FALSE(r.data_complete);
+  EXPECT_THAT(r.reason, HasSubstr("store"));
+  EXPECT_THAT(r.reason, HasSubstr("disk I/O error"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, ThrottleRejectionIsCountedAndTheRunGoesOn) {
+  stand.too_fast_at_tick = 30;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
+  EXPECT_EQ(r.throttle_rejections, 1);
+  EXPECT_TRUE(recorder.has_event("throttle_rejection"));
+}
+
+TEST_F(RunnerTest, CyclerEndingTheTestStopsTheRun) {
+  stand.stat = 3;  // suspended by its watchdog, say
+  stand.rf2 = 194;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("RF2 194"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, StandWithoutEnoughAuxInputsIsRefusedBeforeCurrentFlows) {
+  RunPlan plan = constant_plan(20, 10);
+  plan.packs = 3;  // needs 4 aux inputs, the fake has 3
+  const RunResult r = runner.run(plan);
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("auxiliary inputs"));
+  EXPECT_TRUE(std::find(stand.calls.begin(), stand.calls.end(), "start") == stand.calls.end());
+  expect_left_safe();
+}
+
+}  // namespace
+}  // namespace hilstand
