@@ -11,8 +11,9 @@ hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_commo
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 
 # Drivers (drivers/): byte streams, device protocols.
-hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_common fmt::fmt)
+hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threads::Threads hilstand_common fmt::fmt)
+hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common fmt::fmt)
 hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)

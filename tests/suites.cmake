@@ -1,5 +1,6 @@
 hilstand_test_suite(model_tests DIR model DEPS hilstand_model)
 hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
+hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport)
 hilstand_test_suite(macnet_tests DIR macnet DEPS hilstand_macnet)
 hilstand_test_suite(relay_tests DIR relay DEPS hilstand_relay)
 hilstand_test_suite(store_tests DIR store DEPS hilstand_store)
