@@ -20,4 +20,4 @@ hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)
-target_link_libraries(hilstand_cli_deps INTERFACE hilstand_model hilstand_estimation)
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_model hilstand_estimation hilstand_demand)
