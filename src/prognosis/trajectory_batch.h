@@ -1,0 +1,69 @@
+#pragma once
+// Many trajectories of one battery string simulated forward together: the
+// inner loop shared by the sigma-point predictor and the completion-probability
+// sampler. Each trajectory is one initial state per pack and one scale factor on
+// the power demand; every trajectory runs the same equations as
+// BatteryModel::step (forward Euler, model/battery_model.h) with one current
+// through all packs in series, i = f·P(t) / V_string + V_string / R_p, with P
+// the median demand of demand/power_demand.h held over each sample.
+//
+// Structure of arrays over trajectories (Eigen arrays, so the exp and the
+// divisions vectorise); a trajectory that reaches the cut-off is swapped out of
+// the active range, so finished ones cost nothing. Buffers grow only when a
+// larger batch is asked for: a step allocates nothing.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <span>
+#include <vector>
+
+#include "demand/power_demand.h"
+#include "model/battery_model.h"
+
+namespace hilstand {
+
+struct TrajectoryOutcome {
+  bool reached_cutoff = false;
+  double end_time_s = 0;  // the interpolated crossing of the cut-off, or the end of the plan
+  double soc_at_stop = 0;  // lowest pack SOC at end_time_s (interpolated like the time)
+};
+
+struct BatchOptions {
+  double dt_s = 0.1;       // integration step
+  double cutoff_v = 17.0;  // per pack (paper Section 6)
+};
+
+class TrajectoryBatch {
+ public:
+  // Sets up `count` trajectories for these packs; then fill the initial states
+  // with set_state and the demand factors with set_load_factor.
+  void reset(std::span<const BatteryModel> packs, std::size_t count);
+  void set_state(std::size_t trajectory, std::size_t pack, const BatteryState& x);
+  void set_load_factor(std::size_t trajectory, double factor);
+
+  // Simulates every trajectory from t_p to the end of the plan or the cut-off,
+  // with the parasitic resistance R_p_ohm across the string (infinity: none).
+  // Outcomes are indexed like the trajectories were set.
+  const std::vector<TrajectoryOutcome>& run(double t_p_s, const PowerDemand& demand, double R_p_ohm,
+                                            const BatchOptions& options);
+
+  std::size_t size() const { return count_; }
+  const std::vector<TrajectoryOutcome>& outcomes() const { return outcomes_; }
+
+ private:
+  struct PackArrays {
+    Eigen::ArrayXd q_b, q_cp, q_cs;  // state (C)
+    Eigen::ArrayXd soc, V_cp, V_cs, V, R_cp, C_cp, i_b;  // per-step scratch
+  };
+  void swap_trajectories(std::size_t a, std::size_t b);
+  void finish(std::size_t slot, double t_s, double frac, bool reached);
+
+  std::vector<BatteryModel> models_;
+  std::vector<PackArrays> packs_;
+  Eigen::ArrayXd factor_, V_string_, V_min_, V_min_prev_, soc_min_prev_, i_a_;
+  std::vector<std::size_t> id_;  // slot -> trajectory index
+  std::vector<TrajectoryOutcome> outcomes_;
+  std::size_t count_ = 0;
+};
+
+}  // namespace hilstand
