@@ -1,0 +1,295 @@
+#include "sim/macnet_service.h"
+
+#include <fmt/chrono.h>
+#include <fmt/format.h>
+
+#include <cmath>
+#include <ctime>
+
+#include "common/version.h"
+
+namespace hilstand::sim {
+namespace {
+
+using macnet::Json;
+using macnet::Reply;
+using macnet::RpcError;
+namespace code = macnet::rpc_code;
+
+struct ParamError {
+  RpcError error;
+};
+
+RpcError invalid(std::string message) { return {code::kInvalidParams, std::move(message), {}}; }
+
+// Reads an optional number; a present key of the wrong type is an error.
+double number(const Json& p, const char* key, double absent) {
+  auto it = p.find(key);
+  if (it == p.end() || it->is_null()) return absent;
+  if (!it->is_number()) throw ParamError{invalid(fmt::format("Invalid {}: must be a number", key))};
+  return it->get<double>();
+}
+
+double required_number(const Json& p, const char* key) {
+  if (!p.contains(key)) throw ParamError{invalid(fmt::format("Missing key {}", key))};
+  return number(p, key, 0);
+}
+
+// ChMode is a letter ("D") or, as the manual also allows, its code (68).
+char ch_mode(const Json& p) {
+  auto it = p.find("ChMode");
+  if (it == p.end()) throw ParamError{invalid("Missing key ChMode")};
+  if (it->is_string() && it->get<std::string>().size() == 1) return it->get<std::string>()[0];
+  if (it->is_number_integer()) return static_cast<char>(it->get<int>());
+  throw ParamError{invalid("Invalid ChMode: must be \"C\", \"D\" or \"R\"")};
+}
+
+DirectSetpoint setpoint(const Json& p) {
+  DirectSetpoint sp;
+  sp.current_a = required_number(p, "Current");
+  sp.voltage_v = number(p, "Voltage", DirectSetpoint::kAbsent);
+  sp.power_w = number(p, "Power", DirectSetpoint::kAbsent);
+  sp.resistance_ohm = number(p, "Resistance", DirectSetpoint::kAbsent);
+  sp.current_range = static_cast<int>(number(p, "CurrentRange", 1));
+  sp.mode = ch_mode(p);
+  return sp;
+}
+
+// Reply fields in the order a Maccor sends them: FClass, FNum, Chan first.
+Json header(const macnet::Function& f) {
+  Json r = {{"FClass", f.fclass}, {"FNum", f.fnum}};
+  if (f.chan) r["Chan"] = *f.chan;
+  return r;
+}
+
+}  // namespace
+
+std::string MacNetService::tester_time(double rig_time_s) const {
+  const auto t = options_.tester_epoch + std::chrono::seconds(static_cast<std::int64_t>(std::floor(rig_time_s)));
+  const std::time_t tt = std::chrono::system_clock::to_time_t(t);
+  std::tm tm{};
+  gmtime_r(&tt, &tm);
+  return fmt::format("{:%Y-%m-%dT%H:%M:%S}", tm);
+}
+
+Reply MacNetService::handle(const macnet::Request& request, WallClock::time_point wall_now) {
+  try {
+    if (request.method == "MacNet") return macnet(request, wall_now);
+    if (request.method == kSimMethod) return sim(request, wall_now);
+    return {request.id, std::nullopt,
+            RpcError{code::kMethodNotFound, fmt::format("Method not found: {}", request.method), {}}};
+  } catch (const ParamError& e) {
+    return {request.id, std::nullopt, e.error};
+  }
+}
+
+Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_point wall_now) {
+  const auto parsed = macnet::parse_function(request.params);
+  if (!parsed.ok()) return {request.id, std::nullopt, parsed.error};
+  const macnet::Function f = *parsed.value;
+  const Json& p = request.params;
+  const double now_s = rig_.time_s();
+  Json r = header(f);
+
+  auto channel = [&]() -> SimChannel& {
+    if (!f.chan) throw ParamError{invalid("Missing key Chan")};
+    if (*f.chan < 0 || static_cast<std::size_t>(*f.chan) >= rig_.channel_count()) {
+      throw ParamError{invalid(fmt::format("Invalid Chan {}: this cycler has channels 0..{}", *f.chan,
+                                           rig_.channel_count() - 1))};
+    }
+    return rig_.channel(static_cast<std::size_t>(*f.chan));
+  };
+  auto fnum_error = [&]() {
+    return Reply{request.id, std::nullopt, invalid(fmt::format("Invalid FNum {} for FClass {}", f.fnum, f.fclass))};
+  };
+
+  switch (f.fclass) {
+    case 1:
+      if (f.fnum == 1) {
+        r["Version"] = fmt::format("hilstand-sim {}", kVersion);
+      } else if (f.fnum == 2) {
+        std::size_t aux = 0;
+        for (std::size_t c = 0; c < rig_.channel_count(); ++c) aux += rig_.channel(c).aux_values().size();
+        r["SystemID"] = rig_.config().system_id;
+        r["SystemType"] = 0;  // a lab system: direct mode is allowed
+        r["ControllerBoards"] = 1;
+        r["TestChannels"] = rig_.channel_count();
+        r["AuxBoards"] = 1;
+        r["AuxChannels"] = aux;
+      } else {
+        return fnum_error();
+      }
+      break;
+    case 4:
+      if (f.fnum == 1) {
+        // Status of Len channels from Chan (default: all of them).
+        const int first = f.chan.value_or(0);
+        const int len = static_cast<int>(number(p, "Len", static_cast<double>(rig_.channel_count()) - first));
+        if (first < 0 || len < 0 || static_cast<std::size_t>(first + len) > rig_.channel_count()) {
+          throw ParamError{invalid(fmt::format("Invalid Chan/Len {}/{}: this cycler has channels 0..{}", first, len,
+                                               rig_.channel_count() - 1))};
+        }
+        Json list = Json::array();
+        for (int c = first; c < first + len; ++c) {
+          const auto rd = rig_.channel(static_cast<std::size_t>(c)).readings();
+          list.push_back({{"Chan", c}, {"RF1", rd.rf1}, {"RF2", rd.rf2}, {"Stat", rd.stat}});
+        }
+        r["Len"] = len;
+        r["Status"] = list;
+      } else if (f.fnum == 4) {
+        const auto aux = channel().aux_values();
+        r["Len"] = aux.size();
+        r["AuxValues"] = aux;
+      } else if (f.fnum == 7) {
+        const auto rd = channel().readings();
+        r["RF1"] = rd.rf1;
+        r["RF2"] = rd.rf2;
+        r["Stat"] = rd.stat;
+        r["LastRecNum"] = rd.last_rec_num;
+        r["Cycle"] = rd.cycle;
+        r["Step"] = rd.step;
+        r["TestTime"] = rd.test_time_s;
+        r["StepTime"] = rd.step_time_s;
+        r["Capacity"] = rd.capacity_ah;
+        r["Energy"] = rd.energy_wh;
+        r["Current"] = rd.current_a;
+        r["Voltage"] = rd.voltage_v;
+        r["TesterTime"] = tester_time(now_s);
+      } else {
+        return fnum_error();
+      }
+      break;
+    case 6: {
+      SimChannel& ch = channel();
+      switch (f.fnum) {
+        case 3: r["Result"] = ch.suspend(now_s); break;
+        case 4: r["Result"] = ch.resume(now_s); break;
+        case 5: r["Result"] = ch.reset(); break;
+        case 7: {
+          auto name = p.find("TestName");
+          if (name == p.end() || !name->is_string()) throw ParamError{invalid("Missing key TestName (a string)")};
+          r["Result"] = ch.start_direct(setpoint(p), name->get<std::string>(), now_s);
+          break;
+        }
+        case 8: r["Result"] = ch.set_direct(setpoint(p), now_s); break;
+        case 9: {
+          const double var = required_number(p, "VarNum");
+          required_number(p, "Value");
+          r["Result"] = (var >= 1 && var <= 15) ? 0 : 2;  // VARs are taken and have no effect here
+          break;
+        }
+        case 10: {
+          SafetyLimits l;
+          const double absent = -1;  // a negative value keeps the previous limit
+          l.v_safe_max_v = number(p, "VSafeMax", absent);
+          l.v_safe_min_v = number(p, "VSafeMin", absent);
+          l.i_safe_chg_a = number(p, "ISafeChg", absent);
+          l.i_safe_dis_a = number(p, "ISafeDis", absent);
+          l.p_safe_chg_w = number(p, "PBatSafeChg", absent);
+          l.p_safe_dis_w = number(p, "PBatSafeDis", absent);
+          const SafetyLimits took = ch.set_safety(l);
+          r["VSafeMax"] = took.v_safe_max_v;
+          r["VSafeMin"] = took.v_safe_min_v;
+          r["ISafeChg"] = took.i_safe_chg_a;
+          r["ISafeDis"] = took.i_safe_dis_a;
+          r["PBatSafeChg"] = took.p_safe_chg_w;
+          r["PBatSafeDis"] = took.p_safe_dis_w;
+          break;
+        }
+        default: return fnum_error();
+      }
+      break;
+    }
+    default:
+      return {request.id, std::nullopt, invalid(fmt::format("Invalid FClass {}", f.fclass))};
+  }
+  (void)wall_now;
+  return {request.id, r, std::nullopt};
+}
+
+Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point wall_now) {
+  const Json& p = request.params;
+  if (!p.is_object()) throw ParamError{invalid("hilstand.sim params must be an object")};
+  for (auto it = p.begin(); it != p.end(); ++it) {
+    if (it.key() != "Advance_s" && it.key() != "Fault") {
+      throw ParamError{invalid(fmt::format("Unknown key {} (hilstand.sim takes Advance_s and Fault)", it.key()))};
+    }
+  }
+  if (p.contains("Advance_s")) {
+    if (!options_.virtual_time) {
+      throw ParamError{invalid("Advance_s needs virtual time: start hilstand-sim with --virtual-time")};
+    }
+    const double dt = number(p, "Advance_s", 0);
+    if (!(dt >= 0) || dt > kMaxAdvanceS) {
+      throw ParamError{invalid(fmt::format("Invalid Advance_s {}: must be within 0..{} s", dt, kMaxAdvanceS))};
+    }
+    rig_.advance_to(rig_.time_s() + dt, wall_now);
+  }
+  if (p.contains("Fault")) {
+    const Json& fj = p["Fault"];
+    if (!fj.is_object()) throw ParamError{invalid("Fault must be an object")};
+    FaultConfig fault;
+    const std::string kind = fj.value("Kind", std::string());
+    const auto k = parse_fault_kind(kind);
+    if (!k) {
+      throw ParamError{invalid(fmt::format(
+          "Invalid Fault.Kind \"{}\": one of drop, stall, delay, garbage, stick_relay", kind))};
+    }
+    fault.kind = *k;
+    const std::string target = fj.value("Target", std::string(*k == FaultKind::kStickRelay ? "relay" : "cycler"));
+    if (target != "cycler" && target != "relay") {
+      throw ParamError{invalid("Invalid Fault.Target: \"cycler\" or \"relay\"")};
+    }
+    fault.target = target == "relay" ? FaultTarget::kRelay : FaultTarget::kCycler;
+    // At_s is relative to now: "in 2 s" is what a test wants to say.
+    fault.at = std::chrono::duration<double>(rig_.time_s() + number(fj, "At_s", 0));
+    fault.duration = std::chrono::duration<double>(number(fj, "Duration_s", 0));
+    fault.delay = std::chrono::duration<double>(number(fj, "Delay_s", 0));
+    if (fault.kind == FaultKind::kStickRelay) {
+      fault.relay = static_cast<int>(number(fj, "Relay", 0));
+      if (!rig_.relays().count(fault.relay)) {
+        throw ParamError{invalid(fmt::format("Invalid Fault.Relay {}: not a relay of this rig", fault.relay))};
+      }
+      fault.stuck_closed = fj.value("State", std::string()) == "closed";
+    }
+    if (fault.at.count() < 0 || fault.duration.count() < 0 || fault.delay.count() < 0) {
+      throw ParamError{invalid("Fault times cannot be negative")};
+    }
+    rig_.faults().add(fault);
+    rig_.faults().update(rig_.time_s(), wall_now);
+  }
+  return {request.id, sim_state(wall_now), std::nullopt};
+}
+
+Json MacNetService::sim_state(WallClock::time_point wall_now) const {
+  Json channels = Json::array();
+  for (std::size_t c = 0; c < rig_.channel_count(); ++c) {
+    const SimChannel& ch = rig_.channel(c);
+    Json soc = Json::array(), v = Json::array();
+    for (std::size_t k = 0; k < ch.battery().size(); ++k) {
+      soc.push_back(ch.battery().pack_soc(k));
+      v.push_back(ch.battery().pack_voltage_v(k));
+    }
+    const double r_p = rig_.parasitic_resistance_ohm(c, wall_now);
+    channels.push_back({{"Chan", c},
+                        {"Soc", soc},
+                        {"PackVoltage_V", v},
+                        {"LoadCurrent_A", ch.load_current_a()},
+                        {"ParasiticResistance_ohm", std::isfinite(r_p) ? Json(r_p) : Json(nullptr)}});
+  }
+  Json relays = Json::array();
+  for (const auto& [relay, state] : rig_.relays()) {
+    relays.push_back({{"Relay", relay},
+                      {"Chan", state.channel},
+                      {"Resistance_ohm", state.resistance_ohm},
+                      {"Commanded", state.commanded_closed},
+                      {"Closed", rig_.relay_closed(relay, wall_now)}});
+  }
+  return {{"Time_s", rig_.time_s()},
+          {"VirtualTime", options_.virtual_time},
+          {"Channels", channels},
+          {"Relays", relays},
+          {"Faults", rig_.faults().size()}};
+}
+
+}  // namespace hilstand::sim

@@ -1,0 +1,51 @@
+#pragma once
+// The simulated cycler's MacNet JSON-RPC service: one parsed request in, one
+// reply out, acting on the rig. No I/O: the server frames bytes with
+// macnet/codec.h and calls handle(). Also answers the simulator-only method
+// "hilstand.sim" (virtual time, faults, true state; drivers/sim/README.md).
+
+#include <chrono>
+#include <string>
+
+#include "macnet/codec.h"
+#include "sim/rig.h"
+
+namespace hilstand::sim {
+
+inline constexpr const char* kSimMethod = "hilstand.sim";
+// Longest a single Advance_s may be, so that one request stays bounded in time.
+inline constexpr double kMaxAdvanceS = 3600.0;
+
+struct ServiceOptions {
+  bool virtual_time = false;
+  // TesterTime of rig time 0. With virtual time a fixed date keeps replies
+  // identical from run to run.
+  std::chrono::system_clock::time_point tester_epoch{};
+};
+
+class MacNetService {
+ public:
+  MacNetService(SimRig& rig, ServiceOptions options) : rig_(rig), options_(options) {}
+
+  // The reply to one request. In real-time mode the caller advances the rig to
+  // the wall clock first; in virtual time only "hilstand.sim" Advance_s moves it.
+  macnet::Reply handle(const macnet::Request& request, WallClock::time_point wall_now);
+
+  // The reply to bytes that did not parse (JSON-RPC error with the id recovered, if any).
+  static std::string error_reply(const macnet::Json& id, const macnet::RpcError& error) {
+    return macnet::encode_error(id, error);
+  }
+
+  bool virtual_time() const { return options_.virtual_time; }
+  std::string tester_time(double rig_time_s) const;  // ISO-8601, second resolution
+
+ private:
+  macnet::Reply macnet(const macnet::Request& request, WallClock::time_point wall_now);
+  macnet::Reply sim(const macnet::Request& request, WallClock::time_point wall_now);
+  macnet::Json sim_state(WallClock::time_point wall_now) const;
+
+  SimRig& rig_;
+  ServiceOptions options_;
+};
+
+}  // namespace hilstand::sim

@@ -1,0 +1,63 @@
+#pragma once
+// The simulated test stand (paper Section 7, Fig. 9): cycler channels, each
+// sinking current from its own battery string, and one relay board whose
+// relays switch parasitic resistors across those strings. No I/O and no clock
+// of its own: the server advances it, to the wall clock or to the virtual time
+// the client asks for.
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "sim/faults.h"
+#include "sim/rig_file.h"
+#include "sim/sim_channel.h"
+
+namespace hilstand::sim {
+
+struct RelayState {
+  int channel = 0;            // cycler channel whose string it is across
+  double resistance_ohm = 0;
+  bool commanded_closed = false;  // what the board was last told
+};
+
+class SimRig {
+ public:
+  explicit SimRig(const RigConfig& config);
+  SimRig(const SimRig&) = delete;
+  SimRig& operator=(const SimRig&) = delete;
+
+  const RigConfig& config() const { return config_; }
+  double time_s() const { return time_s_; }
+
+  // Advances the physics to rig time t_s in steps of at most the rig's
+  // physics_step (a last, shorter step lands exactly on t_s). Going back is a no-op.
+  void advance_to(double t_s, WallClock::time_point wall_now);
+
+  std::size_t channel_count() const { return channels_.size(); }
+  SimChannel& channel(std::size_t c) { return channels_.at(c); }
+  const SimChannel& channel(std::size_t c) const { return channels_.at(c); }
+
+  // The relay board: returns false for a relay the rig does not have.
+  bool command_relay(int relay, bool closed);
+  // What the relay really is (a stuck relay ignores commands).
+  bool relay_closed(int relay, WallClock::time_point wall_now) const;
+  const std::map<int, RelayState>& relays() const { return relays_; }
+  // The resistance across channel c's string now (BatteryString::kOpen when none).
+  double parasitic_resistance_ohm(std::size_t c, WallClock::time_point wall_now) const;
+
+  FaultSchedule& faults() { return faults_; }
+  const FaultSchedule& faults() const { return faults_; }
+
+ private:
+  RigConfig config_;
+  std::vector<SimChannel> channels_;
+  std::map<int, RelayState> relays_;
+  FaultSchedule faults_;
+  double time_s_ = 0;
+};
+
+}  // namespace hilstand::sim

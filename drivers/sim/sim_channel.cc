@@ -1,0 +1,187 @@
+#include "sim/sim_channel.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace hilstand::sim {
+namespace {
+
+constexpr double kEpsilonS = 1e-9;  // set points exactly 100 ms apart are allowed
+
+std::vector<BatteryParams> pack_params(const ChannelConfig& c) {
+  std::vector<BatteryParams> p;
+  for (const auto& pack : c.packs) p.push_back(pack.params);
+  return p;
+}
+
+bool in_range(double v, double max) { return std::isfinite(v) && v >= 0 && v <= max; }
+
+}  // namespace
+
+double parallel_resistance_ohm(const std::vector<double>& closed_ohm) {
+  double conductance_s = 0;
+  for (double r : closed_ohm) conductance_s += 1.0 / r;
+  return conductance_s > 0 ? 1.0 / conductance_s : BatteryString::kOpen;
+}
+
+SimChannel::SimChannel(const ChannelConfig& config, const NoiseConfig& noise, std::uint64_t seed,
+                       double watchdog_s)
+    : config_(config),
+      noise_(noise),
+      watchdog_s_(watchdog_s),
+      battery_(pack_params(config), config.initial_soc),
+      rng_(seed) {
+  sample_sensors(BatteryString::kOpen);
+}
+
+double SimChannel::load_current_a() const {
+  if (readings_.stat != stat::kActive || setpoint_.mode == 'R') return 0.0;
+  // Set points are mutually limiting: the smallest current any active one allows.
+  const double v = battery_.voltage_v();
+  double i_a = std::numeric_limits<double>::infinity();
+  if (current_usable_ && in_range(setpoint_.current_a, kMaxCurrentA)) i_a = std::min(i_a, setpoint_.current_a);
+  if (power_usable_ && in_range(setpoint_.power_w, kMaxPowerW) && v > 0) i_a = std::min(i_a, setpoint_.power_w / v);
+  if (resistance_usable_ && setpoint_.resistance_ohm > 0 && std::isfinite(setpoint_.resistance_ohm)) {
+    i_a = std::min(i_a, v / setpoint_.resistance_ohm);
+  }
+  if (!std::isfinite(i_a)) return 0.0;  // nothing usable was set
+  return setpoint_.mode == 'C' ? -i_a : i_a;
+}
+
+int SimChannel::rf1_for_mode() const {
+  switch (setpoint_.mode) {
+    case 'C': return rf1::kCharge;
+    case 'D': return rf1::kDischarge;
+    default: return rf1::kRest;
+  }
+}
+
+int SimChannel::start_direct(const DirectSetpoint& sp, const std::string& test_name, double now_s) {
+  if (readings_.stat == stat::kActive || readings_.stat == stat::kSuspended) return direct_result::kNotAvailable;
+  const bool ascii = std::all_of(test_name.begin(), test_name.end(),
+                                 [](char c) { return static_cast<unsigned char>(c) >= 0x20 && c != 0x7f; });
+  if (test_name.empty() || test_name.size() > 25 || !ascii) return direct_result::kCreateFailed;
+  if (sp.mode != 'C' && sp.mode != 'D' && sp.mode != 'R') return direct_result::kCreateFailed;
+  setpoint_ = sp;
+  current_usable_ = in_range(sp.current_a, kMaxCurrentA);
+  power_usable_ = in_range(sp.power_w, kMaxPowerW);
+  resistance_usable_ = sp.resistance_ohm > 0 && std::isfinite(sp.resistance_ohm);
+  test_name_ = test_name == "Random" ? "SIM" + std::to_string(rng_() % 1000000) : test_name;
+  last_command_s_ = now_s;
+  last_setpoint_s_ = now_s;
+  test_start_s_ = now_s;
+  step_start_s_ = now_s;
+  readings_ = ChannelReadings{};
+  readings_.stat = stat::kActive;
+  readings_.rf1 = rf1_for_mode();
+  readings_.rf2 = rf2::kNone;
+  readings_.step = 1;
+  return direct_result::kOk;
+}
+
+int SimChannel::set_direct(const DirectSetpoint& sp, double now_s) {
+  if (readings_.stat != stat::kActive) return direct_result::kNotActive;
+  if (last_command_s_ && now_s - *last_command_s_ < kThrottleS - kEpsilonS) return direct_result::kTooFast;
+  if (sp.mode != 'C' && sp.mode != 'D' && sp.mode != 'R') return direct_result::kDirectNotActive;
+  last_command_s_ = now_s;
+  last_setpoint_s_ = now_s;
+  if (sp.mode != setpoint_.mode) step_start_s_ = now_s;
+  setpoint_ = sp;
+  readings_.rf1 = rf1_for_mode();
+  return direct_result::kOk;
+}
+
+int SimChannel::suspend(double now_s) {
+  (void)now_s;
+  if (readings_.stat != stat::kActive) return direct_result::kNotActive;
+  readings_.stat = stat::kSuspended;
+  readings_.rf1 = rf1::kSuspended;
+  readings_.rf2 = rf2::kOperatorSuspended;
+  return 0;
+}
+
+int SimChannel::resume(double now_s) {
+  if (readings_.stat != stat::kSuspended) return direct_result::kNotActive;
+  readings_.stat = stat::kActive;
+  readings_.rf1 = rf1_for_mode();
+  readings_.rf2 = rf2::kNone;
+  last_setpoint_s_ = now_s;  // the watchdog counts from the resume
+  return 0;
+}
+
+int SimChannel::reset() {
+  readings_.stat = stat::kAvailable;
+  readings_.rf1 = rf1::kAvailable;
+  readings_.rf2 = rf2::kNone;
+  setpoint_ = DirectSetpoint{};
+  last_command_s_.reset();
+  return 0;
+}
+
+SafetyLimits SimChannel::set_safety(const SafetyLimits& l) {
+  auto take = [](double requested, double& field) {
+    if (std::isfinite(requested) && requested >= 0) field = requested;
+  };
+  take(l.v_safe_max_v, limits_.v_safe_max_v);
+  take(l.v_safe_min_v, limits_.v_safe_min_v);
+  take(l.i_safe_chg_a, limits_.i_safe_chg_a);
+  take(l.i_safe_dis_a, limits_.i_safe_dis_a);
+  take(l.p_safe_chg_w, limits_.p_safe_chg_w);
+  take(l.p_safe_dis_w, limits_.p_safe_dis_w);
+  return limits_;
+}
+
+void SimChannel::end_test(int rf2_code) {
+  // The simulator ends the test on a limit (Stat 4, RF1 31): the output is off
+  // and a new (6,7) may start another one; only the watchdog and the operator suspend.
+  readings_.stat = stat::kCompleted;
+  readings_.rf1 = rf1::kComplete;
+  readings_.rf2 = rf2_code;
+}
+
+void SimChannel::step(double dt_s, double now_s, double R_p_ohm) {
+  const double i_load_a = load_current_a();
+  battery_.step(i_load_a, R_p_ohm, dt_s);
+  if (readings_.stat == stat::kActive) {
+    readings_.test_time_s = now_s - test_start_s_;
+    readings_.step_time_s = now_s - step_start_s_;
+    readings_.capacity_ah += std::abs(i_load_a) * dt_s / 3600.0;
+    readings_.energy_wh += std::abs(i_load_a) * battery_.voltage_v() * dt_s / 3600.0;
+    if (watchdog_s_ > 0 && now_s - last_setpoint_s_ >= watchdog_s_ - kEpsilonS) {
+      readings_.stat = stat::kSuspended;
+      readings_.rf1 = rf1::kSuspended;
+      readings_.rf2 = rf2::kTimeoutFault;
+    }
+  }
+  sample_sensors(R_p_ohm);
+  if (readings_.stat != stat::kActive) return;
+  // Limits act on the cycler's own (noisy) measurement, as a real one would.
+  const double v = readings_.voltage_v;
+  const double i = readings_.current_a;
+  if (v < limits_.v_safe_min_v || v > limits_.v_safe_max_v) return end_test(rf2::kVoltageSafety);
+  if ((i_load_a > 0 && i > limits_.i_safe_dis_a) || (i_load_a < 0 && i > limits_.i_safe_chg_a)) {
+    return end_test(rf2::kCurrentSafety);
+  }
+  for (std::size_t k = 0; k < config_.packs.size(); ++k) {
+    if (config_.packs[k].min_voltage_v > 0 && aux_[k] < config_.packs[k].min_voltage_v) {
+      return end_test(rf2::kAuxVoltage);
+    }
+  }
+}
+
+void SimChannel::sample_sensors(double R_p_ohm) {
+  // Sensors are sampled once per physics step (sample and hold), so readings
+  // depend on the seed and the simulated time only, not on how often they are polled.
+  auto noisy = [&](double value, double sigma) { return sigma > 0 ? value + sigma * unit_normal_(rng_) : value; };
+  const double i_load_a = load_current_a();
+  readings_.current_a = std::abs(noisy(i_load_a, noise_.current_a));
+  if (i_load_a == 0 && noise_.current_a > 0) readings_.current_a = 0;  // output off reads zero
+  readings_.voltage_v = noisy(battery_.voltage_v(), noise_.voltage_v);
+  aux_.resize(battery_.size() + 1);
+  for (std::size_t k = 0; k < battery_.size(); ++k) {
+    aux_[k] = noisy(battery_.pack_voltage_v(k), noise_.aux_voltage_v);
+  }
+  aux_.back() = noisy(i_load_a + battery_.parasitic_current_a(R_p_ohm), noise_.aux_current_a);
+}
+
+}  // namespace hilstand::sim

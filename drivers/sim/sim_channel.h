@@ -1,0 +1,137 @@
+#pragma once
+// One simulated cycler channel: a battery string sunk by a direct-mode current
+// set point, with the cycler's throttle, watchdog and safety limits, and noisy
+// readings. No I/O and no clock of its own: the rig passes the time in.
+
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "model/battery_string.h"
+#include "sim/rig_file.h"
+
+namespace hilstand::sim {
+
+// MacNet status codes (shared/reference/macnet.md, "Status codes").
+namespace stat {
+inline constexpr int kAvailable = 0, kActive = 2, kSuspended = 3, kCompleted = 4;
+}
+namespace rf1 {
+inline constexpr int kAvailable = 0, kCharge = 1, kDischarge = 2, kRest = 4, kSuspended = 30, kComplete = 31;
+}
+namespace rf2 {
+inline constexpr int kNone = 128, kAuxVoltage = 157, kOperatorSuspended = 192, kNormalEnd = 193,
+                     kTimeoutFault = 194, kVoltageSafety = 197, kCurrentSafety = 198;
+}
+
+// (6,7)/(6,8) Result codes.
+namespace direct_result {
+inline constexpr int kOk = 0, kIllegalSystemType = 1, kNotAvailable = 2, kCreateFailed = 3;  // (6,7)
+inline constexpr int kNotActive = 2, kTooFast = 3, kDirectNotActive = 4;                     // (6,8)
+}
+
+// A direct-mode set point as MacNet sends it. Values out of range (or NaN, for
+// a key the request left out) mean "ignore"; Resistance 0 means "ignore".
+struct DirectSetpoint {
+  static constexpr double kAbsent = std::numeric_limits<double>::quiet_NaN();
+  double current_a = kAbsent;
+  double voltage_v = kAbsent;  // taken and echoed, but the simulator has no constant-voltage phase
+  double power_w = kAbsent;
+  double resistance_ohm = kAbsent;
+  int current_range = 1;
+  char mode = 'R';  // 'C' charge, 'D' discharge, 'R' rest
+};
+
+struct SafetyLimits {
+  double v_safe_max_v = 1e9;
+  double v_safe_min_v = 0;
+  double i_safe_chg_a = 1e9;
+  double i_safe_dis_a = 1e9;
+  double p_safe_chg_w = 1e9;
+  double p_safe_dis_w = 1e9;
+};
+
+// What (4,7) reports.
+struct ChannelReadings {
+  int rf1 = rf1::kAvailable;
+  int rf2 = rf2::kNone;
+  int stat = stat::kAvailable;
+  std::int64_t last_rec_num = 0;
+  int cycle = 0;
+  int step = 0;
+  double test_time_s = 0;
+  double step_time_s = 0;
+  double capacity_ah = 0;
+  double energy_wh = 0;
+  double current_a = 0;  // magnitude, as a Maccor reports it; RF1 gives the direction
+  double voltage_v = 0;
+};
+
+class SimChannel {
+ public:
+  // Largest current a set point may ask for; beyond it the set point is "out of range".
+  static constexpr double kMaxCurrentA = 100.0;
+  static constexpr double kMaxPowerW = 5000.0;
+  static constexpr double kThrottleS = 0.1;  // (6,8): at least 100 ms between commands
+
+  SimChannel(const ChannelConfig& config, const NoiseConfig& noise, std::uint64_t seed, double watchdog_s);
+
+  // (6,7). Returns the Result code.
+  int start_direct(const DirectSetpoint& sp, const std::string& test_name, double now_s);
+  // (6,8). Returns the Result code; a rejected command changes nothing.
+  int set_direct(const DirectSetpoint& sp, double now_s);
+  int suspend(double now_s);  // (6,3): operator suspend
+  int resume(double now_s);   // (6,4): only a suspended test
+  int reset();                // (6,5): back to available, output off
+  // (6,10): takes the limits and returns what it took (negative values are
+  // refused and keep the previous limit).
+  SafetyLimits set_safety(const SafetyLimits& limits);
+
+  // One physics step of dt_s ending at now_s, with R_p_ohm across the string
+  // (BatteryString::kOpen when no relay is closed). Checks watchdog and limits.
+  void step(double dt_s, double now_s, double R_p_ohm);
+
+  ChannelReadings readings() const { return readings_; }
+  // (4,4): each pack's voltage, then the battery current an external sensor sees
+  // (cycler current + parasitic V / R_p).
+  std::vector<double> aux_values() const { return aux_; }
+
+  const BatteryString& battery() const { return battery_; }
+  int stat() const { return readings_.stat; }
+  // The current the cycler sinks now (positive = discharge), 0 unless active.
+  double load_current_a() const;
+  const std::string& test_name() const { return test_name_; }
+
+ private:
+  void end_test(int rf2_code);
+  void sample_sensors(double R_p_ohm);
+  int rf1_for_mode() const;
+
+  ChannelConfig config_;
+  NoiseConfig noise_;
+  double watchdog_s_;
+  BatteryString battery_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> unit_normal_{0.0, 1.0};
+
+  DirectSetpoint setpoint_;
+  bool current_usable_ = false;  // a set point must be active at (6,7) to be usable in (6,8)
+  bool power_usable_ = false;
+  bool resistance_usable_ = false;
+  SafetyLimits limits_;
+  std::string test_name_;
+  std::optional<double> last_command_s_;   // for the throttle
+  double last_setpoint_s_ = 0;             // for the watchdog
+  double test_start_s_ = 0;
+  double step_start_s_ = 0;
+  ChannelReadings readings_;
+  std::vector<double> aux_;
+};
+
+// Parallel combination of the closed resistances; kOpen when none is closed.
+double parallel_resistance_ohm(const std::vector<double>& closed_ohm);
+
+}  // namespace hilstand::sim
