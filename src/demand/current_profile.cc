@@ -1,5 +1,8 @@
 #include "demand/current_profile.h"
 
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+
 #include <algorithm>
 
 #include "model/battery_string.h"
@@ -30,6 +33,13 @@ CurrentProfile derive_current_profile(const PowerDemand& demand, const std::vect
   for (std::size_t p = 1; p < string.size(); ++p) out.final_min_soc = std::min(out.final_min_soc, string.pack_soc(p));
   out.charge_ah = charge_c / 3600.0;
   return out;
+}
+
+void write_current_profile_csv(std::ostream& out, const LoadProfile& profile) {
+  out << "time_s,current_a\n";
+  for (std::size_t k = 0; k < profile.time_s.size(); ++k) {
+    fmt::print(out, "{:.4f},{:.4f}\n", profile.time_s[k], profile.value[k]);
+  }
 }
 
 }  // namespace hilstand

@@ -4,6 +4,7 @@
 // with V_string the modelled string voltage at the start of the step
 // (shared/reference/flight-plan.md, "Current from power").
 
+#include <ostream>
 #include <vector>
 
 #include "demand/power_demand.h"
@@ -28,5 +29,9 @@ struct CurrentProfile {
 // `packs` are in series (the paper's B1 and B2: two packs of one parameter file).
 CurrentProfile derive_current_profile(const PowerDemand& demand, const std::vector<BatteryParams>& packs,
                                       const CurrentProfileOptions& options = {});
+
+// CSV `time_s,current_a`, times to 0.1 ms and currents to 0.1 mA: the shipped
+// profiles are reviewed as text, and finer digits would only be model noise.
+void write_current_profile_csv(std::ostream& out, const LoadProfile& profile);
 
 }  // namespace hilstand
