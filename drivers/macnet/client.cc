@@ -1,0 +1,394 @@
+#include "macnet/client.h"
+
+#include <algorithm>
+
+#include <fmt/format.h>
+
+#include "common/error.h"
+
+namespace hilstand::macnet {
+namespace {
+
+using transport::IoResult;
+using transport::IoStatus;
+
+const char* mode_code(ChannelMode m) {
+  switch (m) {
+    case ChannelMode::kCharge: return "C";
+    case ChannelMode::kDischarge: return "D";
+    case ChannelMode::kRest: return "R";
+  }
+  return "R";
+}
+
+template <class T>
+CallResult<T> fail_as(const CallResult<Json>& r) {
+  CallResult<T> out;
+  out.status = r.status;
+  out.message = r.message;
+  out.rpc_error = r.rpc_error;
+  out.result_code = r.result_code;
+  return out;
+}
+
+// Reads typed fields from a result object; remembers the first missing or
+// ill-typed key so the caller reports one clear message.
+class FieldReader {
+ public:
+  explicit FieldReader(const Json& j) : j_(j) {}
+  double number(const char* key) {
+    auto it = find(key);
+    if (it == j_.end()) return 0;
+    if (!it->is_number()) return bad(key, "a number"), 0;
+    return it->get<double>();
+  }
+  std::int64_t integer(const char* key) {
+    auto it = find(key);
+    if (it == j_.end()) return 0;
+    if (!it->is_number_integer()) return bad(key, "an integer"), 0;
+    return it->get<std::int64_t>();
+  }
+  std::string text(const char* key) {
+    auto it = find(key);
+    if (it == j_.end()) return {};
+    if (it->is_string()) return it->get<std::string>();
+    if (it->is_number()) return it->dump();
+    return bad(key, "a string"), std::string();
+  }
+  std::vector<double> numbers(const char* key) {
+    auto it = find(key);
+    std::vector<double> out;
+    if (it == j_.end()) return out;
+    if (!it->is_array()) return bad(key, "an array of numbers"), out;
+    for (const auto& v : *it) {
+      if (!v.is_number()) return bad(key, "an array of numbers"), std::vector<double>();
+      out.push_back(v.get<double>());
+    }
+    return out;
+  }
+  const std::string& problem() const { return problem_; }
+
+ private:
+  Json::const_iterator find(const char* key) {
+    if (!j_.is_object()) {
+      if (problem_.empty()) problem_ = "result is not an object";
+      return j_.end();
+    }
+    auto it = j_.find(key);
+    if (it == j_.end() && problem_.empty()) problem_ = fmt::format("result lacks \"{}\"", key);
+    return it;
+  }
+  void bad(const char* key, const char* what) {
+    if (problem_.empty()) problem_ = fmt::format("result \"{}\" is not {}", key, what);
+  }
+  const Json& j_;
+  std::string problem_;
+};
+
+template <class T>
+CallResult<T> typed(const CallResult<Json>& r, T value, const FieldReader& reader, const std::string& what) {
+  CallResult<T> out = fail_as<T>(r);
+  if (!reader.problem().empty()) {
+    out.status = CallStatus::kBadReply;
+    out.message = fmt::format("{}: {}", what, reader.problem());
+    return out;
+  }
+  out.value = std::move(value);
+  return out;
+}
+
+void put(Json& j, const char* key, const std::optional<double>& v) {
+  if (v) j[key] = *v;
+}
+void put(Json& j, const char* key, const std::optional<int>& v) {
+  if (v) j[key] = *v;
+}
+
+}  // namespace
+
+const char* to_string(CallStatus status) {
+  switch (status) {
+    case CallStatus::kOk: return "ok";
+    case CallStatus::kTimeout: return "timeout";
+    case CallStatus::kLinkDown: return "link down";
+    case CallStatus::kRpcError: return "JSON-RPC error";
+    case CallStatus::kBadReply: return "bad reply";
+    case CallStatus::kRejected: return "rejected";
+    case CallStatus::kTooFast: return "too fast (Result 3)";
+    case CallStatus::kThrottled: return "throttled locally";
+  }
+  return "?";
+}
+
+MacNetClient::MacNetClient(std::unique_ptr<transport::ByteStream> stream, NowFn now, ClientOptions options)
+    : stream_(std::move(stream)), now_(std::move(now)), options_(std::move(options)),
+      framer_(options_.max_reply_bytes) {}
+
+IoResult MacNetClient::connect() {
+  if (stream_->is_open()) return {};
+  framer_.clear();
+  const IoResult r = transport::connect_with_backoff(
+      *stream_, options_.reconnect, options_.sleep, [this](const transport::ConnectAttempt& a) {
+        if (!a.result.ok()) ++counters_.connect_failures;
+        if (options_.on_connect_attempt) options_.on_connect_attempt(a);
+      });
+  if (r.ok()) {
+    if (connected_once_) ++counters_.reconnects;
+    connected_once_ = true;
+  }
+  return r;
+}
+
+void MacNetClient::close() {
+  stream_->close();
+  framer_.clear();
+}
+
+CallResult<Json> MacNetClient::call(const std::string& method, const Json& params) {
+  CallResult<Json> out;
+  const std::string what = fmt::format("{} {} {}", stream_->uri(), method, params.dump());
+  if (IoResult c = connect(); !c.ok()) {
+    out.status = CallStatus::kLinkDown;
+    out.message = c.message;
+    return out;
+  }
+  const std::int64_t id = next_id_++;
+  const IoResult w = stream_->write(encode_request({id, method, params}), options_.reply_timeout);
+  if (!w.ok()) {
+    framer_.clear();
+    out.status = w.status == IoStatus::kTimeout ? CallStatus::kTimeout : CallStatus::kLinkDown;
+    if (w.status == IoStatus::kTimeout) ++counters_.timeouts;
+    out.message = w.message;
+    return out;
+  }
+  ++counters_.requests_sent;
+  // The I/O deadline is real time by nature (the bytes travel in real time);
+  // only the throttle runs on the injected clock.
+  const auto deadline = std::chrono::steady_clock::now() + options_.reply_timeout;
+  std::string bytes;
+  for (;;) {
+    for (Frame f = framer_.next(); f.status != FrameStatus::kNeedMore; f = framer_.next()) {
+      if (f.status == FrameStatus::kBad) {
+        ++counters_.bad_frames_dropped;
+        continue;
+      }
+      Parsed<Reply> reply = parse_reply(f.text);
+      if (!reply.ok()) {
+        ++counters_.bad_frames_dropped;
+        continue;
+      }
+      if (reply.value->id != Json(id)) {
+        ++counters_.stale_replies_dropped;
+        continue;
+      }
+      ++counters_.replies_matched;
+      if (reply.value->error) {
+        ++counters_.rpc_errors;
+        out.status = CallStatus::kRpcError;
+        out.rpc_error = reply.value->error;
+        out.message = fmt::format("{}: error {} {}", what, reply.value->error->code, reply.value->error->message);
+        return out;
+      }
+      out.value = std::move(*reply.value->result);
+      return out;
+    }
+    const auto left = std::chrono::duration_cast<transport::Timeout>(deadline - std::chrono::steady_clock::now());
+    IoResult r;
+    if (left.count() <= 0) {
+      stream_->close();  // a late reply must not be read as the next one's
+      r = {IoStatus::kTimeout, 0, {}};
+    } else {
+      bytes.clear();
+      r = stream_->read_some(bytes, left);
+      framer_.feed(bytes);
+    }
+    if (!r.ok()) {
+      framer_.clear();
+      if (r.status == IoStatus::kTimeout) {
+        ++counters_.timeouts;
+        out.status = CallStatus::kTimeout;
+        out.message = fmt::format("{}: no reply to id {} within {} ms; link closed", what, id,
+                                  options_.reply_timeout.count());
+      } else {
+        out.status = CallStatus::kLinkDown;
+        out.message = fmt::format("{}: {}", what, r.message);
+      }
+      return out;
+    }
+  }
+}
+
+CallResult<Json> MacNetClient::macnet(int fclass, int fnum, std::optional<int> chan, const Json& extra) {
+  CallResult<Json> r = call("MacNet", macnet_params(fclass, fnum, chan, extra));
+  if (!r.ok()) return r;
+  if (r.value.is_object()) {
+    if (auto it = r.value.find("Result"); it != r.value.end() && it->is_number_integer()) {
+      r.result_code = it->get<int>();
+      if (r.result_code != 0) {
+        r.status = CallStatus::kRejected;
+        r.message = fmt::format("{} MacNet ({},{}) chan {}: Result {}", stream_->uri(), fclass, fnum,
+                                chan ? *chan : -1, r.result_code);
+      }
+    }
+  }
+  return r;
+}
+
+CallResult<Json> MacNetClient::command(int fclass, int fnum, int chan, const Json& extra) {
+  return macnet(fclass, fnum, chan, extra);
+}
+
+CallResult<SystemInfo> MacNetClient::system_info() {
+  CallResult<Json> r = macnet(1, 2, std::nullopt);
+  if (!r.ok()) return fail_as<SystemInfo>(r);
+  FieldReader f(r.value);
+  SystemInfo s;
+  s.system_id = f.text("SystemID");
+  s.system_type = static_cast<int>(f.integer("SystemType"));
+  s.controller_boards = static_cast<int>(f.integer("ControllerBoards"));
+  s.test_channels = static_cast<int>(f.integer("TestChannels"));
+  s.aux_boards = static_cast<int>(f.integer("AuxBoards"));
+  s.aux_channels = static_cast<int>(f.integer("AuxChannels"));
+  return typed(r, s, f, fmt::format("{} MacNet (1,2)", uri()));
+}
+
+CallResult<ChannelReadings> MacNetClient::channel_readings(int chan) {
+  CallResult<Json> r = command(4, 7, chan, Json::object());
+  if (!r.ok()) return fail_as<ChannelReadings>(r);
+  FieldReader f(r.value);
+  ChannelReadings c;
+  c.chan = chan;
+  c.rf1 = static_cast<int>(f.integer("RF1"));
+  c.rf2 = static_cast<int>(f.integer("RF2"));
+  c.stat = static_cast<int>(f.integer("Stat"));
+  c.last_rec_num = f.integer("LastRecNum");
+  c.cycle = static_cast<int>(f.integer("Cycle"));
+  c.step = static_cast<int>(f.integer("Step"));
+  c.test_time_s = f.number("TestTime");
+  c.step_time_s = f.number("StepTime");
+  c.capacity_ah = f.number("Capacity");
+  c.energy_wh = f.number("Energy");
+  c.current_a = f.number("Current");
+  c.voltage_v = f.number("Voltage");
+  c.tester_time = f.text("TesterTime");
+  return typed(r, c, f, fmt::format("{} MacNet (4,7) chan {}", uri(), chan));
+}
+
+CallResult<AuxReadings> MacNetClient::aux_readings(int chan) {
+  CallResult<Json> r = command(4, 4, chan, Json::object());
+  if (!r.ok()) return fail_as<AuxReadings>(r);
+  FieldReader f(r.value);
+  AuxReadings a;
+  a.chan = chan;
+  a.values = f.numbers("AuxValues");
+  if (f.problem().empty() && r.value.contains("Len") && r.value["Len"].is_number_integer() &&
+      r.value["Len"].get<std::size_t>() != a.values.size()) {
+    CallResult<AuxReadings> out = fail_as<AuxReadings>(r);
+    out.status = CallStatus::kBadReply;
+    out.message = fmt::format("{} MacNet (4,4) chan {}: Len {} but {} AuxValues", uri(), chan,
+                              r.value["Len"].get<std::size_t>(), a.values.size());
+    return out;
+  }
+  return typed(r, a, f, fmt::format("{} MacNet (4,4) chan {}", uri(), chan));
+}
+
+CallResult<int> MacNetClient::suspend(int chan) {
+  auto r = command(6, 3, chan, Json::object());
+  auto out = fail_as<int>(r);
+  out.value = r.result_code;
+  return out;
+}
+
+CallResult<int> MacNetClient::resume(int chan) {
+  auto r = command(6, 4, chan, Json::object());
+  auto out = fail_as<int>(r);
+  out.value = r.result_code;
+  return out;
+}
+
+CallResult<int> MacNetClient::reset(int chan) {
+  auto r = command(6, 5, chan, Json::object());
+  auto out = fail_as<int>(r);
+  out.value = r.result_code;
+  return out;
+}
+
+CallResult<int> MacNetClient::start_direct_mode(int chan, const DirectModeStart& start) {
+  if (start.test_name.empty() || start.test_name.size() > 25 ||
+      std::any_of(start.test_name.begin(), start.test_name.end(),
+                  [](char c) { return static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) > 0x7e; })) {
+    throw InputError(fmt::format("MacNet (6,7) TestName '{}' must be 1 to 25 printable ASCII characters",
+                                 start.test_name));
+  }
+  Json extra = {{"TestName", start.test_name}, {"ChMode", mode_code(start.mode)}};
+  put(extra, "Current", start.current_a);
+  put(extra, "Voltage", start.voltage_v);
+  put(extra, "Power", start.power_w);
+  put(extra, "Resistance", start.resistance_ohm);
+  put(extra, "CurrentRange", start.current_range);
+  put(extra, "DataTime", start.data_time_s);
+  put(extra, "DataV", start.data_v_v);
+  put(extra, "DataI", start.data_i_a);
+  auto r = command(6, 7, chan, extra);
+  auto out = fail_as<int>(r);
+  out.value = r.result_code;
+  return out;
+}
+
+TimePoint MacNetClient::next_set_point_time(int chan) const {
+  if (chan < 0 || static_cast<std::size_t>(chan) >= last_set_point_.size() || !last_set_point_[chan]) {
+    return TimePoint::min();
+  }
+  return *last_set_point_[chan] + options_.min_set_point_interval;
+}
+
+CallResult<int> MacNetClient::set_direct_output(int chan, const SetPoint& sp) {
+  const TimePoint now = now_();
+  if (now < next_set_point_time(chan)) {
+    ++counters_.throttled_locally;
+    CallResult<int> out;
+    out.status = CallStatus::kThrottled;
+    out.message = fmt::format("{} MacNet (6,8) chan {}: not sent, {} ms since the last (minimum {} ms)", uri(), chan,
+                              std::chrono::duration_cast<std::chrono::milliseconds>(
+                                  now - *last_set_point_[static_cast<std::size_t>(chan)])
+                                  .count(),
+                              options_.min_set_point_interval.count());
+    return out;
+  }
+  Json extra = {{"ChMode", mode_code(sp.mode)}};
+  put(extra, "Current", sp.current_a);
+  put(extra, "Voltage", sp.voltage_v);
+  put(extra, "Power", sp.power_w);
+  put(extra, "Resistance", sp.resistance_ohm);
+  put(extra, "CurrentRange", sp.current_range);
+  if (chan >= 0) {
+    if (static_cast<std::size_t>(chan) >= last_set_point_.size()) last_set_point_.resize(chan + 1);
+    last_set_point_[static_cast<std::size_t>(chan)] = now;  // the cycler counts from when it receives one
+  }
+  auto r = command(6, 8, chan, extra);
+  auto out = fail_as<int>(r);
+  out.value = r.result_code;
+  if (r.status == CallStatus::kRejected && r.result_code == 3) {
+    ++counters_.too_fast_rejections;
+    out.status = CallStatus::kTooFast;
+  }
+  return out;
+}
+
+CallResult<SafetyLimits> MacNetClient::set_safety_limits(int chan, const SafetyLimits& l) {
+  Json extra = {{"VSafeMax", l.v_safe_max_v},   {"VSafeMin", l.v_safe_min_v},         {"ISafeChg", l.i_safe_chg_a},
+                {"ISafeDis", l.i_safe_dis_a},   {"PBatSafeChg", l.p_bat_safe_chg_w}, {"PBatSafeDis", l.p_bat_safe_dis_w}};
+  auto r = command(6, 10, chan, extra);
+  if (!r.ok()) return fail_as<SafetyLimits>(r);
+  FieldReader f(r.value);
+  SafetyLimits taken;
+  taken.v_safe_max_v = f.number("VSafeMax");
+  taken.v_safe_min_v = f.number("VSafeMin");
+  taken.i_safe_chg_a = f.number("ISafeChg");
+  taken.i_safe_dis_a = f.number("ISafeDis");
+  taken.p_bat_safe_chg_w = f.number("PBatSafeChg");
+  taken.p_bat_safe_dis_w = f.number("PBatSafeDis");
+  return typed(r, taken, f, fmt::format("{} MacNet (6,10) chan {}", uri(), chan));
+}
+
+}  // namespace hilstand::macnet

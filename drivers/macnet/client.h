@@ -1,0 +1,191 @@
+#pragma once
+// MacNet JSON-RPC client for a Maccor cycler (or hilstand-sim), over any
+// ByteStream (TCP to port 57570, or a serial line). One request at a time:
+// the caller serialises access (one queue per device link).
+//
+// Every call is bounded by options.reply_timeout and returns a CallResult; no
+// call throws for an I/O failure, a JSON-RPC error or a rejected command.
+// Replies are matched by id: a reply whose id is not the one awaited (a late
+// answer to a request that timed out, or a duplicate) is dropped and counted.
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "macnet/codec.h"
+#include "transport/byte_stream.h"
+
+namespace hilstand::macnet {
+
+using TimePoint = std::chrono::steady_clock::time_point;
+// The clock the (6,8) throttle is measured on. Injected so a virtual-time run
+// can advance it; a real run passes steady_clock::now.
+using NowFn = std::function<TimePoint()>;
+
+struct ClientOptions {
+  transport::Timeout reply_timeout{1000};
+  // MacNet requires at least 100 ms (10 ticks) between (6,8) commands.
+  std::chrono::milliseconds min_set_point_interval{100};
+  std::size_t max_reply_bytes = kDefaultMaxFrameBytes;
+  // When the link is down, a call first reconnects with this policy.
+  transport::BackoffPolicy reconnect;
+  transport::Sleeper sleep = transport::real_sleeper();
+  std::function<void(const transport::ConnectAttempt&)> on_connect_attempt;
+};
+
+enum class CallStatus {
+  kOk,
+  kTimeout,     // no matching reply in time; the link was closed
+  kLinkDown,    // could not connect, or the link failed during the call
+  kRpcError,    // the cycler answered with a JSON-RPC error object
+  kBadReply,    // the matching reply lacked a field or had the wrong type
+  kRejected,    // Result != 0 (see result_code)
+  kTooFast,     // (6,8) Result 3: sent within 100 ms of the last; recoverable
+  kThrottled,   // refused locally: the last (6,8) was less than 100 ms ago; nothing sent
+};
+
+const char* to_string(CallStatus status);
+
+template <class T>
+struct CallResult {
+  CallStatus status = CallStatus::kOk;
+  std::string message;  // names the device URI and function when not ok
+  std::optional<RpcError> rpc_error;
+  int result_code = 0;  // MacNet "Result" for functions that return one
+  T value{};            // meaningful when ok()
+  bool ok() const { return status == CallStatus::kOk; }
+};
+
+// What the client counts, for the run record and the operator.
+struct ClientCounters {
+  std::uint64_t requests_sent = 0;
+  std::uint64_t replies_matched = 0;
+  std::uint64_t stale_replies_dropped = 0;   // parseable, but not the id awaited
+  std::uint64_t bad_frames_dropped = 0;      // unparseable or oversized
+  std::uint64_t timeouts = 0;
+  std::uint64_t rpc_errors = 0;
+  std::uint64_t too_fast_rejections = 0;     // (6,8) Result 3
+  std::uint64_t throttled_locally = 0;       // (6,8) refused before sending
+  std::uint64_t reconnects = 0;              // successful connects after the first
+  std::uint64_t connect_failures = 0;        // failed attempts
+};
+
+// --- Typed results (units in the names) ----------------------------------------
+
+struct SystemInfo {  // (1,2)
+  std::string system_id;
+  int system_type = 0;  // 0 = lab system
+  int controller_boards = 0;
+  int test_channels = 0;
+  int aux_boards = 0;
+  int aux_channels = 0;
+};
+
+struct ChannelReadings {  // (4,7)
+  int chan = 0;
+  int rf1 = 0;   // what the channel does (1 charge, 2 discharge, 4 rest, 30 suspended...)
+  int rf2 = 0;   // why a step ended (128-255)
+  int stat = 0;  // 0 available, 2 active, 3 suspended, 4 completed, 5 problem
+  std::int64_t last_rec_num = 0;
+  int cycle = 0;
+  int step = 0;
+  double test_time_s = 0;
+  double step_time_s = 0;
+  double capacity_ah = 0;
+  double energy_wh = 0;
+  double current_a = 0;  // Maccor sign: discharge negative
+  double voltage_v = 0;
+  std::string tester_time;  // ISO-8601, as sent
+};
+
+struct AuxReadings {  // (4,4)
+  int chan = 0;
+  std::vector<double> values;  // in the units the aux input is set up for (V, A)
+};
+
+enum class ChannelMode { kCharge, kDischarge, kRest };  // "C", "D", "R"
+
+// Set points left empty are not sent (MacNet: absent or out of range = ignore).
+struct DirectModeStart {  // (6,7)
+  std::string test_name = "Random";  // at most 25 ASCII characters
+  std::optional<double> current_a;
+  std::optional<double> voltage_v;
+  std::optional<double> power_w;
+  std::optional<double> resistance_ohm;
+  std::optional<int> current_range;  // 1..4
+  ChannelMode mode = ChannelMode::kRest;
+  std::optional<double> data_time_s;  // data-record increments; 0 disables
+  std::optional<double> data_v_v;
+  std::optional<double> data_i_a;
+};
+
+struct SetPoint {  // (6,8)
+  std::optional<double> current_a;
+  std::optional<double> voltage_v;
+  std::optional<double> power_w;
+  std::optional<double> resistance_ohm;
+  std::optional<int> current_range;
+  ChannelMode mode = ChannelMode::kDischarge;
+};
+
+struct SafetyLimits {  // (6,10); the reply echoes what the tester took
+  double v_safe_max_v = 0;
+  double v_safe_min_v = 0;
+  double i_safe_chg_a = 0;
+  double i_safe_dis_a = 0;
+  double p_bat_safe_chg_w = 0;
+  double p_bat_safe_dis_w = 0;
+};
+
+class MacNetClient {
+ public:
+  MacNetClient(std::unique_ptr<transport::ByteStream> stream, NowFn now, ClientOptions options = {});
+  MacNetClient(const MacNetClient&) = delete;
+  MacNetClient& operator=(const MacNetClient&) = delete;
+
+  // Connects (with the reconnect policy). Calls also connect on demand.
+  transport::IoResult connect();
+  void close();
+  bool is_open() const { return stream_->is_open(); }
+  const std::string& uri() const { return stream_->uri(); }
+
+  CallResult<SystemInfo> system_info();                    // (1,2)
+  CallResult<ChannelReadings> channel_readings(int chan);  // (4,7)
+  CallResult<AuxReadings> aux_readings(int chan);          // (4,4)
+  CallResult<int> suspend(int chan);                       // (6,3); value = Result
+  CallResult<int> resume(int chan);                        // (6,4)
+  CallResult<int> reset(int chan);                         // (6,5)
+  CallResult<int> start_direct_mode(int chan, const DirectModeStart& start);  // (6,7)
+  // (6,8). Refused locally (kThrottled, nothing sent) when less than
+  // min_set_point_interval has passed on the injected clock since the last
+  // (6,8) sent on this channel; next_set_point_time() says when it may go.
+  CallResult<int> set_direct_output(int chan, const SetPoint& set_point);
+  TimePoint next_set_point_time(int chan) const;
+  CallResult<SafetyLimits> set_safety_limits(int chan, const SafetyLimits& limits);  // (6,10)
+
+  // Any MacNet function: params = FClass/FNum/Chan plus extra. Result != 0 is
+  // reported as kRejected.
+  CallResult<Json> macnet(int fclass, int fnum, std::optional<int> chan, const Json& extra = Json::object());
+  // Any JSON-RPC method (simulator extensions). value = the "result" member.
+  CallResult<Json> call(const std::string& method, const Json& params);
+
+  const ClientCounters& counters() const { return counters_; }
+
+ private:
+  CallResult<Json> command(int fclass, int fnum, int chan, const Json& extra);
+
+  std::unique_ptr<transport::ByteStream> stream_;
+  NowFn now_;
+  ClientOptions options_;
+  ReplyFramer framer_;
+  std::int64_t next_id_ = 1;
+  bool connected_once_ = false;
+  std::vector<std::optional<TimePoint>> last_set_point_;  // per channel
+  ClientCounters counters_;
+};
+
+}  // namespace hilstand::macnet
