@@ -1,0 +1,106 @@
+#pragma once
+// The rows the runner hands to the results store: plain value structs, SI
+// units in every name. Times are run time in seconds from the start of the run
+// (the cycler's clock), except the wall-clock start and end of a run.
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <string>
+#include <string_view>
+
+namespace hilstand::store {
+
+inline constexpr double kNoValue = std::numeric_limits<double>::quiet_NaN();  // stored as NULL
+
+struct CampaignHeader {
+  std::string name;
+  std::string file_path;  // the campaign file, or empty for a single experiment
+  std::string file_text;  // its text; its SHA-256 is computed by the store
+  std::chrono::system_clock::time_point created_at;
+  std::string notes;
+};
+
+struct RunHeader {
+  std::string experiment_name;
+  std::string experiment_path;
+  std::string experiment_text;  // the file as run; the store records its SHA-256
+  std::string hilstand_version;
+  std::string stand_identity;   // e.g. "hilstand-sim edge540-stand.toml" or the cycler's identity reply
+  std::chrono::system_clock::time_point started_at;
+  std::optional<std::int64_t> campaign_id;
+  std::optional<std::int64_t> campaign_position;  // 0-based order in the campaign
+  std::string settings_json = "{}";  // the resolved experiment, for queries with json_extract
+  std::optional<std::int64_t> seed;
+};
+
+// One 10 Hz reading. A quantity not measured is kNoValue (stored as NULL).
+struct SampleRow {
+  double time_s = 0;
+  double set_current_a = kNoValue;       // the set point sent to the cycler
+  double cycler_current_a = kNoValue;    // what the cycler measured
+  double battery_current_a = kNoValue;   // through the packs (cycler plus parasitic)
+  double string_voltage_v = kNoValue;
+  double pack1_voltage_v = kNoValue;
+  double pack2_voltage_v = kNoValue;
+  bool relay_closed = false;
+  double parasitic_resistance_ohm = kNoValue;  // connected resistance; kNoValue when none
+};
+
+// One pack's UKF estimate at one sample. pack is 1-based.
+struct EstimateRow {
+  double time_s = 0;
+  int pack = 1;
+  double soc = kNoValue;
+  double soc_std = kNoValue;
+  double voltage_est_v = kNoValue;
+  double innovation_v = kNoValue;
+  double nis = kNoValue;  // normalised innovation squared
+};
+
+// One prediction. verdict: "safe" or "unsafe" (the run_summary view keys on
+// "unsafe"), or another word the prognoser defines. eod_* is kNoValue when the
+// end of discharge is beyond the prediction horizon.
+struct PredictionRow {
+  double time_s = 0;
+  std::optional<int> pack;  // nullopt: the prediction for the whole string
+  double soc_eom_min = kNoValue, soc_eom_median = kNoValue, soc_eom_max = kNoValue;
+  double eod_time_min_s = kNoValue, eod_time_median_s = kNoValue, eod_time_max_s = kNoValue;
+  std::string verdict;
+  double probability_complete = kNoValue;
+};
+
+struct ParasiticRow {
+  double time_s = 0;
+  double i_p_a = kNoValue;
+  double R_p_ohm = kNoValue;         // instantaneous
+  double R_p_median_ohm = kNoValue;  // running median, the reported estimate
+};
+
+enum class EventKind {
+  kStateChange,       // detail: "preparing -> running"
+  kRelaySwitch,       // detail: "closed 10 ohm" / "open"
+  kDetection,         // parasitic load detected
+  kCutoff,            // a pack reached the low-voltage cut-off
+  kThrottleRejection, // the cycler refused or throttled a set point
+  kReconnect,
+  kError,
+  kInfo,
+};
+std::string_view to_string(EventKind k);  // "state_change", "relay_switch", ...
+
+struct EventRow {
+  double time_s = 0;
+  EventKind kind = EventKind::kInfo;
+  std::string detail;
+};
+
+// How a run ended. kRunning is the value of a run still open; kInterrupted is
+// set by the store for a run whose writer died.
+enum class RunOutcome { kRunning, kCompleted, kAborted, kFailed, kInterrupted };
+std::string_view to_string(RunOutcome o);
+std::optional<RunOutcome> parse_outcome(std::string_view s);
+
+}  // namespace hilstand::store

@@ -1,0 +1,294 @@
+#include "store/results_reader.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "store/results_store.h"
+#include "store/schema.h"
+
+namespace hilstand::store {
+namespace {
+
+// Pragmas that change the connection or the file; refused even though the
+// connection is read-only, so `PRAGMA query_only = 0` cannot lift the guard.
+constexpr const char* kWritingPragmas[] = {"query_only",   "writable_schema", "journal_mode", "locking_mode",
+                                           "user_version", "application_id",  "schema_version"};
+
+int authorize(void*, int action, const char* arg1, const char* arg2, const char*, const char*) {
+  if (action == SQLITE_ATTACH || action == SQLITE_DETACH) return SQLITE_DENY;
+  if (action == SQLITE_PRAGMA && arg1 && arg2) {
+    for (const char* p : kWritingPragmas) {
+      if (std::strcmp(arg1, p) == 0) return SQLITE_DENY;
+    }
+  }
+  return SQLITE_OK;
+}
+
+std::optional<double> opt_double(const Value& v) {
+  if (const auto* d = std::get_if<double>(&v)) return *d;
+  if (const auto* i = std::get_if<std::int64_t>(&v)) return static_cast<double>(*i);
+  return std::nullopt;
+}
+
+std::optional<std::int64_t> opt_int(const Value& v) {
+  if (const auto* i = std::get_if<std::int64_t>(&v)) return *i;
+  return std::nullopt;
+}
+
+std::string text(const Value& v) {
+  if (const auto* s = std::get_if<std::string>(&v)) return *s;
+  return std::holds_alternative<std::monostate>(v) ? std::string() : format_value(v);
+}
+
+QueryResult collect(Statement& s) {
+  QueryResult r;
+  for (int i = 0; i < s.column_count(); ++i) r.columns.push_back(s.column_name(i));
+  while (s.step()) {
+    std::vector<Value> row;
+    row.reserve(r.columns.size());
+    for (int i = 0; i < s.column_count(); ++i) row.push_back(s.column_value(i));
+    r.rows.push_back(std::move(row));
+  }
+  s.reset();
+  return r;
+}
+
+constexpr const char* kSummaryColumns =
+    "id, campaign_id, campaign_position, name, outcome, reason, started_at_utc, ended_at_utc, seed, duration_s, "
+    "sample_count, final_soc, first_unsafe_time_s, first_detection_time_s, cutoff_time_s, rp_estimate_ohm";
+
+RunSummary summary_from(const std::vector<Value>& row, bool writer_alive) {
+  RunSummary s;
+  s.id = opt_int(row[0]).value_or(0);
+  s.campaign_id = opt_int(row[1]);
+  s.campaign_position = opt_int(row[2]);
+  s.name = text(row[3]);
+  s.outcome = text(row[4]);
+  s.reason = text(row[5]);
+  s.started_at_utc = text(row[6]);
+  s.ended_at_utc = text(row[7]);
+  s.seed = opt_int(row[8]);
+  s.duration_s = opt_double(row[9]);
+  s.sample_count = opt_int(row[10]).value_or(0);
+  s.final_soc = opt_double(row[11]);
+  s.first_unsafe_time_s = opt_double(row[12]);
+  s.first_detection_time_s = opt_double(row[13]);
+  s.cutoff_time_s = opt_double(row[14]);
+  s.rp_estimate_ohm = opt_double(row[15]);
+  if (s.outcome == "running" && !writer_alive) {
+    // The file still says running, but nobody is writing: tell the truth now;
+    // the next writer to open the file records it.
+    s.outcome = "interrupted";
+    s.reason = "the writing process is gone (crash, kill or power loss); not yet marked in the file";
+  }
+  return s;
+}
+
+}  // namespace
+
+std::optional<ExportTable> parse_export_table(std::string_view name) {
+  if (name == "samples") return ExportTable::kSamples;
+  if (name == "events") return ExportTable::kEvents;
+  if (name == "estimates") return ExportTable::kEstimates;
+  if (name == "predictions") return ExportTable::kPredictions;
+  if (name == "parasitic") return ExportTable::kParasitic;
+  return std::nullopt;
+}
+
+ResultsReader::ResultsReader(std::string path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    throw StoreError(path, "opening", 0,
+                     "no results database here (run an experiment with `hilstand run` first, or give --db FILE)");
+  }
+  db_ = std::make_unique<Database>(path, OpenMode::kReadOnly);
+  const std::int64_t app = db_->scalar_int("PRAGMA application_id", "reading the application id");
+  const std::int64_t version = db_->scalar_int("PRAGMA user_version", "reading the schema version");
+  const std::int64_t objects = db_->scalar_int("SELECT COUNT(*) FROM sqlite_schema", "reading the schema");
+  if (app == 0 && version == 0 && objects == 0) {
+    throw StoreError(path, "opening", 0, "the file is empty: no run has been recorded in it yet");
+  }
+  if (app == kApplicationId && version < kSchemaVersion) {
+    db_.reset();
+    {
+      Database writer(path, OpenMode::kReadWrite);
+      check_and_migrate(writer, true);
+    }
+    db_ = std::make_unique<Database>(path, OpenMode::kReadOnly);
+  }
+  check_and_migrate(*db_, false);  // refuses another program's file or a newer schema
+  db_->exec("PRAGMA query_only = ON", "making the connection query-only");
+  sqlite3_set_authorizer(db_->handle(), authorize, nullptr);
+}
+
+ResultsReader::~ResultsReader() = default;
+
+bool ResultsReader::writer_active() const { return store::writer_active(db_->path()); }
+
+std::vector<RunSummary> ResultsReader::list_runs() {
+  const bool alive = writer_active();
+  Statement s(*db_, fmt::format("SELECT {} FROM run_summary ORDER BY id", kSummaryColumns), "listing runs");
+  const QueryResult r = collect(s);
+  std::vector<RunSummary> runs;
+  for (const auto& row : r.rows) runs.push_back(summary_from(row, alive));
+  return runs;
+}
+
+std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
+  const bool alive = writer_active();
+  RunDetails d;
+  {
+    Statement s(*db_, fmt::format("SELECT {} FROM run_summary WHERE id = ?", kSummaryColumns), "reading a run");
+    s.bind(1, run_id);
+    const QueryResult r = collect(s);
+    if (r.rows.empty()) return std::nullopt;
+    d.summary = summary_from(r.rows[0], alive);
+  }
+  {
+    Statement s(*db_,
+                "SELECT experiment_path, experiment_sha256, hilstand_version, stand_identity, settings_json, "
+                "(SELECT COUNT(*) FROM estimates WHERE run_id = runs.id), "
+                "(SELECT COUNT(*) FROM predictions WHERE run_id = runs.id), "
+                "(SELECT COUNT(*) FROM parasitic_estimates WHERE run_id = runs.id), "
+                "(SELECT COUNT(*) FROM events WHERE run_id = runs.id) FROM runs WHERE id = ?",
+                "reading a run");
+    s.bind(1, run_id);
+    if (!s.step()) return std::nullopt;
+    d.experiment_path = s.column_text(0);
+    d.experiment_sha256 = s.column_text(1);
+    d.hilstand_version = s.column_text(2);
+    d.stand_identity = s.column_text(3);
+    d.settings_json = s.column_text(4);
+    d.estimate_count = s.column_int(5);
+    d.prediction_count = s.column_int(6);
+    d.parasitic_count = s.column_int(7);
+    d.event_count = s.column_int(8);
+  }
+  Statement e(*db_, "SELECT time_s, kind, detail FROM events WHERE run_id = ? ORDER BY time_s, rowid",
+              "reading a run's events");
+  e.bind(1, run_id);
+  d.events = collect(e);
+  return d;
+}
+
+QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table) {
+  const char* sql = nullptr;
+  switch (table) {
+    case ExportTable::kSamples:
+      sql = "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, pack1_voltage_v, "
+            "pack2_voltage_v, relay_closed, parasitic_resistance_ohm FROM samples WHERE run_id = ? "
+            "ORDER BY time_s, rowid";
+      break;
+    case ExportTable::kEvents:
+      sql = "SELECT time_s, kind, detail FROM events WHERE run_id = ? ORDER BY time_s, rowid";
+      break;
+    case ExportTable::kEstimates:
+      sql = "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates WHERE run_id = ? "
+            "ORDER BY time_s, pack, rowid";
+      break;
+    case ExportTable::kPredictions:
+      sql = "SELECT time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, eod_time_median_s, "
+            "eod_time_max_s, verdict, probability_complete FROM predictions WHERE run_id = ? "
+            "ORDER BY time_s, pack, rowid";
+      break;
+    case ExportTable::kParasitic:
+      sql = "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates WHERE run_id = ? "
+            "ORDER BY time_s, rowid";
+      break;
+  }
+  Statement s(*db_, sql, "exporting a table");
+  s.bind(1, run_id);
+  return collect(s);
+}
+
+QueryResult ResultsReader::query(std::string_view sql) {
+  Statement s(*db_, sql, "running the query");
+  if (!s.read_only()) {
+    throw StoreError(db_->path(), "running the query", SQLITE_READONLY,
+                     "the statement would change the database; `hilstand query` only reads (nothing was changed)");
+  }
+  return collect(s);
+}
+
+std::string format_value(const Value& v) {
+  if (std::holds_alternative<std::monostate>(v)) return "";
+  if (const auto* i = std::get_if<std::int64_t>(&v)) return fmt::format("{}", *i);
+  if (const auto* d = std::get_if<double>(&v)) return fmt::format("{}", *d);
+  return std::get<std::string>(v);
+}
+
+void write_csv(const QueryResult& r, std::ostream& out) {
+  auto field = [](const std::string& s) {
+    if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+    std::string q = "\"";
+    for (char c : s) {
+      if (c == '"') q += '"';
+      q += c;
+    }
+    return q + "\"";
+  };
+  for (std::size_t i = 0; i < r.columns.size(); ++i) out << (i ? "," : "") << field(r.columns[i]);
+  out << '\n';
+  for (const auto& row : r.rows) {
+    for (std::size_t i = 0; i < row.size(); ++i) out << (i ? "," : "") << field(format_value(row[i]));
+    out << '\n';
+  }
+}
+
+void write_json(const QueryResult& r, std::ostream& out) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  for (const auto& row : r.rows) {
+    nlohmann::ordered_json obj = nlohmann::ordered_json::object();
+    for (std::size_t i = 0; i < row.size(); ++i) {
+      const Value& v = row[i];
+      if (const auto* n = std::get_if<std::int64_t>(&v)) {
+        obj[r.columns[i]] = *n;
+      } else if (const auto* d = std::get_if<double>(&v)) {
+        obj[r.columns[i]] = *d;
+      } else if (const auto* s = std::get_if<std::string>(&v)) {
+        obj[r.columns[i]] = *s;
+      } else {
+        obj[r.columns[i]] = nullptr;
+      }
+    }
+    rows.push_back(std::move(obj));
+  }
+  out << rows.dump(2) << '\n';
+}
+
+void write_table(const QueryResult& r, std::ostream& out) {
+  constexpr std::size_t kMaxWidth = 60;  // long text (experiment files) would swamp a terminal
+  auto cell = [&](const Value& v) {
+    std::string s = format_value(v);
+    std::replace(s.begin(), s.end(), '\n', ' ');
+    if (s.size() > kMaxWidth) s = s.substr(0, kMaxWidth - 3) + "...";
+    return s;
+  };
+  std::vector<std::size_t> width(r.columns.size());
+  for (std::size_t i = 0; i < r.columns.size(); ++i) width[i] = r.columns[i].size();
+  std::vector<std::vector<std::string>> cells;
+  for (const auto& row : r.rows) {
+    std::vector<std::string> line;
+    for (std::size_t i = 0; i < row.size(); ++i) {
+      line.push_back(cell(row[i]));
+      width[i] = std::max(width[i], line.back().size());
+    }
+    cells.push_back(std::move(line));
+  }
+  auto print_line = [&](const std::vector<std::string>& line, const std::vector<Value>* values) {
+    for (std::size_t i = 0; i < line.size(); ++i) {
+      const bool numeric = values && !std::holds_alternative<std::string>((*values)[i]);
+      const std::string pad(width[i] - line[i].size(), ' ');
+      out << (i ? "  " : "") << (numeric ? pad + line[i] : line[i] + (i + 1 < line.size() ? pad : ""));
+    }
+    out << '\n';
+  };
+  print_line(r.columns, nullptr);
+  for (std::size_t k = 0; k < cells.size(); ++k) print_line(cells[k], &r.rows[k]);
+}
+
+}  // namespace hilstand::store

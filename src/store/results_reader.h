@@ -1,0 +1,92 @@
+#pragma once
+// The reading side of the results database: `hilstand runs`, `show`, `export`
+// and `query`. Every connection here is SQLITE_OPEN_READONLY with PRAGMA
+// query_only, so nothing it runs can change the file; it works while a run is
+// writing (WAL), and keeps each read transaction as short as one statement so
+// the writer's checkpoints are not held back.
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "store/sqlite.h"
+
+namespace hilstand::store {
+
+struct QueryResult {
+  std::vector<std::string> columns;
+  std::vector<std::vector<Value>> rows;
+};
+
+// One line of `hilstand runs`: the run_summary view.
+struct RunSummary {
+  std::int64_t id = 0;
+  std::optional<std::int64_t> campaign_id;
+  std::optional<std::int64_t> campaign_position;
+  std::string name;
+  std::string outcome;  // running, completed, aborted, failed, interrupted
+  std::string reason;
+  std::string started_at_utc;
+  std::string ended_at_utc;  // empty while running or when interrupted
+  std::optional<std::int64_t> seed;
+  std::optional<double> duration_s;  // run time of the last sample
+  std::int64_t sample_count = 0;
+  std::optional<double> final_soc;  // the lowest pack SOC at the last estimate
+  std::optional<double> first_unsafe_time_s;
+  std::optional<double> first_detection_time_s;
+  std::optional<double> cutoff_time_s;
+  std::optional<double> rp_estimate_ohm;  // the last median R_p estimate
+};
+
+struct RunDetails {
+  RunSummary summary;
+  std::string experiment_path;
+  std::string experiment_sha256;
+  std::string hilstand_version;
+  std::string stand_identity;
+  std::string settings_json;
+  std::int64_t estimate_count = 0, prediction_count = 0, parasitic_count = 0, event_count = 0;
+  QueryResult events;  // time_s, kind, detail
+};
+
+enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic };
+std::optional<ExportTable> parse_export_table(std::string_view name);  // "samples", ..., "parasitic"
+
+class ResultsReader {
+ public:
+  // Opens an existing database read-only. Refuses a missing file, another
+  // program's database and a newer schema (StoreError, saying what to do). An
+  // older hilstand schema is first migrated on a short-lived writing
+  // connection, then reopened read-only.
+  explicit ResultsReader(std::string path);
+  ~ResultsReader();
+  ResultsReader(const ResultsReader&) = delete;
+  ResultsReader& operator=(const ResultsReader&) = delete;
+
+  const std::string& path() const { return db_->path(); }
+
+  std::vector<RunSummary> list_runs();
+  std::optional<RunDetails> show_run(std::int64_t run_id);  // nullopt when there is no such run
+  // Every row of one table for one run, ordered by time, without the run_id column.
+  QueryResult export_table(std::int64_t run_id, ExportTable table);
+  // One SQL statement of the user's. A statement that would write is refused
+  // before it runs, and the connection could not write anyway. Throws StoreError.
+  QueryResult query(std::string_view sql);
+  // Whether a ResultsStore holds the writer lock now (a run may be in progress).
+  bool writer_active() const;
+
+ private:
+  std::unique_ptr<Database> db_;
+};
+
+// Output formats shared by the commands. NULL is empty in CSV and a table, null in JSON.
+void write_csv(const QueryResult& r, std::ostream& out);
+void write_json(const QueryResult& r, std::ostream& out);   // an array of objects, one per row
+void write_table(const QueryResult& r, std::ostream& out);  // aligned columns for a terminal
+std::string format_value(const Value& v);                   // numbers with enough digits to round-trip
+
+}  // namespace hilstand::store

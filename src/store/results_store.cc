@@ -1,0 +1,371 @@
+#include "store/results_store.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <fmt/format.h>
+
+#include <cerrno>
+#include <cstring>
+#include <ctime>
+#include <utility>
+
+#include "store/schema.h"
+#include "store/sha256.h"
+
+namespace hilstand::store {
+
+std::string_view to_string(EventKind k) {
+  switch (k) {
+    case EventKind::kStateChange: return "state_change";
+    case EventKind::kRelaySwitch: return "relay_switch";
+    case EventKind::kDetection: return "detection";
+    case EventKind::kCutoff: return "cutoff";
+    case EventKind::kThrottleRejection: return "throttle_rejection";
+    case EventKind::kReconnect: return "reconnect";
+    case EventKind::kError: return "error";
+    case EventKind::kInfo: return "info";
+  }
+  return "info";
+}
+
+std::string_view to_string(RunOutcome o) {
+  switch (o) {
+    case RunOutcome::kRunning: return "running";
+    case RunOutcome::kCompleted: return "completed";
+    case RunOutcome::kAborted: return "aborted";
+    case RunOutcome::kFailed: return "failed";
+    case RunOutcome::kInterrupted: return "interrupted";
+  }
+  return "failed";
+}
+
+std::optional<RunOutcome> parse_outcome(std::string_view s) {
+  for (RunOutcome o : {RunOutcome::kRunning, RunOutcome::kCompleted, RunOutcome::kAborted, RunOutcome::kFailed,
+                       RunOutcome::kInterrupted}) {
+    if (to_string(o) == s) return o;
+  }
+  return std::nullopt;
+}
+
+std::string format_utc(std::chrono::system_clock::time_point t) {
+  using namespace std::chrono;
+  const auto ms = duration_cast<milliseconds>(t.time_since_epoch()).count();
+  std::time_t secs = static_cast<std::time_t>(ms / 1000);
+  long rem = static_cast<long>(ms % 1000);
+  if (rem < 0) {
+    rem += 1000;
+    --secs;
+  }
+  std::tm tm{};
+  gmtime_r(&secs, &tm);
+  return fmt::format("{:04}-{:02}-{:02}T{:02}:{:02}:{:02}.{:03}Z", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday,
+                     tm.tm_hour, tm.tm_min, tm.tm_sec, rem);
+}
+
+// Prepared statements (prepared once, at open) and the rows waiting for the next commit.
+std::string writer_lock_path(const std::string& db_path) { return db_path + ".writer-lock"; }
+
+bool writer_active(const std::string& db_path) {
+  const int fd = ::open(writer_lock_path(db_path).c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  struct flock lock {};
+  lock.l_type = F_WRLCK;
+  lock.l_whence = SEEK_SET;
+  const bool active = ::fcntl(fd, F_OFD_GETLK, &lock) == 0 && lock.l_type != F_UNLCK;
+  ::close(fd);
+  return active;
+}
+
+struct ResultsStore::Buffer {
+  explicit Buffer(Database& db)
+      : insert_sample(db,
+                      "INSERT INTO samples (run_id, time_s, set_current_a, cycler_current_a, battery_current_a, "
+                      "string_voltage_v, pack1_voltage_v, pack2_voltage_v, relay_closed, parasitic_resistance_ohm) "
+                      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                      "inserting a sample"),
+        insert_estimate(db,
+                        "INSERT INTO estimates (run_id, time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis) "
+                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                        "inserting an estimate"),
+        insert_prediction(db,
+                          "INSERT INTO predictions (run_id, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, "
+                          "eod_time_min_s, eod_time_median_s, eod_time_max_s, verdict, probability_complete) "
+                          "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                          "inserting a prediction"),
+        insert_parasitic(db,
+                         "INSERT INTO parasitic_estimates (run_id, time_s, i_p_a, R_p_ohm, R_p_median_ohm) "
+                         "VALUES (?, ?, ?, ?, ?)",
+                         "inserting a parasitic estimate"),
+        insert_event(db, "INSERT INTO events (run_id, time_s, kind, detail) VALUES (?, ?, ?, ?)",
+                     "inserting an event"),
+        insert_campaign(db,
+                        "INSERT INTO campaigns (name, file_path, file_text, file_sha256, created_at_utc, notes) "
+                        "VALUES (?, ?, ?, ?, ?, ?)",
+                        "creating a campaign"),
+        insert_run(db,
+                   "INSERT INTO runs (campaign_id, campaign_position, experiment_name, experiment_path, "
+                   "experiment_text, experiment_sha256, hilstand_version, stand_identity, started_at_utc, "
+                   "settings_json, seed) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                   "writing the run header"),
+        end_run(db,
+                "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ? WHERE id = ? AND ended_at_utc IS NULL",
+                "writing the run's end") {}
+
+  std::size_t size() const {
+    return samples.size() + estimates.size() + predictions.size() + parasitic.size() + events.size();
+  }
+  void clear() {
+    samples.clear();
+    estimates.clear();
+    predictions.clear();
+    parasitic.clear();
+    events.clear();
+    batch_start_s.reset();
+  }
+
+  Statement insert_sample, insert_estimate, insert_prediction, insert_parasitic, insert_event;
+  Statement insert_campaign, insert_run, end_run;
+  std::vector<std::pair<std::int64_t, SampleRow>> samples;
+  std::vector<std::pair<std::int64_t, EstimateRow>> estimates;
+  std::vector<std::pair<std::int64_t, PredictionRow>> predictions;
+  std::vector<std::pair<std::int64_t, ParasiticRow>> parasitic;
+  std::vector<std::pair<std::int64_t, EventRow>> events;
+  std::optional<double> batch_start_s;  // run time of the oldest buffered row
+};
+
+namespace {
+
+// An open-file-description lock on `<db>.writer-lock`: released by the kernel
+// when the process dies (even by SIGKILL), and testable by readers without
+// taking it (F_OFD_GETLK), so `hilstand runs` never blocks a starting writer.
+int take_writer_lock(const std::string& db_path) {
+  const std::string lock_path = writer_lock_path(db_path);
+  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    throw StoreError(db_path, "taking the writer lock", 0,
+                     fmt::format("cannot open {}: {} (check that the directory exists and is writable)", lock_path,
+                                 std::strerror(errno)));
+  }
+  struct flock lock {};
+  lock.l_type = F_WRLCK;
+  lock.l_whence = SEEK_SET;
+  if (::fcntl(fd, F_OFD_SETLK, &lock) != 0) {
+    const int err = errno;
+    ::close(fd);
+    if (err == EAGAIN || err == EACCES) {
+      throw StoreError(db_path, "taking the writer lock", 0,
+                       fmt::format("another hilstand process is writing to this database (it holds {}); wait for "
+                                   "its run to end or choose another --db",
+                                   lock_path));
+    }
+    throw StoreError(db_path, "taking the writer lock", 0, fmt::format("locking {}: {}", lock_path, std::strerror(err)));
+  }
+  return fd;
+}
+
+}  // namespace
+
+ResultsStore::ResultsStore(std::string path, StoreOptions options) : options_(options) {
+  lock_fd_ = take_writer_lock(path);
+  try {
+    db_ = std::make_unique<Database>(path, OpenMode::kReadWriteCreate, options_.busy_timeout);
+    // Identity first: never switch another program's file to WAL.
+    const SchemaCheck check = check_and_migrate(*db_, true);
+    report_.schema_version_found = check.found_version;
+    report_.created = check.created;
+    report_.migrated = check.migrated;
+    const Value mode = db_->scalar("PRAGMA journal_mode = WAL", "switching to WAL");
+    if (!std::holds_alternative<std::string>(mode) || std::get<std::string>(mode) != "wal") {
+      throw StoreError(path, "switching to WAL", 0,
+                       "the journal mode stayed rollback (is the file on a network file system? keep it local)");
+    }
+    db_->exec("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;", "setting durability");
+    if (options_.max_size_bytes) {
+      const std::int64_t page = db_->scalar_int("PRAGMA page_size", "reading the page size");
+      db_->scalar(fmt::format("PRAGMA max_page_count = {}", std::max<std::int64_t>(1, *options_.max_size_bytes / page)),
+                  "limiting the database size");
+    }
+    // We hold the writer lock, so a run still open was left by a writer that died.
+    {
+      Statement open_runs(*db_, "SELECT id FROM runs WHERE ended_at_utc IS NULL AND outcome = 'running' ORDER BY id",
+                          "finding runs left open");
+      while (open_runs.step()) report_.interrupted_runs.push_back(open_runs.column_int(0));
+    }
+    if (report_.interrupted_runs.empty()) {
+      report_.quick_check = "not needed";
+    } else {
+      db_->exec(
+          "UPDATE runs SET outcome = 'interrupted', reason = 'the writing process stopped before the run ended "
+          "(crash, kill or power loss); rows after its last commit are missing' "
+          "WHERE ended_at_utc IS NULL AND outcome = 'running'",
+          "marking runs left open as interrupted");
+      const Value result = db_->scalar("PRAGMA quick_check", "checking the database after an unclean stop");
+      report_.quick_check = std::holds_alternative<std::string>(result) ? std::get<std::string>(result) : "?";
+      if (report_.quick_check != "ok") {
+        throw StoreError(path, "checking the database after an unclean stop", 0,
+                         "PRAGMA quick_check reports: " + report_.quick_check +
+                             " (recover it with `sqlite3 FILE .recover` into a new file)");
+      }
+    }
+    buffer_ = std::make_unique<Buffer>(*db_);
+  } catch (...) {
+    buffer_.reset();
+    db_.reset();
+    ::close(lock_fd_);
+    throw;
+  }
+}
+
+ResultsStore::~ResultsStore() {
+  try {
+    flush();
+  } catch (...) {
+    // Nothing to do in a destructor; the runner checks write_status() before reporting.
+  }
+  buffer_.reset();
+  db_.reset();
+  ::close(lock_fd_);  // releases the writer lock
+}
+
+void ResultsStore::record_failure(const StoreError& e) {
+  ++status_.failed_commits;
+  status_.last_error = e.what();
+}
+
+std::int64_t ResultsStore::create_campaign(const CampaignHeader& c) {
+  flush();
+  try {
+    Statement& s = buffer_->insert_campaign;
+    s.bind(1, c.name).bind(2, c.file_path).bind(3, c.file_text).bind(4, sha256_hex(c.file_text));
+    s.bind(5, format_utc(c.created_at)).bind(6, c.notes);
+    s.run();
+  } catch (const StoreError& e) {
+    record_failure(e);
+    throw;
+  }
+  return db_->last_insert_rowid();
+}
+
+std::int64_t ResultsStore::begin_run(const RunHeader& h) {
+  flush();  // the previous run's rows first
+  try {
+    Statement& s = buffer_->insert_run;
+    s.bind(1, h.campaign_id).bind(2, h.campaign_position).bind(3, h.experiment_name).bind(4, h.experiment_path);
+    s.bind(5, h.experiment_text).bind(6, sha256_hex(h.experiment_text)).bind(7, h.hilstand_version);
+    s.bind(8, h.stand_identity).bind(9, format_utc(h.started_at)).bind(10, h.settings_json).bind(11, h.seed);
+    s.run();  // autocommit: durable when this returns
+  } catch (const StoreError& e) {
+    record_failure(e);
+    throw;
+  }
+  return db_->last_insert_rowid();
+}
+
+void ResultsStore::maybe_flush(double time_s) {
+  ++status_.rows_added;
+  auto& start = buffer_->batch_start_s;
+  if (!start) start = time_s;
+  // A time before the batch's start is a new run's clock: commit the old batch.
+  if (time_s - *start >= options_.batch_interval_s || time_s < *start || buffer_->size() >= options_.max_batch_rows) {
+    flush();
+  }
+}
+
+void ResultsStore::add_sample(std::int64_t run_id, const SampleRow& row) {
+  buffer_->samples.emplace_back(run_id, row);
+  maybe_flush(row.time_s);
+}
+
+void ResultsStore::add_estimate(std::int64_t run_id, const EstimateRow& row) {
+  buffer_->estimates.emplace_back(run_id, row);
+  maybe_flush(row.time_s);
+}
+
+void ResultsStore::add_prediction(std::int64_t run_id, const PredictionRow& row) {
+  buffer_->predictions.emplace_back(run_id, row);
+  maybe_flush(row.time_s);
+}
+
+void ResultsStore::add_parasitic(std::int64_t run_id, const ParasiticRow& row) {
+  buffer_->parasitic.emplace_back(run_id, row);
+  maybe_flush(row.time_s);
+}
+
+void ResultsStore::add_event(std::int64_t run_id, const EventRow& event) {
+  buffer_->events.emplace_back(run_id, event);
+  ++status_.rows_added;
+  flush();
+}
+
+void ResultsStore::write_buffer() {
+  Buffer& b = *buffer_;
+  for (const auto& [run, r] : b.samples) {
+    b.insert_sample.bind(1, run).bind(2, r.time_s).bind(3, r.set_current_a).bind(4, r.cycler_current_a);
+    b.insert_sample.bind(5, r.battery_current_a).bind(6, r.string_voltage_v).bind(7, r.pack1_voltage_v);
+    b.insert_sample.bind(8, r.pack2_voltage_v).bind(9, r.relay_closed ? 1 : 0).bind(10, r.parasitic_resistance_ohm);
+    b.insert_sample.run();
+  }
+  for (const auto& [run, r] : b.estimates) {
+    b.insert_estimate.bind(1, run).bind(2, r.time_s).bind(3, r.pack).bind(4, r.soc).bind(5, r.soc_std);
+    b.insert_estimate.bind(6, r.voltage_est_v).bind(7, r.innovation_v).bind(8, r.nis);
+    b.insert_estimate.run();
+  }
+  for (const auto& [run, r] : b.predictions) {
+    Statement& s = b.insert_prediction;
+    s.bind(1, run).bind(2, r.time_s);
+    if (r.pack) s.bind(3, *r.pack); else s.bind_null(3);
+    s.bind(4, r.soc_eom_min).bind(5, r.soc_eom_median).bind(6, r.soc_eom_max).bind(7, r.eod_time_min_s);
+    s.bind(8, r.eod_time_median_s).bind(9, r.eod_time_max_s).bind(10, r.verdict).bind(11, r.probability_complete);
+    s.run();
+  }
+  for (const auto& [run, r] : b.parasitic) {
+    b.insert_parasitic.bind(1, run).bind(2, r.time_s).bind(3, r.i_p_a).bind(4, r.R_p_ohm).bind(5, r.R_p_median_ohm);
+    b.insert_parasitic.run();
+  }
+  for (const auto& [run, e] : b.events) {
+    b.insert_event.bind(1, run).bind(2, e.time_s).bind(3, to_string(e.kind)).bind(4, e.detail);
+    b.insert_event.run();
+  }
+}
+
+void ResultsStore::flush() {
+  const std::size_t n = buffer_->size();
+  if (n == 0) return;
+  try {
+    Transaction tx(*db_, fmt::format("committing {} buffered rows", n));
+    write_buffer();
+    tx.commit();
+  } catch (const StoreError& e) {
+    record_failure(e);
+    throw;
+  }
+  status_.rows_committed += static_cast<std::int64_t>(n);
+  buffer_->clear();
+}
+
+void ResultsStore::end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
+                           std::chrono::system_clock::time_point ended_at) {
+  if (outcome == RunOutcome::kRunning) {
+    throw StoreError(path(), "writing the run's end", 0, "the outcome of an ended run cannot be 'running'");
+  }
+  const std::size_t n = buffer_->size();
+  try {
+    Transaction tx(*db_, fmt::format("ending run {}", run_id));
+    write_buffer();
+    Statement& s = buffer_->end_run;
+    s.bind(1, format_utc(ended_at)).bind(2, to_string(outcome)).bind(3, reason).bind(4, run_id);
+    s.run();
+    if (db_->changes() != 1) {
+      throw StoreError(path(), fmt::format("ending run {}", run_id), 0, "no open run with that id");
+    }
+    tx.commit();
+  } catch (const StoreError& e) {
+    record_failure(e);
+    throw;
+  }
+  status_.rows_committed += static_cast<std::int64_t>(n);
+  buffer_->clear();
+}
+
+}  // namespace hilstand::store

@@ -1,0 +1,117 @@
+#pragma once
+// The writing side of the results database, used by the runner. One
+// ResultsStore per process and database: it holds a writer lock
+// (`<db>.writer-lock`) so two runners cannot interleave into one file, and so
+// that open runs found at start-up are known to be left by a dead process.
+//
+// Durability (see shared/reference/safety-and-durability.md): WAL with
+// synchronous=FULL. The run header, its end, and every event are committed at
+// once; samples, estimates, predictions and parasitic estimates are buffered
+// and committed in one transaction about every `batch_interval_s` of run time,
+// so a crash loses at most about that much data and never the run row.
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "store/records.h"
+#include "store/sqlite.h"
+
+namespace hilstand::store {
+
+struct StoreOptions {
+  double batch_interval_s = 1.0;        // run time between batch commits
+  std::size_t max_batch_rows = 20000;   // commit early when this many rows wait
+  // Hard cap on the database size (PRAGMA max_page_count); a write beyond it is
+  // SQLITE_FULL, as on a full disk. nullopt: no cap.
+  std::optional<std::int64_t> max_size_bytes;
+  std::chrono::milliseconds busy_timeout{5000};
+};
+
+struct OpenReport {
+  int schema_version_found = 0;  // 0 for a new file
+  bool created = false;
+  bool migrated = false;
+  std::vector<std::int64_t> interrupted_runs;  // open runs marked interrupted at this open
+  std::string quick_check;  // "ok", or "not needed" when no run had been left open
+};
+
+// Whether everything handed to the store reached the database.
+struct WriteStatus {
+  std::int64_t rows_added = 0;      // data rows given to add_sample/estimate/prediction/parasitic
+  std::int64_t rows_committed = 0;  // of those, rows in a committed transaction
+  std::int64_t failed_commits = 0;  // batch or event commits that failed since open
+  std::string last_error;           // the last failure's message
+
+  std::int64_t rows_pending() const { return rows_added - rows_committed; }
+  bool all_committed() const { return rows_pending() == 0; }
+};
+
+class ResultsStore {
+ public:
+  // Opens or creates `path` for writing: checks the application id and schema
+  // version (refusing another program's file or a newer schema; migrating an
+  // older one), sets WAL and synchronous=FULL, marks runs left open by a dead
+  // writer `interrupted` and then runs PRAGMA quick_check. Throws StoreError.
+  explicit ResultsStore(std::string path, StoreOptions options = {});
+  ~ResultsStore();  // flushes what is buffered; errors there are swallowed (check write_status first)
+  ResultsStore(const ResultsStore&) = delete;
+  ResultsStore& operator=(const ResultsStore&) = delete;
+
+  const std::string& path() const { return db_->path(); }
+  const OpenReport& open_report() const { return report_; }
+
+  std::int64_t create_campaign(const CampaignHeader& campaign);  // committed at once
+  std::int64_t begin_run(const RunHeader& header);              // committed at once; outcome "running"
+
+  // Buffered. Each may commit the batch (when the batch spans batch_interval_s
+  // of run time) and so may throw StoreError; the rows stay buffered for the
+  // next attempt, and write_status() says how many are not yet committed.
+  void add_sample(std::int64_t run_id, const SampleRow& row);
+  void add_estimate(std::int64_t run_id, const EstimateRow& row);
+  void add_prediction(std::int64_t run_id, const PredictionRow& row);
+  void add_parasitic(std::int64_t run_id, const ParasiticRow& row);
+
+  // Committed at once, in one transaction with every row buffered before it,
+  // so the database never holds an event without the samples that led to it.
+  void add_event(std::int64_t run_id, const EventRow& event);
+
+  // Commits every buffered row now. Throws StoreError (rows stay buffered).
+  void flush();
+
+  // Commits the buffered rows and the run's end in one transaction: when it
+  // returns, every row handed to the store for this run is in the database.
+  // Throws StoreError when it cannot write; the run then stays open (the
+  // runner must report the store failure, never success) and the next
+  // ResultsStore to open the file marks it interrupted. `outcome` must not be
+  // kRunning.
+  void end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
+               std::chrono::system_clock::time_point ended_at);
+
+  WriteStatus write_status() const { return status_; }
+
+ private:
+  struct Buffer;
+  void maybe_flush(double time_s);
+  void write_buffer();  // inside a transaction
+  void record_failure(const StoreError& e);
+
+  StoreOptions options_;
+  int lock_fd_ = -1;
+  std::unique_ptr<Database> db_;
+  OpenReport report_;
+  std::unique_ptr<Buffer> buffer_;
+  WriteStatus status_;
+};
+
+// The writer lock file beside the database, and whether a live ResultsStore holds it.
+std::string writer_lock_path(const std::string& db_path);
+bool writer_active(const std::string& db_path);
+
+// ISO 8601 UTC with milliseconds, e.g. "2026-12-14T17:07:11.250Z".
+std::string format_utc(std::chrono::system_clock::time_point t);
+
+}  // namespace hilstand::store

@@ -1,0 +1,209 @@
+#include "store/schema.h"
+
+#include <fmt/format.h>
+
+#include <string>
+
+#include "common/version.h"
+
+namespace hilstand::store {
+namespace {
+
+// Version 1: campaigns, runs, and the per-sample tables.
+constexpr const char* kMigration1 = R"sql(
+CREATE TABLE campaigns (
+  id              INTEGER PRIMARY KEY,
+  name            TEXT NOT NULL,
+  file_path       TEXT NOT NULL DEFAULT '',
+  file_text       TEXT NOT NULL DEFAULT '',
+  file_sha256     TEXT NOT NULL DEFAULT '',
+  created_at_utc  TEXT NOT NULL,
+  notes           TEXT NOT NULL DEFAULT ''
+);
+CREATE TABLE runs (
+  id                 INTEGER PRIMARY KEY,
+  campaign_id        INTEGER REFERENCES campaigns(id),
+  campaign_position  INTEGER,
+  experiment_name    TEXT NOT NULL,
+  experiment_path    TEXT NOT NULL,
+  experiment_text    TEXT NOT NULL,
+  experiment_sha256  TEXT NOT NULL,
+  hilstand_version   TEXT NOT NULL,
+  stand_identity     TEXT NOT NULL,
+  started_at_utc     TEXT NOT NULL,
+  ended_at_utc       TEXT,
+  outcome            TEXT NOT NULL DEFAULT 'running'
+                     CHECK (outcome IN ('running', 'completed', 'aborted', 'failed', 'interrupted')),
+  reason             TEXT NOT NULL DEFAULT ''
+);
+CREATE INDEX runs_by_campaign ON runs (campaign_id, campaign_position);
+CREATE INDEX runs_open ON runs (outcome) WHERE ended_at_utc IS NULL;
+
+CREATE TABLE samples (
+  run_id                    INTEGER NOT NULL REFERENCES runs(id),
+  time_s                    REAL NOT NULL,
+  set_current_a             REAL,
+  cycler_current_a          REAL,
+  battery_current_a         REAL,
+  string_voltage_v          REAL,
+  pack1_voltage_v           REAL,
+  pack2_voltage_v           REAL,
+  relay_closed              INTEGER NOT NULL DEFAULT 0,
+  parasitic_resistance_ohm  REAL
+);
+CREATE INDEX samples_by_run ON samples (run_id, time_s);
+
+CREATE TABLE events (
+  run_id  INTEGER NOT NULL REFERENCES runs(id),
+  time_s  REAL NOT NULL,
+  kind    TEXT NOT NULL,
+  detail  TEXT NOT NULL DEFAULT ''
+);
+CREATE INDEX events_by_run ON events (run_id, time_s);
+CREATE INDEX events_by_kind ON events (kind, run_id);
+
+CREATE TABLE estimates (
+  run_id         INTEGER NOT NULL REFERENCES runs(id),
+  time_s         REAL NOT NULL,
+  pack           INTEGER NOT NULL,
+  soc            REAL,
+  soc_std        REAL,
+  voltage_est_v  REAL,
+  innovation_v   REAL,
+  nis            REAL
+);
+CREATE INDEX estimates_by_run ON estimates (run_id, time_s, pack);
+
+CREATE TABLE predictions (
+  run_id                INTEGER NOT NULL REFERENCES runs(id),
+  time_s                REAL NOT NULL,
+  pack                  INTEGER,
+  soc_eom_min           REAL,
+  soc_eom_median        REAL,
+  soc_eom_max           REAL,
+  eod_time_min_s        REAL,
+  eod_time_median_s     REAL,
+  eod_time_max_s        REAL,
+  verdict               TEXT NOT NULL,
+  probability_complete  REAL
+);
+CREATE INDEX predictions_by_run ON predictions (run_id, time_s);
+CREATE INDEX predictions_by_verdict ON predictions (run_id, verdict, time_s);
+)sql";
+
+// Version 2: the parasitic-load estimates, each run's settings and seed, and the views.
+constexpr const char* kMigration2 = R"sql(
+ALTER TABLE runs ADD COLUMN settings_json TEXT NOT NULL DEFAULT '{}';
+ALTER TABLE runs ADD COLUMN seed INTEGER;
+
+CREATE TABLE parasitic_estimates (
+  run_id          INTEGER NOT NULL REFERENCES runs(id),
+  time_s          REAL NOT NULL,
+  i_p_a           REAL,
+  R_p_ohm         REAL,
+  R_p_median_ohm  REAL
+);
+CREATE INDEX parasitic_by_run ON parasitic_estimates (run_id, time_s);
+
+DROP VIEW IF EXISTS run_summary;
+CREATE VIEW run_summary AS
+SELECT
+  r.id                AS id,
+  r.campaign_id       AS campaign_id,
+  r.campaign_position AS campaign_position,
+  r.experiment_name   AS name,
+  r.outcome           AS outcome,
+  r.reason            AS reason,
+  r.started_at_utc    AS started_at_utc,
+  r.ended_at_utc      AS ended_at_utc,
+  r.seed              AS seed,
+  (SELECT MAX(s.time_s) FROM samples s WHERE s.run_id = r.id) AS duration_s,
+  (SELECT COUNT(*) FROM samples s WHERE s.run_id = r.id) AS sample_count,
+  (SELECT MIN(e.soc) FROM estimates e
+     WHERE e.run_id = r.id
+       AND e.time_s = (SELECT MAX(e2.time_s) FROM estimates e2 WHERE e2.run_id = r.id)) AS final_soc,
+  (SELECT MIN(p.time_s) FROM predictions p WHERE p.run_id = r.id AND p.verdict = 'unsafe') AS first_unsafe_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection') AS first_detection_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
+  (SELECT q.R_p_median_ohm FROM parasitic_estimates q WHERE q.run_id = r.id
+     ORDER BY q.time_s DESC LIMIT 1) AS rp_estimate_ohm
+FROM runs r;
+
+DROP VIEW IF EXISTS campaign_summary;
+CREATE VIEW campaign_summary AS
+SELECT
+  c.id, c.name, c.created_at_utc,
+  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id) AS runs,
+  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id AND r.outcome = 'completed') AS completed,
+  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id AND r.outcome IN ('aborted', 'failed', 'interrupted'))
+    AS not_completed
+FROM campaigns c;
+
+DROP VIEW IF EXISTS event_log;
+CREATE VIEW event_log AS
+SELECT v.run_id, r.experiment_name AS name, v.time_s, v.kind, v.detail
+FROM events v JOIN runs r ON r.id = v.run_id;
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2};
+static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
+
+}  // namespace
+
+const char* migration_sql(int to_version) {
+  if (to_version < 1 || to_version > kSchemaVersion) return nullptr;
+  return kMigrations[to_version - 1];
+}
+
+SchemaCheck check_and_migrate(Database& db, bool may_write) {
+  auto read_identity = [&](std::int64_t& app, int& version, std::int64_t& objects) {
+    app = db.scalar_int("PRAGMA application_id", "reading the application id");
+    version = static_cast<int>(db.scalar_int("PRAGMA user_version", "reading the schema version"));
+    objects = db.scalar_int("SELECT COUNT(*) FROM sqlite_schema", "reading the schema");
+  };
+  auto verify = [&](std::int64_t app, int version, std::int64_t objects) {
+    const bool empty = app == 0 && version == 0 && objects == 0;
+    if (!empty && app != kApplicationId) {
+      throw StoreError(db.path(), "opening", 0,
+                       fmt::format("not a hilstand results database (application_id {:#x}, hilstand's is {:#x}); "
+                                   "choose another file with --db",
+                                   app, kApplicationId));
+    }
+    if (version > kSchemaVersion) {
+      throw StoreError(db.path(), "opening", 0,
+                       fmt::format("written by a newer hilstand (schema version {}; hilstand {} knows up to version {}); "
+                                   "use that newer hilstand or choose another file with --db",
+                                   version, kVersion, kSchemaVersion));
+    }
+    return empty;
+  };
+
+  std::int64_t app = 0, objects = 0;
+  int version = 0;
+  read_identity(app, version, objects);
+  const bool empty = verify(app, version, objects);
+  SchemaCheck check;
+  check.found_version = version;
+  if (version == kSchemaVersion) return check;
+  if (!may_write) {
+    throw StoreError(db.path(), "opening", 0,
+                     fmt::format("schema version {} is older than this hilstand's {} and this connection may not write; "
+                                 "open it with a writing connection once to migrate it",
+                                 version, kSchemaVersion));
+  }
+  Transaction tx(db, "migrating the schema");
+  // Another process may have migrated between the check and the write lock.
+  read_identity(app, version, objects);
+  verify(app, version, objects);
+  for (int v = version + 1; v <= kSchemaVersion; ++v) {
+    db.exec(migration_sql(v), fmt::format("migrating the schema to version {}", v));
+  }
+  db.exec(fmt::format("PRAGMA application_id = {}; PRAGMA user_version = {};", kApplicationId, kSchemaVersion),
+          "setting the schema version");
+  tx.commit();
+  check.created = empty;
+  check.migrated = !empty;
+  return check;
+}
+
+}  // namespace hilstand::store

@@ -1,0 +1,243 @@
+// The read side: run summaries, exports, and a query connection that cannot
+// write and works while a run is writing.
+
+#include "store/results_reader.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <filesystem>
+#include <sstream>
+#include <thread>
+
+#include "store/results_store.h"
+#include "temp_dir.h"
+
+namespace hilstand::store {
+namespace {
+
+using ::testing::HasSubstr;
+
+const std::chrono::system_clock::time_point kStart{std::chrono::seconds(1'800'000'000)};
+
+RunHeader header(const std::string& name) {
+  RunHeader h;
+  h.experiment_name = name;
+  h.experiment_path = name + ".toml";
+  h.experiment_text = "text of " + name;
+  h.hilstand_version = "0.1.0";
+  h.stand_identity = "sim";
+  h.started_at = kStart;
+  return h;
+}
+
+// A run of 3 s with two packs, an unsafe verdict from 2.0 s, a detection, and
+// parasitic estimates converging on 10 ohm.
+std::int64_t write_run(ResultsStore& store, std::optional<std::int64_t> campaign = std::nullopt) {
+  RunHeader h = header("paper-rp10");
+  h.campaign_id = campaign;
+  h.campaign_position = 0;
+  const std::int64_t run = store.begin_run(h);
+  for (int i = 0; i <= 30; ++i) {
+    const double t = i * 0.1;
+    SampleRow s;
+    s.time_s = t;
+    s.set_current_a = 20;
+    s.pack1_voltage_v = 20.0 - t;
+    s.pack2_voltage_v = 20.1 - t;
+    s.relay_closed = t >= 1.0;
+    s.parasitic_resistance_ohm = t >= 1.0 ? 10.0 : kNoValue;
+    store.add_sample(run, s);
+    store.add_estimate(run, {t, 1, 0.9 - 0.01 * i, 0.01, 20.0 - t, 0.001, 0.5});
+    store.add_estimate(run, {t, 2, 0.92 - 0.01 * i, 0.01, 20.1 - t, 0.001, 0.5});
+    if (i % 10 == 0) {
+      PredictionRow p;
+      p.time_s = t;
+      p.soc_eom_min = 0.1;
+      p.soc_eom_median = 0.2;
+      p.soc_eom_max = 0.3;
+      p.verdict = t >= 2.0 ? "unsafe" : "safe";
+      p.probability_complete = t >= 2.0 ? 0.1 : 0.99;
+      store.add_prediction(run, p);
+    }
+    if (t >= 1.0) store.add_parasitic(run, {t, 2.0, 10.0 + (3.0 - t), 10.0 + 0.1 * (3.0 - t)});
+  }
+  store.add_event(run, {1.0, EventKind::kRelaySwitch, "closed 10 ohm"});
+  store.add_event(run, {1.5, EventKind::kDetection, "i_p 2.0 A"});
+  store.end_run(run, RunOutcome::kCompleted, "profile done", kStart + std::chrono::seconds(3));
+  return run;
+}
+
+class ReaderTest : public ::testing::Test {
+ protected:
+  testing::TempDir dir;
+  std::string db_path = dir.file("results.db");
+};
+
+TEST_F(ReaderTest, RunSummaryAnswersTheCommonQuestions) {
+  std::int64_t campaign = 0, run = 0;
+  {
+    ResultsStore store(db_path);
+    campaign = store.create_campaign({"paper", "paper-campaign.toml", "x", kStart, ""});
+    run = write_run(store, campaign);
+  }
+  ResultsReader reader(db_path);
+  const auto runs = reader.list_runs();
+  ASSERT_EQ(runs.size(), 1u);
+  const RunSummary& s = runs[0];
+  EXPECT_EQ(s.id, run);
+  EXPECT_EQ(s.campaign_id, campaign);
+  EXPECT_EQ(s.name, "paper-rp10");
+  EXPECT_EQ(s.outcome, "completed");
+  EXPECT_EQ(s.reason, "profile done");
+  EXPECT_DOUBLE_EQ(*s.duration_s, 3.0);
+  EXPECT_EQ(s.sample_count, 31);
+  EXPECT_NEAR(*s.final_soc, 0.6, 1e-12);  // the lower of the two packs at the last estimate
+  EXPECT_DOUBLE_EQ(*s.first_unsafe_time_s, 2.0);
+  EXPECT_DOUBLE_EQ(*s.first_detection_time_s, 1.5);
+  EXPECT_FALSE(s.cutoff_time_s.has_value());
+  EXPECT_NEAR(*s.rp_estimate_ohm, 10.0, 1e-12);  // the last median, not the last instantaneous value
+}
+
+TEST_F(ReaderTest, ShowRunGivesHeaderCountsAndEvents) {
+  std::int64_t run = 0;
+  {
+    ResultsStore store(db_path);
+    run = write_run(store);
+  }
+  ResultsReader reader(db_path);
+  EXPECT_FALSE(reader.show_run(run + 1).has_value());
+  const auto d = reader.show_run(run);
+  ASSERT_TRUE(d.has_value());
+  EXPECT_EQ(d->experiment_path, "paper-rp10.toml");
+  EXPECT_EQ(d->experiment_sha256.size(), 64u);
+  EXPECT_EQ(d->estimate_count, 62);
+  EXPECT_EQ(d->prediction_count, 4);
+  EXPECT_EQ(d->parasitic_count, 21);
+  ASSERT_EQ(d->events.rows.size(), 2u);
+  EXPECT_EQ(std::get<std::string>(d->events.rows[1][1]), "detection");
+}
+
+TEST_F(ReaderTest, ExportWritesCsvAndJsonInTimeOrder) {
+  std::int64_t run = 0;
+  {
+    ResultsStore store(db_path);
+    run = write_run(store);
+  }
+  ResultsReader reader(db_path);
+  const QueryResult samples = reader.export_table(run, ExportTable::kSamples);
+  ASSERT_EQ(samples.rows.size(), 31u);
+  std::ostringstream csv;
+  write_csv(samples, csv);
+  const std::string text = csv.str();
+  EXPECT_EQ(text.substr(0, text.find('\n')),
+            "time_s,set_current_a,cycler_current_a,battery_current_a,string_voltage_v,pack1_voltage_v,"
+            "pack2_voltage_v,relay_closed,parasitic_resistance_ohm");
+  EXPECT_THAT(text, HasSubstr("\n0,20,,,,20,20.1,0,\n"));  // NULLs are empty fields
+  EXPECT_THAT(text, HasSubstr("\n1,20,,,,19,19.1,1,10\n"));
+  std::ostringstream json;
+  write_json(reader.export_table(run, ExportTable::kPredictions), json);
+  const auto parsed = nlohmann::json::parse(json.str());
+  ASSERT_EQ(parsed.size(), 4u);
+  EXPECT_EQ(parsed[3]["verdict"], "unsafe");
+  EXPECT_TRUE(parsed[0]["pack"].is_null());
+  EXPECT_TRUE(reader.export_table(run + 5, ExportTable::kEvents).rows.empty());
+}
+
+TEST_F(ReaderTest, QueryRefusesEveryKindOfWriteAndChangesNothing) {
+  {
+    ResultsStore store(db_path);
+    write_run(store);
+  }
+  ResultsReader reader(db_path);
+  for (const char* sql : {"INSERT INTO events (run_id, time_s, kind) VALUES (1, 0, 'x')",
+                          "UPDATE runs SET outcome = 'failed'", "DELETE FROM samples", "DROP TABLE samples",
+                          "CREATE TABLE mine (x)", "PRAGMA user_version = 9", "PRAGMA query_only = 0",
+                          "PRAGMA journal_mode = DELETE", "ATTACH DATABASE ':memory:' AS other",
+                          "WITH d AS (SELECT 1) DELETE FROM samples", "VACUUM", "SELECT 1; DELETE FROM samples"}) {
+    SCOPED_TRACE(sql);
+    EXPECT_THROW(reader.query(sql), StoreError);
+  }
+  // After all of that, the connection still cannot write and the data is whole.
+  EXPECT_THROW(reader.query("DELETE FROM samples"), StoreError);
+  const QueryResult r = reader.query(
+      "SELECT (SELECT COUNT(*) FROM samples), (SELECT outcome FROM runs), (SELECT COUNT(*) FROM events)");
+  EXPECT_EQ(std::get<std::int64_t>(r.rows[0][0]), 31);
+  EXPECT_EQ(std::get<std::string>(r.rows[0][1]), "completed");
+  EXPECT_EQ(std::get<std::int64_t>(r.rows[0][2]), 2);
+  const QueryResult version = reader.query("PRAGMA user_version");
+  EXPECT_EQ(std::get<std::int64_t>(version.rows[0][0]), 2);
+}
+
+TEST_F(ReaderTest, QueryErrorsSayWhatWentWrong) {
+  {
+    ResultsStore store(db_path);
+  }
+  ResultsReader reader(db_path);
+  try {
+    reader.query("UPDATE runs SET reason = ''");
+    FAIL();
+  } catch (const StoreError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("only reads"));
+  }
+  try {
+    reader.query("SELECT nonsense FROM runs");
+    FAIL();
+  } catch (const StoreError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("no such column"));
+  }
+}
+
+TEST_F(ReaderTest, MissingDatabaseIsNotCreated) {
+  EXPECT_THROW(ResultsReader reader(db_path), StoreError);
+  EXPECT_FALSE(std::filesystem::exists(db_path));
+}
+
+TEST_F(ReaderTest, ReaderIsNotBlockedByAnOpenWriteTransaction) {
+  ResultsStore store(db_path);
+  const std::int64_t run = store.begin_run(header("live"));
+  for (int i = 0; i <= 10; ++i) store.add_sample(run, {.time_s = i * 0.1});  // one committed batch
+  ResultsReader reader(db_path);
+  // Another connection holds the write lock with uncommitted rows.
+  Database writer(db_path, OpenMode::kReadWrite);
+  Transaction tx(writer, "holding the write lock");
+  writer.exec("INSERT INTO samples (run_id, time_s) VALUES (1, 99)", "uncommitted insert");
+  const QueryResult r = reader.query("SELECT COUNT(*) FROM samples");
+  EXPECT_EQ(std::get<std::int64_t>(r.rows[0][0]), 11);  // sees the committed rows only
+  const auto runs = reader.list_runs();
+  ASSERT_EQ(runs.size(), 1u);
+  EXPECT_EQ(runs[0].outcome, "running");  // the writer is alive
+}
+
+TEST_F(ReaderTest, QueriesWorkWhileARunIsWriting) {
+  ResultsStore store(db_path);
+  const std::int64_t run = store.begin_run(header("live"));
+  store.flush();
+  ResultsReader reader(db_path);
+  std::atomic<bool> done{false};
+  std::thread writer([&] {
+    for (int i = 0; i < 1000; ++i) store.add_sample(run, {.time_s = i * 0.1});  // 100 batch commits
+    store.end_run(run, RunOutcome::kCompleted, "profile done", kStart);
+    done = true;
+  });
+  std::int64_t last = 0;
+  int queries = 0;
+  bool decreased = false;
+  while (!done || queries == 0) {
+    const QueryResult r = reader.query("SELECT COUNT(*) FROM samples");
+    const std::int64_t n = std::get<std::int64_t>(r.rows[0][0]);
+    decreased = decreased || n < last;
+    last = n;
+    ++queries;
+  }
+  writer.join();
+  EXPECT_FALSE(decreased);
+  EXPECT_GT(queries, 1);
+  EXPECT_EQ(std::get<std::int64_t>(reader.query("SELECT COUNT(*) FROM samples").rows[0][0]), 1000);
+}
+
+}  // namespace
+}  // namespace hilstand::store
