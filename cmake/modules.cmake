@@ -5,10 +5,12 @@ hilstand_module(hilstand_common DIR src/common DEPS fmt::fmt tomlplusplus::tomlp
 hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
-hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_common)
+hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
 hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand Eigen3::Eigen Boost::headers)
 hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
+include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report
 
 # Drivers (drivers/): byte streams, device protocols.
 hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threads::Threads hilstand_common fmt::fmt)
@@ -20,4 +22,4 @@ hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)
-target_link_libraries(hilstand_cli_deps INTERFACE hilstand_model hilstand_estimation hilstand_demand)
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_model hilstand_estimation hilstand_report hilstand_demand)
