@@ -49,6 +49,7 @@ LinkFaults FaultSchedule::link(FaultTarget target, WallClock::time_point wall_no
   for (const auto& e : entries_) {
     if (e.fault.target != target || !active(e, wall_now)) continue;
     switch (e.fault.kind) {
+      case FaultKind::kDrop: l.refuse = l.refuse || e.fault.duration.count() > 0; break;
       case FaultKind::kStall: l.stall = true; break;
       case FaultKind::kDelay: l.delay = std::max(l.delay, e.fault.delay); break;
       default: break;

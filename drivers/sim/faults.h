@@ -19,6 +19,7 @@ using WallClock = std::chrono::steady_clock;
 
 // What the I/O layer must do to one link right now.
 struct LinkFaults {
+  bool refuse = false;                                // a drop with a duration: close new connections at once
   bool stall = false;                                 // read requests, answer none
   std::chrono::duration<double> delay{0};             // answer this late
 };

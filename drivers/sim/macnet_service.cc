@@ -55,7 +55,7 @@ DirectSetpoint setpoint(const Json& p) {
   return sp;
 }
 
-// Reply fields in the order a Maccor sends them: FClass, FNum, Chan first.
+// FClass, FNum and Chan echo the request, as a Maccor does.
 Json header(const macnet::Function& f) {
   Json r = {{"FClass", f.fclass}, {"FNum", f.fnum}};
   if (f.chan) r["Chan"] = *f.chan;

@@ -157,7 +157,7 @@ void SimChannel::step(double dt_s, double now_s, double R_p_ohm) {
   if (readings_.stat != stat::kActive) return;
   // Limits act on the cycler's own (noisy) measurement, as a real one would.
   const double v = readings_.voltage_v;
-  const double i = readings_.current_a;
+  const double i = std::abs(readings_.current_a);
   if (v < limits_.v_safe_min_v || v > limits_.v_safe_max_v) return end_test(rf2::kVoltageSafety);
   if ((i_load_a > 0 && i > limits_.i_safe_dis_a) || (i_load_a < 0 && i > limits_.i_safe_chg_a)) {
     return end_test(rf2::kCurrentSafety);
@@ -174,8 +174,8 @@ void SimChannel::sample_sensors(double R_p_ohm) {
   // depend on the seed and the simulated time only, not on how often they are polled.
   auto noisy = [&](double value, double sigma) { return sigma > 0 ? value + sigma * unit_normal_(rng_) : value; };
   const double i_load_a = load_current_a();
-  readings_.current_a = std::abs(noisy(i_load_a, noise_.current_a));
-  if (i_load_a == 0 && noise_.current_a > 0) readings_.current_a = 0;  // output off reads zero
+  readings_.current_a = -noisy(i_load_a, noise_.current_a);
+  if (i_load_a == 0) readings_.current_a = 0;  // output off reads zero
   readings_.voltage_v = noisy(battery_.voltage_v(), noise_.voltage_v);
   aux_.resize(battery_.size() + 1);
   for (std::size_t k = 0; k < battery_.size(); ++k) {

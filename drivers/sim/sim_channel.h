@@ -66,7 +66,7 @@ struct ChannelReadings {
   double step_time_s = 0;
   double capacity_ah = 0;
   double energy_wh = 0;
-  double current_a = 0;  // magnitude, as a Maccor reports it; RF1 gives the direction
+  double current_a = 0;  // Maccor sign: discharge negative, charge positive
   double voltage_v = 0;
 };
 
@@ -96,7 +96,8 @@ class SimChannel {
 
   ChannelReadings readings() const { return readings_; }
   // (4,4): each pack's voltage, then the battery current an external sensor sees
-  // (cycler current + parasitic V / R_p).
+  // (cycler current + parasitic V / R_p), positive for discharge like the
+  // battery model's input.
   std::vector<double> aux_values() const { return aux_; }
 
   const BatteryString& battery() const { return battery_; }
