@@ -113,7 +113,7 @@ void BM_TwoPacksHour10Hz(benchmark::State& state) {
   BatteryString truth(packs, 1.0);
   for (int k = 0; k < kSamples; ++k) {
     const double t = 0.1 * (k + 1);
-    const double i = truth.step(flight_current_a(t) * 0.35, BatteryString::kOpen, 0.1);  // ~one C_max in an hour
+    const double i = truth.step(flight_current_a(t) * 0.3, BatteryString::kOpen, 0.1);  // 6.2 A mean: SOC 1 -> ~0.05 in the hour
     for (int j = 0; j < 2; ++j) data[j].push_back({t, i, truth.pack_voltage_v(static_cast<std::size_t>(j))});
   }
   long allocs = 0;
