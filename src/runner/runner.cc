@@ -21,17 +21,6 @@ struct RecorderFailure : std::runtime_error {
 
 }  // namespace
 
-std::string_view to_string(RunOutcome o) {
-  switch (o) {
-    case RunOutcome::kCompleted: return "completed";
-    case RunOutcome::kCutoff: return "cutoff";
-    case RunOutcome::kAborted: return "aborted";
-    case RunOutcome::kFailed: return "failed";
-    case RunOutcome::kInterrupted: return "interrupted";
-  }
-  return "unknown";
-}
-
 Runner::Runner(Cycler& cycler, ParasiticLoad& load, LiveAnalysis& analysis, RunRecorder& recorder, Pacer& pacer,
                const std::atomic<bool>& stop_requested)
     : cycler_(cycler),
@@ -41,9 +30,9 @@ Runner::Runner(Cycler& cycler, ParasiticLoad& load, LiveAnalysis& analysis, RunR
       pacer_(pacer),
       stop_requested_(stop_requested) {}
 
-void Runner::record_event(double time_s, std::string kind, std::string detail) {
+void Runner::record_event(double time_s, EventKind kind, std::string detail) {
   try {
-    recorder_.event({time_s, std::move(kind), std::move(detail)});
+    recorder_.event({time_s, kind, std::move(detail)});
   } catch (const std::exception& e) {
     throw RecorderFailure(e.what());
   }
@@ -87,7 +76,7 @@ void Runner::prepare(const RunPlan& plan) {
   limits.i_max_discharge_a = plan.limits.max_discharge_current_a * 1.05;
   limits.i_max_charge_a = std::max(plan.limits.max_charge_current_a, 0.1);
   cycler_.program_limits(limits);
-  record_event(0, "state_change", fmt::format("prepared: stand {}, {} channels, {} aux inputs; limits programmed",
+  record_event(0, EventKind::kStateChange, fmt::format("prepared: stand {}, {} channels, {} aux inputs; limits programmed",
                                               info.system_id, info.test_channels, info.aux_channels));
 }
 
@@ -98,7 +87,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
   const long ticks = std::lround(total_s / tick_s);
   double setpoint_a = plan.profile.value_at(t0);
   cycler_.start_direct(setpoint_a);
-  record_event(0, "state_change", fmt::format("running: direct mode at {:.3f} A", setpoint_a));
+  record_event(0, EventKind::kStateChange, fmt::format("running: direct mode at {:.3f} A", setpoint_a));
 
   for (long k = 0; k < ticks; ++k) {
     now_s_ = static_cast<double>(k) * tick_s;
@@ -115,7 +104,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         } else {
           load_.connect(wanted_ohm);
         }
-        record_event(now_s_, "relay_switch",
+        record_event(now_s_, EventKind::kRelaySwitch,
                      wanted_ohm == 0 ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
         connected_ohm_ = wanted_ohm;
       }
@@ -125,7 +114,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
           case SetPointResult::kOk: break;
           case SetPointResult::kTooFast:
             ++result.throttle_rejections;
-            record_event(now_s_, "throttle_rejection", fmt::format("set point {:.3f} A refused (Result 3)", setpoint_a));
+            record_event(now_s_, EventKind::kThrottleRejection, fmt::format("set point {:.3f} A refused (Result 3)", setpoint_a));
             break;
           case SetPointResult::kRejected:
             throw DeviceError("cycler", fmt::format("set point {:.3f} A rejected", setpoint_a));
@@ -135,15 +124,16 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       if (pacer_.real_time()) result.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
       const StandReading reading = cycler_.read();
       ++result.ticks;
-      SampleRecord sample;
+      SampleRow sample;
       sample.time_s = static_cast<double>(k + 1) * tick_s;
-      sample.test_time_s = reading.test_time_s;
-      sample.setpoint_current_a = setpoint_a;
+      sample.set_current_a = setpoint_a;
       sample.cycler_current_a = reading.cycler_current_a;
       sample.battery_current_a = reading.battery_current_a;
       sample.string_voltage_v = reading.string_voltage_v;
-      sample.pack_voltage_v = reading.pack_voltage_v;
-      sample.parasitic_ohm = connected_ohm_;
+      if (!reading.pack_voltage_v.empty()) sample.pack1_voltage_v = reading.pack_voltage_v[0];
+      if (reading.pack_voltage_v.size() > 1) sample.pack2_voltage_v = reading.pack_voltage_v[1];
+      sample.relay_closed = connected_ohm_ != 0;
+      if (connected_ohm_ != 0) sample.parasitic_resistance_ohm = connected_ohm_;
       try {
         recorder_.sample(sample);
       } catch (const std::exception& e) {
@@ -153,18 +143,20 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
 
       if (reading.stat != kStatActive) {
         const bool voltage = is_voltage_end(reading.rf2);
-        result.outcome = voltage ? RunOutcome::kCutoff : RunOutcome::kFailed;
+        result.outcome = voltage ? RunOutcome::kCompleted : RunOutcome::kFailed;
+        result.reached_cutoff = voltage;
         result.reason = fmt::format("the cycler ended the test at {:.1f} s (Stat {}, RF1 {}, RF2 {}{})", sample.time_s,
                                     reading.stat, reading.rf1, reading.rf2, voltage ? ": voltage limit" : "");
-        record_event(sample.time_s, voltage ? "cutoff" : "error", result.reason);
+        record_event(sample.time_s, voltage ? EventKind::kCutoff : EventKind::kError, result.reason);
         return;
       }
       for (std::size_t p = 0; p < reading.pack_voltage_v.size(); ++p) {
         if (reading.pack_voltage_v[p] <= plan.limits.pack_min_voltage_v) {
-          result.outcome = RunOutcome::kCutoff;
+          result.outcome = RunOutcome::kCompleted;
+          result.reached_cutoff = true;
           result.reason = fmt::format("pack {} reached {:.3f} V (cut-off {:.2f} V) at {:.1f} s", p + 1,
                                       reading.pack_voltage_v[p], plan.limits.pack_min_voltage_v, sample.time_s);
-          record_event(sample.time_s, "cutoff", result.reason);
+          record_event(sample.time_s, EventKind::kCutoff, result.reason);
           return;
         }
       }
@@ -172,21 +164,21 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         result.outcome = RunOutcome::kFailed;
         result.reason = fmt::format("battery current {:.2f} A above the {:.1f} A limit at {:.1f} s",
                                     reading.battery_current_a, plan.limits.max_discharge_current_a, sample.time_s);
-        record_event(sample.time_s, "error", result.reason);
+        record_event(sample.time_s, EventKind::kError, result.reason);
         return;
       }
       if (progress_ && (k + 1) % 10 == 0) {
-        progress_({sample.time_s, total_s, sample.pack_voltage_v, analysis_.status_line()});
+        progress_({sample.time_s, total_s, reading.pack_voltage_v, analysis_.status_line()});
       }
     } catch (const DeviceError& e) {
       if (!e.link_lost() || result.reconnects >= plan.max_reconnects) throw;
-      record_event(now_s_, "error", e.what());
+      record_event(now_s_, EventKind::kError, e.what());
       load_.open_all();  // relays fail open while the link is down
       connected_ohm_ = 0;
       if (!cycler_.reconnect()) throw;
       ++result.reconnects;
       cycler_.start_direct(setpoint_a);
-      record_event(now_s_, "reconnect", fmt::format("link re-established (reconnect {} of at most {}); resumed at {:.3f} A",
+      record_event(now_s_, EventKind::kReconnect, fmt::format("link re-established (reconnect {} of at most {}); resumed at {:.3f} A",
                                                     result.reconnects, plan.max_reconnects, setpoint_a));
     }
   }
@@ -211,7 +203,7 @@ void Runner::stop_safely(RunResult& result) {
   if (!recorder_failed_) {
     try {
       apply(analysis_.finish());
-      recorder_.event({now_s_, "state_change", fmt::format("stopping: {}", result.reason)});
+      recorder_.event({now_s_, EventKind::kStateChange, fmt::format("stopping: {}", result.reason)});
       recorder_.flush();
     } catch (const std::exception& e) {
       recorder_failed_ = true;
@@ -220,13 +212,12 @@ void Runner::stop_safely(RunResult& result) {
   }
   result.data_complete = !recorder_failed_;
   if (recorder_failed_) {
-    if (result.outcome == RunOutcome::kCompleted || result.outcome == RunOutcome::kCutoff) result.outcome = RunOutcome::kFailed;
+    if (result.outcome == RunOutcome::kCompleted) result.outcome = RunOutcome::kFailed;
     result.reason += fmt::format("; the store failed, data did not all reach it: {}", recorder_error_);
   }
   for (const auto& p : problems) result.reason += "; " + p;
   switch (result.outcome) {
-    case RunOutcome::kCompleted:
-    case RunOutcome::kCutoff: machine_.transition(RunState::kFinished); break;
+    case RunOutcome::kCompleted: machine_.transition(RunState::kFinished); break;
     case RunOutcome::kAborted: machine_.transition(RunState::kAborted); break;
     default: machine_.transition(RunState::kFailed); break;
   }

@@ -41,12 +41,10 @@ struct RunPlan {
   std::chrono::milliseconds tick{100};
 };
 
-enum class RunOutcome { kCompleted, kCutoff, kAborted, kFailed, kInterrupted };
-std::string_view to_string(RunOutcome o);
-
 struct RunResult {
   RunState state = RunState::kIdle;
-  RunOutcome outcome = RunOutcome::kFailed;
+  RunOutcome outcome = RunOutcome::kFailed;  // a cut-off is a completed run (ended as planned)
+  bool reached_cutoff = false;
   std::string reason;
   long ticks = 0;
   int throttle_rejections = 0;
@@ -59,26 +57,26 @@ struct RunResult {
 class RunRecorder {
  public:
   virtual ~RunRecorder() = default;
-  virtual void sample(const SampleRecord& s) = 0;  // may be buffered
-  virtual void estimate(const PackEstimateRecord& e) = 0;
-  virtual void parasitic(const ParasiticRecord& p) = 0;
-  virtual void prediction(const PredictionRecord& p) = 0;  // committed at once
-  virtual void event(const EventRecord& e) = 0;            // committed at once
-  virtual void flush() = 0;                                // commits what is buffered
+  virtual void sample(const SampleRow& s) = 0;  // may be buffered
+  virtual void estimate(const EstimateRow& e) = 0;
+  virtual void parasitic(const ParasiticRow& p) = 0;
+  virtual void prediction(const PredictionRow& p) = 0;
+  virtual void event(const EventRow& e) = 0;  // committed at once
+  virtual void flush() = 0;                   // commits what is buffered
 };
 
 // The live prognoser as the runner sees it: fed every sample, it returns what
 // to record. In real time it must return quickly (predictions run elsewhere).
 struct AnalysisOutput {
-  std::vector<PackEstimateRecord> estimates;
-  std::optional<ParasiticRecord> parasitic;
-  std::vector<PredictionRecord> predictions;
-  std::vector<EventRecord> events;  // e.g. a detection
+  std::vector<EstimateRow> estimates;
+  std::optional<ParasiticRow> parasitic;
+  std::vector<PredictionRow> predictions;
+  std::vector<EventRow> events;  // e.g. a detection
 };
 class LiveAnalysis {
  public:
   virtual ~LiveAnalysis() = default;
-  virtual AnalysisOutput on_sample(const SampleRecord& s) = 0;
+  virtual AnalysisOutput on_sample(const SampleRow& s) = 0;
   // Called once when the loop ends: waits for predictions still running.
   virtual AnalysisOutput finish() = 0;
   virtual std::string status_line() const = 0;  // latest SOC and verdict, for progress
@@ -109,7 +107,7 @@ class Runner {
   void prepare(const RunPlan& plan);
   void loop(const RunPlan& plan, RunResult& result);
   void stop_safely(RunResult& result);
-  void record_event(double time_s, std::string kind, std::string detail);
+  void record_event(double time_s, EventKind kind, std::string detail);
   void apply(const AnalysisOutput& out);
   double scheduled_resistance(const RunPlan& plan, double time_s) const;
 

@@ -93,25 +93,25 @@ struct VirtualPacer : Pacer {
 };
 
 struct MemoryRecorder : RunRecorder {
-  std::vector<SampleRecord> samples;
-  std::vector<EventRecord> events;
+  std::vector<SampleRow> samples;
+  std::vector<EventRow> events;
   int flushes = 0;
   int fail_after_samples = -1;
-  void sample(const SampleRecord& s) override {
+  void sample(const SampleRow& s) override {
     if (fail_after_samples >= 0 && static_cast<int>(samples.size()) >= fail_after_samples) {
       throw std::runtime_error("disk I/O error");
     }
     samples.push_back(s);
   }
-  void estimate(const PackEstimateRecord&) override {}
-  void parasitic(const ParasiticRecord&) override {}
-  void prediction(const PredictionRecord&) override {}
-  void event(const EventRecord& e) override { events.push_back(e); }
+  void estimate(const EstimateRow&) override {}
+  void parasitic(const ParasiticRow&) override {}
+  void prediction(const PredictionRow&) override {}
+  void event(const EventRow& e) override { events.push_back(e); }
   void flush() override {
     if (fail_after_samples >= 0) throw std::runtime_error("disk I/O error");
     ++flushes;
   }
-  bool has_event(const std::string& kind) const {
+  bool has_event(EventKind kind) const {
     for (const auto& e : events) {
       if (e.kind == kind) return true;
     }
@@ -121,7 +121,7 @@ struct MemoryRecorder : RunRecorder {
 
 struct NoAnalysis : LiveAnalysis {
   int samples = 0;
-  AnalysisOutput on_sample(const SampleRecord&) override {
+  AnalysisOutput on_sample(const SampleRow&) override {
     ++samples;
     return {};
   }
@@ -179,20 +179,22 @@ TEST_F(RunnerTest, SwitchesTheParasiticLoadOnSchedule) {
   const auto& after = recorder.samples[250];
   EXPECT_NEAR(before.battery_current_a, 20.0, 1e-9);
   EXPECT_NEAR(during.battery_current_a - during.cycler_current_a, during.string_voltage_v / 5.0, 1e-9);
-  EXPECT_EQ(during.parasitic_ohm, 5.0);
+  EXPECT_EQ(during.parasitic_resistance_ohm, 5.0);
+  EXPECT_TRUE(during.relay_closed);
   EXPECT_NEAR(after.battery_current_a, 20.0, 1e-9);
-  EXPECT_TRUE(recorder.has_event("relay_switch"));
+  EXPECT_TRUE(recorder.has_event(EventKind::kRelaySwitch));
   expect_left_safe();
 }
 
 TEST_F(RunnerTest, PackCutoffEndsTheRunAsPlanned) {
   const RunResult r = runner.run(constant_plan(80, 2000));
-  EXPECT_EQ(r.outcome, RunOutcome::kCutoff);
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
+  EXPECT_TRUE(r.reached_cutoff);
   EXPECT_EQ(r.state, RunState::kFinished);
   EXPECT_THAT(r.reason, HasSubstr("reached"));
-  EXPECT_LE(std::min(recorder.samples.back().pack_voltage_v[0], recorder.samples.back().pack_voltage_v[1]), 17.0);
-  EXPECT_GT(recorder.samples[recorder.samples.size() - 2].pack_voltage_v[0], 17.0);  // within one sample
-  EXPECT_TRUE(recorder.has_event("cutoff"));
+  EXPECT_LE(std::min(recorder.samples.back().pack1_voltage_v, recorder.samples.back().pack2_voltage_v), 17.0);
+  EXPECT_GT(recorder.samples[recorder.samples.size() - 2].pack1_voltage_v, 17.0);  // within one sample
+  EXPECT_TRUE(recorder.has_event(EventKind::kCutoff));
   expect_left_safe();
 }
 
@@ -231,7 +233,7 @@ TEST_F(RunnerTest, LostLinkReconnectsAndResumesWhenConfigured) {
   const RunResult r = runner.run(plan);
   EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
   EXPECT_EQ(r.reconnects, 1);
-  EXPECT_TRUE(recorder.has_event("reconnect"));
+  EXPECT_TRUE(recorder.has_event(EventKind::kReconnect));
   EXPECT_EQ(recorder.samples.size(), 599u);  // the lost reading is missing, and said so
   expect_left_safe();
 }
@@ -251,7 +253,7 @@ TEST_F(RunnerTest, ThrottleRejectionIsCountedAndTheRunGoesOn) {
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
   EXPECT_EQ(r.throttle_rejections, 1);
-  EXPECT_TRUE(recorder.has_event("throttle_rejection"));
+  EXPECT_TRUE(recorder.has_event(EventKind::kThrottleRejection));
 }
 
 TEST_F(RunnerTest, CyclerEndingTheTestStopsTheRun) {
