@@ -52,9 +52,13 @@ class TrajectoryBatch {
 
  private:
   struct PackArrays {
-    Eigen::ArrayXd q_b, q_cp, q_cs;  // state (C)
-    Eigen::ArrayXd soc, V_cp, V_cs, V, R_cp, C_cp, i_b;  // per-step scratch
+    Eigen::ArrayXd q_b, q_cp, q_cs;                // state (C)
+    Eigen::ArrayXd soc, V, V_cp, V_cs, exp_R_cp;  // per step; exp_R_cp = exp(R_cp2·SOC), Eq. 3
   };
+  // Trajectories are run in blocks that stay in the L1 cache for the whole horizon.
+  static constexpr std::size_t kBlock = 128;
+  void run_block(std::size_t begin, std::size_t end, double t_p_s, const PowerDemand& demand, double R_p_ohm,
+                 const BatchOptions& options);
   void swap_trajectories(std::size_t a, std::size_t b);
   void finish(std::size_t slot, double t_s, double frac, bool reached);
 
