@@ -71,12 +71,10 @@ void BM_CompletionProbabilityAtStart(benchmark::State& state) {
   CompletionOptions o;
   o.samples = static_cast<std::size_t>(state.range(0));
   CompletionEstimator e(o);
-  double p = 0;
-  for (auto _ : state) {
-    p = e.estimate(0.0, packs, d).probability;
-    benchmark::DoNotOptimize(p);
-  }
-  state.SetLabel("p=" + std::to_string(p));
+  for (auto _ : state) benchmark::DoNotOptimize(e.estimate(0.0, packs, d).completed);
+  const CompletionEstimate last = e.estimate(0.0, packs, d);
+  state.counters["probability"] = last.probability;
+  state.counters["std_error"] = last.standard_error;
 }
 BENCHMARK(BM_CompletionProbabilityAtStart)->Arg(2500)->Arg(10000)->Unit(benchmark::kMillisecond);
 
