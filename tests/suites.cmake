@@ -3,6 +3,8 @@ hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
 hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport)
 hilstand_test_suite(macnet_tests DIR macnet DEPS hilstand_macnet)
 hilstand_test_suite(relay_tests DIR relay DEPS hilstand_relay)
+hilstand_test_suite(sim_tests DIR sim DEPS hilstand_sim hilstand_process hilstand_macnet)
+add_dependencies(sim_tests hilstand-sim)  # the tests start build/bin/hilstand-sim
 hilstand_test_suite(store_tests DIR store DEPS hilstand_store)
 hilstand_test_suite(experiments_tests DIR experiments DEPS hilstand_experiments)
 hilstand_test_suite(estimation_tests DIR estimation DEPS hilstand_estimation)

@@ -147,6 +147,17 @@ class Simulator {
         if (auto l = weak.lock()) l->drop();
       }
     }
+    // A drop with a duration takes the cycler off the network: connects are
+    // refused until it is over, then it listens on the same port again.
+    const bool refuse = rig_.faults().link(FaultTarget::kCycler, now).refuse;
+    if (refuse && cycler_acceptor_) {
+      boost::system::error_code ec;
+      cycler_acceptor_->close(ec);
+      cycler_acceptor_.reset();
+    } else if (!refuse && !cycler_acceptor_ && cycler_endpoint_.port() != 0) {
+      cycler_acceptor_ = std::make_shared<tcp::acceptor>(io_, cycler_endpoint_);
+      accept_cycler(cycler_acceptor_);
+    }
     if (rig_.faults().take_drop(FaultTarget::kRelay)) {
       for (auto& s : relay_sockets_) {
         if (auto sock = s.lock()) {
@@ -178,8 +189,9 @@ class Simulator {
 
   void listen_cycler(const HostPort& hp) {
     auto acceptor = std::make_shared<tcp::acceptor>(io_, tcp::endpoint(asio::ip::make_address(hp.host), hp.port));
-    const auto ep = acceptor->local_endpoint();
-    fmt::print("cycler tcp://{}:{}\n", ep.address().to_string(), ep.port());
+    cycler_endpoint_ = acceptor->local_endpoint();
+    fmt::print("cycler tcp://{}:{}\n", cycler_endpoint_.address().to_string(), cycler_endpoint_.port());
+    cycler_acceptor_ = acceptor;
     accept_cycler(acceptor);
   }
 
@@ -217,14 +229,9 @@ class Simulator {
  private:
   void accept_cycler(std::shared_ptr<tcp::acceptor> acceptor) {
     acceptor->async_accept([this, acceptor](boost::system::error_code ec, tcp::socket socket) {
-      if (ec) return;
-      sync();
-      if (rig_.faults().link(FaultTarget::kCycler, WallClock::now()).refuse) {
-        socket.close(ec);  // a drop with a duration: the cycler is off the network
-      } else {
-        socket.set_option(tcp::no_delay(true), ec);
-        add_cycler_link(std::make_shared<CyclerLink>(*this, std::move(socket), false));
-      }
+      if (ec) return;  // closed by a drop fault, or shutting down
+      socket.set_option(tcp::no_delay(true), ec);
+      add_cycler_link(std::make_shared<CyclerLink>(*this, std::move(socket), false));
       accept_cycler(acceptor);
     });
   }
@@ -273,6 +280,8 @@ class Simulator {
   asio::steady_timer tick_;
   WallClock::time_point start_;
   std::vector<std::weak_ptr<CyclerLink>> cycler_links_;
+  std::shared_ptr<tcp::acceptor> cycler_acceptor_;
+  tcp::endpoint cycler_endpoint_;
   std::vector<std::weak_ptr<tcp::socket>> relay_sockets_;
   std::vector<int> keepalive_fds_;
 };
@@ -313,8 +322,11 @@ void CyclerLink::on_bytes(std::string_view bytes) {
   for (auto f = framer_.next(); f.status != hilstand::macnet::FrameStatus::kNeedMore; f = framer_.next()) {
     sim_.sync();
     if (closed_) return;
-    // A stalled cycler reads requests and neither acts on them nor answers.
-    if (sim_.rig().faults().link(FaultTarget::kCycler, WallClock::now()).stall) continue;
+    // A stalled cycler reads requests and neither acts on them nor answers. The
+    // link faults are those at the request's arrival, so the command that
+    // injects a delay is itself answered at once.
+    const auto faults = sim_.rig().faults().link(FaultTarget::kCycler, WallClock::now());
+    if (faults.stall) continue;
     std::string reply;
     if (f.status == hilstand::macnet::FrameStatus::kBad) {
       reply = hilstand::macnet::encode_error(nullptr, {hilstand::macnet::rpc_code::kParseError, f.error, {}});
@@ -322,9 +334,7 @@ void CyclerLink::on_bytes(std::string_view bytes) {
       reply = sim_.handle(f.text);
     }
     if (closed_) return;  // the request itself triggered a drop
-    const auto now = WallClock::now();
-    const auto faults = sim_.rig().faults().link(FaultTarget::kCycler, now);
-    if (sim_.rig().faults().take_garbage(FaultTarget::kCycler, now)) send(std::string(kGarbage));
+    if (sim_.rig().faults().take_garbage(FaultTarget::kCycler, WallClock::now())) send(std::string(kGarbage));
     if (faults.delay.count() > 0) {
       // Each late reply keeps its own time, so a later prompt one can overtake it
       // (what makes a stale reply reach a client that gave up waiting).
