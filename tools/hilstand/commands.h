@@ -12,6 +12,7 @@ inline constexpr int kExitFailure = 1;    // the command ran and failed
 inline constexpr int kExitBadInput = 2;   // bad file, argument or data; nothing was done
 
 void add_simulate(CLI::App& app, int& exit_code);
+void add_report(CLI::App& app, int& exit_code);  // report and metrics
 void add_estimate(CLI::App& app, int& exit_code);
 void add_profile(CLI::App& app, int& exit_code);
 

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = hilstand::cli::kExitOk;
   hilstand::cli::add_simulate(app, exit_code);
+  hilstand::cli::add_report(app, exit_code);
   hilstand::cli::add_estimate(app, exit_code);
   hilstand::cli::add_profile(app, exit_code);
   try {

@@ -1,0 +1,198 @@
+// Reports read from a real SQLite results database written through the store's API.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "campaign_fixture.h"
+#include "common/error.h"
+#include "report/html_report.h"
+#include "report/report_data.h"
+
+namespace hilstand::report {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ReportTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / fmt::format("hilstand-report-test-{}", ::getpid()));
+    fs::create_directories(*dir_);
+    db_ = new std::string((*dir_ / "results.db").string());
+    testing::FixtureOptions o;
+    o.rp_ohm = {testing::kNoResistor, 1.0};  // one that completes, one that reaches the cut-off
+    campaign_ = new testing::FixtureCampaign(testing::write_fixture_campaign(*db_, HILSTAND_SOURCE_DIR, o));
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete campaign_;
+    delete db_;
+    delete dir_;
+  }
+  static fs::path* dir_;
+  static std::string* db_;
+  static testing::FixtureCampaign* campaign_;
+};
+fs::path* ReportTest::dir_ = nullptr;
+std::string* ReportTest::db_ = nullptr;
+testing::FixtureCampaign* ReportTest::campaign_ = nullptr;
+
+TEST_F(ReportTest, ACampaignReadsEveryRunInOrderWithItsData) {
+  const ReportData d = load_report_data(*db_, {{}, campaign_->campaign_id});
+  ASSERT_EQ(d.runs.size(), 2u);
+  EXPECT_EQ(d.campaign_name, "fixture campaign");
+  const RunData& nominal = d.runs[0];
+  const RunData& rp1 = d.runs[1];
+  EXPECT_EQ(nominal.info.name, "fixture-nominal");
+  EXPECT_EQ(nominal.samples.time_s.size(), campaign_->sample_counts[0]);
+  EXPECT_EQ(rp1.samples.time_s.size(), campaign_->sample_counts[1]);
+  ASSERT_EQ(nominal.estimates.size(), 2u);
+  EXPECT_EQ(nominal.estimates[1].pack, 2);
+  EXPECT_EQ(nominal.estimates[0].time_s.size(), nominal.samples.time_s.size());
+  // The nominal run flies the whole 810 s plan; the 1 ohm run is cut off well before.
+  EXPECT_NEAR(nominal.samples.time_s.back(), 810.0, 1e-6);
+  EXPECT_FALSE(nominal.cutoff_time_s);
+  ASSERT_TRUE(rp1.cutoff_time_s);
+  EXPECT_LT(*rp1.cutoff_time_s, 800.0);
+  EXPECT_DOUBLE_EQ(*rp1.cutoff_time_s, campaign_->cutoff_time_s[1]);
+  ASSERT_TRUE(rp1.detection_time_s);
+  EXPECT_GE(*rp1.detection_time_s, 200.0);
+  // Measured power is V_string * i_battery; the plan's demand is there from the run's settings.
+  EXPECT_EQ(nominal.power.flight_plan, campaign_->flight_plan_path);
+  ASSERT_EQ(nominal.power.predicted_w.size(), nominal.samples.time_s.size());
+  const std::size_t k = 3000;
+  EXPECT_NEAR(nominal.power.measured_w[k], nominal.samples.string_voltage_v[k] * nominal.samples.battery_current_a[k],
+              1e-9);
+  // The fixture draws exactly the plan's median power (plus the parasitic), so they agree on the nominal run.
+  EXPECT_NEAR(nominal.power.measured_w[k], nominal.power.predicted_w[k], 1e-6 * nominal.power.predicted_w[k]);
+  EXPECT_NEAR(nominal.power.measured_wh.back(), nominal.power.predicted_wh.back(), 0.01);
+  // R_p before the detection is hidden (Figs. 7-8 start at detection).
+  const auto& q = rp1.parasitic;
+  for (std::size_t i = 0; i < q.time_s.size(); ++i) {
+    if (q.time_s[i] < *rp1.detection_time_s) {
+      ASSERT_TRUE(std::isnan(q.R_p_median_ohm[i]));
+    }
+  }
+  EXPECT_NEAR(q.R_p_median_ohm.back(), 1.0, 0.05);
+}
+
+TEST_F(ReportTest, MetricsFollowTheOutcomes) {
+  const ReportData d = load_report_data(*db_, {{}, campaign_->campaign_id});
+  const RunData& nominal = d.runs[0];
+  const RunData& rp1 = d.runs[1];
+  EXPECT_EQ(nominal.metrics.result, MissionResult::kCompleted);
+  EXPECT_FALSE(nominal.metrics.eod);
+  EXPECT_EQ(rp1.metrics.result, MissionResult::kCutoff);
+  ASSERT_TRUE(rp1.metrics.eod);
+  EXPECT_DOUBLE_EQ(rp1.metrics.eod->true_eod_s, *rp1.cutoff_time_s);
+  EXPECT_EQ(rp1.metrics.eod->points.size(), rp1.predictions.time_s.size());
+  // Every prediction is scored as a verdict, and the calibration pools both runs.
+  const auto& v = nominal.metrics.verdicts;
+  EXPECT_EQ(v.right + v.wrong + v.undecided, nominal.predictions.time_s.size());
+  EXPECT_EQ(d.calibration.count, nominal.predictions.time_s.size() + rp1.predictions.time_s.size());
+  EXPECT_GE(d.calibration.brier_score, 0.0);
+  EXPECT_LE(d.calibration.brier_score, 1.0);
+}
+
+TEST_F(ReportTest, RunsCanBeChosenOneByOneInTheGivenOrder) {
+  const auto& ids = campaign_->run_ids;
+  const ReportData d = load_report_data(*db_, {{ids[1], ids[0]}, std::nullopt});
+  ASSERT_EQ(d.runs.size(), 2u);
+  EXPECT_EQ(d.runs[0].info.id, ids[1]);
+  EXPECT_EQ(d.runs[1].info.id, ids[0]);
+}
+
+TEST_F(ReportTest, UnknownOrEmptySelectionsFailWithAClearMessage) {
+  auto message = [&](const RunSelection& s, const std::string& db) {
+    try {
+      load_report_data(db, s);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message({{9999}, std::nullopt}, *db_).find("no run 9999"), std::string::npos);
+  EXPECT_NE(message({{}, 4242}, *db_).find("no campaign 4242"), std::string::npos);
+  EXPECT_NE(message({{}, std::nullopt}, *db_).find("no run selected"), std::string::npos);
+  EXPECT_NE(message({{1}, std::nullopt}, (*dir_ / "missing.db").string()).find("no such results database"),
+            std::string::npos);
+  // A run that wrote no samples.
+  const std::string empty_db = (*dir_ / "empty.db").string();
+  std::int64_t id = 0;
+  {
+    store::ResultsStore s(empty_db);
+    store::RunHeader h;
+    h.experiment_name = "never-started";
+    h.experiment_path = "x.toml";
+    h.hilstand_version = "test";
+    h.stand_identity = "none";
+    h.started_at = std::chrono::system_clock::now();
+    id = s.begin_run(h);
+    s.end_run(id, store::RunOutcome::kFailed, "stand did not answer", h.started_at);
+  }
+  const std::string m = message({{id}, std::nullopt}, empty_db);
+  EXPECT_NE(m.find("has no samples"), std::string::npos) << m;
+  EXPECT_NE(m.find("never-started"), std::string::npos) << m;
+}
+
+std::string embedded_json(const std::string& html) {
+  const std::string open = "<script id=\"report-data\" type=\"application/json\">";
+  const auto a = html.find(open);
+  const auto b = html.find("</script>", a);
+  if (a == std::string::npos || b == std::string::npos) return {};
+  return html.substr(a + open.size(), b - a - open.size());
+}
+
+TEST_F(ReportTest, TheHtmlIsSelfContainedAndEmbedsTheData) {
+  const ReportData d = load_report_data(*db_, {{}, campaign_->campaign_id});
+  std::ostringstream out;
+  write_html_report(d, {"", "hilstand test"}, out);
+  const std::string html = out.str();
+  // Nothing to fetch: no external script, stylesheet, image or font, and a CSP that forbids it anyway.
+  EXPECT_EQ(html.find("<script src"), std::string::npos);
+  EXPECT_EQ(html.find("<link"), std::string::npos);
+  EXPECT_EQ(html.find("url(http"), std::string::npos);
+  EXPECT_NE(html.find("default-src 'none'"), std::string::npos);
+  EXPECT_NE(html.find("var uPlot="), std::string::npos);        // the library, inlined
+  EXPECT_NE(html.find("The MIT License (MIT)"), std::string::npos);  // with its licence
+  const auto j = nlohmann::json::parse(embedded_json(html));
+  ASSERT_EQ(j["runs"].size(), 2u);
+  EXPECT_EQ(j["runs"][0]["samples"]["t"].size(), campaign_->sample_counts[0]);
+  EXPECT_EQ(j["runs"][1]["samples"]["v1"].size(), campaign_->sample_counts[1]);
+  EXPECT_EQ(j["runs"][1]["metrics"]["result"], "cut-off");
+  EXPECT_DOUBLE_EQ(j["metrics"]["alpha"].get<double>(), 0.2);
+  EXPECT_EQ(j["runs"][0]["info"]["name"], "fixture-nominal");
+}
+
+TEST_F(ReportTest, TextThatLooksLikeMarkupCannotCloseTheDataBlock) {
+  ReportData d = load_report_data(*db_, {{campaign_->run_ids[0]}, std::nullopt});
+  d.runs[0].info.reason = "</script><script>alert(1)</script>";
+  std::ostringstream out;
+  write_html_report(d, {}, out);
+  const auto j = nlohmann::json::parse(embedded_json(out.str()));
+  EXPECT_EQ(j["runs"][0]["info"]["reason"], "</script><script>alert(1)</script>");
+}
+
+TEST(Decimation, KeepsEveryPointOfAShortSeriesAndThePeaksOfALongOne) {
+  std::vector<double> y(100000);
+  for (std::size_t i = 0; i < y.size(); ++i) y[i] = std::sin(static_cast<double>(i) / 500.0);
+  y[54321] = 50;   // a spike
+  y[12345] = -50;  // a dip
+  EXPECT_EQ(decimation_indices({&y}, 200000).size(), y.size());
+  const auto idx = decimation_indices({&y}, 4000);
+  EXPECT_LE(idx.size(), 4000u);
+  EXPECT_GT(idx.size(), 2000u);
+  EXPECT_TRUE(std::is_sorted(idx.begin(), idx.end()));
+  EXPECT_NE(std::find(idx.begin(), idx.end(), 54321u), idx.end());
+  EXPECT_NE(std::find(idx.begin(), idx.end(), 12345u), idx.end());
+  EXPECT_EQ(idx.front(), 0u);
+  EXPECT_EQ(idx.back(), y.size() - 1);
+}
+
+}  // namespace
+}  // namespace hilstand::report
