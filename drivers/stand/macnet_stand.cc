@@ -1,0 +1,142 @@
+#include "stand/macnet_stand.h"
+
+#include <fmt/format.h>
+
+#include <thread>
+
+namespace hilstand {
+namespace {
+
+bool link_problem(macnet::CallStatus s) {
+  return s == macnet::CallStatus::kTimeout || s == macnet::CallStatus::kLinkDown;
+}
+
+}  // namespace
+
+MacNetCycler::MacNetCycler(macnet::MacNetClient& client, int channel, std::size_t packs, bool real_time)
+    : client_(client), channel_(channel), packs_(packs), real_time_(real_time) {}
+
+void MacNetCycler::fail(const std::string& what, macnet::CallStatus status, const std::string& message) const {
+  throw DeviceError(fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1),
+                    fmt::format("{}: {} ({})", what, macnet::to_string(status), message), link_problem(status));
+}
+
+StandInfo MacNetCycler::identify() {
+  const auto r = client_.system_info();
+  if (!r.ok()) fail("system information (1,2)", r.status, r.message);
+  if (r.value.test_channels <= channel_) {
+    throw DeviceError(fmt::format("cycler {}", client_.uri()),
+                      fmt::format("it has {} test channel(s); the experiment uses channel {}", r.value.test_channels,
+                                  channel_ + 1));
+  }
+  // Aux inputs are counted per system; this channel needs its own set.
+  const auto aux = client_.aux_readings(channel_);
+  if (!aux.ok()) fail("auxiliary readings (4,4)", aux.status, aux.message);
+  StandInfo info;
+  info.system_id = r.value.system_id;
+  info.test_channels = r.value.test_channels;
+  info.aux_channels = static_cast<int>(aux.value.values.size());
+  return info;
+}
+
+void MacNetCycler::program_limits(const CyclerLimits& limits) {
+  macnet::SafetyLimits l;
+  l.v_safe_max_v = limits.v_max_v;
+  l.v_safe_min_v = limits.v_min_v;
+  l.i_safe_chg_a = limits.i_max_charge_a;
+  l.i_safe_dis_a = limits.i_max_discharge_a;
+  l.p_bat_safe_chg_w = limits.v_max_v * limits.i_max_charge_a;
+  l.p_bat_safe_dis_w = limits.v_max_v * limits.i_max_discharge_a;
+  const auto r = client_.set_safety_limits(channel_, l);
+  if (!r.ok()) fail("safety limits (6,10)", r.status, r.message);
+  // The tester echoes what it took: a limit it did not take protects nothing.
+  if (std::abs(r.value.v_safe_min_v - l.v_safe_min_v) > 1e-6 || std::abs(r.value.i_safe_dis_a - l.i_safe_dis_a) > 1e-6) {
+    throw DeviceError(fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1),
+                      fmt::format("safety limits not taken: asked VSafeMin {} V, ISafeDis {} A; echoed {} V, {} A",
+                                  l.v_safe_min_v, l.i_safe_dis_a, r.value.v_safe_min_v, r.value.i_safe_dis_a));
+  }
+}
+
+void MacNetCycler::start_direct(double current_a) {
+  macnet::DirectModeStart start;
+  start.test_name = "hilstand";
+  start.current_a = current_a;
+  start.mode = macnet::ChannelMode::kDischarge;
+  start.data_time_s = 0;
+  const auto r = client_.start_direct_mode(channel_, start);
+  if (!r.ok()) fail("start direct mode (6,7)", r.status, r.message);
+}
+
+SetPointResult MacNetCycler::set_current(double current_a) {
+  macnet::SetPoint sp;
+  sp.current_a = current_a;
+  sp.mode = macnet::ChannelMode::kDischarge;
+  auto r = client_.set_direct_output(channel_, sp);
+  if (r.status == macnet::CallStatus::kThrottled && real_time_) {
+    // A tick that started a little early after a late one: wait the few
+    // milliseconds the cycler's 100 ms rule asks rather than drop the set point.
+    std::this_thread::sleep_until(client_.next_set_point_time(channel_));
+    r = client_.set_direct_output(channel_, sp);
+  }
+  switch (r.status) {
+    case macnet::CallStatus::kOk: return SetPointResult::kOk;
+    case macnet::CallStatus::kTooFast:
+    case macnet::CallStatus::kThrottled: return SetPointResult::kTooFast;
+    case macnet::CallStatus::kRejected: return SetPointResult::kRejected;
+    default: fail("set direct-mode output (6,8)", r.status, r.message);
+  }
+}
+
+StandReading MacNetCycler::read() {
+  const auto ch = client_.channel_readings(channel_);
+  if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
+  const auto aux = client_.aux_readings(channel_);
+  if (!aux.ok()) fail("auxiliary readings (4,4)", aux.status, aux.message);
+  if (aux.value.values.size() < packs_ + 1) {
+    throw DeviceError(fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1),
+                      fmt::format("(4,4) returned {} aux values; {} expected", aux.value.values.size(), packs_ + 1));
+  }
+  StandReading s;
+  s.test_time_s = ch.value.test_time_s;
+  s.cycler_current_a = -ch.value.current_a;  // Maccor reports discharge as negative
+  s.string_voltage_v = ch.value.voltage_v;
+  s.pack_voltage_v.assign(aux.value.values.begin(), aux.value.values.begin() + static_cast<long>(packs_));
+  s.battery_current_a = aux.value.values[packs_];
+  s.stat = ch.value.stat;
+  s.rf1 = ch.value.rf1;
+  s.rf2 = ch.value.rf2;
+  return s;
+}
+
+void MacNetCycler::output_off() {
+  const auto r = client_.suspend(channel_);
+  if (!r.ok()) fail("suspend (6,3)", r.status, r.message);
+}
+
+bool MacNetCycler::reconnect() { return client_.connect().status == transport::IoStatus::kOk; }
+
+void RelayParasiticLoad::connect(double resistance_ohm) {
+  const auto r = bank_.set_resistance(resistance_ohm);
+  if (!r.ok()) {
+    throw DeviceError("relay bank", r.message, r.status == relay::LoadStatus::kLinkDown);
+  }
+}
+
+void RelayParasiticLoad::open_all() {
+  const auto r = bank_.open_all();
+  if (!r.ok()) throw DeviceError("relay bank", r.message, r.status == relay::LoadStatus::kLinkDown);
+}
+
+std::chrono::nanoseconds SimVirtualPacer::wait_for_tick(long /*tick*/) {
+  const double dt_s = std::chrono::duration<double>(period_).count();
+  const auto r = client_.call("hilstand.sim", macnet::Json{{"Advance_s", dt_s}});
+  if (!r.ok()) {
+    throw DeviceError(fmt::format("simulator {}", client_.uri()),
+                      fmt::format("advance virtual time: {} ({})", macnet::to_string(r.status), r.message),
+                      link_problem(r.status));
+  }
+  clock_.advance(period_);
+  return std::chrono::nanoseconds(0);
+}
+
+}  // namespace hilstand

@@ -1,0 +1,77 @@
+#pragma once
+// The runner's device roles (src/runner/stand.h) on real protocols: a MacNet
+// cycler channel, a relay-board parasitic bank, and the virtual-time pacer
+// that drives hilstand-sim's clock. The same code drives hardware and the
+// simulated rig; only the pacer differs.
+
+#include <chrono>
+#include <memory>
+
+#include "macnet/client.h"
+#include "relay/relay_bank.h"
+#include "runner/stand.h"
+
+namespace hilstand {
+
+// A clock for the MacNet client's (6,8) throttle in virtual time: it moves only
+// when the pacer advances the simulator.
+class VirtualClock {
+ public:
+  macnet::TimePoint now() const { return epoch_ + elapsed_; }
+  void advance(std::chrono::nanoseconds dt) { elapsed_ += dt; }
+
+ private:
+  macnet::TimePoint epoch_ = macnet::TimePoint{} + std::chrono::hours(1);
+  std::chrono::nanoseconds elapsed_{0};
+};
+
+class MacNetCycler : public Cycler {
+ public:
+  // `channel` is 0-based, as on the wire. `packs` aux inputs carry the pack
+  // voltages and the next one the battery current (the stand's wiring).
+  MacNetCycler(macnet::MacNetClient& client, int channel, std::size_t packs, bool real_time);
+
+  StandInfo identify() override;
+  void program_limits(const CyclerLimits& limits) override;
+  void start_direct(double current_a) override;
+  SetPointResult set_current(double current_a) override;
+  StandReading read() override;
+  void output_off() override;
+  bool reconnect() override;
+  int result3_count() const override { return static_cast<int>(client_.counters().too_fast_rejections); }
+
+ private:
+  [[noreturn]] void fail(const std::string& what, macnet::CallStatus status, const std::string& message) const;
+
+  macnet::MacNetClient& client_;
+  int channel_;
+  std::size_t packs_;
+  bool real_time_;
+};
+
+class RelayParasiticLoad : public ParasiticLoad {
+ public:
+  explicit RelayParasiticLoad(relay::ParasiticLoad& bank) : bank_(bank) {}
+  void connect(double resistance_ohm) override;
+  void open_all() override;
+
+ private:
+  relay::ParasiticLoad& bank_;
+};
+
+// Advances hilstand-sim's virtual clock by one tick per wait ("hilstand.sim"
+// Advance_s), so a run goes as fast as the machine allows and replays identically.
+class SimVirtualPacer : public Pacer {
+ public:
+  SimVirtualPacer(macnet::MacNetClient& client, VirtualClock& clock, std::chrono::nanoseconds period)
+      : client_(client), clock_(clock), period_(period) {}
+  std::chrono::nanoseconds wait_for_tick(long tick) override;
+  bool real_time() const override { return false; }
+
+ private:
+  macnet::MacNetClient& client_;
+  VirtualClock& clock_;
+  std::chrono::nanoseconds period_;
+};
+
+}  // namespace hilstand

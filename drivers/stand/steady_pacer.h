@@ -1,0 +1,31 @@
+#pragma once
+// Real-time pacing of the 10 Hz loop on the steady clock: tick k starts at
+// start + k * period, however long the previous tick took, so lateness never
+// accumulates. A late tick is not skipped: it runs at once and its lateness is
+// returned for the record.
+
+#include <chrono>
+#include <thread>
+
+#include "runner/stand.h"
+
+namespace hilstand {
+
+class SteadyPacer : public Pacer {
+ public:
+  explicit SteadyPacer(std::chrono::nanoseconds period) : period_(period), start_(std::chrono::steady_clock::now()) {}
+
+  std::chrono::nanoseconds wait_for_tick(long tick) override {
+    const auto due = start_ + tick * period_;
+    std::this_thread::sleep_until(due);
+    const auto late = std::chrono::steady_clock::now() - due;
+    return late.count() > 0 ? late : std::chrono::nanoseconds(0);
+  }
+  bool real_time() const override { return true; }
+
+ private:
+  std::chrono::nanoseconds period_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace hilstand
