@@ -15,5 +15,6 @@ void add_simulate(CLI::App& app, int& exit_code);
 void add_report(CLI::App& app, int& exit_code);  // report and metrics
 void add_estimate(CLI::App& app, int& exit_code);
 void add_profile(CLI::App& app, int& exit_code);
+void add_probe(CLI::App& app, int& exit_code);
 
 }  // namespace hilstand::cli
