@@ -1,0 +1,720 @@
+#include "experiments/experiment.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "common/error.h"
+#include "common/table.h"
+
+namespace hilstand::experiments {
+namespace fs = std::filesystem;
+namespace {
+
+std::optional<std::string> read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  std::ostringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+std::string indent(const std::string& text) {
+  std::string out = "  ";
+  for (char c : text) {
+    out += c;
+    if (c == '\n') out += "  ";
+  }
+  return out;
+}
+
+std::string join_diagnostics(const std::vector<Diagnostic>& ds) {
+  std::string s;
+  for (const auto& d : ds) {
+    if (!s.empty()) s += '\n';
+    s += d.format();
+  }
+  return s;
+}
+
+// What every section reader shares: the TOML reader that collects problems,
+// the directory paths are relative to, and problems found in other files.
+class Reader {
+ public:
+  Reader(TomlReader& r, const std::string& path) : r_(r), dir_(fs::path(path).parent_path()) {}
+
+  TomlReader& toml() { return r_; }
+  std::vector<Diagnostic>& extra() { return extra_; }
+
+  std::string resolve(const std::string& relative) const {
+    const fs::path p(relative);
+    return (p.is_absolute() ? p : dir_ / p).lexically_normal().string();
+  }
+
+  // A path key: resolved, and reported when the file does not exist.
+  std::optional<std::string> file(const toml::table& t, std::string_view key, std::string_view what,
+                                  bool required = true) {
+    const auto rel = r_.string(t, key, required);
+    if (!rel) return std::nullopt;
+    const std::string path = resolve(*rel);
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec)) {
+      r_.error(r_.node(t, key), fmt::format("'{}': {} '{}' does not exist (resolved to {}; paths are relative to "
+                                            "the directory of the file that names them)",
+                                            key, what, *rel, path));
+      return std::nullopt;
+    }
+    return path;
+  }
+
+  // A quantity that must satisfy `in_range`, described by `expected` in the message.
+  std::optional<double> quantity(const toml::table& t, std::string_view key, Dimension d, bool required,
+                                 const std::function<bool(double)>& in_range, std::string_view expected,
+                                 std::string_view si_unit) {
+    const auto v = r_.quantity(t, key, d, required);
+    if (v && !in_range(*v)) {
+      r_.error(r_.node(t, key), fmt::format("'{}' = {} {} is out of range: expected {}", key, *v, si_unit, expected));
+      return std::nullopt;
+    }
+    return v;
+  }
+
+  std::optional<double> number(const toml::table& t, std::string_view key, bool required,
+                               const std::function<bool(double)>& in_range, std::string_view expected) {
+    const auto v = r_.number(t, key, required);
+    if (v && !in_range(*v)) {
+      r_.error(r_.node(t, key), fmt::format("'{}' = {} is out of range: expected {}", key, *v, expected));
+      return std::nullopt;
+    }
+    return v;
+  }
+
+ private:
+  TomlReader& r_;
+  fs::path dir_;
+  std::vector<Diagnostic> extra_;
+};
+
+std::chrono::milliseconds to_ms(double seconds) {
+  return std::chrono::milliseconds(static_cast<std::int64_t>(std::llround(seconds * 1000.0)));
+}
+
+void read_header(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "experiment");
+  if (!t) return;
+  r.check_keys(*t, {"name", "description", "seed"}, "[experiment]");
+  e.name = r.string(*t, "name").value_or("");
+  if (r.node(*t, "name") && e.name.empty()) r.error(r.node(*t, "name"), "'name' must not be empty");
+  e.description = r.string(*t, "description", false).value_or("");
+  if (const auto seed = r.integer(*t, "seed")) {
+    if (*seed < 0) {
+      r.error(r.node(*t, "seed"), fmt::format("'seed' = {} is out of range: expected an integer >= 0", *seed));
+    } else {
+      e.seed = static_cast<std::uint64_t>(*seed);
+    }
+  }
+}
+
+void read_stand(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "stand");
+  if (!t) return;
+  r.check_keys(*t, {"rig", "channel", "cycler", "relays"}, "[stand]");
+  const bool has_rig = t->contains("rig");
+  const bool has_hw = t->contains("cycler") || t->contains("relays");
+  if (const auto ch = r.integer(*t, "channel")) {
+    if (*ch < 1 || *ch > 256) {
+      r.error(r.node(*t, "channel"), fmt::format("'channel' = {} is out of range: expected 1..256", *ch));
+    } else {
+      e.stand.channel = static_cast<int>(*ch);
+    }
+  }
+  if (has_rig && has_hw) {
+    r.error(r.node(*t, "rig"), "give either 'rig' (a simulated rig) or 'cycler' and 'relays' (hardware), not both");
+    return;
+  }
+  if (!has_rig && !has_hw) {
+    r.error(t->source(),
+            "missing the stand: 'rig' = a rig file for the simulated stand, or 'cycler' and 'relays' URIs for hardware");
+    return;
+  }
+  if (has_rig) {
+    e.stand.kind = StandSpec::Kind::kSimulatedRig;
+    if (auto rig = rd.file(*t, "rig", "rig file")) e.stand.rig_path = *rig;
+    return;
+  }
+  e.stand.kind = StandSpec::Kind::kHardware;
+  for (auto [key, field] : {std::pair{"cycler", &StandSpec::cycler_uri}, std::pair{"relays", &StandSpec::relay_uri}}) {
+    if (auto uri = r.string(*t, key)) {
+      if (uri->find("://") == std::string::npos) {
+        r.error(r.node(*t, key), fmt::format("'{}' = \"{}\" is not a URI: expected e.g. \"tcp://HOST:PORT\" or "
+                                             "\"serial:///dev/ttyUSB0\"",
+                                             key, *uri));
+      } else {
+        e.stand.*field = *uri;
+      }
+    }
+  }
+}
+
+void read_battery(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "battery");
+  if (!t) return;
+  r.check_keys(*t, {"initial_soc", "pack"}, "[battery]");
+  if (auto soc = rd.number(*t, "initial_soc", true, [](double v) { return v > 0 && v <= 1; }, "0 < initial_soc <= 1")) {
+    e.battery.initial_soc = *soc;
+  }
+  const toml::node* packs = r.node(*t, "pack");
+  if (!packs) {
+    r.error(t->source(), "missing [[battery.pack]]: one table per pack in series (file, optional q_max and R_s)");
+    return;
+  }
+  const toml::array* list = packs->as_array();
+  if (!list || !list->is_array_of_tables()) {
+    r.error(packs, "'pack' must be an array of tables: write each pack as [[battery.pack]]");
+    return;
+  }
+  if (list->empty() || list->size() > 2) {
+    r.error(packs, fmt::format("{} packs given: expected 1 or 2 [[battery.pack]] (the store records two pack "
+                               "voltages)",
+                               list->size()));
+  }
+  for (const auto& node : *list) {
+    const toml::table& p = *node.as_table();
+    r.check_keys(p, {"file", "q_max", "R_s"}, "[[battery.pack]]");
+    PackSpec spec;
+    const auto file = rd.file(p, "file", "battery parameter file");
+    spec.overrides.q_max_c = rd.quantity(p, "q_max", Dimension::kCharge, false, [](double v) { return v > 0; },
+                                         "a positive charge", "C");
+    spec.overrides.R_s_ohm = rd.quantity(p, "R_s", Dimension::kResistance, false, [](double v) { return v > 0; },
+                                         "a positive resistance", "ohm");
+    if (file) {
+      spec.battery_path = *file;
+      try {
+        const BatteryFile battery = load_battery_file(*file);
+        spec.params = apply_overrides(battery.params, spec.overrides);
+        for (const std::string& problem : check_params(spec.params)) {
+          r.error(p.source(), fmt::format("with this pack's overrides: {}", problem));
+        }
+      } catch (const InputError& err) {
+        r.error(r.node(p, "file"), fmt::format("battery file '{}' could not be loaded:\n{}", *file, indent(err.what())));
+      }
+    }
+    e.battery.packs.push_back(std::move(spec));
+  }
+}
+
+void read_safety(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "safety");
+  if (!t) return;
+  r.check_keys(*t, {"pack_min_voltage", "pack_max_voltage", "max_discharge_current", "max_charge_current", "watchdog"},
+               "[safety]");
+  auto positive = [](double v) { return v > 0; };
+  const auto vmin = rd.quantity(*t, "pack_min_voltage", Dimension::kVoltage, true, positive, "a positive voltage", "V");
+  const auto vmax = rd.quantity(*t, "pack_max_voltage", Dimension::kVoltage, true, positive, "a positive voltage", "V");
+  if (vmin && vmax && *vmin >= *vmax) {
+    r.error(r.node(*t, "pack_min_voltage"),
+            fmt::format("'pack_min_voltage' ({} V) must be below 'pack_max_voltage' ({} V)", *vmin, *vmax));
+  }
+  const auto idis = rd.quantity(*t, "max_discharge_current", Dimension::kCurrent, true, positive,
+                                "a positive current", "A");
+  const auto ichg = rd.quantity(*t, "max_charge_current", Dimension::kCurrent, true,
+                                [](double v) { return v >= 0; }, "0 or a positive current (0: no charging)", "A");
+  const auto wd = rd.quantity(*t, "watchdog", Dimension::kTime, true, [](double v) { return v >= 0.2 && v <= 60; },
+                              "0.2 s to 60 s (the cycler stops on its own when no command comes for this long)", "s");
+  e.safety.pack_min_voltage_v = vmin.value_or(0);
+  e.safety.pack_max_voltage_v = vmax.value_or(0);
+  e.safety.max_discharge_current_a = idis.value_or(0);
+  e.safety.max_charge_current_a = ichg.value_or(0);
+  if (wd) e.safety.watchdog = to_ms(*wd);
+}
+
+void read_prognoser(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "prognoser");
+  if (!t) return;
+  r.check_keys(*t, {"prediction_interval", "load_bound_fraction", "detection_threshold"}, "[prognoser]");
+  if (auto v = rd.quantity(*t, "prediction_interval", Dimension::kTime, true,
+                           [](double x) { return x >= 0.1 && x <= 3600; }, "0.1 s (one sample) to 1 h", "s")) {
+    e.prognoser.prediction_interval = to_ms(*v);
+  }
+  if (auto v = rd.number(*t, "load_bound_fraction", true, [](double x) { return x >= 0 && x < 1; },
+                         "a fraction 0 <= f < 1 (0.3: the paper's +-30 %)")) {
+    e.prognoser.load_bound_fraction = *v;
+  }
+  if (auto v = rd.quantity(*t, "detection_threshold", Dimension::kCurrent, true, [](double x) { return x > 0; },
+                           "a positive parasitic current", "A")) {
+    e.prognoser.detection_threshold_a = *v;
+  }
+}
+
+void read_metadata(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "metadata", false);
+  if (!t) return;
+  for (auto&& [k, v] : *t) {
+    const std::string key(k.str());
+    if (key == "pack_serials") {
+      const auto* arr = v.as_array();
+      if (!arr || !std::all_of(arr->begin(), arr->end(), [](const toml::node& n) { return n.is_string(); })) {
+        r.error(&v, "'pack_serials' must be an array of strings, one per pack, B1 first");
+        continue;
+      }
+      for (const auto& n : *arr) e.metadata.pack_serials.push_back(n.as_string()->get());
+    } else if (!v.is_string()) {
+      r.error(&v, fmt::format("metadata '{}' must be a string (metadata is free text)", key));
+    } else if (key == "operator") {
+      e.metadata.operator_name = v.as_string()->get();
+    } else if (key == "notes") {
+      e.metadata.notes = v.as_string()->get();
+    } else {
+      e.metadata.extra[key] = v.as_string()->get();
+    }
+  }
+}
+
+// The profile and everything checked against it: the current limits and the parasitic schedule.
+void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& profile_ok) {
+  TomlReader& r = rd.toml();
+  profile_ok = false;
+  const auto* t = r.table(root, "profile");
+  if (!t) return;
+  r.check_keys(*t, {"current"}, "[profile]");
+  const auto path = rd.file(*t, "current", "current profile");
+  if (!path) return;
+  e.profile_path = *path;
+  NumericTable table;
+  try {
+    table = read_numeric_table(*path);
+    e.profile = profile_from_table(table);
+  } catch (const InputError& err) {
+    r.error(r.node(*t, "current"), fmt::format("current profile '{}' could not be loaded:\n{}", *path, indent(err.what())));
+    return;
+  }
+  if (e.profile.kind != LoadProfile::Kind::kCurrent) {
+    r.error(r.node(*t, "current"), fmt::format("'{}' is a power profile (power_w); the cycler replays current: give "
+                                               "a profile with a current_a column",
+                                               *path));
+    return;
+  }
+  profile_ok = true;
+}
+
+void check_profile_limits(Reader& rd, const toml::table& root, const Experiment& e) {
+  const SafetyLimits& s = e.safety;
+  if (s.max_discharge_current_a <= 0) return;  // limits not read; already reported
+  const NumericTable table = read_numeric_table(e.profile_path);
+  const std::size_t col = table.require_column("current_a");
+  int over = 0, under = 0;
+  for (std::size_t i = 0; i < table.rows.size(); ++i) {
+    const double i_a = table.rows[i][col];
+    const bool too_high = i_a > s.max_discharge_current_a;
+    const bool too_low = i_a < -s.max_charge_current_a;
+    if (!too_high && !too_low) continue;
+    int& n = too_high ? over : under;
+    if (n++ == 0) {
+      rd.extra().push_back(
+          {e.profile_path, table.row_lines[i], static_cast<std::int64_t>(col + 1),
+           too_high ? fmt::format("current_a = {} A exceeds the experiment's max_discharge_current of {} A "
+                                  "([safety] in {}); lower the profile or raise the limit if the packs allow it",
+                                  i_a, s.max_discharge_current_a, e.path)
+                    : fmt::format("current_a = {} A charges beyond the experiment's max_charge_current of {} A "
+                                  "([safety] in {})",
+                                  i_a, s.max_charge_current_a, e.path)});
+    }
+  }
+  auto more = [&](int n, std::string_view what) {
+    if (n > 1) {
+      rd.extra().push_back({e.profile_path, 0, 0, fmt::format("{} more samples {} (the first is reported above)",
+                                                              n - 1, what)});
+    }
+  };
+  more(over, "exceed max_discharge_current");
+  more(under, "exceed max_charge_current");
+  (void)root;
+}
+
+void read_parasitic(Reader& rd, const toml::table& root, Experiment& e, bool profile_ok) {
+  TomlReader& r = rd.toml();
+  const toml::node* n = r.node(root, "parasitic");
+  if (!n) return;  // no parasitic load: the nominal case
+  const toml::array* list = n->as_array();
+  if (!list || !list->is_array_of_tables()) {
+    r.error(n, "'parasitic' must be an array of tables: write each event as [[parasitic]] with 'at' and 'resistance'");
+    return;
+  }
+  struct Placed {
+    ParasiticEvent event;
+    const toml::table* table;
+  };
+  std::vector<Placed> events;
+  for (const auto& node : *list) {
+    const toml::table& p = *node.as_table();
+    r.check_keys(p, {"at", "resistance", "until"}, "[[parasitic]]");
+    const auto at = rd.quantity(p, "at", Dimension::kTime, true, [](double v) { return v >= 0; }, "a time >= 0 s", "s");
+    const auto res = rd.quantity(p, "resistance", Dimension::kResistance, true, [](double v) { return v > 0; },
+                                 "a positive resistance", "ohm");
+    const auto until = rd.quantity(p, "until", Dimension::kTime, false, [](double v) { return v > 0; },
+                                   "a time > 0 s", "s");
+    if (!at || !res || (p.contains("until") && !until)) continue;
+    if (until && *until <= *at) {
+      r.error(r.node(p, "until"), fmt::format("'until' ({} s) must be after 'at' ({} s)", *until, *at));
+      continue;
+    }
+    if (profile_ok && *at >= e.profile.end_s()) {
+      r.error(r.node(p, "at"), fmt::format("the parasitic load connects at {} s, after the profile ends at {} s "
+                                           "({}): it would never be switched in",
+                                           *at, e.profile.end_s(), e.profile_path));
+      continue;
+    }
+    events.push_back({{*at, *res, until}, &p});
+  }
+  std::stable_sort(events.begin(), events.end(),
+                   [](const Placed& a, const Placed& b) { return a.event.at_s < b.event.at_s; });
+  for (std::size_t i = 1; i < events.size(); ++i) {
+    const ParasiticEvent& prev = events[i - 1].event;
+    if (!prev.until_s || *prev.until_s > events[i].event.at_s) {
+      r.error(r.node(*events[i].table, "at"),
+              fmt::format("this parasitic event at {} s overlaps the one at {} s, which is still connected; give the "
+                          "earlier one an 'until' at or before {} s",
+                          events[i].event.at_s, prev.at_s, events[i].event.at_s));
+    }
+  }
+  for (const auto& p : events) e.parasitic.push_back(p.event);
+}
+
+void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* t = r.table(root, "flight_plan");
+  if (!t) return;
+  r.check_keys(*t, {"file"}, "[flight_plan]");
+  const auto path = rd.file(*t, "file", "flight plan");
+  if (!path) return;
+  e.flight_plan_path = *path;
+  TomlReader plan(*path);
+  if (!plan.ok()) {
+    r.error(r.node(*t, "file"), fmt::format("flight plan '{}' is not valid TOML:\n{}", *path,
+                                            indent(join_diagnostics(plan.diagnostics()))));
+  }
+}
+
+// The rig must have the channel named and as many packs on it as the battery models.
+void check_rig(Reader& rd, const toml::table& root, const Experiment& e) {
+  if (e.stand.kind != StandSpec::Kind::kSimulatedRig || e.stand.rig_path.empty()) return;
+  TomlReader& r = rd.toml();
+  const toml::table& stand = *root.get_as<toml::table>("stand");
+  TomlReader rig(e.stand.rig_path);
+  if (!rig.ok()) {
+    r.error(r.node(stand, "rig"), fmt::format("rig file '{}' is not valid TOML:\n{}", e.stand.rig_path,
+                                              indent(join_diagnostics(rig.diagnostics()))));
+    return;
+  }
+  const toml::array* channels = rig.root().get_as<toml::array>("channel");
+  if (!channels) return;  // a rig format without [[channel]]: the simulator checks it
+  if (static_cast<std::size_t>(e.stand.channel) > channels->size()) {
+    r.error(r.node(stand, "channel"), fmt::format("'channel' = {}, but rig '{}' has {} channel(s)", e.stand.channel,
+                                                  e.stand.rig_path, channels->size()));
+    return;
+  }
+  const toml::table* channel = (*channels)[static_cast<std::size_t>(e.stand.channel - 1)].as_table();
+  const toml::array* packs = channel ? channel->get_as<toml::array>("pack") : nullptr;
+  if (packs && !e.battery.packs.empty() && packs->size() != e.battery.packs.size()) {
+    const toml::table* battery = root.get_as<toml::table>("battery");
+    r.error(battery ? battery->source() : stand.source(),
+            fmt::format("the experiment models {} pack(s), but channel {} of rig '{}' has {}", e.battery.packs.size(),
+                        e.stand.channel, e.stand.rig_path, packs->size()));
+  }
+}
+
+}  // namespace
+
+Loaded<Experiment> parse_experiment(const std::string& path, std::string_view text) {
+  TomlReader r(path, text);
+  Loaded<Experiment> out;
+  if (!r.ok()) {
+    out.diagnostics = r.diagnostics();
+    return out;
+  }
+  Reader rd(r, path);
+  Experiment e;
+  e.path = path;
+  e.text = std::string(text);
+  const toml::table& root = r.root();
+  r.check_keys(root,
+               {"experiment", "stand", "battery", "profile", "flight_plan", "parasitic", "safety", "prognoser",
+                "metadata"},
+               "the experiment file");
+  read_header(rd, root, e);
+  read_stand(rd, root, e);
+  read_battery(rd, root, e);
+  bool profile_ok = false;
+  read_profile(rd, root, e, profile_ok);
+  read_flight_plan(rd, root, e);
+  read_safety(rd, root, e);
+  read_prognoser(rd, root, e);
+  read_parasitic(rd, root, e, profile_ok);
+  read_metadata(rd, root, e);
+  if (profile_ok) check_profile_limits(rd, root, e);
+  check_rig(rd, root, e);
+  out.diagnostics = r.diagnostics();
+  out.diagnostics.insert(out.diagnostics.end(), rd.extra().begin(), rd.extra().end());
+  if (out.diagnostics.empty()) out.value = std::move(e);
+  return out;
+}
+
+Loaded<Experiment> read_experiment(const std::string& path) {
+  const auto text = read_text(path);
+  if (!text) return {std::nullopt, {{path, 0, 0, "cannot open the experiment file for reading"}}};
+  return parse_experiment(path, *text);
+}
+
+namespace {
+
+std::string number_text(double v) { return fmt::format("{}", v); }
+
+// One run per value of the single varied setting, derived from the base experiment.
+void read_variations(TomlReader& r, const toml::table& vary, const Experiment& base, Campaign& c) {
+  r.check_keys(vary, {"parasitic_resistance", "parasitic_at", "parasitic_until", "initial_soc", "seed"},
+               "[campaign.vary]");
+  const char* lists[] = {"parasitic_resistance", "initial_soc", "seed"};
+  int given = 0;
+  for (const char* k : lists) given += vary.contains(k) ? 1 : 0;
+  if (given != 1) {
+    r.error(vary.source(), "[campaign.vary] needs exactly one of: parasitic_resistance, initial_soc, seed (a list of "
+                           "values, one run each)");
+    return;
+  }
+  auto values = [&](const char* key) -> const toml::array* {
+    const toml::node* n = r.node(vary, key);
+    if (!n) return nullptr;
+    const toml::array* a = n->as_array();
+    if (!a || a->empty()) {
+      r.error(n, fmt::format("'{}' must be a non-empty list of values, one run each", key));
+      return nullptr;
+    }
+    return a;
+  };
+  if (const toml::array* a = values("parasitic_resistance")) {
+    const auto at = r.quantity(vary, "parasitic_at", Dimension::kTime, true);
+    const auto until = r.quantity(vary, "parasitic_until", Dimension::kTime, false);
+    if (at && (*at < 0 || *at >= base.profile.end_s())) {
+      r.error(r.node(vary, "parasitic_at"), fmt::format("'parasitic_at' = {} s must be within the base experiment's "
+                                                        "profile, 0 to {} s",
+                                                        *at, base.profile.end_s()));
+      return;
+    }
+    if (until && at && *until <= *at) {
+      r.error(r.node(vary, "parasitic_until"), "'parasitic_until' must be after 'parasitic_at'");
+      return;
+    }
+    for (const auto& n : *a) {
+      Experiment e = base;
+      e.parasitic.clear();
+      if (n.is_string() && n.as_string()->get() == "none") {
+        e.name = base.name + "-no-rp";
+        e.variation = "parasitic_resistance = none";
+      } else if (const toml::table* q = n.as_table()) {
+        toml::table holder;
+        holder.insert("v", *q);
+        const auto ohm = r.quantity(holder, "v", Dimension::kResistance, true);
+        if (!ohm) {
+          r.error(&n, "each value must be \"none\" or { value = <number>, unit = \"ohm\" }");
+          continue;
+        }
+        if (*ohm <= 0) {
+          r.error(&n, fmt::format("resistance {} ohm is out of range: expected a positive resistance", *ohm));
+          continue;
+        }
+        if (!at) continue;
+        e.parasitic.push_back({*at, *ohm, until});
+        e.name = fmt::format("{}-rp{}", base.name, number_text(*ohm));
+        e.variation = fmt::format("parasitic_resistance = {} ohm at {} s", number_text(*ohm), number_text(*at));
+      } else {
+        r.error(&n, "each value must be \"none\" or { value = <number>, unit = \"ohm\" }");
+        continue;
+      }
+      c.experiments.push_back(std::move(e));
+    }
+  } else if (const toml::array* a2 = values("initial_soc")) {
+    for (const auto& n : *a2) {
+      const auto v = n.value<double>();
+      if (!v || !(*v > 0 && *v <= 1)) {
+        r.error(&n, "each initial_soc must be a number, 0 < initial_soc <= 1");
+        continue;
+      }
+      Experiment e = base;
+      e.battery.initial_soc = *v;
+      e.name = fmt::format("{}-soc{}", base.name, number_text(*v));
+      e.variation = fmt::format("initial_soc = {}", number_text(*v));
+      c.experiments.push_back(std::move(e));
+    }
+  } else if (const toml::array* a3 = values("seed")) {
+    for (const auto& n : *a3) {
+      const auto v = n.value_exact<std::int64_t>();
+      if (!v || *v < 0) {
+        r.error(&n, "each seed must be an integer >= 0");
+        continue;
+      }
+      Experiment e = base;
+      e.seed = static_cast<std::uint64_t>(*v);
+      e.name = fmt::format("{}-seed{}", base.name, *v);
+      e.variation = fmt::format("seed = {}", *v);
+      c.experiments.push_back(std::move(e));
+    }
+  }
+}
+
+}  // namespace
+
+Loaded<Campaign> read_plan(const std::string& path) {
+  Loaded<Campaign> out;
+  const auto text = read_text(path);
+  if (!text) {
+    out.diagnostics.push_back({path, 0, 0, "cannot open the file for reading"});
+    return out;
+  }
+  TomlReader r(path, *text);
+  if (!r.ok()) {
+    out.diagnostics = r.diagnostics();
+    return out;
+  }
+  const toml::table& root = r.root();
+  if (!root.contains("campaign")) {
+    if (!root.contains("experiment")) {
+      out.diagnostics.push_back(
+          {path, 1, 1, "neither an experiment ([experiment] table) nor a campaign ([campaign] table)"});
+      return out;
+    }
+    auto e = parse_experiment(path, *text);
+    out.diagnostics = std::move(e.diagnostics);
+    if (e.value) {
+      Campaign c;
+      c.path = path;
+      c.text = *text;
+      c.name = e.value->name;
+      c.description = e.value->description;
+      c.single_experiment = true;
+      c.experiments.push_back(std::move(*e.value));
+      out.value = std::move(c);
+    }
+    return out;
+  }
+  Reader rd(r, path);
+  Campaign c;
+  c.path = path;
+  c.text = *text;
+  r.check_keys(root, {"campaign"}, "the campaign file");
+  std::vector<Diagnostic> nested;
+  if (const auto* t = r.table(root, "campaign")) {
+    r.check_keys(*t, {"name", "description", "experiments", "base", "vary"}, "[campaign]");
+    c.name = r.string(*t, "name").value_or("");
+    c.description = r.string(*t, "description", false).value_or("");
+    const bool listed = t->contains("experiments");
+    const bool based = t->contains("base") || t->contains("vary");
+    if (listed == based) {
+      r.error(t->source(), "give either 'experiments' (a list of experiment files) or 'base' and [campaign.vary] "
+                           "(one experiment and the values to vary)");
+    } else if (listed) {
+      const toml::node* n = r.node(*t, "experiments");
+      const toml::array* list = n->as_array();
+      if (!list || list->empty()) {
+        r.error(n, "'experiments' must be a non-empty list of experiment file paths");
+      } else {
+        for (const auto& item : *list) {
+          if (!item.is_string()) {
+            r.error(&item, "each entry of 'experiments' must be a path (a string)");
+            continue;
+          }
+          const std::string file = rd.resolve(item.as_string()->get());
+          std::error_code ec;
+          if (!fs::is_regular_file(file, ec)) {
+            r.error(&item, fmt::format("experiment file '{}' does not exist (resolved to {})",
+                                       item.as_string()->get(), file));
+            continue;
+          }
+          auto e = read_experiment(file);
+          nested.insert(nested.end(), e.diagnostics.begin(), e.diagnostics.end());
+          if (e.value) c.experiments.push_back(std::move(*e.value));
+        }
+      }
+    } else {
+      const auto base_path = rd.file(*t, "base", "base experiment");
+      const auto* vary = r.table(*t, "vary");
+      if (base_path) {
+        auto base = read_experiment(*base_path);
+        nested.insert(nested.end(), base.diagnostics.begin(), base.diagnostics.end());
+        if (base.value && vary) read_variations(r, *vary, *base.value, c);
+      }
+    }
+  }
+  out.diagnostics = r.diagnostics();
+  out.diagnostics.insert(out.diagnostics.end(), nested.begin(), nested.end());
+  if (out.diagnostics.empty()) out.value = std::move(c);
+  return out;
+}
+
+Campaign load_plan(const std::string& path) {
+  auto loaded = read_plan(path);
+  if (!loaded.ok()) throw InputError(join_diagnostics(loaded.diagnostics));
+  return std::move(*loaded.value);
+}
+
+std::string settings_json(const Experiment& e) {
+  using nlohmann::ordered_json;
+  ordered_json j;
+  j["name"] = e.name;
+  j["description"] = e.description;
+  j["variation"] = e.variation;
+  j["seed"] = e.seed;
+  ordered_json stand;
+  stand["kind"] = e.stand.kind == StandSpec::Kind::kSimulatedRig ? "simulated_rig" : "hardware";
+  stand["rig_path"] = e.stand.rig_path;
+  stand["channel"] = e.stand.channel;
+  stand["cycler_uri"] = e.stand.cycler_uri;
+  stand["relay_uri"] = e.stand.relay_uri;
+  j["stand"] = stand;
+  ordered_json packs = ordered_json::array();
+  for (const PackSpec& p : e.battery.packs) {
+    packs.push_back({{"battery_path", p.battery_path},
+                     {"q_max_c", p.params.q_max_c},
+                     {"R_s_ohm", p.params.R_s_ohm},
+                     {"q_max_override", p.overrides.q_max_c.has_value()},
+                     {"R_s_override", p.overrides.R_s_ohm.has_value()}});
+  }
+  j["battery"] = {{"initial_soc", e.battery.initial_soc}, {"packs", packs}};
+  j["profile_path"] = e.profile_path;
+  j["profile_end_s"] = e.profile.time_s.empty() ? 0.0 : e.profile.end_s();
+  j["flight_plan_path"] = e.flight_plan_path;
+  ordered_json parasitic = ordered_json::array();
+  for (const ParasiticEvent& p : e.parasitic) {
+    ordered_json ev = {{"at_s", p.at_s}, {"resistance_ohm", p.resistance_ohm}};
+    ev["until_s"] = p.until_s ? ordered_json(*p.until_s) : ordered_json(nullptr);
+    parasitic.push_back(ev);
+  }
+  j["parasitic"] = parasitic;
+  j["safety"] = {{"pack_min_voltage_v", e.safety.pack_min_voltage_v},
+                 {"pack_max_voltage_v", e.safety.pack_max_voltage_v},
+                 {"max_discharge_current_a", e.safety.max_discharge_current_a},
+                 {"max_charge_current_a", e.safety.max_charge_current_a},
+                 {"watchdog_s", e.safety.watchdog.count() / 1000.0}};
+  j["prognoser"] = {{"prediction_interval_s", e.prognoser.prediction_interval.count() / 1000.0},
+                    {"load_bound_fraction", e.prognoser.load_bound_fraction},
+                    {"detection_threshold_a", e.prognoser.detection_threshold_a}};
+  ordered_json meta = {{"operator", e.metadata.operator_name},
+                       {"pack_serials", e.metadata.pack_serials},
+                       {"notes", e.metadata.notes}};
+  for (const auto& [k, v] : e.metadata.extra) meta[k] = v;
+  j["metadata"] = meta;
+  return j.dump();
+}
+
+}  // namespace hilstand::experiments

@@ -1,0 +1,115 @@
+#pragma once
+// Experiment and campaign files (experiments/*.toml; reference in README.md
+// beside this file). Reading one checks everything that can be checked before
+// a stand is touched, and reports every problem at once with file, line,
+// column and what was expected. The result is plain value structs, SI units,
+// paths resolved against the file that names them.
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "common/toml_reader.h"
+#include "model/battery_file.h"
+#include "model/battery_model.h"
+#include "model/load_profile.h"
+
+namespace hilstand::experiments {
+
+struct StandSpec {
+  enum class Kind { kSimulatedRig, kHardware };
+  Kind kind = Kind::kSimulatedRig;
+  std::string rig_path;    // kSimulatedRig: the rig file; hilstand starts hilstand-sim on it
+  int channel = 1;         // the rig's or the cycler's channel, 1-based
+  std::string cycler_uri;  // kHardware: e.g. "tcp://192.168.1.20:57570" (or a running hilstand-sim)
+  std::string relay_uri;   // kHardware: e.g. "serial:///dev/ttyUSB0?baud=9600"
+};
+
+struct PackSpec {
+  std::string battery_path;  // the parameter file
+  PackOverrides overrides;   // as written in the experiment
+  BatteryParams params;      // the file's parameters with the overrides applied
+};
+
+struct BatterySpec {
+  double initial_soc = 1.0;
+  std::vector<PackSpec> packs;  // in series, B1 first; 1 or 2
+};
+
+// A resistance across the string from at_s until until_s (or the end of the run).
+struct ParasiticEvent {
+  double at_s = 0;
+  double resistance_ohm = 0;
+  std::optional<double> until_s;
+};
+
+struct SafetyLimits {
+  double pack_min_voltage_v = 0;  // software cut-off per pack, and the cycler's minimum (per string: x packs)
+  double pack_max_voltage_v = 0;
+  double max_discharge_current_a = 0;
+  double max_charge_current_a = 0;
+  std::chrono::milliseconds watchdog{0};  // the cycler's direct-mode watchdog
+};
+
+struct PrognoserSettings {
+  std::chrono::milliseconds prediction_interval{0};
+  double load_bound_fraction = 0.3;  // the +-30 % demand bounds of Section 4.1
+  double detection_threshold_a = 0;  // parasitic current that counts as a detection
+};
+
+struct Metadata {
+  std::string operator_name;
+  std::vector<std::string> pack_serials;
+  std::string notes;
+  std::map<std::string, std::string> extra;  // any other string key, kept as written
+};
+
+struct Experiment {
+  std::string path;  // the file, as given
+  std::string text;  // its contents, recorded with each run
+  std::string name;
+  std::string description;
+  std::uint64_t seed = 0;
+  StandSpec stand;
+  BatterySpec battery;
+  std::string profile_path;
+  LoadProfile profile;  // loaded and checked against the safety limits
+  std::string flight_plan_path;
+  std::vector<ParasiticEvent> parasitic;  // sorted by at_s, not overlapping
+  SafetyLimits safety;
+  PrognoserSettings prognoser;
+  Metadata metadata;
+  std::string variation;  // set for a run a campaign derived from its base, e.g. "parasitic_resistance = 10 ohm"
+};
+
+struct Campaign {
+  std::string path;
+  std::string text;
+  std::string name;
+  std::string description;
+  bool single_experiment = false;  // the file was an experiment, run as a campaign of one
+  std::vector<Experiment> experiments;  // in run order
+};
+
+template <typename T>
+struct Loaded {
+  std::optional<T> value;  // set only when there are no diagnostics
+  std::vector<Diagnostic> diagnostics;
+  bool ok() const { return diagnostics.empty(); }
+};
+
+Loaded<Experiment> read_experiment(const std::string& path);
+Loaded<Experiment> parse_experiment(const std::string& path, std::string_view text);
+// An experiment or a campaign file (told apart by its [experiment] or [campaign] table).
+Loaded<Campaign> read_plan(const std::string& path);
+// As read_plan, throwing InputError listing every diagnostic.
+Campaign load_plan(const std::string& path);
+
+// The resolved experiment as JSON, for the store's runs.settings_json.
+std::string settings_json(const Experiment& e);
+
+}  // namespace hilstand::experiments

@@ -1,0 +1,190 @@
+// hilstand runs / show / export / query: reading the results database. Every
+// connection is read-only, so these are safe while a run is writing.
+
+#include <fmt/format.h>
+
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "commands.h"
+#include "common/error.h"
+#include "store/results_reader.h"
+
+namespace hilstand::cli {
+namespace {
+
+using store::QueryResult;
+using store::ResultsReader;
+using store::RunSummary;
+using store::Value;
+
+constexpr const char* kDefaultDb = "results.db";
+
+Value opt(const std::optional<double>& v) { return v ? Value(*v) : Value(); }
+Value opt(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value(); }
+
+QueryResult runs_table(const std::vector<RunSummary>& runs) {
+  QueryResult r;
+  r.columns = {"id",         "campaign_id", "name",       "outcome",          "reason",
+               "started_at_utc", "duration_s", "final_soc", "first_unsafe_time_s", "rp_estimate_ohm"};
+  for (const auto& s : runs) {
+    r.rows.push_back({s.id, opt(s.campaign_id), s.name, s.outcome, s.reason, s.started_at_utc, opt(s.duration_s),
+                      opt(s.final_soc), opt(s.first_unsafe_time_s), opt(s.rp_estimate_ohm)});
+  }
+  return r;
+}
+
+void require_format(const std::string& format, std::initializer_list<std::string_view> allowed) {
+  for (auto a : allowed) {
+    if (format == a) return;
+  }
+  throw InputError(fmt::format("--format {}: expected one of {}", format, fmt::join(allowed, ", ")));
+}
+
+void write(const QueryResult& r, const std::string& format) {
+  if (format == "json") {
+    store::write_json(r, std::cout);
+  } else if (format == "csv") {
+    store::write_csv(r, std::cout);
+  } else {
+    store::write_table(r, std::cout);
+  }
+}
+
+// Store errors on the read side are bad input (a wrong --db, a bad query): exit 2.
+template <typename F>
+int reading(const std::string& db, F&& f) {
+  try {
+    ResultsReader reader(db);
+    return f(reader);
+  } catch (const store::StoreError& e) {
+    fmt::print(stderr, "hilstand: {}\n", e.what());
+    return kExitBadInput;
+  }
+}
+
+std::string or_dash(const std::optional<double>& v, std::string_view unit = "") {
+  return v ? fmt::format("{:.6g}{}", *v, unit) : std::string("-");
+}
+
+}  // namespace
+
+void add_runs(CLI::App& app, int& exit_code) {
+  struct Args {
+    std::string db = kDefaultDb;
+    std::string format = "table";
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand("runs", "List the runs in a results database");
+  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->add_option("--format", a->format, "table or json");
+  cmd->callback([a, &exit_code] {
+    require_format(a->format, {"table", "json"});
+    exit_code = reading(a->db, [&](ResultsReader& reader) {
+      const auto runs = reader.list_runs();
+      if (a->format == "json") {
+        store::write_json(runs_table(runs), std::cout);
+      } else if (runs.empty()) {
+        fmt::print("no runs in {}\n", a->db);
+      } else {
+        store::write_table(runs_table(runs), std::cout);
+      }
+      return kExitOk;
+    });
+  });
+}
+
+void add_show(CLI::App& app, int& exit_code) {
+  struct Args {
+    std::string db = kDefaultDb;
+    std::int64_t run = 0;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand("show", "Show one run: header, summary, row counts and events");
+  cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
+  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->callback([a, &exit_code] {
+    exit_code = reading(a->db, [&](ResultsReader& reader) {
+      const auto d = reader.show_run(a->run);
+      if (!d) {
+        fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, a->db, a->db);
+        return kExitBadInput;
+      }
+      const RunSummary& s = d->summary;
+      fmt::print("run {}: {}\n", s.id, s.name);
+      if (s.campaign_id) fmt::print("  campaign          {} (position {})\n", *s.campaign_id, s.campaign_position.value_or(0));
+      fmt::print("  outcome           {}{}\n", s.outcome, s.reason.empty() ? "" : " (" + s.reason + ")");
+      fmt::print("  started / ended   {} / {}\n", s.started_at_utc, s.ended_at_utc.empty() ? "-" : s.ended_at_utc);
+      fmt::print("  experiment        {} (sha256 {})\n", d->experiment_path, d->experiment_sha256);
+      fmt::print("  hilstand          {}\n  stand             {}\n", d->hilstand_version, d->stand_identity);
+      if (s.seed) fmt::print("  seed              {}\n", *s.seed);
+      fmt::print("  duration          {}\n", or_dash(s.duration_s, " s"));
+      fmt::print("  final SOC         {}\n", or_dash(s.final_soc));
+      fmt::print("  first unsafe      {}\n", or_dash(s.first_unsafe_time_s, " s"));
+      fmt::print("  first detection   {}\n", or_dash(s.first_detection_time_s, " s"));
+      fmt::print("  cut-off           {}\n", or_dash(s.cutoff_time_s, " s"));
+      fmt::print("  R_p estimate      {}\n", or_dash(s.rp_estimate_ohm, " ohm"));
+      fmt::print("  rows              {} samples, {} estimates, {} predictions, {} parasitic, {} events\n",
+                 s.sample_count, d->estimate_count, d->prediction_count, d->parasitic_count, d->event_count);
+      if (!d->events.rows.empty()) {
+        fmt::print("events:\n");
+        store::write_table(d->events, std::cout);
+      }
+      return kExitOk;
+    });
+  });
+}
+
+void add_export(CLI::App& app, int& exit_code) {
+  struct Args {
+    std::string db = kDefaultDb;
+    std::int64_t run = 0;
+    std::string table = "samples";
+    std::string format = "csv";
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand("export", "Write one table of one run as CSV or JSON to standard output");
+  cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
+  cmd->add_option("--table", a->table, "samples, events, estimates, predictions or parasitic");
+  cmd->add_option("--format", a->format, "csv or json");
+  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->callback([a, &exit_code] {
+    require_format(a->format, {"csv", "json"});
+    const auto table = store::parse_export_table(a->table);
+    if (!table) {
+      throw InputError(fmt::format("--table {}: expected samples, events, estimates, predictions or parasitic", a->table));
+    }
+    exit_code = reading(a->db, [&](ResultsReader& reader) {
+      if (!reader.show_run(a->run)) {
+        fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, a->db, a->db);
+        return kExitBadInput;
+      }
+      write(reader.export_table(a->run, *table), a->format);
+      return kExitOk;
+    });
+  });
+}
+
+void add_query(CLI::App& app, int& exit_code) {
+  struct Args {
+    std::string db = kDefaultDb;
+    std::string sql;
+    std::string format = "table";
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand(
+      "query", "Run one read-only SQL statement on the results database (tables and views: src/store/SCHEMA.md)");
+  cmd->add_option("SQL", a->sql, "One SQL statement, e.g. \"SELECT * FROM run_summary\"")->required();
+  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->add_option("--format", a->format, "table, csv or json");
+  cmd->callback([a, &exit_code] {
+    require_format(a->format, {"table", "csv", "json"});
+    exit_code = reading(a->db, [&](ResultsReader& reader) {
+      write(reader.query(a->sql), a->format);
+      return kExitOk;
+    });
+  });
+}
+
+}  // namespace hilstand::cli

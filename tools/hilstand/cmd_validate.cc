@@ -1,0 +1,65 @@
+// hilstand validate: check an experiment or campaign file before anything is
+// run, reporting every problem at once (file:line:column: what is expected).
+
+#include <fmt/format.h>
+
+#include <memory>
+
+#include "commands.h"
+#include "experiments/experiment.h"
+
+namespace hilstand::cli {
+namespace {
+
+std::string describe(const experiments::Experiment& e) {
+  using experiments::StandSpec;
+  std::string stand = e.stand.kind == StandSpec::Kind::kSimulatedRig
+                          ? fmt::format("simulated rig {} channel {}", e.stand.rig_path, e.stand.channel)
+                          : fmt::format("cycler {} channel {}, relays {}", e.stand.cycler_uri, e.stand.channel,
+                                        e.stand.relay_uri);
+  double peak_a = 0;
+  for (double v : e.profile.value) peak_a = std::max(peak_a, v);
+  std::string parasitic = "no parasitic load";
+  if (!e.parasitic.empty()) {
+    parasitic.clear();
+    for (const auto& p : e.parasitic) {
+      if (!parasitic.empty()) parasitic += ", ";
+      parasitic += fmt::format("{} ohm at {} s", p.resistance_ohm, p.at_s);
+      if (p.until_s) parasitic += fmt::format(" until {} s", *p.until_s);
+    }
+  }
+  return fmt::format("{}: {}; {} pack(s) from SOC {}; profile {:.1f} s, peak {:.1f} A; {}; cut-off {} V per pack",
+                     e.name, stand, e.battery.packs.size(), e.battery.initial_soc, e.profile.end_s() - e.profile.start_s(),
+                     peak_a, parasitic, e.safety.pack_min_voltage_v);
+}
+
+int run_validate(const std::string& path) {
+  const auto loaded = experiments::read_plan(path);
+  if (!loaded.ok()) {
+    for (const auto& d : loaded.diagnostics) fmt::print(stderr, "{}\n", d.format());
+    fmt::print(stderr, "{}: {} problem(s); fix them and validate again (nothing was run)\n", path,
+               loaded.diagnostics.size());
+    return kExitBadInput;
+  }
+  const auto& c = *loaded.value;
+  if (c.single_experiment) {
+    fmt::print("{}: valid experiment\n  {}\n", path, describe(c.experiments.front()));
+  } else {
+    fmt::print("{}: valid campaign '{}', {} run(s) in order:\n", path, c.name, c.experiments.size());
+    for (std::size_t i = 0; i < c.experiments.size(); ++i) {
+      fmt::print("  {}. {}\n", i + 1, describe(c.experiments[i]));
+    }
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void add_validate(CLI::App& app, int& exit_code) {
+  auto path = std::make_shared<std::string>();
+  CLI::App* cmd = app.add_subcommand("validate", "Check an experiment or campaign file; exit 0 when valid, 2 if not");
+  cmd->add_option("FILE", *path, "Experiment or campaign file (TOML)")->required();
+  cmd->callback([path, &exit_code] { exit_code = run_validate(*path); });
+}
+
+}  // namespace hilstand::cli
