@@ -13,6 +13,11 @@ inline constexpr int kExitBadInput = 2;   // bad file, argument or data; nothing
 
 void add_simulate(CLI::App& app, int& exit_code);
 void add_report(CLI::App& app, int& exit_code);  // report and metrics
+void add_validate(CLI::App& app, int& exit_code);
+void add_runs(CLI::App& app, int& exit_code);
+void add_show(CLI::App& app, int& exit_code);
+void add_export(CLI::App& app, int& exit_code);
+void add_query(CLI::App& app, int& exit_code);
 void add_estimate(CLI::App& app, int& exit_code);
 void add_profile(CLI::App& app, int& exit_code);
 void add_probe(CLI::App& app, int& exit_code);

@@ -17,6 +17,11 @@ int main(int argc, char** argv) {
   int exit_code = hilstand::cli::kExitOk;
   hilstand::cli::add_simulate(app, exit_code);
   hilstand::cli::add_report(app, exit_code);
+  hilstand::cli::add_validate(app, exit_code);
+  hilstand::cli::add_runs(app, exit_code);
+  hilstand::cli::add_show(app, exit_code);
+  hilstand::cli::add_export(app, exit_code);
+  hilstand::cli::add_query(app, exit_code);
   hilstand::cli::add_estimate(app, exit_code);
   hilstand::cli::add_profile(app, exit_code);
   hilstand::cli::add_probe(app, exit_code);
