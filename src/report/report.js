@@ -470,11 +470,13 @@
   if (D.runs.length > 1) overlaySection();
   D.runs.forEach(runSection);
 
-  // uPlot draws on the next frame; mark the page ready after it.
-  requestAnimationFrame(() => requestAnimationFrame(() => {
-    document.body.setAttribute('data-charts', charts.length);
+  // uPlot commits its first draw in a microtask queued when each chart was made;
+  // this one runs after them, so it times the page from navigation start to
+  // every chart drawn. The ready marker waits for a frame as well.
+  document.body.setAttribute('data-charts', charts.length);
+  queueMicrotask(() => {
     document.body.setAttribute('data-render-ms', Math.round(performance.now() - t0));
     document.body.setAttribute('data-load-ms', Math.round(performance.now()));
-    document.body.setAttribute('data-report-ready', '1');
-  }));
+  });
+  requestAnimationFrame(() => requestAnimationFrame(() => document.body.setAttribute('data-report-ready', '1')));
 })();

@@ -1,0 +1,142 @@
+// A report opened in headless Chromium (Debian's `chromium`, installed by
+// tools/setup-deps): every chart drew its data, and a screenshot is kept as a
+// test artefact in <build>/test-artefacts/report/.
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <regex>
+#include <sstream>
+
+#include "campaign_fixture.h"
+#include "report/html_report.h"
+#include "report/report_data.h"
+
+namespace hilstand::report {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string chromium_path() {
+  if (const char* env = std::getenv("HILSTAND_CHROMIUM")) return env;
+  for (const char* p : {"/usr/bin/chromium", "/usr/bin/chromium-browser"}) {
+    if (fs::exists(p)) return p;
+  }
+  return {};
+}
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Runs headless Chromium with a fresh profile and no network features; returns its exit status.
+int run_chromium(const std::string& chromium, const fs::path& profile, const std::string& args,
+                 const fs::path& stdout_path) {
+  const std::string cmd = fmt::format(
+      "timeout 120 '{}' --headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
+      "--disable-background-networking --disable-component-update --disable-sync --disable-extensions "
+      "--hide-scrollbars --user-data-dir='{}' {} > '{}' 2>'{}.stderr'",
+      chromium, profile.string(), args, stdout_path.string(), stdout_path.string());
+  return std::system(cmd.c_str());
+}
+
+struct Chart {
+  long points = -1, series = -1, ink = -1;
+};
+
+std::map<std::string, Chart> charts_in(const std::string& dom) {
+  std::map<std::string, Chart> out;
+  const std::regex div(R"(<div class="figure"[^>]*>)");
+  auto attr = [](const std::string& tag, const std::string& name) -> std::string {
+    std::smatch m;
+    if (std::regex_search(tag, m, std::regex(name + R"(="([^"]*)\")"))) return m[1];
+    return {};
+  };
+  for (auto it = std::sregex_iterator(dom.begin(), dom.end(), div); it != std::sregex_iterator(); ++it) {
+    const std::string tag = it->str();
+    Chart c;
+    const auto p = attr(tag, "data-points-drawn"), s = attr(tag, "data-series-drawn"), k = attr(tag, "data-ink-pixels");
+    if (!p.empty()) c.points = std::stol(p);
+    if (!s.empty()) c.series = std::stol(s);
+    if (!k.empty()) c.ink = std::stol(k);
+    out[attr(tag, "data-chart")] = c;
+  }
+  return out;
+}
+
+TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
+  const std::string chromium = chromium_path();
+  ASSERT_FALSE(chromium.empty()) << "Chromium is not installed: run tools/setup-deps (Debian package chromium) "
+                                    "or set HILSTAND_CHROMIUM to its path";
+  const fs::path artefacts = fs::path(HILSTAND_BINARY_DIR) / "test-artefacts" / "report";
+  fs::create_directories(artefacts);
+  const fs::path tmp = fs::temp_directory_path() / fmt::format("hilstand-browser-test-{}", ::getpid());
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+
+  testing::FixtureOptions o;
+  o.rp_ohm = {testing::kNoResistor, 1.0};
+  const std::string db = (tmp / "results.db").string();
+  const auto campaign = testing::write_fixture_campaign(db, HILSTAND_SOURCE_DIR, o);
+  const ReportData data = load_report_data(db, {{}, campaign.campaign_id});
+  const fs::path html = artefacts / "report.html";
+  {
+    std::ofstream out(html, std::ios::binary | std::ios::trunc);
+    write_html_report(data, {"hilstand browser test", "hilstand test"}, out);
+  }
+
+  const fs::path dom_path = artefacts / "report.dom.html";
+  ASSERT_EQ(run_chromium(chromium, tmp / "profile-dom",
+                         fmt::format("--virtual-time-budget=30000 --dump-dom 'file://{}?selftest'", html.string()),
+                         dom_path),
+            0)
+      << read_file(dom_path.string() + ".stderr");
+  const std::string dom = read_file(dom_path);
+  ASSERT_NE(dom.find("data-report-ready=\"1\""), std::string::npos)
+      << "the page's script did not finish; Chromium said:\n" << read_file(dom_path.string() + ".stderr");
+
+  const auto charts = charts_in(dom);
+  const auto n0 = static_cast<long>(campaign.sample_counts[0]), n1 = static_cast<long>(campaign.sample_counts[1]);
+  std::vector<std::string> expected = {"campaign-voltage", "campaign-soc", "campaign-pred-soc", "campaign-pred-eod",
+                                       "campaign-rp"};
+  for (auto id : campaign.run_ids) {
+    for (const char* c : {"voltage", "soc", "pred-soc", "pred-eod", "probability", "power", "energy",
+                          "parasitic-current"}) {
+      expected.push_back(fmt::format("run{}-{}", id, c));
+    }
+  }
+  expected.push_back(fmt::format("run{}-parasitic-resistance", campaign.run_ids[1]));
+  for (const auto& id : expected) {
+    auto it = charts.find(id);
+    ASSERT_NE(it, charts.end()) << "no chart " << id;
+    EXPECT_GT(it->second.points, 0) << id;
+    EXPECT_GT(it->second.series, 0) << id;
+    EXPECT_GT(it->second.ink, 100) << id << ": the canvas has (almost) nothing drawn on it";
+  }
+  EXPECT_EQ(charts.size(), expected.size());
+  // Every sample of both packs is drawn: no downsampling at this size.
+  EXPECT_EQ(charts.at(fmt::format("run{}-voltage", campaign.run_ids[0])).points, 2 * n0);
+  EXPECT_EQ(charts.at(fmt::format("run{}-voltage", campaign.run_ids[1])).points, 2 * n1);
+  EXPECT_EQ(charts.at("campaign-voltage").points, 2 * (n0 + n1));
+  EXPECT_EQ(charts.at(fmt::format("run{}-soc", campaign.run_ids[0])).points, 2 * 3 * n0);  // mean and +-2 sigma
+
+  const fs::path png = artefacts / "report.png";
+  fs::remove(png);
+  run_chromium(chromium, tmp / "profile-shot",
+               fmt::format("--virtual-time-budget=30000 --window-size=1300,2600 --screenshot='{}' 'file://{}'",
+                           png.string(), html.string()),
+               artefacts / "report.screenshot.log");
+  ASSERT_TRUE(fs::exists(png)) << read_file(artefacts / "report.screenshot.log.stderr");
+  EXPECT_GT(fs::file_size(png), 30000u) << "the screenshot is nearly empty";
+  fs::remove_all(tmp);
+}
+
+}  // namespace
+}  // namespace hilstand::report
