@@ -6,7 +6,7 @@
 namespace hilstand::sim {
 namespace {
 
-constexpr double kEpsilonS = 1e-9;  // set points exactly 100 ms apart are allowed
+constexpr double kEpsilonS = 1e-9;
 
 std::vector<BatteryParams> pack_params(const ChannelConfig& c) {
   std::vector<BatteryParams> p;
@@ -81,7 +81,9 @@ int SimChannel::start_direct(const DirectSetpoint& sp, const std::string& test_n
 
 int SimChannel::set_direct(const DirectSetpoint& sp, double now_s) {
   if (readings_.stat != stat::kActive) return direct_result::kNotActive;
-  if (last_command_s_ && now_s - *last_command_s_ < kThrottleS - kEpsilonS) return direct_result::kTooFast;
+  // The cycler counts 10 ms ticks: a gap of 99.9 ms usually spans 10 of them.
+  auto tick = [](double t_s) { return std::floor(t_s / kTickS + 1e-6); };
+  if (last_command_s_ && tick(now_s) - tick(*last_command_s_) < kThrottleTicks) return direct_result::kTooFast;
   if (sp.mode != 'C' && sp.mode != 'D' && sp.mode != 'R') return direct_result::kDirectNotActive;
   last_command_s_ = now_s;
   last_setpoint_s_ = now_s;

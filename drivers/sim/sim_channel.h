@@ -75,7 +75,9 @@ class SimChannel {
   // Largest current a set point may ask for; beyond it the set point is "out of range".
   static constexpr double kMaxCurrentA = 100.0;
   static constexpr double kMaxPowerW = 5000.0;
-  static constexpr double kThrottleS = 0.1;  // (6,8): at least 100 ms between commands
+  // (6,8): at least 100 ms (10 ticks of 10 ms) between commands.
+  static constexpr double kTickS = 0.01;
+  static constexpr double kThrottleTicks = 10;
 
   SimChannel(const ChannelConfig& config, const NoiseConfig& noise, std::uint64_t seed, double watchdog_s);
 
