@@ -126,9 +126,9 @@ void read_stand(Reader& rd, const toml::table& root, Experiment& e) {
   TomlReader& r = rd.toml();
   const auto* t = r.table(root, "stand");
   if (!t) return;
-  r.check_keys(*t, {"rig", "channel", "cycler", "relays"}, "[stand]");
+  r.check_keys(*t, {"rig", "channel", "cycler", "relays", "relay"}, "[stand]");
   const bool has_rig = t->contains("rig");
-  const bool has_hw = t->contains("cycler") || t->contains("relays");
+  const bool has_hw = t->contains("cycler") || t->contains("relays") || t->contains("relay");
   if (const auto ch = r.integer(*t, "channel")) {
     if (*ch < 1 || *ch > 256) {
       r.error(r.node(*t, "channel"), fmt::format("'channel' = {} is out of range: expected 1..256", *ch));
@@ -161,6 +161,31 @@ void read_stand(Reader& rd, const toml::table& root, Experiment& e) {
         e.stand.*field = *uri;
       }
     }
+  }
+  // The hardware relay bank: which board channel switches which resistance
+  // (a simulated rig brings its own, in the rig file).
+  if (const toml::node* bank = r.node(*t, "relay")) {
+    const toml::array* entries = bank->as_array();
+    if (!entries || !entries->is_array_of_tables()) {
+      r.error(bank, "'relay' must be a list of tables: [[stand.relay]] relay = 1, resistance = { value = 10, unit = \"ohm\" }");
+      return;
+    }
+    for (const auto& entry : *entries) {
+      const toml::table& rt = *entry.as_table();
+      r.check_keys(rt, {"relay", "resistance"}, "[[stand.relay]]");
+      const auto relay = r.integer(rt, "relay");
+      const auto ohm = r.quantity(rt, "resistance", Dimension::kResistance);
+      if (relay && (*relay < 1 || *relay > 255)) {
+        r.error(r.node(rt, "relay"), fmt::format("'relay' = {} is out of range: expected a board channel 1..255", *relay));
+      } else if (ohm && !(*ohm > 0)) {
+        r.error(r.node(rt, "resistance"), "'resistance' must be positive");
+      } else if (relay && ohm) {
+        e.stand.relay_bank.push_back({static_cast<int>(*relay), *ohm});
+      }
+    }
+  } else if (!has_rig) {
+    r.error(t->source(), "a hardware stand needs its relay bank: [[stand.relay]] relay = 1, resistance = { value = 10, unit = \"ohm\" } "
+                         "for each board channel");
   }
 }
 
@@ -407,6 +432,32 @@ void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
   }
 }
 
+// Each scheduled resistance must be one the relay bank can switch in.
+void check_parasitic_in_bank(TomlReader& r, const toml::table& root, const Experiment& e,
+                             const std::vector<double>& bank_ohm, const std::string& where) {
+  const toml::array* list = root.get_as<toml::array>("parasitic");
+  if (!list) return;
+  for (const auto& node : *list) {
+    const toml::table* p = node.as_table();
+    if (!p) continue;
+    const auto* q = p->get_as<toml::table>("resistance");
+    const auto value = q && q->get("value") ? q->get("value")->value<double>() : std::nullopt;
+    const auto unit = q && q->get("unit") ? q->get("unit")->value<std::string>() : std::nullopt;
+    const auto ohm = value && unit ? to_si(*value, *unit, Dimension::kResistance) : std::nullopt;
+    if (!ohm || *ohm <= 0) continue;  // reported already
+    const bool found = std::any_of(bank_ohm.begin(), bank_ohm.end(),
+                                   [&](double b) { return std::abs(b - *ohm) <= 1e-9 * std::max(1.0, b); });
+    if (!found) {
+      std::string have;
+      for (double b : bank_ohm) have += (have.empty() ? "" : ", ") + fmt::format("{} ohm", b);
+      r.error(p->get("resistance"), fmt::format("no relay of {} switches {} ohm (it has: {}); schedule one of those "
+                                                "or add the resistor to the bank",
+                                                where, *ohm, have.empty() ? "none" : have));
+    }
+  }
+  (void)e;
+}
+
 // The rig must have the channel named and as many packs on it as the battery models.
 void check_rig(Reader& rd, const toml::table& root, const Experiment& e) {
   if (e.stand.kind != StandSpec::Kind::kSimulatedRig || e.stand.rig_path.empty()) return;
@@ -427,6 +478,15 @@ void check_rig(Reader& rd, const toml::table& root, const Experiment& e) {
   }
   const toml::table* channel = (*channels)[static_cast<std::size_t>(e.stand.channel - 1)].as_table();
   const toml::array* packs = channel ? channel->get_as<toml::array>("pack") : nullptr;
+  if (const toml::array* relays = channel ? channel->get_as<toml::array>("relay") : nullptr) {
+    std::vector<double> bank;
+    for (const auto& n : *relays) {
+      if (const auto* rt = n.as_table()) {
+        if (auto ohm = rig.quantity(*rt, "resistance", Dimension::kResistance, false)) bank.push_back(*ohm);
+      }
+    }
+    check_parasitic_in_bank(r, root, e, bank, fmt::format("channel {} of rig '{}'", e.stand.channel, e.stand.rig_path));
+  }
   if (packs && !e.battery.packs.empty() && packs->size() != e.battery.packs.size()) {
     const toml::table* battery = root.get_as<toml::table>("battery");
     r.error(battery ? battery->source() : stand.source(),
@@ -465,6 +525,11 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   read_metadata(rd, root, e);
   if (profile_ok) check_profile_limits(rd, root, e);
   check_rig(rd, root, e);
+  if (e.stand.kind == StandSpec::Kind::kHardware && !e.stand.relay_bank.empty()) {
+    std::vector<double> bank;
+    for (const auto& relay : e.stand.relay_bank) bank.push_back(relay.resistance_ohm);
+    check_parasitic_in_bank(r, root, e, bank, "the stand's relay bank ([[stand.relay]])");
+  }
   out.diagnostics = r.diagnostics();
   out.diagnostics.insert(out.diagnostics.end(), rd.extra().begin(), rd.extra().end());
   if (out.diagnostics.empty()) out.value = std::move(e);

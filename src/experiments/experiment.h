@@ -27,6 +27,11 @@ struct StandSpec {
   int channel = 1;         // the rig's or the cycler's channel, 1-based
   std::string cycler_uri;  // kHardware: e.g. "tcp://192.168.1.20:57570" (or a running hilstand-sim)
   std::string relay_uri;   // kHardware: e.g. "serial:///dev/ttyUSB0?baud=9600"
+  struct Relay {
+    int relay = 1;  // the board's channel, 1-based
+    double resistance_ohm = 0;
+  };
+  std::vector<Relay> relay_bank;  // kHardware: [[stand.relay]]; a rig file brings its own
 };
 
 struct PackSpec {

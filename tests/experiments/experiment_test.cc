@@ -1,0 +1,442 @@
+// Experiment and campaign files: a valid file becomes plain structs in SI
+// units; each kind of mistake is reported with file, line and column, and all
+// of them at once.
+
+#include "experiments/experiment.h"
+
+#include <unistd.h>
+
+#include <fmt/format.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "common/error.h"
+
+namespace hilstand::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+// The experiment the tests start from; each test breaks one thing.
+constexpr const char* kExperiment = R"(# test experiment
+[experiment]
+name = "t-nominal"
+seed = 5
+
+[stand]
+rig = "../rigs/stand.toml"
+channel = 1
+
+[battery]
+initial_soc = 0.95
+
+[[battery.pack]]
+file = "../batteries/pack.toml"
+q_max = { value = 24000, unit = "C" }
+
+[[battery.pack]]
+file = "../batteries/pack.toml"
+R_s = { value = 25, unit = "mohm" }
+
+[profile]
+current = "../currents/flight.csv"
+
+[flight_plan]
+file = "../plans/plan.toml"
+
+[[parasitic]]
+at = { value = 8, unit = "s" }
+resistance = { value = 5, unit = "ohm" }
+
+[[parasitic]]
+at = { value = 2, unit = "s" }
+resistance = { value = 10, unit = "ohm" }
+until = { value = 4, unit = "s" }
+
+[safety]
+pack_min_voltage = { value = 17, unit = "V" }
+pack_max_voltage = { value = 21.25, unit = "V" }
+max_discharge_current = { value = 50, unit = "A" }
+max_charge_current = { value = 0, unit = "A" }
+watchdog = { value = 2, unit = "s" }
+
+[prognoser]
+prediction_interval = { value = 10, unit = "s" }
+load_bound_fraction = 0.3
+detection_threshold = { value = 500, unit = "mA" }
+
+[metadata]
+operator = "A. Tester"
+pack_serials = ["S1", "S2"]
+notes = "bench 3"
+humidity = "40 %"
+)";
+
+class ExperimentTest : public ::testing::Test {
+ protected:
+  ExperimentTest() {
+    std::string pattern = (fs::temp_directory_path() / "hilstand-exp-XXXXXX").string();
+    dir_ = ::mkdtemp(pattern.data());
+    for (const char* sub : {"experiments", "rigs", "batteries", "currents", "plans"}) fs::create_directory(dir_ / sub);
+    std::ifstream pack(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/edge540-pack.toml");
+    std::ostringstream text;
+    text << pack.rdbuf();
+    write("batteries/pack.toml", text.str());
+    // 10 s at 10 Hz, 20 A, with a 30 A step at 5 s.
+    std::string csv = "time_s,current_a\n";
+    for (int i = 0; i <= 100; ++i) csv += fmt::format("{:.1f},{}\n", i * 0.1, i >= 50 ? 30 : 20);
+    write("currents/flight.csv", csv);
+    write("plans/plan.toml", "[plan]\nname = \"test plan\"\n");
+    write("rigs/stand.toml",
+          "[rig]\nname = \"test rig\"\n[[channel]]\n[[channel.pack]]\n[[channel.pack]]\n"
+          "[[channel.relay]]\nrelay = 1\nresistance = { value = 10, unit = \"ohm\" }\n"
+          "[[channel.relay]]\nrelay = 2\nresistance = { value = 5000, unit = \"mohm\" }\n");
+  }
+  ~ExperimentTest() override {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+  std::string write(const std::string& rel, const std::string& text) {
+    const fs::path p = dir_ / rel;
+    std::ofstream(p) << text;
+    return p.string();
+  }
+  // The experiment with `from` replaced by `to` (which must be there), written to a file.
+  std::string variant(const std::string& from, const std::string& to, const std::string& name = "e.toml") {
+    std::string text = kExperiment;
+    const auto at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    if (at != std::string::npos) text.replace(at, from.size(), to);
+    return write("experiments/" + name, text);
+  }
+  static std::int64_t line_of(const std::string& text, const std::string& needle) {
+    const auto at = text.find(needle);
+    return at == std::string::npos ? -1 : 1 + std::count(text.begin(), text.begin() + static_cast<long>(at), '\n');
+  }
+  std::vector<Diagnostic> problems(const std::string& path) { return read_experiment(path).diagnostics; }
+
+  fs::path dir_;
+};
+
+std::string all(const std::vector<Diagnostic>& ds) {
+  std::string s;
+  for (const auto& d : ds) s += d.format() + "\n";
+  return s;
+}
+
+TEST_F(ExperimentTest, ValidFileBecomesPlainStructsInSiUnits) {
+  const std::string path = write("experiments/e.toml", kExperiment);
+  const auto loaded = read_experiment(path);
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  const Experiment& e = *loaded.value;
+  EXPECT_EQ(e.name, "t-nominal");
+  EXPECT_EQ(e.seed, 5u);
+  EXPECT_EQ(e.text, kExperiment);
+  EXPECT_EQ(e.stand.kind, StandSpec::Kind::kSimulatedRig);
+  EXPECT_EQ(e.stand.rig_path, (dir_ / "rigs/stand.toml").string());  // relative to the experiment's directory
+  ASSERT_EQ(e.battery.packs.size(), 2u);
+  EXPECT_DOUBLE_EQ(e.battery.initial_soc, 0.95);
+  EXPECT_DOUBLE_EQ(e.battery.packs[0].params.q_max_c, 24000);
+  EXPECT_DOUBLE_EQ(e.battery.packs[1].params.R_s_ohm, 0.025);
+  EXPECT_DOUBLE_EQ(e.battery.packs[1].params.q_max_c, 23638.68);  // the file's, not overridden
+  EXPECT_DOUBLE_EQ(e.profile.end_s(), 10.0);
+  ASSERT_EQ(e.parasitic.size(), 2u);  // sorted by time
+  EXPECT_DOUBLE_EQ(e.parasitic[0].at_s, 2);
+  EXPECT_DOUBLE_EQ(*e.parasitic[0].until_s, 4);
+  EXPECT_DOUBLE_EQ(e.parasitic[1].resistance_ohm, 5);
+  EXPECT_FALSE(e.parasitic[1].until_s.has_value());
+  EXPECT_EQ(e.safety.watchdog, std::chrono::milliseconds(2000));
+  EXPECT_DOUBLE_EQ(e.safety.pack_min_voltage_v, 17);
+  EXPECT_EQ(e.prognoser.prediction_interval, std::chrono::milliseconds(10000));
+  EXPECT_DOUBLE_EQ(e.prognoser.detection_threshold_a, 0.5);
+  EXPECT_EQ(e.metadata.operator_name, "A. Tester");
+  EXPECT_THAT(e.metadata.pack_serials, ::testing::ElementsAre("S1", "S2"));
+  EXPECT_EQ(e.metadata.extra.at("humidity"), "40 %");
+}
+
+TEST_F(ExperimentTest, UnknownKeyIsReportedAtItsPosition) {
+  const std::string path = variant("seed = 5", "seed = 5\nsed = 6");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_EQ(ds[0].file, path);
+  EXPECT_EQ(ds[0].line, 5);
+  EXPECT_EQ(ds[0].column, 1);
+  EXPECT_THAT(ds[0].message, HasSubstr("unknown key 'sed' in [experiment]"));
+  EXPECT_THAT(ds[0].message, HasSubstr("name, description, seed"));
+}
+
+TEST_F(ExperimentTest, MissingKeyNamesWhatIsExpected) {
+  const std::string path = variant("watchdog = { value = 2, unit = \"s\" }\n", "");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("missing key 'watchdog'"));
+  EXPECT_THAT(ds[0].message, HasSubstr("unit"));
+  EXPECT_GT(ds[0].line, 0);
+}
+
+TEST_F(ExperimentTest, WrongTypeIsReported) {
+  const std::string path = variant("seed = 5", "seed = \"five\"");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_EQ(ds[0].line, 4);
+  EXPECT_THAT(ds[0].message, HasSubstr("'seed' must be an integer, found a string"));
+}
+
+TEST_F(ExperimentTest, WrongUnitIsReported) {
+  const std::string path = variant("pack_min_voltage = { value = 17, unit = \"V\" }",
+                                   "pack_min_voltage = { value = 17, unit = \"A\" }");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("unit \"A\" is not one of \"V\" or \"mV\""));
+}
+
+TEST_F(ExperimentTest, ValuesOutOfRangeAreReported) {
+  std::string text = kExperiment;
+  text.replace(text.find("initial_soc = 0.95"), 18, "initial_soc = 1.5");
+  text.replace(text.find("watchdog = { value = 2,"), 23, "watchdog = { value = 90,");
+  text.replace(text.find("pack_max_voltage = { value = 21.25"), 34, "pack_max_voltage = { value = 16");
+  const std::string path = write("experiments/e.toml", text);
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 3u) << all(ds);
+  EXPECT_EQ(ds[0].line, line_of(text, "initial_soc"));
+  EXPECT_THAT(ds[0].message, HasSubstr("0 < initial_soc <= 1"));
+  EXPECT_THAT(ds[1].message, HasSubstr("must be below 'pack_max_voltage'"));
+  EXPECT_THAT(ds[2].message, HasSubstr("'watchdog' = 90 s is out of range: expected 0.2 s to 60 s"));
+}
+
+TEST_F(ExperimentTest, ParasiticEventAfterTheProfileEndsIsReported) {
+  const std::string path = variant("at = { value = 8, unit = \"s\" }", "at = { value = 12, unit = \"s\" }");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_EQ(ds[0].line, line_of(kExperiment, "at = { value = 8"));
+  EXPECT_THAT(ds[0].message, HasSubstr("after the profile ends at 10 s"));
+}
+
+TEST_F(ExperimentTest, OverlappingParasiticEventsAreReported) {
+  const std::string path = variant("until = { value = 4, unit = \"s\" }", "until = { value = 9, unit = \"s\" }");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("overlaps the one at 2 s"));
+}
+
+TEST_F(ExperimentTest, MissingReferencedFilesAreReported) {
+  std::string text = kExperiment;
+  text.replace(text.find("currents/flight.csv"), 19, "currents/missing.csv");
+  text.replace(text.find("plans/plan.toml"), 15, "plans/nope.toml");
+  const std::string path = write("experiments/e.toml", text);
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 2u) << all(ds);
+  EXPECT_EQ(ds[0].line, line_of(text, "currents/missing.csv"));
+  EXPECT_THAT(ds[0].message, HasSubstr("current profile '../currents/missing.csv' does not exist"));
+  EXPECT_THAT(ds[1].message, HasSubstr("flight plan '../plans/nope.toml' does not exist"));
+}
+
+TEST_F(ExperimentTest, ProfileAboveTheCurrentLimitIsReportedAtTheCsvLine) {
+  const std::string path = variant("max_discharge_current = { value = 50, unit = \"A\" }",
+                                   "max_discharge_current = { value = 25, unit = \"A\" }");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 2u) << all(ds);
+  EXPECT_EQ(ds[0].file, (dir_ / "currents/flight.csv").string());
+  EXPECT_EQ(ds[0].line, 52);  // header, then 0.0 .. 4.9 s; 5.0 s is the first at 30 A
+  EXPECT_THAT(ds[0].message, HasSubstr("current_a = 30 A exceeds the experiment's max_discharge_current of 25 A"));
+  EXPECT_THAT(ds[1].message, HasSubstr("50 more samples exceed max_discharge_current"));
+}
+
+TEST_F(ExperimentTest, BadReferencedFilesReportTheirOwnProblems) {
+  write("currents/flight.csv", "time_s,current_a\n0,1\n0.1,x\n");
+  const auto ds = problems(write("experiments/e.toml", kExperiment));
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("could not be loaded"));
+  EXPECT_THAT(ds[0].message, HasSubstr("flight.csv:3"));
+}
+
+TEST_F(ExperimentTest, EveryProblemIsReportedAtOnce) {
+  std::string text = kExperiment;
+  text.replace(text.find("seed = 5"), 8, "seed = -1");
+  text.replace(text.find("channel = 1"), 11, "chanel = 1");
+  text.replace(text.find("load_bound_fraction = 0.3"), 25, "load_bound_fraction = 1.3");
+  text.replace(text.find("batteries/pack.toml"), 19, "batteries/gone.toml");
+  const auto ds = problems(write("experiments/e.toml", text));
+  EXPECT_EQ(ds.size(), 5u) << all(ds);  // the misspelt key is also a missing 'channel'
+  const std::string s = all(ds);
+  for (const char* m : {"'seed' = -1", "unknown key 'chanel'", "missing key 'channel'", "load_bound_fraction",
+                        "gone.toml"}) {
+    EXPECT_THAT(s, HasSubstr(m));
+  }
+}
+
+TEST_F(ExperimentTest, RigMustHaveTheChannelAndThePacks) {
+  write("rigs/stand.toml", "[rig]\nname = \"one-pack rig\"\n[[channel]]\n[[channel.pack]]\n");
+  auto ds = problems(write("experiments/e.toml", kExperiment));
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("models 2 pack(s), but channel 1 of rig"));
+  ds = problems(variant("channel = 1", "channel = 3"));
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("has 1 channel(s)"));
+}
+
+TEST_F(ExperimentTest, ScheduledResistanceMustBeOnTheRelayBank) {
+  const std::string path = variant("resistance = { value = 5, unit = \"ohm\" }",
+                                   "resistance = { value = 1, unit = \"ohm\" }");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("switches 1 ohm (it has: 10 ohm, 5 ohm)"));
+}
+
+TEST_F(ExperimentTest, HardwareStandTakesUris) {
+  std::string text = kExperiment;
+  text.replace(text.find("rig = \"../rigs/stand.toml\""), 26,
+               "cycler = \"tcp://192.168.1.20:57570\"\nrelays = \"serial:///dev/ttyUSB0\"");
+  text.replace(text.find("channel = 1\n"), 12,
+               "channel = 1\n[[stand.relay]]\nrelay = 1\nresistance = { value = 10, unit = \"ohm\" }\n"
+               "[[stand.relay]]\nrelay = 4\nresistance = { value = 5, unit = \"ohm\" }\n");
+  auto loaded = read_experiment(write("experiments/hw.toml", text));
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  EXPECT_EQ(loaded.value->stand.kind, StandSpec::Kind::kHardware);
+  EXPECT_EQ(loaded.value->stand.cycler_uri, "tcp://192.168.1.20:57570");
+  ASSERT_EQ(loaded.value->stand.relay_bank.size(), 2u);
+  EXPECT_EQ(loaded.value->stand.relay_bank[1].relay, 4);
+  const auto ds = problems(variant("rig = \"../rigs/stand.toml\"", "cycler = \"192.168.1.20\""));
+  ASSERT_EQ(ds.size(), 3u) << all(ds);
+  EXPECT_THAT(all(ds), HasSubstr("is not a URI"));
+  EXPECT_THAT(all(ds), HasSubstr("needs its relay bank"));
+  EXPECT_THAT(all(ds), HasSubstr("missing key 'relays'"));
+  const auto both = problems(variant("rig = \"../rigs/stand.toml\"", "rig = \"../rigs/stand.toml\"\ncycler = \"tcp://h:1\""));
+  ASSERT_EQ(both.size(), 1u) << all(both);
+  EXPECT_THAT(both[0].message, HasSubstr("not both"));
+}
+
+TEST_F(ExperimentTest, SyntaxErrorIsReportedWithItsPosition) {
+  const std::string path = variant("seed = 5", "seed = = 5");
+  const auto ds = problems(path);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_EQ(ds[0].line, 4);
+}
+
+TEST_F(ExperimentTest, SettingsJsonHoldsTheResolvedExperiment) {
+  const auto loaded = read_experiment(write("experiments/e.toml", kExperiment));
+  ASSERT_TRUE(loaded.ok());
+  const auto j = nlohmann::json::parse(settings_json(*loaded.value));
+  EXPECT_EQ(j["name"], "t-nominal");
+  EXPECT_DOUBLE_EQ(j["parasitic"][1]["resistance_ohm"].get<double>(), 5.0);
+  EXPECT_DOUBLE_EQ(j["safety"]["watchdog_s"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(j["battery"]["packs"][1]["R_s_ohm"].get<double>(), 0.025);
+}
+
+TEST_F(ExperimentTest, CampaignListsExperimentsInOrder) {
+  write("experiments/a.toml", kExperiment);
+  std::string b = kExperiment;
+  b.replace(b.find("t-nominal"), 9, "t-other");
+  write("experiments/b.toml", b);
+  const std::string path =
+      write("experiments/c.toml", "[campaign]\nname = \"pair\"\nexperiments = [\"b.toml\", \"a.toml\"]\n");
+  const auto loaded = read_plan(path);
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  EXPECT_FALSE(loaded.value->single_experiment);
+  ASSERT_EQ(loaded.value->experiments.size(), 2u);
+  EXPECT_EQ(loaded.value->experiments[0].name, "t-other");
+  EXPECT_EQ(loaded.value->experiments[1].name, "t-nominal");
+}
+
+TEST_F(ExperimentTest, CampaignReportsProblemsInItsExperimentsWithTheirOwnFile) {
+  const std::string bad = variant("seed = 5", "seed = 5\nextra = 1", "bad.toml");
+  const std::string path =
+      write("experiments/c.toml", "[campaign]\nname = \"x\"\nexperiments = [\"bad.toml\", \"absent.toml\"]\n");
+  const auto ds = read_plan(path).diagnostics;
+  ASSERT_EQ(ds.size(), 2u) << all(ds);
+  EXPECT_EQ(ds[0].file, path);
+  EXPECT_EQ(ds[0].line, 3);
+  EXPECT_THAT(ds[0].message, HasSubstr("'absent.toml' does not exist"));
+  EXPECT_EQ(ds[1].file, bad);
+  EXPECT_THAT(ds[1].message, HasSubstr("unknown key 'extra'"));
+}
+
+TEST_F(ExperimentTest, CampaignVariesOneSettingOverABaseExperiment) {
+  write("experiments/base.toml", kExperiment);
+  const std::string path = write("experiments/sweep.toml", R"([campaign]
+name = "sweep"
+base = "base.toml"
+[campaign.vary]
+parasitic_resistance = ["none", { value = 10, unit = "ohm" }, { value = 500, unit = "mohm" }]
+parasitic_at = { value = 3, unit = "s" }
+)");
+  const auto loaded = read_plan(path);
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  const auto& runs = loaded.value->experiments;
+  ASSERT_EQ(runs.size(), 3u);
+  EXPECT_TRUE(runs[0].parasitic.empty());
+  EXPECT_EQ(runs[0].name, "t-nominal-no-rp");
+  ASSERT_EQ(runs[2].parasitic.size(), 1u);
+  EXPECT_DOUBLE_EQ(runs[2].parasitic[0].resistance_ohm, 0.5);
+  EXPECT_DOUBLE_EQ(runs[2].parasitic[0].at_s, 3);
+  EXPECT_EQ(runs[1].name, "t-nominal-rp10");
+  EXPECT_EQ(runs[1].variation, "parasitic_resistance = 10 ohm at 3 s");
+  EXPECT_EQ(runs[1].text, kExperiment);  // the base file's text, with the variation beside it
+}
+
+TEST_F(ExperimentTest, CampaignVariationErrorsAreReported) {
+  write("experiments/base.toml", kExperiment);
+  const std::string path = write("experiments/sweep.toml", R"([campaign]
+name = "sweep"
+base = "base.toml"
+[campaign.vary]
+parasitic_resistance = ["none", 10]
+parasitic_at = { value = 30, unit = "s" }
+)");
+  const auto ds = read_plan(path).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("within the base experiment's profile"));
+  const std::string path2 = write("experiments/sweep2.toml", R"([campaign]
+name = "sweep"
+base = "base.toml"
+[campaign.vary]
+seed = [1, -2]
+initial_soc = [0.5]
+)");
+  const auto ds2 = read_plan(path2).diagnostics;
+  ASSERT_EQ(ds2.size(), 1u) << all(ds2);
+  EXPECT_THAT(ds2[0].message, HasSubstr("exactly one of"));
+}
+
+TEST_F(ExperimentTest, FileThatIsNeitherIsRefused) {
+  const auto ds = read_plan(write("experiments/x.toml", "[something]\na = 1\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u);
+  EXPECT_THAT(ds[0].message, HasSubstr("neither an experiment"));
+  EXPECT_THROW(load_plan(dir_.string() + "/experiments/x.toml"), InputError);
+}
+
+// The shipped experiments reference the rig, profile and flight plan other
+// parts of the project provide; once those exist, every shipped file must validate.
+TEST(ShippedExperiments, ValidateWhenTheirReferencedFilesExist) {
+  const std::string root = HILSTAND_SOURCE_DIR;
+  for (const char* f : {"profiles/rigs/edge540-stand.toml", "profiles/currents/edge540-sample-b12.csv",
+                        "profiles/flightplans/edge540-sample.toml"}) {
+    if (!fs::exists(root + "/" + f)) GTEST_SKIP() << f << " is not there yet";
+  }
+  const auto campaign = read_plan(root + "/experiments/paper-campaign.toml");
+  ASSERT_TRUE(campaign.ok()) << all(campaign.diagnostics);
+  ASSERT_EQ(campaign.value->experiments.size(), 4u);
+  const double expected_rp[] = {0, 10, 5, 1};
+  for (std::size_t i = 0; i < 4; ++i) {
+    const Experiment& e = campaign.value->experiments[i];
+    if (i == 0) {
+      EXPECT_TRUE(e.parasitic.empty());
+    } else {
+      ASSERT_EQ(e.parasitic.size(), 1u) << e.name;
+      EXPECT_DOUBLE_EQ(e.parasitic[0].resistance_ohm, expected_rp[i]);
+      EXPECT_DOUBLE_EQ(e.parasitic[0].at_s, 200);
+    }
+    EXPECT_DOUBLE_EQ(e.profile.end_s(), 810);
+    EXPECT_DOUBLE_EQ(e.safety.pack_min_voltage_v, 17);
+  }
+}
+
+}  // namespace
+}  // namespace hilstand::experiments
