@@ -99,6 +99,7 @@ int SimChannel::suspend(double now_s) {
   readings_.stat = stat::kSuspended;
   readings_.rf1 = rf1::kSuspended;
   readings_.rf2 = rf2::kOperatorSuspended;
+  readings_.current_a = 0;  // the output is off at once, not at the next sample
   return 0;
 }
 
@@ -117,6 +118,7 @@ int SimChannel::reset() {
   readings_.rf2 = rf2::kNone;
   setpoint_ = DirectSetpoint{};
   last_command_s_.reset();
+  readings_.current_a = 0;
   return 0;
 }
 
