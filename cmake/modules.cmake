@@ -6,7 +6,7 @@ hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
-hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand Eigen3::Eigen Boost::headers)
+hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis Eigen3::Eigen Boost::headers)
 hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
@@ -25,3 +25,4 @@ hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet
 add_library(hilstand_cli_deps INTERFACE)
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_macnet)  # hilstand probe
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experiments hilstand_model hilstand_estimation hilstand_report hilstand_demand)
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose

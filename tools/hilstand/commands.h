@@ -20,6 +20,7 @@ void add_export(CLI::App& app, int& exit_code);
 void add_query(CLI::App& app, int& exit_code);
 void add_estimate(CLI::App& app, int& exit_code);
 void add_profile(CLI::App& app, int& exit_code);
+void add_prognose(CLI::App& app, int& exit_code);
 void add_probe(CLI::App& app, int& exit_code);
 
 }  // namespace hilstand::cli
