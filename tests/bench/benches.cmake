@@ -4,3 +4,4 @@ hilstand_bench(hilstand-bench-macnet SOURCES macnet_bench.cc DEPS hilstand_macne
 hilstand_bench(hilstand-bench-sim SOURCES sim_bench.cc DEPS hilstand_macnet hilstand_process)
 add_dependencies(hilstand-bench-sim hilstand-sim)
 hilstand_bench(hilstand-bench-report SOURCES report_bench.cc DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
+hilstand_bench(hilstand-bench-store SOURCES store_bench.cc DEPS hilstand_store)
