@@ -142,11 +142,6 @@ class Simulator {
     const auto now = WallClock::now();
     if (!virtual_time_) rig_.advance_to(std::chrono::duration<double>(now - start_).count(), now);
     rig_.faults().update(rig_.time_s(), now);
-    if (rig_.faults().take_drop(FaultTarget::kCycler)) {
-      for (auto& weak : cycler_links_) {
-        if (auto l = weak.lock()) l->drop();
-      }
-    }
     // A drop with a duration takes the cycler off the network: connects are
     // refused until it is over, then it listens on the same port again.
     const bool refuse = rig_.faults().link(FaultTarget::kCycler, now).refuse;
@@ -157,6 +152,12 @@ class Simulator {
     } else if (!refuse && !cycler_acceptor_ && cycler_endpoint_.port() != 0) {
       cycler_acceptor_ = std::make_shared<tcp::acceptor>(io_, cycler_endpoint_);
       accept_cycler(cycler_acceptor_);
+    }
+    // After the acceptor is closed: a client woken by the drop must find the port shut.
+    if (rig_.faults().take_drop(FaultTarget::kCycler)) {
+      for (auto& weak : cycler_links_) {
+        if (auto l = weak.lock()) l->drop();
+      }
     }
     if (rig_.faults().take_drop(FaultTarget::kRelay)) {
       for (auto& s : relay_sockets_) {
