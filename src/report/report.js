@@ -8,6 +8,22 @@
   const t0 = performance.now();
   const D = JSON.parse(document.getElementById('report-data').textContent);
   const selftest = /[?&]selftest\b/.test(location.search);
+  // ?eager (and ?selftest) draws every chart at once instead of as it scrolls into view.
+  const eager = selftest || /[?&]eager\b/.test(location.search);
+  const pending = new Map();
+  let firstBatch = true;
+  const observer = eager ? null : new IntersectionObserver((entries) => {
+    for (const e of entries) {
+      if (!e.isIntersecting || !pending.has(e.target)) continue;
+      pending.get(e.target)();
+      pending.delete(e.target);
+      observer.unobserve(e.target);
+    }
+    if (firstBatch) {
+      firstBatch = false;
+      queueMicrotask(() => document.body.setAttribute('data-first-screen-ms', Math.round(performance.now())));
+    }
+  }, { rootMargin: '800px 0px' });
   const root = document.getElementById('report');
   const charts = [];
   const PALETTE = ['#1f77b4', '#d62728', '#2ca02c', '#9467bd', '#ff7f0e', '#17becf', '#8c564b', '#e377c2', '#7f7f7f', '#bcbd22'];
@@ -201,10 +217,20 @@
       plugins: [eventsPlugin(spec.events || [], info), countPlugin(fig)],
     };
     const data = [spec.x, ...spec.series.map((s) => s.data)];
-    const u = new uPlot(opts, data, target);
-    btn.addEventListener('click', () => exportPng(u, spec.title, spec.id));
-    charts.push({ u, fig });
-    return u;
+    const build = () => {
+      const u = new uPlot(opts, data, target);
+      target.style.minHeight = '';
+      btn.addEventListener('click', () => exportPng(u, spec.title, spec.id));
+      charts.push({ u, fig });
+    };
+    if (eager || fig.getBoundingClientRect().top < window.innerHeight + 800) {
+      build();  // on the first screen: drawn before the page's load event
+    } else {
+      // Drawn when scrolled near, so a campaign of 50 charts opens at once.
+      target.style.minHeight = `${(spec.height || 300) + 60}px`;
+      pending.set(fig, build);
+      observer.observe(fig);
+    }
   }
 
   function eventMarks(run, color) {
@@ -473,7 +499,7 @@
   // uPlot commits its first draw in a microtask queued when each chart was made;
   // this one runs after them, so it times the page from navigation start to
   // every chart drawn. The ready marker waits for a frame as well.
-  document.body.setAttribute('data-charts', charts.length);
+  document.body.setAttribute('data-charts', charts.length + pending.size);
   queueMicrotask(() => {
     document.body.setAttribute('data-render-ms', Math.round(performance.now() - t0));
     document.body.setAttribute('data-load-ms', Math.round(performance.now()));
