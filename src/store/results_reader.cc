@@ -263,7 +263,8 @@ void write_json(const QueryResult& r, std::ostream& out) {
 void write_table(const QueryResult& r, std::ostream& out) {
   constexpr std::size_t kMaxWidth = 60;  // long text (experiment files) would swamp a terminal
   auto cell = [&](const Value& v) {
-    std::string s = format_value(v);
+    // Ten significant digits: 2.9 s, not 2.9000000000000004 (csv and json keep every digit).
+    std::string s = std::holds_alternative<double>(v) ? fmt::format("{:.10g}", std::get<double>(v)) : format_value(v);
     std::replace(s.begin(), s.end(), '\n', ' ');
     if (s.size() > kMaxWidth) s = s.substr(0, kMaxWidth - 3) + "...";
     return s;
