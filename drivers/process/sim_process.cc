@@ -39,6 +39,11 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
       prctl(PR_SET_PDEATHSIG, SIGTERM);
       if (getppid() != parent) _exit(127);
     }
+    // A parent that takes its signals with sigwait blocks them; the simulator
+    // must see SIGTERM.
+    sigset_t none;
+    sigemptyset(&none);
+    sigprocmask(SIG_SETMASK, &none, nullptr);
     dup2(pipe_fds[1], STDOUT_FILENO);
     dup2(pipe_fds[1], STDERR_FILENO);
     std::vector<char*> argv;

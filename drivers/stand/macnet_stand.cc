@@ -78,6 +78,12 @@ SetPointResult MacNetCycler::set_current(double current_a) {
     std::this_thread::sleep_until(client_.next_set_point_time(channel_));
     r = client_.set_direct_output(channel_, sp);
   }
+  if (r.status == macnet::CallStatus::kTooFast && real_time_) {
+    // The cycler counts 10 ms ticks: jitter on the link can make 100 ms look
+    // like 9 ticks. One tick later the set point is welcome (and still counted).
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    r = client_.set_direct_output(channel_, sp);
+  }
   switch (r.status) {
     case macnet::CallStatus::kOk: return SetPointResult::kOk;
     case macnet::CallStatus::kTooFast:
@@ -110,6 +116,9 @@ StandReading MacNetCycler::read() {
 
 void MacNetCycler::output_off() {
   const auto r = client_.suspend(channel_);
+  // Result 2, channel not active: the cycler has already ended the test
+  // (its own limit or watchdog), so the output is off.
+  if (r.status == macnet::CallStatus::kRejected && r.result_code == 2) return;
   if (!r.ok()) fail("suspend (6,3)", r.status, r.message);
 }
 

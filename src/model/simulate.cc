@@ -8,7 +8,7 @@ SimulationResult simulate(const BatteryModel& model, const LoadProfile& profile,
   SimulationResult result;
   BatteryState x = model.state_at_soc(options.soc0);
   const double t0 = profile.start_s();
-  const auto steps = static_cast<long>(std::floor((profile.end_s() - t0) / options.dt_s + 1e-9));
+  const auto steps = static_cast<long>(std::floor((profile.end_s() - t0) / options.dt_s + 1e-6));
   result.samples.reserve(static_cast<std::size_t>(steps) + 1);
   double previous_v = model.voltage_v(x);
   double previous_t = t0;

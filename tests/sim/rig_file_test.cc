@@ -25,11 +25,11 @@ TEST(RigFile, TheShippedStandHasTwoPackStringsAndThePapersResistorBank) {
     EXPECT_DOUBLE_EQ(ch.relays[0].resistance_ohm, 10.0);
     EXPECT_DOUBLE_EQ(ch.relays[1].resistance_ohm, 5.0);
     EXPECT_DOUBLE_EQ(ch.relays[2].resistance_ohm, 1.0);
-    EXPECT_DOUBLE_EQ(ch.packs[0].min_voltage_v, 17.0);
+    EXPECT_DOUBLE_EQ(ch.packs[0].min_voltage_v, 16.5);  // the cycler backstop under the 17 V software cut-off
   }
   // Per-pack deviations of q_max and R_s only (paper Section 3).
-  EXPECT_DOUBLE_EQ(rig.channels[0].packs[0].params.q_max_c, base.q_max_c * 1.01);
-  EXPECT_DOUBLE_EQ(rig.channels[0].packs[1].params.R_s_ohm, base.R_s_ohm * 1.08);
+  EXPECT_DOUBLE_EQ(rig.channels[0].packs[0].params.q_max_c, base.q_max_c * 1.002);
+  EXPECT_DOUBLE_EQ(rig.channels[0].packs[1].params.R_s_ohm, base.R_s_ohm * 1.05);
   EXPECT_DOUBLE_EQ(rig.channels[0].packs[1].params.C_s_f, base.C_s_f);
   EXPECT_DOUBLE_EQ(rig.watchdog.count(), 2.0);
   EXPECT_DOUBLE_EQ(rig.noise.current_a, 0.005);

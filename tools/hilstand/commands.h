@@ -22,5 +22,6 @@ void add_estimate(CLI::App& app, int& exit_code);
 void add_profile(CLI::App& app, int& exit_code);
 void add_prognose(CLI::App& app, int& exit_code);
 void add_probe(CLI::App& app, int& exit_code);
+void add_run(CLI::App& app, int& exit_code);
 
 }  // namespace hilstand::cli

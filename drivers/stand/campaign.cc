@@ -1,0 +1,216 @@
+#include "stand/campaign.h"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <optional>
+
+#include "common/error.h"
+#include "common/version.h"
+#include "macnet/client.h"
+#include "process/sim_process.h"
+#include "relay/relay_bank.h"
+#include "demand/flight_plan.h"
+#include "demand/power_demand.h"
+#include "runner/prognoser_analysis.h"
+#include "runner/store_recorder.h"
+#include "sim/rig_file.h"
+#include "stand/macnet_stand.h"
+#include "stand/steady_pacer.h"
+#include "transport/byte_stream.h"
+
+namespace hilstand {
+namespace {
+
+// Where the current flows for one experiment, set up and torn down around it.
+struct StandLinks {
+  std::unique_ptr<SimProcess> sim;
+  std::string cycler_uri;
+  std::string relay_uri;
+  std::string identity;
+  relay::RelayBankConfig bank;
+  bool virtual_time = false;
+};
+
+StandLinks open_stand(const experiments::Experiment& e, const CampaignOptions& options) {
+  StandLinks links;
+  if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig) {
+    const sim::RigConfig rig = sim::load_rig_file(e.stand.rig_path);
+    const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
+    if (channel >= rig.channels.size()) {
+      throw InputError(e.path, 0, fmt::format("[stand] channel {}: the rig {} has {} channel(s)", e.stand.channel,
+                                              e.stand.rig_path, rig.channels.size()));
+    }
+    for (const auto& r : rig.channels[channel].relays) links.bank.channels.push_back({r.relay, r.resistance_ohm});
+    std::vector<std::string> args = {"--rig", e.stand.rig_path, "--listen", "127.0.0.1:0",
+                                     "--relay-listen", "127.0.0.1:0", "--seed", std::to_string(e.seed)};
+    links.virtual_time = !options.real_time;
+    if (links.virtual_time) args.push_back("--virtual-time");
+    links.sim = std::make_unique<SimProcess>(options.sim_executable, args);
+    const auto& addresses = links.sim->addresses();
+    if (addresses.cycler.empty() || addresses.relay.empty()) {
+      throw std::runtime_error(fmt::format("{} printed no cycler or relay address", options.sim_executable));
+    }
+    links.cycler_uri = addresses.cycler.front();
+    links.relay_uri = addresses.relay.front();
+    links.identity = fmt::format("hilstand-sim {} ({})", e.stand.rig_path, rig.name);
+  } else {
+    links.cycler_uri = e.stand.cycler_uri;
+    links.relay_uri = e.stand.relay_uri;
+    for (const auto& r : e.stand.relay_bank) links.bank.channels.push_back({r.relay, r.resistance_ohm});
+    links.identity = fmt::format("cycler {}, relays {}", links.cycler_uri, links.relay_uri);
+  }
+  return links;
+}
+
+store::RunHeader run_header(const experiments::Experiment& e, const StandLinks& links,
+                            std::optional<std::int64_t> campaign_id, std::int64_t position) {
+  store::RunHeader h;
+  h.experiment_name = e.name;
+  h.experiment_path = e.path;
+  h.experiment_text = e.text;
+  h.hilstand_version = kVersion;
+  h.stand_identity = links.identity;
+  h.started_at = std::chrono::system_clock::now();
+  h.campaign_id = campaign_id;
+  h.campaign_position = position;
+  h.settings_json = experiments::settings_json(e);
+  h.seed = static_cast<std::int64_t>(e.seed);
+  return h;
+}
+
+// An experiment that cannot even reach its stand still gets a run row saying why.
+RunResult failed_before_start(const std::string& why) {
+  RunResult r;
+  r.state = RunState::kFailed;
+  r.outcome = RunOutcome::kFailed;
+  r.reason = why;
+  r.data_complete = true;
+  return r;
+}
+
+}  // namespace
+
+std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time) {
+  const FlightPlan plan = load_flight_plan(e.flight_plan_path);
+  DemandOptions demand_options;
+  demand_options.lower_fraction = e.prognoser.load_bound_fraction;
+  demand_options.upper_fraction = e.prognoser.load_bound_fraction;
+  const PowerDemand demand = sample_power_demand(plan, BatteryStringId::kB12, demand_options);
+  PrognoserSettings settings;
+  settings.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
+  settings.load_bound_fraction = e.prognoser.load_bound_fraction;
+  if (e.prognoser.detection_threshold_a > 0) settings.detector.threshold_a = e.prognoser.detection_threshold_a;
+  settings.initial_soc = e.battery.initial_soc;
+  settings.predictor.cutoff_v = e.safety.pack_min_voltage_v;
+  settings.completion.cutoff_v = e.safety.pack_min_voltage_v;
+  settings.completion.seed = e.seed;
+  std::vector<BatteryParams> packs;
+  for (const auto& p : e.battery.packs) packs.push_back(p.params);
+  return std::make_unique<PrognoserAnalysis>(std::move(packs), demand, settings, real_time);
+}
+
+RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {
+  RunPlan plan;
+  plan.profile = e.profile;
+  for (const auto& p : e.parasitic) plan.parasitic.push_back({p.at_s, p.resistance_ohm, p.until_s});
+  plan.limits.pack_min_voltage_v = e.safety.pack_min_voltage_v;
+  plan.limits.pack_max_voltage_v = e.safety.pack_max_voltage_v;
+  plan.limits.max_discharge_current_a = e.safety.max_discharge_current_a;
+  plan.limits.max_charge_current_a = e.safety.max_charge_current_a;
+  plan.limits.watchdog = e.safety.watchdog;
+  plan.packs = e.battery.packs.size();
+  plan.max_reconnects = max_reconnects;
+  return plan;
+}
+
+CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
+                            const CampaignOptions& options, const std::atomic<bool>& stop_requested) {
+  auto log = [&](const std::string& line) {
+    if (options.log) options.log(line);
+  };
+  CampaignResult result;
+  std::optional<std::int64_t> campaign_id;
+  if (!campaign.single_experiment) {
+    store::CampaignHeader header;
+    header.name = campaign.name;
+    header.file_path = campaign.path;
+    header.file_text = campaign.text;
+    header.created_at = std::chrono::system_clock::now();
+    header.notes = campaign.description;
+    campaign_id = store.create_campaign(header);
+    result.campaign_id = *campaign_id;
+  }
+  for (std::size_t i = 0; i < campaign.experiments.size(); ++i) {
+    const experiments::Experiment& e = campaign.experiments[i];
+    if (stop_requested.load()) {
+      result.stopped = true;
+      log(fmt::format("stopped: {} not run", e.name));
+      continue;
+    }
+    CampaignRun run;
+    run.name = e.name;
+    std::optional<StandLinks> links;
+    try {
+      links = open_stand(e, options);
+    } catch (const std::exception& ex) {
+      StandLinks none;
+      none.identity = e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig ? e.stand.rig_path : e.stand.cycler_uri;
+      run.run_id = store.begin_run(run_header(e, none, campaign_id, static_cast<std::int64_t>(i)));
+      run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
+      store.end_run(run.run_id, RunOutcome::kFailed, run.result.reason, std::chrono::system_clock::now());
+      log(fmt::format("{}: failed: {}", e.name, run.result.reason));
+      result.runs.push_back(std::move(run));
+      continue;
+    }
+    run.run_id = store.begin_run(run_header(e, *links, campaign_id, static_cast<std::int64_t>(i)));
+    log(fmt::format("run {} ({}): {} on {}", run.run_id, e.name, e.variation.empty() ? e.description : e.variation,
+                    links->identity));
+
+    VirtualClock virtual_clock;
+    macnet::NowFn now = links->virtual_time ? macnet::NowFn([&virtual_clock] { return virtual_clock.now(); })
+                                            : macnet::NowFn([] { return std::chrono::steady_clock::now(); });
+    macnet::ClientOptions client_options;
+    client_options.reconnect.max_attempts = 5;
+    macnet::MacNetClient client(transport::make_stream(links->cycler_uri), now, client_options);
+    relay::RelayBank bank(transport::make_stream(links->relay_uri, transport::SerialSettings{}), links->bank);
+    const auto bank_connect = bank.connect();
+    const auto started = std::chrono::steady_clock::now();
+    StoreRecorder recorder(store, run.run_id);
+    if (!bank_connect.ok()) {
+      run.result = failed_before_start(fmt::format("relay bank {}: {}", links->relay_uri, bank_connect.message));
+    } else {
+      MacNetCycler cycler(client, e.stand.channel - 1, e.battery.packs.size(), !links->virtual_time);
+      RelayParasiticLoad load(bank);
+      SimVirtualPacer virtual_pacer(client, virtual_clock, std::chrono::milliseconds(100));
+      SteadyPacer steady_pacer(std::chrono::milliseconds(100));
+      Pacer& pacer = links->virtual_time ? static_cast<Pacer&>(virtual_pacer) : static_cast<Pacer&>(steady_pacer);
+      std::unique_ptr<LiveAnalysis> analysis = options.make_analysis(e);
+      Runner runner(cycler, load, *analysis, recorder, pacer, stop_requested);
+      if (options.progress) runner.on_progress([&](const Progress& p) { options.progress(e, p); });
+      run.result = runner.run(make_run_plan(e, options.max_reconnects));
+    }
+    run.duration_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    if (run.result.throttle_rejections > 0 || client.counters().stale_replies_dropped > 0) {
+      log(fmt::format("{}: {} throttle rejection(s), {} stale repl(ies) dropped", e.name,
+                      run.result.throttle_rejections, client.counters().stale_replies_dropped));
+    }
+    try {
+      store.end_run(run.run_id, run.result.outcome, run.result.reason, std::chrono::system_clock::now());
+    } catch (const std::exception& ex) {
+      // The run stays open in the file; the next open marks it interrupted.
+      run.result.data_complete = false;
+      if (run.result.outcome == RunOutcome::kCompleted) run.result.outcome = RunOutcome::kFailed;
+      run.result.reason += fmt::format("; the store could not record the end of the run: {}", ex.what());
+    }
+    bank.close();
+    client.close();
+    if (links->sim) links->sim->stop();
+    log(fmt::format("run {} ({}): {}: {}", run.run_id, e.name, store::to_string(run.result.outcome), run.result.reason));
+    result.runs.push_back(std::move(run));
+    if (stop_requested.load()) result.stopped = true;
+  }
+  return result;
+}
+
+}  // namespace hilstand

@@ -1,0 +1,56 @@
+#pragma once
+// Running experiments and campaigns end to end: set the stand up (starting
+// hilstand-sim for a simulated rig, or connecting to hardware), run each
+// experiment through the runner, record it in the results store, and take the
+// stand down. Used by `hilstand run` and by the end-to-end tests.
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "experiments/experiment.h"
+#include "runner/runner.h"
+#include "store/results_store.h"
+
+namespace hilstand {
+
+struct CampaignOptions {
+  std::string sim_executable;  // hilstand-sim, for experiments on a simulated rig
+  bool real_time = false;      // a simulated rig runs in virtual time unless this is set
+  int max_reconnects = 0;      // a lost link aborts the run unless this is > 0
+  // Builds the live analysis (the prognoser) for an experiment.
+  std::function<std::unique_ptr<LiveAnalysis>(const experiments::Experiment&)> make_analysis;
+  std::function<void(const std::string&)> log;  // one line at a time
+  std::function<void(const experiments::Experiment&, const Progress&)> progress;
+};
+
+struct CampaignRun {
+  std::int64_t run_id = 0;
+  std::string name;
+  RunResult result;
+  double duration_s = 0;
+};
+
+struct CampaignResult {
+  std::int64_t campaign_id = 0;
+  std::vector<CampaignRun> runs;
+  bool stopped = false;  // the operator stopped it; later experiments did not run
+};
+
+// Runs every experiment of `campaign` in order into `store`. An operator stop
+// ends the current run (aborted) and skips the rest. Throws only for what
+// prevents recording at all (the store failing to begin a run).
+CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
+                            const CampaignOptions& options, const std::atomic<bool>& stop_requested);
+
+// The prognoser of an experiment: its packs, its flight plan's B1,2 demand, its
+// prognoser settings. Throws InputError for a flight plan that does not load.
+std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time);
+
+// The plan the runner follows for one experiment.
+RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects);
+
+}  // namespace hilstand

@@ -1,0 +1,146 @@
+#include "runner/prognoser_analysis.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+
+namespace hilstand {
+namespace {
+
+double or_no_value(double v) { return std::isfinite(v) ? v : store::kNoValue; }
+
+}  // namespace
+
+PrognoserAnalysis::PrognoserAnalysis(std::vector<BatteryParams> packs, const PowerDemand& demand,
+                                     PrognoserSettings settings, bool real_time)
+    : prognoser_(std::move(packs), demand, [&] {
+        settings.predict_inline = !real_time;
+        return settings;
+      }()),
+      real_time_(real_time) {
+  voltages_.resize(prognoser_.pack_count());
+  if (real_time_) {
+    worker_predictor_.emplace(prognoser_.make_mission_predictor());
+    worker_ = std::thread([this] { worker_loop(); });
+  }
+}
+
+PrognoserAnalysis::~PrognoserAnalysis() {
+  if (worker_.joinable()) {
+    {
+      std::lock_guard lock(mutex_);
+      quit_ = true;
+    }
+    wake_.notify_all();
+    worker_.join();
+  }
+}
+
+void PrognoserAnalysis::worker_loop() {
+  std::unique_lock lock(mutex_);
+  for (;;) {
+    wake_.wait(lock, [this] { return quit_ || pending_.has_value(); });
+    if (quit_) return;
+    PrognoserSnapshot snapshot = std::move(*pending_);
+    pending_.reset();
+    lock.unlock();
+    PrognosisReport report = worker_predictor_->predict(snapshot);
+    lock.lock();
+    finished_ = std::move(report);
+    busy_ = false;
+    wake_.notify_all();
+  }
+}
+
+void PrognoserAnalysis::add_prediction(const PrognosisReport& r, AnalysisOutput& out) {
+  PredictionRow row;
+  row.time_s = r.time_s;
+  row.soc_eom_min = r.bounds.soc_at_end.min;
+  row.soc_eom_median = r.bounds.soc_at_end.median;
+  row.soc_eom_max = r.bounds.soc_at_end.max;
+  row.eod_time_min_s = r.bounds.end_time_s.min;
+  row.eod_time_median_s = r.bounds.end_time_s.median;
+  row.eod_time_max_s = r.bounds.end_time_s.max;
+  row.verdict = std::string(to_string(r.bounds.verdict));
+  row.probability_complete = or_no_value(r.probability);
+  out.predictions.push_back(row);
+  status_ = fmt::format("SOC at end {:.0f}..{:.0f} %, {}{}", 100 * r.bounds.soc_at_end.min,
+                        100 * r.bounds.soc_at_end.max, row.verdict,
+                        std::isfinite(r.probability) ? fmt::format(", P(complete) {:.0f} %", 100 * r.probability) : "");
+}
+
+void PrognoserAnalysis::take_finished(AnalysisOutput& out) {
+  std::optional<PrognosisReport> done;
+  {
+    std::lock_guard lock(mutex_);
+    done.swap(finished_);
+  }
+  if (done) add_prediction(*done, out);
+}
+
+AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
+  AnalysisOutput out;
+  voltages_[0] = s.pack1_voltage_v;
+  if (voltages_.size() > 1) voltages_[1] = s.pack2_voltage_v;
+  PrognoserInput in;
+  in.time_s = s.time_s;
+  in.battery_current_a = s.battery_current_a;
+  in.motor_current_a = s.cycler_current_a;
+  in.pack_voltage_v = voltages_;
+  const PrognoserOutput& r = prognoser_.update(in);
+
+  for (std::size_t p = 0; p < r.packs.size(); ++p) {
+    const PackEstimate& e = r.packs[p];
+    EstimateRow row;
+    row.time_s = s.time_s;
+    row.pack = static_cast<int>(p + 1);
+    row.soc = e.soc;
+    row.soc_std = e.soc_std;
+    row.voltage_est_v = e.voltage_est_v;
+    row.innovation_v = e.fused ? e.innovation_v : store::kNoValue;
+    row.nis = e.fused ? e.nis : store::kNoValue;
+    out.estimates.push_back(row);
+  }
+  const DiagnosisSample& d = r.diagnosis;
+  if (d.detected) {
+    if (!detected_) {
+      detected_ = true;
+      out.events.push_back({s.time_s, EventKind::kDetection,
+                            fmt::format("parasitic load detected (onset {:.1f} s, residual {:.2f} A)",
+                                        d.onset_time_s.value_or(s.time_s), d.residual_a)});
+    }
+    out.parasitic = ParasiticRow{s.time_s, d.i_p_a, or_no_value(d.R_p_ohm), or_no_value(d.R_p_median_ohm)};
+  }
+  if (r.prediction) add_prediction(*r.prediction, out);
+  if (real_time_) {
+    take_finished(out);
+    if (r.prediction_due) {
+      std::lock_guard lock(mutex_);
+      if (busy_) {
+        ++skipped_;  // the previous prediction still runs: this one is dropped, and counted
+      } else {
+        pending_ = prognoser_.snapshot();
+        busy_ = true;
+        wake_.notify_all();
+      }
+    }
+  }
+  return out;
+}
+
+AnalysisOutput PrognoserAnalysis::finish() {
+  AnalysisOutput out;
+  if (real_time_) {
+    std::unique_lock lock(mutex_);
+    wake_.wait(lock, [this] { return !busy_; });
+    lock.unlock();
+    take_finished(out);
+  }
+  if (skipped_ > 0) {
+    out.events.push_back({0, EventKind::kInfo,
+                          fmt::format("{} prediction(s) skipped: the previous one was still running", skipped_)});
+  }
+  return out;
+}
+
+}  // namespace hilstand

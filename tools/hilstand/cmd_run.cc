@@ -1,0 +1,170 @@
+// hilstand run: an experiment or a whole campaign against a real or simulated
+// stand, recorded in the results database.
+//
+// Exit status: 0 every run completed (profile done, or the cut-off reached as
+// planned); 3 a run was aborted by the operator (Ctrl-C, SIGTERM); 4 a run
+// failed (device, link, store, limit); 2 the file did not validate (nothing
+// was written, nothing energised); 1 anything else.
+
+#include <pthread.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <fmt/format.h>
+
+#include <atomic>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <thread>
+
+#include "commands.h"
+#include "common/error.h"
+#include "experiments/experiment.h"
+#include "stand/campaign.h"
+#include "store/results_reader.h"
+#include "store/results_store.h"
+
+namespace hilstand::cli {
+namespace {
+
+constexpr int kExitAborted = 3;
+constexpr int kExitRunFailed = 4;
+
+struct RunArgs {
+  std::string path;
+  std::string db = "results.db";
+  bool real_time = false;
+  int reconnects = 0;
+  std::string sim;
+  bool quiet = false;
+};
+
+// SIGINT and SIGTERM are taken by a thread (sigwait) rather than a handler, so
+// the stop request is an ordinary atomic owned here. The runner sees it within
+// one tick and stops the stand safely.
+class SignalWatcher {
+ public:
+  explicit SignalWatcher(std::atomic<bool>& stop) : stop_(stop) {
+    sigemptyset(&set_);
+    sigaddset(&set_, SIGINT);
+    sigaddset(&set_, SIGTERM);
+    sigaddset(&set_, SIGUSR1);  // ours, to end the thread
+    pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+    thread_ = std::thread([this] {
+      for (;;) {
+        int sig = 0;
+        if (sigwait(&set_, &sig) != 0 || sig == SIGUSR1) return;
+        stop_.store(true);
+        const char msg[] = "\nhilstand: stop requested; stopping the stand safely\n";
+        (void)!write(STDERR_FILENO, msg, sizeof msg - 1);
+      }
+    });
+  }
+  ~SignalWatcher() {
+    pthread_kill(thread_.native_handle(), SIGUSR1);
+    thread_.join();
+    pthread_sigmask(SIG_UNBLOCK, &set_, nullptr);
+  }
+  SignalWatcher(const SignalWatcher&) = delete;
+  SignalWatcher& operator=(const SignalWatcher&) = delete;
+
+ private:
+  std::atomic<bool>& stop_;
+  sigset_t set_;
+  std::thread thread_;
+};
+
+std::string default_sim_path() {
+  std::error_code ec;
+  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string("hilstand-sim") : (self.parent_path() / "hilstand-sim").string();
+}
+
+std::string fmt_opt(const std::optional<double>& v, const char* spec) {
+  return v ? fmt::format(fmt::runtime(spec), *v) : std::string("-");
+}
+
+int run_run(const RunArgs& a) {
+  // Validate everything before anything is opened or energised.
+  const experiments::Campaign campaign = experiments::load_plan(a.path);
+  const bool tty = isatty(STDERR_FILENO) == 1;
+
+  store::ResultsStore store(a.db);
+  const auto& report = store.open_report();
+  for (auto id : report.interrupted_runs) {
+    fmt::print(stderr, "hilstand: run {} was left open by a process that died: marked interrupted (quick_check: {})\n",
+               id, report.quick_check);
+  }
+  std::atomic<bool> stop{false};
+  SignalWatcher signals(stop);
+
+  CampaignOptions options;
+  options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
+  options.real_time = a.real_time;
+  options.max_reconnects = a.reconnects;
+  options.make_analysis = [&](const experiments::Experiment& e) { return make_prognoser_analysis(e, a.real_time); };
+  options.log = [&](const std::string& line) {
+    if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
+    fmt::print(stderr, "{}\n", line);
+  };
+  double last_logged_s = -1e9;
+  options.progress = [&](const experiments::Experiment& e, const Progress& p) {
+    if (a.quiet) return;
+    std::string volts;
+    for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
+    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s  packs{} V  {}", e.name, p.time_s, p.total_s, volts,
+                                         p.analysis);
+    if (tty) {
+      fmt::print(stderr, "\r\033[K{}", line);
+    } else if (p.time_s - last_logged_s >= 30.0 || p.time_s < last_logged_s) {
+      fmt::print(stderr, "{}\n", line);
+      last_logged_s = p.time_s;
+    }
+  };
+
+  const CampaignResult result = run_campaign(campaign, store, options, stop);
+  if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
+
+  // The summary comes from the database itself: what is reported is what was stored.
+  store::ResultsReader reader(a.db);
+  const auto summaries = reader.list_runs();
+  fmt::print("{:>4}  {:<14} {:<11} {:>9} {:>9} {:>13} {:>9}  {}\n", "run", "name", "outcome", "duration", "final SOC",
+             "first unsafe", "R_p est", "reason");
+  int exit_code = kExitOk;
+  for (const auto& run : result.runs) {
+    const store::RunSummary* s = nullptr;
+    for (const auto& candidate : summaries) {
+      if (candidate.id == run.run_id) s = &candidate;
+    }
+    const std::string outcome(store::to_string(run.result.outcome));
+    fmt::print("{:>4}  {:<14} {:<11} {:>9} {:>9} {:>13} {:>9}  {}\n", run.run_id, run.name, outcome,
+               s ? fmt_opt(s->duration_s, "{:.1f} s") : "-", s ? fmt_opt(s->final_soc, "{:.3f}") : "-",
+               s ? fmt_opt(s->first_unsafe_time_s, "{:.0f} s") : "-",
+               s ? fmt_opt(s->rp_estimate_ohm, "{:.2f} ohm") : "-", run.result.reason);
+    if (run.result.outcome == RunOutcome::kAborted && exit_code == kExitOk) exit_code = kExitAborted;
+    if (run.result.outcome == RunOutcome::kFailed) exit_code = kExitRunFailed;
+  }
+  if (result.stopped && exit_code == kExitOk) exit_code = kExitAborted;
+  fmt::print("results: {}{}\n", std::filesystem::absolute(a.db).string(),
+             result.campaign_id ? fmt::format(" (campaign {})", result.campaign_id) : "");
+  return exit_code;
+}
+
+}  // namespace
+
+void add_run(CLI::App& app, int& exit_code) {
+  auto args = std::make_shared<RunArgs>();
+  CLI::App* cmd = app.add_subcommand("run", "Run an experiment or a campaign on a real or simulated stand");
+  cmd->add_option("FILE", args->path, "Experiment or campaign file (TOML)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--db", args->db, "Results database (SQLite), created if missing");
+  cmd->add_flag("--real-time", args->real_time,
+                "Run a simulated rig on the wall clock instead of as fast as possible (virtual time)");
+  cmd->add_option("--reconnect", args->reconnects, "Reconnect a lost link up to N times and resume (default 0: abort)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--sim", args->sim, "The hilstand-sim executable (default: beside hilstand)");
+  cmd->add_flag("--quiet", args->quiet, "No progress lines");
+  cmd->callback([args, &exit_code] { exit_code = run_run(*args); });
+}
+
+}  // namespace hilstand::cli
