@@ -52,19 +52,23 @@ class TrajectoryBatch {
 
  private:
   struct PackArrays {
-    Eigen::ArrayXd q_b, q_cp, q_cs;                // state (C)
-    Eigen::ArrayXd soc, V, V_cp, V_cs, exp_R_cp;  // per step; exp_R_cp = exp(R_cp2·SOC), Eq. 3
+    Eigen::ArrayXd q_b, q_cp, q_cs;  // state (C)
+    Eigen::ArrayXd V;                // terminal voltage of the present state
+    Eigen::ArrayXd exp_R_cp;         // exp(R_cp2·SOC), Eq. 3, carried from step to step
   };
   // Trajectories are run in blocks that stay in the L1 cache for the whole horizon.
   static constexpr std::size_t kBlock = 128;
   void run_block(std::size_t begin, std::size_t end, double t_p_s, const PowerDemand& demand, double R_p_ohm,
                  const BatchOptions& options);
   void swap_trajectories(std::size_t a, std::size_t b);
-  void finish(std::size_t slot, double t_s, double frac, bool reached);
+  void finish(std::size_t slot, double t_s, double frac, bool reached, int cur);
 
   std::vector<BatteryModel> models_;
   std::vector<PackArrays> packs_;
-  Eigen::ArrayXd factor_, V_string_, V_min_, V_min_prev_, soc_min_prev_, i_a_;
+  Eigen::ArrayXd factor_, V_string_, i_a_;
+  // The lowest pack voltage and SOC, double-buffered (present state and the
+  // previous one, for interpolating a crossing): index cur and 1 - cur.
+  Eigen::ArrayXd V_min_[2], soc_min_[2];
   std::vector<std::size_t> id_;  // slot -> trajectory index
   std::vector<TrajectoryOutcome> outcomes_;
   std::size_t count_ = 0;
