@@ -10,6 +10,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace hilstand::store {
 
@@ -95,6 +96,24 @@ struct EventRow {
   double time_s = 0;
   EventKind kind = EventKind::kInfo;
   std::string detail;
+};
+
+// A re-analysis of a run's samples (hilstand reprocess): its identity and
+// what it produced. The live analysis of each run is created with the run.
+struct AnalysisHeader {
+  std::int64_t run_id = 0;
+  std::string name;                  // unique within the run; "live" is the runner's
+  std::string settings_json = "{}";  // the settings it ran with, resolved
+  std::string hilstand_version;
+  std::chrono::system_clock::time_point created_at;
+  std::string notes;
+};
+
+struct AnalysisRows {
+  std::vector<EstimateRow> estimates;
+  std::vector<PredictionRow> predictions;
+  std::vector<ParasiticRow> parasitic;
+  std::vector<EventRow> events;  // what the analysis concluded, e.g. a detection
 };
 
 // How a run ended. kRunning is the value of a run still open; kInterrupted is

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "common/error.h"
 #include "store/results_store.h"
 #include "store/schema.h"
 
@@ -99,30 +100,112 @@ std::optional<ExportTable> parse_export_table(std::string_view name) {
   return std::nullopt;
 }
 
-ResultsReader::ResultsReader(std::string path) {
+std::unique_ptr<Database> open_for_reading(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     throw StoreError(path, "opening", 0,
                      "no results database here (run an experiment with `hilstand run` first, or give --db FILE)");
   }
-  db_ = std::make_unique<Database>(path, OpenMode::kReadOnly);
-  const std::int64_t app = db_->scalar_int("PRAGMA application_id", "reading the application id");
-  const std::int64_t version = db_->scalar_int("PRAGMA user_version", "reading the schema version");
-  const std::int64_t objects = db_->scalar_int("SELECT COUNT(*) FROM sqlite_schema", "reading the schema");
+  auto db = std::make_unique<Database>(path, OpenMode::kReadOnly);
+  const std::int64_t app = db->scalar_int("PRAGMA application_id", "reading the application id");
+  const std::int64_t version = db->scalar_int("PRAGMA user_version", "reading the schema version");
+  const std::int64_t objects = db->scalar_int("SELECT COUNT(*) FROM sqlite_schema", "reading the schema");
   if (app == 0 && version == 0 && objects == 0) {
     throw StoreError(path, "opening", 0, "the file is empty: no run has been recorded in it yet");
   }
   if (app == kApplicationId && version < kSchemaVersion) {
-    db_.reset();
+    db.reset();
     {
       Database writer(path, OpenMode::kReadWrite);
       check_and_migrate(writer, true);
     }
-    db_ = std::make_unique<Database>(path, OpenMode::kReadOnly);
+    db = std::make_unique<Database>(path, OpenMode::kReadOnly);
   }
-  check_and_migrate(*db_, false);  // refuses another program's file or a newer schema
-  db_->exec("PRAGMA query_only = ON", "making the connection query-only");
+  check_and_migrate(*db, false);  // refuses another program's file or a newer schema
+  db->exec("PRAGMA query_only = ON", "making the connection query-only");
+  return db;
+}
+
+namespace {
+
+constexpr const char* kAnalysisColumns =
+    "id, run_id, name, kind, created_at_utc, hilstand_version, settings_json, estimate_count, prediction_count, "
+    "parasitic_count, final_soc, first_unsafe_time_s, first_detection_time_s, rp_estimate_ohm";
+
+AnalysisSummary analysis_from(const std::vector<Value>& row) {
+  AnalysisSummary a;
+  a.id = opt_int(row[0]).value_or(0);
+  a.run_id = opt_int(row[1]).value_or(0);
+  a.name = text(row[2]);
+  a.kind = text(row[3]);
+  a.created_at_utc = text(row[4]);
+  a.hilstand_version = text(row[5]);
+  a.settings_json = text(row[6]);
+  a.estimate_count = opt_int(row[7]).value_or(0);
+  a.prediction_count = opt_int(row[8]).value_or(0);
+  a.parasitic_count = opt_int(row[9]).value_or(0);
+  a.final_soc = opt_double(row[10]);
+  a.first_unsafe_time_s = opt_double(row[11]);
+  a.first_detection_time_s = opt_double(row[12]);
+  a.rp_estimate_ohm = opt_double(row[13]);
+  return a;
+}
+
+}  // namespace
+
+std::vector<AnalysisSummary> list_analyses(Database& db, std::int64_t run_id) {
+  Statement s(db,
+              fmt::format("SELECT {} FROM analysis_summary WHERE run_id = ? ORDER BY kind = 'live' DESC, id",
+                          kAnalysisColumns),
+              "listing a run's analyses");
+  s.bind(1, run_id);
+  std::vector<AnalysisSummary> out;
+  for (const auto& row : collect(s).rows) out.push_back(analysis_from(row));
+  return out;
+}
+
+AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_view id_or_name) {
+  const std::vector<AnalysisSummary> all = list_analyses(db, run_id);
+  auto names = [&] {
+    std::string list;
+    for (const auto& a : all) list += fmt::format("{}{} ({})", list.empty() ? "" : ", ", a.id, a.name);
+    return list.empty() ? std::string("none") : list;
+  };
+  if (id_or_name.empty()) {
+    for (const auto& a : all) {
+      if (a.kind == "live") return a;
+    }
+    throw InputError(db.path(), 0, fmt::format("run {} has no live analysis (is there such a run?)", run_id));
+  }
+  const bool numeric = std::all_of(id_or_name.begin(), id_or_name.end(), [](char c) { return c >= '0' && c <= '9'; });
+  for (const auto& a : all) {
+    if (a.name == id_or_name || (numeric && std::to_string(a.id) == id_or_name)) return a;
+  }
+  std::string where;
+  if (numeric) {
+    Statement s(db, "SELECT run_id, name FROM analyses WHERE id = ?", "finding an analysis");
+    s.bind(1, static_cast<std::int64_t>(std::stoll(std::string(id_or_name))));
+    if (s.step()) {
+      where = fmt::format(": analysis {} ('{}') is run {}'s; for several runs name the analysis instead",
+                          id_or_name, s.column_text(1), s.column_int(0));
+    }
+  }
+  throw InputError(db.path(), 0,
+                   fmt::format("run {} has no analysis '{}'{} (its analyses: {}; `hilstand show {}` lists them)",
+                               run_id, id_or_name, where, names(), run_id));
+}
+
+ResultsReader::ResultsReader(std::string path) {
+  db_ = open_for_reading(path);
   sqlite3_set_authorizer(db_->handle(), authorize, nullptr);
+}
+
+std::vector<AnalysisSummary> ResultsReader::list_analyses(std::int64_t run_id) {
+  return store::list_analyses(*db_, run_id);
+}
+
+AnalysisSummary ResultsReader::find_analysis(std::int64_t run_id, std::string_view id_or_name) {
+  return store::find_analysis(*db_, run_id, id_or_name);
 }
 
 ResultsReader::~ResultsReader() = default;
@@ -150,11 +233,12 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
   }
   {
     Statement s(*db_,
-                "SELECT experiment_path, experiment_sha256, hilstand_version, stand_identity, settings_json, "
-                "(SELECT COUNT(*) FROM estimates WHERE run_id = runs.id), "
-                "(SELECT COUNT(*) FROM predictions WHERE run_id = runs.id), "
-                "(SELECT COUNT(*) FROM parasitic_estimates WHERE run_id = runs.id), "
-                "(SELECT COUNT(*) FROM events WHERE run_id = runs.id) FROM runs WHERE id = ?",
+                "SELECT runs.experiment_path, runs.experiment_sha256, runs.hilstand_version, runs.stand_identity, "
+                "runs.settings_json, a.estimate_count, a.prediction_count, a.parasitic_count, "
+                "(SELECT COUNT(*) FROM events v WHERE v.run_id = runs.id "
+                "   AND (v.analysis_id IS NULL OR v.analysis_id = a.id)) "
+                "FROM runs LEFT JOIN analysis_summary a ON a.run_id = runs.id AND a.kind = 'live' "
+                "WHERE runs.id = ?",
                 "reading a run");
     s.bind(1, run_id);
     if (!s.step()) return std::nullopt;
@@ -168,14 +252,26 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
     d.parasitic_count = s.column_int(7);
     d.event_count = s.column_int(8);
   }
-  Statement e(*db_, "SELECT time_s, kind, detail FROM events WHERE run_id = ? ORDER BY time_s, rowid",
+  Statement e(*db_,
+              "SELECT time_s, kind, detail FROM events v WHERE run_id = ?1 AND (analysis_id IS NULL OR analysis_id = "
+              "(SELECT id FROM analyses WHERE run_id = ?1 AND kind = 'live')) ORDER BY time_s, rowid",
               "reading a run's events");
   e.bind(1, run_id);
   d.events = collect(e);
+  d.analyses = list_analyses(run_id);
   return d;
 }
 
-QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table) {
+QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
+                                        std::optional<std::int64_t> analysis_id) {
+  std::int64_t analysis = -1;  // no rows for a run with no live analysis (no such run)
+  if (analysis_id) {
+    analysis = *analysis_id;
+  } else {
+    for (const auto& a : list_analyses(run_id)) {
+      if (a.kind == "live") analysis = a.id;
+    }
+  }
   const char* sql = nullptr;
   switch (table) {
     case ExportTable::kSamples:
@@ -184,24 +280,26 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table) 
             "ORDER BY time_s, rowid";
       break;
     case ExportTable::kEvents:
-      sql = "SELECT time_s, kind, detail FROM events WHERE run_id = ? ORDER BY time_s, rowid";
+      sql = "SELECT time_s, kind, detail FROM events WHERE run_id = ?1 AND (analysis_id IS NULL OR analysis_id = ?2) "
+            "ORDER BY time_s, rowid";
       break;
     case ExportTable::kEstimates:
-      sql = "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates WHERE run_id = ? "
-            "ORDER BY time_s, pack, rowid";
+      sql = "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
+            "WHERE run_id = ?1 AND analysis_id = ?2 ORDER BY time_s, pack, rowid";
       break;
     case ExportTable::kPredictions:
       sql = "SELECT time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, eod_time_median_s, "
-            "eod_time_max_s, verdict, probability_complete FROM predictions WHERE run_id = ? "
+            "eod_time_max_s, verdict, probability_complete FROM predictions WHERE run_id = ?1 AND analysis_id = ?2 "
             "ORDER BY time_s, pack, rowid";
       break;
     case ExportTable::kParasitic:
-      sql = "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates WHERE run_id = ? "
-            "ORDER BY time_s, rowid";
+      sql = "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates "
+            "WHERE run_id = ?1 AND analysis_id = ?2 ORDER BY time_s, rowid";
       break;
   }
   Statement s(*db_, sql, "exporting a table");
   s.bind(1, run_id);
+  if (table != ExportTable::kSamples) s.bind(2, analysis);
   return collect(s);
 }
 

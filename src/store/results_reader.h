@@ -42,6 +42,23 @@ struct RunSummary {
   std::optional<double> rp_estimate_ohm;  // the last median R_p estimate
 };
 
+// One analysis of a run (the analysis_summary view): the live one the runner
+// made, or a re-analysis (hilstand reprocess).
+struct AnalysisSummary {
+  std::int64_t id = 0;
+  std::int64_t run_id = 0;
+  std::string name;
+  std::string kind;  // live or reprocess
+  std::string created_at_utc;
+  std::string hilstand_version;
+  std::string settings_json;
+  std::int64_t estimate_count = 0, prediction_count = 0, parasitic_count = 0;
+  std::optional<double> final_soc;
+  std::optional<double> first_unsafe_time_s;
+  std::optional<double> first_detection_time_s;
+  std::optional<double> rp_estimate_ohm;
+};
+
 struct RunDetails {
   RunSummary summary;
   std::string experiment_path;
@@ -49,8 +66,10 @@ struct RunDetails {
   std::string hilstand_version;
   std::string stand_identity;
   std::string settings_json;
+  // Rows of the live analysis; event_count counts the run's events and the live analysis's.
   std::int64_t estimate_count = 0, prediction_count = 0, parasitic_count = 0, event_count = 0;
-  QueryResult events;  // time_s, kind, detail
+  QueryResult events;  // time_s, kind, detail: the run's and the live analysis's
+  std::vector<AnalysisSummary> analyses;  // every analysis of the run, live first
 };
 
 enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic };
@@ -71,8 +90,17 @@ class ResultsReader {
 
   std::vector<RunSummary> list_runs();
   std::optional<RunDetails> show_run(std::int64_t run_id);  // nullopt when there is no such run
-  // Every row of one table for one run, ordered by time, without the run_id column.
-  QueryResult export_table(std::int64_t run_id, ExportTable table);
+  // Every row of one table for one run, ordered by time, without the run_id
+  // and analysis_id columns. Estimates, predictions and parasitic estimates
+  // are the analysis `analysis_id`'s (nullopt: the live one); events are the
+  // run's and that analysis's.
+  QueryResult export_table(std::int64_t run_id, ExportTable table,
+                           std::optional<std::int64_t> analysis_id = std::nullopt);
+  std::vector<AnalysisSummary> list_analyses(std::int64_t run_id);  // live first, then by id
+  // The analysis `id_or_name` of run `run_id`: an analysis id, or a name within
+  // the run; empty: the live one. Throws InputError naming the database and
+  // the run when there is none (or the id is another run's).
+  AnalysisSummary find_analysis(std::int64_t run_id, std::string_view id_or_name);
   // One SQL statement of the user's. A statement that would write is refused
   // before it runs, and the connection could not write anyway. Throws StoreError.
   QueryResult query(std::string_view sql);
@@ -82,6 +110,15 @@ class ResultsReader {
  private:
   std::unique_ptr<Database> db_;
 };
+
+// Opens an existing hilstand database read-only (PRAGMA query_only), first
+// migrating an older schema on a short-lived writing connection. Refuses a
+// missing or empty file, another program's database and a newer schema.
+std::unique_ptr<Database> open_for_reading(const std::string& path);
+
+// As ResultsReader::list_analyses and find_analysis, on any read connection.
+std::vector<AnalysisSummary> list_analyses(Database& db, std::int64_t run_id);
+AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_view id_or_name);
 
 // Output formats shared by the commands. NULL is empty in CSV and a table, null in JSON.
 void write_csv(const QueryResult& r, std::ostream& out);

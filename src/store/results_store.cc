@@ -85,19 +85,19 @@ struct ResultsStore::Buffer {
                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                       "inserting a sample"),
         insert_estimate(db,
-                        "INSERT INTO estimates (run_id, time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis) "
-                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                        "INSERT INTO estimates (run_id, time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis, "
+                        "analysis_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         "inserting an estimate"),
         insert_prediction(db,
                           "INSERT INTO predictions (run_id, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, "
-                          "eod_time_min_s, eod_time_median_s, eod_time_max_s, verdict, probability_complete) "
-                          "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                          "eod_time_min_s, eod_time_median_s, eod_time_max_s, verdict, probability_complete, "
+                          "analysis_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                           "inserting a prediction"),
         insert_parasitic(db,
-                         "INSERT INTO parasitic_estimates (run_id, time_s, i_p_a, R_p_ohm, R_p_median_ohm) "
-                         "VALUES (?, ?, ?, ?, ?)",
+                         "INSERT INTO parasitic_estimates (run_id, time_s, i_p_a, R_p_ohm, R_p_median_ohm, "
+                         "analysis_id) VALUES (?, ?, ?, ?, ?, ?)",
                          "inserting a parasitic estimate"),
-        insert_event(db, "INSERT INTO events (run_id, time_s, kind, detail) VALUES (?, ?, ?, ?)",
+        insert_event(db, "INSERT INTO events (run_id, time_s, kind, detail, analysis_id) VALUES (?, ?, ?, ?, ?)",
                      "inserting an event"),
         insert_campaign(db,
                         "INSERT INTO campaigns (name, file_path, file_text, file_sha256, created_at_utc, notes) "
@@ -110,7 +110,12 @@ struct ResultsStore::Buffer {
                    "writing the run header"),
         end_run(db,
                 "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ? WHERE id = ? AND ended_at_utc IS NULL",
-                "writing the run's end") {}
+                "writing the run's end"),
+        insert_analysis(db,
+                        "INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version, "
+                        "notes) VALUES (?, ?, 'reprocess', ?, ?, ?, ?)",
+                        "creating an analysis"),
+        find_live(db, "SELECT id FROM analyses WHERE run_id = ? AND kind = 'live'", "finding a run's live analysis") {}
 
   std::size_t size() const {
     return samples.size() + estimates.size() + predictions.size() + parasitic.size() + events.size();
@@ -124,13 +129,45 @@ struct ResultsStore::Buffer {
     batch_start_s.reset();
   }
 
+  // A row with its run and analysis (nullopt: NULL, e.g. a run's own event).
+  template <typename Row>
+  struct Keyed {
+    std::int64_t run_id;
+    std::optional<std::int64_t> analysis_id;
+    Row row;
+  };
+
+  void write_estimate(std::int64_t run, std::optional<std::int64_t> analysis, const EstimateRow& r) {
+    insert_estimate.bind(1, run).bind(2, r.time_s).bind(3, r.pack).bind(4, r.soc).bind(5, r.soc_std);
+    insert_estimate.bind(6, r.voltage_est_v).bind(7, r.innovation_v).bind(8, r.nis).bind(9, analysis);
+    insert_estimate.run();
+  }
+  void write_prediction(std::int64_t run, std::optional<std::int64_t> analysis, const PredictionRow& r) {
+    Statement& s = insert_prediction;
+    s.bind(1, run).bind(2, r.time_s);
+    if (r.pack) s.bind(3, *r.pack); else s.bind_null(3);
+    s.bind(4, r.soc_eom_min).bind(5, r.soc_eom_median).bind(6, r.soc_eom_max).bind(7, r.eod_time_min_s);
+    s.bind(8, r.eod_time_median_s).bind(9, r.eod_time_max_s).bind(10, r.verdict).bind(11, r.probability_complete);
+    s.bind(12, analysis);
+    s.run();
+  }
+  void write_parasitic(std::int64_t run, std::optional<std::int64_t> analysis, const ParasiticRow& r) {
+    insert_parasitic.bind(1, run).bind(2, r.time_s).bind(3, r.i_p_a).bind(4, r.R_p_ohm).bind(5, r.R_p_median_ohm);
+    insert_parasitic.bind(6, analysis);
+    insert_parasitic.run();
+  }
+  void write_event(std::int64_t run, std::optional<std::int64_t> analysis, const EventRow& e) {
+    insert_event.bind(1, run).bind(2, e.time_s).bind(3, to_string(e.kind)).bind(4, e.detail).bind(5, analysis);
+    insert_event.run();
+  }
+
   Statement insert_sample, insert_estimate, insert_prediction, insert_parasitic, insert_event;
-  Statement insert_campaign, insert_run, end_run;
+  Statement insert_campaign, insert_run, end_run, insert_analysis, find_live;
   std::vector<std::pair<std::int64_t, SampleRow>> samples;
-  std::vector<std::pair<std::int64_t, EstimateRow>> estimates;
-  std::vector<std::pair<std::int64_t, PredictionRow>> predictions;
-  std::vector<std::pair<std::int64_t, ParasiticRow>> parasitic;
-  std::vector<std::pair<std::int64_t, EventRow>> events;
+  std::vector<Keyed<EstimateRow>> estimates;
+  std::vector<Keyed<PredictionRow>> predictions;
+  std::vector<Keyed<ParasiticRow>> parasitic;
+  std::vector<Keyed<EventRow>> events;
   std::optional<double> batch_start_s;  // run time of the oldest buffered row
 };
 
@@ -277,25 +314,86 @@ void ResultsStore::add_sample(std::int64_t run_id, const SampleRow& row) {
   maybe_flush(row.time_s);
 }
 
+std::optional<std::int64_t> ResultsStore::live_for(std::int64_t run_id) {
+  if (auto it = live_analysis_.find(run_id); it != live_analysis_.end()) return it->second;
+  Statement& s = buffer_->find_live;
+  s.bind(1, run_id);
+  std::optional<std::int64_t> id;
+  if (s.step()) id = s.column_int(0);
+  s.reset();
+  // Not cached when missing: an unknown run's rows then fail on the run_id
+  // foreign key at commit, as they always have.
+  if (id) live_analysis_.emplace(run_id, *id);
+  return id;
+}
+
+std::optional<std::int64_t> ResultsStore::live_analysis_id(std::int64_t run_id) { return live_for(run_id); }
+
 void ResultsStore::add_estimate(std::int64_t run_id, const EstimateRow& row) {
-  buffer_->estimates.emplace_back(run_id, row);
+  buffer_->estimates.push_back({run_id, live_for(run_id), row});
   maybe_flush(row.time_s);
 }
 
 void ResultsStore::add_prediction(std::int64_t run_id, const PredictionRow& row) {
-  buffer_->predictions.emplace_back(run_id, row);
+  buffer_->predictions.push_back({run_id, live_for(run_id), row});
   maybe_flush(row.time_s);
 }
 
 void ResultsStore::add_parasitic(std::int64_t run_id, const ParasiticRow& row) {
-  buffer_->parasitic.emplace_back(run_id, row);
+  buffer_->parasitic.push_back({run_id, live_for(run_id), row});
   maybe_flush(row.time_s);
 }
 
 void ResultsStore::add_event(std::int64_t run_id, const EventRow& event) {
-  buffer_->events.emplace_back(run_id, event);
+  const std::optional<std::int64_t> analysis =
+      event.kind == EventKind::kDetection ? live_for(run_id) : std::optional<std::int64_t>();
+  buffer_->events.push_back({run_id, analysis, event});
   ++status_.rows_added;
   flush();
+}
+
+std::int64_t ResultsStore::write_analysis(const AnalysisHeader& h, const AnalysisRows& rows) {
+  flush();
+  const std::string operation = fmt::format("writing analysis '{}' of run {}", h.name, h.run_id);
+  std::int64_t id = 0;
+  try {
+    Transaction tx(*db_, operation);
+    {
+      Statement exists(*db_, "SELECT ended_at_utc IS NOT NULL FROM runs WHERE id = ?", operation);
+      exists.bind(1, h.run_id);
+      if (!exists.step()) throw StoreError(path(), operation, 0, fmt::format("there is no run {}", h.run_id));
+      if (exists.column_int(0) == 0) {
+        throw StoreError(path(), operation, 0,
+                         fmt::format("run {} has not ended (still running or interrupted before its end); "
+                                     "analyse it once it has ended",
+                                     h.run_id));
+      }
+    }
+    {
+      Statement taken(*db_, "SELECT id FROM analyses WHERE run_id = ? AND name = ?", operation);
+      taken.bind(1, h.run_id).bind(2, h.name);
+      if (taken.step()) {
+        throw StoreError(path(), operation, 0,
+                         fmt::format("run {} already has an analysis named '{}' (id {}); choose another --name",
+                                     h.run_id, h.name, taken.column_int(0)));
+      }
+    }
+    Statement& a = buffer_->insert_analysis;
+    a.bind(1, h.run_id).bind(2, h.name).bind(3, format_utc(h.created_at)).bind(4, h.settings_json);
+    a.bind(5, h.hilstand_version).bind(6, h.notes);
+    a.run();
+    id = db_->last_insert_rowid();
+    Buffer& b = *buffer_;
+    for (const auto& r : rows.estimates) b.write_estimate(h.run_id, id, r);
+    for (const auto& r : rows.predictions) b.write_prediction(h.run_id, id, r);
+    for (const auto& r : rows.parasitic) b.write_parasitic(h.run_id, id, r);
+    for (const auto& e : rows.events) b.write_event(h.run_id, id, e);
+    tx.commit();
+  } catch (const StoreError& e) {
+    record_failure(e);
+    throw;
+  }
+  return id;
 }
 
 void ResultsStore::write_buffer() {
@@ -306,27 +404,10 @@ void ResultsStore::write_buffer() {
     b.insert_sample.bind(8, r.pack2_voltage_v).bind(9, r.relay_closed ? 1 : 0).bind(10, r.parasitic_resistance_ohm);
     b.insert_sample.run();
   }
-  for (const auto& [run, r] : b.estimates) {
-    b.insert_estimate.bind(1, run).bind(2, r.time_s).bind(3, r.pack).bind(4, r.soc).bind(5, r.soc_std);
-    b.insert_estimate.bind(6, r.voltage_est_v).bind(7, r.innovation_v).bind(8, r.nis);
-    b.insert_estimate.run();
-  }
-  for (const auto& [run, r] : b.predictions) {
-    Statement& s = b.insert_prediction;
-    s.bind(1, run).bind(2, r.time_s);
-    if (r.pack) s.bind(3, *r.pack); else s.bind_null(3);
-    s.bind(4, r.soc_eom_min).bind(5, r.soc_eom_median).bind(6, r.soc_eom_max).bind(7, r.eod_time_min_s);
-    s.bind(8, r.eod_time_median_s).bind(9, r.eod_time_max_s).bind(10, r.verdict).bind(11, r.probability_complete);
-    s.run();
-  }
-  for (const auto& [run, r] : b.parasitic) {
-    b.insert_parasitic.bind(1, run).bind(2, r.time_s).bind(3, r.i_p_a).bind(4, r.R_p_ohm).bind(5, r.R_p_median_ohm);
-    b.insert_parasitic.run();
-  }
-  for (const auto& [run, e] : b.events) {
-    b.insert_event.bind(1, run).bind(2, e.time_s).bind(3, to_string(e.kind)).bind(4, e.detail);
-    b.insert_event.run();
-  }
+  for (const auto& k : b.estimates) b.write_estimate(k.run_id, k.analysis_id, k.row);
+  for (const auto& k : b.predictions) b.write_prediction(k.run_id, k.analysis_id, k.row);
+  for (const auto& k : b.parasitic) b.write_parasitic(k.run_id, k.analysis_id, k.row);
+  for (const auto& k : b.events) b.write_event(k.run_id, k.analysis_id, k.row);
 }
 
 void ResultsStore::flush() {

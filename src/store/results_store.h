@@ -15,6 +15,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "store/records.h"
@@ -67,7 +68,8 @@ class ResultsStore {
   std::int64_t create_campaign(const CampaignHeader& campaign);  // committed at once
   std::int64_t begin_run(const RunHeader& header);              // committed at once; outcome "running"
 
-  // Buffered. Each may commit the batch (when the batch spans batch_interval_s
+  // Rows of the run's live analysis (the one the runner makes; created with
+  // the run by the schema). Buffered. Each may commit the batch (when the batch spans batch_interval_s
   // of run time) and so may throw StoreError; the rows stay buffered for the
   // next attempt, and write_status() says how many are not yet committed.
   void add_sample(std::int64_t run_id, const SampleRow& row);
@@ -77,7 +79,18 @@ class ResultsStore {
 
   // Committed at once, in one transaction with every row buffered before it,
   // so the database never holds an event without the samples that led to it.
+  // A detection is what the live analysis concluded, so it is recorded as the
+  // live analysis's (events.analysis_id); every other kind is the run's.
   void add_event(std::int64_t run_id, const EventRow& event);
+
+  // A new analysis of an ended run and all its rows, in one transaction (the
+  // buffered rows are committed first): either all of it is in the database
+  // or none. Never touches another analysis's rows. Throws StoreError for an
+  // unknown run or a name the run already has.
+  std::int64_t write_analysis(const AnalysisHeader& header, const AnalysisRows& rows);
+
+  // The id of the run's live analysis; nullopt when there is no such run.
+  std::optional<std::int64_t> live_analysis_id(std::int64_t run_id);
 
   // Commits every buffered row now. Throws StoreError (rows stay buffered).
   void flush();
@@ -97,6 +110,7 @@ class ResultsStore {
   struct Buffer;
   void maybe_flush(double time_s);
   void write_buffer();  // inside a transaction
+  std::optional<std::int64_t> live_for(std::int64_t run_id);  // live_analysis_id, cached
   void record_failure(const StoreError& e);
 
   StoreOptions options_;
@@ -105,6 +119,7 @@ class ResultsStore {
   OpenReport report_;
   std::unique_ptr<Buffer> buffer_;
   WriteStatus status_;
+  std::unordered_map<std::int64_t, std::int64_t> live_analysis_;  // run id -> its live analysis id
 };
 
 // The writer lock file beside the database, and whether a live ResultsStore holds it.

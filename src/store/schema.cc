@@ -145,7 +145,128 @@ SELECT v.run_id, r.experiment_name AS name, v.time_s, v.kind, v.detail
 FROM events v JOIN runs r ON r.id = v.run_id;
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2};
+// Version 3: analyses. A run's estimates, predictions, parasitic estimates and
+// detection events are the output of one analysis of its samples: the live one
+// (made by the runner, one per run, created by a trigger with the run row so
+// the runner's writes are unchanged), or a re-analysis (hilstand reprocess)
+// with other prognoser settings. Rows are keyed by analysis_id; run_id stays
+// so old queries still read (they now see every analysis of the run: filter
+// on analysis_id, or use the live_* views).
+constexpr const char* kMigration3 = R"sql(
+CREATE TABLE analyses (
+  id                INTEGER PRIMARY KEY,
+  run_id            INTEGER NOT NULL REFERENCES runs(id),
+  name              TEXT NOT NULL,
+  kind              TEXT NOT NULL CHECK (kind IN ('live', 'reprocess')),
+  created_at_utc    TEXT NOT NULL,
+  settings_json     TEXT NOT NULL DEFAULT '{}',
+  hilstand_version  TEXT NOT NULL,
+  notes             TEXT NOT NULL DEFAULT '',
+  UNIQUE (run_id, name)
+);
+CREATE UNIQUE INDEX analyses_live ON analyses (run_id) WHERE kind = 'live';
+
+-- The live analysis's settings: the prognoser's part of the run's settings.
+INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version)
+SELECT id, 'live', 'live', started_at_utc,
+       CASE WHEN json_valid(settings_json) THEN json_object(
+         'source', 'the run''s own settings (runs.settings_json)',
+         'prognoser', json_extract(settings_json, '$.prognoser'),
+         'battery', json_extract(settings_json, '$.battery'),
+         'flight_plan_path', json_extract(settings_json, '$.flight_plan_path'),
+         'pack_min_voltage_v', json_extract(settings_json, '$.safety.pack_min_voltage_v'),
+         'seed', json_extract(settings_json, '$.seed')) ELSE '{}' END,
+       hilstand_version
+FROM runs;
+
+CREATE TRIGGER runs_live_analysis AFTER INSERT ON runs BEGIN
+  INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version)
+  VALUES (NEW.id, 'live', 'live', NEW.started_at_utc,
+          CASE WHEN json_valid(NEW.settings_json) THEN json_object(
+            'source', 'the run''s own settings (runs.settings_json)',
+            'prognoser', json_extract(NEW.settings_json, '$.prognoser'),
+            'battery', json_extract(NEW.settings_json, '$.battery'),
+            'flight_plan_path', json_extract(NEW.settings_json, '$.flight_plan_path'),
+            'pack_min_voltage_v', json_extract(NEW.settings_json, '$.safety.pack_min_voltage_v'),
+            'seed', json_extract(NEW.settings_json, '$.seed')) ELSE '{}' END,
+          NEW.hilstand_version);
+END;
+
+ALTER TABLE estimates ADD COLUMN analysis_id INTEGER REFERENCES analyses(id);
+ALTER TABLE predictions ADD COLUMN analysis_id INTEGER REFERENCES analyses(id);
+ALTER TABLE parasitic_estimates ADD COLUMN analysis_id INTEGER REFERENCES analyses(id);
+-- NULL for what happened on the stand (relay switches, cut-off, ...); set for
+-- what an analysis concluded (detections).
+ALTER TABLE events ADD COLUMN analysis_id INTEGER REFERENCES analyses(id);
+
+UPDATE estimates SET analysis_id =
+  (SELECT a.id FROM analyses a WHERE a.run_id = estimates.run_id AND a.kind = 'live');
+UPDATE predictions SET analysis_id =
+  (SELECT a.id FROM analyses a WHERE a.run_id = predictions.run_id AND a.kind = 'live');
+UPDATE parasitic_estimates SET analysis_id =
+  (SELECT a.id FROM analyses a WHERE a.run_id = parasitic_estimates.run_id AND a.kind = 'live');
+UPDATE events SET analysis_id =
+  (SELECT a.id FROM analyses a WHERE a.run_id = events.run_id AND a.kind = 'live')
+WHERE kind = 'detection';
+
+DROP INDEX estimates_by_run;
+DROP INDEX predictions_by_run;
+DROP INDEX predictions_by_verdict;
+DROP INDEX parasitic_by_run;
+CREATE INDEX estimates_by_analysis ON estimates (analysis_id, time_s, pack);
+CREATE INDEX predictions_by_analysis ON predictions (analysis_id, time_s);
+CREATE INDEX predictions_by_verdict ON predictions (analysis_id, verdict, time_s);
+CREATE INDEX parasitic_by_analysis ON parasitic_estimates (analysis_id, time_s);
+CREATE INDEX events_by_analysis ON events (analysis_id) WHERE analysis_id IS NOT NULL;
+
+-- The live analysis only, as every table read before version 3.
+CREATE VIEW live_estimates AS
+SELECT e.* FROM estimates e JOIN analyses a ON a.id = e.analysis_id AND a.kind = 'live';
+CREATE VIEW live_predictions AS
+SELECT p.* FROM predictions p JOIN analyses a ON a.id = p.analysis_id AND a.kind = 'live';
+CREATE VIEW live_parasitic_estimates AS
+SELECT q.* FROM parasitic_estimates q JOIN analyses a ON a.id = q.analysis_id AND a.kind = 'live';
+
+-- What each analysis concluded, side by side (hilstand show).
+CREATE VIEW analysis_summary AS
+SELECT
+  a.id, a.run_id, a.name, a.kind, a.created_at_utc, a.hilstand_version, a.settings_json,
+  (SELECT COUNT(*) FROM estimates e WHERE e.analysis_id = a.id) AS estimate_count,
+  (SELECT COUNT(*) FROM predictions p WHERE p.analysis_id = a.id) AS prediction_count,
+  (SELECT COUNT(*) FROM parasitic_estimates q WHERE q.analysis_id = a.id) AS parasitic_count,
+  (SELECT MIN(e.soc) FROM estimates e
+     WHERE e.analysis_id = a.id
+       AND e.time_s = (SELECT MAX(e2.time_s) FROM estimates e2 WHERE e2.analysis_id = a.id)) AS final_soc,
+  (SELECT MIN(p.time_s) FROM predictions p WHERE p.analysis_id = a.id AND p.verdict = 'unsafe') AS first_unsafe_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.analysis_id = a.id AND v.kind = 'detection') AS first_detection_time_s,
+  (SELECT q.R_p_median_ohm FROM parasitic_estimates q WHERE q.analysis_id = a.id
+     ORDER BY q.time_s DESC LIMIT 1) AS rp_estimate_ohm
+FROM analyses a;
+
+-- run_summary as before, from the live analysis.
+DROP VIEW IF EXISTS run_summary;
+CREATE VIEW run_summary AS
+SELECT
+  r.id                AS id,
+  r.campaign_id       AS campaign_id,
+  r.campaign_position AS campaign_position,
+  r.experiment_name   AS name,
+  r.outcome           AS outcome,
+  r.reason            AS reason,
+  r.started_at_utc    AS started_at_utc,
+  r.ended_at_utc      AS ended_at_utc,
+  r.seed              AS seed,
+  (SELECT MAX(s.time_s) FROM samples s WHERE s.run_id = r.id) AS duration_s,
+  (SELECT COUNT(*) FROM samples s WHERE s.run_id = r.id) AS sample_count,
+  s.final_soc, s.first_unsafe_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection'
+     AND (v.analysis_id IS NULL OR v.analysis_id = s.id)) AS first_detection_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
+  s.rp_estimate_ohm
+FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live';
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "store/results_store.h"
+#include "store/schema.h"
 #include "temp_dir.h"
 
 namespace hilstand::store {
@@ -169,7 +170,7 @@ TEST_F(ReaderTest, QueryRefusesEveryKindOfWriteAndChangesNothing) {
   EXPECT_EQ(std::get<std::string>(r.rows[0][1]), "completed");
   EXPECT_EQ(std::get<std::int64_t>(r.rows[0][2]), 2);
   const QueryResult version = reader.query("PRAGMA user_version");
-  EXPECT_EQ(std::get<std::int64_t>(version.rows[0][0]), 2);
+  EXPECT_EQ(std::get<std::int64_t>(version.rows[0][0]), kSchemaVersion);
 }
 
 TEST_F(ReaderTest, QueryErrorsSayWhatWentWrong) {
