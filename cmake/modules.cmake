@@ -17,6 +17,7 @@ hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threa
 hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common fmt::fmt)
 hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model hilstand_store hilstand_prognosis)
+hilstand_module(hilstand_reanalysis DIR src/reanalysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_demand hilstand_model hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
 hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_store hilstand_demand)
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)
@@ -27,3 +28,4 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_stand)  # hilstand ru
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_macnet)  # hilstand probe
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experiments hilstand_model hilstand_estimation hilstand_report hilstand_demand)
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_reanalysis)  # hilstand reprocess

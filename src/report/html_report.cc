@@ -68,6 +68,8 @@ json run_metrics_json(const RunData& r) {
   const auto& m = r.metrics;
   json j = {{"run_id", r.info.id},
             {"name", r.info.name},
+            {"analysis_id", r.info.analysis_id},
+            {"analysis", r.info.analysis_name},
             {"outcome", r.info.outcome},
             {"result", to_string(m.result)},
             {"cutoff_time_s", optional_or_null(r.cutoff_time_s)},
@@ -109,6 +111,13 @@ json run_json(const RunData& r) {
                {"seed", optional_or_null(i.seed)}};
   json settings = json::parse(i.settings_json, nullptr, false);
   info["settings"] = settings.is_discarded() ? json::object() : settings;
+  json analysis_settings = json::parse(i.analysis_settings_json, nullptr, false);
+  info["analysis"] = {{"id", i.analysis_id},
+                      {"name", i.analysis_name},
+                      {"kind", i.analysis_kind},
+                      {"created_at_utc", i.analysis_created_at_utc},
+                      {"count", i.analysis_count},
+                      {"settings", analysis_settings.is_discarded() ? json::object() : analysis_settings}};
 
   const auto& s = r.samples;
   json samples = {{"t", rounded(s.time_s, 3)},
@@ -219,6 +228,10 @@ void write_html_report(const ReportData& data, const HtmlOptions& options, std::
     } else {
       title = "Run";
       for (const auto& r : data.runs) title += fmt::format(" {} {}", r.info.id, r.info.name);
+    }
+    // A re-analysis says so in the title: it is not what the prognoser said during the run.
+    if (!data.runs.empty() && data.runs.front().info.analysis_kind != "live") {
+      title += fmt::format(", analysis '{}'", data.runs.front().info.analysis_name);
     }
   }
   json meta = report_json(data);

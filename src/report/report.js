@@ -248,6 +248,14 @@
   }
 
   // ---------- sections ----------
+  // Which analysis of the run the estimates, predictions and detections come from.
+  function analysisLabel(i) {
+    const a = i.analysis;
+    if (!a) return 'live';
+    const others = a.count > 1 ? ` (of ${a.count})` : '';
+    return a.kind === 'live' ? `${a.id} live${others}` : `${a.id} ${a.name}, re-analysis of ${a.created_at_utc}${others}`;
+  }
+
   function header() {
     const sub = `${D.runs.length} run${D.runs.length === 1 ? '' : 's'} from ${D.db_path}` +
       (D.generated_by ? `, made by ${D.generated_by}` : '');
@@ -260,12 +268,13 @@
       const tr = [link, i.name, i.campaign_position === null ? '–' : i.campaign_position, i.stand_identity,
         battery ? (typeof battery === 'string' ? battery : JSON.stringify(battery).slice(0, 120)) : '(see experiment)',
         i.hilstand_version, i.outcome, i.reason, m.result, num(r.samples.t.length ? r.samples.t[r.samples.t.length - 1] : null, 1),
-        m.first_unsafe_s === null ? '–' : num(m.first_unsafe_s, 1), r.detection_time_s === null ? '–' : num(r.detection_time_s, 1)];
+        m.first_unsafe_s === null ? '–' : num(m.first_unsafe_s, 1), r.detection_time_s === null ? '–' : num(r.detection_time_s, 1),
+        analysisLabel(i)];
       return tr;
     });
     root.append(el('h2', { text: 'Runs' }));
     const t = table(['run', 'experiment', 'pos.', 'stand', 'battery', 'hilstand', 'outcome', 'reason', 'mission',
-      'duration (s)', 'first unsafe (s)', 'detection (s)'], rows, 99);
+      'duration (s)', 'first unsafe (s)', 'detection (s)', 'analysis'], rows, 99);
     D.runs.forEach((r, k) => t.rows[k + 1].classList.add(`outcome-${r.info.outcome}`));
     root.append(t);
   }
@@ -380,7 +389,9 @@
       ['hilstand version', i.hilstand_version], ['started / ended (UTC)', `${i.started_at_utc} / ${i.ended_at_utc || '–'}`],
       ['seed', i.seed === null ? '–' : i.seed], ['outcome', `${i.outcome}: ${i.reason}`], ['mission', r.metrics.result],
       ['cut-off at', r.cutoff_time_s === null ? '–' : `${num(r.cutoff_time_s, 1)} s`],
-      ['parasitic load detected at', r.detection_time_s === null ? '–' : `${num(r.detection_time_s, 1)} s`]];
+      ['parasitic load detected at', r.detection_time_s === null ? '–' : `${num(r.detection_time_s, 1)} s`],
+      ['analysis', analysisLabel(i)]];
+    if (i.analysis && i.analysis.kind !== 'live') kv.push(['analysis settings', JSON.stringify(i.analysis.settings)]);
     const t = el('table', { class: 'kv' });
     for (const [a, b] of kv) t.append(el('tr', {}, el('th', { text: a }), el('td', { text: b })));
     sec.append(t);

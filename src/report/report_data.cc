@@ -13,6 +13,7 @@
 #include "common/error.h"
 #include "demand/flight_plan.h"
 #include "demand/power_demand.h"
+#include "store/results_reader.h"
 #include "store/schema.h"
 #include "store/sqlite.h"
 
@@ -81,10 +82,11 @@ SampleSeries read_samples(store::Database& db, std::int64_t run_id) {
   return out;
 }
 
-std::vector<PackEstimates> read_estimates(store::Database& db, std::int64_t run_id) {
-  store::Statement s(db, "SELECT pack, time_s, soc, soc_std FROM estimates WHERE run_id = ? ORDER BY pack, time_s",
+std::vector<PackEstimates> read_estimates(store::Database& db, std::int64_t analysis_id) {
+  store::Statement s(db,
+                     "SELECT pack, time_s, soc, soc_std FROM estimates WHERE analysis_id = ? ORDER BY pack, time_s",
                      "reading the estimates");
-  s.bind(1, run_id);
+  s.bind(1, analysis_id);
   std::vector<PackEstimates> out;
   while (s.step()) {
     const int pack = static_cast<int>(s.column_int(0));
@@ -96,13 +98,13 @@ std::vector<PackEstimates> read_estimates(store::Database& db, std::int64_t run_
   return out;
 }
 
-PredictionSeries read_predictions(store::Database& db, std::int64_t run_id) {
+PredictionSeries read_predictions(store::Database& db, std::int64_t analysis_id) {
   store::Statement s(db,
                      "SELECT time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, "
                      "eod_time_median_s, eod_time_max_s, verdict, probability_complete "
-                     "FROM predictions WHERE run_id = ? ORDER BY time_s, pack",
+                     "FROM predictions WHERE analysis_id = ? ORDER BY time_s, pack",
                      "reading the predictions");
-  s.bind(1, run_id);
+  s.bind(1, analysis_id);
   struct Row {
     double t;
     bool string_level;
@@ -147,12 +149,12 @@ PredictionSeries read_predictions(store::Database& db, std::int64_t run_id) {
   return out;
 }
 
-ParasiticSeries read_parasitic(store::Database& db, std::int64_t run_id) {
+ParasiticSeries read_parasitic(store::Database& db, std::int64_t analysis_id) {
   store::Statement s(db,
-                     "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates WHERE run_id = ? "
+                     "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates WHERE analysis_id = ? "
                      "ORDER BY time_s",
                      "reading the parasitic estimates");
-  s.bind(1, run_id);
+  s.bind(1, analysis_id);
   ParasiticSeries out;
   while (s.step()) {
     out.time_s.push_back(col(s, 0));
@@ -163,18 +165,23 @@ ParasiticSeries read_parasitic(store::Database& db, std::int64_t run_id) {
   return out;
 }
 
-std::vector<EventEntry> read_events(store::Database& db, std::int64_t run_id) {
-  store::Statement s(db, "SELECT time_s, kind, detail FROM events WHERE run_id = ? ORDER BY time_s, rowid",
+// The run's own events and the shown analysis's (its detections).
+std::vector<EventEntry> read_events(store::Database& db, std::int64_t run_id, std::int64_t analysis_id) {
+  store::Statement s(db,
+                     "SELECT time_s, kind, detail FROM events WHERE run_id = ? "
+                     "AND (analysis_id IS NULL OR analysis_id = ?) ORDER BY time_s, rowid",
                      "reading the events");
-  s.bind(1, run_id);
+  s.bind(1, run_id).bind(2, analysis_id);
   std::vector<EventEntry> out;
   while (s.step()) out.push_back({col(s, 0), col_text(s, 1), col_text(s, 2)});
   return out;
 }
 
-// The "flight_plan" entry anywhere in the run's settings: a path, or an object with "path" or "file".
+// The "flight_plan" entry anywhere in the run's settings: a path, or an object
+// with "path" or "file"; or the runner's "flight_plan_path".
 std::optional<std::string> find_flight_plan(const nlohmann::json& j) {
   if (j.is_object()) {
+    if (auto it = j.find("flight_plan_path"); it != j.end() && it->is_string()) return it->get<std::string>();
     if (auto it = j.find("flight_plan"); it != j.end()) {
       if (it->is_string()) return it->get<std::string>();
       if (it->is_object()) {
@@ -394,9 +401,8 @@ ReportData load_report_data(const std::string& db_path, const RunSelection& sele
   if (!std::filesystem::exists(db_path)) {
     throw InputError(db_path, 0, "no such results database; give the file a run wrote with --db");
   }
-  store::Database db(db_path, store::OpenMode::kReadOnly);
-  db.exec("PRAGMA query_only = ON", "making the connection read-only");
-  store::check_and_migrate(db, /*may_write=*/false);
+  const std::unique_ptr<store::Database> db_owner = store::open_for_reading(db_path);
+  store::Database& db = *db_owner;
 
   ReportData data;
   data.db_path = db_path;
@@ -435,10 +441,17 @@ ReportData load_report_data(const std::string& db_path, const RunSelection& sele
                        fmt::format("run {} ({}, {}) has no samples: there is nothing to report", id, run.info.name,
                                    run.info.outcome));
     }
-    run.estimates = read_estimates(db, id);
-    run.predictions = read_predictions(db, id);
-    run.parasitic = read_parasitic(db, id);
-    run.events = read_events(db, id);
+    const store::AnalysisSummary analysis = store::find_analysis(db, id, selection.analysis);
+    run.info.analysis_id = analysis.id;
+    run.info.analysis_name = analysis.name;
+    run.info.analysis_kind = analysis.kind;
+    run.info.analysis_created_at_utc = analysis.created_at_utc;
+    run.info.analysis_settings_json = analysis.settings_json;
+    run.info.analysis_count = store::list_analyses(db, id).size();
+    run.estimates = read_estimates(db, analysis.id);
+    run.predictions = read_predictions(db, analysis.id);
+    run.parasitic = read_parasitic(db, analysis.id);
+    run.events = read_events(db, id, analysis.id);
     for (const auto& e : run.events) {
       if (e.kind == "cutoff" && !run.cutoff_time_s) run.cutoff_time_s = e.time_s;
       if (e.kind == "detection" && !run.detection_time_s) run.detection_time_s = e.time_s;

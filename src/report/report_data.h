@@ -18,6 +18,10 @@ namespace hilstand::report {
 struct RunSelection {
   std::vector<std::int64_t> run_ids;
   std::optional<std::int64_t> campaign_id;
+  // Which analysis of each run (estimates, predictions, parasitic estimates,
+  // detections): an analysis id, or a name every selected run has (e.g. one
+  // `hilstand reprocess --name` gave each run of a campaign). Empty: the live one.
+  std::string analysis;
 };
 
 struct ReportOptions {
@@ -41,6 +45,10 @@ struct RunInfo {
   std::string outcome, reason;
   std::string settings_json;
   std::optional<std::int64_t> seed;
+  // The analysis shown (see RunSelection::analysis).
+  std::int64_t analysis_id = 0;
+  std::string analysis_name, analysis_kind, analysis_created_at_utc, analysis_settings_json;
+  std::size_t analysis_count = 1;  // how many analyses the run has
 };
 
 // How the mission ended, for the metrics: completed (profile done, no cut-off),

@@ -21,6 +21,7 @@ struct SelectionArgs {
   std::string db_path = "results.db";
   std::vector<std::int64_t> run_ids;
   std::optional<std::int64_t> campaign_id;
+  std::string analysis;
   report::MetricsOptions metrics;
 };
 
@@ -28,6 +29,9 @@ void add_selection(CLI::App* cmd, SelectionArgs& a) {
   cmd->add_option("--db", a.db_path, "Results database (default: results.db)");
   cmd->add_option("runs", a.run_ids, "Run ids (see `hilstand runs`)");
   cmd->add_option("--campaign", a.campaign_id, "Every run of this campaign, in its order");
+  cmd->add_option("--analysis", a.analysis,
+                  "Which analysis of each run: an id, or a name every run has (default: the live one; "
+                  "`hilstand show RUN` lists them)");
   cmd->add_option("--alpha", a.metrics.alpha, "alpha of the alpha-lambda accuracy (default 0.2)")
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--lambda", a.metrics.lambda, "lambda: where t_lambda falls between the first prediction and EOD "
@@ -42,7 +46,7 @@ report::RunSelection selection(const SelectionArgs& a) {
   if (a.run_ids.empty() == !a.campaign_id) {
     throw InputError("name the runs to report (RUN...) or one campaign (--campaign ID), not both and not neither");
   }
-  return {a.run_ids, a.campaign_id};
+  return {a.run_ids, a.campaign_id, a.analysis};
 }
 
 struct ReportArgs {
@@ -94,9 +98,9 @@ int run_metrics(const MetricsArgs& a) {
   const auto& o = data.metrics_options;
   fmt::print("alpha = {}, lambda = {} (alpha-lambda accuracy); prognostic horizon bounds +-{} x true EOD\n", o.alpha,
              o.lambda, o.ph_alpha);
-  fmt::print("{:>4}  {:<24} {:<10} {:>5} {:>6} {:>6} {:>6} {:>9} {:>9} {:>10} {:>9} {:>6} {:>8}\n", "run", "name",
+  fmt::print("{:>4}  {:<24} {:<10} {:>5} {:>6} {:>6} {:>6} {:>9} {:>9} {:>10} {:>9} {:>6} {:>8}  {}\n", "run", "name",
              "mission", "pred", "right", "wrong", "undec", "1st unsafe", "true EOD", "mean|err|", "t_lambda",
-             "a-l ok", "PH (s)");
+             "a-l ok", "PH (s)", "analysis");
   for (const auto& r : data.runs) {
     const auto& m = r.metrics;
     std::string tl = "-", ok = "-", ph = "-", mae = "-", eod = "-";
@@ -107,9 +111,10 @@ int run_metrics(const MetricsArgs& a) {
       ok = m.eod->alpha_lambda_ok ? (*m.eod->alpha_lambda_ok ? "yes" : "no") : "n/a";
       ph = m.eod->prognostic_horizon_s ? num(*m.eod->prognostic_horizon_s) : "none";
     }
-    fmt::print("{:>4}  {:<24} {:<10} {:>5} {:>6} {:>6} {:>6} {:>9} {:>9} {:>10} {:>9} {:>6} {:>8}\n", r.info.id,
+    fmt::print("{:>4}  {:<24} {:<10} {:>5} {:>6} {:>6} {:>6} {:>9} {:>9} {:>10} {:>9} {:>6} {:>8}  {}\n", r.info.id,
                r.info.name.substr(0, 24), to_string(m.result), r.predictions.time_s.size(), m.verdicts.right,
-               m.verdicts.wrong, m.verdicts.undecided, opt(m.first_unsafe_s), eod, mae, tl, ok, ph);
+               m.verdicts.wrong, m.verdicts.undecided, opt(m.first_unsafe_s), eod, mae, tl, ok, ph,
+               fmt::format("{} {}", r.info.analysis_id, r.info.analysis_name));
   }
   for (const auto& r : data.runs) {
     if (!r.metrics.eod || r.metrics.eod->points.empty()) continue;

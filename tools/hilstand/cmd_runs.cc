@@ -128,8 +128,22 @@ void add_show(CLI::App& app, int& exit_code) {
       fmt::print("  rows              {} samples, {} estimates, {} predictions, {} parasitic, {} events\n",
                  s.sample_count, d->estimate_count, d->prediction_count, d->parasitic_count, d->event_count);
       if (!d->events.rows.empty()) {
-        fmt::print("events:\n");
+        fmt::print("events (the run's and the live analysis's):\n");
         store::write_table(d->events, std::cout);
+      }
+      // Each analysis of the samples: the live one, then re-analyses (hilstand reprocess).
+      store::QueryResult analyses;
+      analyses.columns = {"analysis", "name",         "kind",         "created_at_utc", "estimates",
+                          "predictions", "first_unsafe_s", "detection_s", "R_p_ohm", "final_soc"};
+      for (const auto& an : d->analyses) {
+        analyses.rows.push_back({an.id, an.name, an.kind, an.created_at_utc, an.estimate_count, an.prediction_count,
+                                 opt(an.first_unsafe_time_s), opt(an.first_detection_time_s),
+                                 opt(an.rp_estimate_ohm), opt(an.final_soc)});
+      }
+      fmt::print("analyses (pick one with --analysis ID|NAME in report, metrics, export):\n");
+      store::write_table(analyses, std::cout);
+      for (const auto& an : d->analyses) {
+        if (an.kind != "live") fmt::print("  {} {}: {}\n", an.id, an.name, an.settings_json);
       }
       return kExitOk;
     });
@@ -142,12 +156,15 @@ void add_export(CLI::App& app, int& exit_code) {
     std::int64_t run = 0;
     std::string table = "samples";
     std::string format = "csv";
+    std::string analysis;
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand("export", "Write one table of one run as CSV or JSON to standard output");
   cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
   cmd->add_option("--table", a->table, "samples, events, estimates, predictions or parasitic");
   cmd->add_option("--format", a->format, "csv or json");
+  cmd->add_option("--analysis", a->analysis,
+                  "For estimates, predictions, parasitic and events: which analysis (id or name; default the live one)");
   cmd->add_option("--db", a->db, "Results database (default results.db)");
   cmd->callback([a, &exit_code] {
     require_format(a->format, {"csv", "json"});
@@ -160,7 +177,7 @@ void add_export(CLI::App& app, int& exit_code) {
         fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, a->db, a->db);
         return kExitBadInput;
       }
-      write(reader.export_table(a->run, *table), a->format);
+      write(reader.export_table(a->run, *table, reader.find_analysis(a->run, a->analysis).id), a->format);
       return kExitOk;
     });
   });

@@ -23,5 +23,6 @@ void add_profile(CLI::App& app, int& exit_code);
 void add_prognose(CLI::App& app, int& exit_code);
 void add_probe(CLI::App& app, int& exit_code);
 void add_run(CLI::App& app, int& exit_code);
+void add_reprocess(CLI::App& app, int& exit_code);
 
 }  // namespace hilstand::cli

@@ -1,0 +1,214 @@
+#include "reanalysis/analysis_settings.h"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+
+#include "common/error.h"
+#include "common/toml_reader.h"
+#include "model/battery_file.h"
+
+namespace hilstand::reanalysis {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const json& need(const json& j, std::string_view pointer, const std::string& where) {
+  const json::json_pointer p{std::string(pointer)};
+  if (!j.contains(p) || j.at(p).is_null()) {
+    throw InputError(where, 0,
+                     fmt::format("the run's settings (runs.settings_json) have no '{}': it was not recorded by "
+                                 "`hilstand run`; give it in the prognoser file",
+                                 pointer));
+  }
+  return j.at(p);
+}
+
+}  // namespace
+
+AnalysisSettings settings_from_run(std::string_view settings_json, const std::string& where) {
+  const json j = json::parse(settings_json, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) {
+    throw InputError(where, 0, "the run's settings (runs.settings_json) are not a JSON object");
+  }
+  AnalysisSettings s;
+  s.prediction_interval_s = need(j, "/prognoser/prediction_interval_s", where).get<double>();
+  s.load_bound_fraction = need(j, "/prognoser/load_bound_fraction", where).get<double>();
+  s.detection_threshold_a = need(j, "/prognoser/detection_threshold_a", where).get<double>();
+  s.initial_soc = need(j, "/battery/initial_soc", where).get<double>();
+  s.cutoff_v = need(j, "/safety/pack_min_voltage_v", where).get<double>();
+  s.seed = need(j, "/seed", where).get<std::uint64_t>();
+  s.flight_plan_path = need(j, "/flight_plan_path", where).get<std::string>();
+  for (const json& p : need(j, "/battery/packs", where)) {
+    s.packs.push_back({p.at("battery_path").get<std::string>(), p.at("q_max_c").get<double>(),
+                       p.at("R_s_ohm").get<double>()});
+  }
+  if (s.packs.empty()) throw InputError(where, 0, "the run's settings list no battery packs");
+  return s;
+}
+
+namespace {
+
+void apply(TomlReader& r, AnalysisSettings& s) {
+  r.throw_if_errors();
+  const fs::path dir = fs::path(r.path()).parent_path();
+  auto resolve = [&](const std::string& p) {
+    const fs::path f(p);
+    return (f.is_absolute() ? f : dir / f).lexically_normal().string();
+  };
+  AnalysisSettings out = s;
+  const toml::table& root = r.root();
+  r.check_keys(root, {"prognoser", "pack"}, "the prognoser file");
+  if (const toml::table* t = r.table(root, "prognoser", false)) {
+    r.check_keys(*t,
+                 {"load_bound_fraction", "prediction_interval", "detection_threshold", "detection_debounce",
+                  "completion_samples", "flight_plan"},
+                 "[prognoser]");
+    if (auto v = r.number(*t, "load_bound_fraction", false)) {
+      if (*v >= 0 && *v < 1) {
+        out.load_bound_fraction = *v;
+      } else {
+        r.error(r.node(*t, "load_bound_fraction"), fmt::format("load_bound_fraction {}: expected 0 <= f < 1 "
+                                                               "(0.2 for +-20 % on the demand)", *v));
+      }
+    }
+    if (auto v = r.quantity(*t, "prediction_interval", Dimension::kTime, false)) {
+      if (*v > 0) {
+        out.prediction_interval_s = *v;
+      } else {
+        r.error(r.node(*t, "prediction_interval"), "prediction_interval must be a positive time");
+      }
+    }
+    if (auto v = r.quantity(*t, "detection_threshold", Dimension::kCurrent, false)) {
+      if (*v > 0) {
+        out.detection_threshold_a = *v;
+      } else {
+        r.error(r.node(*t, "detection_threshold"), "detection_threshold must be a positive current");
+      }
+    }
+    if (auto v = r.integer(*t, "detection_debounce", false)) {
+      if (*v >= 1 && *v <= 10000) {
+        out.detection_debounce_samples = static_cast<int>(*v);
+      } else {
+        r.error(r.node(*t, "detection_debounce"),
+                "detection_debounce: expected the number of consecutive samples over the threshold, 1 or more");
+      }
+    }
+    if (auto v = r.integer(*t, "completion_samples", false)) {
+      if (*v >= 0 && *v <= 1'000'000) {
+        out.completion_samples = static_cast<std::size_t>(*v);
+      } else {
+        r.error(r.node(*t, "completion_samples"), "completion_samples: expected 0 (no probability) to 1000000");
+      }
+    }
+    if (auto v = r.string(*t, "flight_plan", false)) out.flight_plan_path = resolve(*v);
+  }
+  if (const toml::node* packs = root.get("pack")) {
+    const toml::array* a = packs->as_array();
+    if (a == nullptr || !a->is_array_of_tables()) {
+      r.error(packs, "'pack' must be an array of tables: write each pack as [[pack]]");
+    } else if (a->size() != s.packs.size()) {
+      r.error(packs, fmt::format("{} [[pack]] table(s) given, but the run has {} pack(s): give one per pack, "
+                                 "in string order (an empty [[pack]] keeps that pack as it was)",
+                                 a->size(), s.packs.size()));
+    } else {
+      for (std::size_t k = 0; k < a->size(); ++k) {
+        const toml::table& p = *a->get(k)->as_table();
+        r.check_keys(p, {"file", "q_max", "R_s"}, "[[pack]]");
+        PackSettings& pack = out.packs[k];
+        if (auto f = r.string(p, "file", false)) {
+          // A new parameter file brings its own q_max and R_s unless they are given too.
+          pack.battery_path = resolve(*f);
+          try {
+            const BatteryFile file = load_battery_file(pack.battery_path);
+            pack.q_max_c = file.params.q_max_c;
+            pack.R_s_ohm = file.params.R_s_ohm;
+          } catch (const InputError& e) {
+            r.error(r.node(p, "file"), e.what());
+          }
+        }
+        if (auto v = r.quantity(p, "q_max", Dimension::kCharge, false)) {
+          if (*v > 0) pack.q_max_c = *v; else r.error(r.node(p, "q_max"), "q_max must be a positive charge");
+        }
+        if (auto v = r.quantity(p, "R_s", Dimension::kResistance, false)) {
+          if (*v > 0) pack.R_s_ohm = *v; else r.error(r.node(p, "R_s"), "R_s must be a positive resistance");
+        }
+      }
+    }
+  }
+  r.throw_if_errors();
+  s = std::move(out);
+}
+
+}  // namespace
+
+void apply_prognoser_file(const std::string& path, AnalysisSettings& s) {
+  TomlReader r(path);
+  apply(r, s);
+}
+
+void apply_prognoser_text(const std::string& path, std::string_view text, AnalysisSettings& s) {
+  TomlReader r(path, text);
+  apply(r, s);
+}
+
+std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what) {
+  std::error_code ec;
+  if (fs::exists(path, ec)) return path;
+  if (fs::path(path).is_relative() && !fallback_dir.empty()) {
+    const fs::path beside = fs::path(fallback_dir) / path;
+    if (fs::exists(beside, ec)) return beside.lexically_normal().string();
+  }
+  throw InputError(path, 0,
+                   fmt::format("the run's {} is not here (nor beside the database, in '{}'); run from the directory "
+                               "the run was made in, or give it in the prognoser file",
+                               what, fallback_dir.empty() ? "." : fallback_dir));
+}
+
+std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::string& fallback_dir) {
+  std::vector<BatteryParams> packs;
+  for (const PackSettings& p : s.packs) {
+    BatteryParams params = load_battery_file(find_file(p.battery_path, fallback_dir, "battery file")).params;
+    params = apply_overrides(params, PackOverrides{p.q_max_c, p.R_s_ohm});
+    packs.push_back(params);
+  }
+  return packs;
+}
+
+PrognoserSettings prognoser_settings(const AnalysisSettings& a) {
+  // As drivers/stand/campaign.cc make_prognoser_analysis builds the live one.
+  PrognoserSettings s;
+  s.prediction_interval_s = a.prediction_interval_s;
+  s.load_bound_fraction = a.load_bound_fraction;
+  if (a.detection_threshold_a > 0) s.detector.threshold_a = a.detection_threshold_a;
+  s.detector.consecutive_samples = a.detection_debounce_samples;
+  s.initial_soc = a.initial_soc;
+  s.predictor.cutoff_v = a.cutoff_v;
+  s.completion.cutoff_v = a.cutoff_v;
+  s.completion.seed = a.seed;
+  s.completion.samples = a.completion_samples;
+  s.predict_inline = true;
+  return s;
+}
+
+std::string to_json(const AnalysisSettings& s) {
+  nlohmann::ordered_json packs = nlohmann::ordered_json::array();
+  for (const PackSettings& p : s.packs) {
+    packs.push_back({{"battery_path", p.battery_path}, {"q_max_c", p.q_max_c}, {"R_s_ohm", p.R_s_ohm}});
+  }
+  nlohmann::ordered_json j = {{"prediction_interval_s", s.prediction_interval_s},
+                              {"load_bound_fraction", s.load_bound_fraction},
+                              {"detection_threshold_a", s.detection_threshold_a},
+                              {"detection_debounce_samples", s.detection_debounce_samples},
+                              {"completion_samples", s.completion_samples},
+                              {"initial_soc", s.initial_soc},
+                              {"pack_min_voltage_v", s.cutoff_v},
+                              {"seed", s.seed},
+                              {"flight_plan_path", s.flight_plan_path},
+                              {"packs", packs}};
+  return j.dump();
+}
+
+}  // namespace hilstand::reanalysis

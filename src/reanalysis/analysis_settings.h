@@ -1,0 +1,58 @@
+#pragma once
+// The settings of one analysis of a run's samples: what the online prognoser
+// (prognosis/prognoser.h) is built from. A re-analysis starts from the run's
+// own (runs.settings_json, the resolved experiment) and changes what a small
+// prognoser file gives (README.md beside this file).
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "model/battery_model.h"
+#include "prognosis/prognoser.h"
+
+namespace hilstand::reanalysis {
+
+struct PackSettings {
+  std::string battery_path;  // the parameter file
+  double q_max_c = 0;        // the paper identifies q_max and R_s per pack (Section 3)
+  double R_s_ohm = 0;
+};
+
+struct AnalysisSettings {
+  double prediction_interval_s = 30.0;
+  double load_bound_fraction = 0.3;   // +- on the plan's median power demand (Section 4.1)
+  double detection_threshold_a = 0;   // 0: the detector's default
+  int detection_debounce_samples = DetectorSettings{}.consecutive_samples;
+  std::size_t completion_samples = CompletionOptions{}.samples;  // 0: no completion probability
+  double initial_soc = 1.0;
+  double cutoff_v = 17.0;  // per pack
+  std::uint64_t seed = 0;  // the completion probability's sampling
+  std::string flight_plan_path;
+  std::vector<PackSettings> packs;  // in string order
+};
+
+// The settings the live analysis of a run used, from its runs.settings_json
+// (as `hilstand run` writes it; see experiments::settings_json). `where`
+// names the run in messages. Throws InputError naming a missing key.
+AnalysisSettings settings_from_run(std::string_view settings_json, const std::string& where);
+
+// Applies a prognoser file (every key optional; see README.md) to `s`.
+// Relative paths are taken from the file's directory. Throws InputError
+// listing every problem with file:line:column.
+void apply_prognoser_file(const std::string& path, AnalysisSettings& s);
+void apply_prognoser_text(const std::string& path, std::string_view text, AnalysisSettings& s);
+
+// The prognoser's inputs: one parameter set per pack (the file with q_max and
+// R_s applied), the prognoser settings. A relative path is tried as given and
+// then beside `fallback_dir` (e.g. the database's directory). Throws InputError.
+std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::string& fallback_dir);
+PrognoserSettings prognoser_settings(const AnalysisSettings& s);
+std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what);
+
+// As recorded in analyses.settings_json.
+std::string to_json(const AnalysisSettings& s);
+
+}  // namespace hilstand::reanalysis

@@ -1,0 +1,136 @@
+#include "reanalysis/reprocess.h"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+
+#include "common/error.h"
+#include "common/version.h"
+#include "demand/flight_plan.h"
+#include "demand/power_demand.h"
+#include "model/battery_file.h"
+#include "runner/prognoser_analysis.h"
+#include "store/results_reader.h"
+#include "store/results_store.h"
+
+namespace hilstand::reanalysis {
+namespace {
+
+namespace fs = std::filesystem;
+
+double col(const store::Statement& s, int i) { return s.is_null(i) ? store::kNoValue : s.column_double(i); }
+
+struct StoredRun {
+  std::string settings_json;
+  bool ended = false;
+  std::vector<store::SampleRow> samples;
+};
+
+StoredRun read_run(const std::string& db_path, std::int64_t run_id) {
+  const auto db = store::open_for_reading(db_path);
+  StoredRun run;
+  {
+    store::Statement s(*db, "SELECT settings_json, ended_at_utc IS NOT NULL FROM runs WHERE id = ?", "reading the run");
+    s.bind(1, run_id);
+    if (!s.step()) {
+      throw InputError(db_path, 0,
+                       fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs",
+                                   run_id, db_path));
+    }
+    run.settings_json = s.column_text(0);
+    run.ended = s.column_int(1) != 0;
+  }
+  store::Statement s(*db,
+                     "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, "
+                     "pack1_voltage_v, pack2_voltage_v, relay_closed, parasitic_resistance_ohm "
+                     "FROM samples WHERE run_id = ? ORDER BY time_s, rowid",
+                     "reading the samples");
+  s.bind(1, run_id);
+  while (s.step()) {
+    store::SampleRow r;
+    r.time_s = s.column_double(0);
+    r.set_current_a = col(s, 1);
+    r.cycler_current_a = col(s, 2);
+    r.battery_current_a = col(s, 3);
+    r.string_voltage_v = col(s, 4);
+    r.pack1_voltage_v = col(s, 5);
+    r.pack2_voltage_v = col(s, 6);
+    r.relay_closed = s.column_int(7) != 0;
+    r.parasitic_resistance_ohm = col(s, 8);
+    run.samples.push_back(r);
+  }
+  return run;
+}
+
+void append(store::AnalysisRows& rows, const AnalysisOutput& out) {
+  rows.estimates.insert(rows.estimates.end(), out.estimates.begin(), out.estimates.end());
+  if (out.parasitic) rows.parasitic.push_back(*out.parasitic);
+  rows.predictions.insert(rows.predictions.end(), out.predictions.begin(), out.predictions.end());
+  rows.events.insert(rows.events.end(), out.events.begin(), out.events.end());
+}
+
+}  // namespace
+
+store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const AnalysisSettings& settings,
+                                    const std::string& fallback_dir) {
+  std::vector<BatteryParams> packs = pack_params(settings, fallback_dir);
+  const FlightPlan plan = load_flight_plan(find_file(settings.flight_plan_path, fallback_dir, "flight plan"));
+  DemandOptions demand_options;
+  demand_options.lower_fraction = settings.load_bound_fraction;
+  demand_options.upper_fraction = settings.load_bound_fraction;
+  const PowerDemand demand = sample_power_demand(plan, BatteryStringId::kB12, demand_options);
+  // The live analysis's own code, inline (virtual-time) mode: the same rows for the same settings.
+  PrognoserAnalysis analysis(std::move(packs), demand, prognoser_settings(settings), /*real_time=*/false);
+  store::AnalysisRows rows;
+  rows.estimates.reserve(samples.size() * settings.packs.size());
+  for (const auto& s : samples) append(rows, analysis.on_sample(s));
+  append(rows, analysis.finish());
+  return rows;
+}
+
+ReprocessResult reprocess_run(const ReprocessRequest& request) {
+  const std::string where = fmt::format("{} run {}", request.db_path, request.run_id);
+  const StoredRun run = read_run(request.db_path, request.run_id);
+  if (!run.ended) {
+    throw InputError(where, 0, "the run has not ended (still running, or interrupted and not yet marked); "
+                               "re-analyse it once it has ended");
+  }
+  if (run.samples.empty()) throw InputError(where, 0, "the run has no samples: there is nothing to analyse");
+
+  ReprocessResult result;
+  result.settings = settings_from_run(run.settings_json, where);
+  if (!request.prognoser_file.empty()) apply_prognoser_file(request.prognoser_file, result.settings);
+  result.name = request.name;
+  if (result.name.empty()) {
+    result.name = request.prognoser_file.empty() ? std::string("reprocess")
+                                                 : fs::path(request.prognoser_file).stem().string();
+  }
+  if (result.name == "live") {
+    throw InputError(where, 0, "'live' names the analysis made during the run; choose another --name");
+  }
+  const std::string db_dir = fs::path(request.db_path).parent_path().string();
+  result.samples = run.samples.size();
+  result.rows = analyse_samples(run.samples, result.settings, db_dir);
+  for (const auto& e : result.rows.events) {
+    if (e.kind == store::EventKind::kDetection && !result.detection_time_s) result.detection_time_s = e.time_s;
+  }
+  for (const auto& p : result.rows.predictions) {
+    if (p.verdict == "unsafe" && !result.first_unsafe_time_s) result.first_unsafe_time_s = p.time_s;
+  }
+
+  store::AnalysisHeader header;
+  header.run_id = request.run_id;
+  header.name = result.name;
+  nlohmann::ordered_json settings = nlohmann::ordered_json::parse(to_json(result.settings));
+  settings["prognoser_file"] = request.prognoser_file;
+  header.settings_json = settings.dump();
+  header.hilstand_version = kVersion;
+  header.created_at = request.created_at;
+  header.notes = request.notes;
+  store::ResultsStore store(request.db_path);
+  result.analysis_id = store.write_analysis(header, result.rows);
+  return result;
+}
+
+}  // namespace hilstand::reanalysis

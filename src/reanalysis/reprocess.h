@@ -1,0 +1,53 @@
+#pragma once
+// hilstand reprocess: the online prognoser run again over a stored run's
+// samples with other settings, its output stored as a new analysis of that
+// run (store::ResultsStore::write_analysis), never overwriting another.
+//
+// The prognoser is fed exactly what the live analysis was fed during the run
+// (runner/prognoser_analysis.h, in its inline mode): every sample's time_s,
+// battery_current_a, cycler_current_a as the motor current and the pack
+// voltages. So with the run's own settings a re-analysis of a virtual-time run
+// reproduces the live rows exactly (a real-time run may differ where the live
+// worker skipped a prediction).
+
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "reanalysis/analysis_settings.h"
+#include "store/records.h"
+
+namespace hilstand::reanalysis {
+
+struct ReprocessRequest {
+  std::string db_path;
+  std::int64_t run_id = 0;
+  std::string prognoser_file;  // empty: the run's own settings unchanged
+  std::string name;            // empty: the prognoser file's stem (or "reprocess")
+  std::string notes;
+  std::chrono::system_clock::time_point created_at;  // injected: core code reads no clock
+};
+
+struct ReprocessResult {
+  std::int64_t analysis_id = 0;
+  std::string name;
+  AnalysisSettings settings;
+  std::size_t samples = 0;
+  store::AnalysisRows rows;
+  std::optional<double> detection_time_s;
+  std::optional<double> first_unsafe_time_s;
+};
+
+// The analysis of stored samples with `settings`, not written anywhere.
+// `fallback_dir` as for pack_params.
+store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const AnalysisSettings& settings,
+                                    const std::string& fallback_dir);
+
+// Reads the run (it must have ended and have samples), analyses it and writes
+// the analysis. Throws InputError for a bad run, name or prognoser file, and
+// store::StoreError when the database cannot be read or written (e.g. a run
+// is being recorded into it: one writer at a time).
+ReprocessResult reprocess_run(const ReprocessRequest& request);
+
+}  // namespace hilstand::reanalysis

@@ -1,0 +1,53 @@
+// hilstand reprocess: the online prognoser run again over a stored run's
+// samples with other settings, stored as a new analysis of the run.
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <memory>
+
+#include "commands.h"
+#include "reanalysis/reprocess.h"
+
+namespace hilstand::cli {
+namespace {
+
+std::string seconds(const std::optional<double>& v) { return v ? fmt::format("{:.1f} s", *v) : std::string("never"); }
+
+int run_reprocess(const reanalysis::ReprocessRequest& request) {
+  const reanalysis::ReprocessResult r = reanalysis::reprocess_run(request);
+  const auto& s = r.settings;
+  fmt::print("run {}: analysis {} '{}' written to {}\n", request.run_id, r.analysis_id, r.name, request.db_path);
+  fmt::print("  settings      load bounds +-{:.0f} %, predictions every {} s, detection {} A x {} samples, "
+             "{} completion samples\n",
+             100 * s.load_bound_fraction, s.prediction_interval_s, s.detection_threshold_a,
+             s.detection_debounce_samples, s.completion_samples);
+  fmt::print("  rows          {} samples in; {} estimates, {} predictions, {} parasitic estimates out\n", r.samples,
+             r.rows.estimates.size(), r.rows.predictions.size(), r.rows.parasitic.size());
+  fmt::print("  detection     {}\n  first unsafe  {}\n", seconds(r.detection_time_s), seconds(r.first_unsafe_time_s));
+  fmt::print("compare: hilstand show {} --db {}; report it with --analysis {}\n", request.run_id, request.db_path,
+             r.name);
+  return kExitOk;
+}
+
+}  // namespace
+
+void add_reprocess(CLI::App& app, int& exit_code) {
+  auto request = std::make_shared<reanalysis::ReprocessRequest>();
+  request->db_path = "results.db";
+  CLI::App* cmd = app.add_subcommand(
+      "reprocess", "Run the prognoser again over a stored run's samples with other settings; store a new analysis");
+  cmd->add_option("RUN", request->run_id, "Run id (see hilstand runs)")->required();
+  cmd->add_option("--prognoser", request->prognoser_file,
+                  "Prognoser settings to change (TOML; see src/reanalysis/README.md); the rest are the run's own")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--db", request->db_path, "Results database (default results.db)");
+  cmd->add_option("--name", request->name, "Name of the new analysis (default: the prognoser file's stem)");
+  cmd->add_option("--notes", request->notes, "Free text stored with the analysis");
+  cmd->callback([request, &exit_code] {
+    request->created_at = std::chrono::system_clock::now();
+    exit_code = run_reprocess(*request);
+  });
+}
+
+}  // namespace hilstand::cli
