@@ -13,3 +13,5 @@ hilstand_test_suite(demand_tests DIR demand DEPS hilstand_demand)
 hilstand_test_suite(diagnosis_tests DIR diagnosis DEPS hilstand_diagnosis hilstand_demand)
 include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz.cmake)
 hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
+hilstand_test_suite(cli_tests DIR cli DEPS)
+add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <optional>
 
@@ -90,6 +91,16 @@ RunResult failed_before_start(const std::string& why) {
 }
 
 }  // namespace
+
+std::string lateness_summary(std::vector<double> lateness_ms) {
+  if (lateness_ms.empty()) return "no real-time ticks";
+  std::sort(lateness_ms.begin(), lateness_ms.end());
+  auto quantile = [&](double q) {
+    return lateness_ms[static_cast<std::size_t>(q * static_cast<double>(lateness_ms.size() - 1) + 0.5)];
+  };
+  return fmt::format("tick lateness over {} ticks: median {:.3f} ms, 99th percentile {:.3f} ms, worst {:.3f} ms",
+                     lateness_ms.size(), quantile(0.5), quantile(0.99), lateness_ms.back());
+}
 
 std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time) {
   const FlightPlan plan = load_flight_plan(e.flight_plan_path);
@@ -191,6 +202,15 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       run.result = runner.run(make_run_plan(e, options.max_reconnects));
     }
     run.duration_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    if (!run.result.tick_lateness_ms.empty()) {
+      const std::string lateness = lateness_summary(run.result.tick_lateness_ms);
+      log(fmt::format("{}: {}", e.name, lateness));
+      try {
+        store.add_event(run.run_id, {run.result.ticks * 0.1, EventKind::kInfo, lateness});
+      } catch (const std::exception&) {
+        // The end of the run below reports a store that no longer writes.
+      }
+    }
     if (run.result.throttle_rejections > 0 || client.counters().stale_replies_dropped > 0) {
       log(fmt::format("{}: {} throttle rejection(s), {} stale repl(ies) dropped", e.name,
                       run.result.throttle_rejections, client.counters().stale_replies_dropped));

@@ -50,6 +50,9 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
 // prognoser settings. Throws InputError for a flight plan that does not load.
 std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time);
 
+// "tick lateness over N ticks: median, 99th percentile, worst" of a real-time run.
+std::string lateness_summary(std::vector<double> lateness_ms);
+
 // The plan the runner follows for one experiment.
 RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects);
 

@@ -76,8 +76,12 @@ void Runner::prepare(const RunPlan& plan) {
   limits.i_max_discharge_a = plan.limits.max_discharge_current_a * 1.05;
   limits.i_max_charge_a = std::max(plan.limits.max_charge_current_a, 0.1);
   cycler_.program_limits(limits);
-  record_event(0, EventKind::kStateChange, fmt::format("prepared: stand {}, {} channels, {} aux inputs; limits programmed",
-                                              info.system_id, info.test_channels, info.aux_channels));
+  record_event(0, EventKind::kStateChange,
+               fmt::format("prepared: stand {}, {} channels, {} aux inputs; all relays open; cycler limits programmed "
+                           "(VSafeMin {:.2f} V, VSafeMax {:.2f} V, ISafeDis {:.1f} A); the cycler's direct-mode watchdog "
+                           "is expected at {:.1f} s (MacNetDirectModeWD, set on the tester)",
+                           info.system_id, info.test_channels, info.aux_channels, limits.v_min_v, limits.v_max_v,
+                           limits.i_max_discharge_a, std::chrono::duration<double>(plan.limits.watchdog).count()));
 }
 
 void Runner::loop(const RunPlan& plan, RunResult& result) {
