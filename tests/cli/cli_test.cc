@@ -144,7 +144,8 @@ TEST_F(Cli, QueryOnAMissingDatabaseIsRefused) {
 
 TEST_F(Cli, UnknownSubcommandOrOptionIsAUsageError) {
   EXPECT_NE(run("frobnicate").status, 0);
-  const auto r = run("simulate --no-such-option");
+  const auto r = run("simulate --battery " + source("profiles/batteries/edge540-pack.toml") +
+                     " --profile " + source("profiles/currents/edge540-sample-b12.csv") + " --no-such-option");
   EXPECT_NE(r.status, 0);
   EXPECT_THAT(r.output, HasSubstr("no-such-option"));
 }
