@@ -15,3 +15,5 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz.cmake)
 hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
 hilstand_test_suite(cli_tests DIR cli DEPS)
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
+hilstand_test_suite(reanalysis_tests DIR reanalysis DEPS hilstand_reanalysis hilstand_store)
+add_dependencies(reanalysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
