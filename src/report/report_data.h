@@ -21,7 +21,7 @@ struct RunSelection {
   // Which analysis of each run (estimates, predictions, parasitic estimates,
   // detections): an analysis id, or a name every selected run has (e.g. one
   // `hilstand reprocess --name` gave each run of a campaign). Empty: the live one.
-  std::string analysis;
+  std::string analysis = {};
 };
 
 struct ReportOptions {
