@@ -13,6 +13,7 @@ hilstand_test_suite(demand_tests DIR demand DEPS hilstand_demand)
 hilstand_test_suite(diagnosis_tests DIR diagnosis DEPS hilstand_diagnosis hilstand_demand)
 include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz.cmake)
 hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
+add_dependencies(report_tests hilstand hilstand-sim)  # browser_test reports a real `hilstand run` campaign
 hilstand_test_suite(cli_tests DIR cli DEPS)
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
 hilstand_test_suite(reanalysis_tests DIR reanalysis DEPS hilstand_reanalysis hilstand_store)

@@ -12,7 +12,7 @@
 #include <regex>
 #include <sstream>
 
-#include "campaign_fixture.h"
+#include "real_campaign.h"
 #include "report/html_report.h"
 #include "report/report_data.h"
 
@@ -81,11 +81,23 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
   fs::remove_all(tmp);
   fs::create_directories(tmp);
 
-  testing::FixtureOptions o;
-  o.rp_ohm = {testing::kNoResistor, 1.0};
-  const std::string db = (tmp / "results.db").string();
-  const auto campaign = testing::write_fixture_campaign(db, HILSTAND_SOURCE_DIR, o);
-  const ReportData data = load_report_data(db, {{}, campaign.campaign_id});
+  // A real campaign of `hilstand run` on the simulated stand: the first 360 s
+  // of the sample flight, nominal and with 1 ohm from 120 s (which reaches the
+  // 17 V cut-off), with the live prognoser's estimates and predictions.
+  const auto real = testing::run_real_campaign(tmp / "campaign", 360, {std::nullopt, 1.0}, 120);
+  ASSERT_EQ(real.exit_status, 0) << real.log;
+  const std::string db = real.db_path;
+  const ReportData data = load_report_data(db, {{}, 1});
+  ASSERT_EQ(data.runs.size(), 2u);
+  ASSERT_TRUE(data.runs[1].cutoff_time_s.has_value()) << "the 1 ohm run did not reach the cut-off";
+  struct {
+    std::vector<std::int64_t> run_ids;
+    std::vector<std::size_t> sample_counts;
+  } campaign;
+  for (const auto& r : data.runs) {
+    campaign.run_ids.push_back(r.info.id);
+    campaign.sample_counts.push_back(r.samples.time_s.size());
+  }
   const fs::path html = artefacts / "report.html";
   {
     std::ofstream out(html, std::ios::binary | std::ios::trunc);
@@ -107,11 +119,14 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
   std::vector<std::string> expected = {"campaign-voltage", "campaign-soc", "campaign-pred-soc", "campaign-pred-eod",
                                        "campaign-rp"};
   for (auto id : campaign.run_ids) {
-    for (const char* c : {"voltage", "soc", "pred-soc", "pred-eod", "probability", "power", "energy",
-                          "parasitic-current"}) {
+    for (const char* c : {"voltage", "soc", "pred-soc", "pred-eod", "probability", "power", "energy"}) {
       expected.push_back(fmt::format("run{}-{}", id, c));
     }
   }
+  // The live analysis records parasitic estimates from detection on: only the 1 ohm run has them.
+  ASSERT_TRUE(data.runs[0].parasitic.time_s.empty());
+  ASSERT_FALSE(data.runs[1].parasitic.time_s.empty());
+  expected.push_back(fmt::format("run{}-parasitic-current", campaign.run_ids[1]));
   expected.push_back(fmt::format("run{}-parasitic-resistance", campaign.run_ids[1]));
   for (const auto& id : expected) {
     auto it = charts.find(id);
