@@ -18,3 +18,5 @@ hilstand_test_suite(cli_tests DIR cli DEPS)
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
 hilstand_test_suite(reanalysis_tests DIR reanalysis DEPS hilstand_reanalysis hilstand_store)
 add_dependencies(reanalysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
+hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport)
+add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim

@@ -58,6 +58,17 @@ void MacNetCycler::program_limits(const CyclerLimits& limits) {
 }
 
 void MacNetCycler::start_direct(double current_a) {
+  if (started_) {
+    const auto ch = client_.channel_readings(channel_);
+    if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
+    if (ch.value.stat == 2) return;  // still running: the next (6,8) carries on
+    if (ch.value.stat == 3) {
+      const auto r = client_.resume(channel_);
+      if (!r.ok()) fail("resume (6,4)", r.status, r.message);
+      return;
+    }
+    // Ended meanwhile (a limit, or reset on the tester): start anew below.
+  }
   macnet::DirectModeStart start;
   start.test_name = "hilstand";
   start.current_a = current_a;
@@ -65,6 +76,7 @@ void MacNetCycler::start_direct(double current_a) {
   start.data_time_s = 0;
   const auto r = client_.start_direct_mode(channel_, start);
   if (!r.ok()) fail("start direct mode (6,7)", r.status, r.message);
+  started_ = true;
 }
 
 SetPointResult MacNetCycler::set_current(double current_a) {
@@ -118,8 +130,14 @@ void MacNetCycler::output_off() {
   const auto r = client_.suspend(channel_);
   // Result 2, channel not active: the cycler has already ended the test
   // (its own limit or watchdog), so the output is off.
-  if (r.status == macnet::CallStatus::kRejected && r.result_code == 2) return;
-  if (!r.ok()) fail("suspend (6,3)", r.status, r.message);
+  const bool off = r.ok() || (r.status == macnet::CallStatus::kRejected && r.result_code == 2);
+  if (!off) fail("suspend (6,3)", r.status, r.message);
+  const auto reset = client_.reset(channel_);
+  if (!reset.ok()) {
+    fail("the output is off, but reset (6,5) failed, so the next (6,7) on this channel will be refused", reset.status,
+         reset.message);
+  }
+  started_ = false;
 }
 
 bool MacNetCycler::reconnect() { return client_.connect().status == transport::IoStatus::kOk; }

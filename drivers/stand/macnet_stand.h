@@ -33,9 +33,14 @@ class MacNetCycler : public Cycler {
 
   StandInfo identify() override;
   void program_limits(const CyclerLimits& limits) override;
+  // After a reconnect the channel may still run this test (Stat 2) or have
+  // been suspended by its watchdog (Stat 3): it is continued, or resumed with
+  // (6,4), since (6,7) refuses a channel in either state.
   void start_direct(double current_a) override;
   SetPointResult set_current(double current_a) override;
   StandReading read() override;
+  // Suspends (6,3), the immediate stop; then resets (6,5), so the test is
+  // closed and the next run's (6,7) finds the channel available.
   void output_off() override;
   bool reconnect() override;
   int result3_count() const override { return static_cast<int>(client_.counters().too_fast_rejections); }
@@ -47,6 +52,7 @@ class MacNetCycler : public Cycler {
   int channel_;
   std::size_t packs_;
   bool real_time_;
+  bool started_ = false;  // this object's (6,7) was taken and the test not yet reset
 };
 
 class RelayParasiticLoad : public ParasiticLoad {

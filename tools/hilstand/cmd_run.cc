@@ -90,6 +90,9 @@ int run_run(const RunArgs& a) {
   const experiments::Campaign campaign = experiments::load_plan(a.path);
   const bool tty = isatty(STDERR_FILENO) == 1;
 
+  // A file-size limit (ulimit -f) must be a store error that stops the stand
+  // safely, not SIGXFSZ killing the controller with the current flowing.
+  ::signal(SIGXFSZ, SIG_IGN);
   store::ResultsStore store(a.db);
   const auto& report = store.open_report();
   for (auto id : report.interrupted_runs) {
