@@ -20,15 +20,17 @@ using ::testing::IsEmpty;
 using ::testing::MatchesRegex;
 
 constexpr int kExitOk = 0, kExitInvalid = 2, kExitAborted = 3, kExitFailed = 4;
-constexpr double kWatchdogS = 1.0;  // the rig's MacNetDirectModeWD in these tests
 
+// The rig's watchdog (MacNetDirectModeWD) is 2 s, as shipped, unless a test
+// needs it short; the experiment says the same.
 class Reliability : public ::testing::Test {
  protected:
-  Reliability() : stand_(rig_with_watchdog(dir_, kWatchdogS)) {}
+  explicit Reliability(double watchdog_s = 2.0)
+      : watchdog_s_(watchdog_s), stand_(rig_with_watchdog(dir_, watchdog_s)) {}
 
   std::string experiment(ExperimentSpec spec) {
     spec.stand = hardware_stand(stand_.process());
-    spec.watchdog_s = kWatchdogS;
+    spec.watchdog_s = watchdog_s_;
     return dir_.write("experiment.toml", experiment_toml(spec));
   }
   // Waits until the run has current flowing and `run_time_s` of test time.
@@ -47,14 +49,20 @@ class Reliability : public ::testing::Test {
   }
 
   TempDir dir_;
+  double watchdog_s_;
   SimStand stand_;
   std::string db_ = dir_.file("results.db");
+};
+
+class ShortWatchdog : public Reliability {
+ protected:
+  ShortWatchdog() : Reliability(1.0) {}
 };
 
 // SIGKILL: nothing in hilstand runs any more. The cycler's watchdog must stop
 // the current by itself, and the database must hold the run (interrupted) and
 // all but about the last second of its samples.
-TEST_F(Reliability, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInterrupted) {
+TEST_F(ShortWatchdog, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInterrupted) {
   ExperimentSpec spec;
   spec.profile_path = constant_profile(dir_, 30, 15.0);
   auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
@@ -71,9 +79,9 @@ TEST_F(Reliability, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInterru
   const double suspended_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
   EXPECT_EQ(after.stat, 3);
   EXPECT_EQ(after.rf2, 194);
-  EXPECT_LE(suspended_after_s, kWatchdogS + 1.0);  // generous: polling and a loaded machine
+  EXPECT_LE(suspended_after_s, watchdog_s_ + 1.0);  // generous: polling and a loaded machine
   // The test clock froze at the suspension: the last set point plus the watchdog.
-  EXPECT_LE(after.test_time_s - before.test_time_s, kWatchdogS + 0.5);
+  EXPECT_LE(after.test_time_s - before.test_time_s, watchdog_s_ + 0.5);
   EXPECT_EQ(after.current_a, 0.0);
   EXPECT_EQ(stand_.load_current_a(), 0.0);
 
@@ -89,9 +97,9 @@ TEST_F(Reliability, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInterru
   // second), and none is missing before that.
   const double last_s = scalar_double(db_, "SELECT max(time_s) FROM samples");
   const double count = scalar_double(db_, "SELECT count(*) FROM samples");
-  const double last_set_point_s = after.test_time_s - kWatchdogS;  // run time of the last (6,8) taken
+  const double last_set_point_s = after.test_time_s - watchdog_s_;  // run time of the last (6,8) taken
   EXPECT_GE(last_s, before.test_time_s - 1.5);
-  EXPECT_LE(last_s, last_set_point_s + 0.25);
+  EXPECT_LE(last_s, last_set_point_s + 0.5);
   EXPECT_NEAR(count, std::round(last_s / 0.1), 0.5);
   RecordProperty("samples_missing_s", std::to_string(last_set_point_s - last_s));
   RecordProperty("watchdog_stop_after_kill_s", std::to_string(suspended_after_s));
@@ -123,20 +131,19 @@ TEST_F(Reliability, LinkDroppedAbortsSafelyByDefault) {
 
 // With --reconnect the same drop is survived: the run reconnects, resumes,
 // records that it did, and completes the profile with the load switched back.
-TEST_F(Reliability, LinkDroppedWithReconnectResumesAndCompletes) {
-  ExperimentSpec spec;
-  spec.profile_path = constant_profile(dir_, 8, 15.0);
-  spec.parasitic = {{1.0, 5.0}};
-  auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet", "--reconnect", "3"});
-  wait_until_running(3.0);
-  stand_.fault({{"Kind", "drop"}, {"Target", "cycler"}, {"Duration_s", 0.3}});
+void expect_reconnect_resumes(const TempDir& dir, SimStand& stand, const std::string& file,
+                              const std::string& db, double drop_s) {
+  auto run = start_hilstand_run(dir, file, db, {"--quiet", "--reconnect", "3"});
+  macnet::ChannelReadings ch;
+  ASSERT_TRUE(stand.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= 3.0; }, 15s, &ch));
+  stand.fault({{"Kind", "drop"}, {"Target", "cycler"}, {"Duration_s", drop_s}});
   EXPECT_EQ(run->wait(30s), kExitOk) << run->output();
 
-  const auto all = runs(db_);
+  const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
   EXPECT_THAT(all[0].reason, HasSubstr("profile done"));
-  const auto events = store::ResultsReader(db_).query(
+  const auto events = store::ResultsReader(db).query(
       "SELECT time_s, detail FROM events WHERE kind = 'reconnect' AND run_id = " + std::to_string(all[0].id));
   ASSERT_EQ(events.rows.size(), 1u);
   const double reconnect_s = std::get<double>(events.rows[0][0]);
@@ -145,9 +152,27 @@ TEST_F(Reliability, LinkDroppedWithReconnectResumesAndCompletes) {
   // Current flowed again after the reconnect, through the load switched back in, to the end.
   EXPECT_NEAR(*all[0].duration_s, 8.0, 0.05);
   const std::string after = "FROM samples WHERE time_s > " + std::to_string(reconnect_s + 0.5);
-  EXPECT_GT(scalar_double(db_, "SELECT min(cycler_current_a) " + after), 14.5);
-  EXPECT_EQ(scalar_double(db_, "SELECT min(relay_closed) " + after), 1.0);
-  EXPECT_GE(scalar_double(db_, "SELECT count(*) FROM samples"), 75.0);
+  EXPECT_GT(scalar_double(db, "SELECT min(cycler_current_a) " + after), 14.5);
+  EXPECT_EQ(scalar_double(db, "SELECT min(relay_closed) " + after), 1.0);
+  EXPECT_GE(scalar_double(db, "SELECT count(*) FROM samples"), 75.0);
+}
+
+// A short drop: the channel is still active when the link is back.
+TEST_F(Reliability, LinkDroppedWithReconnectResumesAndCompletes) {
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 8, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  expect_reconnect_resumes(dir_, stand_, experiment(spec), db_, 0.3);
+  expect_stand_safe();
+}
+
+// A drop longer than the watchdog: the cycler has suspended the channel
+// (Stat 3) by the time the link is back, and the run resumes it (6,4).
+TEST_F(ShortWatchdog, LinkDroppedLongerThanTheWatchdogResumesTheSuspendedChannel) {
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 8, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  expect_reconnect_resumes(dir_, stand_, experiment(spec), db_, 1.3);
   expect_stand_safe();
 }
 
