@@ -48,6 +48,7 @@ TEST(PaperCampaign, EndsAsThePaperSaysAndReplaysIdentically) {
     if (rp_ohm) {
       ASSERT_TRUE(r->rp_estimate_ohm.has_value());
       EXPECT_NEAR(*r->rp_estimate_ohm, *rp_ohm, 0.05 * *rp_ohm);
+      RecordProperty(name + "_rp_estimate_ohm", std::to_string(*r->rp_estimate_ohm));
     }
     if (name == "paper-rp1") continue;
     // The whole 810 s profile, every 100 ms sample of it, and no cut-off.
