@@ -19,7 +19,7 @@ hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstan
 hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model hilstand_store hilstand_prognosis)
 hilstand_module(hilstand_reanalysis DIR src/reanalysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_demand hilstand_model hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
-hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_store hilstand_demand)
+hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_store hilstand_demand hilstand_reanalysis)
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.

@@ -13,6 +13,7 @@
 #include "relay/relay_bank.h"
 #include "demand/flight_plan.h"
 #include "demand/power_demand.h"
+#include "reanalysis/analysis_settings.h"
 #include "runner/prognoser_analysis.h"
 #include "runner/store_recorder.h"
 #include "sim/rig_file.h"
@@ -103,22 +104,17 @@ std::string lateness_summary(std::vector<double> lateness_ms) {
 }
 
 std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time) {
-  const FlightPlan plan = load_flight_plan(e.flight_plan_path);
-  DemandOptions demand_options;
-  demand_options.lower_fraction = e.prognoser.load_bound_fraction;
-  demand_options.upper_fraction = e.prognoser.load_bound_fraction;
-  const PowerDemand demand = sample_power_demand(plan, BatteryStringId::kB12, demand_options);
-  PrognoserSettings settings;
-  settings.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
-  settings.load_bound_fraction = e.prognoser.load_bound_fraction;
-  if (e.prognoser.detection_threshold_a > 0) settings.detector.threshold_a = e.prognoser.detection_threshold_a;
-  settings.initial_soc = e.battery.initial_soc;
-  settings.predictor.cutoff_v = e.safety.pack_min_voltage_v;
-  settings.completion.cutoff_v = e.safety.pack_min_voltage_v;
-  settings.completion.seed = e.seed;
+  reanalysis::AnalysisSettings a;  // the same settings `hilstand reprocess` starts from
+  a.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
+  a.load_bound_fraction = e.prognoser.load_bound_fraction;
+  a.detection_threshold_a = e.prognoser.detection_threshold_a;
+  a.initial_soc = e.battery.initial_soc;
+  a.cutoff_v = e.safety.pack_min_voltage_v;
+  a.seed = e.seed;
+  const PowerDemand demand = reanalysis::string_demand(load_flight_plan(e.flight_plan_path), a.load_bound_fraction);
   std::vector<BatteryParams> packs;
   for (const auto& p : e.battery.packs) packs.push_back(p.params);
-  return std::make_unique<PrognoserAnalysis>(std::move(packs), demand, settings, real_time);
+  return std::make_unique<PrognoserAnalysis>(std::move(packs), demand, reanalysis::prognoser_settings(a), real_time);
 }
 
 RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {

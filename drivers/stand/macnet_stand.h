@@ -43,7 +43,6 @@ class MacNetCycler : public Cycler {
   // closed and the next run's (6,7) finds the channel available.
   void output_off() override;
   bool reconnect() override;
-  int result3_count() const override { return static_cast<int>(client_.counters().too_fast_rejections); }
 
  private:
   [[noreturn]] void fail(const std::string& what, macnet::CallStatus status, const std::string& message) const;

@@ -178,7 +178,6 @@ std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::str
 }
 
 PrognoserSettings prognoser_settings(const AnalysisSettings& a) {
-  // As drivers/stand/campaign.cc make_prognoser_analysis builds the live one.
   PrognoserSettings s;
   s.prediction_interval_s = a.prediction_interval_s;
   s.load_bound_fraction = a.load_bound_fraction;
@@ -189,8 +188,14 @@ PrognoserSettings prognoser_settings(const AnalysisSettings& a) {
   s.completion.cutoff_v = a.cutoff_v;
   s.completion.seed = a.seed;
   s.completion.samples = a.completion_samples;
-  s.predict_inline = true;
-  return s;
+  return s;  // predict_inline is PrognoserAnalysis's to set (inline unless real time)
+}
+
+PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction) {
+  DemandOptions options;
+  options.lower_fraction = load_bound_fraction;
+  options.upper_fraction = load_bound_fraction;
+  return sample_power_demand(plan, BatteryStringId::kB12, options);
 }
 
 std::string to_json(const AnalysisSettings& s) {

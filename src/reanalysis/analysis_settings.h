@@ -10,6 +10,8 @@
 #include <string_view>
 #include <vector>
 
+#include "demand/flight_plan.h"
+#include "demand/power_demand.h"
 #include "model/battery_model.h"
 #include "prognosis/prognoser.h"
 
@@ -49,7 +51,11 @@ void apply_prognoser_text(const std::string& path, std::string_view text, Analys
 // R_s applied), the prognoser settings. A relative path is tried as given and
 // then beside `fallback_dir` (e.g. the database's directory). Throws InputError.
 std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::string& fallback_dir);
+// The one place a run's prognoser is configured: `hilstand run` builds its live
+// analysis with these, and `hilstand reprocess` its re-analyses.
 PrognoserSettings prognoser_settings(const AnalysisSettings& s);
+// The B1,2 string's power demand along the plan, with the run's load bounds.
+PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction);
 std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what);
 
 // As recorded in analyses.settings_json.

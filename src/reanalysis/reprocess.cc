@@ -76,10 +76,7 @@ store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples
                                     const std::string& fallback_dir) {
   std::vector<BatteryParams> packs = pack_params(settings, fallback_dir);
   const FlightPlan plan = load_flight_plan(find_file(settings.flight_plan_path, fallback_dir, "flight plan"));
-  DemandOptions demand_options;
-  demand_options.lower_fraction = settings.load_bound_fraction;
-  demand_options.upper_fraction = settings.load_bound_fraction;
-  const PowerDemand demand = sample_power_demand(plan, BatteryStringId::kB12, demand_options);
+  const PowerDemand demand = string_demand(plan, settings.load_bound_fraction);
   // The live analysis's own code, inline (virtual-time) mode: the same rows for the same settings.
   PrognoserAnalysis analysis(std::move(packs), demand, prognoser_settings(settings), /*real_time=*/false);
   store::AnalysisRows rows;

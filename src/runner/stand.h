@@ -64,7 +64,6 @@ class Cycler {
   virtual void output_off() = 0;
   // Re-establishes a lost link; false when it could not.
   virtual bool reconnect() = 0;
-  virtual int result3_count() const = 0;
 };
 
 // The parasitic resistor bank (relays) or, later, an electronic load in constant-R mode.

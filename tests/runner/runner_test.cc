@@ -68,7 +68,6 @@ struct FakeStand : Cycler, ParasiticLoad {
     calls.push_back("reconnect");
     return reconnect_works;
   }
-  int result3_count() const override { return 0; }
   void connect(double resistance_ohm) override {
     calls.push_back(fmt::format("connect {:g}", resistance_ohm));
     R_p_ohm = resistance_ohm;
