@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 #include <stdexcept>
+#include <thread>
 
 namespace hilstand {
 namespace {
@@ -54,7 +55,8 @@ CompletionEstimate CompletionEstimator::estimate(double t_p_s, std::span<const P
     batch_.set_load_factor(s, load_factor_at_quantile(u, demand, options_));
   }
 
-  const auto& out = batch_.run(t_p_s, demand, R_p_ohm, BatchOptions{options_.dt_s, options_.cutoff_v});
+  const unsigned threads = options_.threads > 0 ? options_.threads : std::max(1u, std::thread::hardware_concurrency());
+  const auto& out = batch_.run(t_p_s, demand, R_p_ohm, BatchOptions{options_.dt_s, options_.cutoff_v, threads});
   CompletionEstimate e;
   e.samples = N;
   for (const auto& o : out) e.completed += o.reached_cutoff ? 0 : 1;

@@ -46,6 +46,7 @@ struct CompletionOptions {
   double sigma_per_half_width = 0.5;  // σ of f as a fraction of (upper - lower) / 2
   double dt_s = 0.1;
   double cutoff_v = 17.0;
+  unsigned threads = 1;  // threads the samples are spread over (BatchOptions::threads); 0: one per core
 };
 
 struct CompletionEstimate {

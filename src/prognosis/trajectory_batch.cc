@@ -2,18 +2,24 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
+#include <system_error>
+#include <thread>
 #include <utility>
 
-// The Euler step over all live trajectories is compiled twice, for AVX2 + FMA
-// (x86-64-v3: 4 doubles per instruction) and for the baseline (SSE2: 2), and
-// the loader picks the one the CPU runs (GCC function multi-versioning). The
-// project builds for the baseline, so without this the kernel would run at
-// half the width on the machines we have. Eigen chooses its packets at compile
-// time from -m flags, so the kernel is plain loops over restrict pointers that
-// GCC vectorises for each clone; check with -fopt-info-vec.
+// The Euler step over all live trajectories is compiled three times, for
+// AVX-512 (x86-64-v4: 8 doubles per instruction), for AVX2 + FMA (x86-64-v3:
+// 4) and for the baseline (SSE2: 2), and the loader picks the one the CPU runs
+// (GCC function multi-versioning). The project builds for the baseline, so
+// without this the kernel would run at a fraction of the width of the machines
+// we have (the probability estimate, measured interleaved on this
+// project's AMD EPYC: 82 ms with the AVX2 clone, 64 ms with AVX-512). Eigen chooses its packets at
+// compile time from -m flags, so the kernel is plain loops over restrict
+// pointers that GCC vectorises for each clone; check with -fopt-info-vec.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__gnu_linux__)
-#define HILSTAND_KERNEL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#define HILSTAND_KERNEL_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #else
 #define HILSTAND_KERNEL_CLONES
 #endif
@@ -26,9 +32,12 @@ namespace {
 constexpr long kExpReanchorSteps = 64;
 
 // exp(x) for the small |x| of one step's SOC change (|R_cp2 ΔSOC| < 0.02 at
-// 100 A): fifth-order Taylor, relative error below x^6/720 < 1e-13.
+// 100 A): fifth-order Taylor, relative error below x^6/720 < 1e-13. Horner
+// with the coefficients as constants: five FMAs (x / 3 would stay a division:
+// without -ffast-math GCC turns only exact reciprocals into multiplications).
 [[gnu::always_inline]] inline double exp_small(double x) {
-  return 1.0 + x * (1.0 + x * 0.5 * (1.0 + x / 3.0 * (1.0 + x * 0.25 * (1.0 + x * 0.2))));
+  constexpr double c2 = 1.0 / 2, c3 = 1.0 / 6, c4 = 1.0 / 24, c5 = 1.0 / 120;
+  return 1.0 + x * (1.0 + x * (c2 + x * (c3 + x * (c4 + x * c5))));
 }
 
 // One pack's parameters as the kernel uses them (reciprocals taken once).
@@ -81,6 +90,7 @@ template <bool kFirst, bool kConstantCcp>
   const double dsoc_per_a = -h * c.inv_C_max * c.R_cp2;  // R_cp2 ΔSOC per ampere of i_b
   const double q_max = c.q_max, inv_C_max = c.inv_C_max, inv_C_s = c.inv_C_s, inv_R_s = c.inv_R_s;
   const double inv_R_self = c.inv_R_self, R_cp0 = c.R_cp0, R_cp1 = c.R_cp1;
+  const double inv_tau_s = inv_C_s * inv_R_s;  // 1 / (R_s C_s), taken once rather than per element
   const double C_b0 = c.C_b0, C_b1 = c.C_b1, C_b2 = c.C_b2, C_b3 = c.C_b3;
   for (long s = 0; s < n; ++s) {
     const double qb = q_b[s], qcp = q_cp[s], qcs = q_cs[s];
@@ -93,7 +103,7 @@ template <bool kFirst, bool kConstantCcp>
     const double R_cp = R_cp0 + R_cp1 * e[s];       // Eq. 3
     const double qb1 = qb - h * i_b;                               // dq_b/dt = -i_b
     const double qcp1 = qcp + h * (i_b - qcp * inv_C_cp / R_cp);   // dq_cp/dt = i_b - V_cp / R_cp
-    const double qcs1 = qcs + h * (i_b - qcs * inv_C_s * inv_R_s);  // dq_cs/dt = i_b - V_cs / R_s
+    const double qcs1 = qcs + h * (i_b - qcs * inv_tau_s);         // dq_cs/dt = i_b - V_cs / R_s
     q_b[s] = qb1;
     q_cp[s] = qcp1;
     q_cs[s] = qcs1;
@@ -155,10 +165,11 @@ void euler_step(long n, const PackView* packs, std::size_t pack_count, double P_
 
 // How many live trajectories are at or below the cut-off (a vectorised count,
 // so the common case, none, costs one pass and no branch per element).
-// (Counted in a double: GCC vectorises that reduction, not an integer one; exact up to 2^53.)
-double count_at_or_below(long n, const double* __restrict V_min, double cutoff_v) {
-  double count = 0;
-  for (long s = 0; s < n; ++s) count += V_min[s] <= cutoff_v ? 1.0 : 0.0;
+// Counted in a 64-bit integer, the width of the comparison's mask: a sum of
+// doubles would be an in-order reduction, a chain of dependent adds.
+HILSTAND_KERNEL_CLONES std::int64_t count_at_or_below(long n, const double* __restrict V_min, double cutoff_v) {
+  std::int64_t count = 0;
+  for (long s = 0; s < n; ++s) count += V_min[s] <= cutoff_v ? 1 : 0;
   return count;
 }
 
@@ -168,14 +179,23 @@ void TrajectoryBatch::reset(std::span<const BatteryModel> packs, std::size_t cou
   models_.assign(packs.begin(), packs.end());
   packs_.resize(models_.size());
   const auto n = static_cast<Eigen::Index>(count);
-  auto grow = [n](Eigen::ArrayXd& a) {
-    if (a.size() < n) a.resize(n);
-  };
-  for (auto& p : packs_) {
-    for (Eigen::ArrayXd* a : {&p.q_b, &p.q_cp, &p.q_cs, &p.V, &p.exp_R_cp}) grow(*a);
+  std::array<BatchColumn*, 7> shared{&factor_, &V_string_, &i_a_, &V_min_[0], &V_min_[1], &soc_min_[0], &soc_min_[1]};
+  constexpr std::size_t kPerPack = 5;
+  // Whole blocks per column and one line more: every column starts on a line,
+  // and the columns do not all sit at the same offset within a page, where
+  // the same slot of every column would compete for one set of the L1 cache.
+  const std::size_t stride = (count + kBlock - 1) / kBlock * kBlock + kLineBytes / sizeof(double);
+  const std::size_t need = stride * (shared.size() + kPerPack * packs_.size());
+  if (need > arena_doubles_) {  // grows, never shrinks: a batch of the same size allocates nothing
+    arena_.reset(new (std::align_val_t{kLineBytes}) double[need]);
+    arena_doubles_ = need;
   }
-  for (Eigen::ArrayXd* a : {&factor_, &V_string_, &i_a_, &V_min_[0], &V_min_[1], &soc_min_[0], &soc_min_[1]}) grow(*a);
-  factor_.head(n).setOnes();
+  double* column = arena_.get();
+  for (BatchColumn* a : shared) a->data_ = std::exchange(column, column + stride);
+  for (auto& p : packs_) {
+    for (BatchColumn* a : {&p.q_b, &p.q_cp, &p.q_cs, &p.V, &p.exp_R_cp}) a->data_ = std::exchange(column, column + stride);
+  }
+  factor_.segment(0, n).setOnes();
   id_.resize(count);
   for (std::size_t k = 0; k < count; ++k) id_[k] = k;
   outcomes_.assign(count, TrajectoryOutcome{});
@@ -196,9 +216,9 @@ void TrajectoryBatch::set_load_factor(std::size_t trajectory, double factor) {
 void TrajectoryBatch::swap_trajectories(std::size_t a, std::size_t b) {
   const auto i = static_cast<Eigen::Index>(a), j = static_cast<Eigen::Index>(b);
   for (auto& p : packs_) {
-    for (Eigen::ArrayXd* arr : {&p.q_b, &p.q_cp, &p.q_cs, &p.V, &p.exp_R_cp}) std::swap((*arr)(i), (*arr)(j));
+    for (BatchColumn* arr : {&p.q_b, &p.q_cp, &p.q_cs, &p.V, &p.exp_R_cp}) std::swap((*arr)(i), (*arr)(j));
   }
-  for (Eigen::ArrayXd* arr : {&factor_, &V_string_, &i_a_, &V_min_[0], &V_min_[1], &soc_min_[0], &soc_min_[1]}) {
+  for (BatchColumn* arr : {&factor_, &V_string_, &i_a_, &V_min_[0], &V_min_[1], &soc_min_[0], &soc_min_[1]}) {
     std::swap((*arr)(i), (*arr)(j));
   }
   std::swap(id_[a], id_[b]);
@@ -215,7 +235,27 @@ void TrajectoryBatch::finish(std::size_t slot, double t_s, double frac, bool rea
 
 const std::vector<TrajectoryOutcome>& TrajectoryBatch::run(double t_p_s, const PowerDemand& demand, double R_p_ohm,
                                                            const BatchOptions& options) {
-  for (std::size_t b = 0; b < count_; b += kBlock) run_block(b, std::min(count_, b + kBlock), t_p_s, demand, R_p_ohm, options);
+  // A block touches only its own slots of every array and the outcomes of its
+  // own trajectories, so blocks run concurrently without locks; the threads
+  // take the next block from a shared counter.
+  const std::size_t blocks = (count_ + kBlock - 1) / kBlock;
+  std::atomic<std::size_t> next{0};
+  auto work = [&] {
+    for (std::size_t b = next++; b < blocks; b = next++) {
+      run_block(b * kBlock, std::min(count_, (b + 1) * kBlock), t_p_s, demand, R_p_ohm, options);
+    }
+  };
+  const std::size_t helpers = std::min<std::size_t>(std::max(options.threads, 1u), blocks) - (blocks > 0 ? 1 : 0);
+  {
+    std::vector<std::jthread> pool;
+    pool.reserve(helpers);
+    try {
+      for (std::size_t k = 0; k < helpers; ++k) pool.emplace_back(work);
+    } catch (const std::system_error&) {
+      // No more threads to be had: the ones started and this one do the rest.
+    }
+    work();
+  }  // joins the helpers
   return outcomes_;
 }
 

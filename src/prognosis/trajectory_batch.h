@@ -10,10 +10,13 @@
 // Structure of arrays over trajectories (Eigen arrays, so the exp and the
 // divisions vectorise); a trajectory that reaches the cut-off is swapped out of
 // the active range, so finished ones cost nothing. Buffers grow only when a
-// larger batch is asked for: a step allocates nothing.
+// larger batch is asked for: a step allocates nothing. The trajectories are run
+// in blocks that never interact, so a large batch can be spread over threads.
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <memory>
+#include <new>
 #include <span>
 #include <vector>
 
@@ -31,6 +34,22 @@ struct TrajectoryOutcome {
 struct BatchOptions {
   double dt_s = 0.1;       // integration step
   double cutoff_v = 17.0;  // per pack (paper Section 6)
+  // Threads that share the blocks of trajectories (1: the calling thread
+  // alone). Each block is run whole by one thread, so the outcomes are the
+  // same, bit for bit, whatever the count.
+  unsigned threads = 1;
+};
+
+// One quantity over all trajectories: a view of one column of the batch's arena.
+class BatchColumn {
+ public:
+  double* data() { return data_; }
+  double& operator()(std::ptrdiff_t k) { return data_[k]; }
+  Eigen::Map<Eigen::ArrayXd> segment(std::ptrdiff_t begin, std::ptrdiff_t n) { return {data_ + begin, n}; }
+
+ private:
+  friend class TrajectoryBatch;
+  double* data_ = nullptr;
 };
 
 class TrajectoryBatch {
@@ -52,12 +71,17 @@ class TrajectoryBatch {
 
  private:
   struct PackArrays {
-    Eigen::ArrayXd q_b, q_cp, q_cs;  // state (C)
-    Eigen::ArrayXd V;                // terminal voltage of the present state
-    Eigen::ArrayXd exp_R_cp;         // exp(R_cp2·SOC), Eq. 3, carried from step to step
+    BatchColumn q_b, q_cp, q_cs;  // state (C)
+    BatchColumn V;                // terminal voltage of the present state
+    BatchColumn exp_R_cp;         // exp(R_cp2·SOC), Eq. 3, carried from step to step
   };
-  // Trajectories are run in blocks that stay in the L1 cache for the whole horizon.
+  // Trajectories are run in blocks that stay in the L1 cache for the whole
+  // horizon. Every column is a cache-line multiple apart in one arena, and a
+  // block is a whole number of lines, so threads running neighbouring blocks
+  // never write to the same line.
   static constexpr std::size_t kBlock = 128;
+  static constexpr std::size_t kLineBytes = 64;
+  static_assert(kBlock * sizeof(double) % kLineBytes == 0);
   void run_block(std::size_t begin, std::size_t end, double t_p_s, const PowerDemand& demand, double R_p_ohm,
                  const BatchOptions& options);
   void swap_trajectories(std::size_t a, std::size_t b);
@@ -65,10 +89,15 @@ class TrajectoryBatch {
 
   std::vector<BatteryModel> models_;
   std::vector<PackArrays> packs_;
-  Eigen::ArrayXd factor_, V_string_, i_a_;
+  BatchColumn factor_, V_string_, i_a_;
   // The lowest pack voltage and SOC, double-buffered (present state and the
   // previous one, for interpolating a crossing): index cur and 1 - cur.
-  Eigen::ArrayXd V_min_[2], soc_min_[2];
+  BatchColumn V_min_[2], soc_min_[2];
+  struct FreeLineAligned {
+    void operator()(double* p) const { ::operator delete[](p, std::align_val_t{kLineBytes}); }
+  };
+  std::unique_ptr<double[], FreeLineAligned> arena_;
+  std::size_t arena_doubles_ = 0;
   std::vector<std::size_t> id_;  // slot -> trajectory index
   std::vector<TrajectoryOutcome> outcomes_;
   std::size_t count_ = 0;

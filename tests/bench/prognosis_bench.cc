@@ -65,18 +65,25 @@ void BM_PredictAtStart(benchmark::State& state) {
 }
 BENCHMARK(BM_PredictAtStart)->Unit(benchmark::kMillisecond);
 
+// Arguments: samples, threads (0: one per core, the default). Wall-clock time,
+// since the work is spread over threads.
 void BM_CompletionProbabilityAtStart(benchmark::State& state) {
   const PowerDemand d = plan();
   const std::vector<PackBelief> packs = two_packs();
   CompletionOptions o;
   o.samples = static_cast<std::size_t>(state.range(0));
+  o.threads = static_cast<unsigned>(state.range(1));
   CompletionEstimator e(o);
   for (auto _ : state) benchmark::DoNotOptimize(e.estimate(0.0, packs, d).completed);
   const CompletionEstimate last = e.estimate(0.0, packs, d);
   state.counters["probability"] = last.probability;
   state.counters["std_error"] = last.standard_error;
 }
-BENCHMARK(BM_CompletionProbabilityAtStart)->Arg(2500)->Arg(10000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_CompletionProbabilityAtStart)
+    ->ArgsProduct({{2500, 10000}, {1, 0}})
+    ->ArgNames({"samples", "threads"})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 // Cost against the horizon when nothing stops early: a constant 20 W (well
 // inside the packs' charge for 10 h), so every trajectory runs to the end.

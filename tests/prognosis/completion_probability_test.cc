@@ -117,6 +117,21 @@ TEST(CompletionProbability, FallsAsTheParasiticResistanceDrops) {
   EXPECT_LT(p[4], 0.99);  // 5 ohm: the +30 % bound fails (reference sheet: nominal SOC at end 0.13)
 }
 
+// Spreading the samples over threads changes nothing but the time.
+TEST(CompletionProbability, IsTheSameOnAnyNumberOfThreads) {
+  const PowerDemand d = sample_plan_demand();
+  const std::vector<PackBelief> packs = packs_at(0.77, 0.02);
+  CompletionOptions serial;
+  serial.threads = 1;
+  CompletionOptions spread;
+  spread.threads = 4;
+  const CompletionEstimate a = CompletionEstimator(serial).estimate(0.0, packs, d);
+  const CompletionEstimate b = CompletionEstimator(spread).estimate(0.0, packs, d);
+  EXPECT_EQ(a.completed, b.completed);
+  EXPECT_GT(a.completed, 0u);
+  EXPECT_LT(a.completed, a.samples);
+}
+
 // The sample-count argument: with N = 2500, different seeds agree to about 1 %
 // (binomial bound 1/(2 sqrt N) = 1 %) where the outcome is most uncertain.
 TEST(CompletionProbability, IsStableToAboutOnePercentAcrossSeeds) {

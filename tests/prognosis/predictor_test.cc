@@ -90,6 +90,40 @@ TEST(TrajectoryBatch, OutcomesKeepTheirIndicesWhenTrajectoriesFinishOutOfOrder) 
   EXPECT_LT(out[3].end_time_s, out[0].end_time_s);
 }
 
+// Blocks of trajectories spread over threads give the same outcomes, bit for
+// bit, as one thread: a batch of several blocks with a spread of load factors,
+// so trajectories reach the cut-off at different times in every block.
+TEST(TrajectoryBatch, ThreadsDoNotChangeTheOutcomes) {
+  const PowerDemand d = sample_plan_demand();
+  const BatteryString s({edge_pack(), edge_pack()}, 0.8);
+  const std::vector<BatteryModel> models{s.model(0), s.model(1)};
+  const std::size_t n = 1000;  // 7 full blocks and a part
+  auto run = [&](unsigned threads) {
+    TrajectoryBatch batch;
+    batch.reset(models, n);
+    for (std::size_t i = 0; i < n; ++i) {
+      for (std::size_t k = 0; k < 2; ++k) {
+        BatteryState x = s.state(k);
+        x.q_b_c() -= static_cast<double>((i * 37 + k * 11) % 200);  // up to 200 C less charge
+        batch.set_state(i, k, x);
+      }
+      batch.set_load_factor(i, 0.7 + 0.6 * static_cast<double>((i * 7919) % n) / static_cast<double>(n));
+    }
+    return batch.run(0.0, d, 20.0, BatchOptions{0.1, 17.0, threads});
+  };
+  const std::vector<TrajectoryOutcome> one = run(1), three = run(3);
+  ASSERT_EQ(one.size(), n);
+  std::size_t reached = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    reached += one[i].reached_cutoff ? 1 : 0;
+    EXPECT_EQ(one[i].reached_cutoff, three[i].reached_cutoff) << i;
+    EXPECT_EQ(one[i].end_time_s, three[i].end_time_s) << i;
+    EXPECT_EQ(one[i].soc_at_stop, three[i].soc_at_stop) << i;
+  }
+  EXPECT_GT(reached, n / 10);  // the comparison covers trajectories stopped mid-plan...
+  EXPECT_LT(reached, n - n / 10);  // ...and ones that finished it
+}
+
 // Reference sheet (battery-model.md), two default packs from full charge on the
 // sample plan: SOC at end 0.33 nominal, 0.55 / 0.11 at -30 % / +30 %; with R_p
 // from 200 s, 0.23 (10 ohm), 0.13 (5 ohm), and 17 V at about 360 s (1 ohm).
