@@ -28,8 +28,11 @@ namespace hilstand {
 namespace {
 
 // Steps between exact evaluations of exp(R_cp2·SOC); in between it is carried
-// forward by the exponential of the SOC change (see step_pack).
-constexpr long kExpReanchorSteps = 64;
+// forward by the exponential of the SOC change (see step_pack_impl). The
+// carried value drifts by at most the truncation of exp_small, below 3e-14 a
+// step at 100 A, so by under 1e-11 over 256 steps; the exact exp of every
+// slot every 64 steps cost about 6 % of the probability estimate.
+constexpr long kExpReanchorSteps = 256;
 
 // exp(x) for the small |x| of one step's SOC change (|R_cp2 ΔSOC| < 0.02 at
 // 100 A): fifth-order Taylor, relative error below x^6/720 < 1e-13. Horner
