@@ -65,7 +65,7 @@ void BM_PredictAtStart(benchmark::State& state) {
 }
 BENCHMARK(BM_PredictAtStart)->Unit(benchmark::kMillisecond);
 
-// Arguments: samples, threads (0: one per core, the default). Wall-clock time,
+// Arguments: samples, threads (1: the default; 0: one per core). Wall-clock time,
 // since the work is spread over threads.
 void BM_CompletionProbabilityAtStart(benchmark::State& state) {
   const PowerDemand d = plan();
