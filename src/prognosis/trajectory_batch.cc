@@ -242,6 +242,14 @@ const std::vector<TrajectoryOutcome>& TrajectoryBatch::run(double t_p_s, const P
   // own trajectories, so blocks run concurrently without locks; the threads
   // take the next block from a shared counter.
   const std::size_t blocks = (count_ + kBlock - 1) / kBlock;
+  // The demand of every step, looked up once for all blocks.
+  const double dt = options.dt_s, end_s = demand.end_s();
+  const long steps = t_p_s >= end_s ? 0 : static_cast<long>(std::ceil((end_s - t_p_s) / dt - 1e-9));
+  if (power_w_.size() < static_cast<std::size_t>(steps)) power_w_.resize(static_cast<std::size_t>(steps));
+  for (long j = 0; j < steps; ++j) {
+    const double t = t_p_s + static_cast<double>(j) * dt;
+    power_w_[static_cast<std::size_t>(j)] = demand.power_at_w(t + 1e-6 * dt);  // t in floating point: stay on sample k
+  }
   std::atomic<std::size_t> next{0};
   auto work = [&] {
     for (std::size_t b = next++; b < blocks; b = next++) {
@@ -267,7 +275,7 @@ void TrajectoryBatch::run_block(std::size_t begin, std::size_t end, double t_p_s
   const double dt = options.dt_s;
   const double cutoff = options.cutoff_v;
   const double end_s = demand.end_s();
-  const long steps = t_p_s >= end_s ? 0 : static_cast<long>(std::ceil((end_s - t_p_s) / dt - 1e-9));
+  const long steps = t_p_s >= end_s ? 0 : static_cast<long>(std::ceil((end_s - t_p_s) / dt - 1e-9));  // as in run
   const double inv_R_p = std::isfinite(R_p_ohm) ? 1.0 / R_p_ohm : 0.0;
   const auto b0 = static_cast<Eigen::Index>(begin);
   long n = static_cast<long>(end - begin);  // active trajectories: slots begin .. begin + n - 1
@@ -335,7 +343,7 @@ void TrajectoryBatch::run_block(std::size_t begin, std::size_t end, double t_p_s
         a.exp_R_cp.segment(b0, nn) = (c.R_cp2 * (1.0 - (c.q_max - a.q_b.segment(b0, nn)) * c.inv_C_max)).exp();
       }
     }
-    const double P_w = demand.power_at_w(t + 1e-6 * dt);  // t = t_p + j·dt in floating point: stay on sample k
+    const double P_w = power_w_[static_cast<std::size_t>(j)];
     const double h = j + 1 == steps ? end_s - t : dt;     // the last step ends on the plan's end
     cur = 1 - cur;  // the present state's minima become the previous ones
     euler_step(n, views, packs_.size(), P_w, inv_R_p, h, factor_.data() + b0, i_a_.data() + b0,

@@ -100,6 +100,7 @@ class TrajectoryBatch {
   std::size_t arena_doubles_ = 0;
   std::vector<std::size_t> id_;  // slot -> trajectory index
   std::vector<TrajectoryOutcome> outcomes_;
+  std::vector<double> power_w_;  // the median demand at each step of the present run
   std::size_t count_ = 0;
 };
 
