@@ -7,11 +7,12 @@
 // through all packs in series, i = f·P(t) / V_string + V_string / R_p, with P
 // the median demand of demand/power_demand.h held over each sample.
 //
-// Structure of arrays over trajectories (Eigen arrays, so the exp and the
-// divisions vectorise); a trajectory that reaches the cut-off is swapped out of
-// the active range, so finished ones cost nothing. Buffers grow only when a
-// larger batch is asked for: a step allocates nothing. The trajectories are run
-// in blocks that never interact, so a large batch can be spread over threads.
+// Structure of arrays over trajectories (one column per quantity, in one
+// arena; the kernel's loops vectorise over them, see trajectory_batch.cc); a
+// trajectory that reaches the cut-off is swapped out of the active range, so
+// finished ones cost nothing. Buffers grow only when a larger batch or a longer
+// horizon is asked for: a step allocates nothing. The trajectories are run in
+// blocks that never interact, so a large batch can be spread over threads.
 
 #include <Eigen/Core>
 #include <cstddef>
