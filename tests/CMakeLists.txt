@@ -9,6 +9,7 @@ function(hilstand_test_suite name)
   endif()
   add_executable(${name} ${sources})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})  # tests/support/
   target_compile_definitions(${name} PRIVATE
     HILSTAND_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")

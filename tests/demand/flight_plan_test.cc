@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "common/error.h"
+#include "support/input_error.h"
 
 namespace hilstand {
 namespace {
@@ -40,19 +41,10 @@ climb_angle = { value = 0, unit = "rad" }
 )";
 
 std::string error_of(const std::string& text) {
-  try {
-    parse_flight_plan("bad.toml", text);
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  return testing::input_error_of([&] { parse_flight_plan("bad.toml", text); });
 }
 
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto pos = s.find(from);
-  EXPECT_NE(pos, std::string::npos) << from;
-  return s.replace(pos, from.size(), to);
-}
+using testing::replace_first;
 
 TEST(FlightPlan, ReadsAnInlineAircraftAndContinuesAirspeed) {
   const FlightPlan p = parse_flight_plan("ok.toml", kInlinePlan);
@@ -74,22 +66,22 @@ TEST(FlightPlan, ReadsUncertaintyFractions) {
 }
 
 TEST(FlightPlan, UnknownKeysAreRejectedWithLineAndColumn) {
-  const std::string e = error_of(replace(kInlinePlan, "c4 = 0.56", "c4 = 0.56\nc5 = 1.0"));
+  const std::string e = error_of(replace_first(kInlinePlan, "c4 = 0.56", "c4 = 0.56\nc5 = 1.0"));
   EXPECT_THAT(e, HasSubstr("bad.toml:14:1: unknown key 'c5' in [aircraft.drag]"));
-  EXPECT_THAT(error_of(replace(kInlinePlan, "[[segment]]\nduration", "[[segment]]\nspeed = 3\nduration")),
+  EXPECT_THAT(error_of(replace_first(kInlinePlan, "[[segment]]\nduration", "[[segment]]\nspeed = 3\nduration")),
               HasSubstr("bad.toml:16:1: unknown key 'speed' in [[segment]] #1"));
 }
 
 TEST(FlightPlan, WrongUnitsNameTheKeyAndTheUnitsAllowed) {
-  const std::string e = error_of(replace(kInlinePlan, R"(value = 60, unit = "s")", R"(value = 60, unit = "m")"));
+  const std::string e = error_of(replace_first(kInlinePlan, R"(value = 60, unit = "s")", R"(value = 60, unit = "m")"));
   EXPECT_THAT(e, HasSubstr("bad.toml:16:33:"));
   EXPECT_THAT(e, HasSubstr("'duration': unit \"m\" is not one of"));
 }
 
 TEST(FlightPlan, EveryProblemIsReportedAtOnce) {
-  std::string text = replace(kInlinePlan, "eta_e = 0.85", "eta_e = 85");
-  text = replace(text, "lambda = 1.37\n", "");
-  text = replace(text, R"(value = 60, unit = "s")", R"(value = -60, unit = "s")");
+  std::string text = replace_first(kInlinePlan, "eta_e = 0.85", "eta_e = 85");
+  text = replace_first(text, "lambda = 1.37\n", "");
+  text = replace_first(text, R"(value = 60, unit = "s")", R"(value = -60, unit = "s")");
   const std::string e = error_of(text);
   EXPECT_THAT(e, HasSubstr("bad.toml:7:9: 'eta_e' is an efficiency: it must be in (0, 1], is 85"));
   EXPECT_THAT(e, HasSubstr("missing key 'lambda'"));
@@ -97,12 +89,12 @@ TEST(FlightPlan, EveryProblemIsReportedAtOnce) {
 }
 
 TEST(FlightPlan, FirstSegmentNeedsAnAirspeed) {
-  EXPECT_THAT(error_of(replace(kInlinePlan, "airspeed = { value = 0, unit = \"m/s\" }\n", "")),
+  EXPECT_THAT(error_of(replace_first(kInlinePlan, "airspeed = { value = 0, unit = \"m/s\" }\n", "")),
               HasSubstr("the first segment needs 'airspeed'"));
 }
 
 TEST(FlightPlan, RejectsADecelerationBelowZeroAirspeed) {
-  const std::string e = error_of(replace(kInlinePlan, "climb_angle = { value = 0, unit = \"rad\" }",
+  const std::string e = error_of(replace_first(kInlinePlan, "climb_angle = { value = 0, unit = \"rad\" }",
                                          "climb_angle = { value = 0, unit = \"rad\" }\n"
                                          "acceleration = { value = -1, unit = \"m/s2\" }"));
   EXPECT_THAT(e, HasSubstr("airspeed would fall below zero in [[segment]] #2"));
@@ -113,7 +105,7 @@ TEST(FlightPlan, NeedsAnAircraftAndNotTwo) {
   const auto start = no_aircraft.find("[aircraft]");
   const auto end = no_aircraft.find("[[segment]]");
   EXPECT_THAT(error_of(no_aircraft.substr(0, start) + no_aircraft.substr(end)), HasSubstr("no aircraft"));
-  EXPECT_THAT(error_of(replace(kInlinePlan, "name = \"test\"", "name = \"test\"\naircraft = \"x.toml\"")),
+  EXPECT_THAT(error_of(replace_first(kInlinePlan, "name = \"test\"", "name = \"test\"\naircraft = \"x.toml\"")),
               HasSubstr("not both"));
 }
 
@@ -129,7 +121,7 @@ TEST(FlightPlan, ProblemsInTheAircraftFileNameBothFiles) {
                                                   "[aircraft.drag]\nc1 = 1\nc2 = 0\nc3 = 0\nc4 = 0\n";
   std::string text = kInlinePlan;
   text = text.substr(0, text.find("[aircraft]")) + text.substr(text.find("[[segment]]"));
-  text = replace(text, "name = \"test\"", "name = \"test\"\naircraft = \"aircraft/bad.toml\"");
+  text = replace_first(text, "name = \"test\"", "name = \"test\"\naircraft = \"aircraft/bad.toml\"");
   try {
     parse_flight_plan((dir / "plan.toml").string(), text);
     FAIL() << "no error";
@@ -137,7 +129,7 @@ TEST(FlightPlan, ProblemsInTheAircraftFileNameBothFiles) {
     EXPECT_THAT(e.what(), HasSubstr("plan.toml:3:12: aircraft file"));
     EXPECT_THAT(e.what(), HasSubstr("bad.toml:6:1: unknown key 'wings' in [aircraft]"));
   }
-  EXPECT_THAT(error_of(replace(kInlinePlan, "[aircraft]", "[aircraft_]")), HasSubstr("unknown key 'aircraft_'"));
+  EXPECT_THAT(error_of(replace_first(kInlinePlan, "[aircraft]", "[aircraft_]")), HasSubstr("unknown key 'aircraft_'"));
 }
 
 TEST(FlightPlan, MissingFileIsAnInputError) {

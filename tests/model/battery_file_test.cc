@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "common/error.h"
+#include "support/input_error.h"
 
 namespace hilstand {
 namespace {
@@ -34,19 +35,10 @@ R_self = { value = 1e4, unit = "ohm" }
 )";
 
 std::string error_of(const std::string& text) {
-  try {
-    parse_battery_file("bad.toml", text);
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  return testing::input_error_of([&] { parse_battery_file("bad.toml", text); });
 }
 
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto pos = s.find(from);
-  EXPECT_NE(pos, std::string::npos) << from;
-  return s.replace(pos, from.size(), to);
-}
+using testing::replace_first;
 
 TEST(BatteryFile, ShippedFilesLoad) {
   EXPECT_EQ(load_battery_file(profile_path("nasa-18650-cell.toml")).params.q_max_c, 7856.3254);
@@ -55,13 +47,13 @@ TEST(BatteryFile, ShippedFilesLoad) {
 }
 
 TEST(BatteryFile, AcceptsOtherUnitSpellings) {
-  const auto f = parse_battery_file("ok.toml", replace(kGoodParams, R"(C_max  = { value = 7777, unit = "C" })",
+  const auto f = parse_battery_file("ok.toml", replace_first(kGoodParams, R"(C_max  = { value = 7777, unit = "C" })",
                                                        R"(C_max  = { value = 2160.277778, unit = "mAh" })"));
   EXPECT_NEAR(f.params.C_max_c, 7777, 1e-3);
 }
 
 TEST(BatteryFile, MissingKeyNamesFileLineAndKey) {
-  const auto msg = error_of(replace(kGoodParams, "C_s    = { value = 234.387, unit = \"F\" }\n", ""));
+  const auto msg = error_of(replace_first(kGoodParams, "C_s    = { value = 234.387, unit = \"F\" }\n", ""));
   EXPECT_THAT(msg, HasSubstr("bad.toml:4:"));  // the [parameters] table that should hold it
   EXPECT_THAT(msg, HasSubstr("missing key 'C_s'"));
 }
@@ -73,20 +65,20 @@ TEST(BatteryFile, UnknownKeyIsRejected) {
 }
 
 TEST(BatteryFile, WrongUnitIsRejected) {
-  const auto msg = error_of(replace(kGoodParams, R"(R_s    = { value = 0.0538926, unit = "ohm" })",
+  const auto msg = error_of(replace_first(kGoodParams, R"(R_s    = { value = 0.0538926, unit = "ohm" })",
                                     R"(R_s    = { value = 0.0538926, unit = "F" })"));
   EXPECT_THAT(msg, HasSubstr("bad.toml:11:"));
   EXPECT_THAT(msg, HasSubstr("'R_s': unit \"F\" is not one of"));
 }
 
 TEST(BatteryFile, BareNumberWithoutUnitIsRejected) {
-  const auto msg = error_of(replace(kGoodParams, R"(C_s    = { value = 234.387, unit = "F" })", "C_s = 234.387"));
+  const auto msg = error_of(replace_first(kGoodParams, R"(C_s    = { value = 234.387, unit = "F" })", "C_s = 234.387"));
   EXPECT_THAT(msg, HasSubstr("bad.toml:12:"));
   EXPECT_THAT(msg, HasSubstr("'C_s' expected { value = <number>, unit = \"F\" }"));
 }
 
 TEST(BatteryFile, WrongSignIsRejected) {
-  const auto msg = error_of(replace(kGoodParams, R"(R_s    = { value = 0.0538926, unit = "ohm" })",
+  const auto msg = error_of(replace_first(kGoodParams, R"(R_s    = { value = 0.0538926, unit = "ohm" })",
                                     R"(R_s    = { value = -0.05, unit = "ohm" })"));
   EXPECT_THAT(msg, HasSubstr("bad.toml:11:"));
   EXPECT_THAT(msg, HasSubstr("R_s: must be positive"));
@@ -94,15 +86,15 @@ TEST(BatteryFile, WrongSignIsRejected) {
 
 TEST(BatteryFile, CbNotPositiveOverSocRangeIsRejected) {
   // C_b3 = -2200 makes C_b(1) = 27 + 2080 + 1.2 - 2200 < 0.
-  const auto msg = error_of(replace(kGoodParams, R"(C_b3   = { value = -230, unit = "F" })",
+  const auto msg = error_of(replace_first(kGoodParams, R"(C_b3   = { value = -230, unit = "F" })",
                                     R"(C_b3   = { value = -2200, unit = "F" })"));
   EXPECT_THAT(msg, HasSubstr("C_b must be positive over SOC 0..1"));
 }
 
 TEST(BatteryFile, ReportsEveryProblemAtOnce) {
-  std::string text = replace(kGoodParams, R"(R_s    = { value = 0.0538926, unit = "ohm" })",
+  std::string text = replace_first(kGoodParams, R"(R_s    = { value = 0.0538926, unit = "ohm" })",
                              R"(R_s    = { value = 0.05, unit = "V" })");
-  text = replace(text, "C_cp2  = 0\n", "");
+  text = replace_first(text, "C_cp2  = 0\n", "");
   text += "extra = 1\n";
   const auto msg = error_of(text);
   EXPECT_THAT(msg, HasSubstr("'R_s': unit"));

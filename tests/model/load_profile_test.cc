@@ -5,6 +5,7 @@
 
 #include "common/error.h"
 #include "common/table.h"
+#include "support/input_error.h"
 
 namespace hilstand {
 namespace {
@@ -12,12 +13,7 @@ namespace {
 using ::testing::HasSubstr;
 
 std::string error_of(const std::string& text) {
-  try {
-    profile_from_table(parse_numeric_table(text, "p.csv"));
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  return testing::input_error_of([&] { profile_from_table(parse_numeric_table(text, "p.csv")); });
 }
 
 TEST(LoadProfile, ReadsCurrentAndHoldsBetweenSamples) {

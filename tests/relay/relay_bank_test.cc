@@ -5,6 +5,7 @@
 
 #include "../transport/loopback.h"
 #include "common/error.h"
+#include "support/input_error.h"
 
 #include <thread>
 
@@ -72,14 +73,7 @@ TEST(ChooseChannels, PrefersFewerChannelsAndHonoursTolerance) {
 }
 
 TEST(RelayBankConfig, RejectsBadConfigurationsNamingTheSource) {
-  auto error_of = [](RelayBankConfig c) -> std::string {
-    try {
-      validate(c, "rig.toml");
-    } catch (const InputError& e) {
-      return e.what();
-    }
-    return "(no error)";
-  };
+  auto error_of = [](const RelayBankConfig& c) { return hilstand::testing::input_error_of([&] { validate(c, "rig.toml"); }); };
   EXPECT_THAT(error_of({{{0, 10}}, 0.02}), HasSubstr("rig.toml: relay channel 0 is outside 1..255"));
   EXPECT_THAT(error_of({{{1, 10}, {1, 20}}, 0.02}), HasSubstr("appears twice"));
   EXPECT_THAT(error_of({{{1, 0}}, 0.02}), HasSubstr("must be positive"));

@@ -10,6 +10,7 @@
 
 #include "campaign_fixture.h"
 #include "common/error.h"
+#include "support/input_error.h"
 #include "report/html_report.h"
 #include "report/report_data.h"
 
@@ -109,12 +110,7 @@ TEST_F(ReportTest, RunsCanBeChosenOneByOneInTheGivenOrder) {
 
 TEST_F(ReportTest, UnknownOrEmptySelectionsFailWithAClearMessage) {
   auto message = [&](const RunSelection& s, const std::string& db) {
-    try {
-      load_report_data(db, s);
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
+    return hilstand::testing::input_error_of([&] { load_report_data(db, s); });
   };
   EXPECT_NE(message({{9999}, std::nullopt}, *db_).find("no run 9999"), std::string::npos);
   EXPECT_NE(message({{}, 4242}, *db_).find("no campaign 4242"), std::string::npos);

@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "common/error.h"
+#include "support/input_error.h"
 #include "loopback.h"
 
 namespace hilstand::transport {
@@ -19,12 +20,7 @@ using hilstand::testing::PtyPair;
 using hilstand::testing::TcpListener;
 
 std::string uri_error(const std::string& uri) {
-  try {
-    parse_link_uri(uri);
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  return hilstand::testing::input_error_of([&] { parse_link_uri(uri); });
 }
 
 TEST(LinkUri, ParsesTcp) {
