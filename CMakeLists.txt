@@ -16,6 +16,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(HILSTAND_WERROR "Treat warnings as errors (on in CI)" OFF)
 option(HILSTAND_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
+include(cmake/sanitizers.cmake)  # HILSTAND_SANITIZE, HILSTAND_BENCHMARKS, HILSTAND_FUZZ_TARGETS
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Boost 1.74 REQUIRED)

@@ -1,7 +1,9 @@
 # One GoogleTest executable per test directory, each linked to the modules it tests.
-#   hilstand_test_suite(NAME DIR dir DEPS libs...)
+#   hilstand_test_suite(NAME DIR dir DEPS libs... [SLOW Suite.Test...])
+# SLOW names the tests (GoogleTest filter patterns) that take minutes; they get
+# the ctest label `slow`, which the sanitizer builds of tools/test --all skip.
 function(hilstand_test_suite name)
-  cmake_parse_arguments(ARG "" "DIR" "DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "DIR" "DEPS;SLOW" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*_test.cc)
   if(NOT sources)
     message(STATUS "test suite ${name}: no tests in tests/${ARG_DIR} yet")
@@ -15,8 +17,17 @@ function(hilstand_test_suite name)
     HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   hilstand_warnings(${name})
-  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+  if(ARG_SLOW)
+    list(JOIN ARG_SLOW ":" slow)
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow}")
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "${slow}"
+                         PROPERTIES LABELS slow)
+  else()
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 include(${CMAKE_CURRENT_SOURCE_DIR}/suites.cmake)
-add_subdirectory(bench)
+if(HILSTAND_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
