@@ -78,6 +78,7 @@ struct ParasiticRow {
   double i_p_a = kNoValue;
   double R_p_ohm = kNoValue;         // instantaneous
   double R_p_median_ohm = kNoValue;  // running median, the reported estimate
+  int episode = 0;  // 1-based episode of the load within the analysis (a load that comes and goes); 0: unknown, NULL
 };
 
 enum class EventKind {
@@ -117,8 +118,9 @@ struct AnalysisRows {
 };
 
 // How a run ended. kRunning is the value of a run still open; kInterrupted is
-// set by the store for a run whose writer died.
-enum class RunOutcome { kRunning, kCompleted, kAborted, kFailed, kInterrupted };
+// set by the store for a run whose writer died; kUnsafeStop ("unsafe_stop",
+// schema version 4) is a stop that could not make the stand safe.
+enum class RunOutcome { kRunning, kCompleted, kAborted, kFailed, kInterrupted, kUnsafeStop };
 std::string_view to_string(RunOutcome o);
 std::optional<RunOutcome> parse_outcome(std::string_view s);
 

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <unordered_map>
 
 #include "common/error.h"
 #include "store/results_store.h"
@@ -87,6 +88,24 @@ RunSummary summary_from(const std::vector<Value>& row, bool writer_alive) {
     s.reason = "the writing process is gone (crash, kill or power loss); not yet marked in the file";
   }
   return s;
+}
+
+// The live analysis's parasitic episodes of one run (or of every run), by run.
+void fill_episodes(Database& db, const std::vector<RunSummary*>& runs, std::optional<std::int64_t> only_run) {
+  std::unordered_map<std::int64_t, RunSummary*> by_id;
+  for (RunSummary* r : runs) by_id.emplace(r->id, r);
+  Statement s(db,
+              std::string("SELECT a.run_id, pe.episode, pe.first_time_s, pe.last_time_s, pe.R_p_ohm "
+                          "FROM parasitic_episodes pe JOIN analyses a ON a.id = pe.analysis_id AND a.kind = 'live' ") +
+                  (only_run ? "WHERE a.run_id = ? " : "") + "ORDER BY a.run_id, pe.episode",
+              "reading parasitic episodes");
+  if (only_run) s.bind(1, *only_run);
+  while (s.step()) {
+    if (auto it = by_id.find(s.column_int(0)); it != by_id.end()) {
+      it->second->rp_episodes.push_back(
+          {static_cast<int>(s.column_int(1)), s.column_double(2), s.column_double(3), s.column_optional_double(4)});
+    }
+  }
 }
 
 }  // namespace
@@ -218,6 +237,9 @@ std::vector<RunSummary> ResultsReader::list_runs() {
   const QueryResult r = collect(s);
   std::vector<RunSummary> runs;
   for (const auto& row : r.rows) runs.push_back(summary_from(row, alive));
+  std::vector<RunSummary*> targets;
+  for (auto& run : runs) targets.push_back(&run);
+  fill_episodes(*db_, targets, std::nullopt);
   return runs;
 }
 
@@ -230,6 +252,7 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
     const QueryResult r = collect(s);
     if (r.rows.empty()) return std::nullopt;
     d.summary = summary_from(r.rows[0], alive);
+    fill_episodes(*db_, {&d.summary}, run_id);
   }
   {
     Statement s(*db_,

@@ -22,13 +22,22 @@ struct QueryResult {
   std::vector<std::vector<Value>> rows;
 };
 
+// One episode of a parasitic load in an analysis (schema version 4): a load
+// that comes and goes is several episodes, numbered from 1 in time order.
+struct ParasiticEpisode {
+  int episode = 0;
+  double first_time_s = 0;
+  double last_time_s = 0;
+  std::optional<double> R_p_ohm;  // the episode's last median estimate
+};
+
 // One line of `hilstand runs`: the run_summary view.
 struct RunSummary {
   std::int64_t id = 0;
   std::optional<std::int64_t> campaign_id;
   std::optional<std::int64_t> campaign_position;
   std::string name;
-  std::string outcome;  // running, completed, aborted, failed, interrupted
+  std::string outcome;  // running, completed, aborted, failed, interrupted, unsafe_stop
   std::string reason;
   std::string started_at_utc;
   std::string ended_at_utc;  // empty while running or when interrupted
@@ -39,7 +48,8 @@ struct RunSummary {
   std::optional<double> first_unsafe_time_s;
   std::optional<double> first_detection_time_s;
   std::optional<double> cutoff_time_s;
-  std::optional<double> rp_estimate_ohm;  // the last median R_p estimate
+  std::optional<double> rp_estimate_ohm;  // the latest episode's last median R_p estimate
+  std::vector<ParasiticEpisode> rp_episodes;  // the live analysis's, in order; empty when none was recorded
 };
 
 // One analysis of a run (the analysis_summary view): the live one the runner

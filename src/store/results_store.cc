@@ -36,13 +36,14 @@ std::string_view to_string(RunOutcome o) {
     case RunOutcome::kAborted: return "aborted";
     case RunOutcome::kFailed: return "failed";
     case RunOutcome::kInterrupted: return "interrupted";
+    case RunOutcome::kUnsafeStop: return "unsafe_stop";
   }
   return "failed";
 }
 
 std::optional<RunOutcome> parse_outcome(std::string_view s) {
   for (RunOutcome o : {RunOutcome::kRunning, RunOutcome::kCompleted, RunOutcome::kAborted, RunOutcome::kFailed,
-                       RunOutcome::kInterrupted}) {
+                       RunOutcome::kInterrupted, RunOutcome::kUnsafeStop}) {
     if (to_string(o) == s) return o;
   }
   return std::nullopt;
@@ -95,7 +96,7 @@ struct ResultsStore::Buffer {
                           "inserting a prediction"),
         insert_parasitic(db,
                          "INSERT INTO parasitic_estimates (run_id, time_s, i_p_a, R_p_ohm, R_p_median_ohm, "
-                         "analysis_id) VALUES (?, ?, ?, ?, ?, ?)",
+                         "analysis_id, episode) VALUES (?, ?, ?, ?, ?, ?, ?)",
                          "inserting a parasitic estimate"),
         insert_event(db, "INSERT INTO events (run_id, time_s, kind, detail, analysis_id) VALUES (?, ?, ?, ?, ?)",
                      "inserting an event"),
@@ -154,6 +155,7 @@ struct ResultsStore::Buffer {
   void write_parasitic(std::int64_t run, std::optional<std::int64_t> analysis, const ParasiticRow& r) {
     insert_parasitic.bind(1, run).bind(2, r.time_s).bind(3, r.i_p_a).bind(4, r.R_p_ohm).bind(5, r.R_p_median_ohm);
     insert_parasitic.bind(6, analysis);
+    if (r.episode > 0) insert_parasitic.bind(7, r.episode); else insert_parasitic.bind_null(7);
     insert_parasitic.run();
   }
   void write_event(std::int64_t run, std::optional<std::int64_t> analysis, const EventRow& e) {

@@ -266,7 +266,134 @@ SELECT
 FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live';
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3};
+// Version 4: the outcome 'unsafe_stop' (a stop that could not make the stand
+// safe) and the episodes of a parasitic load (one analysis may see a load come
+// and go). SQLite cannot change a CHECK constraint in place, so runs is
+// rebuilt by the documented procedure (sqlite.org/lang_altertable.html,
+// "other kinds of table schema changes"): foreign keys are off (check_and_migrate
+// turns them off around the migration), the views that name runs are dropped
+// first so the rename does not trip on them, the rows are copied with their
+// ids, the indexes and the trigger are recreated, then the views.
+constexpr const char* kMigration4 = R"sql(
+DROP VIEW IF EXISTS run_summary;
+DROP VIEW IF EXISTS campaign_summary;
+DROP VIEW IF EXISTS event_log;
+DROP VIEW IF EXISTS analysis_summary;
+
+CREATE TABLE runs_v4 (
+  id                 INTEGER PRIMARY KEY,
+  campaign_id        INTEGER REFERENCES campaigns(id),
+  campaign_position  INTEGER,
+  experiment_name    TEXT NOT NULL,
+  experiment_path    TEXT NOT NULL,
+  experiment_text    TEXT NOT NULL,
+  experiment_sha256  TEXT NOT NULL,
+  hilstand_version   TEXT NOT NULL,
+  stand_identity     TEXT NOT NULL,
+  started_at_utc     TEXT NOT NULL,
+  ended_at_utc       TEXT,
+  outcome            TEXT NOT NULL DEFAULT 'running'
+                     CHECK (outcome IN ('running', 'completed', 'aborted', 'failed', 'interrupted', 'unsafe_stop')),
+  reason             TEXT NOT NULL DEFAULT '',
+  settings_json      TEXT NOT NULL DEFAULT '{}',
+  seed               INTEGER
+);
+INSERT INTO runs_v4 (id, campaign_id, campaign_position, experiment_name, experiment_path, experiment_text,
+                     experiment_sha256, hilstand_version, stand_identity, started_at_utc, ended_at_utc, outcome,
+                     reason, settings_json, seed)
+SELECT id, campaign_id, campaign_position, experiment_name, experiment_path, experiment_text,
+       experiment_sha256, hilstand_version, stand_identity, started_at_utc, ended_at_utc, outcome,
+       reason, settings_json, seed
+FROM runs;
+DROP TABLE runs;
+ALTER TABLE runs_v4 RENAME TO runs;
+CREATE INDEX runs_by_campaign ON runs (campaign_id, campaign_position);
+CREATE INDEX runs_open ON runs (outcome) WHERE ended_at_utc IS NULL;
+CREATE TRIGGER runs_live_analysis AFTER INSERT ON runs BEGIN
+  INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version)
+  VALUES (NEW.id, 'live', 'live', NEW.started_at_utc,
+          CASE WHEN json_valid(NEW.settings_json) THEN json_object(
+            'source', 'the run''s own settings (runs.settings_json)',
+            'prognoser', json_extract(NEW.settings_json, '$.prognoser'),
+            'battery', json_extract(NEW.settings_json, '$.battery'),
+            'flight_plan_path', json_extract(NEW.settings_json, '$.flight_plan_path'),
+            'pack_min_voltage_v', json_extract(NEW.settings_json, '$.safety.pack_min_voltage_v'),
+            'seed', json_extract(NEW.settings_json, '$.seed')) ELSE '{}' END,
+          NEW.hilstand_version);
+END;
+
+-- 1-based episode of a parasitic load within its analysis; NULL: unknown.
+ALTER TABLE parasitic_estimates ADD COLUMN episode INTEGER;
+CREATE INDEX parasitic_by_episode ON parasitic_estimates (analysis_id, episode, time_s)
+  WHERE episode IS NOT NULL;
+DROP VIEW IF EXISTS live_parasitic_estimates;
+CREATE VIEW live_parasitic_estimates AS
+SELECT q.* FROM parasitic_estimates q JOIN analyses a ON a.id = q.analysis_id AND a.kind = 'live';
+
+-- Per analysis and episode: its span and its last median estimate.
+CREATE VIEW parasitic_episodes AS
+SELECT q.analysis_id, q.episode, MIN(q.time_s) AS first_time_s, MAX(q.time_s) AS last_time_s,
+       (SELECT q2.R_p_median_ohm FROM parasitic_estimates q2
+          WHERE q2.analysis_id = q.analysis_id AND q2.episode = q.episode AND q2.R_p_median_ohm IS NOT NULL
+          ORDER BY q2.time_s DESC LIMIT 1) AS R_p_ohm
+FROM parasitic_estimates q WHERE q.episode IS NOT NULL
+GROUP BY q.analysis_id, q.episode;
+
+CREATE VIEW analysis_summary AS
+SELECT
+  a.id, a.run_id, a.name, a.kind, a.created_at_utc, a.hilstand_version, a.settings_json,
+  (SELECT COUNT(*) FROM estimates e WHERE e.analysis_id = a.id) AS estimate_count,
+  (SELECT COUNT(*) FROM predictions p WHERE p.analysis_id = a.id) AS prediction_count,
+  (SELECT COUNT(*) FROM parasitic_estimates q WHERE q.analysis_id = a.id) AS parasitic_count,
+  (SELECT MIN(e.soc) FROM estimates e
+     WHERE e.analysis_id = a.id
+       AND e.time_s = (SELECT MAX(e2.time_s) FROM estimates e2 WHERE e2.analysis_id = a.id)) AS final_soc,
+  (SELECT MIN(p.time_s) FROM predictions p WHERE p.analysis_id = a.id AND p.verdict = 'unsafe') AS first_unsafe_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.analysis_id = a.id AND v.kind = 'detection') AS first_detection_time_s,
+  -- The latest episode's last median; with no episode recorded, the last median.
+  (SELECT q.R_p_median_ohm FROM parasitic_estimates q WHERE q.analysis_id = a.id
+     ORDER BY q.episode IS NOT NULL DESC, q.episode DESC, q.time_s DESC LIMIT 1) AS rp_estimate_ohm,
+  (SELECT group_concat(x.line, '; ') FROM (
+     SELECT printf('%#.3g ohm %.1f-%.1f s', pe.R_p_ohm, pe.first_time_s, pe.last_time_s) AS line
+     FROM parasitic_episodes pe WHERE pe.analysis_id = a.id ORDER BY pe.episode) x) AS rp_episodes,
+  (SELECT COUNT(*) FROM parasitic_episodes pe WHERE pe.analysis_id = a.id) AS rp_episode_count
+FROM analyses a;
+
+CREATE VIEW run_summary AS
+SELECT
+  r.id                AS id,
+  r.campaign_id       AS campaign_id,
+  r.campaign_position AS campaign_position,
+  r.experiment_name   AS name,
+  r.outcome           AS outcome,
+  r.reason            AS reason,
+  r.started_at_utc    AS started_at_utc,
+  r.ended_at_utc      AS ended_at_utc,
+  r.seed              AS seed,
+  (SELECT MAX(s.time_s) FROM samples s WHERE s.run_id = r.id) AS duration_s,
+  (SELECT COUNT(*) FROM samples s WHERE s.run_id = r.id) AS sample_count,
+  s.final_soc, s.first_unsafe_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection'
+     AND (v.analysis_id IS NULL OR v.analysis_id = s.id)) AS first_detection_time_s,
+  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
+  s.rp_estimate_ohm, s.rp_episodes, s.rp_episode_count
+FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live';
+
+CREATE VIEW campaign_summary AS
+SELECT
+  c.id, c.name, c.created_at_utc,
+  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id) AS runs,
+  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id AND r.outcome = 'completed') AS completed,
+  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id
+     AND r.outcome IN ('aborted', 'failed', 'interrupted', 'unsafe_stop')) AS not_completed
+FROM campaigns c;
+
+CREATE VIEW event_log AS
+SELECT v.run_id, r.experiment_name AS name, v.time_s, v.kind, v.detail
+FROM events v JOIN runs r ON r.id = v.run_id;
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 
 }  // namespace
@@ -312,12 +439,33 @@ SchemaCheck check_and_migrate(Database& db, bool may_write) {
                                  "open it with a writing connection once to migrate it",
                                  version, kSchemaVersion));
   }
+  // The table rebuilds of the migrations need foreign keys off (PRAGMA
+  // foreign_keys is a no-op inside a transaction, so before it); they are
+  // checked with foreign_key_check before the commit and restored after.
+  const bool foreign_keys = db.scalar_int("PRAGMA foreign_keys", "reading foreign_keys") != 0;
+  if (foreign_keys) db.exec("PRAGMA foreign_keys = OFF", "turning foreign keys off for the migration");
+  struct RestoreForeignKeys {
+    Database& db;
+    bool on;
+    ~RestoreForeignKeys() {
+      if (on) sqlite3_exec(db.handle(), "PRAGMA foreign_keys = ON", nullptr, nullptr, nullptr);
+    }
+  } restore{db, foreign_keys};
   Transaction tx(db, "migrating the schema");
   // Another process may have migrated between the check and the write lock.
   read_identity(app, version, objects);
   verify(app, version, objects);
   for (int v = version + 1; v <= kSchemaVersion; ++v) {
     db.exec(migration_sql(v), fmt::format("migrating the schema to version {}", v));
+  }
+  if (foreign_keys) {
+    Statement fk(db, "PRAGMA foreign_key_check", "checking foreign keys after the migration");
+    if (fk.step()) {
+      throw StoreError(db.path(), "migrating the schema", 0,
+                       fmt::format("a row of table {} refers to a missing row of {} (nothing was changed; "
+                                   "recover the file with `sqlite3 FILE .recover`)",
+                                   fk.column_text(0), fk.column_text(2)));
+    }
   }
   db.exec(fmt::format("PRAGMA application_id = {}; PRAGMA user_version = {};", kApplicationId, kSchemaVersion),
           "setting the schema version");

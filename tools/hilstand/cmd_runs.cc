@@ -125,6 +125,10 @@ void add_show(CLI::App& app, int& exit_code) {
       fmt::print("  first detection   {}\n", or_dash(s.first_detection_time_s, " s"));
       fmt::print("  cut-off           {}\n", or_dash(s.cutoff_time_s, " s"));
       fmt::print("  R_p estimate      {}\n", or_dash(s.rp_estimate_ohm, " ohm"));
+      for (const auto& e : s.rp_episodes) {
+        fmt::print("  R_p episode {}     {} from {:.1f} s to {:.1f} s\n", e.episode, or_dash(e.R_p_ohm, " ohm"),
+                   e.first_time_s, e.last_time_s);
+      }
       fmt::print("  rows              {} samples, {} estimates, {} predictions, {} parasitic, {} events\n",
                  s.sample_count, d->estimate_count, d->prediction_count, d->parasitic_count, d->event_count);
       if (!d->events.rows.empty()) {
