@@ -14,13 +14,20 @@ std::vector<NoisyRunSample> simulate_noisy_run(const LoadProfile& profile, const
   BatteryString string(packs, s.soc0);
   std::mt19937_64 rng(s.seed);
   std::normal_distribution<double> unit(0.0, 1.0);
-  const bool has_fault = s.R_p_ohm > 0 && std::isfinite(s.R_p_ohm);
+  std::vector<ParasiticStep> steps = s.steps;
+  if (steps.empty() && s.R_p_ohm > 0 && std::isfinite(s.R_p_ohm)) steps.push_back({s.switch_time_s, BatteryString::kOpen, s.R_p_ohm});
+  const auto R_p_at = [&](double t_s) {
+    for (const ParasiticStep& p : steps) {
+      if (t_s >= p.at_s && t_s < p.until_s && p.R_p_ohm > 0 && std::isfinite(p.R_p_ohm)) return p.R_p_ohm;
+    }
+    return BatteryString::kOpen;
+  };
   std::vector<NoisyRunSample> run;
   run.reserve(profile.time_s.size());
   for (std::size_t k = 0; k < profile.time_s.size(); ++k) {
     const double t_s = profile.time_s[k];
     if (s.cutoff_v > 0 && string.min_pack_voltage_v() <= s.cutoff_v) break;
-    const double R_p_ohm = has_fault && t_s >= s.switch_time_s ? s.R_p_ohm : BatteryString::kOpen;
+    const double R_p_ohm = R_p_at(t_s);
     const double i_m_a = profile.value[k];
     NoisyRunSample x;
     x.time_s = t_s;

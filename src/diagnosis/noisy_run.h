@@ -5,6 +5,7 @@
 // measured signal. The true physics is BatteryString's, as on the simulated rig.
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "model/battery_model.h"
@@ -12,9 +13,19 @@
 
 namespace hilstand {
 
+// One parasitic resistance across the string from at_s until until_s.
+struct ParasiticStep {
+  double at_s = 0;
+  double until_s = std::numeric_limits<double>::infinity();
+  double R_p_ohm = 0;
+};
+
 struct NoisyRunSettings {
   double R_p_ohm = 0;                 // 0 or infinity: no parasitic load
   double switch_time_s = 200;         // R_p is across the string from this time on
+  // Loads that come and go; when not empty, used instead of R_p_ohm and
+  // switch_time_s. They must not overlap.
+  std::vector<ParasiticStep> steps;
   double current_sigma_a = 0.05;      // on i* and on i_m*, independently
   double pack_voltage_sigma_v = 0.005;  // on each pack's voltage; the string's is their sum
   std::uint64_t seed = 1;

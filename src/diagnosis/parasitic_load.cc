@@ -21,6 +21,11 @@ double expected_samples_to_alarm(const DetectorSettings& s, double residual_sigm
   return (1.0 - qn) / ((1.0 - q) * qn);
 }
 
+double expected_samples_to_end(const DetectorSettings& s, double residual_sigma_a, double mean_a) {
+  // r <= T is -r >= -T: the start detector's formula on the mirrored residual.
+  return expected_samples_to_alarm({-s.threshold_a, s.consecutive_samples}, residual_sigma_a, -mean_a);
+}
+
 double expected_false_alarms_per_hour(const DetectorSettings& s, double residual_sigma_a, double sample_period_s) {
   return 3600.0 / (expected_samples_to_alarm(s, residual_sigma_a, 0.0) * sample_period_s);
 }
@@ -45,27 +50,57 @@ DiagnosisSample ParasiticLoadDiagnoser::update(const DiagnosisInput& in) {
   DiagnosisSample out = last_;
   out.time_s = in.time_s;
   out.residual_a = in.battery_current_a - in.motor_current_a;  // r = i* - i_m*
-  if (!out.detected) {
-    if (out.residual_a > settings_.threshold_a) {
-      if (run_length_++ == 0) run_start_s_ = in.time_s;
-    } else {
-      run_length_ = 0;
-    }
-    if (run_length_ >= settings_.consecutive_samples) {
-      out.detected = true;
-      out.detection_time_s = in.time_s;
-      out.onset_time_s = run_start_s_;
-    }
+  const bool above = out.residual_a > settings_.threshold_a;
+  // A run of samples on the other side of T from the present state: above it
+  // while no load is detected (a start), at or below it while one is (an end).
+  if (above != out.detected) {
+    if (run_length_++ == 0) run_start_s_ = in.time_s;
+  } else {
+    run_length_ = 0;
   }
+  const bool flips = run_length_ >= settings_.consecutive_samples;
+  if (flips) run_length_ = 0;
+
+  if (!out.detected && flips) {
+    out.detected = true;
+    out.episode = static_cast<int>(episodes_.size()) + 1;
+    out.detection_time_s = in.time_s;
+    out.onset_time_s = run_start_s_;
+    out.end_detection_time_s.reset();
+    out.end_time_s.reset();
+    R_p_median_.clear();
+    pending_open_ = 0;
+    episodes_.push_back({out.episode, run_start_s_, in.time_s, std::nullopt, std::nullopt, DiagnosisSample::kOpen, 0});
+  } else if (out.detected && flips) {
+    // The load has gone: the run below T was its end, not noise within it.
+    out.detected = false;
+    out.end_detection_time_s = in.time_s;
+    out.end_time_s = run_start_s_;
+    episodes_.back().end_detection_time_s = in.time_s;
+    episodes_.back().end_time_s = run_start_s_;
+    pending_open_ = 0;
+    R_p_median_.clear();
+    out.i_p_a = 0;
+    out.R_p_ohm = out.R_p_median_ohm = DiagnosisSample::kOpen;
+    out.sample_count = 0;
+  }
+
   if (out.detected) {
     out.i_p_a = out.residual_a;  // Eq. 13
-    // Eq. 14. A sample with i_p <= 0 sees no parasitic conduction at all: rank
-    // it as an open circuit, above every finite value, so the median keeps the
-    // order of the conductance i_p / V instead of wrapping to negative ohms.
-    out.R_p_ohm = out.i_p_a > 0 ? in.voltage_v / out.i_p_a : DiagnosisSample::kOpen;
-    R_p_median_.push(out.R_p_ohm);
-    out.R_p_median_ohm = R_p_median_.median();  // Eq. 15
+    if (above) {
+      // Eq. 14, only from a residual above the threshold. Below it the sample
+      // waits (pending_open_): it may be the first of the load's end.
+      for (; pending_open_ > 0; --pending_open_) R_p_median_.push(DiagnosisSample::kOpen);
+      out.R_p_ohm = in.voltage_v / out.i_p_a;
+      R_p_median_.push(out.R_p_ohm);
+    } else {
+      out.R_p_ohm = DiagnosisSample::kOpen;
+      ++pending_open_;
+    }
+    if (!R_p_median_.empty()) out.R_p_median_ohm = R_p_median_.median();  // Eq. 15
     out.sample_count = R_p_median_.size();
+    episodes_.back().R_p_median_ohm = out.R_p_median_ohm;
+    episodes_.back().sample_count = out.sample_count;
   }
   last_ = out;
   return out;
@@ -79,8 +114,10 @@ double ParasiticLoadDiagnoser::parasitic_current_a(double voltage_v) const {
 void ParasiticLoadDiagnoser::reset() {
   run_length_ = 0;
   run_start_s_ = 0;
+  pending_open_ = 0;
   R_p_median_.clear();
   last_ = {};
+  episodes_.clear();
 }
 
 }  // namespace hilstand

@@ -40,20 +40,56 @@ TEST(ParasiticLoadDiagnoser, BeforeDetectionReportsNoParasiticLoad) {
   EXPECT_EQ(d.parasitic_current_a(38.0), 0.0);
 }
 
-TEST(ParasiticLoadDiagnoser, LatchesAndTakesTheMedianOfEverythingSinceDetection) {
-  ParasiticLoadDiagnoser d({1.0, 1});
-  d.update(sample(0.0, 4.0, 40.0));   // 10 ohm
-  d.update(sample(0.1, 0.0, 40.0));   // no parasitic current: ranks as open
-  d.update(sample(0.2, -1.0, 40.0));  // negative: ranks as open too, not -40 ohm
-  EXPECT_EQ(d.last().R_p_ohm, DiagnosisSample::kOpen);
-  d.update(sample(0.3, 5.0, 40.0));   // 8 ohm
-  const DiagnosisSample s = d.update(sample(0.4, 8.0, 40.0));  // 5 ohm
-  EXPECT_TRUE(s.detected);  // still, though the residual fell back
+TEST(ParasiticLoadDiagnoser, TakesTheMedianOfTheEpisodeAndRanksShortDipsAsOpen) {
+  ParasiticLoadDiagnoser d({1.0, 3});
+  d.update(sample(0.0, 4.0, 40.0));
+  d.update(sample(0.1, 4.0, 40.0));
+  ASSERT_TRUE(d.update(sample(0.2, 4.0, 40.0)).detected);  // 10 ohm, the first value of the median
+  EXPECT_EQ(d.update(sample(0.3, 0.0, 40.0)).R_p_ohm, DiagnosisSample::kOpen);   // below T: no R_p formed
+  EXPECT_EQ(d.update(sample(0.4, -1.0, 40.0)).R_p_ohm, DiagnosisSample::kOpen);  // nor -40 ohm
+  EXPECT_EQ(d.last().sample_count, 1u);  // the dip waits: it could be the load's end
+  d.update(sample(0.5, 5.0, 40.0));  // 8 ohm: the dip was noise, it enters the median as open
+  const DiagnosisSample s = d.update(sample(0.6, 8.0, 40.0));  // 5 ohm
+  EXPECT_TRUE(s.detected);  // still, though the residual fell back twice
   EXPECT_EQ(s.sample_count, 5u);
   EXPECT_DOUBLE_EQ(s.R_p_median_ohm, 10.0);  // median of {10, inf, inf, 8, 5}
   EXPECT_DOUBLE_EQ(d.parasitic_current_a(40.0), 4.0);
   d.reset();
-  EXPECT_FALSE(d.update(sample(0.5, 0.0)).detected);
+  EXPECT_FALSE(d.update(sample(0.7, 0.0)).detected);
+  EXPECT_TRUE(d.episodes().empty());
+}
+
+TEST(ParasiticLoadDiagnoser, EndsAnEpisodeAfterNSamplesBelowTheThresholdAndStartsTheNextWithItsOwnMedian) {
+  ParasiticLoadDiagnoser d({1.0, 3});
+  for (double t : {0.0, 0.1, 0.2, 0.3}) d.update(sample(t, 4.0, 40.0));  // 10 ohm
+  ASSERT_TRUE(d.last().detected);
+  EXPECT_EQ(d.last().episode, 1);
+  EXPECT_TRUE(d.update(sample(0.4, 0.1, 40.0)).detected);
+  EXPECT_TRUE(d.update(sample(0.5, 0.1, 40.0)).detected);
+  const DiagnosisSample end = d.update(sample(0.6, 0.1, 40.0));
+  EXPECT_FALSE(end.detected);
+  EXPECT_DOUBLE_EQ(*end.end_detection_time_s, 0.6);
+  EXPECT_DOUBLE_EQ(*end.end_time_s, 0.4);
+  EXPECT_EQ(end.R_p_median_ohm, DiagnosisSample::kOpen);
+  EXPECT_EQ(end.i_p_a, 0.0);
+  EXPECT_EQ(d.parasitic_current_a(40.0), 0.0);
+  ASSERT_EQ(d.episodes().size(), 1u);
+  EXPECT_DOUBLE_EQ(d.episodes()[0].R_p_median_ohm, 10.0);  // the three samples of the end are not in it
+  EXPECT_EQ(d.episodes()[0].sample_count, 2u);
+  // Between loads: nothing, and a short excursion is not a load.
+  EXPECT_FALSE(d.update(sample(0.7, 8.0, 40.0)).detected);
+  EXPECT_FALSE(d.update(sample(0.8, 0.0, 40.0)).detected);
+  // A second, different load.
+  for (double t : {0.9, 1.0, 1.1}) d.update(sample(t, 8.0, 40.0));  // 5 ohm
+  const DiagnosisSample second = d.last();
+  ASSERT_TRUE(second.detected);
+  EXPECT_EQ(second.episode, 2);
+  EXPECT_DOUBLE_EQ(*second.onset_time_s, 0.9);
+  EXPECT_FALSE(second.end_detection_time_s.has_value());
+  EXPECT_DOUBLE_EQ(second.R_p_median_ohm, 5.0);  // its own median, nothing of the 10 ohm
+  EXPECT_EQ(second.sample_count, 1u);
+  ASSERT_EQ(d.episodes().size(), 2u);
+  EXPECT_FALSE(d.episodes()[1].end_time_s.has_value());
 }
 
 TEST(DetectorTuning, DefaultsAreTheTunedValuesForOneAmpOfSensorNoise) {
