@@ -5,7 +5,8 @@
 // at every prediction interval predicts the end of the mission from the packs'
 // beliefs: the sigma-point bounds and verdict (predictor.h), the completion
 // probability (completion_probability.h), under the parasitic load the
-// diagnoser has estimated by then.
+// diagnoser sees present at that sample (none before a load's start and after
+// its end; a load that comes back is a new episode with its own estimate).
 //
 // The per-sample part is cheap (two UKF steps and a median push: about a
 // microsecond); the prediction is not (milliseconds). A real-time caller sets
@@ -66,7 +67,7 @@ struct PrognoserSnapshot {
   double plan_time_s = 0;  // t_p
   std::vector<PackBelief> packs;
   bool detected = false;
-  double R_p_ohm = std::numeric_limits<double>::infinity();  // the diagnoser's median; infinity when none
+  double R_p_ohm = std::numeric_limits<double>::infinity();  // the present episode's median; infinity when none
 };
 
 struct PrognosisReport {

@@ -103,6 +103,7 @@ RecordedRun simulate_bench_run(const LoadProfile& current_profile, const std::ve
   NoisyRunSettings n;
   n.R_p_ohm = settings.R_p_ohm;
   n.switch_time_s = settings.switch_time_s;
+  n.steps = settings.steps;
   n.current_sigma_a = settings.current_sigma_a;
   n.pack_voltage_sigma_v = settings.pack_voltage_sigma_v;
   n.seed = settings.seed;

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "diagnosis/noisy_run.h"
 #include "model/battery_model.h"
 #include "model/load_profile.h"
 #include "prognosis/prognoser.h"
@@ -57,6 +58,7 @@ void write_prognosis_csv(std::ostream& out, const std::vector<PrognosisReport>& 
 struct BenchRunSettings {
   double R_p_ohm = 0;  // 0 or infinity: none
   double switch_time_s = 200;
+  std::vector<ParasiticStep> steps;  // loads that come and go; when set, instead of R_p_ohm and switch_time_s
   double current_sigma_a = 0.05;
   double pack_voltage_sigma_v = 0.005;
   std::uint64_t seed = 1;
