@@ -1,0 +1,33 @@
+// libFuzzer target for experiment files: the input is the text of
+// experiments/<name>.toml in a copy of tests/fuzz/fixtures, so the shipped
+// seeds' "../profiles/..." paths find a battery file, a rig, a flight plan and a
+// (trimmed) current profile. The input is also written there, so it can name
+// itself or its neighbours.
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "experiments/experiment.h"
+#include "fuzz_support.h"
+
+using namespace hilstand;
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t size) {
+  static const fuzz::WorkDir dir("experiment");
+  const std::string_view text(reinterpret_cast<const char*>(bytes), size);
+  const std::string path = dir.write("experiments/fuzz-input.toml", text);
+  fuzz::expect_only_input_errors([&] {
+    const auto loaded = experiments::parse_experiment(path, text);
+    fuzz::check(loaded.ok() == loaded.value.has_value());
+    for (const auto& d : loaded.diagnostics) fuzz::check(!d.message.empty() && !d.format().empty());
+    if (loaded.value) {
+      const experiments::Experiment& e = *loaded.value;
+      fuzz::check(e.profile.time_s.size() >= 2 && e.profile.time_s.size() == e.profile.value.size());
+      for (std::size_t i = 1; i < e.parasitic.size(); ++i) fuzz::check(e.parasitic[i - 1].at_s <= e.parasitic[i].at_s);
+      (void)experiments::settings_json(e);  // what the store writes for the run
+    }
+  });
+  return 0;
+}
