@@ -3,10 +3,14 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <unordered_map>
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "common/error.h"
 #include "store/results_store.h"
@@ -15,20 +19,57 @@
 namespace hilstand::store {
 namespace {
 
-// Pragmas that change the connection or the file; refused even though the
-// connection is read-only, so `PRAGMA query_only = 0` cannot lift the guard.
-constexpr const char* kWritingPragmas[] = {"query_only",   "writable_schema", "journal_mode", "locking_mode",
-                                           "user_version", "application_id",  "schema_version"};
+// The only pragmas a reader's statements may use, as table-valued functions
+// (`SELECT * FROM pragma_table_info('runs')`): they describe the schema and
+// change nothing. Every other pragma, in any case and in any form, is denied,
+// so `PRAGMA query_only = 0` or `pragma_journal_mode` cannot lift a guard.
+constexpr const char* kSchemaPragmas[] = {"table_info",  "table_xinfo", "index_list",
+                                          "index_info",  "index_xinfo", "foreign_key_list"};
 
-int authorize(void*, int action, const char* arg1, const char* arg2, const char*, const char*) {
+int authorize(void*, int action, const char* arg1, const char*, const char*, const char*) {
   if (action == SQLITE_ATTACH || action == SQLITE_DETACH) return SQLITE_DENY;
-  if (action == SQLITE_PRAGMA && arg1 && arg2) {
-    for (const char* p : kWritingPragmas) {
-      if (std::strcmp(arg1, p) == 0) return SQLITE_DENY;
+  if (action == SQLITE_PRAGMA) {
+    for (const char* p : kSchemaPragmas) {
+      if (arg1 && sqlite3_stricmp(arg1, p) == 0) return SQLITE_OK;
     }
+    return SQLITE_DENY;
   }
   return SQLITE_OK;
 }
+
+// The first keyword of `sql`, upper-cased, after whitespace and comments.
+std::string first_keyword(std::string_view sql) {
+  std::size_t i = 0;
+  while (i < sql.size()) {
+    if (std::isspace(static_cast<unsigned char>(sql[i]))) {
+      ++i;
+    } else if (sql.compare(i, 2, "--") == 0) {
+      const std::size_t end = sql.find('\n', i);
+      i = end == std::string_view::npos ? sql.size() : end + 1;
+    } else if (sql.compare(i, 2, "/*") == 0) {
+      const std::size_t end = sql.find("*/", i + 2);
+      i = end == std::string_view::npos ? sql.size() : end + 2;
+    } else {
+      break;
+    }
+  }
+  std::string word;
+  while (i < sql.size() && (std::isalnum(static_cast<unsigned char>(sql[i])) || sql[i] == '_')) {
+    word += static_cast<char>(std::toupper(static_cast<unsigned char>(sql[i++])));
+  }
+  return word;
+}
+
+// Collects the rows a sink is given (for the callers that want them all).
+class CollectingSink : public RowSink {
+ public:
+  explicit CollectingSink(QueryResult& r) : r_(r) {}
+  void columns(const std::vector<std::string>& names) override { r_.columns = names; }
+  void row(const std::vector<Value>& values) override { r_.rows.push_back(values); }
+
+ private:
+  QueryResult& r_;
+};
 
 std::optional<double> opt_double(const Value& v) {
   if (const auto* d = std::get_if<double>(&v)) return *d;
@@ -125,7 +166,24 @@ std::unique_ptr<Database> open_for_reading(const std::string& path) {
     throw StoreError(path, "opening", 0,
                      "no results database here (run an experiment with `hilstand run` first, or give --db FILE)");
   }
-  auto db = std::make_unique<Database>(path, OpenMode::kReadOnly);
+  // Read-write but query-only (PRAGMA query_only and the statement checks
+  // below), so that when it is the last connection its close removes the
+  // -wal and -shm files it needed, as the writer's does: a read leaves the
+  // directory as it found it. A read-only connection cannot remove them. A
+  // file we may not write is opened read-only, as before.
+  const OpenMode mode = ::access(path.c_str(), W_OK) == 0 ? OpenMode::kReadWrite : OpenMode::kReadOnly;
+  // SQLite finds the WAL by the path (`<path>-wal`), so a file with several
+  // names (hard links) read by another name than its live writer's would not
+  // see the writer's rows, and could recover a WAL of its own over them.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0 && st.st_nlink > 1 && writer_active(path) &&
+      !std::filesystem::exists(path + "-wal", ec)) {
+    throw StoreError(path, "opening", 0,
+                     fmt::format("a writer is active through another of its {} names (hard links); SQLite keeps the "
+                                 "live rows beside the name the writer opened: read it by that name, or after the run",
+                                 st.st_nlink));
+  }
+  auto db = std::make_unique<Database>(path, mode);
   const std::int64_t app = db->scalar_int("PRAGMA application_id", "reading the application id");
   const std::int64_t version = db->scalar_int("PRAGMA user_version", "reading the schema version");
   const std::int64_t objects = db->scalar_int("SELECT COUNT(*) FROM sqlite_schema", "reading the schema");
@@ -138,7 +196,7 @@ std::unique_ptr<Database> open_for_reading(const std::string& path) {
       Database writer(path, OpenMode::kReadWrite);
       check_and_migrate(writer, true);
     }
-    db = std::make_unique<Database>(path, OpenMode::kReadOnly);
+    db = std::make_unique<Database>(path, mode);
   }
   check_and_migrate(*db, false);  // refuses another program's file or a newer schema
   db->exec("PRAGMA query_only = ON", "making the connection query-only");
@@ -327,12 +385,42 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
 }
 
 QueryResult ResultsReader::query(std::string_view sql) {
+  QueryResult r;
+  CollectingSink sink(r);
+  query(sql, sink);
+  return r;
+}
+
+void ResultsReader::query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop) {
+  if (first_keyword(sql) == "PRAGMA") {
+    throw StoreError(db_->path(), "running the query", SQLITE_AUTH,
+                     "pragmas are refused: `hilstand query` runs queries (for the schema, SELECT from sqlite_schema "
+                     "or pragma_table_info('TABLE'))");
+  }
   Statement s(*db_, sql, "running the query");
   if (!s.read_only()) {
     throw StoreError(db_->path(), "running the query", SQLITE_READONLY,
                      "the statement would change the database; `hilstand query` only reads (nothing was changed)");
   }
-  return collect(s);
+  // Asked every few thousand virtual-machine steps; a true answer interrupts the statement.
+  struct Progress {
+    static int check(void* stop) { return (*static_cast<const std::function<bool()>*>(stop))() ? 1 : 0; }
+  };
+  if (stop) sqlite3_progress_handler(db_->handle(), 10000, &Progress::check, const_cast<std::function<bool()>*>(&stop));
+  struct ClearProgress {
+    sqlite3* db;
+    ~ClearProgress() { sqlite3_progress_handler(db, 0, nullptr, nullptr); }
+  } clear{db_->handle()};
+  std::vector<std::string> names;
+  for (int i = 0; i < s.column_count(); ++i) names.push_back(s.column_name(i));
+  sink.columns(names);
+  std::vector<Value> row(names.size());
+  while (s.step()) {
+    for (int i = 0; i < s.column_count(); ++i) row[i] = s.column_value(i);
+    sink.row(row);
+  }
+  s.reset();
+  sink.end();
 }
 
 std::string format_value(const Value& v) {
@@ -342,75 +430,162 @@ std::string format_value(const Value& v) {
   return std::get<std::string>(v);
 }
 
-void write_csv(const QueryResult& r, std::ostream& out) {
-  auto field = [](const std::string& s) {
-    if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
-    std::string q = "\"";
-    for (char c : s) {
-      if (c == '"') q += '"';
-      q += c;
-    }
-    return q + "\"";
-  };
-  for (std::size_t i = 0; i < r.columns.size(); ++i) out << (i ? "," : "") << field(r.columns[i]);
-  out << '\n';
-  for (const auto& row : r.rows) {
-    for (std::size_t i = 0; i < row.size(); ++i) out << (i ? "," : "") << field(format_value(row[i]));
-    out << '\n';
-  }
+namespace {
+
+void feed(const QueryResult& r, RowSink& sink) {
+  sink.columns(r.columns);
+  for (const auto& row : r.rows) sink.row(row);
+  sink.end();
 }
 
-void write_json(const QueryResult& r, std::ostream& out) {
-  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
-  for (const auto& row : r.rows) {
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) {
+    if (c == '"') q += '"';
+    q += c;
+  }
+  return q + "\"";
+}
+
+class CsvSink : public RowSink {
+ public:
+  explicit CsvSink(std::ostream& out) : out_(out) {}
+  void columns(const std::vector<std::string>& names) override {
+    for (std::size_t i = 0; i < names.size(); ++i) out_ << (i ? "," : "") << csv_field(names[i]);
+    out_ << '\n';
+  }
+  void row(const std::vector<Value>& values) override {
+    for (std::size_t i = 0; i < values.size(); ++i) out_ << (i ? "," : "") << csv_field(format_value(values[i]));
+    out_ << '\n';
+  }
+  void end() override { out_.flush(); }
+
+ private:
+  std::ostream& out_;
+};
+
+// An array of objects, each written when its row comes, as nlohmann's dump(2)
+// of the whole array would write it.
+class JsonSink : public RowSink {
+ public:
+  explicit JsonSink(std::ostream& out) : out_(out) {}
+  void columns(const std::vector<std::string>& names) override { names_ = names; }
+  void row(const std::vector<Value>& values) override {
     nlohmann::ordered_json obj = nlohmann::ordered_json::object();
-    for (std::size_t i = 0; i < row.size(); ++i) {
-      const Value& v = row[i];
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      const Value& v = values[i];
       if (const auto* n = std::get_if<std::int64_t>(&v)) {
-        obj[r.columns[i]] = *n;
+        obj[names_[i]] = *n;
       } else if (const auto* d = std::get_if<double>(&v)) {
-        obj[r.columns[i]] = *d;
+        obj[names_[i]] = *d;
       } else if (const auto* s = std::get_if<std::string>(&v)) {
-        obj[r.columns[i]] = *s;
+        obj[names_[i]] = *s;
       } else {
-        obj[r.columns[i]] = nullptr;
+        obj[names_[i]] = nullptr;
       }
     }
-    rows.push_back(std::move(obj));
+    out_ << (rows_++ ? ",\n" : "[\n");
+    // Strings are escaped in JSON, so every line break is the layout's.
+    const std::string text = obj.dump(2);
+    std::size_t begin = 0;
+    while (begin <= text.size()) {
+      const std::size_t end = text.find('\n', begin);
+      out_ << "  " << text.substr(begin, end == std::string::npos ? std::string::npos : end - begin);
+      if (end == std::string::npos) break;
+      out_ << '\n';
+      begin = end + 1;
+    }
   }
-  out << rows.dump(2) << '\n';
-}
+  void end() override {
+    out_ << (rows_ ? "\n]\n" : "[]\n");
+    out_.flush();
+  }
 
-void write_table(const QueryResult& r, std::ostream& out) {
-  constexpr std::size_t kMaxWidth = 60;  // long text (experiment files) would swamp a terminal
-  auto cell = [&](const Value& v) {
+ private:
+  std::ostream& out_;
+  std::vector<std::string> names_;
+  std::size_t rows_ = 0;
+};
+
+class TableSink : public RowSink {
+ public:
+  TableSink(std::ostream& out, std::size_t aligned_rows) : out_(out), aligned_rows_(std::max<std::size_t>(1, aligned_rows)) {}
+  void columns(const std::vector<std::string>& names) override {
+    names_ = names;
+    width_.assign(names.size(), 0);
+    for (std::size_t i = 0; i < names.size(); ++i) width_[i] = names[i].size();
+  }
+  void row(const std::vector<Value>& values) override {
+    std::vector<std::string> line;
+    for (const auto& v : values) line.push_back(cell(v));
+    if (printed_header_) {
+      print_line(line, &values);
+      return;
+    }
+    for (std::size_t i = 0; i < line.size(); ++i) width_[i] = std::max(width_[i], line[i].size());
+    held_.push_back({std::move(line), values});
+    if (held_.size() >= aligned_rows_) release();
+  }
+  void end() override {
+    release();
+    out_.flush();
+  }
+
+ private:
+  static std::string cell(const Value& v) {
+    constexpr std::size_t kMaxWidth = 60;  // long text (experiment files) would swamp a terminal
     // Ten significant digits: 2.9 s, not 2.9000000000000004 (csv and json keep every digit).
     std::string s = std::holds_alternative<double>(v) ? fmt::format("{:.10g}", std::get<double>(v)) : format_value(v);
     std::replace(s.begin(), s.end(), '\n', ' ');
     if (s.size() > kMaxWidth) s = s.substr(0, kMaxWidth - 3) + "...";
     return s;
-  };
-  std::vector<std::size_t> width(r.columns.size());
-  for (std::size_t i = 0; i < r.columns.size(); ++i) width[i] = r.columns[i].size();
-  std::vector<std::vector<std::string>> cells;
-  for (const auto& row : r.rows) {
-    std::vector<std::string> line;
-    for (std::size_t i = 0; i < row.size(); ++i) {
-      line.push_back(cell(row[i]));
-      width[i] = std::max(width[i], line.back().size());
-    }
-    cells.push_back(std::move(line));
   }
-  auto print_line = [&](const std::vector<std::string>& line, const std::vector<Value>* values) {
+  void release() {
+    if (printed_header_) return;
+    print_line(names_, nullptr);
+    for (const auto& [line, values] : held_) print_line(line, &values);
+    held_.clear();
+    printed_header_ = true;
+  }
+  void print_line(const std::vector<std::string>& line, const std::vector<Value>* values) {
     for (std::size_t i = 0; i < line.size(); ++i) {
       const bool numeric = values && !std::holds_alternative<std::string>((*values)[i]);
-      const std::string pad(width[i] - line[i].size(), ' ');
-      out << (i ? "  " : "") << (numeric ? pad + line[i] : line[i] + (i + 1 < line.size() ? pad : ""));
+      const std::string pad(width_[i] > line[i].size() ? width_[i] - line[i].size() : 0, ' ');
+      out_ << (i ? "  " : "") << (numeric ? pad + line[i] : line[i] + (i + 1 < line.size() ? pad : ""));
     }
-    out << '\n';
-  };
-  print_line(r.columns, nullptr);
-  for (std::size_t k = 0; k < cells.size(); ++k) print_line(cells[k], &r.rows[k]);
+    out_ << '\n';
+  }
+
+  std::ostream& out_;
+  std::size_t aligned_rows_;
+  std::vector<std::string> names_;
+  std::vector<std::size_t> width_;
+  std::vector<std::pair<std::vector<std::string>, std::vector<Value>>> held_;
+  bool printed_header_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<RowSink> csv_sink(std::ostream& out) { return std::make_unique<CsvSink>(out); }
+std::unique_ptr<RowSink> json_sink(std::ostream& out) { return std::make_unique<JsonSink>(out); }
+std::unique_ptr<RowSink> table_sink(std::ostream& out, std::size_t aligned_rows) {
+  return std::make_unique<TableSink>(out, aligned_rows);
+}
+
+void write_csv(const QueryResult& r, std::ostream& out) {
+  CsvSink sink(out);
+  feed(r, sink);
+}
+
+void write_json(const QueryResult& r, std::ostream& out) {
+  JsonSink sink(out);
+  feed(r, sink);
+}
+
+void write_table(const QueryResult& r, std::ostream& out) {
+  TableSink sink(out, r.rows.size());
+  feed(r, sink);
 }
 
 }  // namespace hilstand::store

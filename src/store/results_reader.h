@@ -6,6 +6,7 @@
 // the writer's checkpoints are not held back.
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <ostream>
@@ -20,6 +21,16 @@ namespace hilstand::store {
 struct QueryResult {
   std::vector<std::string> columns;
   std::vector<std::vector<Value>> rows;
+};
+
+// Receives a query's rows one at a time, as they are stepped, so a query over
+// millions of rows holds one row in memory (ResultsReader::query).
+class RowSink {
+ public:
+  virtual ~RowSink() = default;
+  virtual void columns(const std::vector<std::string>& names) = 0;
+  virtual void row(const std::vector<Value>& values) = 0;
+  virtual void end() {}
 };
 
 // One episode of a parasitic load in an analysis (schema version 4): a load
@@ -112,8 +123,15 @@ class ResultsReader {
   // the run when there is none (or the id is another run's).
   AnalysisSummary find_analysis(std::int64_t run_id, std::string_view id_or_name);
   // One SQL statement of the user's. A statement that would write is refused
-  // before it runs, and the connection could not write anyway. Throws StoreError.
+  // before it runs, and the connection could not write anyway (query_only);
+  // a statement whose first keyword is PRAGMA is refused, and the authorizer
+  // denies every pragma but those that describe the schema (pragma_table_info
+  // and the like), whatever their case or form. Throws StoreError.
   QueryResult query(std::string_view sql);
+  // The same, handing each row to `sink` as it is stepped (nothing is held).
+  // `stop`, when given, is asked every few thousand steps of SQLite's virtual
+  // machine; true interrupts the statement (StoreError with SQLITE_INTERRUPT).
+  void query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop = {});
   // Whether a ResultsStore holds the writer lock now (a run may be in progress).
   bool writer_active() const;
 
@@ -121,7 +139,9 @@ class ResultsReader {
   std::unique_ptr<Database> db_;
 };
 
-// Opens an existing hilstand database read-only (PRAGMA query_only), first
+// Opens an existing hilstand database for reading (read-write when the file
+// may be written, so the last connection's close removes -wal and -shm; PRAGMA
+// query_only either way), first
 // migrating an older schema on a short-lived writing connection. Refuses a
 // missing or empty file, another program's database and a newer schema.
 std::unique_ptr<Database> open_for_reading(const std::string& path);
@@ -129,6 +149,13 @@ std::unique_ptr<Database> open_for_reading(const std::string& path);
 // As ResultsReader::list_analyses and find_analysis, on any read connection.
 std::vector<AnalysisSummary> list_analyses(Database& db, std::int64_t run_id);
 AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_view id_or_name);
+
+// Sinks that write rows as they come: CSV and JSON exactly as write_csv and
+// write_json; a table aligned on its first `aligned_rows` rows (later rows
+// wider than those are printed unaligned rather than held).
+std::unique_ptr<RowSink> csv_sink(std::ostream& out);
+std::unique_ptr<RowSink> json_sink(std::ostream& out);
+std::unique_ptr<RowSink> table_sink(std::ostream& out, std::size_t aligned_rows = 1000);
 
 // Output formats shared by the commands. NULL is empty in CSV and a table, null in JSON.
 void write_csv(const QueryResult& r, std::ostream& out);

@@ -1,7 +1,12 @@
 #include "store/results_store.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 
 #include <fmt/format.h>
 
@@ -64,20 +69,79 @@ std::string format_utc(std::chrono::system_clock::time_point t) {
                      tm.tm_hour, tm.tm_min, tm.tm_sec, rem);
 }
 
-// Prepared statements (prepared once, at open) and the rows waiting for the next commit.
-std::string writer_lock_path(const std::string& db_path) { return db_path + ".writer-lock"; }
+namespace {
+
+// The writer lock is an open-file-description lock on one byte of the
+// database file itself, so it holds for the file (the inode), whatever path
+// (a hard link, a symlink) reaches it. The byte is far beyond SQLite's own
+// lock bytes (classic POSIX locks at 1 GiB .. 1 GiB + 510); on Linux OFD and
+// POSIX locks conflict only where their ranges overlap, so SQLite never sees
+// it. Locks beyond the end of a file are allowed and do not grow it.
+constexpr off_t kWriterLockByte = off_t{1} << 62;
+
+struct flock writer_lock_range(short type) {
+  struct flock lock {};
+  lock.l_type = type;
+  lock.l_whence = SEEK_SET;
+  lock.l_start = kWriterLockByte;
+  lock.l_len = 1;
+  return lock;
+}
+
+// Whether the writer byte of the open file `fd` is locked by another open file description.
+bool lock_held_elsewhere(int fd) {
+  struct flock lock = writer_lock_range(F_WRLCK);
+  return ::fcntl(fd, F_OFD_GETLK, &lock) == 0 && lock.l_type != F_UNLCK;
+}
+
+// /proc/locks lists every lock with the inode it is on. Reading it tests the
+// lock without opening the database file: closing any descriptor of a file
+// drops every classic POSIX lock the process holds on it, SQLite's included,
+// so a probe that opened and closed the file beside a live connection (the
+// writer's own process reads its runs back) could let another process's
+// connection think it is the last and remove the WAL. nullopt when
+// /proc/locks cannot be read.
+std::optional<bool> writer_lock_in_proc_locks(ino_t inode) {
+  std::FILE* f = std::fopen("/proc/locks", "re");
+  if (!f) return std::nullopt;
+  // "1: OFDLCK ADVISORY  WRITE -1 fe:00:10953475 4611686018427387904 4611686018427387904"
+  // The device is not compared: some file systems (btrfs subvolumes) print
+  // another device number than stat gives; inode and byte are enough.
+  bool found = false;
+  char line[256];
+  while (!found && std::fgets(line, sizeof line, f)) {
+    char kind[16] = {}, mode[16] = {}, dev_ino[64] = {}, start[32] = {};
+    if (std::sscanf(line, "%*s %15s %*s %15s %*s %63s %31s", kind, mode, dev_ino, start) != 4) continue;
+    if (std::strcmp(kind, "OFDLCK") != 0 || std::strcmp(mode, "WRITE") != 0) continue;
+    const char* ino_text = std::strrchr(dev_ino, ':');
+    if (!ino_text) continue;
+    found = std::strtoull(ino_text + 1, nullptr, 10) == static_cast<unsigned long long>(inode) &&
+            std::strtoll(start, nullptr, 10) == static_cast<long long>(kWriterLockByte);
+  }
+  std::fclose(f);
+  return found;
+}
+
+}  // namespace
 
 bool writer_active(const std::string& db_path) {
-  const int fd = ::open(writer_lock_path(db_path).c_str(), O_RDONLY | O_CLOEXEC);
+  struct stat st {};
+  if (::stat(db_path.c_str(), &st) != 0) return false;
+  if (const auto found = writer_lock_in_proc_locks(st.st_ino)) return *found;
+  // No /proc: ask the kernel on a descriptor of our own (see above for why this is the fallback).
+  const int fd = ::open(db_path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return false;
-  struct flock lock {};
-  lock.l_type = F_WRLCK;
-  lock.l_whence = SEEK_SET;
-  const bool active = ::fcntl(fd, F_OFD_GETLK, &lock) == 0 && lock.l_type != F_UNLCK;
+  const bool active = lock_held_elsewhere(fd);
   ::close(fd);
   return active;
 }
 
+std::string creation_temp_prefix(const std::string& db_path) {
+  const std::filesystem::path p(db_path);
+  return (p.parent_path() / fmt::format(".{}.creating-", p.filename().string())).string();
+}
+
+// Prepared statements (prepared once, at open) and the rows waiting for the next commit.
 struct ResultsStore::Buffer {
   explicit Buffer(Database& db)
       : insert_sample(db,
@@ -175,44 +239,138 @@ struct ResultsStore::Buffer {
 
 namespace {
 
-// An open-file-description lock on `<db>.writer-lock`: released by the kernel
-// when the process dies (even by SIGKILL), and testable by readers without
-// taking it (F_OFD_GETLK), so `hilstand runs` never blocks a starting writer.
-int take_writer_lock(const std::string& db_path) {
-  const std::string lock_path = writer_lock_path(db_path);
-  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0) {
+std::string errno_text(int err) { return std::strerror(err); }
+
+// Takes the writer lock on `fd`, a descriptor of the database file.
+void lock_or_throw(int fd, const std::string& db_path) {
+  struct flock lock = writer_lock_range(F_WRLCK);
+  if (::fcntl(fd, F_OFD_SETLK, &lock) == 0) return;
+  const int err = errno;
+  ::close(fd);
+  if (err == EAGAIN || err == EACCES) {
     throw StoreError(db_path, "taking the writer lock", 0,
-                     fmt::format("cannot open {}: {} (check that the directory exists and is writable)", lock_path,
-                                 std::strerror(errno)));
+                     "another hilstand process is writing to this database (through this path or another name "
+                     "of the same file); wait for its run to end or choose another --db");
   }
-  struct flock lock {};
-  lock.l_type = F_WRLCK;
-  lock.l_whence = SEEK_SET;
-  if (::fcntl(fd, F_OFD_SETLK, &lock) != 0) {
-    const int err = errno;
+  throw StoreError(db_path, "taking the writer lock", 0, "locking the file: " + errno_text(err));
+}
+
+// Removes what a creation killed before it finished left beside `db_path`
+// (the temporary file and its journal): readers never look at these names,
+// and a creation still in progress holds its writer lock, so it is left alone.
+void remove_stale_creations(const std::string& db_path) {
+  const std::filesystem::path prefix(creation_temp_prefix(db_path));
+  const std::filesystem::path dir = prefix.parent_path().empty() ? std::filesystem::path(".") : prefix.parent_path();
+  const std::string name_prefix = prefix.filename().string();
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(name_prefix, 0) != 0 || name.find('-', name_prefix.size()) != std::string::npos) continue;
+    const std::string temp = (dir / name).string();
+    if (writer_active(temp)) continue;
+    for (const char* suffix : {"-journal", "-wal", "-shm", ""}) std::filesystem::remove(temp + suffix, ec);
+  }
+}
+
+// Builds a new database for `db_path` (which does not exist) under a temporary
+// name in the same directory, with its schema, application id and version
+// committed and synced, then moves it into place without replacing anything.
+// A reader sees no file or a complete one, whenever the process is killed.
+// Returns a descriptor of the new file holding the writer lock (taken before
+// the file has its name, so no other writer can slip in), or -1 when another
+// process created the file first.
+int create_database(const std::string& db_path) {
+  std::string temp = creation_temp_prefix(db_path) + "XXXXXX";
+  const int fd = ::mkostemp(temp.data(), O_CLOEXEC);
+  if (fd < 0) {
+    throw StoreError(db_path, "creating the database", 0,
+                     fmt::format("cannot create {}: {} (check that the directory exists and is writable)", temp,
+                                 errno_text(errno)));
+  }
+  auto discard = [&] {
+    ::unlink((temp + "-journal").c_str());
+    ::unlink(temp.c_str());
     ::close(fd);
-    if (err == EAGAIN || err == EACCES) {
-      throw StoreError(db_path, "taking the writer lock", 0,
-                       fmt::format("another hilstand process is writing to this database (it holds {}); wait for "
-                                   "its run to end or choose another --db",
-                                   lock_path));
+  };
+  try {
+    ::fchmod(fd, 0644);  // as SQLite would create it (mkstemp gives 0600)
+    struct flock lock = writer_lock_range(F_WRLCK);
+    if (::fcntl(fd, F_OFD_SETLK, &lock) != 0) {
+      throw StoreError(db_path, "creating the database", 0, "locking " + temp + ": " + errno_text(errno));
     }
-    throw StoreError(db_path, "taking the writer lock", 0, fmt::format("locking {}: {}", lock_path, std::strerror(err)));
+    {
+      Database db(temp, OpenMode::kReadWrite);
+      check_and_migrate(db, true);
+    }
+    if (::fsync(fd) != 0) {
+      throw StoreError(db_path, "creating the database", 0, "syncing " + temp + ": " + errno_text(errno));
+    }
+    bool published = ::renameat2(AT_FDCWD, temp.c_str(), AT_FDCWD, db_path.c_str(), RENAME_NOREPLACE) == 0;
+    if (!published && (errno == EINVAL || errno == ENOSYS)) {
+      // A file system without RENAME_NOREPLACE: link(2) does not replace either.
+      published = ::link(temp.c_str(), db_path.c_str()) == 0;
+      if (published) ::unlink(temp.c_str());
+    }
+    if (!published) {
+      const int err = errno;
+      if (err == EEXIST) {
+        discard();
+        return -1;
+      }
+      throw StoreError(db_path, "creating the database", 0,
+                       fmt::format("moving {} into place: {}", temp, errno_text(err)));
+    }
+  } catch (...) {
+    discard();
+    throw;
+  }
+  // The new name is durable once the directory is synced.
+  const std::filesystem::path parent = std::filesystem::path(db_path).parent_path();
+  const int dir = ::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
   }
   return fd;
+}
+
+// Opens `db_path` and takes the writer lock on it, creating the database
+// first when there is no file. `created` says whether this call created it.
+int take_writer_lock(const std::string& db_path, bool& created) {
+  remove_stale_creations(db_path);
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    const int fd = ::open(db_path.c_str(), O_RDWR | O_CLOEXEC);
+    if (fd >= 0) {
+      lock_or_throw(fd, db_path);
+      return fd;
+    }
+    if (errno != ENOENT) {
+      throw StoreError(db_path, "opening for writing", 0,
+                       errno_text(errno) + " (check that the file and its directory exist and are writable)");
+    }
+    const int created_fd = create_database(db_path);
+    if (created_fd >= 0) {
+      created = true;
+      return created_fd;
+    }
+  }
+  throw StoreError(db_path, "creating the database", 0,
+                   "the file kept appearing and disappearing while it was being created; is another program "
+                   "removing it?");
 }
 
 }  // namespace
 
 ResultsStore::ResultsStore(std::string path, StoreOptions options) : options_(options) {
-  lock_fd_ = take_writer_lock(path);
+  bool created = false;
+  lock_fd_ = take_writer_lock(path, created);
   try {
-    db_ = std::make_unique<Database>(path, OpenMode::kReadWriteCreate, options_.busy_timeout);
+    // The file exists now (a new one is complete): never let SQLite create an empty one.
+    db_ = std::make_unique<Database>(path, OpenMode::kReadWrite, options_.busy_timeout);
     // Identity first: never switch another program's file to WAL.
     const SchemaCheck check = check_and_migrate(*db_, true);
-    report_.schema_version_found = check.found_version;
-    report_.created = check.created;
+    report_.schema_version_found = created ? 0 : check.found_version;
+    report_.created = created || check.created;
     report_.migrated = check.migrated;
     const Value mode = db_->scalar("PRAGMA journal_mode = WAL", "switching to WAL");
     if (!std::holds_alternative<std::string>(mode) || std::get<std::string>(mode) != "wal") {

@@ -1,8 +1,12 @@
 #pragma once
 // The writing side of the results database, used by the runner. One
-// ResultsStore per process and database: it holds a writer lock
-// (`<db>.writer-lock`) so two runners cannot interleave into one file, and so
-// that open runs found at start-up are known to be left by a dead process.
+// ResultsStore per process and database: it holds a writer lock (an OFD lock
+// on a byte of the database file itself, so it holds through hard links and
+// symlinks) so two runners cannot interleave into one file, and so that open
+// runs found at start-up are known to be left by a dead process. A new
+// database is built under a temporary name and moved into place complete.
+// Close other connections to the file in the same process before the store:
+// closing its lock descriptor drops the process's POSIX locks on the file.
 //
 // Durability (see shared/reference/safety-and-durability.md): WAL with
 // synchronous=FULL. The run header, its end, and every event are committed at
@@ -122,9 +126,13 @@ class ResultsStore {
   std::unordered_map<std::int64_t, std::int64_t> live_analysis_;  // run id -> its live analysis id
 };
 
-// The writer lock file beside the database, and whether a live ResultsStore holds it.
-std::string writer_lock_path(const std::string& db_path);
+// Whether a live ResultsStore holds the writer lock on the file at `db_path`
+// (by any of its names). Tested without taking the lock, and without opening
+// the file where /proc/locks can be read.
 bool writer_active(const std::string& db_path);
+// The start of the temporary names a database is built under before it is
+// moved into place: `<dir>/.<name>.creating-`.
+std::string creation_temp_prefix(const std::string& db_path);
 
 // ISO 8601 UTC with milliseconds, e.g. "2026-12-14T17:07:11.250Z".
 std::string format_utc(std::chrono::system_clock::time_point t);

@@ -169,8 +169,9 @@ TEST_F(ReaderTest, QueryRefusesEveryKindOfWriteAndChangesNothing) {
   EXPECT_EQ(std::get<std::int64_t>(r.rows[0][0]), 31);
   EXPECT_EQ(std::get<std::string>(r.rows[0][1]), "completed");
   EXPECT_EQ(std::get<std::int64_t>(r.rows[0][2]), 2);
-  const QueryResult version = reader.query("PRAGMA user_version");
-  EXPECT_EQ(std::get<std::int64_t>(version.rows[0][0]), kSchemaVersion);
+  // Pragmas are refused even to read (WriterLockTest.PragmasAreRefusedWhateverTheirCaseOrForm).
+  Database check(db_path, OpenMode::kReadOnly);
+  EXPECT_EQ(check.scalar_int("PRAGMA user_version", "version"), kSchemaVersion);
 }
 
 TEST_F(ReaderTest, QueryErrorsSayWhatWentWrong) {

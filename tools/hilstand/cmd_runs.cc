@@ -3,6 +3,8 @@
 
 #include <fmt/format.h>
 
+#include <chrono>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -192,6 +194,7 @@ void add_query(CLI::App& app, int& exit_code) {
     std::string db = kDefaultDb;
     std::string sql;
     std::string format = "table";
+    double timeout_s = 0;  // 0: no limit
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand(
@@ -199,10 +202,29 @@ void add_query(CLI::App& app, int& exit_code) {
   cmd->add_option("SQL", a->sql, "One SQL statement, e.g. \"SELECT * FROM run_summary\"")->required();
   cmd->add_option("--db", a->db, "Results database (default results.db)");
   cmd->add_option("--format", a->format, "table, csv or json");
+  cmd->add_option("--timeout", a->timeout_s,
+                  "Stop the query after this many seconds (exit status 1; the rows printed so far stay printed)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([a, &exit_code] {
     require_format(a->format, {"table", "csv", "json"});
     exit_code = reading(a->db, [&](ResultsReader& reader) {
-      write(reader.query(a->sql), a->format);
+      // Rows are printed as SQLite steps them: a query over millions of rows holds one.
+      std::unique_ptr<store::RowSink> sink = a->format == "json"  ? store::json_sink(std::cout)
+                                             : a->format == "csv" ? store::csv_sink(std::cout)
+                                                                  : store::table_sink(std::cout);
+      std::function<bool()> stop;
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(a->timeout_s);
+      if (a->timeout_s > 0) stop = [deadline] { return std::chrono::steady_clock::now() >= deadline; };
+      try {
+        reader.query(a->sql, *sink, stop);
+      } catch (const store::StoreError& e) {
+        if ((e.sqlite_code() & 0xff) != SQLITE_INTERRUPT) throw;
+        std::cout.flush();
+        fmt::print(stderr, "hilstand: the query ran longer than --timeout {} s and was stopped (nothing was changed; "
+                           "narrow it with WHERE or LIMIT, or give a longer --timeout)\n",
+                   a->timeout_s);
+        return kExitFailure;
+      }
       return kExitOk;
     });
   });
