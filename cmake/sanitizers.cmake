@@ -28,6 +28,9 @@ if(HILSTAND_SANITIZE)
     # Tests that assert wall-clock bounds of real-time runs skip those
     # assertions under TSan, which slows every memory access several fold.
     add_compile_definitions(HILSTAND_TSAN=1)
+    # Asio's std_fenced_block uses atomic_thread_fence, which TSan does not
+    # model; g++ warns (-Wtsan) in every file that includes Asio.
+    add_compile_options(-Wno-tsan)
   endif()
   message(STATUS "hilstand: sanitizers ${HILSTAND_SANITIZE}")
   set(_hilstand_extras_default OFF)
