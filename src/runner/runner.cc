@@ -49,6 +49,51 @@ void Runner::apply(const AnalysisOutput& out) {
   }
 }
 
+bool Runner::over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max) {
+  times_s.push_back(time_s);
+  while (!times_s.empty() && times_s.front() <= time_s - window_s) times_s.pop_front();
+  if (static_cast<int>(times_s.size()) > max) return true;
+  return false;
+}
+
+std::string Runner::implausible(const RunPlan& plan, const StandReading& r, double time_s) {
+  // Checked before the reading is used for anything: a negative or absent
+  // voltage is never a cut-off, and no limit is judged on a value that cannot be.
+  auto finite = [&](double v, const std::string& what) -> std::string {
+    return std::isfinite(v) ? std::string() : fmt::format("{} is not a number ({}) at {:.1f} s", what, v, time_s);
+  };
+  std::string why = finite(r.cycler_current_a, "the cycler current (4,7)");
+  if (why.empty()) why = finite(r.string_voltage_v, "the string voltage (4,7)");
+  if (why.empty()) why = finite(r.battery_current_a, "the battery current (aux input)");
+  for (std::size_t p = 0; why.empty() && p < r.pack_voltage_v.size(); ++p) {
+    why = finite(r.pack_voltage_v[p], fmt::format("pack {} voltage (aux input {})", p + 1, p + 1));
+  }
+  if (!why.empty()) return why;
+  for (std::size_t p = 0; p < r.pack_voltage_v.size(); ++p) {
+    const double v = r.pack_voltage_v[p];
+    if (v < 0 || v > plan.limits.pack_max_voltage_v) {
+      return fmt::format("pack {} voltage {:.3f} V (aux input {}) at {:.1f} s is outside 0..{:.2f} V (the pack limit): "
+                         "the reading is not believed; check the sense wiring",
+                         p + 1, v, p + 1, time_s, plan.limits.pack_max_voltage_v);
+    }
+  }
+  const double string_max_v = static_cast<double>(plan.packs) * plan.limits.pack_max_voltage_v;
+  if (r.string_voltage_v < 0 || r.string_voltage_v > string_max_v) {
+    return fmt::format("string voltage {:.3f} V (4,7) at {:.1f} s is outside 0..{:.2f} V: the reading is not believed",
+                       r.string_voltage_v, time_s, string_max_v);
+  }
+  const double charge_limit_a = plan.limits.max_charge_current_a + plan.plausibility.charge_tolerance_a;
+  if (r.battery_current_a < -charge_limit_a || r.cycler_current_a < -charge_limit_a) {
+    const bool battery = r.battery_current_a < -charge_limit_a;
+    return fmt::format("charge current {:.2f} A ({}) at {:.1f} s: the experiment allows {:.1f} A of charge; is another "
+                       "client driving the channel?",
+                       battery ? -r.battery_current_a : -r.cycler_current_a,
+                       battery ? "battery current, aux input" : "cycler current (4,7)", time_s,
+                       plan.limits.max_charge_current_a);
+  }
+  return {};
+}
+
 double Runner::scheduled_resistance(const RunPlan& plan, double time_s) const {
   // The last step that has started and not ended wins; 0 means all open.
   double r = 0;
@@ -90,8 +135,17 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
   const double total_s = plan.profile.end_s() - t0;
   const long ticks = std::lround(total_s / tick_s);
   double setpoint_a = plan.profile.value_at(t0);
+  energised_ = true;
   cycler_.start_direct(setpoint_a);
+  accepted_setpoint_a_ = setpoint_a;
   record_event(0, EventKind::kStateChange, fmt::format("running: direct mode at {:.3f} A", setpoint_a));
+  const PlausibilitySettings& ps = plan.plausibility;
+  const double window_s = std::chrono::duration<double>(ps.window).count();
+  auto fail = [&](double time_s, std::string why) {
+    result.outcome = RunOutcome::kFailed;
+    result.reason = std::move(why);
+    record_event(time_s, EventKind::kError, result.reason);
+  };
 
   for (long k = 0; k < ticks; ++k) {
     now_s_ = static_cast<double>(k) * tick_s;
@@ -106,8 +160,10 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         if (wanted_ohm == 0) {
           load_.open_all();
         } else {
+          energised_ = true;
           load_.connect(wanted_ohm);
         }
+        balance_misses_ = 0;
         record_event(now_s_, EventKind::kRelaySwitch,
                      wanted_ohm == 0 ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
         connected_ohm_ = wanted_ohm;
@@ -115,17 +171,31 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       setpoint_a = plan.profile.value_at(t0 + now_s_);
       if (k > 0) {
         switch (cycler_.set_current(setpoint_a)) {
-          case SetPointResult::kOk: break;
+          case SetPointResult::kOk: accepted_setpoint_a_ = setpoint_a; break;
           case SetPointResult::kTooFast:
             ++result.throttle_rejections;
             record_event(now_s_, EventKind::kThrottleRejection, fmt::format("set point {:.3f} A refused (Result 3)", setpoint_a));
+            if (over_in_window(throttle_times_s_, now_s_, window_s, ps.max_throttle_rejections)) {
+              return fail(now_s_, fmt::format("throttle storm: more than {} set points refused (Result 3) within {:g} s "
+                                              "at {:.1f} s; the profile is no longer the one planned",
+                                              ps.max_throttle_rejections, window_s, now_s_));
+            }
             break;
           case SetPointResult::kRejected:
             throw DeviceError("cycler", fmt::format("set point {:.3f} A rejected", setpoint_a));
         }
       }
       const auto lateness = pacer_.wait_for_tick(k + 1);
-      if (pacer_.real_time()) result.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
+      next_tick_ = k + 2;
+      if (pacer_.real_time()) {
+        result.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
+        if (lateness > ps.late_tick && over_in_window(late_times_s_, now_s_, window_s, ps.max_late_ticks)) {
+          return fail(now_s_, fmt::format("the stand's replies are too slow to hold 10 Hz: more than {} ticks over {} ms "
+                                          "late within {:g} s at {:.1f} s (the last {:.0f} ms late)",
+                                          ps.max_late_ticks, ps.late_tick.count(), window_s, now_s_,
+                                          std::chrono::duration<double, std::milli>(lateness).count()));
+        }
+      }
       const StandReading reading = cycler_.read();
       ++result.ticks;
       SampleRow sample;
@@ -143,6 +213,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       } catch (const std::exception& e) {
         throw RecorderFailure(e.what());
       }
+      if (std::string why = implausible(plan, reading, sample.time_s); !why.empty()) return fail(sample.time_s, why);
       apply(analysis_.on_sample(sample));
 
       if (reading.stat != kStatActive) {
@@ -171,6 +242,36 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         record_event(sample.time_s, EventKind::kError, result.reason);
         return;
       }
+      // The relays, by current balance (the board answers nothing): the residual
+      // must be what the connected resistance draws, V / R, or 0 when all is open.
+      const double residual_a = reading.battery_current_a - reading.cycler_current_a;
+      const double expected_a = connected_ohm_ != 0 ? reading.string_voltage_v / connected_ohm_ : 0.0;
+      const double balance_tol_a = ps.balance_tolerance_a + ps.balance_tolerance_fraction * std::abs(expected_a);
+      balance_misses_ = std::abs(residual_a - expected_a) > balance_tol_a ? balance_misses_ + 1 : 0;
+      if (balance_misses_ >= ps.balance_debounce_samples) {
+        return fail(sample.time_s,
+                    fmt::format("current balance off at {:.1f} s: battery minus cycler current is {:.2f} A for {} "
+                                "readings, expected {:.2f} A ({}); {}",
+                                sample.time_s, residual_a, balance_misses_, expected_a,
+                                connected_ohm_ != 0 ? fmt::format("{:g} ohm connected at {:.2f} V", connected_ohm_,
+                                                                  reading.string_voltage_v)
+                                                    : std::string("all relays open"),
+                                residual_a > expected_a ? "a resistor we did not connect is across the string (a relay "
+                                                          "stuck closed, or another client closed it)"
+                                                        : "the resistor we connected draws no current (a relay stuck "
+                                                          "open, or the board ignores commands)"));
+      }
+      // The cycler, against the set point it took.
+      const double sp_tol_a = ps.setpoint_tolerance_a + ps.setpoint_tolerance_fraction * std::abs(accepted_setpoint_a_);
+      setpoint_misses_ = std::abs(reading.cycler_current_a - accepted_setpoint_a_) > sp_tol_a ? setpoint_misses_ + 1 : 0;
+      if (setpoint_misses_ >= ps.setpoint_debounce_samples) {
+        return fail(sample.time_s,
+                    fmt::format("the cycler current does not follow its set point: {:.2f} A measured (4,7), {:.2f} A "
+                                "set, for {} readings to {:.1f} s (tolerance {:.2f} A); is another client driving the "
+                                "channel?",
+                                reading.cycler_current_a, accepted_setpoint_a_, setpoint_misses_, sample.time_s,
+                                sp_tol_a));
+      }
       if (progress_ && (k + 1) % 10 == 0) {
         progress_({sample.time_s, total_s, reading.pack_voltage_v, analysis_.status_line()});
       }
@@ -182,6 +283,8 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       if (!cycler_.reconnect()) throw;
       ++result.reconnects;
       cycler_.start_direct(setpoint_a);
+      accepted_setpoint_a_ = setpoint_a;
+      balance_misses_ = setpoint_misses_ = 0;
       record_event(now_s_, EventKind::kReconnect, fmt::format("link re-established (reconnect {} of at most {}); resumed at {:.3f} A",
                                                     result.reconnects, plan.max_reconnects, setpoint_a));
     }
@@ -199,10 +302,34 @@ void Runner::stop_safely(RunResult& result) {
   } catch (const std::exception& e) {
     problems.push_back(fmt::format("output off failed ({}); the cycler's watchdog stops it", e.what()));
   }
+  bool relays_opened = true;
   try {
     load_.open_all();
   } catch (const std::exception& e) {
+    relays_opened = false;
     problems.push_back(fmt::format("opening the relays failed ({})", e.what()));
+  }
+  // Believe the stand only as far as it can be measured: the board answers
+  // nothing, so the battery current says whether a resistor is still across.
+  std::string unsafe_note;
+  if (plan_ && (energised_ || !relays_opened)) {
+    const StopCheck check = verify_safe(*plan_, relays_opened);
+    if (check.unsafe) {
+      result.left_unsafe = true;
+      result.outcome = RunOutcome::kUnsafeStop;
+      unsafe_note = check.note;
+    } else if (!check.note.empty()) {
+      problems.push_back(check.note);
+    }
+    if (!recorder_failed_) {
+      try {
+        recorder_.event({now_s_, check.unsafe ? EventKind::kError : EventKind::kInfo,
+                         check.note.empty() ? std::string("stop verified: no current through the string") : check.note});
+      } catch (const std::exception& e) {
+        recorder_failed_ = true;
+        recorder_error_ = e.what();
+      }
+    }
   }
   if (!recorder_failed_) {
     try {
@@ -220,16 +347,59 @@ void Runner::stop_safely(RunResult& result) {
     result.reason += fmt::format("; the store failed, data did not all reach it: {}", recorder_error_);
   }
   for (const auto& p : problems) result.reason += "; " + p;
+  if (result.left_unsafe) result.reason = fmt::format("UNSAFE STOP: {}; the run had ended: {}", unsafe_note, result.reason);
   switch (result.outcome) {
     case RunOutcome::kCompleted: machine_.transition(RunState::kFinished); break;
     case RunOutcome::kAborted: machine_.transition(RunState::kAborted); break;
+    // kUnsafeStop, like kFailed, ends in the failed state.
     default: machine_.transition(RunState::kFailed); break;
   }
   result.state = machine_.state();
 }
 
+Runner::StopCheck Runner::verify_safe(const RunPlan& plan, bool relays_opened) {
+  const PlausibilitySettings& ps = plan.plausibility;
+  double residual_sum_a = 0, cycler_sum_a = 0, voltage_v = 0;
+  int n = 0;
+  try {
+    for (int i = 0; i <= ps.stop_verify_samples; ++i) {
+      pacer_.wait_for_tick(next_tick_++);
+      const StandReading r = cycler_.read();
+      if (i == 0) continue;  // the first reading may predate the switch
+      residual_sum_a += r.battery_current_a - r.cycler_current_a;
+      cycler_sum_a += r.cycler_current_a;
+      voltage_v = r.string_voltage_v;
+      ++n;
+    }
+  } catch (const std::exception& e) {
+    return {!relays_opened,
+            fmt::format("the stand could not be read after the stop ({}), so no current was shown to have stopped{}",
+                        e.what(), relays_opened ? "" : " and the relays were not opened: check the resistor bank")};
+  }
+  if (n == 0) return {};
+  const double residual_a = residual_sum_a / n, cycler_a = cycler_sum_a / n;
+  if (!std::isfinite(residual_a) || std::abs(residual_a) > ps.balance_tolerance_a) {
+    return {true, fmt::format("after output off and all relays open the battery current still exceeds the cycler's by "
+                              "{:.2f} A (mean of {} readings at {:.2f} V: about {:.2f} ohm across the string); a relay "
+                              "is stuck closed or the relay board ignores commands. Disconnect the resistor bank's "
+                              "supply before touching the stand",
+                              residual_a, n, voltage_v, std::abs(residual_a) > 0 ? voltage_v / std::abs(residual_a) : 0.0)};
+  }
+  if (!std::isfinite(cycler_a) || std::abs(cycler_a) > ps.balance_tolerance_a) {
+    return {true, fmt::format("after output off the cycler still carries {:.2f} A (mean of {} readings): its output "
+                              "did not go off; stop the channel on the tester",
+                              cycler_a, n)};
+  }
+  if (!relays_opened) {
+    return {false, fmt::format("the relays did not answer, but no current flows through the string (residual {:.3f} A)",
+                               residual_a)};
+  }
+  return {};
+}
+
 RunResult Runner::run(const RunPlan& plan) {
   RunResult result;
+  plan_ = &plan;
   machine_.transition(RunState::kPreparing);
   try {
     prepare(plan);
@@ -248,6 +418,7 @@ RunResult Runner::run(const RunPlan& plan) {
     result.reason = fmt::format("error at {:.1f} s: {}", now_s_, e.what());
   }
   stop_safely(result);
+  plan_ = nullptr;
   return result;
 }
 

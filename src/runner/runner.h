@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <deque>
 #include <functional>
 #include <optional>
 #include <string>
@@ -32,10 +33,39 @@ struct SoftwareLimits {
   std::chrono::milliseconds watchdog{2000};  // programmed into the cycler
 };
 
+// How far a reading may stray before the stand is disbelieved (issue 10: the
+// stand is cross-checked, not believed). One place for every threshold; the
+// defaults and why they are what they are: src/runner/README.md.
+struct PlausibilitySettings {
+  // Current balance: the residual i* - i_m* (battery minus cycler current) must
+  // be what the connected resistance implies, V / R, or 0 when all is open,
+  // within tolerance_a + tolerance_fraction * V / R, else `debounce_samples` in
+  // a row are a relay that did not do what it was told (or someone else's).
+  double balance_tolerance_a = 1.7;
+  double balance_tolerance_fraction = 0.05;
+  int balance_debounce_samples = 8;
+  // The cycler's current must follow the set point it accepted.
+  double setpoint_tolerance_a = 1.7;
+  double setpoint_tolerance_fraction = 0.02;
+  int setpoint_debounce_samples = 10;
+  // A charge current (negative) beyond the experiment's max_charge_current_a by this much.
+  double charge_tolerance_a = 0.5;
+  // Throttle rejections (Result 3), and ticks started more than `late_tick`
+  // late (real time), allowed within any `window`.
+  int max_throttle_rejections = 10;
+  int max_late_ticks = 10;
+  std::chrono::milliseconds late_tick{100};
+  std::chrono::milliseconds window{10000};
+  // The stop: after output off and relays open, the mean residual of this many
+  // readings (after one to settle) must be within balance_tolerance_a.
+  int stop_verify_samples = 8;
+};
+
 struct RunPlan {
   LoadProfile profile;  // current set points, replayed from profile.start_s()
   std::vector<ParasiticStep> parasitic;
   SoftwareLimits limits;
+  PlausibilitySettings plausibility;
   std::size_t packs = 2;
   int max_reconnects = 0;  // 0: a lost link aborts the run
   std::chrono::milliseconds tick{100};
@@ -45,6 +75,10 @@ struct RunResult {
   RunState state = RunState::kIdle;
   RunOutcome outcome = RunOutcome::kFailed;  // a cut-off is a completed run (ended as planned)
   bool reached_cutoff = false;
+  // The stop could not make the stand safe (outcome kUnsafeStop): a resistor
+  // is still across the string, or the relays could neither be opened nor
+  // shown open. The reason says what was measured.
+  bool left_unsafe = false;
   std::string reason;
   long ticks = 0;
   int throttle_rejections = 0;
@@ -107,6 +141,17 @@ class Runner {
   void prepare(const RunPlan& plan);
   void loop(const RunPlan& plan, RunResult& result);
   void stop_safely(RunResult& result);
+  // Every reading against physics and the experiment; the reason it is not believed, or empty.
+  std::string implausible(const RunPlan& plan, const StandReading& reading, double time_s);
+  // Reads the stand after the stop: whether it was shown safe, and what was seen.
+  struct StopCheck {
+    bool unsafe = false;
+    std::string note;
+  };
+  StopCheck verify_safe(const RunPlan& plan, bool relays_opened);
+  // Counts one event at time_s in a window of the last `window` seconds; true
+  // when there are more than `max` in it. O(1) amortised, bounded memory.
+  static bool over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max);
   void record_event(double time_s, EventKind kind, std::string detail);
   void apply(const AnalysisOutput& out);
   double scheduled_resistance(const RunPlan& plan, double time_s) const;
@@ -121,6 +166,14 @@ class Runner {
   std::function<void(const Progress&)> progress_;
   double now_s_ = 0;
   double connected_ohm_ = 0;
+  double accepted_setpoint_a_ = 0;  // the last set point the cycler took
+  long next_tick_ = 1;              // the pacer's next tick, also after the loop
+  int balance_misses_ = 0;          // consecutive readings off the current balance
+  int setpoint_misses_ = 0;         // consecutive readings off the set point
+  std::deque<double> throttle_times_s_;  // rejections within the window (bounded)
+  std::deque<double> late_times_s_;      // late ticks within the window (bounded)
+  const RunPlan* plan_ = nullptr;  // during run()
+  bool energised_ = false;          // direct mode was started or a relay connected
   bool recorder_failed_ = false;
   std::string recorder_error_;
 };

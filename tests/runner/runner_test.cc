@@ -4,6 +4,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "model/battery_file.h"
 #include "model/battery_string.h"
 
@@ -29,6 +31,14 @@ struct FakeStand : Cycler, ParasiticLoad {
   int reads = 0;
   bool reconnect_works = true;
   int stat = 2, rf2 = 128;
+  // Misbehaviours, from a read count on (-1: never).
+  bool relay_stuck = false;        // the bank takes commands and does nothing
+  bool ignore_setpoints = false;   // (6,8) taken, output unchanged
+  int too_fast_from_tick = -1;     // every set point refused from here on
+  int bad_pack1_from_read = -1;    // pack 1 then reads bad_pack1_v
+  double bad_pack1_v = 0;
+  int charge_from_read = -1;       // the string is charged at 5 A (another client)
+  int sneak_close_at_read = -1;    // another client closes 1 ohm across the string
 
   StandInfo identify() override { return {"fake", 1, 3}; }
   void program_limits(const CyclerLimits& l) override { calls.push_back(fmt::format("limits {:.1f}", l.v_min_v)); }
@@ -39,6 +49,8 @@ struct FakeStand : Cycler, ParasiticLoad {
   }
   SetPointResult set_current(double current_a) override {
     if (reads == too_fast_at_tick) return SetPointResult::kTooFast;
+    if (too_fast_from_tick >= 0 && reads >= too_fast_from_tick) return SetPointResult::kTooFast;
+    if (ignore_setpoints) return SetPointResult::kOk;
     setpoint_a = current_a;
     return SetPointResult::kOk;
   }
@@ -50,12 +62,15 @@ struct FakeStand : Cycler, ParasiticLoad {
     ++reads;
     if (reads == fail_read_at_tick) throw DeviceError("cycler", "garbage reply");
     if (reads == lose_link_at_tick) throw DeviceError("cycler", "connection reset", true);
+    if (reads == sneak_close_at_read) R_p_ohm = 1.0;
     StandReading r;
     r.test_time_s = time_s;
     r.cycler_current_a = output_on ? setpoint_a : 0.0;
+    if (charge_from_read >= 0 && reads >= charge_from_read && output_on) r.cycler_current_a = -5.0;
     r.string_voltage_v = string.voltage_v();
     r.battery_current_a = r.cycler_current_a + string.parasitic_current_a(R_p_ohm);
     r.pack_voltage_v = {string.pack_voltage_v(0), string.pack_voltage_v(1)};
+    if (bad_pack1_from_read >= 0 && reads >= bad_pack1_from_read) r.pack_voltage_v[0] = bad_pack1_v;
     r.stat = stat;
     r.rf2 = rf2;
     return r;
@@ -70,11 +85,11 @@ struct FakeStand : Cycler, ParasiticLoad {
   }
   void connect(double resistance_ohm) override {
     calls.push_back(fmt::format("connect {:g}", resistance_ohm));
-    R_p_ohm = resistance_ohm;
+    if (!relay_stuck) R_p_ohm = resistance_ohm;
   }
   void open_all() override {
     calls.push_back("open");
-    R_p_ohm = BatteryString::kOpen;
+    if (!relay_stuck) R_p_ohm = BatteryString::kOpen;
   }
 };
 
@@ -82,13 +97,16 @@ struct VirtualPacer : Pacer {
   FakeStand& stand;
   std::atomic<bool>* stop_at_tick_flag = nullptr;
   long stop_tick = -1;
+  bool pretend_real_time = false;
+  long late_from_tick = -1;  // from here on every tick starts 150 ms late
   explicit VirtualPacer(FakeStand& s) : stand(s) {}
   std::chrono::nanoseconds wait_for_tick(long tick) override {
     stand.advance(0.1);
     if (tick == stop_tick && stop_at_tick_flag) stop_at_tick_flag->store(true);
+    if (late_from_tick >= 0 && tick >= late_from_tick) return std::chrono::milliseconds(150);
     return {};
   }
-  bool real_time() const override { return false; }
+  bool real_time() const override { return pretend_real_time; }
 };
 
 struct MemoryRecorder : RunRecorder {
@@ -271,6 +289,108 @@ TEST_F(RunnerTest, StandWithoutEnoughAuxInputsIsRefusedBeforeCurrentFlows) {
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
   EXPECT_THAT(r.reason, HasSubstr("auxiliary inputs"));
   EXPECT_TRUE(std::find(stand.calls.begin(), stand.calls.end(), "start") == stand.calls.end());
+  expect_left_safe();
+}
+
+// --- The stand cross-checked, not believed -------------------------------------
+
+struct CrossCheck : RunnerTest {};
+
+TEST_F(CrossCheck, ARelayStuckClosedMakesTheStopUnsafe) {
+  stand.R_p_ohm = 10.0;  // closed before the run, and stuck: opening it does nothing
+  stand.relay_stuck = true;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kUnsafeStop);
+  EXPECT_TRUE(r.left_unsafe);
+  EXPECT_EQ(r.state, RunState::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("UNSAFE STOP"));
+  EXPECT_THAT(r.reason, HasSubstr("stuck closed"));
+  EXPECT_FALSE(stand.output_on);
+}
+
+TEST_F(CrossCheck, ARelayThatDoesNotCloseFailsTheRunOnTheCurrentBalance) {
+  stand.relay_stuck = true;  // open, and stays so
+  RunPlan plan = constant_plan(20, 10);
+  plan.parasitic = {{2.0, 5.0, std::nullopt}};
+  const RunResult r = runner.run(plan);
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("current balance"));
+  EXPECT_THAT(r.reason, HasSubstr("draws no current"));
+  EXPECT_LT(recorder.samples.size(), 40u);  // within the debounce of the switch at 2 s
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, ARelayClosedBehindOurBackFailsTheRun) {
+  stand.sneak_close_at_read = 30;  // another client closes 1 ohm across the string at 3 s
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("a resistor we did not connect"));
+  EXPECT_LT(recorder.samples.size(), 40u);
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, ACyclerNotFollowingItsSetPointFailsTheRun) {
+  stand.ignore_setpoints = true;  // stays at the 0 A of t = 0
+  RunPlan plan = constant_plan(20, 10);
+  plan.profile.value[0] = 0;
+  const RunResult r = runner.run(plan);
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("does not follow its set point"));
+  EXPECT_LE(recorder.samples.size(), 12u);  // the debounce: 1 s
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, NonFiniteReadingFailsTheRunNamingIt) {
+  stand.bad_pack1_from_read = 20;
+  stand.bad_pack1_v = std::numeric_limits<double>::quiet_NaN();
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("pack 1 voltage (aux input 1) is not a number"));
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, NegativePackVoltageIsNeverACutoff) {
+  stand.bad_pack1_from_read = 20;
+  stand.bad_pack1_v = -0.2;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_FALSE(r.reached_cutoff);
+  EXPECT_THAT(r.reason, HasSubstr("pack 1 voltage -0.200 V"));
+  EXPECT_FALSE(recorder.has_event(EventKind::kCutoff));
+}
+
+TEST_F(CrossCheck, PackVoltageAboveItsLimitFailsTheRun) {
+  stand.bad_pack1_from_read = 20;
+  stand.bad_pack1_v = 25.0;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("outside 0..21.25 V"));
+}
+
+TEST_F(CrossCheck, ChargeCurrentWhenTheExperimentAllowsNoneFailsTheRun) {
+  stand.charge_from_read = 20;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("charge current 5.00 A"));
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, ThrottleStormEndsTheRunAfterTheStatedBound) {
+  stand.too_fast_from_tick = 20;
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("throttle storm"));
+  EXPECT_EQ(r.throttle_rejections, PlausibilitySettings{}.max_throttle_rejections + 1);
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, TicksTooLateToHold10HzEndARealTimeRun) {
+  pacer.pretend_real_time = true;
+  pacer.late_from_tick = 30;
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("too slow to hold 10 Hz"));
+  EXPECT_EQ(r.ticks, 29 + PlausibilitySettings{}.max_late_ticks);  // the 11th late tick is not read
   expect_left_safe();
 }
 
