@@ -1,0 +1,204 @@
+// `hilstand query` as a user meets it: the real build/bin/hilstand on a
+// database written by a real `hilstand run` of a short simulated experiment.
+// It leaves the directory as it found it, refuses pragmas, streams its rows
+// (peak memory does not grow with the row count) and stops at --timeout.
+
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace {
+
+using ::testing::HasSubstr;
+namespace fs = std::filesystem;
+
+std::string source(const std::string& rel) { return std::string(HILSTAND_SOURCE_DIR) + "/" + rel; }
+std::string hilstand() { return std::string(HILSTAND_BINARY_DIR) + "/bin/hilstand"; }
+
+struct Result {
+  int status = -1;
+  std::string output;  // stdout and stderr together
+};
+
+// `timeout` bounds every command: a hung query fails the test instead of hanging it.
+Result run(const std::string& args) {
+  const std::string cmd = "timeout -s KILL 300 " + hilstand() + " " + args + " 2>&1";
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buffer{};
+  while (const auto n = fread(buffer.data(), 1, buffer.size(), p)) r.output.append(buffer.data(), n);
+  const int w = pclose(p);
+  r.status = WIFEXITED(w) ? WEXITSTATUS(w) : -1;
+  return r;
+}
+
+std::string quoted(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+std::set<std::string> listing(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
+
+std::string bytes_of(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+struct Measured {
+  int status = -1;
+  long peak_rss_kib = 0;
+  std::size_t lines = 0;
+};
+
+// Runs `hilstand args...` with stdout into `out_path` and measures its peak resident set.
+Measured measure(const std::vector<std::string>& args, const std::string& out_path) {
+  std::vector<std::string> argv = {hilstand()};
+  argv.insert(argv.end(), args.begin(), args.end());
+  std::vector<char*> c;
+  for (auto& a : argv) c.push_back(a.data());
+  c.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int fd = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) ::dup2(fd, STDOUT_FILENO);
+    ::alarm(300);  // bounded: killed if it never ends
+    ::execv(c[0], c.data());
+    ::_exit(127);
+  }
+  Measured m;
+  int w = 0;
+  rusage usage{};
+  if (::wait4(pid, &w, 0, &usage) != pid) return m;
+  m.status = WIFEXITED(w) ? WEXITSTATUS(w) : -1;
+  m.peak_rss_kib = usage.ru_maxrss;
+  std::ifstream in(out_path);
+  std::string line;
+  while (std::getline(in, line)) ++m.lines;
+  return m;
+}
+
+class Query : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("hilstand-query-" + std::to_string(::getpid()) + "-" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_ / "db");
+    db_ = (dir_ / "db" / "results.db").string();
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // A real database: `hilstand run` of 3 s at 10 A on the simulated rig.
+  void record_a_run() {
+    std::string profile = "time_s,current_a\n";
+    for (int k = 0; k <= 30; ++k) profile += std::to_string(k * 0.1) + "," + (k == 0 ? "0" : "10") + "\n";
+    std::ofstream(dir_ / "p.csv") << profile;
+    const std::string pack = source("profiles/batteries/edge540-pack.toml");
+    std::ofstream(dir_ / "e.toml")
+        << "[experiment]\nname = \"short\"\nseed = 3\n[stand]\nrig = \"" << source("profiles/rigs/edge540-stand.toml")
+        << "\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n[[battery.pack]]\nfile = \"" << pack
+        << "\"\n[[battery.pack]]\nfile = \"" << pack << "\"\n[profile]\ncurrent = \"" << (dir_ / "p.csv").string()
+        << "\"\n[flight_plan]\nfile = \"" << source("profiles/flightplans/edge540-sample.toml")
+        << "\"\n[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\n"
+           "pack_max_voltage = { value = 21.25, unit = \"V\" }\n"
+           "max_discharge_current = { value = 100, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
+           "watchdog = { value = 2, unit = \"s\" }\n"
+           "[prognoser]\nprediction_interval = { value = 30, unit = \"s\" }\nload_bound_fraction = 0.3\n"
+           "detection_threshold = { value = 0.5, unit = \"A\" }\n";
+    const auto r = run("run --quiet " + (dir_ / "e.toml").string() + " --db " + db_);
+    ASSERT_EQ(r.status, 0) << r.output;
+  }
+
+  fs::path dir_;
+  std::string db_;
+};
+
+TEST_F(Query, LeavesTheDirectoryOfAClosedDatabaseAsItFoundIt) {
+  record_a_run();
+  const auto before = listing(dir_ / "db");
+  ASSERT_EQ(before, std::set<std::string>{"results.db"});
+  const std::string content = bytes_of(db_);
+  for (const char* format : {"table", "csv", "json"}) {
+    const auto r = run("query --db " + db_ + " --format " + format + " \"SELECT name, outcome FROM run_summary\"");
+    EXPECT_EQ(r.status, 0) << r.output;
+    EXPECT_THAT(r.output, HasSubstr("short"));
+    EXPECT_EQ(listing(dir_ / "db"), before) << format;
+  }
+  for (const char* command : {"runs", "show 1"}) {
+    const auto r = run(std::string(command) + " --db " + db_);
+    EXPECT_EQ(r.status, 0) << r.output;
+    EXPECT_EQ(listing(dir_ / "db"), before) << command;
+  }
+  EXPECT_EQ(bytes_of(db_), content);
+}
+
+TEST_F(Query, RefusesPragmasWhateverTheirCase) {
+  record_a_run();
+  for (const char* sql : {"PRAGMA query_only = 0", "pRaGmA user_version", "/* x */ PRAGMA journal_mode=DELETE",
+                          "SELECT * FROM Pragma_Journal_Mode"}) {
+    SCOPED_TRACE(sql);
+    const auto r = run("query --db " + db_ + " " + quoted(sql));
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_THAT(r.output, ::testing::AnyOf(HasSubstr("pragmas are refused"), HasSubstr("not authorized")));
+  }
+  const auto ok = run("query --db " + db_ + " --format csv \"SELECT name FROM pragma_table_info('runs') LIMIT 1\"");
+  EXPECT_EQ(ok.status, 0) << ok.output;
+  EXPECT_EQ(ok.output, "name\nid\n");
+}
+
+TEST_F(Query, TimeoutStopsALongQueryWithAClearErrorAndStatus) {
+  record_a_run();
+  const auto r = run("query --db " + db_ + " --timeout 1 " +
+                     quoted("WITH RECURSIVE c(x) AS (SELECT 1 UNION ALL SELECT x + 1 FROM c) SELECT COUNT(*) FROM c"));
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("ran longer than --timeout 1 s and was stopped"));
+  const auto quick = run("query --db " + db_ + " --timeout 30 --format csv \"SELECT COUNT(*) AS n FROM runs\"");
+  EXPECT_EQ(quick.status, 0) << quick.output;
+  EXPECT_EQ(quick.output, "n\n1\n");
+}
+
+// Rows are printed as they are stepped: a hundred times the rows, about the
+// same peak memory (held in memory, 10^6 rows of three values take well over
+// 100 MB). Only a generous bound is asserted; the figures are printed.
+TEST_F(Query, PeakMemoryDoesNotGrowWithTheNumberOfRows) {
+  record_a_run();
+  auto rows = [&](long n) {
+    return "WITH RECURSIVE c(x) AS (SELECT 1 UNION ALL SELECT x + 1 FROM c LIMIT " + std::to_string(n) +
+           ") SELECT x, x * 0.5 AS half, 'row ' || x AS label FROM c";
+  };
+  const Measured small = measure({"query", "--db", db_, "--format", "csv", rows(10'000)}, (dir_ / "small.csv").string());
+  const Measured large =
+      measure({"query", "--db", db_, "--format", "csv", rows(1'000'000)}, (dir_ / "large.csv").string());
+  ASSERT_EQ(small.status, 0);
+  ASSERT_EQ(large.status, 0);
+  EXPECT_EQ(small.lines, 10'001u);
+  EXPECT_EQ(large.lines, 1'000'001u);
+  std::cout << "hilstand query peak RSS: 10^4 rows " << small.peak_rss_kib << " KiB, 10^6 rows "
+            << large.peak_rss_kib << " KiB\n";
+  EXPECT_LT(large.peak_rss_kib, small.peak_rss_kib + 32 * 1024);
+  const Measured json =
+      measure({"query", "--db", db_, "--format", "json", rows(1'000'000)}, (dir_ / "large.json").string());
+  ASSERT_EQ(json.status, 0);
+  std::cout << "hilstand query --format json peak RSS, 10^6 rows: " << json.peak_rss_kib << " KiB\n";
+  EXPECT_LT(json.peak_rss_kib, small.peak_rss_kib + 32 * 1024);
+}
+
+}  // namespace
