@@ -39,6 +39,14 @@ class FieldReader {
   double number(const char* key) {
     auto it = find(key);
     if (it == j_.end()) return 0;
+    if (it->is_string() && it->get_ref<const std::string&>().starts_with(kNonFiniteMarker)) {
+      // mark_non_finite_numbers: the cycler sent NaN, an infinity or an overflowing number.
+      if (problem_.empty()) {
+        problem_ = fmt::format("result \"{}\" is not a finite number: the cycler sent {}", key,
+                               it->get_ref<const std::string&>().substr(kNonFiniteMarker.size()));
+      }
+      return 0;
+    }
     if (!it->is_number()) return bad(key, "a number"), 0;
     return it->get<double>();
   }
@@ -61,6 +69,13 @@ class FieldReader {
     if (it == j_.end()) return out;
     if (!it->is_array()) return bad(key, "an array of numbers"), out;
     for (const auto& v : *it) {
+      if (v.is_string() && v.get_ref<const std::string&>().starts_with(kNonFiniteMarker)) {
+        if (problem_.empty()) {
+          problem_ = fmt::format("result \"{}\"[{}] is not a finite number: the cycler sent {}", key, out.size(),
+                                 v.get_ref<const std::string&>().substr(kNonFiniteMarker.size()));
+        }
+        return {};
+      }
       if (!v.is_number()) return bad(key, "an array of numbers"), std::vector<double>();
       out.push_back(v.get<double>());
     }
@@ -174,6 +189,11 @@ CallResult<Json> MacNetClient::call(const std::string& method, const Json& param
       }
       Parsed<Reply> reply = parse_reply(f.text);
       if (!reply.ok()) {
+        // NaN or 1e999 makes the reply invalid JSON; marked, it parses, and the
+        // field reader names the reading instead of the call timing out.
+        if (auto marked = mark_non_finite_numbers(f.text)) reply = parse_reply(*marked);
+      }
+      if (!reply.ok()) {
         ++counters_.bad_frames_dropped;
         continue;
       }
@@ -222,6 +242,26 @@ CallResult<Json> MacNetClient::macnet(int fclass, int fnum, std::optional<int> c
   CallResult<Json> r = call("MacNet", macnet_params(fclass, fnum, chan, extra));
   if (!r.ok()) return r;
   if (r.value.is_object()) {
+    // The cycler echoes the function and channel it answers: a reply for
+    // another channel (or another function) must not be read as this one's.
+    auto echoed_differs = [&](const char* key, int asked) {
+      auto it = r.value.find(key);
+      return it != r.value.end() && (!it->is_number_integer() || it->get<std::int64_t>() != asked);
+    };
+    for (const auto& [key, asked] : {std::pair<const char*, int>{"FClass", fclass}, {"FNum", fnum}}) {
+      if (echoed_differs(key, asked)) {
+        r.status = CallStatus::kBadReply;
+        r.message = fmt::format("{} MacNet ({},{}) chan {}: the reply is for {} {}", stream_->uri(), fclass, fnum,
+                                chan ? *chan : -1, key, r.value[key].dump());
+        return r;
+      }
+    }
+    if (chan && echoed_differs("Chan", *chan)) {
+      r.status = CallStatus::kBadReply;
+      r.message = fmt::format("{} MacNet ({},{}) chan {}: the reply is for Chan {}", stream_->uri(), fclass, fnum,
+                              *chan, r.value["Chan"].dump());
+      return r;
+    }
     if (auto it = r.value.find("Result"); it != r.value.end() && it->is_number_integer()) {
       r.result_code = it->get<int>();
       if (r.result_code != 0) {

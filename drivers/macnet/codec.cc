@@ -2,6 +2,10 @@
 
 #include <fmt/format.h>
 
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+
 namespace hilstand::macnet {
 namespace {
 
@@ -274,6 +278,68 @@ Parsed<Reply> parse_reply(std::string_view frame) {
     r.error = std::move(e);
   }
   out.value = std::move(r);
+  return out;
+}
+
+std::optional<std::string> mark_non_finite_numbers(std::string_view text) {
+  auto token_char = [](char c) {
+    return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '.' || c == '+' ||
+           c == '-';
+  };
+  auto lower = [](std::string_view t) {
+    std::string out(t);
+    for (char& c : out) c = static_cast<char>(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+    return out;
+  };
+  std::string out;
+  bool marked = false;
+  bool in_string = false;
+  bool escape = false;
+  std::size_t i = 0;
+  while (i < text.size()) {
+    const char c = text[i];
+    if (in_string) {
+      if (escape) escape = false;
+      else if (c == '\\') escape = true;
+      else if (c == '"') in_string = false;
+      out += c;
+      ++i;
+      continue;
+    }
+    if (c == '"') {
+      in_string = true;
+      out += c;
+      ++i;
+      continue;
+    }
+    if (!token_char(c)) {
+      out += c;
+      ++i;
+      continue;
+    }
+    std::size_t end = i;
+    while (end < text.size() && token_char(text[end])) ++end;
+    const std::string_view token = text.substr(i, end - i);
+    const std::string t = lower(token[0] == '-' || token[0] == '+' ? token.substr(1) : token);
+    bool non_finite = t == "nan" || t == "inf" || t == "infinity";
+    if (!non_finite && !t.empty() && t[0] >= '0' && t[0] <= '9') {
+      const std::string number(token);
+      errno = 0;
+      char* parsed_end = nullptr;
+      const double v = std::strtod(number.c_str(), &parsed_end);
+      non_finite = errno == ERANGE && std::isinf(v);
+    }
+    if (non_finite) {
+      out += "\"\\u0001non-finite ";
+      out += token;
+      out += '"';
+      marked = true;
+    } else {
+      out += token;
+    }
+    i = end;
+  }
+  if (!marked) return std::nullopt;
   return out;
 }
 

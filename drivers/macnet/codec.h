@@ -139,6 +139,16 @@ std::string encode_error(const Json& id, const RpcError& error);
 Parsed<Request> parse_request(std::string_view frame);
 Parsed<Reply> parse_reply(std::string_view frame);
 
+// JSON has no NaN or infinity, so a reply holding one (NaN, Infinity, -inf,
+// or a number such as 1e999 that overflows a double) does not parse. A client
+// that dropped it would report a timeout; instead it can mark each such token
+// and parse again: the token becomes the string kNonFiniteMarker + its text
+// (e.g. "\u0001non-finite NaN"), so the reader of that field can say which
+// reading was not a number. nullopt when the text holds no such token outside
+// strings.
+inline constexpr std::string_view kNonFiniteMarker = "\x01non-finite ";
+std::optional<std::string> mark_non_finite_numbers(std::string_view text);
+
 // A MacNet function address: FClass, FNum and (when the function has one) the
 // 0-based channel.
 struct Function {

@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
 #include <thread>
 
 namespace hilstand {
@@ -9,6 +11,17 @@ namespace {
 
 bool link_problem(macnet::CallStatus s) {
   return s == macnet::CallStatus::kTimeout || s == macnet::CallStatus::kLinkDown;
+}
+
+const char* stat_name(int stat) {
+  switch (stat) {
+    case 0: return "available";
+    case 2: return "active";
+    case 3: return "suspended";
+    case 4: return "completed";
+    case 5: return "in a problem state";
+    default: return "in an unknown state";
+  }
 }
 
 }  // namespace
@@ -39,7 +52,45 @@ StandInfo MacNetCycler::identify() {
   return info;
 }
 
+void MacNetCycler::make_channel_idle() {
+  const auto ch = client_.channel_readings(channel_);
+  if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
+  if (ch.value.stat == 0) return;
+  std::string done;
+  if (ch.value.stat == 2) {
+    const auto s = client_.suspend(channel_);
+    // Result 2: it ended between the reading and the suspend; the reset follows.
+    if (!s.ok() && !(s.status == macnet::CallStatus::kRejected && s.result_code == 2)) {
+      fail(fmt::format("the channel was found active (Stat 2, RF1 {}); suspend (6,3)", ch.value.rf1), s.status,
+           s.message);
+    }
+    done = "suspended (6,3), ";
+  }
+  const auto r = client_.reset(channel_);
+  if (!r.ok()) {
+    fail(fmt::format("the channel was found {} (Stat {}, RF2 {}); reset (6,5)", stat_name(ch.value.stat), ch.value.stat,
+                     ch.value.rf2),
+         r.status, r.message);
+  }
+  const auto after = client_.channel_readings(channel_);
+  if (!after.ok()) fail("channel readings (4,7) after the reset", after.status, after.message);
+  if (after.value.stat != 0) {
+    throw DeviceError(fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1),
+                      fmt::format("found {} (Stat {}, RF2 {}), reset (6,5), and it is still Stat {} (RF2 {}); clear "
+                                  "the channel on the tester",
+                                  stat_name(ch.value.stat), ch.value.stat, ch.value.rf2, after.value.stat,
+                                  after.value.rf2));
+  }
+  started_ = false;
+  if (note_) {
+    note_(fmt::format("found channel {} {} (Stat {}, RF1 {}, RF2 {}, TestTime {:.1f} s): {}reset (6,5); now available",
+                      channel_ + 1, stat_name(ch.value.stat), ch.value.stat, ch.value.rf1, ch.value.rf2,
+                      ch.value.test_time_s, done));
+  }
+}
+
 void MacNetCycler::program_limits(const CyclerLimits& limits) {
+  make_channel_idle();
   macnet::SafetyLimits l;
   l.v_safe_max_v = limits.v_max_v;
   l.v_safe_min_v = limits.v_min_v;
@@ -49,11 +100,27 @@ void MacNetCycler::program_limits(const CyclerLimits& limits) {
   l.p_bat_safe_dis_w = limits.v_max_v * limits.i_max_discharge_a;
   const auto r = client_.set_safety_limits(channel_, l);
   if (!r.ok()) fail("safety limits (6,10)", r.status, r.message);
-  // The tester echoes what it took: a limit it did not take protects nothing.
-  if (std::abs(r.value.v_safe_min_v - l.v_safe_min_v) > 1e-6 || std::abs(r.value.i_safe_dis_a - l.i_safe_dis_a) > 1e-6) {
+  // The tester echoes what it took: a limit it did not take protects nothing,
+  // so every field must come back as sent.
+  const macnet::SafetyLimits& e = r.value;
+  const struct {
+    const char* key;
+    double asked, echoed;
+    const char* unit;
+  } fields[] = {{"VSafeMax", l.v_safe_max_v, e.v_safe_max_v, "V"},     {"VSafeMin", l.v_safe_min_v, e.v_safe_min_v, "V"},
+                {"ISafeChg", l.i_safe_chg_a, e.i_safe_chg_a, "A"},     {"ISafeDis", l.i_safe_dis_a, e.i_safe_dis_a, "A"},
+                {"PBatSafeChg", l.p_bat_safe_chg_w, e.p_bat_safe_chg_w, "W"},
+                {"PBatSafeDis", l.p_bat_safe_dis_w, e.p_bat_safe_dis_w, "W"}};
+  std::string differ;
+  for (const auto& f : fields) {
+    if (!(std::abs(f.echoed - f.asked) <= 1e-6 * std::max(1.0, std::abs(f.asked)))) {
+      differ += fmt::format("{}{} asked {} {}, echoed {} {}", differ.empty() ? "" : "; ", f.key, f.asked, f.unit,
+                            f.echoed, f.unit);
+    }
+  }
+  if (!differ.empty()) {
     throw DeviceError(fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1),
-                      fmt::format("safety limits not taken: asked VSafeMin {} V, ISafeDis {} A; echoed {} V, {} A",
-                                  l.v_safe_min_v, l.i_safe_dis_a, r.value.v_safe_min_v, r.value.i_safe_dis_a));
+                      fmt::format("safety limits (6,10) not taken as sent: {}", differ));
   }
 }
 
@@ -100,7 +167,9 @@ SetPointResult MacNetCycler::set_current(double current_a) {
     case macnet::CallStatus::kOk: return SetPointResult::kOk;
     case macnet::CallStatus::kTooFast:
     case macnet::CallStatus::kThrottled: return SetPointResult::kTooFast;
-    case macnet::CallStatus::kRejected: return SetPointResult::kRejected;
+    // The Result code says why (4 direct mode not active, 2 channel not
+    // active...), so it goes into the message rather than a bare "rejected".
+    case macnet::CallStatus::kRejected: fail(fmt::format("set point {:.3f} A (6,8)", current_a), r.status, r.message);
     default: fail("set direct-mode output (6,8)", r.status, r.message);
   }
 }

@@ -5,7 +5,9 @@
 // simulated rig; only the pacer differs.
 
 #include <chrono>
+#include <functional>
 #include <memory>
+#include <string>
 
 #include "macnet/client.h"
 #include "relay/relay_bank.h"
@@ -32,6 +34,12 @@ class MacNetCycler : public Cycler {
   MacNetCycler(macnet::MacNetClient& client, int channel, std::size_t packs, bool real_time);
 
   StandInfo identify() override;
+  // First brings the channel to a known idle state (Stat 0) from whatever the
+  // cycler reports: a test still active (another connection's, or ours before
+  // a crash) is suspended (6,3) and reset (6,5); a suspended (the watchdog
+  // after a crash), completed or faulted channel is reset. The runner has
+  // opened every relay by then. What was found is reported through on_note.
+  // Then programs the limits (6,10) and checks every field of the echo.
   void program_limits(const CyclerLimits& limits) override;
   // After a reconnect the channel may still run this test (Stat 2) or have
   // been suspended by its watchdog (Stat 3): it is continued, or resumed with
@@ -44,14 +52,19 @@ class MacNetCycler : public Cycler {
   void output_off() override;
   bool reconnect() override;
 
+  // Notes for the run record (e.g. the state preparation found the channel in).
+  void on_note(std::function<void(const std::string&)> note) { note_ = std::move(note); }
+
  private:
   [[noreturn]] void fail(const std::string& what, macnet::CallStatus status, const std::string& message) const;
+  void make_channel_idle();
 
   macnet::MacNetClient& client_;
   int channel_;
   std::size_t packs_;
   bool real_time_;
   bool started_ = false;  // this object's (6,7) was taken and the test not yet reset
+  std::function<void(const std::string&)> note_;
 };
 
 class RelayParasiticLoad : public ParasiticLoad {

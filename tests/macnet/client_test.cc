@@ -3,6 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <regex>
+
 #include "common/error.h"
 #include "fake_cycler.h"
 
@@ -273,6 +275,70 @@ TEST(MacNetClient, AReplyMissingAFieldIsABadReplyNamingIt) {
   auto r = client.channel_readings(0);
   EXPECT_EQ(r.status, CallStatus::kBadReply);
   EXPECT_THAT(r.message, HasSubstr("\"Voltage\""));
+}
+
+// JSON has no NaN or infinity: a cycler that sends one (or a number that
+// overflows a double) has answered, and the answer is not a number. That is a
+// bad reply naming the reading, not a timeout.
+std::string with_value(const Request& r, const std::string& key, const std::string& literal) {
+  std::string out = encode_result(r.id, default_result(r));
+  const std::regex field("\"" + key + "\":[^,}\\]]+");
+  return std::regex_replace(out, field, "\"" + key + "\":" + literal, std::regex_constants::format_first_only);
+}
+
+TEST(MacNetClient, NaNAndOverflowInAReadingAreReportedAsSuchNotAsATimeout) {
+  for (const std::string literal : {"NaN", "-Infinity", "1e999", "-1e999", "inf"}) {
+    SCOPED_TRACE(literal);
+    TcpListener listener;
+    FakeCycler cycler([&](const Request& r, int) { return with_value(r, "Voltage", literal); });
+    cycler.serve_tcp(listener);
+    ManualClock clock;
+    MacNetClient client(transport::make_stream(listener.uri()), clock.fn(), fast_options());
+    auto r = client.channel_readings(0);
+    EXPECT_EQ(r.status, CallStatus::kBadReply) << r.message;
+    EXPECT_THAT(r.message, HasSubstr("(4,7) chan 0"));
+    EXPECT_THAT(r.message, HasSubstr("\"Voltage\" is not a finite number: the cycler sent " + literal));
+    EXPECT_EQ(client.counters().timeouts, 0u);
+    EXPECT_TRUE(client.is_open());  // the reply was matched; the link is fine
+  }
+}
+
+TEST(MacNetClient, NaNInAnAuxValueNamesItsIndex) {
+  TcpListener listener;
+  FakeCycler cycler([](const Request& r, int) {
+    std::string out = encode_result(r.id, default_result(r));
+    const auto at = out.find("11.05");
+    if (at != std::string::npos) out.replace(at, 5, "NaN");
+    return out;
+  });
+  cycler.serve_tcp(listener);
+  ManualClock clock;
+  MacNetClient client(transport::make_stream(listener.uri()), clock.fn(), fast_options());
+  auto r = client.aux_readings(0);
+  EXPECT_EQ(r.status, CallStatus::kBadReply) << r.message;
+  EXPECT_THAT(r.message, HasSubstr("\"AuxValues\"[1] is not a finite number: the cycler sent NaN"));
+  EXPECT_EQ(client.counters().timeouts, 0u);
+}
+
+TEST(MacNetClient, AReplyForAnotherChannelOrFunctionIsABadReplyNamingIt) {
+  TcpListener listener;
+  FakeCycler cycler([](const Request& r, int index) {
+    Json res = default_result(r);
+    if (index == 0) res["Chan"] = res["Chan"].get<int>() + 1;  // another channel's readings
+    if (index == 1) res["FNum"] = 4;                           // aux readings for a (4,7)
+    return encode_result(r.id, res);
+  });
+  cycler.serve_tcp(listener);
+  ManualClock clock;
+  MacNetClient client(transport::make_stream(listener.uri()), clock.fn(), fast_options());
+  auto r = client.channel_readings(2);
+  EXPECT_EQ(r.status, CallStatus::kBadReply);
+  EXPECT_THAT(r.message, HasSubstr("MacNet (4,7) chan 2: the reply is for Chan 3"));
+  r = client.channel_readings(2);
+  EXPECT_EQ(r.status, CallStatus::kBadReply);
+  EXPECT_THAT(r.message, HasSubstr("MacNet (4,7) chan 2: the reply is for FNum 4"));
+  r = client.channel_readings(2);
+  EXPECT_TRUE(r.ok()) << r.message;
 }
 
 TEST(MacNetClient, GenericCallReachesASimulatorExtension) {
