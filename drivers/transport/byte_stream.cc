@@ -17,7 +17,7 @@ constexpr const char* kForms =
     "&flow=none|software|hardware&bits=5..8";
 
 [[noreturn]] void fail(std::string_view uri, const std::string& what) {
-  throw InputError(fmt::format("device URI '{}': {}; {}", uri, what, kForms));
+  throw InputError(fmt::format("device URI '{}': {}; {}", excerpt(uri, 200), what, kForms));
 }
 
 bool parse_unsigned(std::string_view text, unsigned long& value) {
@@ -45,7 +45,7 @@ TcpAddress parse_tcp(std::string_view uri, std::string_view rest) {
   if (host.empty()) fail(uri, "missing host");
   unsigned long p = 0;
   if (!parse_unsigned(port, p) || p == 0 || p > 65535) {
-    fail(uri, fmt::format("port '{}' is not a number in 1..65535", port));
+    fail(uri, fmt::format("port '{}' is not a number in 1..65535", excerpt(port)));
   }
   return {std::string(host), static_cast<std::uint16_t>(p)};
 }
@@ -66,35 +66,35 @@ SerialSettings parse_serial(std::string_view uri, std::string_view rest, SerialS
     query = amp == std::string_view::npos ? std::string_view() : query.substr(amp + 1);
     if (pair.empty()) continue;
     const auto eq = pair.find('=');
-    if (eq == std::string_view::npos) fail(uri, fmt::format("query item '{}' is not KEY=VALUE", pair));
+    if (eq == std::string_view::npos) fail(uri, fmt::format("query item '{}' is not KEY=VALUE", excerpt(pair)));
     const std::string_view key = pair.substr(0, eq);
     const std::string_view value = pair.substr(eq + 1);
     unsigned long n = 0;
     if (key == "baud") {
       if (!parse_unsigned(value, n) || n == 0 || n > 4000000) {
-        fail(uri, fmt::format("baud '{}' is not a positive number (e.g. 9600, 115200)", value));
+        fail(uri, fmt::format("baud '{}' is not a positive number (e.g. 9600, 115200)", excerpt(value)));
       }
       s.baud = static_cast<unsigned>(n);
     } else if (key == "parity") {
       if (value == "none") s.parity = Parity::kNone;
       else if (value == "odd") s.parity = Parity::kOdd;
       else if (value == "even") s.parity = Parity::kEven;
-      else fail(uri, fmt::format("parity '{}' is not none, odd or even", value));
+      else fail(uri, fmt::format("parity '{}' is not none, odd or even", excerpt(value)));
     } else if (key == "stop") {
       if (value == "1") s.stop_bits = StopBits::kOne;
       else if (value == "1.5") s.stop_bits = StopBits::kOnePointFive;
       else if (value == "2") s.stop_bits = StopBits::kTwo;
-      else fail(uri, fmt::format("stop '{}' is not 1, 1.5 or 2", value));
+      else fail(uri, fmt::format("stop '{}' is not 1, 1.5 or 2", excerpt(value)));
     } else if (key == "flow") {
       if (value == "none") s.flow = FlowControl::kNone;
       else if (value == "software") s.flow = FlowControl::kSoftware;
       else if (value == "hardware") s.flow = FlowControl::kHardware;
-      else fail(uri, fmt::format("flow '{}' is not none, software or hardware", value));
+      else fail(uri, fmt::format("flow '{}' is not none, software or hardware", excerpt(value)));
     } else if (key == "bits") {
-      if (!parse_unsigned(value, n) || n < 5 || n > 8) fail(uri, fmt::format("bits '{}' is not 5..8", value));
+      if (!parse_unsigned(value, n) || n < 5 || n > 8) fail(uri, fmt::format("bits '{}' is not 5..8", excerpt(value)));
       s.character_size = static_cast<unsigned>(n);
     } else {
-      fail(uri, fmt::format("unknown query key '{}' (known: baud, parity, stop, flow, bits)", key));
+      fail(uri, fmt::format("unknown query key '{}' (known: baud, parity, stop, flow, bits)", excerpt(key)));
     }
   }
   return s;
@@ -127,7 +127,7 @@ LinkUri parse_link_uri(std::string_view uri, const SerialSettings& serial_defaul
     out.kind = LinkUri::Kind::kSerial;
     out.serial = parse_serial(uri, rest, serial_defaults);
   } else {
-    fail(uri, fmt::format("unknown scheme '{}'", scheme));
+    fail(uri, fmt::format("unknown scheme '{}'", excerpt(scheme)));
   }
   return out;
 }

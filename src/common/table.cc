@@ -72,7 +72,7 @@ std::optional<std::size_t> NumericTable::find_column(std::string_view name) cons
 std::size_t NumericTable::require_column(std::string_view name) const {
   if (auto i = find_column(name)) return *i;
   throw InputError(path, 1, fmt::format("no column '{}' in the header (it has: {})", name,
-                                        fmt::join(columns, ", ")));
+                                        excerpt(fmt::format("{}", fmt::join(columns, ", ")), 200)));
 }
 
 std::vector<double> NumericTable::column(std::string_view name) const {
@@ -110,7 +110,8 @@ NumericTable parse_numeric_table(std::string_view text, const std::string& path)
     const auto fields = split(content, sep);
     if (fields.size() != table.columns.size()) {
       problems.push_back(fmt::format("{}:{}: expected {} fields ({}), found {}", path, line_number,
-                                     table.columns.size(), fmt::join(table.columns, ","), fields.size()));
+                                     table.columns.size(), excerpt(fmt::format("{}", fmt::join(table.columns, ","))),
+                                     fields.size()));
       continue;
     }
     std::vector<double> row(fields.size());
@@ -119,7 +120,7 @@ NumericTable parse_numeric_table(std::string_view text, const std::string& path)
       const auto value = parse_double(fields[i]);
       if (!value) {
         problems.push_back(fmt::format("{}:{}: column '{}': '{}' is not a number", path, line_number,
-                                       table.columns[i], fields[i]));
+                                       excerpt(table.columns[i]), excerpt(fields[i])));
         ok = false;
         break;
       }

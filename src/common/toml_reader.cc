@@ -109,7 +109,7 @@ TomlReader::TomlReader(std::string path) : path_(std::move(path)) {
   try {
     root_ = toml::parse(buffer.str(), path_);
   } catch (const toml::parse_error& e) {
-    error(e.source(), std::string(e.description()));
+    error(e.source(), excerpt(e.description(), 200));
   }
 }
 
@@ -117,7 +117,7 @@ TomlReader::TomlReader(std::string path, std::string_view text) : path_(std::mov
   try {
     root_ = toml::parse(text, path_);
   } catch (const toml::parse_error& e) {
-    error(e.source(), std::string(e.description()));
+    error(e.source(), excerpt(e.description(), 200));
   }
 }
 
@@ -233,7 +233,7 @@ std::optional<double> TomlReader::quantity(const toml::table& parent, std::strin
   const toml::table& q = *n->as_table();
   for (auto&& [k, v] : q) {
     if (k.str() != "value" && k.str() != "unit") {
-      error(k.source(), fmt::format("unknown key '{}' in quantity '{}' (only 'value' and 'unit')", k.str(), key));
+      error(k.source(), fmt::format("unknown key '{}' in quantity '{}' (only 'value' and 'unit')", excerpt(k.str()), key));
     }
   }
   const auto value = number(q, "value", true);
@@ -248,7 +248,7 @@ std::optional<double> TomlReader::quantity(const toml::table& parent, std::strin
   if (!value || !unit) return std::nullopt;
   const auto si = to_si(*value, *unit, d);
   if (!si) {
-    error(q.get("unit"), fmt::format("'{}': unit \"{}\" is not one of {}", key, *unit, dimension_units(d)));
+    error(q.get("unit"), fmt::format("'{}': unit \"{}\" is not one of {}", key, excerpt(*unit), dimension_units(d)));
     return std::nullopt;
   }
   return si;
@@ -260,7 +260,7 @@ void TomlReader::check_keys(const toml::table& t, std::initializer_list<std::str
     bool known = false;
     for (auto a : allowed) known = known || k.str() == a;
     if (!known) {
-      error(k.source(), fmt::format("unknown key '{}' in {} (expected one of: {})", k.str(), where,
+      error(k.source(), fmt::format("unknown key '{}' in {} (expected one of: {})", excerpt(k.str()), where,
                                     fmt::join(allowed, ", ")));
     }
   }
