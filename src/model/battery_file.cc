@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -58,7 +59,7 @@ void read_params(TomlReader& r, const toml::table& t, bool all_required, Battery
                  std::string_view table_name) {
   for (auto&& [k, v] : t) {
     if (!find_param_key(k.str())) {
-      r.error(k.source(), fmt::format("unknown key '{}' in [{}] (expected one of: {})", k.str(), table_name,
+      r.error(k.source(), fmt::format("unknown key '{}' in [{}] (expected one of: {})", excerpt(k.str()), table_name,
                                       param_key_list()));
     }
   }
@@ -146,7 +147,39 @@ BatteryParams apply_overrides(BatteryParams p, const PackOverrides& o) {
   return p;
 }
 
-BatteryFile parse_battery_file(const std::string& path, std::string_view text) {
+namespace {
+
+// The canonical paths of the files being loaded, outermost first: a topology
+// cell that names a file already on it would recurse until the stack overflows.
+using IncludeChain = std::vector<std::string>;
+
+BatteryFile parse_battery_file_in(const std::string& path, std::string_view text, IncludeChain& chain);
+
+std::string canonical_text(const std::string& path) {
+  std::error_code ec;
+  const auto c = std::filesystem::weakly_canonical(path, ec);
+  return ec ? std::filesystem::path(path).lexically_normal().string() : c.string();
+}
+
+BatteryFile load_battery_file_in(const std::string& path, IncludeChain& chain) {
+  const std::string canonical = canonical_text(path);
+  if (std::find(chain.begin(), chain.end(), canonical) != chain.end()) {
+    std::string cycle;
+    for (const auto& p : chain) cycle += p + " includes ";
+    throw InputError(path, 0, fmt::format("the battery files include each other: {}{}; a [topology] cell must be a "
+                                          "file with [parameters] or one further down the chain",
+                                          cycle, canonical));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, "cannot open battery file for reading");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  chain.push_back(canonical);
+  BatteryFile file = parse_battery_file_in(path, text, chain);
+  chain.pop_back();
+  return file;
+}
+
+BatteryFile parse_battery_file_in(const std::string& path, std::string_view text, IncludeChain& chain) {
   TomlReader r(path, text);
   r.throw_if_errors();
   BatteryFile file;
@@ -158,7 +191,7 @@ BatteryFile parse_battery_file(const std::string& path, std::string_view text) {
     file.name = r.string(*meta, "name").value_or("");
     file.source = r.string(*meta, "source").value_or("");
     if (auto kind = r.string(*meta, "kind", false); kind && *kind != "cell" && *kind != "pack") {
-      r.error(r.node(*meta, "kind"), fmt::format("kind must be \"cell\" or \"pack\", not \"{}\"", *kind));
+      r.error(r.node(*meta, "kind"), fmt::format("kind must be \"cell\" or \"pack\", not \"{}\"", excerpt(*kind)));
     }
   }
   const auto* params = root.get_as<toml::table>("parameters");
@@ -177,11 +210,11 @@ BatteryFile parse_battery_file(const std::string& path, std::string_view text) {
     if (cell && series && parallel && *series >= 1 && *parallel >= 1) {
       const auto cell_path = (std::filesystem::path(path).parent_path() / *cell).string();
       try {
-        const BatteryFile cell_file = load_battery_file(cell_path);
+        const BatteryFile cell_file = load_battery_file_in(cell_path, chain);
         file.params = scale_cell_to_pack(cell_file.params, static_cast<double>(*series),
                                          static_cast<double>(*parallel));
       } catch (const InputError& e) {
-        r.error(r.node(*topology, "cell"), fmt::format("cell file '{}' could not be loaded:\n{}", cell_path, e.what()));
+        r.error(r.node(*topology, "cell"), fmt::format("cell file '{}' could not be loaded:\n{}", excerpt(cell_path, 200), e.what()));
       }
     }
   } else {
@@ -200,11 +233,16 @@ BatteryFile parse_battery_file(const std::string& path, std::string_view text) {
   return file;
 }
 
+}  // namespace
+
+BatteryFile parse_battery_file(const std::string& path, std::string_view text) {
+  IncludeChain chain{canonical_text(path)};
+  return parse_battery_file_in(path, text, chain);
+}
+
 BatteryFile load_battery_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, "cannot open battery file for reading");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  return parse_battery_file(path, text);
+  IncludeChain chain;
+  return load_battery_file_in(path, chain);
 }
 
 }  // namespace hilstand

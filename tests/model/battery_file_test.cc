@@ -116,6 +116,17 @@ TEST(BatteryFile, MissingFileIsAClearError) {
   }
 }
 
+// A topology cell that names the file itself, or a file that names it back,
+// is an error with the chain of files (it used to recurse until SIGSEGV).
+TEST(BatteryFile, TopologyThatIncludesItselfIsAChainNotACrash) {
+  const std::string dir = std::string(HILSTAND_SOURCE_DIR) + "/tests/cli/data/bad/parts/";
+  const std::string self = testing::input_error_of([&] { load_battery_file(dir + "self-cell.toml"); });
+  EXPECT_THAT(self, HasSubstr("the battery files include each other: " + dir + "self-cell.toml includes " + dir +
+                              "self-cell.toml"));
+  const std::string pair = testing::input_error_of([&] { load_battery_file(dir + "cell-a.toml"); });
+  EXPECT_THAT(pair, HasSubstr(dir + "cell-a.toml includes " + dir + "cell-b.toml includes " + dir + "cell-a.toml"));
+}
+
 // The scaling rule against hand-scaled numbers: 5S2P of the cell.
 TEST(BatteryFile, TopologyScalesTheCellAsDocumented) {
   const BatteryParams cell = load_battery_file(profile_path("nasa-18650-cell.toml")).params;
