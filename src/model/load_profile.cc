@@ -55,12 +55,19 @@ LoadProfile profile_from_table(const NumericTable& table) {
     p.value.push_back(v);
   }
   if (problems.empty()) {
-    const double step = p.nominal_step_s();
+    // Every row against the smallest step, not the median: with few rows the
+    // median is itself a gap (0, 0.1, 1e9 has median step 1e9).
+    std::size_t finest = 1;
+    for (std::size_t i = 2; i < p.time_s.size(); ++i) {
+      if (p.time_s[i] - p.time_s[i - 1] < p.time_s[finest] - p.time_s[finest - 1]) finest = i;
+    }
+    const double step = p.time_s[finest] - p.time_s[finest - 1];
     for (std::size_t i = 1; i < p.time_s.size(); ++i) {
       const double gap = p.time_s[i] - p.time_s[i - 1];
       if (gap > 1.5 * step) {
-        problems.push_back(fmt::format("{}:{}: gap of {:.3f} s before this sample (the profile steps every {:.3f} s)",
-                                       table.path, table.row_lines[i], gap, step));
+        problems.push_back(fmt::format("{}:{}: gap of {:.3f} s before this sample (the profile steps every {:.3f} s, "
+                                       "line {}; every step must be within 1.5x of that)",
+                                       table.path, table.row_lines[i], gap, step, table.row_lines[finest]));
       }
     }
   }
