@@ -31,7 +31,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // CLI11 prints the help or version (its code 0) or the problem; its own
+    // codes for a bad command line (105, 106, 109, ...) become ours.
+    return app.exit(e) == 0 ? hilstand::cli::kExitOk : hilstand::cli::kExitBadInput;
   } catch (const hilstand::InputError& e) {
     fmt::print(stderr, "hilstand: {}\n", e.what());
     return hilstand::cli::kExitBadInput;
