@@ -12,6 +12,7 @@
 
 #include "common/error.h"
 #include "common/table.h"
+#include "demand/flight_plan.h"
 
 namespace hilstand::experiments {
 namespace fs = std::filesystem;
@@ -67,7 +68,7 @@ class Reader {
     if (!fs::is_regular_file(path, ec)) {
       r_.error(r_.node(t, key), fmt::format("'{}': {} '{}' does not exist (resolved to {}; paths are relative to "
                                             "the directory of the file that names them)",
-                                            key, what, *rel, path));
+                                            key, what, excerpt(*rel), excerpt(path, 200)));
       return std::nullopt;
     }
     return path;
@@ -156,7 +157,7 @@ void read_stand(Reader& rd, const toml::table& root, Experiment& e) {
       if (uri->find("://") == std::string::npos) {
         r.error(r.node(*t, key), fmt::format("'{}' = \"{}\" is not a URI: expected e.g. \"tcp://HOST:PORT\" or "
                                              "\"serial:///dev/ttyUSB0\"",
-                                             key, *uri));
+                                             key, excerpt(*uri)));
       } else {
         e.stand.*field = *uri;
       }
@@ -296,7 +297,7 @@ void read_metadata(Reader& rd, const toml::table& root, Experiment& e) {
       }
       for (const auto& n : *arr) e.metadata.pack_serials.push_back(n.as_string()->get());
     } else if (!v.is_string()) {
-      r.error(&v, fmt::format("metadata '{}' must be a string (metadata is free text)", key));
+      r.error(&v, fmt::format("metadata '{}' must be a string (metadata is free text)", excerpt(key)));
     } else if (key == "operator") {
       e.metadata.operator_name = v.as_string()->get();
     } else if (key == "notes") {
@@ -425,37 +426,12 @@ void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
   const auto path = rd.file(*t, "file", "flight plan");
   if (!path) return;
   e.flight_plan_path = *path;
-  TomlReader plan(*path);
-  if (!plan.ok()) {
-    r.error(r.node(*t, "file"), fmt::format("flight plan '{}' is not valid TOML:\n{}", *path,
-                                            indent(join_diagnostics(plan.diagnostics()))));
+  // Read as the run's prognoser reads it, so a plan that validates is one the run can use.
+  try {
+    (void)load_flight_plan(*path);
+  } catch (const InputError& err) {
+    r.error(r.node(*t, "file"), fmt::format("flight plan '{}' could not be loaded:\n{}", *path, indent(err.what())));
   }
-}
-
-// Each scheduled resistance must be one the relay bank can switch in.
-void check_parasitic_in_bank(TomlReader& r, const toml::table& root, const Experiment& e,
-                             const std::vector<double>& bank_ohm, const std::string& where) {
-  const toml::array* list = root.get_as<toml::array>("parasitic");
-  if (!list) return;
-  for (const auto& node : *list) {
-    const toml::table* p = node.as_table();
-    if (!p) continue;
-    const auto* q = p->get_as<toml::table>("resistance");
-    const auto value = q && q->get("value") ? q->get("value")->value<double>() : std::nullopt;
-    const auto unit = q && q->get("unit") ? q->get("unit")->value<std::string>() : std::nullopt;
-    const auto ohm = value && unit ? to_si(*value, *unit, Dimension::kResistance) : std::nullopt;
-    if (!ohm || *ohm <= 0) continue;  // reported already
-    const bool found = std::any_of(bank_ohm.begin(), bank_ohm.end(),
-                                   [&](double b) { return std::abs(b - *ohm) <= 1e-9 * std::max(1.0, b); });
-    if (!found) {
-      std::string have;
-      for (double b : bank_ohm) have += (have.empty() ? "" : ", ") + fmt::format("{} ohm", b);
-      r.error(p->get("resistance"), fmt::format("no relay of {} switches {} ohm (it has: {}); schedule one of those "
-                                                "or add the resistor to the bank",
-                                                where, *ohm, have.empty() ? "none" : have));
-    }
-  }
-  (void)e;
 }
 
 // The rig must have the channel named and as many packs on it as the battery models.
@@ -478,15 +454,6 @@ void check_rig(Reader& rd, const toml::table& root, const Experiment& e) {
   }
   const toml::table* channel = (*channels)[static_cast<std::size_t>(e.stand.channel - 1)].as_table();
   const toml::array* packs = channel ? channel->get_as<toml::array>("pack") : nullptr;
-  if (const toml::array* relays = channel ? channel->get_as<toml::array>("relay") : nullptr) {
-    std::vector<double> bank;
-    for (const auto& n : *relays) {
-      if (const auto* rt = n.as_table()) {
-        if (auto ohm = rig.quantity(*rt, "resistance", Dimension::kResistance, false)) bank.push_back(*ohm);
-      }
-    }
-    check_parasitic_in_bank(r, root, e, bank, fmt::format("channel {} of rig '{}'", e.stand.channel, e.stand.rig_path));
-  }
   if (packs && !e.battery.packs.empty() && packs->size() != e.battery.packs.size()) {
     const toml::table* battery = root.get_as<toml::table>("battery");
     r.error(battery ? battery->source() : stand.source(),
@@ -525,11 +492,8 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   read_metadata(rd, root, e);
   if (profile_ok) check_profile_limits(rd, root, e);
   check_rig(rd, root, e);
-  if (e.stand.kind == StandSpec::Kind::kHardware && !e.stand.relay_bank.empty()) {
-    std::vector<double> bank;
-    for (const auto& relay : e.stand.relay_bank) bank.push_back(relay.resistance_ohm);
-    check_parasitic_in_bank(r, root, e, bank, "the stand's relay bank ([[stand.relay]])");
-  }
+  // Whether the relay bank can make each scheduled resistance is the stand's
+  // question (drivers/stand/validate_stand.h), answered with the bank's own code.
   out.diagnostics = r.diagnostics();
   out.diagnostics.insert(out.diagnostics.end(), rd.extra().begin(), rd.extra().end());
   if (out.diagnostics.empty()) out.value = std::move(e);
@@ -545,6 +509,33 @@ Loaded<Experiment> read_experiment(const std::string& path) {
 namespace {
 
 std::string number_text(double v) { return fmt::format("{}", v); }
+
+std::string canonical_text(const std::string& path) {
+  std::error_code ec;
+  const auto c = fs::weakly_canonical(path, ec);
+  return ec ? fs::path(path).lexically_normal().string() : c.string();
+}
+
+// A campaign names experiments only: one that names itself, or another
+// campaign (which could name it back), is reported with the chain of files.
+bool includes_campaign(TomlReader& r, const toml::node* where, const std::string& campaign_path,
+                       const std::string& file) {
+  const std::string self = canonical_text(campaign_path);
+  const std::string other = canonical_text(file);
+  if (self == other) {
+    r.error(where, fmt::format("{} includes {}: a campaign cannot list itself; name experiment files here", self,
+                               other));
+    return true;
+  }
+  TomlReader peek(file);
+  if (peek.ok() && peek.root().contains("campaign")) {
+    r.error(where, fmt::format("{} includes {}, which is a campaign: campaigns do not nest; name its experiment "
+                               "files here instead",
+                               self, other));
+    return true;
+  }
+  return false;
+}
 
 // One run per value of the single varied setting, derived from the base experiment.
 void read_variations(TomlReader& r, const toml::table& vary, const Experiment& base, Campaign& c) {
@@ -703,9 +694,10 @@ Loaded<Campaign> read_plan(const std::string& path) {
           std::error_code ec;
           if (!fs::is_regular_file(file, ec)) {
             r.error(&item, fmt::format("experiment file '{}' does not exist (resolved to {})",
-                                       item.as_string()->get(), file));
+                                       excerpt(item.as_string()->get()), excerpt(file, 200)));
             continue;
           }
+          if (includes_campaign(r, &item, path, file)) continue;
           auto e = read_experiment(file);
           nested.insert(nested.end(), e.diagnostics.begin(), e.diagnostics.end());
           if (e.value) c.experiments.push_back(std::move(*e.value));
@@ -714,7 +706,7 @@ Loaded<Campaign> read_plan(const std::string& path) {
     } else {
       const auto base_path = rd.file(*t, "base", "base experiment");
       const auto* vary = r.table(*t, "vary");
-      if (base_path) {
+      if (base_path && !includes_campaign(r, r.node(*t, "base"), path, *base_path)) {
         auto base = read_experiment(*base_path);
         nested.insert(nested.end(), base.diagnostics.begin(), base.diagnostics.end());
         if (base.value && vary) read_variations(r, *vary, *base.value, c);

@@ -7,11 +7,15 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
+#include <sstream>
 #include <string>
+#include <vector>
 
 namespace {
 
@@ -148,6 +152,155 @@ TEST_F(Cli, UnknownSubcommandOrOptionIsAUsageError) {
                      " --profile " + source("profiles/currents/edge540-sample-b12.csv") + " --no-such-option");
   EXPECT_NE(r.status, 0);
   EXPECT_THAT(r.output, HasSubstr("no-such-option"));
+}
+
+// --- Trust nothing from outside: every file a run reads, checked before anything is energised ---
+
+// The bad-file corpus: one file per problem, its first line "# expect: <part of the message>".
+// Files under parts/ are what they name, not entries of their own.
+std::string bad(const std::string& name) { return source("tests/cli/data/bad/" + name); }
+
+struct BadFile {
+  std::string path;
+  std::string expected;
+};
+
+std::vector<BadFile> bad_corpus() {
+  std::vector<BadFile> files;
+  for (const auto& entry : fs::directory_iterator(source("tests/cli/data/bad"))) {
+    if (!entry.is_regular_file() || entry.path().extension() != ".toml") continue;
+    std::ifstream in(entry.path());
+    std::string first;
+    std::getline(in, first);
+    const std::string tag = "# expect: ";
+    if (first.rfind(tag, 0) == 0) files.push_back({entry.path().string(), first.substr(tag.size())});
+  }
+  std::sort(files.begin(), files.end(), [](const BadFile& a, const BadFile& b) { return a.path < b.path; });
+  return files;
+}
+
+// Only what a terminal shows as text: no escape sequences, no binary bytes.
+bool printable(const std::string& s) {
+  return std::all_of(s.begin(), s.end(), [](char c) {
+    const auto u = static_cast<unsigned char>(c);
+    return u == '\n' || (u >= 0x20 && u < 0x7f);
+  });
+}
+
+TEST_F(Cli, EveryFileOfTheBadCorpusIsRefusedWithItsMessage) {
+  const auto files = bad_corpus();
+  ASSERT_GE(files.size(), 15u);
+  int accepted = 0, crashed = 0, wrong_message = 0;
+  for (const auto& f : files) {
+    SCOPED_TRACE(f.path);
+    const auto r = run("validate " + f.path);
+    if (r.status == 0) ++accepted;
+    if (r.status != 0 && r.status != 2) ++crashed;  // a signal (-1) or an exit code nobody documented
+    if (r.output.find(f.expected) == std::string::npos) ++wrong_message;
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_THAT(r.output, HasSubstr(f.expected));
+    EXPECT_TRUE(printable(r.output)) << r.output;
+    EXPECT_LT(r.output.size(), 8192u);
+  }
+  std::cout << "bad-file corpus: " << files.size() << " tried, " << accepted << " wrongly accepted, " << crashed
+            << " crashed, " << wrong_message << " without the expected message\n";
+}
+
+TEST_F(Cli, RunRefusesEveryFileOfTheBadCorpusBeforeOpeningAnything) {
+  for (const auto& f : bad_corpus()) {
+    SCOPED_TRACE(f.path);
+    const auto db = (dir_ / "r.db").string();
+    const auto r = run("run --quiet " + f.path + " --db " + db);
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_THAT(r.output, HasSubstr(f.expected));
+    EXPECT_FALSE(fs::exists(db)) << "the run opened its database before validating";
+  }
+}
+
+TEST_F(Cli, ValidateChecksEveryRunAVaryMakesAgainstTheRelayBank) {
+  const auto r = run("validate " + bad("vary-resistance-not-on-the-bank.toml"));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("run 'paper-nominal-rp7' (parasitic_resistance = 7 ohm at 200 s)"));
+  EXPECT_THAT(r.output, HasSubstr("closest it makes is"));
+  EXPECT_THAT(r.output, ::testing::Not(HasSubstr("paper-nominal-rp10'")));  // 10 ohm is on the bank
+}
+
+TEST_F(Cli, ValidateAcceptsAResistanceTheBankMakesFromTwoRelays) {
+  // 10 ohm || 5 ohm = 3.333 ohm: the relay bank closes both, so the run can make it.
+  const auto campaign = write("sweep.toml", "[campaign]\nname = \"sweep\"\nbase = \"" +
+                                                source("experiments/paper-nominal.toml") +
+                                                "\"\n[campaign.vary]\nparasitic_resistance = [{ value = 3.333, unit = "
+                                                "\"ohm\" }]\nparasitic_at = { value = 200, unit = \"s\" }\n");
+  const auto r = run("validate " + campaign);
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("3.333 ohm at 200 s"));
+}
+
+TEST_F(Cli, ValidateLoadsTheStandAsTheRunWill) {
+  for (const std::string name : {"rig-names-a-missing-battery.toml", "cycler-uri-without-port.toml",
+                                 "relay-uri-bad-baud.toml", "parasitic-not-on-the-hardware-bank.toml",
+                                 "flight-plan-not-a-plan.toml"}) {
+    SCOPED_TRACE(name);
+    const auto r = run("validate " + bad(name));
+    EXPECT_EQ(r.status, 2) << r.output;
+  }
+}
+
+TEST_F(Cli, ProfileTimeStepIsCheckedOnEveryRowNotItsMedian) {
+  const auto r = run("validate " + bad("profile-step-gap.toml"));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("step-gap.csv:4: gap of 999999999.900 s before this sample"));
+}
+
+TEST_F(Cli, FilesThatIncludeThemselvesAreAChainNotACrash) {
+  const auto self = run("validate " + bad("battery-includes-itself.toml"));
+  EXPECT_EQ(self.status, 2) << self.output;
+  EXPECT_THAT(self.output, HasSubstr("self-cell.toml includes "));
+  const auto pair = run("validate " + bad("battery-includes-each-other.toml"));
+  EXPECT_EQ(pair.status, 2) << pair.output;
+  EXPECT_THAT(pair.output, ::testing::ContainsRegex("cell-a.toml includes [^ ]*cell-b.toml includes [^ ]*cell-a.toml"));
+  const auto campaign = run("validate " + bad("campaign-lists-itself.toml"));
+  EXPECT_EQ(campaign.status, 2) << campaign.output;
+  EXPECT_THAT(campaign.output, ::testing::ContainsRegex("campaign-lists-itself.toml includes [^ ]*campaign-lists-itself.toml"));
+}
+
+TEST_F(Cli, AFiveMegabyteFieldIsQuotedAsAShortExcerpt) {
+  std::ifstream in(source("experiments/paper-nominal.toml"));
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string exp = text.str();
+  const std::string from = "current = \"../profiles/currents/edge540-sample-b12.csv\"";
+  ASSERT_NE(exp.find(from), std::string::npos);
+  exp.replace(exp.find(from), from.size(), "current = \"" + std::string(5'000'000, 'x') + "\"");
+  const auto r = run("validate " + write("huge.toml", exp));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.output, HasSubstr("... (5000000 bytes)"));
+  EXPECT_LT(r.output.size(), 4096u);
+}
+
+TEST_F(Cli, BinaryBytesInAFieldAreEscaped) {
+  const auto r = run("validate " + bad("profile-binary-field.toml"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.output, HasSubstr("'\\x01\\x1b[31mred\\x7f' is not a number"));
+  EXPECT_TRUE(printable(r.output)) << r.output;
+}
+
+TEST_F(Cli, CommandLineErrorsExitTwoAndHelpExitsZero) {
+  for (const std::string& args : std::vector<std::string>{"", "frobnicate", "validate", "validate a.toml b.toml", "runs --no-such-option",
+                                 "run --reconnect -1 " + source("experiments/paper-nominal.toml"),
+                                 "run " + (dir_ / "missing.toml").string()}) {
+    SCOPED_TRACE(args);
+    const auto r = run(args);
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_FALSE(r.output.empty());
+  }
+  const auto help = run("--help");
+  EXPECT_EQ(help.status, 0);
+  EXPECT_THAT(help.output, HasSubstr("validate"));
+  const auto sub_help = run("validate --help");
+  EXPECT_EQ(sub_help.status, 0);
+  EXPECT_THAT(sub_help.output, HasSubstr("FILE"));
+  EXPECT_EQ(run("--version").status, 0);
 }
 
 }  // namespace

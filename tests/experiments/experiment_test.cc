@@ -92,7 +92,15 @@ class ExperimentTest : public ::testing::Test {
     std::string csv = "time_s,current_a\n";
     for (int i = 0; i <= 100; ++i) csv += fmt::format("{:.1f},{}\n", i * 0.1, i >= 50 ? 30 : 20);
     write("currents/flight.csv", csv);
-    write("plans/plan.toml", "[plan]\nname = \"test plan\"\n");
+    // The shipped plan, its aircraft named by absolute path: a plan is loaded as the run loads it.
+    std::ifstream plan(std::string(HILSTAND_SOURCE_DIR) + "/profiles/flightplans/edge540-sample.toml");
+    std::ostringstream plan_text;
+    plan_text << plan.rdbuf();
+    std::string plan_toml = plan_text.str();
+    const std::string aircraft = "\"../aircraft/edge540t.toml\"";
+    plan_toml.replace(plan_toml.find(aircraft), aircraft.size(),
+                      "\"" + std::string(HILSTAND_SOURCE_DIR) + "/profiles/aircraft/edge540t.toml\"");
+    write("plans/plan.toml", plan_toml);
     write("rigs/stand.toml",
           "[rig]\nname = \"test rig\"\n[[channel]]\n[[channel.pack]]\n[[channel.pack]]\n"
           "[[channel.relay]]\nrelay = 1\nresistance = { value = 10, unit = \"ohm\" }\n"
@@ -282,12 +290,23 @@ TEST_F(ExperimentTest, RigMustHaveTheChannelAndThePacks) {
   EXPECT_THAT(ds[0].message, HasSubstr("has 1 channel(s)"));
 }
 
-TEST_F(ExperimentTest, ScheduledResistanceMustBeOnTheRelayBank) {
-  const std::string path = variant("resistance = { value = 5, unit = \"ohm\" }",
-                                   "resistance = { value = 1, unit = \"ohm\" }");
-  const auto ds = problems(path);
-  ASSERT_EQ(ds.size(), 1u) << all(ds);
-  EXPECT_THAT(ds[0].message, HasSubstr("switches 1 ohm (it has: 10 ohm, 5 ohm)"));
+// Whether the relay bank can make a scheduled resistance is checked with the
+// bank's own code (drivers/stand/validate_stand.h; tests/cli), not here.
+
+TEST_F(ExperimentTest, FlightPlanIsLoadedAsAPlanNotOnlyAsToml) {
+  write("plans/plan.toml", "[plan]\nname = \"test plan\"\n");
+  const auto ds = problems(write("experiments/e.toml", kExperiment));
+  ASSERT_FALSE(ds.empty());
+  EXPECT_THAT(all(ds), HasSubstr("flight plan"));
+  EXPECT_THAT(all(ds), HasSubstr("could not be loaded"));
+}
+
+TEST_F(ExperimentTest, CampaignThatListsItselfIsAChainNotARecursion) {
+  const std::string path = write("experiments/c.toml", "[campaign]\nname = \"loop\"\nexperiments = [\"c.toml\"]\n");
+  const auto loaded = read_plan(path);
+  ASSERT_FALSE(loaded.ok());
+  EXPECT_THAT(all(loaded.diagnostics), HasSubstr("c.toml includes "));
+  EXPECT_THAT(all(loaded.diagnostics), HasSubstr("a campaign cannot list itself"));
 }
 
 TEST_F(ExperimentTest, HardwareStandTakesUris) {

@@ -7,6 +7,7 @@
 
 #include "commands.h"
 #include "experiments/experiment.h"
+#include "stand/validate_stand.h"
 
 namespace hilstand::cli {
 namespace {
@@ -34,7 +35,8 @@ std::string describe(const experiments::Experiment& e) {
 }
 
 int run_validate(const std::string& path) {
-  const auto loaded = experiments::read_plan(path);
+  // The checks `hilstand run` makes before it opens anything, and no others.
+  const auto loaded = read_checked_plan(path);
   if (!loaded.ok()) {
     for (const auto& d : loaded.diagnostics) fmt::print(stderr, "{}\n", d.format());
     fmt::print(stderr, "{}: {} problem(s); fix them and validate again (nothing was run)\n", path,

@@ -1,0 +1,113 @@
+#include "stand/validate_stand.h"
+
+#include <fmt/format.h>
+
+#include <limits>
+#include <utility>
+
+#include "common/error.h"
+#include "relay/relay_bank.h"
+#include "sim/rig_file.h"
+#include "transport/byte_stream.h"
+
+namespace hilstand {
+namespace {
+
+std::string indent(const std::string& text) {
+  std::string out = "  ";
+  for (char c : text) {
+    out += c;
+    if (c == '\n') out += "  ";
+  }
+  return out;
+}
+
+std::string bank_text(const relay::RelayBankConfig& bank) {
+  std::string s;
+  for (const auto& c : bank.channels) s += fmt::format("{}relay {}: {} ohm", s.empty() ? "" : ", ", c.channel, c.resistance_ohm);
+  return s.empty() ? "no relays" : s;
+}
+
+}  // namespace
+
+std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file) {
+  using experiments::StandSpec;
+  std::vector<Diagnostic> out;
+  const std::string run = e.variation.empty() ? fmt::format("run '{}'", e.name)
+                                              : fmt::format("run '{}' ({})", e.name, e.variation);
+  auto problem = [&](std::string message) { out.push_back({file, 0, 0, fmt::format("{}: {}", run, message)}); };
+
+  relay::RelayBankConfig bank;  // the tolerance the run's RelayBank uses
+  std::string bank_where;
+  if (e.stand.kind == StandSpec::Kind::kSimulatedRig) {
+    sim::RigConfig rig;
+    try {
+      rig = sim::load_rig_file(e.stand.rig_path);
+    } catch (const InputError& err) {
+      problem(fmt::format("rig file '{}' could not be loaded:\n{}", e.stand.rig_path, indent(err.what())));
+      return out;
+    }
+    const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
+    if (channel >= rig.channels.size()) {
+      problem(fmt::format("[stand] channel {}: the rig '{}' has {} channel(s)", e.stand.channel, e.stand.rig_path,
+                          rig.channels.size()));
+      return out;
+    }
+    for (const auto& r : rig.channels[channel].relays) bank.channels.push_back({r.relay, r.resistance_ohm});
+    bank_where = fmt::format("channel {} of rig '{}'", e.stand.channel, e.stand.rig_path);
+  } else {
+    // Parsed as the run's make_stream parses them (default serial settings).
+    for (auto [key, uri] : {std::pair{"cycler", &e.stand.cycler_uri}, std::pair{"relays", &e.stand.relay_uri}}) {
+      try {
+        (void)transport::parse_link_uri(*uri);
+      } catch (const InputError& err) {
+        problem(fmt::format("[stand] {}: {}", key, err.what()));
+      }
+    }
+    for (const auto& r : e.stand.relay_bank) bank.channels.push_back({r.relay, r.resistance_ohm});
+    bank_where = "the stand's relay bank ([[stand.relay]])";
+  }
+  try {
+    relay::validate(bank, bank_where);
+  } catch (const InputError& err) {
+    problem(err.what());
+    return out;
+  }
+  for (const auto& p : e.parasitic) {
+    if (relay::choose_channels(bank, p.resistance_ohm)) continue;
+    relay::RelayBankConfig any = bank;
+    any.tolerance_fraction = std::numeric_limits<double>::infinity();
+    const auto closest = relay::choose_channels(any, p.resistance_ohm);
+    problem(fmt::format("the parasitic load of {} ohm at {} s cannot be made by {} within {} % ({}){}; schedule a "
+                        "resistance the bank can make, or add the resistor to it",
+                        p.resistance_ohm, p.at_s, bank_where, bank.tolerance_fraction * 100, bank_text(bank),
+                        closest ? fmt::format("; the closest it makes is {:.4g} ohm", closest->resistance_ohm) : ""));
+  }
+  return out;
+}
+
+experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path) {
+  auto loaded = experiments::read_plan(path);
+  if (!loaded.ok()) return loaded;
+  for (const auto& e : loaded.value->experiments) {
+    const auto ds = check_stand(e, e.variation.empty() ? e.path : path);
+    loaded.diagnostics.insert(loaded.diagnostics.end(), ds.begin(), ds.end());
+  }
+  if (!loaded.ok()) loaded.value.reset();
+  return loaded;
+}
+
+experiments::Campaign load_checked_plan(const std::string& path) {
+  auto loaded = read_checked_plan(path);
+  if (!loaded.ok()) {
+    std::string message;
+    for (const auto& d : loaded.diagnostics) {
+      if (!message.empty()) message += '\n';  // not "" + string&&: GCC 12's -Wrestrict false positive at -O3
+      message += d.format();
+    }
+    throw InputError(message);
+  }
+  return std::move(*loaded.value);
+}
+
+}  // namespace hilstand

@@ -1,0 +1,29 @@
+#pragma once
+// Everything a run will use, checked before anything is opened or energised.
+// experiments::read_plan reads the files; this adds, for every run the plan
+// makes (each value of a campaign's vary included), the stand as the run will
+// drive it: the rig file as hilstand-sim loads it, the cycler and relay URIs
+// as the transports parse them (nothing is connected), and each scheduled
+// parasitic resistance as the relay bank makes it (relay::choose_channels
+// within the bank's tolerance). `hilstand validate` and `hilstand run` both
+// call read_checked_plan / load_checked_plan, so a file that validates is one
+// the run accepts.
+
+#include <string>
+#include <vector>
+
+#include "common/toml_reader.h"
+#include "experiments/experiment.h"
+
+namespace hilstand {
+
+// The stand problems of one run; `file` names the file the run comes from (the
+// campaign for a run its vary derived, else the experiment).
+std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file);
+
+// read_plan, then check_stand on every run; `value` only when both found nothing.
+experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path);
+// As read_checked_plan, throwing InputError listing every diagnostic.
+experiments::Campaign load_checked_plan(const std::string& path);
+
+}  // namespace hilstand
