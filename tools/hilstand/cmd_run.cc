@@ -22,6 +22,7 @@
 #include "common/error.h"
 #include "experiments/experiment.h"
 #include "stand/campaign.h"
+#include "stand/validate_stand.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
 
@@ -87,7 +88,7 @@ std::string fmt_opt(const std::optional<double>& v, const char* spec) {
 
 int run_run(const RunArgs& a) {
   // Validate everything before anything is opened or energised.
-  const experiments::Campaign campaign = experiments::load_plan(a.path);
+  const experiments::Campaign campaign = load_checked_plan(a.path);
   const bool tty = isatty(STDERR_FILENO) == 1;
 
   // A file-size limit (ulimit -f) must be a store error that stops the stand
