@@ -13,12 +13,19 @@ endif()
 
 set(_fuzz_dir ${PROJECT_SOURCE_DIR}/tests/fuzz)
 set(_fuzz_obj_dir ${PROJECT_BINARY_DIR}/fuzz-obj)
-# toml++ is compiled from its header here (TOML_HEADER_ONLY=1) rather than linked
-# from the Debian shared library, so the TOML parser is instrumented too.
+# The TOML parser is the Debian toml++ library hilstand links, as it ships
+# (release, uninstrumented): the fuzzers measure hilstand's readers, and one
+# execution stays several times cheaper than with toml++ compiled from its
+# header under the sanitizers.
 set(_fuzz_flags -std=c++20 -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined
-    -fno-sanitize-recover=undefined -DTOML_HEADER_ONLY=1 "-DTOML_ASSERT(expr)=(void)0" -DHILSTAND_FUZZ_FIXTURES="${_fuzz_dir}/fixtures"
+    -fno-sanitize-recover=undefined -DTOML_HEADER_ONLY=0 -DTOML_SHARED_LIB=1 -DHILSTAND_FUZZ_FIXTURES="${_fuzz_dir}/fixtures"
     -I${PROJECT_SOURCE_DIR}/src -I${PROJECT_SOURCE_DIR}/drivers -I${PROJECT_BINARY_DIR}/generated
     -I${_fuzz_dir} -isystem /usr/include/eigen3)
+
+# No fill of fresh allocations, a smaller quarantine and shorter allocation
+# stacks: about half the cost of an execution of the file readers, which
+# allocate a lot, for a shorter use-after-free window.
+set(_fuzz_asan_options ASAN_OPTIONS=max_malloc_fill_size=0:quarantine_size_mb=16:malloc_context_size=4)
 
 # One clang object per source file, shared by every fuzzer that lists it.
 function(_hilstand_fuzz_object source out_var)
@@ -90,7 +97,7 @@ function(hilstand_fuzzer)
   add_custom_command(
     OUTPUT ${bin}
     COMMAND ${HILSTAND_CLANGXX} -fsanitize=fuzzer,address,undefined ${objs} -Wl,--start-group ${libs}
-            -Wl,--end-group -lfmt -o ${bin}
+            -Wl,--end-group -ltomlplusplus -lfmt -o ${bin}
     DEPENDS ${objs} ${libs}
     COMMENT "Linking the ${ARG_NAME} fuzzer"
     VERBATIM)
@@ -102,14 +109,14 @@ function(hilstand_fuzzer)
   add_test(NAME fuzz.${ARG_NAME}
            COMMAND ${bin} -max_total_time=10 -seed=1 -timeout=10 -rss_limit_mb=2048 ${ARG_ARGS}
                    ${work} ${_fuzz_dir}/corpus/${ARG_CORPUS})
-  set_tests_properties(fuzz.${ARG_NAME} PROPERTIES TIMEOUT 120)
+  set_tests_properties(fuzz.${ARG_NAME} PROPERTIES TIMEOUT 120 ENVIRONMENT ${_fuzz_asan_options})
   # Every crash a fuzzer found is kept as a file here; each must now pass.
   file(GLOB regressions CONFIGURE_DEPENDS ${_fuzz_dir}/regressions/${ARG_CORPUS}/*)
   list(FILTER regressions EXCLUDE REGEX "/README[^/]*$")
   if(regressions)
     add_test(NAME fuzz.${ARG_NAME}.regressions
              COMMAND ${bin} -timeout=10 -rss_limit_mb=2048 ${ARG_ARGS} ${regressions})
-    set_tests_properties(fuzz.${ARG_NAME}.regressions PROPERTIES TIMEOUT 120)
+    set_tests_properties(fuzz.${ARG_NAME}.regressions PROPERTIES TIMEOUT 120 ENVIRONMENT ${_fuzz_asan_options})
   endif()
 endfunction()
 
