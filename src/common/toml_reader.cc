@@ -251,6 +251,10 @@ std::optional<double> TomlReader::quantity(const toml::table& parent, std::strin
     error(q.get("unit"), fmt::format("'{}': unit \"{}\" is not one of {}", key, excerpt(*unit), dimension_units(d)));
     return std::nullopt;
   }
+  if (!std::isfinite(*si)) {  // e.g. 1e308 h: finite as written, infinite in seconds
+    error(q.get("value"), fmt::format("'{}' = {} {} is out of range", key, *value, excerpt(*unit)));
+    return std::nullopt;
+  }
   return si;
 }
 
