@@ -4,6 +4,7 @@
 // (trimmed) current profile. The input is also written there, so it can name
 // itself or its neighbours.
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -26,6 +27,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
       const experiments::Experiment& e = *loaded.value;
       fuzz::check(e.profile.time_s.size() >= 2 && e.profile.time_s.size() == e.profile.value.size());
       for (std::size_t i = 1; i < e.parasitic.size(); ++i) fuzz::check(e.parasitic[i - 1].at_s <= e.parasitic[i].at_s);
+      // Every number the run will use is finite: a unit conversion must not turn a large value into inf.
+      for (const auto& p : e.parasitic) {
+        fuzz::check(std::isfinite(p.at_s) && std::isfinite(p.resistance_ohm) && (!p.until_s || std::isfinite(*p.until_s)));
+      }
+      for (const auto& pack : e.battery.packs) fuzz::check(check_params(pack.params).empty());
+      fuzz::check(std::isfinite(e.battery.initial_soc) && std::isfinite(e.safety.pack_min_voltage_v) &&
+                  std::isfinite(e.safety.pack_max_voltage_v) && std::isfinite(e.safety.max_discharge_current_a) &&
+                  std::isfinite(e.safety.max_charge_current_a) && e.safety.watchdog.count() >= 0 &&
+                  e.prognoser.prediction_interval.count() > 0);
       (void)experiments::settings_json(e);  // what the store writes for the run
     }
   });

@@ -2,12 +2,15 @@
 // profiles/rigs/fuzz-input.toml in a copy of tests/fuzz/fixtures, where the
 // shipped rig's "../batteries/..." pack files exist.
 
+#include <chrono>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
 #include <string_view>
 
 #include "fuzz_support.h"
+#include "model/battery_file.h"
 #include "sim/rig_file.h"
 
 using namespace hilstand;
@@ -19,7 +22,19 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
   fuzz::expect_only_input_errors([&] {
     const sim::RigConfig rig = sim::parse_rig_file(path, text);
     fuzz::check(!rig.channels.empty());
-    for (const auto& f : rig.faults) (void)sim::fault_kind_name(f.kind);
+    // Every number the simulator will use is finite: a unit conversion must not turn a large value into inf.
+    auto finite = [](std::chrono::duration<double> d) { return std::isfinite(d.count()) && d.count() >= 0; };
+    fuzz::check(finite(rig.physics_step) && finite(rig.watchdog));
+    fuzz::check(std::isfinite(rig.noise.current_a) && std::isfinite(rig.noise.voltage_v) &&
+                std::isfinite(rig.noise.aux_voltage_v) && std::isfinite(rig.noise.aux_current_a));
+    for (const auto& ch : rig.channels) {
+      for (const auto& pack : ch.packs) fuzz::check(check_params(pack.params).empty() && std::isfinite(pack.min_voltage_v));
+      for (const auto& relay : ch.relays) fuzz::check(std::isfinite(relay.resistance_ohm) && relay.resistance_ohm > 0);
+    }
+    for (const auto& f : rig.faults) {
+      (void)sim::fault_kind_name(f.kind);
+      fuzz::check(finite(f.at) && finite(f.duration) && finite(f.delay));
+    }
   });
   return 0;
 }
