@@ -45,6 +45,7 @@ void PrognoserAnalysis::worker_loop() {
     pending_.reset();
     lock.unlock();
     PrognosisReport report = worker_predictor_->predict(snapshot);
+    if (test_prediction_delay_.count() > 0) std::this_thread::sleep_for(test_prediction_delay_);
     lock.lock();
     finished_ = std::move(report);
     busy_ = false;
@@ -102,16 +103,29 @@ AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
     out.estimates.push_back(row);
   }
   const DiagnosisSample& d = r.diagnosis;
-  if (d.detected) {
-    if (!detected_) {
-      detected_ = true;
-      out.events.push_back({s.time_s, EventKind::kDetection,
-                            fmt::format("parasitic load detected (onset {:.1f} s, residual {:.2f} A)",
-                                        d.onset_time_s.value_or(s.time_s), d.residual_a)});
-    }
-    out.parasitic = ParasiticRow{s.time_s, d.i_p_a, or_no_value(d.R_p_ohm), or_no_value(d.R_p_median_ohm)};
+  if (d.detected && d.episode != episode_) {
+    episode_ = d.episode;
+    out.events.push_back({s.time_s, EventKind::kDetection,
+                          fmt::format("parasitic load detected (episode {}, onset {:.1f} s, residual {:.2f} A)",
+                                      d.episode, d.onset_time_s.value_or(s.time_s), d.residual_a)});
   }
-  if (r.prediction) add_prediction(*r.prediction, out);
+  if (!d.detected && episode_open_) {
+    out.events.push_back({s.time_s, EventKind::kInfo,
+                          fmt::format("parasitic load ended (episode {}, residual below the threshold from {:.1f} s; "
+                                      "R_p {:.3f} ohm)",
+                                      episode_, d.end_time_s.value_or(s.time_s), episode_R_p_ohm_)});
+  }
+  episode_open_ = d.detected;
+  if (d.detected) {
+    episode_R_p_ohm_ = d.R_p_median_ohm;
+    ParasiticRow row{s.time_s, d.i_p_a, or_no_value(d.R_p_ohm), or_no_value(d.R_p_median_ohm)};
+    row.episode = d.episode;  // the predictor is fed this episode's median only, and none between episodes
+    out.parasitic = row;
+  }
+  if (r.prediction) {
+    if (test_prediction_delay_.count() > 0) std::this_thread::sleep_for(test_prediction_delay_);  // made inline
+    add_prediction(*r.prediction, out);
+  }
   if (real_time_) {
     take_finished(out);
     if (r.prediction_due) {

@@ -5,6 +5,7 @@
 // 10 Hz loop never waits for one; in virtual time they run inline, so a run
 // replays identically.
 
+#include <chrono>
 #include <condition_variable>
 #include <mutex>
 #include <optional>
@@ -30,6 +31,10 @@ class PrognoserAnalysis : public LiveAnalysis {
 
   int predictions_skipped() const { return skipped_; }  // real time: one was due while the last still ran
 
+  // For tests only: each prediction takes this much longer (inline or on the
+  // worker), standing in for a slow machine. Zero, the default, costs nothing.
+  void slow_predictions_for_tests(std::chrono::milliseconds extra) { test_prediction_delay_ = extra; }
+
  private:
   void worker_loop();
   void take_finished(AnalysisOutput& out);
@@ -37,10 +42,13 @@ class PrognoserAnalysis : public LiveAnalysis {
 
   Prognoser prognoser_;
   bool real_time_;
-  bool detected_ = false;
+  int episode_ = 0;            // the last parasitic-load episode announced
+  bool episode_open_ = false;  // that episode's load is present
+  double episode_R_p_ohm_ = 0; // its median so far
   int skipped_ = 0;
   std::string status_;
   std::vector<double> voltages_;
+  std::chrono::milliseconds test_prediction_delay_{0};
 
   // Real time only: one prediction in flight at a time.
   std::optional<MissionPredictor> worker_predictor_;
