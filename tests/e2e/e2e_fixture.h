@@ -164,7 +164,8 @@ inline std::unique_ptr<Child> start_hilstand_run(const TempDir& dir, const std::
 // given watchdog, for a simulator started by the test.
 inline std::string rig_with_watchdog(const TempDir& dir, double watchdog_s) {
   std::string text = read_text(source("profiles/rigs/edge540-stand.toml"));
-  text = std::regex_replace(text, std::regex("\"\\.\\./batteries/"), "\"" + source("profiles/batteries/"));
+  text = std::regex_replace(text, std::regex("\"\\.\\./batteries/"),
+                            std::string("\"") + source("profiles/batteries/"));  // not "" + string&&: GCC 12 -Wrestrict at -O3
   text = std::regex_replace(text, std::regex("watchdog = \\{ value = [0-9.]+"),
                             "watchdog = { value = " + std::to_string(watchdog_s));
   return dir.write("rig.toml", text);
