@@ -24,7 +24,9 @@ std::string indent(const std::string& text) {
 
 std::string bank_text(const relay::RelayBankConfig& bank) {
   std::string s;
-  for (const auto& c : bank.channels) s += fmt::format("{}relay {}: {} ohm", s.empty() ? "" : ", ", c.channel, c.resistance_ohm);
+  for (const auto& c : bank.channels) {
+    s += fmt::format("{}relay {}: {} ohm", s.empty() ? "" : ", ", c.channel, c.resistance_ohm);
+  }
   return s.empty() ? "no relays" : s;
 }
 

@@ -214,7 +214,8 @@ BatteryFile parse_battery_file_in(const std::string& path, std::string_view text
         file.params = scale_cell_to_pack(cell_file.params, static_cast<double>(*series),
                                          static_cast<double>(*parallel));
       } catch (const InputError& e) {
-        r.error(r.node(*topology, "cell"), fmt::format("cell file '{}' could not be loaded:\n{}", excerpt(cell_path, 200), e.what()));
+        r.error(r.node(*topology, "cell"),
+                fmt::format("cell file '{}' could not be loaded:\n{}", excerpt(cell_path, 200), e.what()));
       }
     }
   } else {

@@ -261,7 +261,8 @@ TEST_F(Cli, FilesThatIncludeThemselvesAreAChainNotACrash) {
   EXPECT_THAT(pair.output, ::testing::ContainsRegex("cell-a.toml includes [^ ]*cell-b.toml includes [^ ]*cell-a.toml"));
   const auto campaign = run("validate " + bad("campaign-lists-itself.toml"));
   EXPECT_EQ(campaign.status, 2) << campaign.output;
-  EXPECT_THAT(campaign.output, ::testing::ContainsRegex("campaign-lists-itself.toml includes [^ ]*campaign-lists-itself.toml"));
+  EXPECT_THAT(campaign.output,
+              ::testing::ContainsRegex("campaign-lists-itself.toml includes [^ ]*campaign-lists-itself.toml"));
 }
 
 TEST_F(Cli, AFiveMegabyteFieldIsQuotedAsAShortExcerpt) {
