@@ -24,6 +24,11 @@ if(HILSTAND_SANITIZE)
     # UB ends the process (and so fails the test) instead of printing and going on.
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
+  if("address" IN_LIST _sanitizers AND "undefined" IN_LIST _sanitizers)
+    # With g++'s shared libasan and libubsan, UBSan ignores log_path and writes to
+    # stderr, which hilstand-sim's parent drains unread; linked in, both honour it.
+    add_link_options(-static-libasan -static-libubsan)
+  endif()
   if("thread" IN_LIST _sanitizers)
     # Tests that assert wall-clock bounds of real-time runs skip those
     # assertions under TSan, which slows every memory access several fold.
