@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <optional>
 
 #include "common/error.h"
@@ -114,7 +115,27 @@ std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experim
   const PowerDemand demand = reanalysis::string_demand(load_flight_plan(e.flight_plan_path), a.load_bound_fraction);
   std::vector<BatteryParams> packs;
   for (const auto& p : e.battery.packs) packs.push_back(p.params);
-  return std::make_unique<PrognoserAnalysis>(std::move(packs), demand, reanalysis::prognoser_settings(a), real_time);
+  auto analysis =
+      std::make_unique<PrognoserAnalysis>(std::move(packs), demand, reanalysis::prognoser_settings(a), real_time);
+  if (const char* delay = std::getenv("HILSTAND_TEST_PREDICTION_DELAY_MS")) {
+    analysis->slow_predictions_for_tests(std::chrono::milliseconds(std::strtol(delay, nullptr, 10)));
+  }
+  return analysis;
+}
+
+store::StoreOptions run_store_options() {
+  // Samples lost on SIGKILL are those buffered since the last commit. A batch
+  // commits when a row arrives batch_interval_s after the batch's first one,
+  // so just before a commit ends the buffer holds up to
+  //   batch_interval_s + one tick (0.1 s, the row that triggers it) + the
+  //   commit's own time (an fsync under synchronous=FULL: tens of ms, a few
+  //   hundred on a loaded machine).
+  // For that to stay under the promised 1 s with room for a slow commit,
+  // batch_interval_s = 0.5 s: 0.5 + 0.1 leaves 0.4 s for the commit. (At
+  // 1.0 s the worst case was 1.0 + 0.1 + the commit: up to 1.5 s was seen.)
+  store::StoreOptions o;
+  o.batch_interval_s = 0.5;
+  return o;
 }
 
 RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {
@@ -181,21 +202,39 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     client_options.reconnect.max_attempts = 5;
     macnet::MacNetClient client(transport::make_stream(links->cycler_uri), now, client_options);
     relay::RelayBank bank(transport::make_stream(links->relay_uri, transport::SerialSettings{}), links->bank);
-    const auto bank_connect = bank.connect();
     const auto started = std::chrono::steady_clock::now();
     StoreRecorder recorder(store, run.run_id);
-    if (!bank_connect.ok()) {
-      run.result = failed_before_start(fmt::format("relay bank {}: {}", links->relay_uri, bank_connect.message));
-    } else {
-      MacNetCycler cycler(client, e.stand.channel - 1, e.battery.packs.size(), !links->virtual_time);
-      RelayParasiticLoad load(bank);
-      SimVirtualPacer virtual_pacer(client, virtual_clock, std::chrono::milliseconds(100));
-      SteadyPacer steady_pacer(std::chrono::milliseconds(100));
-      Pacer& pacer = links->virtual_time ? static_cast<Pacer&>(virtual_pacer) : static_cast<Pacer&>(steady_pacer);
-      std::unique_ptr<LiveAnalysis> analysis = options.make_analysis(e);
-      Runner runner(cycler, load, *analysis, recorder, pacer, stop_requested);
-      if (options.progress) runner.on_progress([&](const Progress& p) { options.progress(e, p); });
-      run.result = runner.run(make_run_plan(e, options.max_reconnects));
+    // The run row exists: from here on, whatever fails ends this run as
+    // `failed` with the reason, never a row left open for the next start.
+    try {
+      const auto bank_connect = bank.connect();
+      if (!bank_connect.ok()) {
+        run.result = failed_before_start(fmt::format("relay bank {}: {}", links->relay_uri, bank_connect.message));
+      } else {
+        // One decision: the stand is real time unless it is a simulated rig run in virtual time.
+        const bool real_time = !links->virtual_time;
+        MacNetCycler cycler(client, e.stand.channel - 1, e.battery.packs.size(), real_time);
+        cycler.on_note([&](const std::string& note) {
+          recorder.event({0, EventKind::kInfo, note});
+          log(fmt::format("{}: {}", e.name, note));
+        });
+        RelayParasiticLoad load(bank);
+        SimVirtualPacer virtual_pacer(client, virtual_clock, std::chrono::milliseconds(100));
+        SteadyPacer steady_pacer(std::chrono::milliseconds(100));
+        Pacer& pacer = real_time ? static_cast<Pacer&>(steady_pacer) : static_cast<Pacer&>(virtual_pacer);
+        std::unique_ptr<LiveAnalysis> analysis = options.make_analysis(e, real_time);
+        Runner runner(cycler, load, *analysis, recorder, pacer, stop_requested);
+        if (options.progress) runner.on_progress([&](const Progress& p) { options.progress(e, p); });
+        run.result = runner.run(make_run_plan(e, options.max_reconnects));
+      }
+    } catch (const std::exception& ex) {
+      // Before the runner started (the analysis failing to build) nothing was
+      // energised; after, the runner has already stopped the stand safely.
+      run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
+    }
+    if (links->sim && !links->sim->running() && run.result.outcome != RunOutcome::kCompleted) {
+      // The link errors above are the symptom; the simulator's death is the cause.
+      run.result.reason += fmt::format("; {} had exited (status {})", options.sim_executable, links->sim->stop());
     }
     run.duration_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     if (!run.result.tick_lateness_ms.empty()) {

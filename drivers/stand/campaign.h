@@ -21,8 +21,11 @@ struct CampaignOptions {
   std::string sim_executable;  // hilstand-sim, for experiments on a simulated rig
   bool real_time = false;      // a simulated rig runs in virtual time unless this is set
   int max_reconnects = 0;      // a lost link aborts the run unless this is > 0
-  // Builds the live analysis (the prognoser) for an experiment.
-  std::function<std::unique_ptr<LiveAnalysis>(const experiments::Experiment&)> make_analysis;
+  // Builds the live analysis (the prognoser) for an experiment. real_time is
+  // decided here, from the stand (hardware always, a simulated rig when
+  // `real_time` above is set), and given to the factory: in real time the
+  // predictions must not hold the 10 Hz loop.
+  std::function<std::unique_ptr<LiveAnalysis>(const experiments::Experiment&, bool real_time)> make_analysis;
   std::function<void(const std::string&)> log;  // one line at a time
   std::function<void(const experiments::Experiment&, const Progress&)> progress;
 };
@@ -41,14 +44,25 @@ struct CampaignResult {
 };
 
 // Runs every experiment of `campaign` in order into `store`. An operator stop
-// ends the current run (aborted) and skips the rest. Throws only for what
+// ends the current run (aborted) and skips the rest. Once a run's row exists,
+// anything that goes wrong (the analysis, the relay bank, the simulator, an
+// exception) ends that run `failed` with the reason. Throws only for what
 // prevents recording at all (the store failing to begin a run).
 CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
                             const CampaignOptions& options, const std::atomic<bool>& stop_requested);
 
 // The prognoser of an experiment: its packs, its flight plan's B1,2 demand, its
-// prognoser settings. Throws InputError for a flight plan that does not load.
+// prognoser settings; predictions on a worker thread when real_time. Throws
+// InputError for a flight plan that does not load.
+//
+// For tests only: HILSTAND_TEST_PREDICTION_DELAY_MS (milliseconds, read here
+// and nowhere else) makes every prediction that much slower, to show that a
+// real-time run does not wait for them.
 std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time);
+
+// The store settings of a run. The README promises that a controller killed
+// mid-run loses under 1 s of samples; see the derivation in campaign.cc.
+store::StoreOptions run_store_options();
 
 // "tick lateness over N ticks: median, 99th percentile, worst" of a real-time run.
 std::string lateness_summary(std::vector<double> lateness_ms);

@@ -93,12 +93,14 @@ TEST_F(ShortWatchdog, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInter
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].outcome, "interrupted");
-  // The samples stop at most 1.5 s before the kill (batches commit about every
-  // second), and none is missing before that.
+  // Under 1 s of samples is lost (the README's promise; run_store_options
+  // commits every 0.5 s of run time for it), counted from the last set point
+  // the cycler took, and none is missing before that.
   const double last_s = scalar_double(db_, "SELECT max(time_s) FROM samples");
   const double count = scalar_double(db_, "SELECT count(*) FROM samples");
   const double last_set_point_s = after.test_time_s - watchdog_s_;  // run time of the last (6,8) taken
-  EXPECT_GE(last_s, before.test_time_s - 1.5);
+  EXPECT_GE(last_s, before.test_time_s - 1.0);
+  EXPECT_LT(last_set_point_s - last_s, 1.0);
   EXPECT_LE(last_s, last_set_point_s + 0.5);
   EXPECT_NEAR(count, std::round(last_s / 0.1), 0.5);
   RecordProperty("samples_missing_s", std::to_string(last_set_point_s - last_s));

@@ -94,7 +94,7 @@ int run_run(const RunArgs& a) {
   // A file-size limit (ulimit -f) must be a store error that stops the stand
   // safely, not SIGXFSZ killing the controller with the current flowing.
   ::signal(SIGXFSZ, SIG_IGN);
-  store::ResultsStore store(a.db);
+  store::ResultsStore store(a.db, run_store_options());
   const auto& report = store.open_report();
   for (auto id : report.interrupted_runs) {
     fmt::print(stderr, "hilstand: run {} was left open by a process that died: marked interrupted (quick_check: {})\n",
@@ -107,7 +107,7 @@ int run_run(const RunArgs& a) {
   options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
   options.real_time = a.real_time;
   options.max_reconnects = a.reconnects;
-  options.make_analysis = [&](const experiments::Experiment& e) { return make_prognoser_analysis(e, a.real_time); };
+  options.make_analysis = make_prognoser_analysis;  // real time or not: decided by run_campaign from the stand
   options.log = [&](const std::string& line) {
     if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
     fmt::print(stderr, "{}\n", line);
