@@ -170,6 +170,12 @@ BatteryFile load_battery_file_in(const std::string& path, IncludeChain& chain) {
                                           "file with [parameters] or one further down the chain",
                                           cycle, canonical));
   }
+  // A directory opens, then throws std::ios_base::failure on the first read
+  // (cell = "" names the file's own directory); a FIFO would block.
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
+    throw InputError(path, 0, "is a directory or a device, not a battery file");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, "cannot open battery file for reading");
   std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
