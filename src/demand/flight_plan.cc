@@ -16,6 +16,12 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 std::string read_text(const std::string& path, std::string_view what) {
+  // A directory opens, then throws std::ios_base::failure on the first read
+  // (aircraft = "" names the plan's own directory); a FIFO would block.
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
+    throw InputError(path, 0, fmt::format("the {} path names a directory or a device, not a file", what));
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, fmt::format("cannot open {} for reading", what));
   return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
