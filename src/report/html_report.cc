@@ -144,7 +144,15 @@ json run_json(const RunData& r) {
   json parasitic = {{"t", rounded(q.time_s, 3)},
                     {"i_p", rounded(q.i_p_a, 6)},
                     {"r_p", rounded(q.R_p_ohm, 5)},
-                    {"r_p_med", rounded(q.R_p_median_ohm, 5)}};
+                    {"r_p_med", rounded(q.R_p_median_ohm, 5)},
+                    {"episode", q.episode}};
+  json episodes = json::array();
+  for (const auto& e : r.episodes) {
+    episodes.push_back({{"episode", e.episode},
+                        {"t0", e.first_time_s},
+                        {"t1", e.last_time_s},
+                        {"r_p", optional_or_null(e.R_p_ohm)}});
+  }
   const auto& w = r.power;
   json power = {{"measured_w", rounded(w.measured_w, 3)},
                 {"measured_wh", rounded(w.measured_wh, 5)},
@@ -160,6 +168,7 @@ json run_json(const RunData& r) {
           {"estimates", estimates},
           {"predictions", predictions},
           {"parasitic", parasitic},
+          {"episodes", episodes},
           {"power", power},
           {"events", events},
           {"cutoff_time_s", optional_or_null(r.cutoff_time_s)},

@@ -275,6 +275,13 @@
     return a.kind === 'live' ? `${a.id} live${others}` : `${a.id} ${a.name}, re-analysis of ${a.created_at_utc}${others}`;
   }
 
+  // Each episode of a parasitic load: its estimate and its span.
+  function describeEpisodes(r) {
+    const eps = r.episodes || [];
+    if (!eps.length) return '–';
+    return eps.map((e) => `${e.r_p === null ? '–' : num(e.r_p, 3)} Ω ${num(e.t0, 1)}–${num(e.t1, 1)} s`).join('; ');
+  }
+
   function header() {
     const sub = `${D.runs.length} run${D.runs.length === 1 ? '' : 's'} from ${D.db_path}` +
       (D.generated_by ? `, made by ${D.generated_by}` : '');
@@ -287,12 +294,12 @@
         describeBattery(i.settings, '(see experiment)'),
         i.hilstand_version, i.outcome, i.reason, m.result, num(r.samples.t.length ? r.samples.t[r.samples.t.length - 1] : null, 1),
         m.first_unsafe_s === null ? '–' : num(m.first_unsafe_s, 1), r.detection_time_s === null ? '–' : num(r.detection_time_s, 1),
-        analysisLabel(i)];
+        describeEpisodes(r), analysisLabel(i)];
       return tr;
     });
     root.append(el('h2', { text: 'Runs' }));
     const t = table(['run', 'experiment', 'pos.', 'stand', 'battery', 'hilstand', 'outcome', 'reason', 'mission',
-      'duration (s)', 'first unsafe (s)', 'detection (s)', 'analysis'], rows, 99);
+      'duration (s)', 'first unsafe (s)', 'detection (s)', 'R_p per episode', 'analysis'], rows, 99);
     D.runs.forEach((r, k) => t.rows[k + 1].classList.add(`outcome-${r.info.outcome}`));
     root.append(t);
   }
@@ -407,6 +414,7 @@
       ['seed', i.seed === null ? '–' : i.seed], ['outcome', `${i.outcome}: ${i.reason}`], ['mission', r.metrics.result],
       ['cut-off at', r.cutoff_time_s === null ? '–' : `${num(r.cutoff_time_s, 1)} s`],
       ['parasitic load detected at', r.detection_time_s === null ? '–' : `${num(r.detection_time_s, 1)} s`],
+      ['parasitic load episodes', describeEpisodes(r)],
       ['analysis', analysisLabel(i)]];
     if (i.analysis && i.analysis.kind !== 'live') kv.push(['analysis settings', JSON.stringify(i.analysis.settings)]);
     const t = el('table', { class: 'kv' });
@@ -492,8 +500,12 @@
         const top = med.length ? 3 * Math.max(...med) : null;  // the instantaneous ratio spikes right after detection
         chart(sec, { id: id('parasitic-resistance'), title: 'Parasitic resistance estimate from detection on (Figs. 7b, 8)', yLabel: 'R_p (Ω)',
           x: Q.t, syncKey: sync, events: marks, yRange: top ? [0, top] : undefined,
-          series: [{ label: 'R_p sample (Ω)', data: Q.r_p, color: rgba(PALETTE[2], 0.5), width: 0.8, digits: 3 },
-            { label: 'R_p running median (Ω)', data: Q.r_p_med, color: PALETTE[2], width: 2, digits: 3 }] });
+          series: [{ label: 'R_p sample (Ω)', data: Q.r_p, color: rgba(PALETTE[2], 0.5), width: 0.8, digits: 3 }].concat(
+            // One median per episode of the load, so a load that comes and goes is not drawn as one line.
+            (r.episodes.length > 1 ? r.episodes : [null]).map((e, n) => ({
+              label: e ? `R_p running median, episode ${e.episode} (Ω)` : 'R_p running median (Ω)',
+              data: e ? Q.r_p_med.map((v, j) => (Q.episode[j] === e.episode ? v : null)) : Q.r_p_med,
+              color: PALETTE[(2 + 3 * n) % PALETTE.length], width: 2, digits: 3 }))) });
       }
     }
     if (r.events.length) {

@@ -151,7 +151,7 @@ PredictionSeries read_predictions(store::Database& db, std::int64_t analysis_id)
 
 ParasiticSeries read_parasitic(store::Database& db, std::int64_t analysis_id) {
   store::Statement s(db,
-                     "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates WHERE analysis_id = ? "
+                     "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm, episode FROM parasitic_estimates WHERE analysis_id = ? "
                      "ORDER BY time_s",
                      "reading the parasitic estimates");
   s.bind(1, analysis_id);
@@ -161,6 +161,25 @@ ParasiticSeries read_parasitic(store::Database& db, std::int64_t analysis_id) {
     out.i_p_a.push_back(col(s, 1));
     out.R_p_ohm.push_back(col(s, 2));
     out.R_p_median_ohm.push_back(col(s, 3));
+    out.episode.push_back(s.is_null(4) ? 0 : static_cast<int>(s.column_int(4)));
+  }
+  return out;
+}
+
+// The episodes of the rows, in time order: a new one wherever the episode
+// number changes. Rows without a number (an analysis from before episodes were
+// recorded) are one episode from the first row with an estimate.
+std::vector<ParasiticEpisodeSpan> parasitic_episodes(const ParasiticSeries& q) {
+  std::vector<ParasiticEpisodeSpan> out;
+  for (std::size_t k = 0; k < q.time_s.size(); ++k) {
+    const bool estimated = std::isfinite(q.R_p_median_ohm[k]);
+    if (q.episode[k] == 0 && !estimated && (out.empty() || out.back().episode != 0)) continue;
+    if (out.empty() || q.episode[k] != out.back().episode) out.push_back({q.episode[k], q.time_s[k], q.time_s[k], std::nullopt});
+    out.back().last_time_s = q.time_s[k];
+    if (estimated) out.back().R_p_ohm = q.R_p_median_ohm[k];
+  }
+  for (auto& e : out) {
+    if (e.episode == 0) e.episode = 1;
   }
   return out;
 }
@@ -348,6 +367,7 @@ void decimate(RunData& run, std::size_t max_points) {
   if (q.time_s.size() > max_points) {
     const auto idx = decimation_indices({&q.i_p_a, &q.R_p_ohm, &q.R_p_median_ohm}, max_points);
     for (auto* v : {&q.time_s, &q.i_p_a, &q.R_p_ohm, &q.R_p_median_ohm}) keep(*v, idx);
+    keep(q.episode, idx);
     ++run.decimated_series;
   }
 }
@@ -451,6 +471,7 @@ ReportData load_report_data(const std::string& db_path, const RunSelection& sele
     run.estimates = read_estimates(db, analysis.id);
     run.predictions = read_predictions(db, analysis.id);
     run.parasitic = read_parasitic(db, analysis.id);
+    run.episodes = parasitic_episodes(run.parasitic);
     run.events = read_events(db, id, analysis.id);
     for (const auto& e : run.events) {
       if (e.kind == "cutoff" && !run.cutoff_time_s) run.cutoff_time_s = e.time_s;

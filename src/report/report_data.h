@@ -76,6 +76,15 @@ struct PredictionSeries {
 
 struct ParasiticSeries {
   std::vector<double> time_s, i_p_a, R_p_ohm, R_p_median_ohm;
+  std::vector<int> episode;  // 1-based episode of the load each row belongs to; 0: not recorded
+};
+
+// One episode of a parasitic load in the shown analysis: a load that comes
+// and goes is several, each with its own estimate.
+struct ParasiticEpisodeSpan {
+  int episode = 0;
+  double first_time_s = 0, last_time_s = 0;
+  std::optional<double> R_p_ohm;  // the episode's last median estimate
 };
 
 struct EventEntry {
@@ -105,6 +114,7 @@ struct RunData {
   std::vector<PackEstimates> estimates;
   PredictionSeries predictions;
   ParasiticSeries parasitic;
+  std::vector<ParasiticEpisodeSpan> episodes;  // from the parasitic rows, in order
   std::vector<EventEntry> events;
   PowerSeries power;
   std::optional<double> cutoff_time_s, detection_time_s;

@@ -44,8 +44,11 @@ inline int run_command(const std::string& command, std::string* output = nullptr
 // The first `profile_s` of the sample flight's B1,2 current, written to `dir`,
 // then one run per entry of `rp_ohm` (nullopt: no parasitic load; else that
 // resistance from `rp_at_s`), as one campaign when there are several.
+// `extra_toml` is appended to every experiment as written (e.g. [[parasitic]]
+// tables with `until`, for loads that come and go).
 inline RealCampaign run_real_campaign(const std::filesystem::path& dir, double profile_s,
-                                      const std::vector<std::optional<double>>& rp_ohm, double rp_at_s = 30) {
+                                      const std::vector<std::optional<double>>& rp_ohm, double rp_at_s = 30,
+                                      const std::string& extra_toml = "") {
   namespace fs = std::filesystem;
   const std::string src = HILSTAND_SOURCE_DIR;
   fs::create_directories(dir);
@@ -98,6 +101,7 @@ detection_threshold = {{ value = 0.5, unit = "A" }}
       text += fmt::format("[[parasitic]]\nat = {{ value = {}, unit = \"s\" }}\nresistance = {{ value = {}, unit = \"ohm\" }}\n",
                           rp_at_s, *rp);
     }
+    text += extra_toml;
     const std::string file = name + ".toml";
     std::ofstream(dir / file) << text;
     return file;

@@ -174,6 +174,63 @@ TEST_F(ReportTest, TextThatLooksLikeMarkupCannotCloseTheDataBlock) {
   EXPECT_EQ(j["runs"][0]["info"]["reason"], "</script><script>alert(1)</script>");
 }
 
+// A load that comes and goes (issue 10): the live analysis records each
+// episode's rows with its number; the report shows every episode's estimate
+// and span, in the runs table and the run's header, and one median line each.
+TEST(ReportEpisodes, EachEpisodeOfAParasiticLoadIsShownWithItsOwnEstimate) {
+  const fs::path dir = fs::temp_directory_path() / fmt::format("hilstand-report-episodes-{}", ::getpid());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string db_path = (dir / "results.db").string();
+  std::int64_t id = 0;
+  {
+    store::ResultsStore db(db_path);
+    store::RunHeader h;
+    h.experiment_name = "two-loads";
+    h.hilstand_version = "test";
+    h.stand_identity = "test";
+    h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
+    id = db.begin_run(h);
+    for (int k = 0; k <= 1000; ++k) {
+      const double t = 0.1 * k;
+      store::SampleRow row;
+      row.time_s = t;
+      row.string_voltage_v = row.pack1_voltage_v + row.pack2_voltage_v;
+      db.add_sample(id, row);
+      const bool first = t >= 20 && t <= 40, second = t >= 60 && t <= 70;
+      if (!first && !second) continue;
+      store::ParasiticRow q{t, first ? 8.0 : 4.0, first ? 5.0 : 10.0, first ? 5.0 + 1e-3 * k : 10.0};
+      q.episode = first ? 1 : 2;
+      db.add_parasitic(id, q);
+    }
+    db.end_run(id, store::RunOutcome::kCompleted, "profile done", h.started_at + std::chrono::seconds(100));
+  }
+  const ReportData d = load_report_data(db_path, {{id}, std::nullopt});
+  ASSERT_EQ(d.runs.size(), 1u);
+  const auto& e = d.runs[0].episodes;
+  ASSERT_EQ(e.size(), 2u);
+  EXPECT_EQ(e[0].episode, 1);
+  EXPECT_NEAR(e[0].first_time_s, 20.0, 1e-9);
+  EXPECT_NEAR(e[0].last_time_s, 40.0, 1e-9);
+  ASSERT_TRUE(e[0].R_p_ohm.has_value());
+  EXPECT_NEAR(*e[0].R_p_ohm, 5.4, 1e-9);  // the episode's last median, not the run's
+  EXPECT_EQ(e[1].episode, 2);
+  EXPECT_NEAR(e[1].first_time_s, 60.0, 1e-9);
+  EXPECT_NEAR(*e[1].R_p_ohm, 10.0, 1e-9);
+
+  std::ostringstream out;
+  write_html_report(d, {}, out);
+  const std::string html = out.str();
+  const auto j = nlohmann::json::parse(embedded_json(html));
+  ASSERT_EQ(j["runs"][0]["episodes"].size(), 2u);
+  EXPECT_EQ(j["runs"][0]["episodes"][1]["episode"], 2);
+  EXPECT_DOUBLE_EQ(j["runs"][0]["episodes"][1]["r_p"].get<double>(), 10.0);
+  EXPECT_EQ(j["runs"][0]["parasitic"]["episode"].size(), j["runs"][0]["parasitic"]["t"].size());
+  EXPECT_NE(html.find("R_p per episode"), std::string::npos);         // the runs table's column
+  EXPECT_NE(html.find("running median, episode"), std::string::npos);  // one median line per episode
+  fs::remove_all(dir);
+}
+
 TEST(Decimation, KeepsEveryPointOfAShortSeriesAndThePeaksOfALongOne) {
   std::vector<double> y(100000);
   for (std::size_t i = 0; i < y.size(); ++i) y[i] = std::sin(static_cast<double>(i) / 500.0);
