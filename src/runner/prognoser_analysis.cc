@@ -110,7 +110,8 @@ AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
                                       d.episode, d.onset_time_s.value_or(s.time_s), d.residual_a)});
   }
   if (!d.detected && episode_open_) {
-    out.events.push_back({s.time_s, EventKind::kInfo,
+    // A detection too (the end detector's), so it belongs to this analysis like the start.
+    out.events.push_back({s.time_s, EventKind::kDetection,
                           fmt::format("parasitic load ended (episode {}, residual below the threshold from {:.1f} s; "
                                       "R_p {:.3f} ohm)",
                                       episode_, d.end_time_s.value_or(s.time_s), episode_R_p_ohm_)});

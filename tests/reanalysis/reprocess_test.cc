@@ -66,8 +66,8 @@ std::vector<Bounds> predictions(const std::string& db_path, std::int64_t analysi
 
 class ReprocessTest : public ::testing::Test {
  protected:
-  void make_run(double profile_s, std::optional<double> rp_ohm) {
-    run_ = testing::run_real_campaign(fs::path(dir_.file("run")), profile_s, {rp_ohm});
+  void make_run(double profile_s, std::optional<double> rp_ohm, const std::string& extra_toml = "") {
+    run_ = testing::run_real_campaign(fs::path(dir_.file("run")), profile_s, {rp_ohm}, 30, extra_toml);
     ASSERT_EQ(run_.exit_status, 0) << run_.log;
     db_ = run_.db_path;
   }
@@ -150,6 +150,36 @@ TEST_F(ReprocessTest, TheRunsOwnSettingsReproduceTheLiveAnalysisRowForRow) {
     const std::string a = dump(db_, t, live);
     EXPECT_FALSE(a.empty()) << t;
     EXPECT_EQ(dump(db_, t, same), a) << t;
+  }
+}
+
+// Loads that come and go (issue 10): 5 ohm from 20 to 50 s, then 10 ohm from
+// 70 to 100 s. A re-analysis with the run's own settings finds the same two
+// episodes as the live one, row for row, and a stricter debounce still two.
+TEST_F(ReprocessTest, ARunWithTwoLoadsIsReanalysedIntoTheSameTwoEpisodes) {
+  make_run(120, std::nullopt,
+           "[[parasitic]]\nat = { value = 20, unit = \"s\" }\nresistance = { value = 5, unit = \"ohm\" }\n"
+           "until = { value = 50, unit = \"s\" }\n"
+           "[[parasitic]]\nat = { value = 70, unit = \"s\" }\nresistance = { value = 10, unit = \"ohm\" }\n"
+           "until = { value = 100, unit = \"s\" }\n");
+  std::string out;
+  ASSERT_EQ(reprocess("--name same", &out), 0) << out;
+  const std::string debounce = file("debounce.toml", "[prognoser]\ndetection_debounce = 12\n");
+  ASSERT_EQ(reprocess(fmt::format("--prognoser '{}' --name debounce12", debounce), &out), 0) << out;
+  store::ResultsReader reader(db_);
+  const std::int64_t live = reader.find_analysis(1, "live").id, same = reader.find_analysis(1, "same").id,
+                     slow = reader.find_analysis(1, "debounce12").id;
+  EXPECT_EQ(dump(db_, "parasitic_estimates", same), dump(db_, "parasitic_estimates", live));
+  for (std::int64_t a : {live, same, slow}) {
+    SCOPED_TRACE(::testing::Message() << "analysis " << a);
+    EXPECT_EQ(count(db_, fmt::format("SELECT COUNT(*) FROM parasitic_episodes WHERE analysis_id = {}", a)), 2);
+    EXPECT_EQ(count(db_, fmt::format("SELECT COUNT(*) FROM parasitic_episodes WHERE analysis_id = {} AND episode = 1 "
+                                     "AND first_time_s >= 20 AND last_time_s <= 53 AND ABS(R_p_ohm - 5) < 0.25", a)),
+              1);
+    EXPECT_EQ(count(db_, fmt::format("SELECT COUNT(*) FROM parasitic_episodes WHERE analysis_id = {} AND episode = 2 "
+                                     "AND first_time_s >= 70 AND last_time_s <= 103 AND ABS(R_p_ohm - 10) < 0.5", a)),
+              1);
+    EXPECT_EQ(count(db_, fmt::format("SELECT COUNT(*) FROM events WHERE analysis_id = {} AND kind = 'detection'", a)), 4);  // two starts, two ends
   }
 }
 
