@@ -17,10 +17,11 @@ set(_fuzz_obj_dir ${PROJECT_BINARY_DIR}/fuzz-obj)
 # (release, uninstrumented): the fuzzers measure hilstand's readers, and one
 # execution stays several times cheaper than with toml++ compiled from its
 # header under the sanitizers.
+get_target_property(_fuzz_eigen_include Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
 set(_fuzz_flags -std=c++20 -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined
     -fno-sanitize-recover=undefined -DTOML_HEADER_ONLY=0 -DTOML_SHARED_LIB=1 -DHILSTAND_FUZZ_FIXTURES="${_fuzz_dir}/fixtures"
     -I${PROJECT_SOURCE_DIR}/src -I${PROJECT_SOURCE_DIR}/drivers -I${PROJECT_BINARY_DIR}/generated
-    -I${_fuzz_dir} -isystem /usr/include/eigen3)
+    -I${_fuzz_dir} -isystem ${_fuzz_eigen_include})
 
 # No fill of fresh allocations, a smaller quarantine and shorter allocation
 # stacks: about half the cost of an execution of the file readers, which
