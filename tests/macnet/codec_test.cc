@@ -239,5 +239,27 @@ TEST(Codec, EncodingInvalidUtf8DoesNotThrow) {
   EXPECT_NO_THROW(encode_request(r));
 }
 
+// NaN, infinities and overflowing numbers are marked outside strings only, so
+// the reply parses and its reader can name the field; everything else is kept.
+TEST(Codec, MarksNonFiniteNumbersOutsideStringsOnly) {
+  EXPECT_EQ(mark_non_finite_numbers(R"({"a":1.5,"b":"NaN","c":true,"d":null,"e":1e-999})"), std::nullopt);
+  const auto marked = mark_non_finite_numbers(R"({"v":NaN,"w":[1,-Infinity,1e999],"s":"x NaN \" inf","i":-inf})");
+  ASSERT_TRUE(marked.has_value());
+  const Json j = Json::parse(*marked);
+  const std::string m(kNonFiniteMarker);
+  EXPECT_EQ(j["v"], m + "NaN");
+  EXPECT_EQ(j["w"][0], 1);
+  EXPECT_EQ(j["w"][1], m + "-Infinity");
+  EXPECT_EQ(j["w"][2], m + "1e999");
+  EXPECT_EQ(j["s"], "x NaN \" inf");
+  EXPECT_EQ(j["i"], m + "-inf");
+  // A whole reply: it did not parse before marking, and does after.
+  const std::string reply = R"({"jsonrpc":"2.0","result":{"Voltage":NaN},"id":7})";
+  EXPECT_FALSE(parse_reply(reply).ok());
+  const auto parsed = parse_reply(*mark_non_finite_numbers(reply));
+  ASSERT_TRUE(parsed.ok());
+  EXPECT_EQ(parsed.id, 7);
+}
+
 }  // namespace
 }  // namespace hilstand::macnet
