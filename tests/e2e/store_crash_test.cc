@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <iostream>
 
 #include "e2e_fixture.h"
@@ -36,8 +37,9 @@ TEST(StoreCrash, AKillDuringCreationLeavesNoFileOrAFileReadersAccept) {
 
   // How long a creation takes here, from the first name in the directory to
   // the database at its own name: the kills are spread over that and beyond.
+  int calibrations = 0;
   auto creation_time = [&] {
-    const fs::path db_dir = dir.file("calibration");
+    const fs::path db_dir = dir.file("calibration" + std::to_string(calibrations++));
     fs::create_directories(db_dir);
     Child run({binary("hilstand"), "run", "--quiet", experiment, "--db", (db_dir / "results.db").string()},
               dir.file("run.log"));
@@ -46,10 +48,12 @@ TEST(StoreCrash, AKillDuringCreationLeavesNoFileOrAFileReadersAccept) {
     const auto first = Clock::now();
     while (!fs::exists(db_dir / "results.db") && Clock::now() < deadline) std::this_thread::sleep_for(50us);
     const auto took = Clock::now() - first;
-    run.wait(60s);
+    run.signal(SIGKILL);
+    run.wait(10s);
     return std::chrono::duration_cast<std::chrono::microseconds>(took);
   };
-  const std::chrono::microseconds creation = creation_time();
+  // The slowest of three: fsync times vary a lot on a shared machine.
+  const std::chrono::microseconds creation = std::max({creation_time(), creation_time(), creation_time()});
   std::cout << "a creation took " << creation.count() << " us here\n";
 
   constexpr int kKills = 48;
@@ -60,11 +64,11 @@ TEST(StoreCrash, AKillDuringCreationLeavesNoFileOrAFileReadersAccept) {
     const std::string db = (db_dir / "results.db").string();
     Child run({binary("hilstand"), "run", "--quiet", experiment, "--db", db}, dir.file("run.log"));
     // The creation starts when the first name appears in the directory; kill
-    // from then on, over 1.5 times the creation's time (a few kills before it, too).
+    // from then on, over twice the creation's time (a few kills before it, too).
     const auto deadline = Clock::now() + 20s;
     if (i >= 4) {
       while (!has_entries(db_dir) && run.running() && Clock::now() < deadline) std::this_thread::sleep_for(50us);
-      std::this_thread::sleep_for(creation * 3 * (i - 4) / (2 * (kKills - 5)));
+      std::this_thread::sleep_for(creation * 2 * (i - 4) / (kKills - 5));
     } else {
       std::this_thread::sleep_for(std::chrono::milliseconds(5 * i));
     }
@@ -100,6 +104,7 @@ TEST(StoreCrash, AKillDuringCreationLeavesNoFileOrAFileReadersAccept) {
   EXPECT_EQ(refused_by_reader, 0);
   EXPECT_EQ(refused_by_runs, 0);
   EXPECT_GT(killed, kKills / 2);  // the runs were still going when killed, not finished
+  EXPECT_GT(temp_left, 0);        // some kills did land in the middle of a creation
 
   // The next writer of each directory removes what a killed creation left and opens (or creates) the file.
   for (int i = 0; i < kKills; ++i) {
