@@ -76,8 +76,9 @@ TEST(Episodes, TwoLoadsThatComeAndGoAreTwoEpisodesInTheDatabase) {
   EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM parasitic_estimates WHERE episode IS NULL"), 0.0);
   EXPECT_GT(scalar_double(db, "SELECT MIN(R_p_median_ohm) FROM parasitic_estimates WHERE episode = 2"), 9.0);
 
-  // Each start is a detection event, each end an event naming the episode.
-  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE kind = 'detection'"), 2.0);
+  // Each start and each end is a detection event naming the episode.
+  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE kind = 'detection'"), 4.0);
+  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE detail LIKE 'parasitic load detected (episode 2%'"), 1.0);
   EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE detail LIKE 'parasitic load ended (episode 1%'"), 1.0);
   EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE detail LIKE 'parasitic load ended (episode 2%'"), 1.0);
 
