@@ -68,4 +68,22 @@ std::optional<bool> FaultSchedule::stuck_relay(int relay, WallClock::time_point 
   return stuck;
 }
 
+bool FaultSchedule::cycler_misbehaves(FaultKind kind, WallClock::time_point wall_now) const {
+  for (const auto& e : entries_) {
+    if (e.fault.kind == kind && e.fault.target == FaultTarget::kCycler && active(e, wall_now)) return true;
+  }
+  return false;
+}
+
+std::optional<double> FaultSchedule::aux_voltage(std::size_t pack, WallClock::time_point wall_now) const {
+  std::optional<double> v;
+  for (const auto& e : entries_) {
+    if (e.fault.kind == FaultKind::kAuxVoltage && static_cast<std::size_t>(e.fault.pack) == pack + 1 &&
+        active(e, wall_now)) {
+      v = e.fault.voltage_v;  // the latest one wins
+    }
+  }
+  return v;
+}
+
 }  // namespace hilstand::sim

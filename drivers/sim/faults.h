@@ -42,6 +42,10 @@ class FaultSchedule {
   LinkFaults link(FaultTarget target, WallClock::time_point wall_now) const;
   // The state a stuck relay is held in, if it is stuck now.
   std::optional<bool> stuck_relay(int relay, WallClock::time_point wall_now) const;
+  // True while a fault of `kind` (ignore_setpoint, throttle) is active on the cycler.
+  bool cycler_misbehaves(FaultKind kind, WallClock::time_point wall_now) const;
+  // What the aux input of pack `pack` (0-based) reports instead of the truth, if an aux_voltage fault is active.
+  std::optional<double> aux_voltage(std::size_t pack, WallClock::time_point wall_now) const;
 
   std::size_t size() const { return entries_.size(); }
 

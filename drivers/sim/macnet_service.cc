@@ -137,7 +137,10 @@ Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_poin
         r["Len"] = len;
         r["Status"] = list;
       } else if (f.fnum == 4) {
-        const auto aux = channel().aux_values();
+        auto aux = channel().aux_values();
+        for (std::size_t k = 0; k + 1 < aux.size(); ++k) {
+          if (const auto v = rig_.faults().aux_voltage(k, wall_now)) aux[k] = *v;
+        }
         r["Len"] = aux.size();
         r["AuxValues"] = aux;
       } else if (f.fnum == 7) {
@@ -171,7 +174,20 @@ Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_poin
           r["Result"] = ch.start_direct(setpoint(p), name->get<std::string>(), now_s);
           break;
         }
-        case 8: r["Result"] = ch.set_direct(setpoint(p), now_s); break;
+        case 8: {
+          const DirectSetpoint sp = setpoint(p);
+          if (rig_.faults().cycler_misbehaves(FaultKind::kThrottle, wall_now)) {
+            r["Result"] = direct_result::kTooFast;
+          } else if (rig_.faults().cycler_misbehaves(FaultKind::kIgnoreSetpoint, wall_now)) {
+            // Taken as far as the wire says, but the output keeps the old set point.
+            DirectSetpoint kept = ch.setpoint();
+            kept.mode = sp.mode;
+            r["Result"] = ch.set_direct(kept, now_s);
+          } else {
+            r["Result"] = ch.set_direct(sp, now_s);
+          }
+          break;
+        }
         case 9: {
           const double var = required_number(p, "VarNum");
           required_number(p, "Value");
@@ -233,7 +249,9 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
     const auto k = parse_fault_kind(kind);
     if (!k) {
       throw ParamError{invalid(fmt::format(
-          "Invalid Fault.Kind \"{}\": one of drop, stall, delay, garbage, stick_relay", kind))};
+          "Invalid Fault.Kind \"{}\": one of drop, stall, delay, garbage, stick_relay, ignore_setpoint, throttle, "
+          "aux_voltage",
+          kind))};
     }
     fault.kind = *k;
     const std::string target = fj.value("Target", std::string(*k == FaultKind::kStickRelay ? "relay" : "cycler"));
@@ -251,6 +269,14 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
         throw ParamError{invalid(fmt::format("Invalid Fault.Relay {}: not a relay of this rig", fault.relay))};
       }
       fault.stuck_closed = fj.value("State", std::string()) == "closed";
+    }
+    if (fault.kind == FaultKind::kAuxVoltage) {
+      fault.pack = static_cast<int>(number(fj, "Pack", 0));
+      const std::size_t packs = rig_.channel_count() ? rig_.channel(0).battery().size() : 0;
+      if (fault.pack < 1 || static_cast<std::size_t>(fault.pack) > packs) {
+        throw ParamError{invalid(fmt::format("Invalid Fault.Pack {}: the strings have packs 1..{}", fault.pack, packs))};
+      }
+      fault.voltage_v = required_number(fj, "Voltage_V");
     }
     if (fault.at.count() < 0 || fault.duration.count() < 0 || fault.delay.count() < 0) {
       throw ParamError{invalid("Fault times cannot be negative")};

@@ -14,7 +14,8 @@
 namespace hilstand::sim {
 namespace {
 
-constexpr std::string_view kFaultKinds = "\"drop\", \"stall\", \"delay\", \"garbage\" or \"stick_relay\"";
+constexpr std::string_view kFaultKinds =
+    "\"drop\", \"stall\", \"delay\", \"garbage\", \"stick_relay\", \"ignore_setpoint\", \"throttle\" or \"aux_voltage\"";
 
 std::chrono::duration<double> seconds(double s) { return std::chrono::duration<double>(s); }
 
@@ -108,7 +109,7 @@ void read_channel(TomlReader& r, const toml::table& t, const std::filesystem::pa
 }
 
 void read_fault(TomlReader& r, const toml::table& t, const RigConfig& rig, FaultConfig& f) {
-  r.check_keys(t, {"kind", "target", "at", "duration", "delay", "relay", "state"}, "[[fault]]");
+  r.check_keys(t, {"kind", "target", "at", "duration", "delay", "relay", "state", "pack", "voltage"}, "[[fault]]");
   if (auto kind = r.string(t, "kind")) {
     if (auto k = parse_fault_kind(*kind)) {
       f.kind = *k;
@@ -150,6 +151,20 @@ void read_fault(TomlReader& r, const toml::table& t, const RigConfig& rig, Fault
     }
     f.stuck_closed = state && *state == "closed";
   }
+  if (f.kind == FaultKind::kAuxVoltage) {
+    const auto pack = r.integer(t, "pack");
+    const std::size_t packs = rig.channels.empty() ? 0 : rig.channels.front().packs.size();
+    if (pack && (*pack < 1 || static_cast<std::size_t>(*pack) > packs)) {
+      r.error(r.node(t, "pack"), fmt::format("pack {} is not one of the string's packs 1..{}", *pack, packs));
+    }
+    f.pack = static_cast<int>(pack.value_or(0));
+    f.voltage_v = r.quantity(t, "voltage", Dimension::kVoltage, true).value_or(0.0);
+  }
+  const bool on_cycler = f.kind == FaultKind::kIgnoreSetpoint || f.kind == FaultKind::kThrottle ||
+                         f.kind == FaultKind::kAuxVoltage;
+  if (on_cycler && f.target != FaultTarget::kCycler) {
+    r.error(r.node(t, "target"), fmt::format("{} acts on the cycler: target must be \"cycler\"", fault_kind_name(f.kind)));
+  }
   if (f.kind == FaultKind::kStickRelay && f.target != FaultTarget::kRelay) {
     r.error(r.node(t, "target"), "stick_relay acts on the relay bank: target must be \"relay\"");
   }
@@ -164,13 +179,17 @@ std::string_view fault_kind_name(FaultKind k) {
     case FaultKind::kDelay: return "delay";
     case FaultKind::kGarbage: return "garbage";
     case FaultKind::kStickRelay: return "stick_relay";
+    case FaultKind::kIgnoreSetpoint: return "ignore_setpoint";
+    case FaultKind::kThrottle: return "throttle";
+    case FaultKind::kAuxVoltage: return "aux_voltage";
   }
   return "?";
 }
 
 std::optional<FaultKind> parse_fault_kind(std::string_view name) {
   for (FaultKind k : {FaultKind::kDrop, FaultKind::kStall, FaultKind::kDelay, FaultKind::kGarbage,
-                      FaultKind::kStickRelay}) {
+                      FaultKind::kStickRelay, FaultKind::kIgnoreSetpoint, FaultKind::kThrottle,
+                      FaultKind::kAuxVoltage}) {
     if (fault_kind_name(k) == name) return k;
   }
   return std::nullopt;

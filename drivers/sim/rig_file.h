@@ -50,7 +50,11 @@ enum class FaultKind {
   kStall,      // read requests but answer nothing for `duration`
   kDelay,      // answer each request `delay` late, for `duration`
   kGarbage,    // send `garbage` bytes instead of the next reply(s), for `duration`
-  kStickRelay  // relay `relay` stays `stuck_closed` whatever it is told, for `duration`
+  kStickRelay,  // relay `relay` stays `stuck_closed` whatever it is told, for `duration`
+  // The cycler misbehaving rather than its link (target cycler):
+  kIgnoreSetpoint,  // (6,8) is answered Result 0 and changes nothing, for `duration`
+  kThrottle,        // every (6,8) is answered Result 3 (too fast) and changes nothing, for `duration`
+  kAuxVoltage       // (4,4) reports `voltage_v` for pack `pack` (1-based), for `duration`
 };
 std::string_view fault_kind_name(FaultKind k);
 std::optional<FaultKind> parse_fault_kind(std::string_view name);
@@ -65,6 +69,8 @@ struct FaultConfig {
   std::chrono::duration<double> delay{0};     // kDelay
   int relay = 0;                              // kStickRelay
   bool stuck_closed = false;                  // kStickRelay
+  int pack = 0;                               // kAuxVoltage: 1-based
+  double voltage_v = 0;                       // kAuxVoltage
 };
 
 struct RigConfig {

@@ -107,6 +107,7 @@ class SimChannel {
   // The current the cycler sinks now (positive = discharge), 0 unless active.
   double load_current_a() const;
   const std::string& test_name() const { return test_name_; }
+  const DirectSetpoint& setpoint() const { return setpoint_; }
 
  private:
   void end_test(int rf2_code);
