@@ -176,6 +176,13 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       log(fmt::format("stopped: {} not run", e.name));
       continue;
     }
+    if (std::any_of(result.runs.begin(), result.runs.end(),
+                    [](const CampaignRun& r) { return r.result.outcome == RunOutcome::kUnsafeStop; })) {
+      // A stand left unsafe is not energised again until someone has looked at it.
+      result.stopped = true;
+      log(fmt::format("{} not run: an earlier run's stop could not make the stand safe", e.name));
+      continue;
+    }
     CampaignRun run;
     run.name = e.name;
     std::optional<StandLinks> links;

@@ -3,8 +3,18 @@
 //
 // Exit status: 0 every run completed (profile done, or the cut-off reached as
 // planned); 3 a run was aborted by the operator (Ctrl-C, SIGTERM); 4 a run
-// failed (device, link, store, limit); 2 the file did not validate (nothing
-// was written, nothing energised); 1 anything else.
+// failed (device, link, store, limit, a reading not believed); 5 a stop could
+// not make a stand safe (unsafe_stop: a resistor may still be across a string),
+// or a stand was left so by an earlier run and not acknowledged; 2 the file did
+// not validate (nothing was written, nothing energised); 1 anything else.
+//
+// An unsafe stop leaves a marker for its stand in the state directory
+// ($HILSTAND_STATE_DIR, else $XDG_STATE_HOME/hilstand, else
+// ~/.local/state/hilstand), keyed by the stand (cycler URI and channel; for a
+// simulated rig, the rig file and channel). It lives there, not in the results
+// database, because the stand outlives any one database: the next run on that
+// stand refuses to start, whatever --db it names, until the operator has looked
+// and passes --acknowledge-unsafe.
 
 #include <pthread.h>
 #include <signal.h>
@@ -13,8 +23,13 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <cstdint>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <optional>
+#include <sstream>
 #include <memory>
 #include <thread>
 
@@ -31,6 +46,7 @@ namespace {
 
 constexpr int kExitAborted = 3;
 constexpr int kExitRunFailed = 4;
+constexpr int kExitUnsafe = 5;
 
 struct RunArgs {
   std::string path;
@@ -39,6 +55,60 @@ struct RunArgs {
   int reconnects = 0;
   std::string sim;
   bool quiet = false;
+  bool acknowledge_unsafe = false;
+};
+
+// "This stand was left unsafe": one file per stand in the state directory.
+class UnsafeMarkers {
+ public:
+  UnsafeMarkers() : dir_(state_dir()) {}
+
+  static std::string stand_key(const experiments::Experiment& e) {
+    if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig) {
+      std::error_code ec;
+      const auto rig = std::filesystem::weakly_canonical(e.stand.rig_path, ec);
+      return fmt::format("rig {} channel {}", ec ? e.stand.rig_path : rig.string(), e.stand.channel);
+    }
+    return fmt::format("cycler {} channel {}", e.stand.cycler_uri, e.stand.channel);
+  }
+  // What the marker of `key` says, if there is one.
+  std::optional<std::string> find(const std::string& key) const {
+    std::ifstream in(path(key));
+    if (!in) return std::nullopt;
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  }
+  void write(const std::string& key, const std::string& what) const {
+    std::error_code ec;
+    std::filesystem::create_directories(dir_, ec);
+    std::ofstream out(path(key));
+    out << "stand: " << key << "\n" << what << "\n";
+    out.close();
+    if (!out) {
+      fmt::print(stderr, "hilstand: could not write the unsafe-stand marker {}: the next run will not know\n",
+                 path(key).string());
+    }
+  }
+  void remove(const std::string& key) const {
+    std::error_code ec;
+    std::filesystem::remove(path(key), ec);
+  }
+  std::filesystem::path path(const std::string& key) const {
+    // FNV-1a: a stable name for any key (a std::hash may differ between builds).
+    std::uint64_t h = 14695981039346656037ULL;
+    for (unsigned char c : key) h = (h ^ c) * 1099511628211ULL;
+    return dir_ / fmt::format("unsafe-stand-{:016x}.txt", h);
+  }
+
+ private:
+  static std::filesystem::path state_dir() {
+    if (const char* d = std::getenv("HILSTAND_STATE_DIR"); d && *d) return d;
+    if (const char* d = std::getenv("XDG_STATE_HOME"); d && *d) return std::filesystem::path(d) / "hilstand";
+    if (const char* d = std::getenv("HOME"); d && *d) return std::filesystem::path(d) / ".local/state/hilstand";
+    return std::filesystem::current_path() / ".hilstand-state";
+  }
+  std::filesystem::path dir_;
 };
 
 // SIGINT and SIGTERM are taken by a thread (sigwait) rather than a handler, so
@@ -90,6 +160,35 @@ int run_run(const RunArgs& a) {
   // Validate everything before anything is opened or energised.
   const experiments::Campaign campaign = load_checked_plan(a.path);
   const bool tty = isatty(STDERR_FILENO) == 1;
+
+  // A stand an earlier stop could not make safe is not energised again until
+  // the operator says it has been looked at.
+  const UnsafeMarkers markers;
+  bool refused = false;
+  for (const auto& e : campaign.experiments) {
+    const std::string key = UnsafeMarkers::stand_key(e);
+    const auto marker = markers.find(key);
+    if (!marker) continue;
+    if (a.acknowledge_unsafe) {
+      markers.remove(key);
+      fmt::print(stderr, "hilstand: the unsafe stop on {} is acknowledged (--acknowledge-unsafe); marker removed\n", key);
+      continue;
+    }
+    if (!refused) {
+      fmt::print(stderr,
+                 "hilstand: refusing to start: an earlier run left a stand unsafe (its stop could not show that no "
+                 "resistor is across the string)\n");
+    }
+    refused = true;
+    fmt::print(stderr, "{}(marker {})\n", *marker, markers.path(key).string());
+  }
+  if (refused) {
+    fmt::print(stderr,
+               "Check the stand before anything else: the relay board keeps its relays, so power-cycle it or "
+               "disconnect the resistor bank, measure that no current flows through the string, and check that the "
+               "cycler channel is off. Then run again with --acknowledge-unsafe.\n");
+    return kExitUnsafe;
+  }
 
   // A file-size limit (ulimit -f) must be a store error that stops the stand
   // safely, not SIGXFSZ killing the controller with the current flowing.
@@ -147,7 +246,21 @@ int run_run(const RunArgs& a) {
                s ? fmt_opt(s->first_unsafe_time_s, "{:.0f} s") : "-",
                s ? fmt_opt(s->rp_estimate_ohm, "{:.2f} ohm") : "-", run.result.reason);
     if (run.result.outcome == RunOutcome::kAborted && exit_code == kExitOk) exit_code = kExitAborted;
-    if (run.result.outcome == RunOutcome::kFailed) exit_code = kExitRunFailed;
+    if (run.result.outcome == RunOutcome::kFailed && exit_code != kExitUnsafe) exit_code = kExitRunFailed;
+    if (run.result.outcome == RunOutcome::kUnsafeStop) {
+      exit_code = kExitUnsafe;
+      for (const auto& e : campaign.experiments) {
+        if (e.name != run.name) continue;
+        const std::string key = UnsafeMarkers::stand_key(e);
+        markers.write(key, fmt::format("run {} ({}) in {}: {}", run.run_id, run.name,
+                                       std::filesystem::absolute(a.db).string(), run.result.reason));
+        fmt::print(stderr,
+                   "hilstand: {}: {}\nThe next run on this stand refuses to start until it is checked and "
+                   "acknowledged with --acknowledge-unsafe.\n",
+                   key, run.result.reason);
+        break;
+      }
+    }
   }
   if (result.stopped && exit_code == kExitOk) exit_code = kExitAborted;
   fmt::print("results: {}{}\n", std::filesystem::absolute(a.db).string(),
@@ -168,6 +281,13 @@ void add_run(CLI::App& app, int& exit_code) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--sim", args->sim, "The hilstand-sim executable (default: beside hilstand)");
   cmd->add_flag("--quiet", args->quiet, "No progress lines");
+  cmd->add_flag("--acknowledge-unsafe", args->acknowledge_unsafe,
+                "Start even though an earlier run left this stand unsafe (exit 5, unsafe_stop): say so only after "
+                "checking that no resistor is across the string and the channel is off");
+  cmd->footer(
+      "Exit status: 0 every run completed; 2 the file did not validate; 3 aborted by the operator; 4 a run failed; "
+      "5 a stop could not make the stand safe (unsafe_stop), or an earlier one did and was not acknowledged; 1 "
+      "anything else.");
   cmd->callback([args, &exit_code] { exit_code = run_run(*args); });
 }
 
