@@ -263,7 +263,17 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       }
       // The cycler, against the set point it took.
       const double sp_tol_a = ps.setpoint_tolerance_a + ps.setpoint_tolerance_fraction * std::abs(accepted_setpoint_a_);
-      setpoint_misses_ = std::abs(reading.cycler_current_a - accepted_setpoint_a_) > sp_tol_a ? setpoint_misses_ + 1 : 0;
+      const double sp_error_a = std::abs(reading.cycler_current_a - accepted_setpoint_a_);
+      setpoint_misses_ = sp_error_a > sp_tol_a ? setpoint_misses_ + 1 : 0;
+      if (sp_error_a > ps.setpoint_outlier_factor * sp_tol_a &&
+          over_in_window(outlier_times_s_, sample.time_s, window_s, ps.max_setpoint_outliers)) {
+        return fail(sample.time_s,
+                    fmt::format("the cycler current does not follow its set point: more than {} readings off it by over "
+                                "{:.2f} A within {:g} s, the last {:.2f} A measured (4,7) at {:.1f} s with {:.2f} A set; "
+                                "is another client driving the channel?",
+                                ps.max_setpoint_outliers, ps.setpoint_outlier_factor * sp_tol_a, window_s,
+                                reading.cycler_current_a, sample.time_s, accepted_setpoint_a_));
+      }
       if (setpoint_misses_ >= ps.setpoint_debounce_samples) {
         return fail(sample.time_s,
                     fmt::format("the cycler current does not follow its set point: {:.2f} A measured (4,7), {:.2f} A "

@@ -44,10 +44,15 @@ struct PlausibilitySettings {
   double balance_tolerance_a = 1.7;
   double balance_tolerance_fraction = 0.05;
   int balance_debounce_samples = 8;
-  // The cycler's current must follow the set point it accepted.
+  // The cycler's current must follow the set point it accepted: off by more
+  // than the tolerance for `setpoint_debounce_samples` in a row, or by more
+  // than `setpoint_outlier_factor` times it more than `max_setpoint_outliers`
+  // times within `window` (someone else's set points slipping in between ours).
   double setpoint_tolerance_a = 1.7;
   double setpoint_tolerance_fraction = 0.02;
   int setpoint_debounce_samples = 10;
+  double setpoint_outlier_factor = 3.0;
+  int max_setpoint_outliers = 5;
   // A charge current (negative) beyond the experiment's max_charge_current_a by this much.
   double charge_tolerance_a = 0.5;
   // Throttle rejections (Result 3), and ticks started more than `late_tick`
@@ -172,6 +177,7 @@ class Runner {
   int setpoint_misses_ = 0;         // consecutive readings off the set point
   std::deque<double> throttle_times_s_;  // rejections within the window (bounded)
   std::deque<double> late_times_s_;      // late ticks within the window (bounded)
+  std::deque<double> outlier_times_s_;   // readings far off the set point within the window (bounded)
   const RunPlan* plan_ = nullptr;  // during run()
   bool energised_ = false;          // direct mode was started or a relay connected
   bool recorder_failed_ = false;

@@ -39,6 +39,7 @@ struct FakeStand : Cycler, ParasiticLoad {
   double bad_pack1_v = 0;
   int charge_from_read = -1;       // the string is charged at 5 A (another client)
   int sneak_close_at_read = -1;    // another client closes 1 ohm across the string
+  int foreign_every_reads = 0;     // another client's 5 A slips in on every n-th reading
 
   StandInfo identify() override { return {"fake", 1, 3}; }
   void program_limits(const CyclerLimits& l) override { calls.push_back(fmt::format("limits {:.1f}", l.v_min_v)); }
@@ -67,6 +68,7 @@ struct FakeStand : Cycler, ParasiticLoad {
     r.test_time_s = time_s;
     r.cycler_current_a = output_on ? setpoint_a : 0.0;
     if (charge_from_read >= 0 && reads >= charge_from_read && output_on) r.cycler_current_a = -5.0;
+    if (foreign_every_reads > 0 && reads % foreign_every_reads == 0 && output_on) r.cycler_current_a = 5.0;
     r.string_voltage_v = string.voltage_v();
     r.battery_current_a = r.cycler_current_a + string.parasitic_current_a(R_p_ohm);
     r.pack_voltage_v = {string.pack_voltage_v(0), string.pack_voltage_v(1)};
@@ -337,6 +339,15 @@ TEST_F(CrossCheck, ACyclerNotFollowingItsSetPointFailsTheRun) {
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
   EXPECT_THAT(r.reason, HasSubstr("does not follow its set point"));
   EXPECT_LE(recorder.samples.size(), 12u);  // the debounce: 1 s
+  expect_left_safe();
+}
+
+TEST_F(CrossCheck, SetPointsSlippingInBetweenOursFailTheRun) {
+  stand.foreign_every_reads = 7;  // never two in a row: no debounce would see it
+  const RunResult r = runner.run(constant_plan(20, 60));
+  EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_THAT(r.reason, HasSubstr("more than 5 readings off it"));
+  EXPECT_EQ(recorder.samples.size(), 42u);  // the 6th outlier, at read 42
   expect_left_safe();
 }
 
