@@ -3,6 +3,8 @@
 // refuses pragmas in every form, streams and can be stopped.
 
 #include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <gmock/gmock.h>
@@ -10,6 +12,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <set>
 
 #include "store/results_reader.h"
@@ -142,6 +145,41 @@ TEST_F(WriterLockTest, WhatAKilledCreationLeftIsRemovedButALiveCreationIsLeftAlo
   EXPECT_TRUE(fs::exists(live));
   ::close(fd);
   { ResultsReader reader(db_path); }  // the reader never looks at those names
+}
+
+// A writer killed by SIGKILL at 40 moments while it creates the file (forked,
+// 0 to 195 ms after the fork): no file, or one the reader accepts.
+TEST_F(WriterLockTest, AWriterKilledWhileCreatingTheFileLeavesNoFileOrACompleteOne) {
+  int files = 0, refused = 0;
+  for (int i = 0; i < 40; ++i) {
+    const fs::path sub = dir_path / ("k" + std::to_string(i));
+    fs::create_directories(sub);
+    const std::string path = (sub / "results.db").string();
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      try {
+        ResultsStore store(path);
+      } catch (...) {
+      }
+      ::_exit(0);
+    }
+    ::usleep(static_cast<useconds_t>(5000 * i));
+    ::kill(child, SIGKILL);
+    ::waitpid(child, nullptr, 0);
+    if (!fs::exists(path)) continue;
+    ++files;
+    try {
+      ResultsReader reader(path);
+      reader.list_runs();
+    } catch (const StoreError& e) {
+      ++refused;
+      ADD_FAILURE() << "kill " << i << ": " << e.what();
+    }
+  }
+  std::cout << "forked writer killed during creation: 40 kills, " << files << " left a file, " << refused
+            << " refused\n";
+  EXPECT_EQ(refused, 0);
 }
 
 TEST_F(WriterLockTest, AQueryLeavesAClosedDatabaseAsItFoundIt) {
