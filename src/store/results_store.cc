@@ -348,6 +348,11 @@ int take_writer_lock(const std::string& db_path, bool& created) {
       throw StoreError(db_path, "opening for writing", 0,
                        errno_text(errno) + " (check that the file and its directory exist and are writable)");
     }
+    std::error_code ec;
+    if (std::filesystem::is_symlink(db_path, ec)) {
+      throw StoreError(db_path, "opening for writing", 0,
+                       "the path is a symlink to a missing file; point it at a database or remove it");
+    }
     const int created_fd = create_database(db_path);
     if (created_fd >= 0) {
       created = true;
