@@ -8,17 +8,25 @@ add_dependencies(sim_tests hilstand-sim)  # the tests start build/bin/hilstand-s
 hilstand_test_suite(store_tests DIR store DEPS hilstand_store)
 hilstand_test_suite(experiments_tests DIR experiments DEPS hilstand_experiments)
 hilstand_test_suite(estimation_tests DIR estimation DEPS hilstand_estimation)
-hilstand_test_suite(prognosis_tests DIR prognosis DEPS hilstand_prognosis)
+# SLOW (ctest label `slow`, Release only in tools/test --all): the prognoser over whole simulated runs and
+# 17 500 Monte Carlo trajectories, minutes under the sanitizers; the rest of the suite drives the same code.
+hilstand_test_suite(prognosis_tests DIR prognosis DEPS hilstand_prognosis
+                    SLOW MustShow.* CompletionProbability.IsStableToAboutOnePercentAcrossSeeds)
 hilstand_test_suite(demand_tests DIR demand DEPS hilstand_demand)
 hilstand_test_suite(diagnosis_tests DIR diagnosis DEPS hilstand_diagnosis hilstand_demand)
 if(HILSTAND_FUZZ_TARGETS OR HILSTAND_FUZZ)
   include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz.cmake)
 endif()
-hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
+# SLOW: a whole campaign, then headless Chromium, which is not instrumented anyway.
+hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store hilstand_model hilstand_demand
+                    SLOW BrowserTest.*)
 add_dependencies(report_tests hilstand hilstand-sim)  # browser_test reports a real `hilstand run` campaign
 hilstand_test_suite(cli_tests DIR cli DEPS)
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
 hilstand_test_suite(reanalysis_tests DIR reanalysis DEPS hilstand_reanalysis hilstand_store)
 add_dependencies(reanalysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
-hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport)
+# SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound; the reliability
+# tests drive the same processes under the sanitizers.
+hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
+                    SLOW PaperCampaign.*)
 add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
