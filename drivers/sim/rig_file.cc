@@ -53,6 +53,11 @@ void read_pack(TomlReader& r, const toml::table& t, const std::filesystem::path&
     BatteryParams p = load_battery_file(pack.battery_path).params;
     p.q_max_c *= 1.0 + dq;
     p.R_s_ohm *= 1.0 + dr;
+    // The deviations can make a valid file's set invalid (q_max below C_max).
+    for (const std::string& problem : check_params(p)) {
+      r.error(&t, fmt::format("battery '{}' with this pack's q_max_deviation and R_s_deviation: {}", pack.battery_path,
+                              problem));
+    }
     pack.params = p;
   } catch (const InputError& e) {
     r.error(r.node(t, "battery"),
