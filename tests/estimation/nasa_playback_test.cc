@@ -1,5 +1,5 @@
 // The estimator on real data: NASA's playback of an 18650 cell discharged at a
-// constant 8 W (shared/data/nasa-playback/PlaybackScn2Constant.txt, 1 Hz), with
+// constant 8 W (profiles/measurements/nasa-playback/PlaybackScn2Constant.txt, 1 Hz), with
 // NASA's BatteryCircuit parameters for that cell. Asserted: bounds a physical
 // argument supports; the rest is printed.
 
@@ -27,7 +27,7 @@ double soc_at_open_circuit_v(const BatteryModel& m, double v) {
 }
 
 TEST(NasaPlayback, TracksTheMeasuredVoltageAndEndsNearEmpty) {
-  const NumericTable data = read_numeric_table(std::string(HILSTAND_SOURCE_DIR) + "/../shared/data/nasa-playback/PlaybackScn2Constant.txt");
+  const NumericTable data = read_numeric_table(std::string(HILSTAND_SOURCE_DIR) + "/profiles/measurements/nasa-playback/PlaybackScn2Constant.txt");
   const BatteryParams cell =
       load_battery_file(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/nasa-18650-cell.toml").params;
   const BatteryModel model(cell);
