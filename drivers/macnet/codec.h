@@ -2,7 +2,7 @@
 // MacNet JSON-RPC 2.0 codec: framing and message encode/parse. Pure (bytes in,
 // messages out, no I/O), shared by the cycler client and the simulated rig.
 //
-// Wire facts (shared/reference/macnet.md): requests arrive with no delimiter
+// Wire facts (drivers/macnet/PROTOCOL.md): requests arrive with no delimiter
 // (pymacnet even sends them pretty-printed), so a server finds the end of one
 // by matching braces outside strings; replies end with "\r\n".
 

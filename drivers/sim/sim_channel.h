@@ -15,7 +15,7 @@
 
 namespace hilstand::sim {
 
-// MacNet status codes (shared/reference/macnet.md, "Status codes").
+// MacNet status codes (drivers/macnet/PROTOCOL.md, "Status codes").
 namespace stat {
 inline constexpr int kAvailable = 0, kActive = 2, kSuspended = 3, kCompleted = 4;
 }

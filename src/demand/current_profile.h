@@ -2,7 +2,7 @@
 // A cycler current profile from a plan's power demand: the string of packs is
 // simulated along the plan and the current at each step is i = P / V_string,
 // with V_string the modelled string voltage at the start of the step
-// (shared/reference/flight-plan.md, "Current from power").
+// (src/demand/README.md, "Current from power").
 
 #include <ostream>
 #include <vector>

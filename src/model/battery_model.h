@@ -1,6 +1,6 @@
 #pragma once
 // The six-element equivalent-circuit battery model (paper Section 3, Fig. 3;
-// full equations in shared/reference/battery-model.md, after NASA's
+// full equations in src/model/README.md, after NASA's
 // BatteryCircuit model). One pure, const model shared by the UKF, the predictor
 // and the simulated rig, so all three run the same equations.
 

@@ -8,7 +8,7 @@
 // Close other connections to the file in the same process before the store:
 // closing its lock descriptor drops the process's POSIX locks on the file.
 //
-// Durability (see shared/reference/safety-and-durability.md): WAL with
+// Durability (see src/store/SCHEMA.md, "Durability"): WAL with
 // synchronous=FULL. The run header, its end, and every event are committed at
 // once; samples, estimates, predictions and parasitic estimates are buffered
 // and committed in one transaction about every `batch_interval_s` of run time,

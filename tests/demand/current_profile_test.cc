@@ -52,7 +52,7 @@ TEST(CurrentProfile, CurrentIsPowerOverTheModelledStringVoltage) {
 TEST(CurrentProfile, SampleFlightLooksLikeTheReferenceAndRealFlights) {
   const CurrentProfile d = derive_sample();
   EXPECT_NEAR(d.charge_ah, 4.3, 0.1);         // reference: about 4.3 Ah near 38 V
-  EXPECT_NEAR(d.final_min_soc, 0.33, 0.01);   // battery-model.md: SOC at end about 0.33
+  EXPECT_NEAR(d.final_min_soc, 0.33, 0.01);   // src/model/README.md: SOC at end about 0.33
   double sum_a = 0;
   for (std::size_t k = 0; k + 1 < d.profile.value.size(); ++k) sum_a += d.profile.value[k];
   const double mean_a = sum_a / static_cast<double>(d.profile.value.size() - 1);
@@ -65,7 +65,7 @@ TEST(CurrentProfile, UpperBoundDrainsMore) {
   upper.demand_case = DemandCase::kUpper;
   CurrentProfileOptions lower;
   lower.demand_case = DemandCase::kLower;
-  EXPECT_NEAR(derive_sample(upper).final_min_soc, 0.11, 0.02);  // battery-model.md: about 0.11
+  EXPECT_NEAR(derive_sample(upper).final_min_soc, 0.11, 0.02);  // src/model/README.md: about 0.11
   EXPECT_NEAR(derive_sample(lower).final_min_soc, 0.55, 0.02);  // and about 0.55
 }
 

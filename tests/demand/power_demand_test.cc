@@ -29,7 +29,7 @@ TEST_F(SamplePlan, LoadsTheAircraftAndTheFiveSegments) {
   EXPECT_NEAR(plan.segments[0].climb_angle_rad, 2.8 * M_PI / 180, 1e-12);
 }
 
-// The check values of shared/reference/flight-plan.md, B1,2 at 10 Hz.
+// The check values of src/demand/README.md, B1,2 at 10 Hz.
 TEST_F(SamplePlan, ReproducesTheReferenceCheckValues) {
   EXPECT_NEAR(b12.power_at_w(30.0), 585, 1.0);
   EXPECT_NEAR(b12.power_at_w(59.95), 1182, 1.0);  // last sample of the climb, t = 59.9 s

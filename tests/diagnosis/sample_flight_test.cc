@@ -111,7 +111,7 @@ TEST_F(SampleFlight, OneOhmRunEndsAtTheCutOffAsTheReferenceSays) {
   NoisyRunSettings s;
   s.R_p_ohm = 1.0;
   const auto samples = simulate_noisy_run(*profile_, {*pack_, *pack_}, s);
-  // battery-model.md has a pack at 17 V at about 360 s when the string draws
+  // src/model/README.md has a pack at 17 V at about 360 s when the string draws
   // the plan's power (current rising as the voltage sags). The cycler replays
   // the nominal run's current instead, so the sag draws no extra current and
   // the cut-off comes later: 380 s here.

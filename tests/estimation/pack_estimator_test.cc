@@ -37,7 +37,7 @@ std::vector<BatteryParams> packs() {
   return {b1, b2};
 }
 
-// The sample flight's shape (shared/reference/flight-plan.md) as string
+// The sample flight's shape (src/demand/README.md) as string
 // current: climb rising to ~32 A, cruise segments at 19 / 29 / 18 A, landing
 // falling to ~8 A, with 10 Hz motor ripple.
 double flight_current_a(double t_s, std::mt19937& rng) {

@@ -114,7 +114,7 @@ TEST(CompletionProbability, FallsAsTheParasiticResistanceDrops) {
   }
   EXPECT_DOUBLE_EQ(p.front(), 1.0);
   EXPECT_DOUBLE_EQ(p.back(), 0.0);
-  EXPECT_LT(p[4], 0.99);  // 5 ohm: the +30 % bound fails (reference sheet: nominal SOC at end 0.13)
+  EXPECT_LT(p[4], 0.99);  // 5 ohm: the +30 % bound fails (src/model/README.md: nominal SOC at end 0.13)
 }
 
 // Spreading the samples over threads changes nothing but the time.

@@ -6,13 +6,13 @@
 //
 // Which figures these hold to, and why: the SOC-at-end-of-mission bounds
 // (roughly 55 % to 10 % at the start) and the outcomes of the four runs
-// (nominal, 10 and 5 ohm complete, 1 ohm is cut off), with the reference
-// sheet's values for the default pack (shared/reference/battery-model.md:
+// (nominal, 10 and 5 ohm complete, 1 ohm is cut off), with the model
+// README's values for the default pack (src/model/README.md:
 // 0.33 nominal, 0.23 at 10 ohm, 0.13 at 5 ohm, 1 ohm at 17 V near 360 s) as
 // the centres of the tolerances. Not the paper's initial end-of-discharge
 // lower bound of about 700 s: with this pack the +30 % load bound does not
 // reach 17 V on the plan, and a pack resistance that made it would cut the
-// 1 ohm run off at once instead of near 500 s (the sheet's last section), so
+// 1 ohm run off at once instead of near 500 s (the README's note on it), so
 // the initial EOD bounds here are the plan's end, 810 s, and a test says so.
 
 #include <gtest/gtest.h>
@@ -40,11 +40,11 @@ TEST(MustShow, InitialSocAtEndBoundsAreRoughly55To10Percent) {
   // Upper bound (load -30 %, highest SOC sigma point): the paper's ~55 %.
   EXPECT_GT(p.soc_at_end.max, 0.50) << table(c.reports);
   EXPECT_LT(p.soc_at_end.max, 0.60);
-  // Lower bound (+30 %, lowest sigma point; the sheet gives 0.11 from a known
+  // Lower bound (+30 %, lowest sigma point; the README gives 0.11 from a known
   // full state, the initial SOC spread of 0.02 lowers it): the paper's ~10 %.
   EXPECT_GT(p.soc_at_end.min, 0.05);
   EXPECT_LT(p.soc_at_end.min, 0.15);
-  EXPECT_NEAR(p.soc_at_end.median, 0.33, 0.02);  // the sheet's nominal
+  EXPECT_NEAR(p.soc_at_end.median, 0.33, 0.02);  // the README's nominal
   EXPECT_EQ(p.verdict, Verdict::kSafe);
   // Not the paper's 700 s (see the top of this file): nothing reaches 17 V.
   EXPECT_DOUBLE_EQ(p.end_time_s.min, 810.0);
@@ -73,7 +73,7 @@ TEST(MustShow, TenOhmDipsInConfidenceThenConvergesToSafe) {
   EXPECT_NEAR(after.R_p_ohm, 10.0, 0.5);  // 5 %, diagnosis README
   // The dip: the lower SOC-at-end bound falls by more than 5 % SOC once the load is in.
   EXPECT_LT(after.bounds.soc_at_end.min, before.bounds.soc_at_end.min - 0.05) << table(c.reports);
-  // Then safe to the end, with the bounds closing on the outcome (sheet: 0.23).
+  // Then safe to the end, with the bounds closing on the outcome (README: 0.23).
   for (const auto& r : c.reports) {
     if (r.time_s >= 420) {
       EXPECT_EQ(r.bounds.verdict, Verdict::kSafe) << "at " << r.time_s << " s";
@@ -91,7 +91,7 @@ TEST(MustShow, FiveOhmDipsToUncertainThenConvergesToSafe) {
   const PrognosisReport& after = at(c, 210);
   ASSERT_TRUE(after.detected) << table(c.reports);
   EXPECT_NEAR(after.R_p_ohm, 5.0, 0.25);
-  // The dip: the +30 % bound now reaches 17 V before the end (the sheet: its
+  // The dip: the +30 % bound now reaches 17 V before the end (the README: its
   // +30 % bound reaches 17 V), so the verdict leaves safe and the probability drops.
   EXPECT_EQ(after.bounds.verdict, Verdict::kUncertain) << table(c.reports);
   EXPECT_LT(after.bounds.end_time_s.min, 810.0);
@@ -112,7 +112,7 @@ TEST(MustShow, FiveOhmDipsToUncertainThenConvergesToSafe) {
 TEST(MustShow, OneOhmConvergesToUnsafeWellBeforeTheCutoff) {
   const BenchCase& c = bench_case(1.0);
   // The simulated stand stops when a pack's true voltage reaches 17 V (the
-  // cycler replays the nominal current, so later than the sheet's 360 s).
+  // cycler replays the nominal current, so later than the README's 360 s).
   const double cutoff_s = c.run.samples.back().time_s;
   ASSERT_GT(cutoff_s, 350.0) << table(c.reports);
   ASSERT_LT(cutoff_s, 400.0);
@@ -123,7 +123,7 @@ TEST(MustShow, OneOhmConvergesToUnsafeWellBeforeTheCutoff) {
   // The actual cut-off lies inside the predicted end-of-discharge bounds.
   EXPECT_LT(first.bounds.end_time_s.min, cutoff_s);
   EXPECT_GT(first.bounds.end_time_s.max, cutoff_s);
-  EXPECT_NEAR(first.bounds.end_time_s.median, 362.0, 20.0);  // the sheet: ~360 s under the power demand
+  EXPECT_NEAR(first.bounds.end_time_s.median, 362.0, 20.0);  // the README: ~360 s under the power demand
   for (const auto& r : c.reports) {
     if (r.time_s >= 210) {
       EXPECT_EQ(r.bounds.verdict, Verdict::kUnsafe) << "at " << r.time_s << " s";

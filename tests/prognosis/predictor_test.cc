@@ -124,10 +124,10 @@ TEST(TrajectoryBatch, ThreadsDoNotChangeTheOutcomes) {
   EXPECT_LT(reached, n - n / 10);  // ...and ones that finished it
 }
 
-// Reference sheet (battery-model.md), two default packs from full charge on the
+// src/model/README.md's plausibility table, two default packs from full charge on the
 // sample plan: SOC at end 0.33 nominal, 0.55 / 0.11 at -30 % / +30 %; with R_p
 // from 200 s, 0.23 (10 ohm), 0.13 (5 ohm), and 17 V at about 360 s (1 ohm).
-// The sheet quotes two digits; the tolerances are its rounding plus a little.
+// The README quotes two digits; the tolerances are its rounding plus a little.
 TEST(Predictor, ReproducesTheReferenceSheetFromAFullKnownState) {
   const PowerDemand d = sample_plan_demand();
   const BatteryString full({edge_pack(), edge_pack()});
@@ -138,7 +138,7 @@ TEST(Predictor, ReproducesTheReferenceSheetFromAFullKnownState) {
   EXPECT_NEAR(pr.soc_at_end.max, 0.55, 0.01);
   EXPECT_NEAR(pr.soc_at_end.min, 0.11, 0.01);
   EXPECT_EQ(pr.verdict, Verdict::kSafe);
-  EXPECT_DOUBLE_EQ(pr.end_time_s.min, 810.0);  // the sheet: +30 % never reaches 17 V
+  EXPECT_DOUBLE_EQ(pr.end_time_s.min, 810.0);  // the README: +30 % never reaches 17 V
 
   const std::pair<double, double> completes[] = {{10.0, 0.23}, {5.0, 0.13}};
   for (auto [R_p_ohm, soc_end] : completes) {
