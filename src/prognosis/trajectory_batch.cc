@@ -18,7 +18,10 @@
 // project's AMD EPYC: 82 ms with the AVX2 clone, 64 ms with AVX-512). Eigen chooses its packets at
 // compile time from -m flags, so the kernel is plain loops over restrict
 // pointers that GCC vectorises for each clone; check with -fopt-info-vec.
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__gnu_linux__)
+// Not under the sanitizers: the loader runs the clone resolver before their
+// runtime is up, and an instrumented resolver crashes at start (TSan: SIGSEGV).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__gnu_linux__) && \
+    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
 #define HILSTAND_KERNEL_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #else
 #define HILSTAND_KERNEL_CLONES
