@@ -18,10 +18,10 @@
 // project's AMD EPYC: 82 ms with the AVX2 clone, 64 ms with AVX-512). Eigen chooses its packets at
 // compile time from -m flags, so the kernel is plain loops over restrict
 // pointers that GCC vectorises for each clone; check with -fopt-info-vec.
-// Not under the sanitizers: the loader runs the clone resolver before their
-// runtime is up, and an instrumented resolver crashes at start (TSan: SIGSEGV).
+// Not under TSan: the loader runs the clone resolver before TSan's runtime is
+// up, and the instrumented resolver crashes bin/hilstand at start (SIGSEGV).
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__gnu_linux__) && \
-    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
+    !defined(__SANITIZE_THREAD__)
 #define HILSTAND_KERNEL_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
 #else
 #define HILSTAND_KERNEL_CLONES
