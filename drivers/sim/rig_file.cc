@@ -53,11 +53,10 @@ void read_pack(TomlReader& r, const toml::table& t, const std::filesystem::path&
     BatteryParams p = load_battery_file(pack.battery_path).params;
     p.q_max_c *= 1.0 + dq;
     p.R_s_ohm *= 1.0 + dr;
-    // The deviations can make a valid file's set invalid (q_max below C_max).
-    for (const std::string& problem : check_params(p)) {
-      r.error(&t, fmt::format("battery '{}' with this pack's q_max_deviation and R_s_deviation: {}", pack.battery_path,
-                              problem));
-    }
+    // A negative q_max_deviation may take q_max below C_max: a weaker pack
+    // than its file, which reaches its cut-off sooner (q_b would reach 0
+    // before SOC 0, far below any cut-off). That is a pack a lab has, so it
+    // is not an error; deviations > -1 keep q_max and R_s positive.
     pack.params = p;
   } catch (const InputError& e) {
     r.error(r.node(t, "battery"),

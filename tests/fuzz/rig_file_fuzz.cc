@@ -2,6 +2,7 @@
 // profiles/rigs/fuzz-input.toml in a copy of tests/fuzz/fixtures, where the
 // shipped rig's "../batteries/..." pack files exist.
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstddef>
@@ -28,7 +29,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
     fuzz::check(std::isfinite(rig.noise.current_a) && std::isfinite(rig.noise.voltage_v) &&
                 std::isfinite(rig.noise.aux_voltage_v) && std::isfinite(rig.noise.aux_current_a));
     for (const auto& ch : rig.channels) {
-      for (const auto& pack : ch.packs) fuzz::check(check_params(pack.params).empty() && std::isfinite(pack.min_voltage_v));
+      for (const auto& pack : ch.packs) {
+        // A weaker pack than its file may have q_max below C_max (rig_file.cc); every other rule holds.
+        BatteryParams p = pack.params;
+        p.C_max_c = std::min(p.C_max_c, p.q_max_c);
+        fuzz::check(check_params(p).empty() && std::isfinite(pack.min_voltage_v));
+      }
       for (const auto& relay : ch.relays) fuzz::check(std::isfinite(relay.resistance_ohm) && relay.resistance_ohm > 0);
     }
     for (const auto& f : rig.faults) {
