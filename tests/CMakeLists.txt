@@ -17,13 +17,17 @@ function(hilstand_test_suite name)
     HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   hilstand_warnings(${name})
+  # A run the tests make never reads or leaves the user's unsafe-stand markers
+  # (hilstand run --acknowledge-unsafe); tests of the markers set their own.
+  set(state ENVIRONMENT "HILSTAND_STATE_DIR=${PROJECT_BINARY_DIR}/test-state")
   if(ARG_SLOW)
     list(JOIN ARG_SLOW ":" slow)
-    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow}")
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow}"
+                         PROPERTIES ${state})
     gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "${slow}"
-                         PROPERTIES LABELS slow)
+                         PROPERTIES LABELS slow ${state})
   else()
-    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 PROPERTIES ${state})
   endif()
 endfunction()
 
