@@ -39,6 +39,10 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
       prctl(PR_SET_PDEATHSIG, SIGTERM);
       if (getppid() != parent) _exit(127);
     }
+    // Its own process group: a terminal's Ctrl-C goes to the whole foreground
+    // group, and must reach only hilstand, which stops the stand safely and
+    // then the simulator, not kill the simulated stand under a running stop.
+    setpgid(0, 0);
     // A parent that takes its signals with sigwait blocks them; the simulator
     // must see SIGTERM.
     sigset_t none;

@@ -68,12 +68,18 @@ inline std::string read_text(const std::string& path) {
   return s.str();
 }
 
+// How to start a Child. Outside the class: a nested struct with default
+// member initializers cannot be the default argument of its class's constructor.
+struct ChildOptions {
+  std::optional<rlim_t> file_size_limit_bytes;  // RLIMIT_FSIZE, as `ulimit -f` would set
+  bool own_process_group = false;               // as a shell's foreground job: signal_group() reaches its children too
+};
+
 // A child process with stdout and stderr in one log file.
 class Child {
  public:
-  struct Options {
-    std::optional<rlim_t> file_size_limit_bytes;  // RLIMIT_FSIZE, as `ulimit -f` would set
-  };
+  using Options = ChildOptions;
+
 
   Child(const std::vector<std::string>& argv, std::string log_path, Options options = {}) : log_(std::move(log_path)) {
     std::vector<char*> args;
@@ -90,6 +96,7 @@ class Child {
       sigemptyset(&none);
       ::sigprocmask(SIG_SETMASK, &none, nullptr);
       for (int sig : {SIGINT, SIGTERM, SIGXFSZ, SIGPIPE}) ::signal(sig, SIG_DFL);
+      if (options.own_process_group) ::setpgid(0, 0);
       if (options.file_size_limit_bytes) {
         rlimit limit{*options.file_size_limit_bytes, *options.file_size_limit_bytes};
         ::setrlimit(RLIMIT_FSIZE, &limit);
@@ -109,6 +116,8 @@ class Child {
 
   pid_t pid() const { return pid_; }
   void signal(int sig) const { ::kill(pid_, sig); }
+  // To the child's whole process group, as a terminal sends Ctrl-C (needs own_process_group).
+  void signal_group(int sig) const { ::kill(-pid_, sig); }
 
   // The exit status, -signal when killed by one; -1000 when it did not end in
   // time (it is then killed).
