@@ -20,6 +20,10 @@ if(HILSTAND_SANITIZE)
   # type's -O3 on the command line, so it wins.
   add_compile_options(-fsanitize=${HILSTAND_SANITIZE} -fno-omit-frame-pointer -O1 -g)
   add_link_options(-fsanitize=${HILSTAND_SANITIZE})
+  # The instrumentation defeats g++'s flow analysis: -Wmaybe-uninitialized then
+  # fires inside libstdc++ (std::regex's std::function states) under -Werror.
+  # The Release tree keeps the warning.
+  add_compile_options(-Wno-maybe-uninitialized)
   if("undefined" IN_LIST _sanitizers)
     # UB ends the process (and so fails the test) instead of printing and going on.
     add_compile_options(-fno-sanitize-recover=undefined)
