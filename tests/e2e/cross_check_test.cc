@@ -188,7 +188,10 @@ class SecondClient : public StateDir {
     ASSERT_TRUE(stand_.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= run_time_s; }, 15s, &ch))
         << "Stat " << ch.stat << ", TestTime " << ch.test_time_s;
   }
-  // Sends `sp` every 100 ms while hilstand runs (at most `limit`).
+  // Sends `sp` while hilstand runs (at most `limit`): a set point the cycler
+  // refuses as too soon after hilstand's (Result 3) is retried 5 ms later, so
+  // the other client's set points really drive the channel between ours,
+  // whatever the phase of its 100 ms cadence against hilstand's.
   void drive_while_running(Child& run, const macnet::SetPoint& sp, std::chrono::milliseconds limit) {
     macnet::ClientOptions o;
     o.reply_timeout = 1000ms;
@@ -196,8 +199,8 @@ class SecondClient : public StateDir {
     ASSERT_EQ(other.connect().status, transport::IoStatus::kOk);
     const auto deadline = Clock::now() + limit;
     while (run.running() && Clock::now() < deadline) {
-      other.set_direct_output(0, sp);
-      std::this_thread::sleep_for(100ms);
+      const auto r = other.set_direct_output(0, sp);
+      std::this_thread::sleep_for(r.ok() ? 100ms : 5ms);
     }
   }
   std::string only_reason() {
