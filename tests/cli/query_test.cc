@@ -11,6 +11,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "support/shell_command.h"
+
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -28,23 +30,10 @@ namespace fs = std::filesystem;
 std::string source(const std::string& rel) { return std::string(HILSTAND_SOURCE_DIR) + "/" + rel; }
 std::string hilstand() { return std::string(HILSTAND_BINARY_DIR) + "/bin/hilstand"; }
 
-struct Result {
-  int status = -1;
-  std::string output;  // stdout and stderr together
-};
+using Result = hilstand::testing::CommandResult;
 
 // `timeout` bounds every command: a hung query fails the test instead of hanging it.
-Result run(const std::string& args) {
-  const std::string cmd = "timeout -s KILL 300 " + hilstand() + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buffer{};
-  while (const auto n = fread(buffer.data(), 1, buffer.size(), p)) r.output.append(buffer.data(), n);
-  const int w = pclose(p);
-  r.status = WIFEXITED(w) ? WEXITSTATUS(w) : -1;
-  return r;
-}
+Result run(const std::string& args) { return hilstand::testing::run_shell("timeout -s KILL 300 " + hilstand() + " " + args); }
 
 std::string quoted(const std::string& s) {
   std::string q = "'";
