@@ -18,7 +18,7 @@ set(_fuzz_obj_dir ${PROJECT_BINARY_DIR}/fuzz-obj)
 # execution stays several times cheaper than with toml++ compiled from its
 # header under the sanitizers.
 get_target_property(_fuzz_eigen_include Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
-set(_fuzz_flags -std=c++20 -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined
+set(_fuzz_flags -std=c++20 -O2 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined
     -fno-sanitize-recover=undefined -DTOML_HEADER_ONLY=0 -DTOML_SHARED_LIB=1 -DHILSTAND_FUZZ_FIXTURES="${_fuzz_dir}/fixtures"
     -I${PROJECT_SOURCE_DIR}/src -I${PROJECT_SOURCE_DIR}/drivers -I${PROJECT_BINARY_DIR}/generated
     -I${_fuzz_dir} -isystem ${_fuzz_eigen_include})
