@@ -7,7 +7,7 @@ hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
 hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis Eigen3::Eigen Boost::headers Threads::Threads)
-hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 OpenSSL::Crypto hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_demand hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report

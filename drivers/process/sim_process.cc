@@ -2,8 +2,8 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <spawn.h>
 #include <signal.h>
-#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -26,38 +26,50 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
                        std::chrono::milliseconds ready_timeout, bool die_with_parent) {
   int pipe_fds[2];
   if (pipe2(pipe_fds, O_CLOEXEC) != 0) throw std::runtime_error(fmt::format("pipe: {}", std::strerror(errno)));
-  const pid_t parent = getpid();
-  pid_ = fork();
-  if (pid_ < 0) {
+  // Everything the child needs is prepared here, in the parent: posix_spawn
+  // runs no code of ours between the fork and the exec.
+  std::vector<std::string> all_args = args;
+  if (die_with_parent) {
+    // The simulator asks the kernel for SIGTERM when this process dies, and
+    // exits at once if it already has (hilstand-sim --parent-pid).
+    all_args.push_back("--parent-pid");
+    all_args.push_back(std::to_string(getpid()));
+  }
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(executable.c_str()));
+  for (auto& a : all_args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+
+  posix_spawn_file_actions_t actions;
+  posix_spawnattr_t attributes;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawnattr_init(&attributes);
+  // The child's stdout and stderr are the pipe we read (dup2 clears O_CLOEXEC).
+  posix_spawn_file_actions_adddup2(&actions, pipe_fds[1], STDOUT_FILENO);
+  posix_spawn_file_actions_adddup2(&actions, pipe_fds[1], STDERR_FILENO);
+  // Its own process group: a terminal's Ctrl-C goes to the whole foreground
+  // group, and must reach only hilstand, which stops the stand safely and then
+  // the simulator, not kill the simulated stand under a running stop.
+  // No signal blocked (a parent that takes its signals with sigwait blocks
+  // them; the simulator must see SIGTERM), and SIGINT and SIGTERM at their
+  // default action even if this process ignores them.
+  sigset_t none, defaults;
+  sigemptyset(&none);
+  sigemptyset(&defaults);
+  sigaddset(&defaults, SIGINT);
+  sigaddset(&defaults, SIGTERM);
+  posix_spawnattr_setpgroup(&attributes, 0);
+  posix_spawnattr_setsigmask(&attributes, &none);
+  posix_spawnattr_setsigdefault(&attributes, &defaults);
+  posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETPGROUP | POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  const int spawned = posix_spawn(&pid_, executable.c_str(), &actions, &attributes, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attributes);
+  if (spawned != 0) {
+    pid_ = -1;
     close(pipe_fds[0]);
     close(pipe_fds[1]);
-    throw std::runtime_error(fmt::format("fork: {}", std::strerror(errno)));
-  }
-  if (pid_ == 0) {
-    // Child: only async-signal-safe calls until exec.
-    if (die_with_parent) {
-      prctl(PR_SET_PDEATHSIG, SIGTERM);
-      if (getppid() != parent) _exit(127);
-    }
-    // Its own process group: a terminal's Ctrl-C goes to the whole foreground
-    // group, and must reach only hilstand, which stops the stand safely and
-    // then the simulator, not kill the simulated stand under a running stop.
-    setpgid(0, 0);
-    // A parent that takes its signals with sigwait blocks them; the simulator
-    // must see SIGTERM.
-    sigset_t none;
-    sigemptyset(&none);
-    sigprocmask(SIG_SETMASK, &none, nullptr);
-    dup2(pipe_fds[1], STDOUT_FILENO);
-    dup2(pipe_fds[1], STDERR_FILENO);
-    std::vector<char*> argv;
-    argv.push_back(const_cast<char*>(executable.c_str()));
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(executable.c_str(), argv.data());
-    const char msg[] = "hilstand-sim: exec failed\n";
-    (void)!write(STDERR_FILENO, msg, sizeof msg - 1);
-    _exit(127);
+    throw std::runtime_error(fmt::format("starting {}: {}", executable, std::strerror(spawned)));
   }
   close(pipe_fds[1]);
   stdout_fd_ = pipe_fds[0];

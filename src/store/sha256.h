@@ -1,7 +1,6 @@
 #pragma once
-// SHA-256 (FIPS 180-4), for the hash of the experiment file stored with each
-// run: SQLite 3.40 has no sha256() built in, and a hash this small is not worth
-// another library dependency.
+// SHA-256 of the experiment and campaign files stored with each run (SQLite
+// 3.40 has no sha256() built in), computed by OpenSSL's libcrypto.
 
 #include <string>
 #include <string_view>

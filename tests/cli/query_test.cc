@@ -65,12 +65,31 @@ Measured measure(const std::vector<std::string>& args, const std::string& out_pa
   std::vector<char*> c;
   for (auto& a : argv) c.push_back(a.data());
   c.push_back(nullptr);
+  std::vector<std::string> env;
+  for (char** e = environ; *e; ++e) env.emplace_back(*e);
+#ifdef __SANITIZE_ADDRESS__
+  // ASan keeps freed blocks in a quarantine (256 MB by default) before reusing
+  // them, so a streaming loop's peak would be the quarantine's: measure
+  // without it.
+  const std::string no_quarantine = "quarantine_size_mb=0:thread_local_quarantine_size_kb=0";
+  bool found = false;
+  for (auto& e : env) {
+    if (e.rfind("ASAN_OPTIONS=", 0) == 0) {
+      e += ":" + no_quarantine;
+      found = true;
+    }
+  }
+  if (!found) env.push_back("ASAN_OPTIONS=" + no_quarantine);
+#endif
+  std::vector<char*> envp;
+  for (auto& e : env) envp.push_back(e.data());
+  envp.push_back(nullptr);
   const pid_t pid = ::fork();
   if (pid == 0) {
     const int fd = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd >= 0) ::dup2(fd, STDOUT_FILENO);
     ::alarm(300);  // bounded: killed if it never ends
-    ::execv(c[0], c.data());
+    ::execve(c[0], c.data(), envp.data());
     ::_exit(127);
   }
   Measured m;

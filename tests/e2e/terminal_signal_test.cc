@@ -2,8 +2,12 @@
 // and the hilstand-sim it started. The simulated stand must not die under the
 // stop (that left every Ctrl-C'd simulated run `unsafe_stop`): the simulator
 // runs in its own process group, and hilstand stops it after the stand is safe.
+// And a controller killed outright (SIGKILL: no stop at all) leaves no
+// simulator behind.
 
 #include <gmock/gmock.h>
+
+#include "support/proc_stat.h"
 
 #include "e2e_fixture.h"
 
@@ -11,6 +15,9 @@ namespace hilstand::e2e {
 namespace {
 
 using ::testing::HasSubstr;
+
+using testing_support::children_named;
+using testing_support::has_exited;
 
 TEST(TerminalSignal, CtrlCToTheWholeForegroundGroupAbortsASimulatedRunSafely) {
   TempDir dir;
@@ -39,6 +46,28 @@ TEST(TerminalSignal, CtrlCToTheWholeForegroundGroupAbortsASimulatedRunSafely) {
   EXPECT_EQ(all[0].outcome, "aborted") << all[0].reason;
   EXPECT_THAT(all[0].reason, HasSubstr("operator stop"));
   EXPECT_THAT(all[0].reason, ::testing::Not(HasSubstr("UNSAFE")));
+  ::unsetenv("HILSTAND_STATE_DIR");
+}
+
+TEST(ControllerKilled, TheSimulatorItStartedExitsToo) {
+  TempDir dir;
+  ::setenv("HILSTAND_STATE_DIR", dir.file("state").c_str(), 1);
+  auto run = start_hilstand_run(dir, source("experiments/paper-nominal.toml"), dir.file("results.db"),
+                                {"--real-time", "--quiet"});
+  std::vector<pid_t> sims;
+  for (const auto deadline = Clock::now() + 30s; sims.empty() && Clock::now() < deadline;) {
+    sims = children_named(run->pid(), "hilstand-sim");
+    if (sims.empty()) std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_EQ(sims.size(), 1u) << run->output();
+  run->signal(SIGKILL);
+  EXPECT_EQ(run->wait(10s), -SIGKILL);
+  bool gone = false;
+  for (const auto deadline = Clock::now() + 20s; !(gone = has_exited(sims[0])) && Clock::now() < deadline;) {
+    std::this_thread::sleep_for(20ms);
+  }
+  EXPECT_TRUE(gone) << "hilstand-sim " << sims[0] << " outlived the controller that started it";
+  if (!gone) ::kill(sims[0], SIGKILL);
   ::unsetenv("HILSTAND_STATE_DIR");
 }
 

@@ -3,11 +3,15 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <thread>
 
 #include "sim_fixture.h"
+#include "support/proc_stat.h"
 
 namespace hilstand::simtest {
 namespace {
@@ -353,6 +357,43 @@ TEST(SimRig, AdvanceIsRefusedInRealTime) {
 TEST(SimRig, ExitsCleanlyOnSigterm) {
   auto sim = start_sim(stand_rig());
   EXPECT_EQ(sim->stop(), 0);
+}
+
+// SimProcess asks for the simulator to get SIGTERM when its parent dies
+// (hilstand-sim --parent-pid). A simulator serving nobody writes nothing, so
+// only that request can end it here.
+TEST(SimRig, ExitsWhenTheProcessThatStartedItIsKilled) {
+  int fds[2];
+  ASSERT_EQ(::pipe(fds), 0);
+  const pid_t starter = ::fork();
+  ASSERT_GE(starter, 0);
+  if (starter == 0) {
+    ::close(fds[0]);
+    pid_t sim_pid = -1;
+    try {
+      SimProcess sim(sim_binary(), {"--rig", stand_rig(), "--listen", "127.0.0.1:0"});
+      sim_pid = sim.pid();
+      (void)!::write(fds[1], &sim_pid, sizeof sim_pid);
+      for (;;) ::pause();  // until killed
+    } catch (...) {
+      (void)!::write(fds[1], &sim_pid, sizeof sim_pid);
+      ::_exit(1);
+    }
+  }
+  ::close(fds[1]);
+  pid_t sim_pid = -1;
+  ASSERT_EQ(::read(fds[0], &sim_pid, sizeof sim_pid), static_cast<ssize_t>(sizeof sim_pid));
+  ::close(fds[0]);
+  ASSERT_GT(sim_pid, 0) << "the starter could not start hilstand-sim";
+  ::kill(starter, SIGKILL);
+  ::waitpid(starter, nullptr, 0);
+  bool gone = false;
+  for (const auto deadline = std::chrono::steady_clock::now() + 20s;
+       !(gone = testing_support::has_exited(sim_pid)) && std::chrono::steady_clock::now() < deadline;) {
+    std::this_thread::sleep_for(20ms);
+  }
+  EXPECT_TRUE(gone) << "hilstand-sim " << sim_pid << " outlived the process that started it";
+  if (!gone) ::kill(sim_pid, SIGKILL);
 }
 
 TEST(SimRig, ABadRigFileIsReportedWithFileLineAndColumn) {

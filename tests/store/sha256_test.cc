@@ -1,4 +1,4 @@
-// SHA-256 against the FIPS 180-4 examples and the padding boundaries (55, 56
+// SHA-256 (libcrypto) against the FIPS 180-4 examples and the padding boundaries (55, 56
 // and 64 bytes), reference digests from Python's hashlib.
 
 #include "store/sha256.h"

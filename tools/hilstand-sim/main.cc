@@ -8,7 +8,9 @@
 // Exits 0 on SIGINT or SIGTERM, 2 on a bad rig file or argument.
 
 #include <fcntl.h>
+#include <signal.h>
 #include <stdlib.h>
+#include <sys/prctl.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -442,8 +444,17 @@ int main(int argc, char** argv) {
   app.add_flag("--virtual-time", a.virtual_time,
                "Physics advances only when a client asks (hilstand.sim Advance_s), not with the wall clock");
   auto* seed_opt = app.add_option("--seed", seed, "Noise seed (overrides the rig file's)");
+  pid_t parent_pid = 0;
+  app.add_option("--parent-pid", parent_pid,
+                 "Exit when the process PID dies (SIGTERM from the kernel); hilstand passes its own when it "
+                 "starts the simulator")
+      ->check(CLI::PositiveNumber);
   try {
     app.parse(argc, argv);
+    if (parent_pid > 0) {
+      ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+      if (::getppid() != parent_pid) return 1;  // it died before the request was made
+    }
     if (*seed_opt) a.seed = seed;
     return run(a);
   } catch (const CLI::ParseError& e) {
