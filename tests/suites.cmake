@@ -1,3 +1,4 @@
+hilstand_test_suite(common_tests DIR common DEPS hilstand_common)
 hilstand_test_suite(model_tests DIR model DEPS hilstand_model)
 hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
 hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport)

@@ -26,6 +26,8 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
                        std::chrono::milliseconds ready_timeout, bool die_with_parent) {
   int pipe_fds[2];
   if (pipe2(pipe_fds, O_CLOEXEC) != 0) throw std::runtime_error(fmt::format("pipe: {}", std::strerror(errno)));
+  UniqueFd read_end(pipe_fds[0]);
+  UniqueFd write_end(pipe_fds[1]);
   // Everything the child needs is prepared here, in the parent: posix_spawn
   // runs no code of ours between the fork and the exec.
   std::vector<std::string> all_args = args;
@@ -45,8 +47,8 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
   posix_spawn_file_actions_init(&actions);
   posix_spawnattr_init(&attributes);
   // The child's stdout and stderr are the pipe we read (dup2 clears O_CLOEXEC).
-  posix_spawn_file_actions_adddup2(&actions, pipe_fds[1], STDOUT_FILENO);
-  posix_spawn_file_actions_adddup2(&actions, pipe_fds[1], STDERR_FILENO);
+  posix_spawn_file_actions_adddup2(&actions, write_end.get(), STDOUT_FILENO);
+  posix_spawn_file_actions_adddup2(&actions, write_end.get(), STDERR_FILENO);
   // Its own process group: a terminal's Ctrl-C goes to the whole foreground
   // group, and must reach only hilstand, which stops the stand safely and then
   // the simulator, not kill the simulated stand under a running stop.
@@ -67,12 +69,10 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
   posix_spawnattr_destroy(&attributes);
   if (spawned != 0) {
     pid_ = -1;
-    close(pipe_fds[0]);
-    close(pipe_fds[1]);
     throw std::runtime_error(fmt::format("starting {}: {}", executable, std::strerror(spawned)));
   }
-  close(pipe_fds[1]);
-  stdout_fd_ = pipe_fds[0];
+  write_end.reset();  // the child's copies remain: the pipe ends when the child does
+  stdout_fd_ = std::move(read_end);
 
   std::string output, line;
   const auto deadline = std::chrono::steady_clock::now() + ready_timeout;
@@ -80,10 +80,10 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
   while (!ready) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) break;
-    pollfd pfd{stdout_fd_, POLLIN, 0};
+    pollfd pfd{stdout_fd_.get(), POLLIN, 0};
     if (poll(&pfd, 1, static_cast<int>(left.count())) <= 0) continue;
     char buffer[512];
-    const ssize_t n = read(stdout_fd_, buffer, sizeof buffer);
+    const ssize_t n = read(stdout_fd_.get(), buffer, sizeof buffer);
     if (n <= 0) break;  // the child closed its output: it has exited
     for (ssize_t i = 0; i < n; ++i) {
       const char c = buffer[i];
@@ -103,7 +103,7 @@ SimProcess::SimProcess(const std::string& executable, const std::vector<std::str
     throw std::runtime_error(fmt::format("{} did not become ready within {} ms (exit status {}); it printed:\n{}",
                                          executable, ready_timeout.count(), status, output));
   }
-  drain_ = std::thread([fd = stdout_fd_] {
+  drain_ = std::thread([fd = stdout_fd_.get()] {
     char buffer[4096];
     while (read(fd, buffer, sizeof buffer) > 0) {
     }
@@ -138,10 +138,7 @@ int SimProcess::stop(std::chrono::milliseconds grace) {
     }
   }
   if (drain_.joinable()) drain_.join();  // the pipe closes when the child is gone
-  if (stdout_fd_ >= 0) {
-    close(stdout_fd_);
-    stdout_fd_ = -1;
-  }
+  stdout_fd_.reset();
   return exit_status_;
 }
 

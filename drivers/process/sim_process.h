@@ -13,6 +13,8 @@
 #include <thread>
 #include <vector>
 
+#include "common/unique_fd.h"
+
 namespace hilstand {
 
 class SimProcess {
@@ -40,7 +42,7 @@ class SimProcess {
 
  private:
   pid_t pid_ = -1;
-  int stdout_fd_ = -1;
+  UniqueFd stdout_fd_;  // the child's stdout and stderr; drained by drain_ once it is ready
   Addresses addresses_;
   std::thread drain_;  // keeps reading the child's output so it never blocks on a full pipe
   int exit_status_ = 0;

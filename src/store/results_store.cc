@@ -129,11 +129,9 @@ bool writer_active(const std::string& db_path) {
   if (::stat(db_path.c_str(), &st) != 0) return false;
   if (const auto found = writer_lock_in_proc_locks(st.st_ino)) return *found;
   // No /proc: ask the kernel on a descriptor of our own (see above for why this is the fallback).
-  const int fd = ::open(db_path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return false;
-  const bool active = lock_held_elsewhere(fd);
-  ::close(fd);
-  return active;
+  const UniqueFd fd(::open(db_path.c_str(), O_RDONLY | O_CLOEXEC));
+  if (!fd) return false;
+  return lock_held_elsewhere(fd.get());
 }
 
 std::string creation_temp_prefix(const std::string& db_path) {
@@ -242,11 +240,10 @@ namespace {
 std::string errno_text(int err) { return std::strerror(err); }
 
 // Takes the writer lock on `fd`, a descriptor of the database file.
-void lock_or_throw(int fd, const std::string& db_path) {
+void lock_or_throw(const UniqueFd& fd, const std::string& db_path) {
   struct flock lock = writer_lock_range(F_WRLCK);
-  if (::fcntl(fd, F_OFD_SETLK, &lock) == 0) return;
+  if (::fcntl(fd.get(), F_OFD_SETLK, &lock) == 0) return;
   const int err = errno;
-  ::close(fd);
   if (err == EAGAIN || err == EACCES) {
     throw StoreError(db_path, "taking the writer lock", 0,
                      "another hilstand process is writing to this database (through this path or another name "
@@ -277,12 +274,12 @@ void remove_stale_creations(const std::string& db_path) {
 // committed and synced, then moves it into place without replacing anything.
 // A reader sees no file or a complete one, whenever the process is killed.
 // Returns a descriptor of the new file holding the writer lock (taken before
-// the file has its name, so no other writer can slip in), or -1 when another
-// process created the file first.
-int create_database(const std::string& db_path) {
+// the file has its name, so no other writer can slip in), or none when
+// another process created the file first.
+UniqueFd create_database(const std::string& db_path) {
   std::string temp = creation_temp_prefix(db_path) + "XXXXXX";
-  const int fd = ::mkostemp(temp.data(), O_CLOEXEC);
-  if (fd < 0) {
+  UniqueFd fd(::mkostemp(temp.data(), O_CLOEXEC));
+  if (!fd) {
     throw StoreError(db_path, "creating the database", 0,
                      fmt::format("cannot create {}: {} (check that the directory exists and is writable)", temp,
                                  errno_text(errno)));
@@ -290,19 +287,19 @@ int create_database(const std::string& db_path) {
   auto discard = [&] {
     ::unlink((temp + "-journal").c_str());
     ::unlink(temp.c_str());
-    ::close(fd);
+    fd.reset();
   };
   try {
-    ::fchmod(fd, 0644);  // as SQLite would create it (mkstemp gives 0600)
+    ::fchmod(fd.get(), 0644);  // as SQLite would create it (mkstemp gives 0600)
     struct flock lock = writer_lock_range(F_WRLCK);
-    if (::fcntl(fd, F_OFD_SETLK, &lock) != 0) {
+    if (::fcntl(fd.get(), F_OFD_SETLK, &lock) != 0) {
       throw StoreError(db_path, "creating the database", 0, "locking " + temp + ": " + errno_text(errno));
     }
     {
       Database db(temp, OpenMode::kReadWrite);
       check_and_migrate(db, true);
     }
-    if (::fsync(fd) != 0) {
+    if (::fsync(fd.get()) != 0) {
       throw StoreError(db_path, "creating the database", 0, "syncing " + temp + ": " + errno_text(errno));
     }
     bool published = ::renameat2(AT_FDCWD, temp.c_str(), AT_FDCWD, db_path.c_str(), RENAME_NOREPLACE) == 0;
@@ -315,7 +312,7 @@ int create_database(const std::string& db_path) {
       const int err = errno;
       if (err == EEXIST) {
         discard();
-        return -1;
+        return {};
       }
       throw StoreError(db_path, "creating the database", 0,
                        fmt::format("moving {} into place: {}", temp, errno_text(err)));
@@ -326,21 +323,18 @@ int create_database(const std::string& db_path) {
   }
   // The new name is durable once the directory is synced.
   const std::filesystem::path parent = std::filesystem::path(db_path).parent_path();
-  const int dir = ::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dir >= 0) {
-    ::fsync(dir);
-    ::close(dir);
-  }
+  const UniqueFd dir(::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
+  if (dir) ::fsync(dir.get());
   return fd;
 }
 
 // Opens `db_path` and takes the writer lock on it, creating the database
 // first when there is no file. `created` says whether this call created it.
-int take_writer_lock(const std::string& db_path, bool& created) {
+UniqueFd take_writer_lock(const std::string& db_path, bool& created) {
   remove_stale_creations(db_path);
   for (int attempt = 0; attempt < 3; ++attempt) {
-    const int fd = ::open(db_path.c_str(), O_RDWR | O_CLOEXEC);
-    if (fd >= 0) {
+    UniqueFd fd(::open(db_path.c_str(), O_RDWR | O_CLOEXEC));
+    if (fd) {
       lock_or_throw(fd, db_path);
       return fd;
     }
@@ -353,8 +347,8 @@ int take_writer_lock(const std::string& db_path, bool& created) {
       throw StoreError(db_path, "opening for writing", 0,
                        "the path is a symlink to a missing file; point it at a database or remove it");
     }
-    const int created_fd = create_database(db_path);
-    if (created_fd >= 0) {
+    UniqueFd created_fd = create_database(db_path);
+    if (created_fd) {
       created = true;
       return created_fd;
     }
@@ -414,8 +408,7 @@ ResultsStore::ResultsStore(std::string path, StoreOptions options) : options_(op
   } catch (...) {
     buffer_.reset();
     db_.reset();
-    ::close(lock_fd_);
-    throw;
+    throw;  // lock_fd_ closes with this half-built store: the writer lock is released
   }
 }
 
@@ -427,7 +420,7 @@ ResultsStore::~ResultsStore() {
   }
   buffer_.reset();
   db_.reset();
-  ::close(lock_fd_);  // releases the writer lock
+  lock_fd_.reset();  // releases the writer lock, after the database is closed
 }
 
 void ResultsStore::record_failure(const StoreError& e) {

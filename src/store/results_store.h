@@ -22,6 +22,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "common/unique_fd.h"
 #include "store/records.h"
 #include "store/sqlite.h"
 
@@ -118,7 +119,7 @@ class ResultsStore {
   void record_failure(const StoreError& e);
 
   StoreOptions options_;
-  int lock_fd_ = -1;
+  UniqueFd lock_fd_;  // holds the writer lock (an OFD lock) while open
   std::unique_ptr<Database> db_;
   OpenReport report_;
   std::unique_ptr<Buffer> buffer_;

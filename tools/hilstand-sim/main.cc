@@ -28,6 +28,7 @@
 #include <string>
 
 #include "common/error.h"
+#include "common/unique_fd.h"
 #include "macnet/codec.h"
 #include "sim/macnet_service.h"
 #include "sim/relay_service.h"
@@ -35,6 +36,7 @@
 
 namespace asio = boost::asio;
 using asio::ip::tcp;
+using hilstand::UniqueFd;
 using hilstand::sim::FaultTarget;
 using hilstand::sim::WallClock;
 
@@ -70,24 +72,24 @@ HostPort parse_host_port(const std::string& s, const char* option) {
 // simulator keeps a slave descriptor open itself, so a client closing and
 // reopening the device does not hang the master up.
 struct Pty {
-  int master = -1;
-  int slave_keepalive = -1;
+  UniqueFd master;
+  UniqueFd slave_keepalive;
   std::string path;
 };
 
 Pty open_pty() {
   Pty p;
-  p.master = posix_openpt(O_RDWR | O_NOCTTY);
-  if (p.master < 0 || grantpt(p.master) != 0 || unlockpt(p.master) != 0) {
+  p.master.reset(posix_openpt(O_RDWR | O_NOCTTY));
+  if (!p.master || grantpt(p.master.get()) != 0 || unlockpt(p.master.get()) != 0) {
     throw std::runtime_error("cannot create a pseudo-terminal (posix_openpt)");
   }
-  p.path = ptsname(p.master);
-  p.slave_keepalive = ::open(p.path.c_str(), O_RDWR | O_NOCTTY);
-  if (p.slave_keepalive < 0) throw std::runtime_error(fmt::format("cannot open {}", p.path));
+  p.path = ptsname(p.master.get());
+  p.slave_keepalive.reset(::open(p.path.c_str(), O_RDWR | O_NOCTTY));
+  if (!p.slave_keepalive) throw std::runtime_error(fmt::format("cannot open {}", p.path));
   termios t{};
-  tcgetattr(p.slave_keepalive, &t);
+  tcgetattr(p.slave_keepalive.get(), &t);
   cfmakeraw(&t);  // bytes pass unchanged: no echo, no CR/LF translation
-  tcsetattr(p.slave_keepalive, TCSANOW, &t);
+  tcsetattr(p.slave_keepalive.get(), TCSANOW, &t);
   return p;
 }
 
@@ -200,9 +202,9 @@ class Simulator {
 
   void serve_cycler_pty() {
     Pty p = open_pty();
-    keepalive_fds_.push_back(p.slave_keepalive);
+    keepalive_fds_.push_back(std::move(p.slave_keepalive));
     fmt::print("cycler serial://{}\n", p.path);
-    add_cycler_link(std::make_shared<CyclerLink>(*this, asio::posix::stream_descriptor(io_, p.master), true));
+    add_cycler_link(std::make_shared<CyclerLink>(*this, asio::posix::stream_descriptor(io_, p.master.release()), true));
   }
 
   void listen_relay(const HostPort& hp) {
@@ -214,19 +216,15 @@ class Simulator {
 
   void serve_relay_pty() {
     Pty p = open_pty();
-    keepalive_fds_.push_back(p.slave_keepalive);
+    keepalive_fds_.push_back(std::move(p.slave_keepalive));
     fmt::print("relay serial://{}\n", p.path);
-    auto pty = std::make_shared<asio::posix::stream_descriptor>(io_, p.master);
+    auto pty = std::make_shared<asio::posix::stream_descriptor>(io_, p.master.release());
     read_relay(pty, std::make_shared<std::array<char, 256>>());
   }
 
   void start_ticking() {
     start_ = WallClock::now();
     tick();
-  }
-
-  ~Simulator() {
-    for (int fd : keepalive_fds_) ::close(fd);
   }
 
  private:
@@ -286,7 +284,7 @@ class Simulator {
   std::shared_ptr<tcp::acceptor> cycler_acceptor_;
   tcp::endpoint cycler_endpoint_;
   std::vector<std::weak_ptr<tcp::socket>> relay_sockets_;
-  std::vector<int> keepalive_fds_;
+  std::vector<UniqueFd> keepalive_fds_;  // closed with the simulator
 };
 
 template <class Stream>
