@@ -1,12 +1,11 @@
 #pragma once
-// The parasitic load: something that puts a chosen resistance across the
+// The relay bank: N relays, each switching a fixed resistor across the
 // battery string (paper Section 7: resistors switched across the packs to
-// emulate a parasitic drain). Two kinds of device can play the role:
-//   - RelayBank (here): N relays, each switching a fixed resistor in parallel;
-//   - an SCPI electronic load in constant-resistance mode (later): it would
-//     implement ParasiticLoad with "FUNC RES" / "RES <ohm>" / "INP ON|OFF" over
-//     the same ByteStream (TCP port 5025 or serial), open_all() = "INP OFF".
-// Callers hold a ParasiticLoad and never know which.
+// emulate a parasitic drain). It is a device driver; the role the runner
+// sees is hilstand::ParasiticLoad (src/runner/stand.h), which
+// drivers/stand/RelayParasiticLoad implements over this class. Another device
+// (an SCPI electronic load in constant-resistance mode) would get its own
+// driver and its own adapter to that role.
 
 #include <limits>
 #include <memory>
@@ -14,12 +13,11 @@
 #include <string>
 #include <vector>
 
+#include "common/open_circuit.h"
 #include "relay/relay_codec.h"
 #include "transport/byte_stream.h"
 
 namespace hilstand::relay {
-
-inline constexpr double kOpenCircuitOhm = std::numeric_limits<double>::infinity();
 
 enum class LoadStatus {
   kOk,
@@ -32,18 +30,6 @@ struct LoadResult {
   double resistance_ohm = kOpenCircuitOhm;  // what is across the string now (as commanded)
   std::string message;
   bool ok() const { return status == LoadStatus::kOk; }
-};
-
-class ParasiticLoad {
- public:
-  virtual ~ParasiticLoad() = default;
-  // Puts resistance_ohm across the string (kOpenCircuitOhm: nothing).
-  virtual LoadResult set_resistance(double resistance_ohm) = 0;
-  // Disconnects every resistor. Safe to call at any time, also after a failure.
-  virtual LoadResult open_all() = 0;
-  // The resistance as last commanded successfully (kOpenCircuitOhm when open
-  // or unknown-and-reopened).
-  virtual double resistance_ohm() const = 0;
 };
 
 struct RelayChannelConfig {
@@ -79,10 +65,10 @@ struct RelayBankOptions {
 // A relay board speaking the A0-framing over a ByteStream. Break before make:
 // relays to open are opened before new ones close, so the string never sees
 // less resistance than either the old or the new setting.
-class RelayBank final : public ParasiticLoad {
+class RelayBank final {
  public:
   RelayBank(std::unique_ptr<transport::ByteStream> stream, RelayBankConfig config, RelayBankOptions options = {});
-  ~RelayBank() override;  // opens every relay (best effort) and closes the link
+  ~RelayBank();  // opens every relay (best effort) and closes the link
   RelayBank(const RelayBank&) = delete;
   RelayBank& operator=(const RelayBank&) = delete;
 
@@ -92,9 +78,13 @@ class RelayBank final : public ParasiticLoad {
   void close();
   bool is_open() const { return stream_->is_open(); }
 
-  LoadResult set_resistance(double resistance_ohm) override;
-  LoadResult open_all() override;
-  double resistance_ohm() const override { return commanded_.resistance_ohm; }
+  // Puts resistance_ohm across the string (kOpenCircuitOhm: nothing).
+  LoadResult set_resistance(double resistance_ohm);
+  // Disconnects every resistor. Safe to call at any time, also after a failure.
+  LoadResult open_all();
+  // The resistance as last commanded successfully (kOpenCircuitOhm when open
+  // or unknown-and-reopened).
+  double resistance_ohm() const { return commanded_.resistance_ohm; }
   const std::vector<int>& closed_channels() const { return commanded_.channels; }
 
   struct Counters {

@@ -13,6 +13,11 @@ bool link_problem(macnet::CallStatus s) {
   return s == macnet::CallStatus::kTimeout || s == macnet::CallStatus::kLinkDown;
 }
 
+constexpr int kStatActive = 2;  // (4,7) Stat of a channel running its test
+
+// RF2 end codes that mean the cycler's own voltage limits ended the test.
+bool is_voltage_end(int rf2) { return rf2 == 133 || rf2 == 157 || rf2 == 197 || rf2 == 253; }
+
 const char* stat_name(int stat) {
   switch (stat) {
     case 0: return "available";
@@ -57,7 +62,7 @@ void MacNetCycler::make_channel_idle() {
   if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
   if (ch.value.stat == 0) return;
   std::string done;
-  if (ch.value.stat == 2) {
+  if (ch.value.stat == kStatActive) {
     const auto s = client_.suspend(channel_);
     // Result 2: it ended between the reading and the suspend; the reset follows.
     if (!s.ok() && !(s.status == macnet::CallStatus::kRejected && s.result_code == 2)) {
@@ -124,15 +129,16 @@ void MacNetCycler::program_limits(const CyclerLimits& limits) {
   }
 }
 
-void MacNetCycler::start_direct(double current_a) {
-  if (started_) {
+DirectStart MacNetCycler::start_direct(double current_a) {
+  const bool again = started_;
+  if (again) {
     const auto ch = client_.channel_readings(channel_);
     if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
-    if (ch.value.stat == 2) return;  // still running: the next (6,8) carries on
+    if (ch.value.stat == kStatActive) return DirectStart::kStillRunning;  // the next (6,8) carries on
     if (ch.value.stat == 3) {
       const auto r = client_.resume(channel_);
       if (!r.ok()) fail("resume (6,4)", r.status, r.message);
-      return;
+      return DirectStart::kResumedFromSuspended;
     }
     // Ended meanwhile (a limit, or reset on the tester): start anew below.
   }
@@ -144,6 +150,7 @@ void MacNetCycler::start_direct(double current_a) {
   const auto r = client_.start_direct_mode(channel_, start);
   if (!r.ok()) fail("start direct mode (6,7)", r.status, r.message);
   started_ = true;
+  return again ? DirectStart::kRestarted : DirectStart::kStarted;
 }
 
 SetPointResult MacNetCycler::set_current(double current_a) {
@@ -189,9 +196,10 @@ StandReading MacNetCycler::read() {
   s.string_voltage_v = ch.value.voltage_v;
   s.pack_voltage_v.assign(aux.value.values.begin(), aux.value.values.begin() + static_cast<long>(packs_));
   s.battery_current_a = aux.value.values[packs_];
-  s.stat = ch.value.stat;
-  s.rf1 = ch.value.rf1;
-  s.rf2 = ch.value.rf2;
+  if (ch.value.stat != kStatActive) {
+    s.status = is_voltage_end(ch.value.rf2) ? ChannelStatus::kEndedAtVoltageLimit : ChannelStatus::kEnded;
+    s.status_detail = fmt::format("Stat {}, RF1 {}, RF2 {}", ch.value.stat, ch.value.rf1, ch.value.rf2);
+  }
   return s;
 }
 

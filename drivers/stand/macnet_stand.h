@@ -44,7 +44,7 @@ class MacNetCycler : public Cycler {
   // After a reconnect the channel may still run this test (Stat 2) or have
   // been suspended by its watchdog (Stat 3): it is continued, or resumed with
   // (6,4), since (6,7) refuses a channel in either state.
-  void start_direct(double current_a) override;
+  DirectStart start_direct(double current_a) override;
   SetPointResult set_current(double current_a) override;
   StandReading read() override;
   // Suspends (6,3), the immediate stop; then resets (6,5), so the test is
@@ -69,12 +69,12 @@ class MacNetCycler : public Cycler {
 
 class RelayParasiticLoad : public ParasiticLoad {
  public:
-  explicit RelayParasiticLoad(relay::ParasiticLoad& bank) : bank_(bank) {}
+  explicit RelayParasiticLoad(relay::RelayBank& bank) : bank_(bank) {}
   void connect(double resistance_ohm) override;
   void open_all() override;
 
  private:
-  relay::ParasiticLoad& bank_;
+  relay::RelayBank& bank_;
 };
 
 // Advances hilstand-sim's virtual clock by one tick per wait ("hilstand.sim"

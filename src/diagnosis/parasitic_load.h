@@ -9,6 +9,7 @@
 #include <optional>
 #include <vector>
 
+#include "common/open_circuit.h"
 #include "diagnosis/running_median.h"
 
 namespace hilstand {
@@ -58,7 +59,7 @@ struct DiagnosisInput {
 
 // One output per input sample.
 struct DiagnosisSample {
-  static constexpr double kOpen = std::numeric_limits<double>::infinity();
+  static constexpr double kOpen = kOpenCircuitOhm;
 
   double time_s = 0;
   double residual_a = 0;                   // r = i* - i_m*

@@ -7,13 +7,14 @@
 #include <limits>
 #include <vector>
 
+#include "common/open_circuit.h"
 #include "model/battery_model.h"
 
 namespace hilstand {
 
 class BatteryString {
  public:
-  static constexpr double kOpen = std::numeric_limits<double>::infinity();
+  static constexpr double kOpen = kOpenCircuitOhm;
 
   // One model per pack (packs differ in q_max and R_s); all start at soc0.
   explicit BatteryString(std::vector<BatteryParams> packs, double soc0 = 1.0);

@@ -9,10 +9,6 @@
 namespace hilstand {
 namespace {
 
-constexpr int kStatActive = 2;
-// RF2 end codes that mean the cycler's own voltage limits ended the test.
-bool is_voltage_end(int rf2) { return rf2 == 133 || rf2 == 157 || rf2 == 197 || rf2 == 253; }
-
 // An error from the recorder is kept apart from device errors: it decides
 // whether the run's data is complete.
 struct RecorderFailure : std::runtime_error {
@@ -95,8 +91,8 @@ std::string Runner::implausible(const RunPlan& plan, const StandReading& r, doub
 }
 
 double Runner::scheduled_resistance(const RunPlan& plan, double time_s) const {
-  // The last step that has started and not ended wins; 0 means all open.
-  double r = 0;
+  // The last step that has started and not ended wins; none: all open.
+  double r = kOpenCircuitOhm;
   for (const auto& step : plan.parasitic) {
     if (time_s + 1e-9 >= step.at_s && (!step.until_s || time_s + 1e-9 < *step.until_s)) r = step.resistance_ohm;
   }
@@ -112,7 +108,7 @@ void Runner::prepare(const RunPlan& plan) {
                                             info.aux_channels, aux_needed, plan.packs));
   }
   load_.open_all();
-  connected_ohm_ = 0;
+  connected_ohm_ = kOpenCircuitOhm;
   // The cycler's own limits sit just outside the software ones: it protects
   // the battery when the controller cannot.
   CyclerLimits limits;
@@ -157,7 +153,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
     try {
       const double wanted_ohm = scheduled_resistance(plan, now_s_);
       if (wanted_ohm != connected_ohm_) {
-        if (wanted_ohm == 0) {
+        if (is_open_circuit(wanted_ohm)) {
           load_.open_all();
         } else {
           energised_ = true;
@@ -165,7 +161,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         }
         balance_misses_ = 0;
         record_event(now_s_, EventKind::kRelaySwitch,
-                     wanted_ohm == 0 ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
+                     is_open_circuit(wanted_ohm) ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
         connected_ohm_ = wanted_ohm;
       }
       setpoint_a = plan.profile.value_at(t0 + now_s_);
@@ -206,8 +202,8 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       sample.string_voltage_v = reading.string_voltage_v;
       if (!reading.pack_voltage_v.empty()) sample.pack1_voltage_v = reading.pack_voltage_v[0];
       if (reading.pack_voltage_v.size() > 1) sample.pack2_voltage_v = reading.pack_voltage_v[1];
-      sample.relay_closed = connected_ohm_ != 0;
-      if (connected_ohm_ != 0) sample.parasitic_resistance_ohm = connected_ohm_;
+      sample.relay_closed = !is_open_circuit(connected_ohm_);
+      if (sample.relay_closed) sample.parasitic_resistance_ohm = connected_ohm_;
       try {
         recorder_.sample(sample);
       } catch (const std::exception& e) {
@@ -216,12 +212,12 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       if (std::string why = implausible(plan, reading, sample.time_s); !why.empty()) return fail(sample.time_s, why);
       apply(analysis_.on_sample(sample));
 
-      if (reading.stat != kStatActive) {
-        const bool voltage = is_voltage_end(reading.rf2);
+      if (reading.status != ChannelStatus::kRunning) {
+        const bool voltage = reading.status == ChannelStatus::kEndedAtVoltageLimit;
         result.outcome = voltage ? RunOutcome::kCompleted : RunOutcome::kFailed;
         result.reached_cutoff = voltage;
-        result.reason = fmt::format("the cycler ended the test at {:.1f} s (Stat {}, RF1 {}, RF2 {}{})", sample.time_s,
-                                    reading.stat, reading.rf1, reading.rf2, voltage ? ": voltage limit" : "");
+        result.reason = fmt::format("the cycler ended the test at {:.1f} s ({}{})", sample.time_s,
+                                    reading.status_detail, voltage ? ": voltage limit" : "");
         record_event(sample.time_s, voltage ? EventKind::kCutoff : EventKind::kError, result.reason);
         return;
       }
@@ -245,7 +241,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       // The relays, by current balance (the board answers nothing): the residual
       // must be what the connected resistance draws, V / R, or 0 when all is open.
       const double residual_a = reading.battery_current_a - reading.cycler_current_a;
-      const double expected_a = connected_ohm_ != 0 ? reading.string_voltage_v / connected_ohm_ : 0.0;
+      const double expected_a = is_open_circuit(connected_ohm_) ? 0.0 : reading.string_voltage_v / connected_ohm_;
       const double balance_tol_a = ps.balance_tolerance_a + ps.balance_tolerance_fraction * std::abs(expected_a);
       balance_misses_ = std::abs(residual_a - expected_a) > balance_tol_a ? balance_misses_ + 1 : 0;
       if (balance_misses_ >= ps.balance_debounce_samples) {
@@ -253,7 +249,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
                     fmt::format("current balance off at {:.1f} s: battery minus cycler current is {:.2f} A for {} "
                                 "readings, expected {:.2f} A ({}); {}",
                                 sample.time_s, residual_a, balance_misses_, expected_a,
-                                connected_ohm_ != 0 ? fmt::format("{:g} ohm connected at {:.2f} V", connected_ohm_,
+                                !is_open_circuit(connected_ohm_) ? fmt::format("{:g} ohm connected at {:.2f} V", connected_ohm_,
                                                                   reading.string_voltage_v)
                                                     : std::string("all relays open"),
                                 residual_a > expected_a ? "a resistor we did not connect is across the string (a relay "
@@ -289,14 +285,15 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       if (!e.link_lost() || result.reconnects >= plan.max_reconnects) throw;
       record_event(now_s_, EventKind::kError, e.what());
       load_.open_all();  // relays fail open while the link is down
-      connected_ohm_ = 0;
+      connected_ohm_ = kOpenCircuitOhm;
       if (!cycler_.reconnect()) throw;
       ++result.reconnects;
-      cycler_.start_direct(setpoint_a);
+      const DirectStart found = cycler_.start_direct(setpoint_a);
       accepted_setpoint_a_ = setpoint_a;
       balance_misses_ = setpoint_misses_ = 0;
-      record_event(now_s_, EventKind::kReconnect, fmt::format("link re-established (reconnect {} of at most {}); resumed at {:.3f} A",
-                                                    result.reconnects, plan.max_reconnects, setpoint_a));
+      record_event(now_s_, EventKind::kReconnect,
+                   fmt::format("link re-established (reconnect {} of at most {}): {}; resumed at {:.3f} A",
+                               result.reconnects, plan.max_reconnects, describe(found), setpoint_a));
     }
   }
   result.outcome = RunOutcome::kCompleted;

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "common/open_circuit.h"
 #include "model/load_profile.h"
 #include "runner/records.h"
 #include "runner/run_state.h"
@@ -170,7 +171,7 @@ class Runner {
   RunStateMachine machine_;
   std::function<void(const Progress&)> progress_;
   double now_s_ = 0;
-  double connected_ohm_ = 0;
+  double connected_ohm_ = kOpenCircuitOhm;  // as last commanded
   double accepted_setpoint_a_ = 0;  // the last set point the cycler took
   long next_tick_ = 1;              // the pacer's next tick, also after the loop
   int balance_misses_ = 0;          // consecutive readings off the current balance

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace hilstand {
@@ -30,6 +31,15 @@ struct StandInfo {
   int aux_channels = 0;
 };
 
+// Whether the cycler is still running the channel's test. The device adapter
+// maps its protocol's status codes to this (drivers/stand for MacNet's Stat
+// and RF2); the runner knows no codes.
+enum class ChannelStatus {
+  kRunning,
+  kEndedAtVoltageLimit,  // the cycler's own voltage limit ended the test: a cut-off
+  kEnded,                // anything else (suspended, a fault, reset on the tester)
+};
+
 // One reading of the channel and its auxiliary inputs, as the stand measures it.
 struct StandReading {
   double test_time_s = 0;           // the cycler's own clock
@@ -37,7 +47,8 @@ struct StandReading {
   double string_voltage_v = 0;      // V*
   double battery_current_a = 0;     // i*: external sensor on the string (includes any parasitic current)
   std::vector<double> pack_voltage_v;  // one per pack, from the aux inputs
-  int stat = 0, rf1 = 0, rf2 = 0;   // MacNet status codes of the channel
+  ChannelStatus status = ChannelStatus::kRunning;
+  std::string status_detail;  // when not running, the device's own codes for why ("Stat 3, RF1 30, RF2 194")
 };
 
 // Limits the cycler enforces on its own, so the battery is protected even when
@@ -51,13 +62,28 @@ struct CyclerLimits {
 
 enum class SetPointResult { kOk, kTooFast, kRejected };
 
+// What start_direct found the channel doing, and so what it did: the first
+// start, or after a lost link a channel still running, one the cycler's
+// watchdog had suspended (resumed), or one that had ended (started anew).
+enum class DirectStart { kStarted, kStillRunning, kResumedFromSuspended, kRestarted };
+constexpr std::string_view describe(DirectStart s) {
+  switch (s) {
+    case DirectStart::kStarted: return "direct mode started";
+    case DirectStart::kStillRunning: return "the channel was still running";
+    case DirectStart::kResumedFromSuspended: return "the channel was suspended (the cycler's watchdog) and is resumed";
+    case DirectStart::kRestarted: return "the channel had ended; direct mode started anew";
+  }
+  return "?";
+}
+
 class Cycler {
  public:
   virtual ~Cycler() = default;
   virtual StandInfo identify() = 0;
   virtual void program_limits(const CyclerLimits& limits) = 0;
   // Enters direct mode sinking `current_a`; the cycler's watchdog runs from here on.
-  virtual void start_direct(double current_a) = 0;
+  // Called again after a reconnect, it carries on from whatever state the channel is in.
+  virtual DirectStart start_direct(double current_a) = 0;
   virtual SetPointResult set_current(double current_a) = 0;
   virtual StandReading read() = 0;
   // Stops the output (suspend). Must be safe to call in any state.
@@ -70,7 +96,8 @@ class Cycler {
 class ParasiticLoad {
  public:
   virtual ~ParasiticLoad() = default;
-  // Connects the channel(s) giving `resistance_ohm`; throws DeviceError when it cannot.
+  // Connects the channel(s) giving `resistance_ohm` (finite and positive; to
+  // open everything, open_all()); throws DeviceError when it cannot.
   virtual void connect(double resistance_ohm) = 0;
   // Disconnects everything. Must be safe to call in any state.
   virtual void open_all() = 0;

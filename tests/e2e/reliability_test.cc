@@ -133,8 +133,9 @@ TEST_F(Reliability, LinkDroppedAbortsSafelyByDefault) {
 
 // With --reconnect the same drop is survived: the run reconnects, resumes,
 // records that it did, and completes the profile with the load switched back.
+// `found`: what the reconnect event says of the channel when the link was back.
 void expect_reconnect_resumes(const TempDir& dir, SimStand& stand, const std::string& file,
-                              const std::string& db, double drop_s) {
+                              const std::string& db, double drop_s, const std::string& found) {
   auto run = start_hilstand_run(dir, file, db, {"--quiet", "--reconnect", "3"});
   macnet::ChannelReadings ch;
   ASSERT_TRUE(stand.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= 3.0; }, 15s, &ch));
@@ -149,7 +150,8 @@ void expect_reconnect_resumes(const TempDir& dir, SimStand& stand, const std::st
       "SELECT time_s, detail FROM events WHERE kind = 'reconnect' AND run_id = " + std::to_string(all[0].id));
   ASSERT_EQ(events.rows.size(), 1u);
   const double reconnect_s = std::get<double>(events.rows[0][0]);
-  EXPECT_THAT(std::get<std::string>(events.rows[0][1]), HasSubstr("resumed"));
+  EXPECT_THAT(std::get<std::string>(events.rows[0][1]), HasSubstr(found));
+  EXPECT_THAT(std::get<std::string>(events.rows[0][1]), HasSubstr("resumed at 15.000 A"));
   EXPECT_GT(reconnect_s, 2.5);
   // Current flowed again after the reconnect, through the load switched back in, to the end.
   EXPECT_NEAR(*all[0].duration_s, 8.0, 0.05);
@@ -164,7 +166,7 @@ TEST_F(Reliability, LinkDroppedWithReconnectResumesAndCompletes) {
   ExperimentSpec spec;
   spec.profile_path = constant_profile(dir_, 8, 15.0);
   spec.parasitic = {{1.0, 5.0}};
-  expect_reconnect_resumes(dir_, stand_, experiment(spec), db_, 0.3);
+  expect_reconnect_resumes(dir_, stand_, experiment(spec), db_, 0.3, "the channel was still running");
   expect_stand_safe();
 }
 
@@ -174,7 +176,8 @@ TEST_F(ShortWatchdog, LinkDroppedLongerThanTheWatchdogResumesTheSuspendedChannel
   ExperimentSpec spec;
   spec.profile_path = constant_profile(dir_, 8, 15.0);
   spec.parasitic = {{1.0, 5.0}};
-  expect_reconnect_resumes(dir_, stand_, experiment(spec), db_, 1.3);
+  expect_reconnect_resumes(dir_, stand_, experiment(spec), db_, 1.3,
+                           "the channel was suspended (the cycler's watchdog) and is resumed");
   expect_stand_safe();
 }
 

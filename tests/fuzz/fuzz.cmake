@@ -50,6 +50,10 @@ endfunction()
 
 # A module directory (e.g. src/model) as a static archive of clang objects, so a
 # fuzzer links the objects it uses and follows the module as others add files.
+# Several fuzzers link the same archive: one custom target (fuzz_lib_<name>)
+# builds it, and each fuzzer waits for that target, so parallel builds never
+# run the archive's rules twice at once (CMake's rule for an output that more
+# than one target uses).
 find_program(HILSTAND_AR NAMES llvm-ar-14 llvm-ar ar REQUIRED)
 function(_hilstand_fuzz_module dir out_var)
   string(REPLACE "/" "_" name ${dir})
@@ -70,8 +74,10 @@ function(_hilstand_fuzz_module dir out_var)
       DEPENDS ${objs}
       COMMENT "Archiving ${dir} for the fuzzers"
       VERBATIM)
+    add_custom_target(fuzz_lib_${name} DEPENDS ${lib})
   endif()
   set(${out_var} ${lib} PARENT_SCOPE)
+  set(${out_var}_target fuzz_lib_${name} PARENT_SCOPE)
 endfunction()
 
 # hilstand_fuzzer(NAME name CORPUS dir [SOURCES files...] [MODULES dirs...] [ARGS libFuzzer flags...])
@@ -91,9 +97,11 @@ function(hilstand_fuzzer)
     list(APPEND objs ${obj})
   endforeach()
   set(libs)
+  set(lib_targets)
   foreach(dir ${ARG_MODULES})
     _hilstand_fuzz_module(${dir} lib)
     list(APPEND libs ${lib})
+    list(APPEND lib_targets ${lib_target})
   endforeach()
   add_custom_command(
     OUTPUT ${bin}
@@ -103,6 +111,9 @@ function(hilstand_fuzzer)
     COMMENT "Linking the ${ARG_NAME} fuzzer"
     VERBATIM)
   add_custom_target(${ARG_NAME}_fuzz ALL DEPENDS ${bin})
+  if(lib_targets)
+    add_dependencies(${ARG_NAME}_fuzz ${lib_targets})
+  endif()
 
   # Bounded run: new inputs go to the build tree, seeds are read from the source tree.
   set(work ${PROJECT_BINARY_DIR}/fuzz-corpus/${ARG_CORPUS})

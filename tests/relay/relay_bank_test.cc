@@ -109,18 +109,17 @@ TEST(RelayBank, OpensEveryRelayOnConnectSwitchesBreakBeforeMakeAndOpensOnDestruc
   EXPECT_EQ(device.discarded_bytes(), 0u);
 }
 
-TEST(RelayBank, WorksThroughTheParasiticLoadInterface) {
+TEST(RelayBank, ConnectsOnDemandAndReportsOpenAsAnOpenCircuit) {
   PtyPair pty;
   RelayDecoder device;
   RelayBank relays(transport::make_stream(pty.uri()), bank(), fast());
-  ParasiticLoad& load = relays;
-  ASSERT_TRUE(load.set_resistance(10.0).ok());  // connects on demand, opening all first
+  ASSERT_TRUE(relays.set_resistance(10.0).ok());  // connects on demand, opening all first
   auto got = receive(pty.master(), device, 4);
   ASSERT_EQ(got.size(), 4u);
   EXPECT_FALSE(got[0].closed);
   EXPECT_TRUE(got[3].closed);
-  ASSERT_TRUE(load.open_all().ok());
-  EXPECT_EQ(load.resistance_ohm(), kOpenCircuitOhm);
+  ASSERT_TRUE(relays.open_all().ok());
+  EXPECT_EQ(relays.resistance_ohm(), kOpenCircuitOhm);
 }
 
 TEST(RelayBank, OverTcpAfterTheLinkDropsReconnectsAndOpensEveryRelay) {

@@ -30,7 +30,8 @@ struct FakeStand : Cycler, ParasiticLoad {
   int fail_read_at_tick = -1, lose_link_at_tick = -1, too_fast_at_tick = -1;
   int reads = 0;
   bool reconnect_works = true;
-  int stat = 2, rf2 = 128;
+  ChannelStatus status = ChannelStatus::kRunning;
+  std::string status_detail;
   // Misbehaviours, from a read count on (-1: never).
   bool relay_stuck = false;        // the bank takes commands and does nothing
   bool ignore_setpoints = false;   // (6,8) taken, output unchanged
@@ -43,10 +44,11 @@ struct FakeStand : Cycler, ParasiticLoad {
 
   StandInfo identify() override { return {"fake", 1, 3}; }
   void program_limits(const CyclerLimits& l) override { calls.push_back(fmt::format("limits {:.1f}", l.v_min_v)); }
-  void start_direct(double current_a) override {
+  DirectStart start_direct(double current_a) override {
     calls.push_back("start");
     output_on = true;
     setpoint_a = current_a;
+    return DirectStart::kStarted;
   }
   SetPointResult set_current(double current_a) override {
     if (reads == too_fast_at_tick) return SetPointResult::kTooFast;
@@ -73,8 +75,8 @@ struct FakeStand : Cycler, ParasiticLoad {
     r.battery_current_a = r.cycler_current_a + string.parasitic_current_a(R_p_ohm);
     r.pack_voltage_v = {string.pack_voltage_v(0), string.pack_voltage_v(1)};
     if (bad_pack1_from_read >= 0 && reads >= bad_pack1_from_read) r.pack_voltage_v[0] = bad_pack1_v;
-    r.stat = stat;
-    r.rf2 = rf2;
+    r.status = status;
+    r.status_detail = status_detail;
     return r;
   }
   void output_off() override {
@@ -276,11 +278,11 @@ TEST_F(RunnerTest, ThrottleRejectionIsCountedAndTheRunGoesOn) {
 }
 
 TEST_F(RunnerTest, CyclerEndingTheTestStopsTheRun) {
-  stand.stat = 3;  // suspended by its watchdog, say
-  stand.rf2 = 194;
+  stand.status = ChannelStatus::kEnded;  // suspended by its watchdog, say
+  stand.status_detail = "Stat 3, RF1 30, RF2 194";
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
-  EXPECT_THAT(r.reason, HasSubstr("RF2 194"));
+  EXPECT_THAT(r.reason, HasSubstr("(Stat 3, RF1 30, RF2 194)"));
   expect_left_safe();
 }
 
