@@ -40,10 +40,21 @@ endfunction()
 # One static library per module directory, so that a module and its tests build
 # without the rest of the tree.
 #   hilstand_module(NAME DIR dir [DEPS targets...])
+# The build enforces the layers: a module's headers are found only through its
+# own include root, build/modules/<name>/<dir> (a link to the source
+# directory), which only the modules that list it in DEPS inherit. A module
+# that includes a header of one it does not depend on fails to compile.
 function(hilstand_module name)
   cmake_parse_arguments(ARG "" "DIR" "DEPS" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*.cc)
-  set(dirs ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR}/drivers ${CMAKE_CURRENT_BINARY_DIR}/generated)
+  get_filename_component(leaf ${ARG_DIR} NAME)
+  set(root ${CMAKE_CURRENT_BINARY_DIR}/modules/${name})
+  file(MAKE_DIRECTORY ${root})
+  file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR} ${root}/${leaf} SYMBOLIC)
+  set(dirs ${root})
+  if(name STREQUAL "hilstand_common")
+    list(APPEND dirs ${CMAKE_CURRENT_BINARY_DIR}/generated)  # common/version.h
+  endif()
   if(NOT sources)  # headers only (or not written yet)
     add_library(${name} INTERFACE)
     target_include_directories(${name} INTERFACE ${dirs})
