@@ -60,7 +60,9 @@ struct SafetyLimits {
   std::chrono::milliseconds watchdog{0};  // the cycler's direct-mode watchdog
 };
 
-struct PrognoserSettings {
+// What the experiment asks of the prognoser; the prognoser's own PrognoserSettings
+// (src/prognosis/prognoser.h) is built from it and the battery files.
+struct PrognoserSpec {
   std::chrono::milliseconds prediction_interval{0};
   double load_bound_fraction = 0.3;  // the +-30 % demand bounds of Section 4.1
   double detection_threshold_a = 0;  // parasitic current that counts as a detection
@@ -86,7 +88,7 @@ struct Experiment {
   std::string flight_plan_path;
   std::vector<ParasiticEvent> parasitic;  // sorted by at_s, not overlapping
   SafetyLimits safety;
-  PrognoserSettings prognoser;
+  PrognoserSpec prognoser;
   Metadata metadata;
   std::string variation;  // set for a run a campaign derived from its base, e.g. "parasitic_resistance = 10 ohm"
 };
