@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <optional>
 #include <cstdlib>
 
 #include "e2e_fixture.h"
@@ -188,19 +189,37 @@ class SecondClient : public StateDir {
     ASSERT_TRUE(stand_.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= run_time_s; }, 15s, &ch))
         << "Stat " << ch.stat << ", TestTime " << ch.test_time_s;
   }
-  // Sends `sp` while hilstand runs (at most `limit`): a set point the cycler
-  // refuses as too soon after hilstand's (Result 3) is retried 5 ms later, so
-  // the other client's set points really drive the channel between ours,
-  // whatever the phase of its 100 ms cadence against hilstand's.
+  // Sends `sp` while hilstand runs (at most `limit`), contending for the
+  // channel's 100 ms set-point slots as a rival client would: the cycler takes
+  // one set point per 100 ms, whoever's comes first. The other client tries
+  // every millisecond from just before the next slot opens until it has the
+  // slot or hilstand has (a refusal, Result 3, a few ms into the slot), then
+  // waits for the slot after. Whatever the phase of hilstand's cadence, its
+  // set points then win a good share of the slots and drive the channel
+  // between ours, with a few calls per 100 ms, not a flood.
   void drive_while_running(Child& run, const macnet::SetPoint& sp, std::chrono::milliseconds limit) {
     macnet::ClientOptions o;
     o.reply_timeout = 1000ms;
     macnet::MacNetClient other(transport::make_stream(stand_.cycler_uri()), [] { return Clock::now(); }, o);
     ASSERT_EQ(other.connect().status, transport::IoStatus::kOk);
     const auto deadline = Clock::now() + limit;
+    std::optional<Clock::time_point> refused_since;  // the first refusal of this slot
     while (run.running() && Clock::now() < deadline) {
       const auto r = other.set_direct_output(0, sp);
-      std::this_thread::sleep_for(r.ok() ? 100ms : 5ms);
+      const auto now = Clock::now();
+      if (r.ok()) {
+        refused_since.reset();
+        std::this_thread::sleep_until(now + 98ms);  // just before our next slot opens
+      } else if (!refused_since) {
+        refused_since = now;
+        std::this_thread::sleep_for(1ms);
+      } else if (now - *refused_since < 12ms) {
+        std::this_thread::sleep_for(1ms);  // the slot may not have opened yet
+      } else {
+        const auto next_slot = *refused_since + 94ms;  // hilstand took this one
+        refused_since.reset();
+        std::this_thread::sleep_until(next_slot);
+      }
     }
   }
   std::string only_reason() {
