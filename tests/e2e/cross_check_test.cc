@@ -9,7 +9,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <optional>
 #include <cstdlib>
 
 #include "e2e_fixture.h"
@@ -203,22 +202,23 @@ class SecondClient : public StateDir {
     macnet::MacNetClient other(transport::make_stream(stand_.cycler_uri()), [] { return Clock::now(); }, o);
     ASSERT_EQ(other.connect().status, transport::IoStatus::kOk);
     const auto deadline = Clock::now() + limit;
-    std::optional<Clock::time_point> refused_since;  // the first refusal of this slot
+    bool refused = false;              // this slot has refused us
+    Clock::time_point refused_since;   // since then
     while (run.running() && Clock::now() < deadline) {
       const auto r = other.set_direct_output(0, sp);
       const auto now = Clock::now();
       if (r.ok()) {
-        refused_since.reset();
+        refused = false;
         std::this_thread::sleep_until(now + 98ms);  // just before our next slot opens
-      } else if (!refused_since) {
+      } else if (!refused) {
+        refused = true;
         refused_since = now;
         std::this_thread::sleep_for(1ms);
-      } else if (now - *refused_since < 12ms) {
+      } else if (now - refused_since < 12ms) {
         std::this_thread::sleep_for(1ms);  // the slot may not have opened yet
       } else {
-        const auto next_slot = *refused_since + 94ms;  // hilstand took this one
-        refused_since.reset();
-        std::this_thread::sleep_until(next_slot);
+        refused = false;  // hilstand took this one
+        std::this_thread::sleep_until(refused_since + 94ms);
       }
     }
   }
