@@ -13,8 +13,9 @@ hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 OpenSSL::Crypt
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_demand hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report
-hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model hilstand_store hilstand_prognosis)
-hilstand_module(hilstand_reanalysis DIR src/reanalysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_demand hilstand_model hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
+hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model hilstand_store)
+# The analysis of a run, live or offline (reprocess): the runner's LiveAnalysis role filled by the prognoser.
+hilstand_module(hilstand_analysis DIR src/analysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_experiments hilstand_demand hilstand_model hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 
 # Drivers (drivers/): byte streams, device protocols.
 hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threads::Threads hilstand_common fmt::fmt)
@@ -22,7 +23,7 @@ hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilst
 hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common fmt::fmt)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)
-hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_store hilstand_demand hilstand_reanalysis)
+hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_store hilstand_demand hilstand_analysis)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)
@@ -30,4 +31,4 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_stand)  # hilstand ru
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_macnet)  # hilstand probe
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experiments hilstand_model hilstand_estimation hilstand_report hilstand_demand)
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose
-target_link_libraries(hilstand_cli_deps INTERFACE hilstand_reanalysis)  # hilstand reprocess
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess

@@ -24,8 +24,8 @@ hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store 
 add_dependencies(report_tests hilstand hilstand-sim)  # browser_test reports a real `hilstand run` campaign
 hilstand_test_suite(cli_tests DIR cli DEPS)
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
-hilstand_test_suite(reanalysis_tests DIR reanalysis DEPS hilstand_reanalysis hilstand_store)
-add_dependencies(reanalysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
+hilstand_test_suite(analysis_tests DIR analysis DEPS hilstand_analysis hilstand_store)
+add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
 # SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound; the reliability
 # tests drive the same processes under the sanitizers.
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport

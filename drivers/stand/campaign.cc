@@ -7,15 +7,12 @@
 #include <cstdlib>
 #include <optional>
 
+#include "analysis/make_analysis.h"
 #include "common/error.h"
 #include "common/version.h"
 #include "macnet/client.h"
 #include "process/sim_process.h"
 #include "relay/relay_bank.h"
-#include "demand/flight_plan.h"
-#include "demand/power_demand.h"
-#include "reanalysis/analysis_settings.h"
-#include "runner/prognoser_analysis.h"
 #include "runner/store_recorder.h"
 #include "sim/rig_file.h"
 #include "stand/macnet_stand.h"
@@ -105,22 +102,13 @@ std::string lateness_summary(std::vector<double> lateness_ms) {
 }
 
 std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time) {
-  reanalysis::AnalysisSettings a;  // the same settings `hilstand reprocess` starts from
-  a.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
-  a.load_bound_fraction = e.prognoser.load_bound_fraction;
-  a.detection_threshold_a = e.prognoser.detection_threshold_a;
-  a.initial_soc = e.battery.initial_soc;
-  a.cutoff_v = e.safety.pack_min_voltage_v;
-  a.seed = e.seed;
-  const PowerDemand demand = reanalysis::string_demand(load_flight_plan(e.flight_plan_path), a.load_bound_fraction);
-  std::vector<BatteryParams> packs;
-  for (const auto& p : e.battery.packs) packs.push_back(p.params);
-  auto analysis =
-      std::make_unique<PrognoserAnalysis>(std::move(packs), demand, reanalysis::prognoser_settings(a), real_time);
+  const analysis::RunSettings settings = analysis::run_settings(e);  // what `hilstand reprocess` starts from
+  auto live = analysis::make_analysis(settings, analysis::inputs_from_experiment(e, settings),
+                                      real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline);
   if (const char* delay = std::getenv("HILSTAND_TEST_PREDICTION_DELAY_MS")) {
-    analysis->slow_predictions_for_tests(std::chrono::milliseconds(std::strtol(delay, nullptr, 10)));
+    live->slow_predictions_for_tests(std::chrono::milliseconds(std::strtol(delay, nullptr, 10)));
   }
-  return analysis;
+  return live;
 }
 
 store::StoreOptions run_store_options() {

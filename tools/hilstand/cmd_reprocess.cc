@@ -7,15 +7,15 @@
 #include <memory>
 
 #include "commands.h"
-#include "reanalysis/reprocess.h"
+#include "analysis/reprocess.h"
 
 namespace hilstand::cli {
 namespace {
 
 std::string seconds(const std::optional<double>& v) { return v ? fmt::format("{:.1f} s", *v) : std::string("never"); }
 
-int run_reprocess(const reanalysis::ReprocessRequest& request) {
-  const reanalysis::ReprocessResult r = reanalysis::reprocess_run(request);
+int run_reprocess(const analysis::ReprocessRequest& request) {
+  const analysis::ReprocessResult r = analysis::reprocess_run(request);
   const auto& s = r.settings;
   fmt::print("run {}: analysis {} '{}' written to {}\n", request.run_id, r.analysis_id, r.name, request.db_path);
   fmt::print("  settings      load bounds +-{:.0f} %, predictions every {} s, detection {} A x {} samples, "
@@ -33,13 +33,13 @@ int run_reprocess(const reanalysis::ReprocessRequest& request) {
 }  // namespace
 
 void add_reprocess(CLI::App& app, int& exit_code) {
-  auto request = std::make_shared<reanalysis::ReprocessRequest>();
+  auto request = std::make_shared<analysis::ReprocessRequest>();
   request->db_path = "results.db";
   CLI::App* cmd = app.add_subcommand(
       "reprocess", "Run the prognoser again over a stored run's samples with other settings; store a new analysis");
   cmd->add_option("RUN", request->run_id, "Run id (see hilstand runs)")->required();
   cmd->add_option("--prognoser", request->prognoser_file,
-                  "Prognoser settings to change (TOML; see src/reanalysis/README.md); the rest are the run's own")
+                  "Prognoser settings to change (TOML; see src/analysis/README.md); the rest are the run's own")
       ->check(CLI::ExistingFile);
   cmd->add_option("--db", request->db_path, "Results database (default results.db)");
   cmd->add_option("--name", request->name, "Name of the new analysis (default: the prognoser file's stem)");

@@ -15,10 +15,10 @@
 #include <optional>
 #include <string>
 
-#include "reanalysis/analysis_settings.h"
+#include "analysis/run_settings.h"
 #include "store/records.h"
 
-namespace hilstand::reanalysis {
+namespace hilstand::analysis {
 
 struct ReprocessRequest {
   std::string db_path;
@@ -32,7 +32,7 @@ struct ReprocessRequest {
 struct ReprocessResult {
   std::int64_t analysis_id = 0;
   std::string name;
-  AnalysisSettings settings;
+  RunSettings settings;
   std::size_t samples = 0;
   store::AnalysisRows rows;
   std::optional<double> detection_time_s;
@@ -41,7 +41,7 @@ struct ReprocessResult {
 
 // The analysis of stored samples with `settings`, not written anywhere.
 // `fallback_dir` as for pack_params.
-store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const AnalysisSettings& settings,
+store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const RunSettings& settings,
                                     const std::string& fallback_dir);
 
 // Reads the run (it must have ended and have samples), analyses it and writes
@@ -50,4 +50,4 @@ store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples
 // is being recorded into it: one writer at a time).
 ReprocessResult reprocess_run(const ReprocessRequest& request);
 
-}  // namespace hilstand::reanalysis
+}  // namespace hilstand::analysis

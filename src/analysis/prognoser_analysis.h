@@ -15,7 +15,7 @@
 #include "prognosis/prognoser.h"
 #include "runner/runner.h"
 
-namespace hilstand {
+namespace hilstand::analysis {
 
 class PrognoserAnalysis : public LiveAnalysis {
  public:
@@ -61,4 +61,4 @@ class PrognoserAnalysis : public LiveAnalysis {
   std::thread worker_;
 };
 
-}  // namespace hilstand
+}  // namespace hilstand::analysis

@@ -1,8 +1,11 @@
 #pragma once
-// The settings of one analysis of a run's samples: what the online prognoser
-// (prognosis/prognoser.h) is built from. A re-analysis starts from the run's
-// own (runs.settings_json, the resolved experiment) and changes what a small
-// prognoser file gives (README.md beside this file).
+// RunSettings: the settings of one analysis of a run's samples, what the online
+// prognoser (prognosis/prognoser.h) is built from. The live analysis takes
+// them from the experiment (run_settings); `hilstand run` records the resolved
+// experiment in runs.settings_json, and settings_from_run reads them back from
+// it: this file is the only code that knows that record's keys. A re-analysis
+// starts from the run's own and changes what a small prognoser file gives
+// (README.md beside this file).
 
 #include <cstdint>
 #include <optional>
@@ -11,11 +14,12 @@
 #include <vector>
 
 #include "demand/flight_plan.h"
+#include "experiments/experiment.h"
 #include "demand/power_demand.h"
 #include "model/battery_model.h"
 #include "prognosis/prognoser.h"
 
-namespace hilstand::reanalysis {
+namespace hilstand::analysis {
 
 struct PackSettings {
   std::string battery_path;  // the parameter file
@@ -23,7 +27,7 @@ struct PackSettings {
   double R_s_ohm = 0;
 };
 
-struct AnalysisSettings {
+struct RunSettings {
   double prediction_interval_s = 30.0;
   double load_bound_fraction = 0.3;   // +- on the plan's median power demand (Section 4.1)
   double detection_threshold_a = 0;   // 0: the detector's default
@@ -36,29 +40,32 @@ struct AnalysisSettings {
   std::vector<PackSettings> packs;  // in string order
 };
 
+// The settings of the live analysis of `e`, as `hilstand run` uses them.
+RunSettings run_settings(const experiments::Experiment& e);
+
 // The settings the live analysis of a run used, from its runs.settings_json
 // (as `hilstand run` writes it; see experiments::settings_json). `where`
 // names the run in messages. Throws InputError naming a missing key.
-AnalysisSettings settings_from_run(std::string_view settings_json, const std::string& where);
+RunSettings settings_from_run(std::string_view settings_json, const std::string& where);
 
 // Applies a prognoser file (every key optional; see README.md) to `s`.
 // Relative paths are taken from the file's directory. Throws InputError
 // listing every problem with file:line:column.
-void apply_prognoser_file(const std::string& path, AnalysisSettings& s);
-void apply_prognoser_text(const std::string& path, std::string_view text, AnalysisSettings& s);
+void apply_prognoser_file(const std::string& path, RunSettings& s);
+void apply_prognoser_text(const std::string& path, std::string_view text, RunSettings& s);
 
 // The prognoser's inputs: one parameter set per pack (the file with q_max and
 // R_s applied), the prognoser settings. A relative path is tried as given and
 // then beside `fallback_dir` (e.g. the database's directory). Throws InputError.
-std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::string& fallback_dir);
+std::vector<BatteryParams> pack_params(const RunSettings& s, const std::string& fallback_dir);
 // The one place a run's prognoser is configured: `hilstand run` builds its live
 // analysis with these, and `hilstand reprocess` its re-analyses.
-PrognoserSettings prognoser_settings(const AnalysisSettings& s);
+PrognoserSettings prognoser_settings(const RunSettings& s);
 // The B1,2 string's power demand along the plan, with the run's load bounds.
 PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction);
 std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what);
 
 // As recorded in analyses.settings_json.
-std::string to_json(const AnalysisSettings& s);
+std::string to_json(const RunSettings& s);
 
-}  // namespace hilstand::reanalysis
+}  // namespace hilstand::analysis

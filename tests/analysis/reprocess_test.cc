@@ -15,12 +15,12 @@
 
 #include "../report/real_campaign.h"
 #include "../store/temp_dir.h"
+#include "analysis/run_settings.h"
 #include "common/error.h"
-#include "reanalysis/analysis_settings.h"
 #include "store/results_reader.h"
 #include "store/sqlite.h"
 
-namespace hilstand::reanalysis {
+namespace hilstand::analysis {
 namespace {
 
 namespace fs = std::filesystem;
@@ -252,7 +252,7 @@ TEST_F(ReprocessTest, ReportMetricsExportAndShowPickAnAnalysis) {
 }
 
 TEST(PrognoserFileTest, EveryProblemIsReportedWithItsLine) {
-  AnalysisSettings s;
+  RunSettings s;
   s.packs = {{"a.toml", 1000, 0.02}, {"b.toml", 1000, 0.02}};
   try {
     apply_prognoser_text("p.toml",
@@ -276,7 +276,7 @@ TEST(PrognoserFileTest, EveryProblemIsReportedWithItsLine) {
 }
 
 TEST(PrognoserFileTest, TheRunsSettingsAreReadAsTheRunnerWroteThem) {
-  const AnalysisSettings s = settings_from_run(
+  const RunSettings s = settings_from_run(
       R"({"seed": 3, "battery": {"initial_soc": 0.9, "packs": [{"battery_path": "p.toml", "q_max_c": 2.0,
           "R_s_ohm": 0.5}]}, "flight_plan_path": "plan.toml", "safety": {"pack_min_voltage_v": 16.5},
           "prognoser": {"prediction_interval_s": 15.0, "load_bound_fraction": 0.25, "detection_threshold_a": 0.7}})",
@@ -298,4 +298,4 @@ TEST(PrognoserFileTest, TheRunsSettingsAreReadAsTheRunnerWroteThem) {
 }
 
 }  // namespace
-}  // namespace hilstand::reanalysis
+}  // namespace hilstand::analysis

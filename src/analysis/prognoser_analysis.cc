@@ -1,10 +1,10 @@
-#include "runner/prognoser_analysis.h"
+#include "analysis/prognoser_analysis.h"
 
 #include <fmt/format.h>
 
 #include <cmath>
 
-namespace hilstand {
+namespace hilstand::analysis {
 namespace {
 
 double or_no_value(double v) { return std::isfinite(v) ? v : store::kNoValue; }
@@ -158,4 +158,4 @@ AnalysisOutput PrognoserAnalysis::finish() {
   return out;
 }
 
-}  // namespace hilstand
+}  // namespace hilstand::analysis

@@ -1,15 +1,16 @@
-#include "reanalysis/analysis_settings.h"
+#include "analysis/run_settings.h"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <filesystem>
 
 #include "common/error.h"
 #include "common/toml_reader.h"
 #include "model/battery_file.h"
 
-namespace hilstand::reanalysis {
+namespace hilstand::analysis {
 namespace {
 
 namespace fs = std::filesystem;
@@ -28,12 +29,25 @@ const json& need(const json& j, std::string_view pointer, const std::string& whe
 
 }  // namespace
 
-AnalysisSettings settings_from_run(std::string_view settings_json, const std::string& where) {
+RunSettings run_settings(const experiments::Experiment& e) {
+  RunSettings s;
+  s.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
+  s.load_bound_fraction = e.prognoser.load_bound_fraction;
+  s.detection_threshold_a = e.prognoser.detection_threshold_a;
+  s.initial_soc = e.battery.initial_soc;
+  s.cutoff_v = e.safety.pack_min_voltage_v;
+  s.seed = e.seed;
+  s.flight_plan_path = e.flight_plan_path;
+  for (const auto& p : e.battery.packs) s.packs.push_back({p.battery_path, p.params.q_max_c, p.params.R_s_ohm});
+  return s;
+}
+
+RunSettings settings_from_run(std::string_view settings_json, const std::string& where) {
   const json j = json::parse(settings_json, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) {
     throw InputError(where, 0, "the run's settings (runs.settings_json) are not a JSON object");
   }
-  AnalysisSettings s;
+  RunSettings s;
   s.prediction_interval_s = need(j, "/prognoser/prediction_interval_s", where).get<double>();
   s.load_bound_fraction = need(j, "/prognoser/load_bound_fraction", where).get<double>();
   s.detection_threshold_a = need(j, "/prognoser/detection_threshold_a", where).get<double>();
@@ -51,14 +65,14 @@ AnalysisSettings settings_from_run(std::string_view settings_json, const std::st
 
 namespace {
 
-void apply(TomlReader& r, AnalysisSettings& s) {
+void apply(TomlReader& r, RunSettings& s) {
   r.throw_if_errors();
   const fs::path dir = fs::path(r.path()).parent_path();
   auto resolve = [&](const std::string& p) {
     const fs::path f(p);
     return (f.is_absolute() ? f : dir / f).lexically_normal().string();
   };
-  AnalysisSettings out = s;
+  RunSettings out = s;
   const toml::table& root = r.root();
   r.check_keys(root, {"prognoser", "pack"}, "the prognoser file");
   if (const toml::table* t = r.table(root, "prognoser", false)) {
@@ -144,12 +158,12 @@ void apply(TomlReader& r, AnalysisSettings& s) {
 
 }  // namespace
 
-void apply_prognoser_file(const std::string& path, AnalysisSettings& s) {
+void apply_prognoser_file(const std::string& path, RunSettings& s) {
   TomlReader r(path);
   apply(r, s);
 }
 
-void apply_prognoser_text(const std::string& path, std::string_view text, AnalysisSettings& s) {
+void apply_prognoser_text(const std::string& path, std::string_view text, RunSettings& s) {
   TomlReader r(path, text);
   apply(r, s);
 }
@@ -167,7 +181,7 @@ std::string find_file(const std::string& path, const std::string& fallback_dir, 
                                what, fallback_dir.empty() ? "." : fallback_dir));
 }
 
-std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::string& fallback_dir) {
+std::vector<BatteryParams> pack_params(const RunSettings& s, const std::string& fallback_dir) {
   std::vector<BatteryParams> packs;
   for (const PackSettings& p : s.packs) {
     BatteryParams params = load_battery_file(find_file(p.battery_path, fallback_dir, "battery file")).params;
@@ -177,7 +191,7 @@ std::vector<BatteryParams> pack_params(const AnalysisSettings& s, const std::str
   return packs;
 }
 
-PrognoserSettings prognoser_settings(const AnalysisSettings& a) {
+PrognoserSettings prognoser_settings(const RunSettings& a) {
   PrognoserSettings s;
   s.prediction_interval_s = a.prediction_interval_s;
   s.load_bound_fraction = a.load_bound_fraction;
@@ -198,7 +212,7 @@ PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction) {
   return sample_power_demand(plan, BatteryStringId::kB12, options);
 }
 
-std::string to_json(const AnalysisSettings& s) {
+std::string to_json(const RunSettings& s) {
   nlohmann::ordered_json packs = nlohmann::ordered_json::array();
   for (const PackSettings& p : s.packs) {
     packs.push_back({{"battery_path", p.battery_path}, {"q_max_c", p.q_max_c}, {"R_s_ohm", p.R_s_ohm}});
@@ -216,4 +230,4 @@ std::string to_json(const AnalysisSettings& s) {
   return j.dump();
 }
 
-}  // namespace hilstand::reanalysis
+}  // namespace hilstand::analysis

@@ -1,20 +1,17 @@
-#include "reanalysis/reprocess.h"
+#include "analysis/reprocess.h"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
 
+#include "analysis/make_analysis.h"
 #include "common/error.h"
 #include "common/version.h"
-#include "demand/flight_plan.h"
-#include "demand/power_demand.h"
-#include "model/battery_file.h"
-#include "runner/prognoser_analysis.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
 
-namespace hilstand::reanalysis {
+namespace hilstand::analysis {
 namespace {
 
 namespace fs = std::filesystem;
@@ -72,17 +69,14 @@ void append(store::AnalysisRows& rows, const AnalysisOutput& out) {
 
 }  // namespace
 
-store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const AnalysisSettings& settings,
+store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const RunSettings& settings,
                                     const std::string& fallback_dir) {
-  std::vector<BatteryParams> packs = pack_params(settings, fallback_dir);
-  const FlightPlan plan = load_flight_plan(find_file(settings.flight_plan_path, fallback_dir, "flight plan"));
-  const PowerDemand demand = string_demand(plan, settings.load_bound_fraction);
-  // The live analysis's own code, inline (virtual-time) mode: the same rows for the same settings.
-  PrognoserAnalysis analysis(std::move(packs), demand, prognoser_settings(settings), /*real_time=*/false);
+  // The live analysis's own code, inline: the same rows for the same settings.
+  const auto analysis = make_analysis(settings, inputs_from_files(settings, fallback_dir), Timing::kInline);
   store::AnalysisRows rows;
   rows.estimates.reserve(samples.size() * settings.packs.size());
-  for (const auto& s : samples) append(rows, analysis.on_sample(s));
-  append(rows, analysis.finish());
+  for (const auto& s : samples) append(rows, analysis->on_sample(s));
+  append(rows, analysis->finish());
   return rows;
 }
 
@@ -130,4 +124,4 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   return result;
 }
 
-}  // namespace hilstand::reanalysis
+}  // namespace hilstand::analysis

@@ -1,0 +1,24 @@
+#include "analysis/make_analysis.h"
+
+#include "demand/flight_plan.h"
+
+namespace hilstand::analysis {
+
+AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallback_dir) {
+  std::vector<BatteryParams> packs = pack_params(s, fallback_dir);
+  const FlightPlan plan = load_flight_plan(find_file(s.flight_plan_path, fallback_dir, "flight plan"));
+  return {std::move(packs), string_demand(plan, s.load_bound_fraction)};
+}
+
+AnalysisInputs inputs_from_experiment(const experiments::Experiment& e, const RunSettings& s) {
+  std::vector<BatteryParams> packs;
+  for (const auto& p : e.battery.packs) packs.push_back(p.params);
+  return {std::move(packs), string_demand(load_flight_plan(e.flight_plan_path), s.load_bound_fraction)};
+}
+
+std::unique_ptr<PrognoserAnalysis> make_analysis(const RunSettings& s, AnalysisInputs inputs, Timing timing) {
+  return std::make_unique<PrognoserAnalysis>(std::move(inputs.packs), inputs.demand, prognoser_settings(s),
+                                             timing == Timing::kRealTime);
+}
+
+}  // namespace hilstand::analysis

@@ -1,0 +1,41 @@
+#pragma once
+// The one factory of a run's analysis. `hilstand run` builds the live analysis
+// here, `hilstand reprocess` its re-analyses: the same settings (RunSettings)
+// make the same prognoser, and the only difference is the timing. In real
+// time the predictions run on a worker thread so the 10 Hz loop never waits
+// for one; inline they run in the sample's own call, so a virtual-time run and
+// every re-analysis replay identically.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "analysis/prognoser_analysis.h"
+#include "analysis/run_settings.h"
+#include "demand/power_demand.h"
+#include "experiments/experiment.h"
+#include "model/battery_model.h"
+
+namespace hilstand::analysis {
+
+enum class Timing { kRealTime, kInline };
+
+// What the prognoser is built from besides its settings.
+struct AnalysisInputs {
+  std::vector<BatteryParams> packs;  // in string order
+  PowerDemand demand;                // the string's demand along the flight plan, with the load bounds
+};
+
+// A stored run's: the battery files and the flight plan named in `s`, read
+// now (a relative path is tried as given, then beside `fallback_dir`).
+// Throws InputError for a file that is missing or does not load.
+AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallback_dir);
+
+// A run about to start: the packs the experiment already loaded and checked
+// (the same files with the same q_max and R_s), and its flight plan's demand.
+// Throws InputError for a flight plan that does not load.
+AnalysisInputs inputs_from_experiment(const experiments::Experiment& e, const RunSettings& s);
+
+std::unique_ptr<PrognoserAnalysis> make_analysis(const RunSettings& s, AnalysisInputs inputs, Timing timing);
+
+}  // namespace hilstand::analysis
