@@ -17,7 +17,7 @@ namespace {
 using ::testing::HasSubstr;
 
 using testing_support::children_named;
-using testing_support::has_exited;
+using testing_support::wait_for_exit;
 
 TEST(TerminalSignal, CtrlCToTheWholeForegroundGroupAbortsASimulatedRunSafely) {
   TempDir dir;
@@ -62,10 +62,7 @@ TEST(ControllerKilled, TheSimulatorItStartedExitsToo) {
   ASSERT_EQ(sims.size(), 1u) << run->output();
   run->signal(SIGKILL);
   EXPECT_EQ(run->wait(10s), -SIGKILL);
-  bool gone = false;
-  for (const auto deadline = Clock::now() + 20s; !(gone = has_exited(sims[0])) && Clock::now() < deadline;) {
-    std::this_thread::sleep_for(20ms);
-  }
+  const bool gone = wait_for_exit(sims[0], 20s);
   EXPECT_TRUE(gone) << "hilstand-sim " << sims[0] << " outlived the controller that started it";
   if (!gone) ::kill(sims[0], SIGKILL);
   ::unsetenv("HILSTAND_STATE_DIR");

@@ -129,10 +129,18 @@ TEST(SimRig, WatchdogSuspendsAChannelWhoseClientGoesQuiet) {
 TEST(SimRig, WatchdogRunsOnTheWallClockInRealTime) {
   auto sim = start_sim(write_rig("watchdog-rt.toml", one_channel_rig(1.0, 0.3)));
   Session s(sim->addresses().cycler.at(0));
+  const auto started = std::chrono::steady_clock::now();  // before the last set point
   s.start_discharge(0, 20.0);
   EXPECT_EQ(s->channel_readings(0).value.stat, 2);
-  std::this_thread::sleep_for(600ms);
-  auto rd = s->channel_readings(0);
+  // No more set points: the 0.3 s watchdog suspends the channel on its own.
+  // Readings do not feed it (only set points do), so poll until it has.
+  macnet::CallResult<macnet::ChannelReadings> rd;
+  for (const auto deadline = started + 10s; std::chrono::steady_clock::now() < deadline;) {
+    rd = s->channel_readings(0);
+    ASSERT_TRUE(rd.ok()) << rd.message;
+    if (rd.value.stat != 2) break;
+  }
+  EXPECT_GE(std::chrono::steady_clock::now() - started, 300ms);  // not before the watchdog's time
   EXPECT_EQ(rd.value.stat, 3);
   EXPECT_EQ(rd.value.rf2, 194);
 }
@@ -287,11 +295,18 @@ TEST(SimRig, AStalledCyclerTimesOutThenAnswersAgain) {
   auto sim = start_sim(write_rig("stall.toml", one_channel_rig(1.0, 0.0)), {"--virtual-time"});
   Session s(sim->addresses().cycler.at(0), test_options(300ms));
   s.fault({{"Kind", "stall"}, {"Duration_s", 0.5}});
+  const auto stalled = std::chrono::steady_clock::now();
   auto r = s->system_info();
   EXPECT_EQ(r.status, CallStatus::kTimeout);
-  std::this_thread::sleep_for(400ms);
+  // Ask again until it answers: every call in the stall times out, the first
+  // after it is answered.
   auto again = s->system_info();
+  while (!again.ok() && std::chrono::steady_clock::now() - stalled < 10s) {
+    EXPECT_EQ(again.status, CallStatus::kTimeout) << again.message;
+    again = s->system_info();
+  }
   EXPECT_TRUE(again.ok()) << again.message;
+  EXPECT_GE(std::chrono::steady_clock::now() - stalled, 500ms);  // not during the stall
 }
 
 TEST(SimRig, GarbageBeforeAReplyIsDroppedByTheClient) {
@@ -316,7 +331,14 @@ TEST(SimRig, NoStaleReplyIsTakenForTheNextOneOverAPseudoTerminal) {
   EXPECT_EQ(s->channel_readings(0).status, CallStatus::kTimeout);  // its reply comes 1 s late
   auto info = s->system_info();  // prompt again: the delay window is over
   ASSERT_TRUE(info.ok()) << info.message;
-  std::this_thread::sleep_until(t0 + 1300ms);  // the late (4,7) reply has arrived by now
+  // Keep asking until the late (4,7) reply has come in and been dropped:
+  // every answer before and after it must be the system info asked for.
+  while (s->counters().stale_replies_dropped == 0 && std::chrono::steady_clock::now() - t0 < 10s) {
+    auto next = s->system_info();
+    ASSERT_TRUE(next.ok()) << next.message;
+    EXPECT_EQ(next.value.test_channels, 1);
+  }
+  EXPECT_EQ(s->counters().stale_replies_dropped, 1u);
   auto info2 = s->system_info();
   ASSERT_TRUE(info2.ok()) << info2.message;
   EXPECT_EQ(info2.value.test_channels, 1);
@@ -387,11 +409,7 @@ TEST(SimRig, ExitsWhenTheProcessThatStartedItIsKilled) {
   ASSERT_GT(sim_pid, 0) << "the starter could not start hilstand-sim";
   ::kill(starter, SIGKILL);
   ::waitpid(starter, nullptr, 0);
-  bool gone = false;
-  for (const auto deadline = std::chrono::steady_clock::now() + 20s;
-       !(gone = testing_support::has_exited(sim_pid)) && std::chrono::steady_clock::now() < deadline;) {
-    std::this_thread::sleep_for(20ms);
-  }
+  const bool gone = testing_support::wait_for_exit(sim_pid, 20s);
   EXPECT_TRUE(gone) << "hilstand-sim " << sim_pid << " outlived the process that started it";
   if (!gone) ::kill(sim_pid, SIGKILL);
 }

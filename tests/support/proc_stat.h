@@ -3,8 +3,14 @@
 // check which processes a run leaves behind.
 
 #include <dirent.h>
+#include <poll.h>
+#include <sys/syscall.h>
 #include <sys/types.h>
+#include <unistd.h>
 
+#include <chrono>
+
+#include <cerrno>
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
@@ -54,6 +60,22 @@ inline std::vector<pid_t> children_named(pid_t parent, const std::string& comm) 
 inline bool has_exited(pid_t pid) {
   const auto s = proc_stat(pid);
   return !s || s->state == 'Z' || s->state == 'X';
+}
+
+// Waits for `pid` (any process, not only a child) to exit: a pidfd becomes
+// readable when the process terminates, so this wakes on the exit itself.
+// True if it has exited within `timeout`.
+inline bool wait_for_exit(pid_t pid, std::chrono::milliseconds timeout) {
+  // The system call itself: glibc 2.36's <sys/pidfd.h> declares pidfd_open without C linkage.
+  const int fd = static_cast<int>(::syscall(SYS_pidfd_open, pid, 0));
+  if (fd < 0) return has_exited(pid);  // ESRCH: already gone and reaped
+  pollfd p{fd, POLLIN, 0};
+  int n;
+  do {
+    n = ::poll(&p, 1, static_cast<int>(timeout.count()));
+  } while (n < 0 && errno == EINTR);
+  ::close(fd);
+  return n > 0;
 }
 
 }  // namespace hilstand::testing_support
