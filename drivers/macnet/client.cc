@@ -1,6 +1,7 @@
 #include "macnet/client.h"
 
 #include <algorithm>
+#include <type_traits>
 
 #include <fmt/format.h>
 
@@ -298,18 +299,14 @@ CallResult<ChannelReadings> MacNetClient::channel_readings(int chan) {
   FieldReader f(r.value);
   ChannelReadings c;
   c.chan = chan;
-  c.rf1 = static_cast<int>(f.integer("RF1"));
-  c.rf2 = static_cast<int>(f.integer("RF2"));
-  c.stat = static_cast<int>(f.integer("Stat"));
-  c.last_rec_num = f.integer("LastRecNum");
-  c.cycle = static_cast<int>(f.integer("Cycle"));
-  c.step = static_cast<int>(f.integer("Step"));
-  c.test_time_s = f.number("TestTime");
-  c.step_time_s = f.number("StepTime");
-  c.capacity_ah = f.number("Capacity");
-  c.energy_wh = f.number("Energy");
-  c.current_a = f.number("Current");
-  c.voltage_v = f.number("Voltage");
+  visit_fields(c, [&f](const char* key, auto& value) {
+    using T = std::remove_reference_t<decltype(value)>;
+    if constexpr (std::is_floating_point_v<T>) {
+      value = f.number(key);
+    } else {
+      value = static_cast<T>(f.integer(key));
+    }
+  });
   c.tester_time = f.text("TesterTime");
   return typed(r, c, f, fmt::format("{} MacNet (4,7) chan {}", uri(), chan));
 }
@@ -416,18 +413,13 @@ CallResult<int> MacNetClient::set_direct_output(int chan, const SetPoint& sp) {
 }
 
 CallResult<SafetyLimits> MacNetClient::set_safety_limits(int chan, const SafetyLimits& l) {
-  Json extra = {{"VSafeMax", l.v_safe_max_v},   {"VSafeMin", l.v_safe_min_v},         {"ISafeChg", l.i_safe_chg_a},
-                {"ISafeDis", l.i_safe_dis_a},   {"PBatSafeChg", l.p_bat_safe_chg_w}, {"PBatSafeDis", l.p_bat_safe_dis_w}};
+  Json extra = Json::object();
+  visit_fields(l, [&extra](const char* key, double value) { extra[key] = value; });
   auto r = command(6, 10, chan, extra);
   if (!r.ok()) return fail_as<SafetyLimits>(r);
   FieldReader f(r.value);
   SafetyLimits taken;
-  taken.v_safe_max_v = f.number("VSafeMax");
-  taken.v_safe_min_v = f.number("VSafeMin");
-  taken.i_safe_chg_a = f.number("ISafeChg");
-  taken.i_safe_dis_a = f.number("ISafeDis");
-  taken.p_bat_safe_chg_w = f.number("PBatSafeChg");
-  taken.p_bat_safe_dis_w = f.number("PBatSafeDis");
+  visit_fields(taken, [&f](const char* key, double& value) { value = f.number(key); });
   return typed(r, taken, f, fmt::format("{} MacNet (6,10) chan {}", uri(), chan));
 }
 

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "macnet/codec.h"
+#include "macnet/records.h"
 #include "transport/byte_stream.h"
 
 namespace hilstand::macnet {
@@ -72,73 +73,6 @@ struct ClientCounters {
   std::uint64_t throttled_locally = 0;       // (6,8) refused before sending
   std::uint64_t reconnects = 0;              // successful connects after the first
   std::uint64_t connect_failures = 0;        // failed attempts
-};
-
-// --- Typed results (units in the names) ----------------------------------------
-
-struct SystemInfo {  // (1,2)
-  std::string system_id;
-  int system_type = 0;  // 0 = lab system
-  int controller_boards = 0;
-  int test_channels = 0;
-  int aux_boards = 0;
-  int aux_channels = 0;
-};
-
-struct ChannelReadings {  // (4,7)
-  int chan = 0;
-  int rf1 = 0;   // what the channel does (1 charge, 2 discharge, 4 rest, 30 suspended...)
-  int rf2 = 0;   // why a step ended (128-255)
-  int stat = 0;  // 0 available, 2 active, 3 suspended, 4 completed, 5 problem
-  std::int64_t last_rec_num = 0;
-  int cycle = 0;
-  int step = 0;
-  double test_time_s = 0;
-  double step_time_s = 0;
-  double capacity_ah = 0;
-  double energy_wh = 0;
-  double current_a = 0;  // Maccor sign: discharge negative
-  double voltage_v = 0;
-  std::string tester_time;  // ISO-8601, as sent
-};
-
-struct AuxReadings {  // (4,4)
-  int chan = 0;
-  std::vector<double> values;  // in the units the aux input is set up for (V, A)
-};
-
-enum class ChannelMode { kCharge, kDischarge, kRest };  // "C", "D", "R"
-
-// Set points left empty are not sent (MacNet: absent or out of range = ignore).
-struct DirectModeStart {  // (6,7)
-  std::string test_name = "Random";  // at most 25 ASCII characters
-  std::optional<double> current_a;
-  std::optional<double> voltage_v;
-  std::optional<double> power_w;
-  std::optional<double> resistance_ohm;
-  std::optional<int> current_range;  // 1..4
-  ChannelMode mode = ChannelMode::kRest;
-  std::optional<double> data_time_s;  // data-record increments; 0 disables
-  std::optional<double> data_v_v;
-  std::optional<double> data_i_a;
-};
-
-struct SetPoint {  // (6,8)
-  std::optional<double> current_a;
-  std::optional<double> voltage_v;
-  std::optional<double> power_w;
-  std::optional<double> resistance_ohm;
-  std::optional<int> current_range;
-  ChannelMode mode = ChannelMode::kDischarge;
-};
-
-struct SafetyLimits {  // (6,10); the reply echoes what the tester took
-  double v_safe_max_v = 0;
-  double v_safe_min_v = 0;
-  double i_safe_chg_a = 0;
-  double i_safe_dis_a = 0;
-  double p_bat_safe_chg_w = 0;
-  double p_bat_safe_dis_w = 0;
 };
 
 class MacNetClient {

@@ -145,18 +145,7 @@ Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_poin
         r["AuxValues"] = aux;
       } else if (f.fnum == 7) {
         const auto rd = channel().readings();
-        r["RF1"] = rd.rf1;
-        r["RF2"] = rd.rf2;
-        r["Stat"] = rd.stat;
-        r["LastRecNum"] = rd.last_rec_num;
-        r["Cycle"] = rd.cycle;
-        r["Step"] = rd.step;
-        r["TestTime"] = rd.test_time_s;
-        r["StepTime"] = rd.step_time_s;
-        r["Capacity"] = rd.capacity_ah;
-        r["Energy"] = rd.energy_wh;
-        r["Current"] = rd.current_a;
-        r["Voltage"] = rd.voltage_v;
+        macnet::visit_fields(rd, [&](const char* key, const auto& value) { r[key] = value; });
         r["TesterTime"] = tester_time(now_s);
       } else {
         return fnum_error();
@@ -197,19 +186,9 @@ Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_poin
         case 10: {
           SafetyLimits l;
           const double absent = -1;  // a negative value keeps the previous limit
-          l.v_safe_max_v = number(p, "VSafeMax", absent);
-          l.v_safe_min_v = number(p, "VSafeMin", absent);
-          l.i_safe_chg_a = number(p, "ISafeChg", absent);
-          l.i_safe_dis_a = number(p, "ISafeDis", absent);
-          l.p_safe_chg_w = number(p, "PBatSafeChg", absent);
-          l.p_safe_dis_w = number(p, "PBatSafeDis", absent);
+          macnet::visit_fields(l, [&](const char* key, double& value) { value = number(p, key, absent); });
           const SafetyLimits took = ch.set_safety(l);
-          r["VSafeMax"] = took.v_safe_max_v;
-          r["VSafeMin"] = took.v_safe_min_v;
-          r["ISafeChg"] = took.i_safe_chg_a;
-          r["ISafeDis"] = took.i_safe_dis_a;
-          r["PBatSafeChg"] = took.p_safe_chg_w;
-          r["PBatSafeDis"] = took.p_safe_dis_w;
+          macnet::visit_fields(took, [&](const char* key, double value) { r[key] = value; });
           break;
         }
         default: return fnum_error();

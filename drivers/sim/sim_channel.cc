@@ -130,8 +130,8 @@ SafetyLimits SimChannel::set_safety(const SafetyLimits& l) {
   take(l.v_safe_min_v, limits_.v_safe_min_v);
   take(l.i_safe_chg_a, limits_.i_safe_chg_a);
   take(l.i_safe_dis_a, limits_.i_safe_dis_a);
-  take(l.p_safe_chg_w, limits_.p_safe_chg_w);
-  take(l.p_safe_dis_w, limits_.p_safe_dis_w);
+  take(l.p_bat_safe_chg_w, limits_.p_bat_safe_chg_w);
+  take(l.p_bat_safe_dis_w, limits_.p_bat_safe_dis_w);
   return limits_;
 }
 

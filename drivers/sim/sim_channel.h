@@ -10,28 +10,20 @@
 #include <string>
 #include <vector>
 
+#include "macnet/records.h"
 #include "model/battery_string.h"
 #include "sim/rig_file.h"
 
 namespace hilstand::sim {
 
-// MacNet status codes (drivers/macnet/PROTOCOL.md, "Status codes").
-namespace stat {
-inline constexpr int kAvailable = 0, kActive = 2, kSuspended = 3, kCompleted = 4;
-}
-namespace rf1 {
-inline constexpr int kAvailable = 0, kCharge = 1, kDischarge = 2, kRest = 4, kSuspended = 30, kComplete = 31;
-}
-namespace rf2 {
-inline constexpr int kNone = 128, kAuxVoltage = 157, kOperatorSuspended = 192, kNormalEnd = 193,
-                     kTimeoutFault = 194, kVoltageSafety = 197, kCurrentSafety = 198;
-}
-
-// (6,7)/(6,8) Result codes.
-namespace direct_result {
-inline constexpr int kOk = 0, kIllegalSystemType = 1, kNotAvailable = 2, kCreateFailed = 3;  // (6,7)
-inline constexpr int kNotActive = 2, kTooFast = 3, kDirectNotActive = 4;                     // (6,8)
-}
+// The status codes and the (4,7) and (6,10) records are MacNet's own
+// (macnet/records.h), shared with the client.
+using macnet::ChannelReadings;
+using macnet::SafetyLimits;
+namespace stat = macnet::stat;
+namespace rf1 = macnet::rf1;
+namespace rf2 = macnet::rf2;
+namespace direct_result = macnet::direct_result;
 
 // A direct-mode set point as MacNet sends it. Values out of range (or NaN, for
 // a key the request left out) mean "ignore"; Resistance 0 means "ignore".
@@ -45,30 +37,8 @@ struct DirectSetpoint {
   char mode = 'R';  // 'C' charge, 'D' discharge, 'R' rest
 };
 
-struct SafetyLimits {
-  double v_safe_max_v = 1e9;
-  double v_safe_min_v = 0;
-  double i_safe_chg_a = 1e9;
-  double i_safe_dis_a = 1e9;
-  double p_safe_chg_w = 1e9;
-  double p_safe_dis_w = 1e9;
-};
-
-// What (4,7) reports.
-struct ChannelReadings {
-  int rf1 = rf1::kAvailable;
-  int rf2 = rf2::kNone;
-  int stat = stat::kAvailable;
-  std::int64_t last_rec_num = 0;
-  int cycle = 0;
-  int step = 0;
-  double test_time_s = 0;
-  double step_time_s = 0;
-  double capacity_ah = 0;
-  double energy_wh = 0;
-  double current_a = 0;  // Maccor sign: discharge negative, charge positive
-  double voltage_v = 0;
-};
+// Until (6,10) programs them, a simulated channel has no safety limits.
+inline constexpr SafetyLimits kNoSafetyLimits{1e9, 0, 1e9, 1e9, 1e9, 1e9};
 
 class SimChannel {
  public:
@@ -125,7 +95,7 @@ class SimChannel {
   bool current_usable_ = false;  // a set point must be active at (6,7) to be usable in (6,8)
   bool power_usable_ = false;
   bool resistance_usable_ = false;
-  SafetyLimits limits_;
+  SafetyLimits limits_ = kNoSafetyLimits;
   std::string test_name_;
   std::optional<double> last_command_s_;   // for the throttle
   double last_setpoint_s_ = 0;             // for the watchdog

@@ -130,11 +130,7 @@ RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {
   RunPlan plan;
   plan.profile = e.profile;
   for (const auto& p : e.parasitic) plan.parasitic.push_back({p.at_s, p.resistance_ohm, p.until_s});
-  plan.limits.pack_min_voltage_v = e.safety.pack_min_voltage_v;
-  plan.limits.pack_max_voltage_v = e.safety.pack_max_voltage_v;
-  plan.limits.max_discharge_current_a = e.safety.max_discharge_current_a;
-  plan.limits.max_charge_current_a = e.safety.max_charge_current_a;
-  plan.limits.watchdog = e.safety.watchdog;
+  plan.limits = e.safety;
   plan.packs = e.battery.packs.size();
   plan.max_reconnects = max_reconnects;
   return plan;

@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/safety_limits.h"
 #include "common/toml_reader.h"
 #include "model/battery_file.h"
 #include "model/battery_model.h"
@@ -52,13 +53,7 @@ struct ParasiticEvent {
   std::optional<double> until_s;
 };
 
-struct SafetyLimits {
-  double pack_min_voltage_v = 0;  // software cut-off per pack, and the cycler's minimum (per string: x packs)
-  double pack_max_voltage_v = 0;
-  double max_discharge_current_a = 0;
-  double max_charge_current_a = 0;
-  std::chrono::milliseconds watchdog{0};  // the cycler's direct-mode watchdog
-};
+// The [safety] table: hilstand::SafetyLimits (common/safety_limits.h); every field is required.
 
 // What the experiment asks of the prognoser; the prognoser's own PrognoserSettings
 // (src/prognosis/prognoser.h) is built from it and the battery files.

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/open_circuit.h"
+#include "common/safety_limits.h"
 #include "model/load_profile.h"
 #include "runner/records.h"
 #include "runner/run_state.h"
@@ -24,14 +25,6 @@ struct ParasiticStep {
   double at_s = 0;
   double resistance_ohm = 0;
   std::optional<double> until_s;
-};
-
-struct SoftwareLimits {
-  double pack_min_voltage_v = 17.0;  // the paper's per-pack cut-off: ends the run as planned
-  double pack_max_voltage_v = 21.25;
-  double max_discharge_current_a = 100.0;
-  double max_charge_current_a = 0.0;
-  std::chrono::milliseconds watchdog{2000};  // programmed into the cycler
 };
 
 // How far a reading may stray before the stand is disbelieved (issue 10: the
@@ -70,7 +63,7 @@ struct PlausibilitySettings {
 struct RunPlan {
   LoadProfile profile;  // current set points, replayed from profile.start_s()
   std::vector<ParasiticStep> parasitic;
-  SoftwareLimits limits;
+  SafetyLimits limits;  // per pack, from the experiment
   PlausibilitySettings plausibility;
   std::size_t packs = 2;
   int max_reconnects = 0;  // 0: a lost link aborts the run
