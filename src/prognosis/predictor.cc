@@ -26,15 +26,6 @@ PackBelief exact_belief(const BatteryModel& model, const BatteryState& x) {
   return PackBelief{model, x, Eigen::Matrix3d::Zero(), {x}, {1.0}};
 }
 
-std::string_view to_string(Verdict v) {
-  switch (v) {
-    case Verdict::kSafe: return "safe";
-    case Verdict::kUncertain: return "uncertain";
-    case Verdict::kUnsafe: return "unsafe";
-  }
-  return "?";
-}
-
 Prediction Predictor::predict(double t_p_s, std::span<const PackBelief> packs, const PowerDemand& demand,
                               double R_p_ohm) {
   if (packs.empty()) throw std::invalid_argument("Predictor::predict: no packs");

@@ -12,6 +12,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/verdict.h"
 #include "model/battery_model.h"
 #include "prognosis/trajectory_batch.h"
 
@@ -43,9 +44,6 @@ PackBelief exact_belief(const BatteryModel& model, const BatteryState& x);
 // pack together (n trajectories), as if the packs' errors were fully
 // correlated: a wider, pessimistic spread, kept for comparison.
 enum class SigmaCombination { kOnePackAtATime, kPaired };
-
-enum class Verdict { kSafe, kUncertain, kUnsafe };
-std::string_view to_string(Verdict v);
 
 struct PredictorOptions {
   double dt_s = 0.1;       // forward Euler step, as the model and the paper
