@@ -19,8 +19,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-double col(const store::Statement& s, int i) { return s.is_null(i) ? store::kNoValue : s.column_double(i); }
-
 struct StoredRun {
   std::string settings_json;
   bool ended = false;
@@ -28,39 +26,9 @@ struct StoredRun {
 };
 
 StoredRun read_run(const std::string& db_path, std::int64_t run_id) {
-  const auto db = store::open_for_reading(db_path);
-  StoredRun run;
-  {
-    store::Statement s(*db, "SELECT settings_json, ended_at_utc IS NOT NULL FROM runs WHERE id = ?", "reading the run");
-    s.bind(1, run_id);
-    if (!s.step()) {
-      throw InputError(db_path, 0,
-                       fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs",
-                                   run_id, db_path));
-    }
-    run.settings_json = s.column_text(0);
-    run.ended = s.column_int(1) != 0;
-  }
-  store::Statement s(*db,
-                     "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, "
-                     "pack1_voltage_v, pack2_voltage_v, relay_closed, parasitic_resistance_ohm "
-                     "FROM samples WHERE run_id = ? ORDER BY time_s, rowid",
-                     "reading the samples");
-  s.bind(1, run_id);
-  while (s.step()) {
-    store::SampleRow r;
-    r.time_s = s.column_double(0);
-    r.set_current_a = col(s, 1);
-    r.cycler_current_a = col(s, 2);
-    r.battery_current_a = col(s, 3);
-    r.string_voltage_v = col(s, 4);
-    r.pack1_voltage_v = col(s, 5);
-    r.pack2_voltage_v = col(s, 6);
-    r.relay_closed = s.column_int(7) != 0;
-    r.parasitic_resistance_ohm = col(s, 8);
-    run.samples.push_back(r);
-  }
-  return run;
+  store::ResultsReader reader(db_path);
+  const store::RunRecord record = reader.run(run_id);
+  return {record.settings_json, record.ended_at_utc.has_value(), reader.samples(run_id)};
 }
 
 void append(store::AnalysisRows& rows, const AnalysisOutput& out) {

@@ -61,9 +61,10 @@ struct EstimateRow {
   double nis = kNoValue;  // normalised innovation squared
 };
 
-// One prediction. verdict: "safe" or "unsafe" (the run_summary view keys on
-// "unsafe"), or another word the prognoser defines. eod_* is kNoValue when the
-// end of discharge is beyond the prediction horizon.
+// One prediction. verdict: to_string(Verdict) (common/verdict.h), "safe",
+// "uncertain" or "unsafe" (the run_summary view keys on "unsafe"); the reader
+// refuses any other text. eod_* is kNoValue when the end of discharge is beyond
+// the prediction horizon.
 struct PredictionRow {
   double time_s = 0;
   std::optional<int> pack;  // nullopt: the prediction for the whole string
@@ -92,6 +93,7 @@ enum class EventKind {
   kInfo,
 };
 std::string_view to_string(EventKind k);  // "state_change", "relay_switch", ...
+std::optional<EventKind> parse_event_kind(std::string_view s);  // nullopt for any other text
 
 struct EventRow {
   double time_s = 0;

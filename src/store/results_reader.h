@@ -14,6 +14,8 @@
 #include <string_view>
 #include <vector>
 
+#include "common/verdict.h"
+#include "store/records.h"
 #include "store/sqlite.h"
 
 namespace hilstand::store {
@@ -93,6 +95,38 @@ struct RunDetails {
   std::vector<AnalysisSummary> analyses;  // every analysis of the run, live first
 };
 
+// The runs row of one run, with its campaign's name (ResultsReader::run).
+struct RunRecord {
+  std::int64_t id = 0;
+  std::optional<std::int64_t> campaign_id, campaign_position;
+  std::string campaign_name;  // empty when the run is in no campaign
+  std::string experiment_name, experiment_path, experiment_text, experiment_sha256;
+  std::string hilstand_version, stand_identity;
+  std::string started_at_utc;
+  std::optional<std::string> ended_at_utc;  // nullopt while running, or interrupted and not yet marked
+  RunOutcome outcome = RunOutcome::kRunning;  // as stored: a dead writer's run still says kRunning here
+  std::string reason;
+  std::string settings_json;
+  std::optional<std::int64_t> seed;
+};
+
+// A campaign and its runs, in campaign order (position, then id).
+struct CampaignRecord {
+  std::int64_t id = 0;
+  std::string name;
+  std::vector<std::int64_t> run_ids;
+};
+
+// One stored prediction (PredictionRow as written), its verdict parsed.
+struct PredictionRecord {
+  double time_s = 0;
+  std::optional<int> pack;  // nullopt: the prediction for the whole string
+  double soc_eom_min = kNoValue, soc_eom_median = kNoValue, soc_eom_max = kNoValue;
+  double eod_time_min_s = kNoValue, eod_time_median_s = kNoValue, eod_time_max_s = kNoValue;
+  Verdict verdict = Verdict::kUncertain;
+  double probability_complete = kNoValue;
+};
+
 enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic };
 std::optional<ExportTable> parse_export_table(std::string_view name);  // "samples", ..., "parasitic"
 
@@ -132,6 +166,34 @@ class ResultsReader {
   // `stop`, when given, is asked every few thousand steps of SQLite's virtual
   // machine; true interrupts the statement (StoreError with SQLITE_INTERRUPT).
   void query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop = {});
+
+  // Typed reads of one run's rows (results_reader_rows.cc), for the report and
+  // reprocess. A NULL number is kNoValue; stored text (outcome, event kind,
+  // verdict) is parsed here, and text this hilstand does not know is a
+  // StoreError naming the table, the column, the rowid and the value. Rows
+  // come in a defined order, ties broken by rowid (the order they were written).
+  //
+  // The run's row. Throws InputError naming the database when there is no such run.
+  RunRecord run(std::int64_t run_id);
+  // The campaign and its run ids. Throws InputError naming the database when
+  // there is no such campaign.
+  CampaignRecord campaign(std::int64_t campaign_id);
+  // The run's samples in time order, each handed to `each` as it is stepped
+  // (one row in memory), or all of them.
+  void for_each_sample(std::int64_t run_id, const std::function<void(const SampleRow&)>& each);
+  std::vector<SampleRow> samples(std::int64_t run_id);
+  // An analysis's estimates, by pack, then in time order, as they are stepped.
+  void for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each);
+  // An analysis's predictions in time order, at one time the string's row
+  // (pack NULL) first, then by pack.
+  std::vector<PredictionRecord> predictions(std::int64_t analysis_id);
+  // An analysis's parasitic estimates in time order, as they are stepped
+  // (episode 0 where none was recorded).
+  void for_each_parasitic(std::int64_t analysis_id, const std::function<void(const ParasiticRow&)>& each);
+  // The run's own events (relays, cut-off, state changes) and the analysis
+  // `analysis_id`'s (its detections), in time order.
+  std::vector<EventRow> events(std::int64_t run_id, std::int64_t analysis_id);
+
   // Whether a ResultsStore holds the writer lock now (a run may be in progress).
   bool writer_active() const;
 

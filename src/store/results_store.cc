@@ -34,6 +34,14 @@ std::string_view to_string(EventKind k) {
   return "info";
 }
 
+std::optional<EventKind> parse_event_kind(std::string_view s) {
+  for (EventKind k : {EventKind::kStateChange, EventKind::kRelaySwitch, EventKind::kDetection, EventKind::kCutoff,
+                      EventKind::kThrottleRejection, EventKind::kReconnect, EventKind::kError, EventKind::kInfo}) {
+    if (to_string(k) == s) return k;
+  }
+  return std::nullopt;
+}
+
 std::string_view to_string(RunOutcome o) {
   switch (o) {
     case RunOutcome::kRunning: return "running";

@@ -1,0 +1,198 @@
+// ResultsReader's typed reads of one run's rows: the SQL the report and
+// reprocess need, and the parsing of the stored text (outcome, event kind,
+// verdict) into the program's enums, done once, here.
+
+#include <fmt/format.h>
+
+#include "common/error.h"
+#include "store/results_reader.h"
+
+namespace hilstand::store {
+namespace {
+
+double col(const Statement& s, int i) { return s.is_null(i) ? kNoValue : s.column_double(i); }
+
+std::optional<std::int64_t> col_int(const Statement& s, int i) {
+  if (s.is_null(i)) return std::nullopt;
+  return s.column_int(i);
+}
+
+std::string col_text(const Statement& s, int i) { return s.is_null(i) ? std::string() : s.column_text(i); }
+
+// The enum of a stored text column; text no value of E has is an error naming
+// where it was found, e.g. "predictions.verdict of row 12 is 'maybe'".
+template <typename E>
+E parse_column(const Statement& s, int i, std::optional<E> (*parse)(std::string_view), const std::string& db_path,
+               std::string_view table, std::string_view column, std::int64_t rowid, std::string_view known) {
+  const std::string text = col_text(s, i);
+  if (auto v = parse(text)) return *v;
+  throw StoreError(db_path, fmt::format("reading {}", table), 0,
+                   fmt::format("{}.{} of row {} is '{}', which this hilstand does not know (it knows {}); the file "
+                               "may have been written by a newer hilstand",
+                               table, column, rowid, excerpt(text), known));
+}
+
+constexpr std::string_view kOutcomes = "running, completed, aborted, failed, interrupted, unsafe_stop";
+constexpr std::string_view kEventKinds =
+    "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info";
+constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
+
+}  // namespace
+
+RunRecord ResultsReader::run(std::int64_t run_id) {
+  Statement s(*db_,
+              "SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
+              "r.experiment_text, r.experiment_sha256, r.hilstand_version, r.stand_identity, r.started_at_utc, "
+              "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name "
+              "FROM runs r LEFT JOIN campaigns c ON c.id = r.campaign_id WHERE r.id = ?",
+              "reading the run");
+  s.bind(1, run_id);
+  if (!s.step()) {
+    throw InputError(path(), 0,
+                     fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs", run_id,
+                                 path()));
+  }
+  RunRecord r;
+  r.id = s.column_int(0);
+  r.campaign_id = col_int(s, 1);
+  r.campaign_position = col_int(s, 2);
+  r.experiment_name = col_text(s, 3);
+  r.experiment_path = col_text(s, 4);
+  r.experiment_text = col_text(s, 5);
+  r.experiment_sha256 = col_text(s, 6);
+  r.hilstand_version = col_text(s, 7);
+  r.stand_identity = col_text(s, 8);
+  r.started_at_utc = col_text(s, 9);
+  if (!s.is_null(10)) r.ended_at_utc = s.column_text(10);
+  r.outcome = parse_column(s, 11, &parse_outcome, path(), "runs", "outcome", r.id, kOutcomes);
+  r.reason = col_text(s, 12);
+  r.settings_json = col_text(s, 13);
+  r.seed = col_int(s, 14);
+  r.campaign_name = col_text(s, 15);
+  return r;
+}
+
+CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {
+  Statement c(*db_, "SELECT name FROM campaigns WHERE id = ?", "reading the campaign");
+  c.bind(1, campaign_id);
+  if (!c.step()) {
+    throw InputError(path(), 0,
+                     fmt::format("there is no campaign {} in this database; "
+                                 "`hilstand query \"SELECT id, name FROM campaigns\" --db {}` lists them",
+                                 campaign_id, path()));
+  }
+  CampaignRecord out;
+  out.id = campaign_id;
+  out.name = col_text(c, 0);
+  Statement r(*db_, "SELECT id FROM runs WHERE campaign_id = ? ORDER BY campaign_position, id",
+              "reading the campaign's runs");
+  r.bind(1, campaign_id);
+  while (r.step()) out.run_ids.push_back(r.column_int(0));
+  return out;
+}
+
+void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<void(const SampleRow&)>& each) {
+  Statement s(*db_,
+              "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, "
+              "pack1_voltage_v, pack2_voltage_v, relay_closed, parasitic_resistance_ohm "
+              "FROM samples WHERE run_id = ? ORDER BY time_s, rowid",
+              "reading the samples");
+  s.bind(1, run_id);
+  SampleRow r;
+  while (s.step()) {
+    r.time_s = col(s, 0);
+    r.set_current_a = col(s, 1);
+    r.cycler_current_a = col(s, 2);
+    r.battery_current_a = col(s, 3);
+    r.string_voltage_v = col(s, 4);
+    r.pack1_voltage_v = col(s, 5);
+    r.pack2_voltage_v = col(s, 6);
+    r.relay_closed = s.column_int(7) != 0;
+    r.parasitic_resistance_ohm = col(s, 8);
+    each(r);
+  }
+}
+
+std::vector<SampleRow> ResultsReader::samples(std::int64_t run_id) {
+  std::vector<SampleRow> out;
+  for_each_sample(run_id, [&](const SampleRow& r) { out.push_back(r); });
+  return out;
+}
+
+void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each) {
+  Statement s(*db_,
+              "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
+              "WHERE analysis_id = ? ORDER BY pack, time_s, rowid",
+              "reading the estimates");
+  s.bind(1, analysis_id);
+  EstimateRow r;
+  while (s.step()) {
+    r.time_s = col(s, 0);
+    r.pack = static_cast<int>(s.column_int(1));
+    r.soc = col(s, 2);
+    r.soc_std = col(s, 3);
+    r.voltage_est_v = col(s, 4);
+    r.innovation_v = col(s, 5);
+    r.nis = col(s, 6);
+    each(r);
+  }
+}
+
+std::vector<PredictionRecord> ResultsReader::predictions(std::int64_t analysis_id) {
+  Statement s(*db_,
+              "SELECT rowid, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, "
+              "eod_time_median_s, eod_time_max_s, verdict, probability_complete "
+              "FROM predictions WHERE analysis_id = ? ORDER BY time_s, pack, rowid",
+              "reading the predictions");
+  s.bind(1, analysis_id);
+  std::vector<PredictionRecord> out;
+  while (s.step()) {
+    PredictionRecord r;
+    r.time_s = col(s, 1);
+    if (!s.is_null(2)) r.pack = static_cast<int>(s.column_int(2));
+    r.soc_eom_min = col(s, 3);
+    r.soc_eom_median = col(s, 4);
+    r.soc_eom_max = col(s, 5);
+    r.eod_time_min_s = col(s, 6);
+    r.eod_time_median_s = col(s, 7);
+    r.eod_time_max_s = col(s, 8);
+    r.verdict = parse_column(s, 9, &parse_verdict, path(), "predictions", "verdict", s.column_int(0), kVerdicts);
+    r.probability_complete = col(s, 10);
+    out.push_back(r);
+  }
+  return out;
+}
+
+void ResultsReader::for_each_parasitic(std::int64_t analysis_id, const std::function<void(const ParasiticRow&)>& each) {
+  Statement s(*db_,
+              "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm, episode FROM parasitic_estimates "
+              "WHERE analysis_id = ? ORDER BY time_s, rowid",
+              "reading the parasitic estimates");
+  s.bind(1, analysis_id);
+  ParasiticRow r;
+  while (s.step()) {
+    r.time_s = col(s, 0);
+    r.i_p_a = col(s, 1);
+    r.R_p_ohm = col(s, 2);
+    r.R_p_median_ohm = col(s, 3);
+    r.episode = s.is_null(4) ? 0 : static_cast<int>(s.column_int(4));
+    each(r);
+  }
+}
+
+std::vector<EventRow> ResultsReader::events(std::int64_t run_id, std::int64_t analysis_id) {
+  Statement s(*db_,
+              "SELECT rowid, time_s, kind, detail FROM events WHERE run_id = ? "
+              "AND (analysis_id IS NULL OR analysis_id = ?) ORDER BY time_s, rowid",
+              "reading the events");
+  s.bind(1, run_id).bind(2, analysis_id);
+  std::vector<EventRow> out;
+  while (s.step()) {
+    out.push_back({col(s, 1),
+                   parse_column(s, 2, &parse_event_kind, path(), "events", "kind", s.column_int(0), kEventKinds),
+                   col_text(s, 3)});
+  }
+  return out;
+}
+
+}  // namespace hilstand::store
