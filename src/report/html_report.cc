@@ -35,6 +35,12 @@ json optional_or_null(const std::optional<T>& v) {
   return v ? json(*v) : json(nullptr);
 }
 
+json verdict_texts(const std::vector<Verdict>& v) {
+  json a = json::array();
+  for (const Verdict x : v) a.push_back(std::string(to_string(x)));
+  return a;
+}
+
 json tally_json(const VerdictTally& t) { return {{"right", t.right}, {"wrong", t.wrong}, {"undecided", t.undecided}}; }
 
 json eod_json(const EodMetrics& m) {
@@ -70,7 +76,7 @@ json run_metrics_json(const RunData& r) {
             {"name", r.info.name},
             {"analysis_id", r.info.analysis_id},
             {"analysis", r.info.analysis_name},
-            {"outcome", r.info.outcome},
+            {"outcome", std::string(store::to_string(r.info.outcome))},
             {"result", to_string(m.result)},
             {"cutoff_time_s", optional_or_null(r.cutoff_time_s)},
             {"first_unsafe_s", optional_or_null(m.first_unsafe_s)},
@@ -106,7 +112,7 @@ json run_json(const RunData& r) {
                {"stand_identity", i.stand_identity},
                {"started_at_utc", i.started_at_utc},
                {"ended_at_utc", i.ended_at_utc},
-               {"outcome", i.outcome},
+               {"outcome", std::string(store::to_string(i.outcome))},
                {"reason", i.reason},
                {"seed", optional_or_null(i.seed)}};
   json settings = json::parse(i.settings_json, nullptr, false);
@@ -139,7 +145,7 @@ json run_json(const RunData& r) {
                       {"eod_med", rounded(p.eod_median_s, 3)},
                       {"eod_max", rounded(p.eod_max_s, 3)},
                       {"p", rounded(p.probability_complete, 6)},
-                      {"verdict", p.verdict}};
+                      {"verdict", verdict_texts(p.verdict)}};
   const auto& q = r.parasitic;
   json parasitic = {{"t", rounded(q.time_s, 3)},
                     {"i_p", rounded(q.i_p_a, 6)},
@@ -162,7 +168,9 @@ json run_json(const RunData& r) {
                 {"upper_fraction", w.upper_fraction},
                 {"flight_plan", w.flight_plan}};
   json events = json::array();
-  for (const auto& e : r.events) events.push_back({{"t", e.time_s}, {"kind", e.kind}, {"detail", e.detail}});
+  for (const auto& e : r.events) {
+    events.push_back({{"t", e.time_s}, {"kind", std::string(store::to_string(e.kind))}, {"detail", e.detail}});
+  }
   return {{"info", info},
           {"samples", samples},
           {"estimates", estimates},

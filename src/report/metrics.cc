@@ -72,24 +72,44 @@ EodMetrics eod_metrics(std::span<const EodPrediction> predictions, double true_e
   return m;
 }
 
-std::optional<bool> verdict_correct(std::string_view verdict, bool completed) {
-  if (verdict == "safe") return completed;
-  if (verdict == "unsafe") return !completed;
+std::optional<bool> verdict_correct(Verdict verdict, bool completed) {
+  switch (verdict) {
+    case Verdict::kSafe: return completed;
+    case Verdict::kUnsafe: return !completed;
+    case Verdict::kUncertain: break;
+  }
   return std::nullopt;
+}
+
+std::optional<bool> verdict_correct(std::string_view verdict, bool completed) {
+  const std::optional<Verdict> v = parse_verdict(verdict);
+  if (!v) return std::nullopt;
+  return verdict_correct(*v, completed);
+}
+
+namespace {
+
+void count(VerdictTally& t, std::optional<bool> ok) {
+  if (!ok) {
+    ++t.undecided;
+  } else if (*ok) {
+    ++t.right;
+  } else {
+    ++t.wrong;
+  }
+}
+
+}  // namespace
+
+VerdictTally tally_verdicts(std::span<const Verdict> verdicts, bool completed) {
+  VerdictTally t;
+  for (const Verdict v : verdicts) count(t, verdict_correct(v, completed));
+  return t;
 }
 
 VerdictTally tally_verdicts(std::span<const std::string> verdicts, bool completed) {
   VerdictTally t;
-  for (const auto& v : verdicts) {
-    const auto ok = verdict_correct(v, completed);
-    if (!ok) {
-      ++t.undecided;
-    } else if (*ok) {
-      ++t.right;
-    } else {
-      ++t.wrong;
-    }
-  }
+  for (const auto& v : verdicts) count(t, verdict_correct(std::string_view(v), completed));
   return t;
 }
 

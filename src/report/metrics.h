@@ -19,6 +19,8 @@
 #include <string_view>
 #include <vector>
 
+#include "common/verdict.h"
+
 namespace hilstand::report {
 
 struct MetricsOptions {
@@ -73,15 +75,18 @@ struct EodMetrics {
 // does not matter.
 EodMetrics eod_metrics(std::span<const EodPrediction> predictions, double true_eod_s, const MetricsOptions& options = {});
 
-// Whether a verdict was right given the outcome: "safe" is right when the
-// mission completed, "unsafe" when it did not; any other verdict ("uncertain")
-// commits to neither and is nullopt.
+// Whether a verdict was right given the outcome: kSafe is right when the
+// mission completed, kUnsafe when it did not; kUncertain commits to neither
+// and is nullopt.
+std::optional<bool> verdict_correct(Verdict verdict, bool completed);
+// The same for a verdict's text (parse_verdict); text that is no verdict commits to nothing.
 std::optional<bool> verdict_correct(std::string_view verdict, bool completed);
 
 struct VerdictTally {
   std::size_t right = 0, wrong = 0, undecided = 0;
 };
-VerdictTally tally_verdicts(std::span<const std::string> verdicts, bool completed);
+VerdictTally tally_verdicts(std::span<const Verdict> verdicts, bool completed);
+VerdictTally tally_verdicts(std::span<const std::string> verdicts, bool completed);  // as text
 
 // One forecast of the completion probability and what happened.
 struct ProbabilityForecast {

@@ -2,15 +2,17 @@
 // What a report shows, read from the results database: for each selected run
 // its header, samples, estimates, predictions, parasitic estimates and events,
 // the predicted power from its flight plan, and its prognostic metrics. Reads
-// on a read-only connection (store::Database, schema checked by the store), so
-// a report can be made while a run is writing.
+// through store::ResultsReader (a query-only connection, schema checked by the
+// store), so a report can be made while a run is writing.
 
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "common/verdict.h"
 #include "report/metrics.h"
+#include "store/records.h"
 
 namespace hilstand::report {
 
@@ -42,7 +44,8 @@ struct RunInfo {
   std::string name, experiment_path, experiment_text, experiment_sha256;
   std::string hilstand_version, stand_identity;
   std::string started_at_utc, ended_at_utc;
-  std::string outcome, reason;
+  store::RunOutcome outcome = store::RunOutcome::kRunning;  // as stored
+  std::string reason;
   std::string settings_json;
   std::optional<std::int64_t> seed;
   // The analysis shown (see RunSelection::analysis).
@@ -71,7 +74,7 @@ struct PackEstimates {
 struct PredictionSeries {
   std::vector<double> time_s, soc_eom_min, soc_eom_median, soc_eom_max, eod_min_s, eod_median_s, eod_max_s,
       probability_complete;
-  std::vector<std::string> verdict;
+  std::vector<Verdict> verdict;
 };
 
 struct ParasiticSeries {
@@ -85,11 +88,6 @@ struct ParasiticEpisodeSpan {
   int episode = 0;
   double first_time_s = 0, last_time_s = 0;
   std::optional<double> R_p_ohm;  // the episode's last median estimate
-};
-
-struct EventEntry {
-  double time_s = 0;
-  std::string kind, detail;
 };
 
 // Fig. 6: measured power V_string * i_battery, and the flight plan's median
@@ -115,7 +113,7 @@ struct RunData {
   PredictionSeries predictions;
   ParasiticSeries parasitic;
   std::vector<ParasiticEpisodeSpan> episodes;  // from the parasitic rows, in order
-  std::vector<EventEntry> events;
+  std::vector<store::EventRow> events;  // the run's and the shown analysis's, in time order
   PowerSeries power;
   std::optional<double> cutoff_time_s, detection_time_s;
   RunMetrics metrics;

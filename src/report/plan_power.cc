@@ -1,0 +1,103 @@
+// Fig. 6, the flight plan's predicted power (plan_power.h).
+
+#include "report/plan_power.h"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <limits>
+
+#include "demand/flight_plan.h"
+#include "report/run_power.h"
+
+namespace hilstand::report {
+namespace {
+
+std::optional<std::string> find_flight_plan(const nlohmann::json& j) {
+  if (j.is_object()) {
+    if (auto it = j.find("flight_plan_path"); it != j.end() && it->is_string()) return it->get<std::string>();
+    if (auto it = j.find("flight_plan"); it != j.end()) {
+      if (it->is_string()) return it->get<std::string>();
+      if (it->is_object()) {
+        for (const char* key : {"path", "file"}) {
+          if (auto p = it->find(key); p != it->end() && p->is_string()) return p->get<std::string>();
+        }
+      }
+    }
+    for (const auto& [key, value] : j.items()) {
+      if (auto found = find_flight_plan(value)) return found;
+    }
+  } else if (j.is_array()) {
+    for (const auto& value : j) {
+      if (auto found = find_flight_plan(value)) return found;
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+const PowerDemand* PlanCache::get(const std::string& path, std::string& why_not) {
+  if (auto it = cache_.find(path); it != cache_.end()) {
+    why_not = it->second.second;
+    return it->second.first.get();
+  }
+  std::unique_ptr<PowerDemand> demand;
+  std::string error;
+  try {
+    demand = std::make_unique<PowerDemand>(sample_power_demand(load_flight_plan(path), BatteryStringId::kB12));
+  } catch (const std::exception& e) {
+    error = e.what();
+  }
+  auto& slot = cache_[path];
+  slot = {std::move(demand), error};
+  why_not = error;
+  return slot.first.get();
+}
+
+std::optional<std::string> run_flight_plan(const RunInfo& info) {
+  nlohmann::json settings = nlohmann::json::parse(info.settings_json, nullptr, /*allow_exceptions=*/false);
+  if (settings.is_discarded()) return std::nullopt;
+  auto plan = find_flight_plan(settings);
+  if (!plan) return std::nullopt;
+  namespace fs = std::filesystem;
+  fs::path p(*plan);
+  if (p.is_relative() && !info.experiment_path.empty()) {
+    const fs::path beside = fs::path(info.experiment_path).parent_path() / p;
+    if (fs::exists(beside)) return beside.string();
+  }
+  return p.string();
+}
+
+void add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options, PlanCache& plans,
+                         std::vector<std::string>& warnings) {
+  std::optional<std::string> plan_path;
+  if (!options.flight_plan_path.empty()) {
+    plan_path = options.flight_plan_path;
+  } else {
+    plan_path = run_flight_plan(info);
+  }
+  if (!plan_path) {
+    p.flight_plan = "none recorded in the run's settings (give one with --flight-plan)";
+    return;
+  }
+  std::string why_not;
+  const PowerDemand* demand = plans.get(*plan_path, why_not);
+  if (demand == nullptr) {
+    p.flight_plan = fmt::format("{} could not be read: {}", *plan_path, why_not);
+    warnings.push_back(fmt::format("run {}: flight plan {}", info.id, p.flight_plan));
+    return;
+  }
+  p.flight_plan = *plan_path;
+  p.lower_fraction = demand->lower_fraction();
+  p.upper_fraction = demand->upper_fraction();
+  p.predicted_w.resize(p.time_s.size());
+  for (std::size_t k = 0; k < p.time_s.size(); ++k) {
+    p.predicted_w[k] = p.time_s[k] <= demand->end_s() + 1e-9 ? demand->power_at_w(p.time_s[k])
+                                                             : std::numeric_limits<double>::quiet_NaN();
+  }
+  p.predicted_wh = cumulative_wh(p.time_s, p.predicted_w);
+}
+
+}  // namespace hilstand::report

@@ -1,0 +1,40 @@
+#pragma once
+// Fig. 6, predicted: the flight plan's median power demand (Eqs. 11-12, string
+// B1,2) at the run's sample times, with the plan's lower/upper fractions. The
+// store has no column for it, so it is recomputed from the plan: the one the
+// report was given, or the run's own, found in its settings.
+
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "demand/power_demand.h"
+#include "report/report_data.h"
+
+namespace hilstand::report {
+
+// Each flight plan read once per report, or why it could not be.
+class PlanCache {
+ public:
+  // The plan's demand, or nullptr with `why_not` set.
+  const PowerDemand* get(const std::string& path, std::string& why_not);
+
+ private:
+  std::map<std::string, std::pair<std::unique_ptr<PowerDemand>, std::string>> cache_;
+};
+
+// The run's flight plan: a "flight_plan" entry anywhere in its settings (a
+// path, or an object with "path" or "file"), or the runner's
+// "flight_plan_path"; a relative path is taken beside the experiment file
+// when it is there. nullopt when the settings name none.
+std::optional<std::string> run_flight_plan(const RunInfo& info);
+
+// Fills p.predicted_w / predicted_wh and p.flight_plan (the plan used, or why
+// there is none; a plan that cannot be read is also a warning).
+void add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options, PlanCache& plans,
+                         std::vector<std::string>& warnings);
+
+}  // namespace hilstand::report

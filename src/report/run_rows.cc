@@ -1,0 +1,116 @@
+// Reading one run for the report: store rows into columnar series (run_rows.h).
+
+#include "report/run_rows.h"
+
+#include <cmath>
+
+namespace hilstand::report {
+
+RunInfo read_run_info(store::ResultsReader& reader, std::int64_t run_id) {
+  const store::RunRecord s = reader.run(run_id);
+  RunInfo r;
+  r.id = s.id;
+  r.campaign_id = s.campaign_id;
+  r.campaign_position = s.campaign_position;
+  r.campaign_name = s.campaign_name;
+  r.name = s.experiment_name;
+  r.experiment_path = s.experiment_path;
+  r.experiment_text = s.experiment_text;
+  r.experiment_sha256 = s.experiment_sha256;
+  r.hilstand_version = s.hilstand_version;
+  r.stand_identity = s.stand_identity;
+  r.started_at_utc = s.started_at_utc;
+  r.ended_at_utc = s.ended_at_utc.value_or("");
+  r.outcome = s.outcome;
+  r.reason = s.reason;
+  r.settings_json = s.settings_json;
+  r.seed = s.seed;
+  return r;
+}
+
+SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id) {
+  SampleSeries out;
+  reader.for_each_sample(run_id, [&](const store::SampleRow& r) {
+    out.time_s.push_back(r.time_s);
+    out.pack1_voltage_v.push_back(r.pack1_voltage_v);
+    out.pack2_voltage_v.push_back(r.pack2_voltage_v);
+    out.string_voltage_v.push_back(r.string_voltage_v);
+    out.battery_current_a.push_back(std::isnan(r.battery_current_a) ? r.cycler_current_a : r.battery_current_a);
+    out.set_current_a.push_back(r.set_current_a);
+    out.parasitic_resistance_ohm.push_back(r.parasitic_resistance_ohm);
+  });
+  return out;
+}
+
+std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int64_t analysis_id) {
+  std::vector<PackEstimates> out;
+  reader.for_each_estimate(analysis_id, [&](const store::EstimateRow& r) {
+    if (out.empty() || out.back().pack != r.pack) out.push_back(PackEstimates{r.pack, {}, {}, {}});
+    out.back().time_s.push_back(r.time_s);
+    out.back().soc.push_back(r.soc);
+    out.back().soc_std.push_back(r.soc_std);
+  });
+  return out;
+}
+
+PredictionSeries read_predictions(store::ResultsReader& reader, std::int64_t analysis_id) {
+  const std::vector<store::PredictionRecord> rows = reader.predictions(analysis_id);
+  bool any_string_level = false;
+  for (const auto& r : rows) any_string_level = any_string_level || !r.pack;
+  PredictionSeries out;
+  auto push = [&](const store::PredictionRecord& r) {
+    out.time_s.push_back(r.time_s);
+    out.soc_eom_min.push_back(r.soc_eom_min);
+    out.soc_eom_median.push_back(r.soc_eom_median);
+    out.soc_eom_max.push_back(r.soc_eom_max);
+    out.eod_min_s.push_back(r.eod_time_min_s);
+    out.eod_median_s.push_back(r.eod_time_median_s);
+    out.eod_max_s.push_back(r.eod_time_max_s);
+    out.verdict.push_back(r.verdict);
+    out.probability_complete.push_back(r.probability_complete);
+  };
+  for (std::size_t i = 0; i < rows.size();) {
+    std::size_t j = i;
+    const store::PredictionRecord* pick = nullptr;
+    for (; j < rows.size() && rows[j].time_s == rows[i].time_s; ++j) {
+      const store::PredictionRecord& r = rows[j];
+      if (any_string_level) {
+        if (!r.pack) pick = &r;
+      } else if (pick == nullptr || r.soc_eom_median < pick->soc_eom_median) {
+        pick = &r;  // the pack that runs out first decides
+      }
+    }
+    if (pick != nullptr) push(*pick);
+    i = j;
+  }
+  return out;
+}
+
+ParasiticSeries read_parasitic(store::ResultsReader& reader, std::int64_t analysis_id) {
+  ParasiticSeries out;
+  reader.for_each_parasitic(analysis_id, [&](const store::ParasiticRow& r) {
+    out.time_s.push_back(r.time_s);
+    out.i_p_a.push_back(r.i_p_a);
+    out.R_p_ohm.push_back(r.R_p_ohm);
+    out.R_p_median_ohm.push_back(r.R_p_median_ohm);
+    out.episode.push_back(r.episode);
+  });
+  return out;
+}
+
+std::vector<ParasiticEpisodeSpan> parasitic_episodes(const ParasiticSeries& q) {
+  std::vector<ParasiticEpisodeSpan> out;
+  for (std::size_t k = 0; k < q.time_s.size(); ++k) {
+    const bool estimated = std::isfinite(q.R_p_median_ohm[k]);
+    if (q.episode[k] == 0 && !estimated && (out.empty() || out.back().episode != 0)) continue;
+    if (out.empty() || q.episode[k] != out.back().episode) out.push_back({q.episode[k], q.time_s[k], q.time_s[k], std::nullopt});
+    out.back().last_time_s = q.time_s[k];
+    if (estimated) out.back().R_p_ohm = q.R_p_median_ohm[k];
+  }
+  for (auto& e : out) {
+    if (e.episode == 0) e.episode = 1;
+  }
+  return out;
+}
+
+}  // namespace hilstand::report
