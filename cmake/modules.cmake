@@ -15,6 +15,8 @@ hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_dema
 include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report
 hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model hilstand_store hilstand_prognosis)
 hilstand_module(hilstand_reanalysis DIR src/reanalysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_demand hilstand_model hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
+# Orchestration: campaigns and runs in the store, stands from a StandProvider (drivers/stand implements it).
+hilstand_module(hilstand_campaign DIR src/campaign DEPS hilstand_runner hilstand_experiments hilstand_store hilstand_common fmt::fmt)
 
 # Drivers (drivers/): byte streams, device protocols.
 hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threads::Threads hilstand_common fmt::fmt)
@@ -22,11 +24,11 @@ hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilst
 hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common fmt::fmt)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)
-hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_store hilstand_demand hilstand_reanalysis)
+hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_demand hilstand_reanalysis)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)
-target_link_libraries(hilstand_cli_deps INTERFACE hilstand_stand)  # hilstand run
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_campaign hilstand_stand)  # hilstand run
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_macnet)  # hilstand probe
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experiments hilstand_model hilstand_estimation hilstand_report hilstand_demand)
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose

@@ -35,8 +35,10 @@
 
 #include "commands.h"
 #include "common/error.h"
+#include "campaign/campaign.h"
 #include "experiments/experiment.h"
-#include "stand/campaign.h"
+#include "stand/prognoser_factory.h"
+#include "stand/stand_provider.h"
 #include "stand/validate_stand.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
@@ -202,11 +204,14 @@ int run_run(const RunArgs& a) {
   std::atomic<bool> stop{false};
   SignalWatcher signals(stop);
 
+  MacNetStandOptions stand_options;
+  stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
+  stand_options.real_time = a.real_time;
+  MacNetStandProvider stands(stand_options);
+
   CampaignOptions options;
-  options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
-  options.real_time = a.real_time;
   options.max_reconnects = a.reconnects;
-  options.make_analysis = make_prognoser_analysis;  // real time or not: decided by run_campaign from the stand
+  options.make_analysis = make_prognoser_analysis;  // real time or not: decided from the opened stand
   options.log = [&](const std::string& line) {
     if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
     fmt::print(stderr, "{}\n", line);
@@ -226,7 +231,7 @@ int run_run(const RunArgs& a) {
     }
   };
 
-  const CampaignResult result = run_campaign(campaign, store, options, stop);
+  const CampaignResult result = run_campaign(campaign, store, stands, options, stop);
   if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
 
   // The summary comes from the database itself: what is reported is what was stored.

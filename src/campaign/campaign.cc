@@ -1,85 +1,37 @@
-#include "stand/campaign.h"
+#include "campaign/campaign.h"
 
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <optional>
 
-#include "common/error.h"
 #include "common/version.h"
-#include "macnet/client.h"
-#include "process/sim_process.h"
-#include "relay/relay_bank.h"
-#include "demand/flight_plan.h"
-#include "demand/power_demand.h"
-#include "reanalysis/analysis_settings.h"
-#include "runner/prognoser_analysis.h"
 #include "runner/store_recorder.h"
-#include "sim/rig_file.h"
-#include "stand/macnet_stand.h"
-#include "stand/steady_pacer.h"
-#include "transport/byte_stream.h"
 
 namespace hilstand {
 namespace {
 
-// Where the current flows for one experiment, set up and torn down around it.
-struct StandLinks {
-  std::unique_ptr<SimProcess> sim;
-  std::string cycler_uri;
-  std::string relay_uri;
-  std::string identity;
-  relay::RelayBankConfig bank;
-  bool virtual_time = false;
-};
-
-StandLinks open_stand(const experiments::Experiment& e, const CampaignOptions& options) {
-  StandLinks links;
-  if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig) {
-    const sim::RigConfig rig = sim::load_rig_file(e.stand.rig_path);
-    const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
-    if (channel >= rig.channels.size()) {
-      throw InputError(e.path, 0, fmt::format("[stand] channel {}: the rig {} has {} channel(s)", e.stand.channel,
-                                              e.stand.rig_path, rig.channels.size()));
-    }
-    for (const auto& r : rig.channels[channel].relays) links.bank.channels.push_back({r.relay, r.resistance_ohm});
-    std::vector<std::string> args = {"--rig", e.stand.rig_path, "--listen", "127.0.0.1:0",
-                                     "--relay-listen", "127.0.0.1:0", "--seed", std::to_string(e.seed)};
-    links.virtual_time = !options.real_time;
-    if (links.virtual_time) args.push_back("--virtual-time");
-    links.sim = std::make_unique<SimProcess>(options.sim_executable, args);
-    const auto& addresses = links.sim->addresses();
-    if (addresses.cycler.empty() || addresses.relay.empty()) {
-      throw std::runtime_error(fmt::format("{} printed no cycler or relay address", options.sim_executable));
-    }
-    links.cycler_uri = addresses.cycler.front();
-    links.relay_uri = addresses.relay.front();
-    links.identity = fmt::format("hilstand-sim {} ({})", e.stand.rig_path, rig.name);
-  } else {
-    links.cycler_uri = e.stand.cycler_uri;
-    links.relay_uri = e.stand.relay_uri;
-    for (const auto& r : e.stand.relay_bank) links.bank.channels.push_back({r.relay, r.resistance_ohm});
-    links.identity = fmt::format("cycler {}, relays {}", links.cycler_uri, links.relay_uri);
-  }
-  return links;
-}
-
-store::RunHeader run_header(const experiments::Experiment& e, const StandLinks& links,
+store::RunHeader run_header(const experiments::Experiment& e, const std::string& stand_identity,
                             std::optional<std::int64_t> campaign_id, std::int64_t position) {
   store::RunHeader h;
   h.experiment_name = e.name;
   h.experiment_path = e.path;
   h.experiment_text = e.text;
   h.hilstand_version = kVersion;
-  h.stand_identity = links.identity;
+  h.stand_identity = stand_identity;
   h.started_at = std::chrono::system_clock::now();
   h.campaign_id = campaign_id;
   h.campaign_position = position;
   h.settings_json = experiments::settings_json(e);
   h.seed = static_cast<std::int64_t>(e.seed);
   return h;
+}
+
+// The stand a run was meant for, as the experiment names it: the identity of
+// a run whose stand did not open.
+std::string named_stand(const experiments::Experiment& e) {
+  return e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig ? e.stand.rig_path : e.stand.cycler_uri;
 }
 
 // An experiment that cannot even reach its stand still gets a run row saying why.
@@ -102,25 +54,6 @@ std::string lateness_summary(std::vector<double> lateness_ms) {
   };
   return fmt::format("tick lateness over {} ticks: median {:.3f} ms, 99th percentile {:.3f} ms, worst {:.3f} ms",
                      lateness_ms.size(), quantile(0.5), quantile(0.99), lateness_ms.back());
-}
-
-std::unique_ptr<LiveAnalysis> make_prognoser_analysis(const experiments::Experiment& e, bool real_time) {
-  reanalysis::AnalysisSettings a;  // the same settings `hilstand reprocess` starts from
-  a.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
-  a.load_bound_fraction = e.prognoser.load_bound_fraction;
-  a.detection_threshold_a = e.prognoser.detection_threshold_a;
-  a.initial_soc = e.battery.initial_soc;
-  a.cutoff_v = e.safety.pack_min_voltage_v;
-  a.seed = e.seed;
-  const PowerDemand demand = reanalysis::string_demand(load_flight_plan(e.flight_plan_path), a.load_bound_fraction);
-  std::vector<BatteryParams> packs;
-  for (const auto& p : e.battery.packs) packs.push_back(p.params);
-  auto analysis =
-      std::make_unique<PrognoserAnalysis>(std::move(packs), demand, reanalysis::prognoser_settings(a), real_time);
-  if (const char* delay = std::getenv("HILSTAND_TEST_PREDICTION_DELAY_MS")) {
-    analysis->slow_predictions_for_tests(std::chrono::milliseconds(std::strtol(delay, nullptr, 10)));
-  }
-  return analysis;
 }
 
 store::StoreOptions run_store_options() {
@@ -153,7 +86,8 @@ RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {
 }
 
 CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
-                            const CampaignOptions& options, const std::atomic<bool>& stop_requested) {
+                            StandProvider& stands, const CampaignOptions& options,
+                            const std::atomic<bool>& stop_requested) {
   auto log = [&](const std::string& line) {
     if (options.log) options.log(line);
   };
@@ -185,51 +119,37 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     }
     CampaignRun run;
     run.name = e.name;
-    std::optional<StandLinks> links;
+    std::unique_ptr<OpenStand> stand;
     try {
-      links = open_stand(e, options);
+      stand = stands.open(e);
     } catch (const std::exception& ex) {
-      StandLinks none;
-      none.identity = e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig ? e.stand.rig_path : e.stand.cycler_uri;
-      run.run_id = store.begin_run(run_header(e, none, campaign_id, static_cast<std::int64_t>(i)));
+      run.run_id = store.begin_run(run_header(e, named_stand(e), campaign_id, static_cast<std::int64_t>(i)));
       run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
       store.end_run(run.run_id, RunOutcome::kFailed, run.result.reason, std::chrono::system_clock::now());
       log(fmt::format("{}: failed: {}", e.name, run.result.reason));
       result.runs.push_back(std::move(run));
       continue;
     }
-    run.run_id = store.begin_run(run_header(e, *links, campaign_id, static_cast<std::int64_t>(i)));
+    run.run_id = store.begin_run(run_header(e, stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
     log(fmt::format("run {} ({}): {} on {}", run.run_id, e.name, e.variation.empty() ? e.description : e.variation,
-                    links->identity));
+                    stand->identity()));
 
-    VirtualClock virtual_clock;
-    macnet::NowFn now = links->virtual_time ? macnet::NowFn([&virtual_clock] { return virtual_clock.now(); })
-                                            : macnet::NowFn([] { return std::chrono::steady_clock::now(); });
-    macnet::ClientOptions client_options;
-    client_options.reconnect.max_attempts = 5;
-    macnet::MacNetClient client(transport::make_stream(links->cycler_uri), now, client_options);
-    relay::RelayBank bank(transport::make_stream(links->relay_uri, transport::SerialSettings{}), links->bank);
     const auto started = std::chrono::steady_clock::now();
     StoreRecorder recorder(store, run.run_id);
     // The run row exists: from here on, whatever fails ends this run as
     // `failed` with the reason, never a row left open for the next start.
     try {
-      const auto bank_connect = bank.connect();
-      if (!bank_connect.ok()) {
-        run.result = failed_before_start(fmt::format("relay bank {}: {}", links->relay_uri, bank_connect.message));
+      if (const auto not_ready = stand->connect()) {
+        run.result = failed_before_start(*not_ready);
       } else {
-        // One decision: the stand is real time unless it is a simulated rig run in virtual time.
-        const bool real_time = !links->virtual_time;
-        MacNetCycler cycler(client, e.stand.channel - 1, e.battery.packs.size(), real_time);
-        cycler.on_note([&](const std::string& note) {
+        stand->on_note([&](const std::string& note) {
           recorder.event({0, EventKind::kInfo, note});
           log(fmt::format("{}: {}", e.name, note));
         });
-        RelayParasiticLoad load(bank);
-        SimVirtualPacer virtual_pacer(client, virtual_clock, std::chrono::milliseconds(100));
-        SteadyPacer steady_pacer(std::chrono::milliseconds(100));
-        Pacer& pacer = real_time ? static_cast<Pacer&>(steady_pacer) : static_cast<Pacer&>(virtual_pacer);
-        std::unique_ptr<LiveAnalysis> analysis = options.make_analysis(e, real_time);
+        Cycler& cycler = stand->cycler();
+        ParasiticLoad& load = stand->load();
+        Pacer& pacer = stand->pacer();
+        std::unique_ptr<LiveAnalysis> analysis = options.make_analysis(e, stand->real_time());
         Runner runner(cycler, load, *analysis, recorder, pacer, stop_requested);
         if (options.progress) runner.on_progress([&](const Progress& p) { options.progress(e, p); });
         run.result = runner.run(make_run_plan(e, options.max_reconnects));
@@ -239,9 +159,9 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       // energised; after, the runner has already stopped the stand safely.
       run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
     }
-    if (links->sim && !links->sim->running() && run.result.outcome != RunOutcome::kCompleted) {
-      // The link errors above are the symptom; the simulator's death is the cause.
-      run.result.reason += fmt::format("; {} had exited (status {})", options.sim_executable, links->sim->stop());
+    if (run.result.outcome != RunOutcome::kCompleted) {
+      // The link errors above are the symptom; the stand may know the cause.
+      if (const auto cause = stand->post_mortem()) run.result.reason += "; " + *cause;
     }
     run.duration_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     if (!run.result.tick_lateness_ms.empty()) {
@@ -253,9 +173,10 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
         // The end of the run below reports a store that no longer writes.
       }
     }
-    if (run.result.throttle_rejections > 0 || client.counters().stale_replies_dropped > 0) {
+    const StandLinkCounters counters = stand->counters();
+    if (run.result.throttle_rejections > 0 || counters.stale_replies_dropped > 0) {
       log(fmt::format("{}: {} throttle rejection(s), {} stale repl(ies) dropped", e.name,
-                      run.result.throttle_rejections, client.counters().stale_replies_dropped));
+                      run.result.throttle_rejections, counters.stale_replies_dropped));
     }
     try {
       store.end_run(run.run_id, run.result.outcome, run.result.reason, std::chrono::system_clock::now());
@@ -265,9 +186,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       if (run.result.outcome == RunOutcome::kCompleted) run.result.outcome = RunOutcome::kFailed;
       run.result.reason += fmt::format("; the store could not record the end of the run: {}", ex.what());
     }
-    bank.close();
-    client.close();
-    if (links->sim) links->sim->stop();
+    stand->close();
     log(fmt::format("run {} ({}): {}: {}", run.run_id, e.name, store::to_string(run.result.outcome), run.result.reason));
     result.runs.push_back(std::move(run));
     if (stop_requested.load()) result.stopped = true;

@@ -1,0 +1,64 @@
+#pragma once
+// Running experiments and campaigns end to end: open each experiment's stand
+// through a StandProvider, run it through the runner, record it in the results
+// store, and close the stand. Used by `hilstand run` and by the tests.
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "campaign/stand_provider.h"
+#include "experiments/experiment.h"
+#include "runner/runner.h"
+#include "store/results_store.h"
+
+namespace hilstand {
+
+struct CampaignOptions {
+  int max_reconnects = 0;  // a lost link aborts the run unless this is > 0
+  // Builds the live analysis (the prognoser) for an experiment. real_time is
+  // the opened stand's (OpenStand::real_time) and given to the factory: in real
+  // time the predictions must not hold the 10 Hz loop.
+  std::function<std::unique_ptr<LiveAnalysis>(const experiments::Experiment&, bool real_time)> make_analysis;
+  std::function<void(const std::string&)> log;  // one line at a time
+  std::function<void(const experiments::Experiment&, const Progress&)> progress;
+};
+
+struct CampaignRun {
+  std::int64_t run_id = 0;
+  std::string name;
+  RunResult result;
+  double duration_s = 0;
+};
+
+struct CampaignResult {
+  std::int64_t campaign_id = 0;
+  std::vector<CampaignRun> runs;
+  bool stopped = false;  // the operator stopped it, or a stand was left unsafe; later experiments did not run
+};
+
+// Runs every experiment of `campaign` in order into `store`, each on the stand
+// `stands` opens for it. An operator stop ends the current run (aborted) and
+// skips the rest; so does a run whose stop left its stand unsafe. A stand that
+// does not open still gets a `failed` run row saying why. Once a run's row
+// exists, anything that goes wrong (the analysis, the relay bank, the
+// simulator, an exception) ends that run `failed` with the reason. Throws only
+// for what prevents recording at all (the store failing to begin a run).
+CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
+                            StandProvider& stands, const CampaignOptions& options,
+                            const std::atomic<bool>& stop_requested);
+
+// The store settings of a run. The README promises that a controller killed
+// mid-run loses under 1 s of samples; see the derivation in campaign.cc.
+store::StoreOptions run_store_options();
+
+// "tick lateness over N ticks: median, 99th percentile, worst" of a real-time run.
+std::string lateness_summary(std::vector<double> lateness_ms);
+
+// The plan the runner follows for one experiment.
+RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects);
+
+}  // namespace hilstand
