@@ -34,8 +34,8 @@
 #include <thread>
 
 #include "commands.h"
-#include "common/error.h"
 #include "campaign/campaign.h"
+#include "common/error.h"
 #include "experiments/experiment.h"
 #include "stand/prognoser_factory.h"
 #include "stand/stand_provider.h"
