@@ -21,4 +21,9 @@ std::unique_ptr<PrognoserAnalysis> make_analysis(const RunSettings& s, AnalysisI
                                              timing == Timing::kRealTime);
 }
 
+std::unique_ptr<PrognoserAnalysis> make_live_analysis(const experiments::Experiment& e, Timing timing) {
+  const RunSettings s = run_settings(e);  // what `hilstand reprocess` starts from
+  return make_analysis(s, inputs_from_experiment(e, s), timing);
+}
+
 }  // namespace hilstand::analysis

@@ -38,4 +38,8 @@ AnalysisInputs inputs_from_experiment(const experiments::Experiment& e, const Ru
 
 std::unique_ptr<PrognoserAnalysis> make_analysis(const RunSettings& s, AnalysisInputs inputs, Timing timing);
 
+// The live analysis of `e` about to run: run_settings(e) and the experiment's
+// inputs. Throws InputError for a flight plan that does not load.
+std::unique_ptr<PrognoserAnalysis> make_live_analysis(const experiments::Experiment& e, Timing timing);
+
 }  // namespace hilstand::analysis

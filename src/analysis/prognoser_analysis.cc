@@ -62,11 +62,11 @@ void PrognoserAnalysis::add_prediction(const PrognosisReport& r, AnalysisOutput&
   row.eod_time_min_s = r.bounds.end_time_s.min;
   row.eod_time_median_s = r.bounds.end_time_s.median;
   row.eod_time_max_s = r.bounds.end_time_s.max;
-  row.verdict = std::string(to_string(r.bounds.verdict));
+  row.verdict = r.bounds.verdict;
   row.probability_complete = or_no_value(r.probability);
   out.predictions.push_back(row);
   status_ = fmt::format("SOC at end {:.0f}..{:.0f} %, {}{}", 100 * r.bounds.soc_at_end.min,
-                        100 * r.bounds.soc_at_end.max, row.verdict,
+                        100 * r.bounds.soc_at_end.max, to_string(row.verdict),
                         std::isfinite(r.probability) ? fmt::format(", P(complete) {:.0f} %", 100 * r.probability) : "");
 }
 

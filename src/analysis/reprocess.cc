@@ -75,7 +75,7 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
     if (e.kind == store::EventKind::kDetection && !result.detection_time_s) result.detection_time_s = e.time_s;
   }
   for (const auto& p : result.rows.predictions) {
-    if (p.verdict == "unsafe" && !result.first_unsafe_time_s) result.first_unsafe_time_s = p.time_s;
+    if (p.verdict == Verdict::kUnsafe && !result.first_unsafe_time_s) result.first_unsafe_time_s = p.time_s;
   }
 
   store::AnalysisHeader header;

@@ -4,7 +4,7 @@
 // run (store::ResultsStore::write_analysis), never overwriting another.
 //
 // The prognoser is fed exactly what the live analysis was fed during the run
-// (runner/prognoser_analysis.h, in its inline mode): every sample's time_s,
+// (prognoser_analysis.h, from the same factory, inline): every sample's time_s,
 // battery_current_a, cycler_current_a as the motor current and the pack
 // voltages. So with the run's own settings a re-analysis of a virtual-time run
 // reproduces the live rows exactly (a real-time run may differ where the live

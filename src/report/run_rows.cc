@@ -54,11 +54,11 @@ std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int
 }
 
 PredictionSeries read_predictions(store::ResultsReader& reader, std::int64_t analysis_id) {
-  const std::vector<store::PredictionRecord> rows = reader.predictions(analysis_id);
+  const std::vector<store::PredictionRow> rows = reader.predictions(analysis_id);
   bool any_string_level = false;
   for (const auto& r : rows) any_string_level = any_string_level || !r.pack;
   PredictionSeries out;
-  auto push = [&](const store::PredictionRecord& r) {
+  auto push = [&](const store::PredictionRow& r) {
     out.time_s.push_back(r.time_s);
     out.soc_eom_min.push_back(r.soc_eom_min);
     out.soc_eom_median.push_back(r.soc_eom_median);
@@ -71,9 +71,9 @@ PredictionSeries read_predictions(store::ResultsReader& reader, std::int64_t ana
   };
   for (std::size_t i = 0; i < rows.size();) {
     std::size_t j = i;
-    const store::PredictionRecord* pick = nullptr;
+    const store::PredictionRow* pick = nullptr;
     for (; j < rows.size() && rows[j].time_s == rows[i].time_s; ++j) {
-      const store::PredictionRecord& r = rows[j];
+      const store::PredictionRow& r = rows[j];
       if (any_string_level) {
         if (!r.pack) pick = &r;
       } else if (pick == nullptr || r.soc_eom_median < pick->soc_eom_median) {

@@ -12,6 +12,8 @@
 #include <string_view>
 #include <vector>
 
+#include "common/verdict.h"
+
 namespace hilstand::store {
 
 inline constexpr double kNoValue = std::numeric_limits<double>::quiet_NaN();  // stored as NULL
@@ -70,7 +72,7 @@ struct PredictionRow {
   std::optional<int> pack;  // nullopt: the prediction for the whole string
   double soc_eom_min = kNoValue, soc_eom_median = kNoValue, soc_eom_max = kNoValue;
   double eod_time_min_s = kNoValue, eod_time_median_s = kNoValue, eod_time_max_s = kNoValue;
-  std::string verdict;
+  Verdict verdict = Verdict::kUncertain;  // stored as its text (common/verdict.h)
   double probability_complete = kNoValue;
 };
 

@@ -117,16 +117,6 @@ struct CampaignRecord {
   std::vector<std::int64_t> run_ids;
 };
 
-// One stored prediction (PredictionRow as written), its verdict parsed.
-struct PredictionRecord {
-  double time_s = 0;
-  std::optional<int> pack;  // nullopt: the prediction for the whole string
-  double soc_eom_min = kNoValue, soc_eom_median = kNoValue, soc_eom_max = kNoValue;
-  double eod_time_min_s = kNoValue, eod_time_median_s = kNoValue, eod_time_max_s = kNoValue;
-  Verdict verdict = Verdict::kUncertain;
-  double probability_complete = kNoValue;
-};
-
 enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic };
 std::optional<ExportTable> parse_export_table(std::string_view name);  // "samples", ..., "parasitic"
 
@@ -186,7 +176,7 @@ class ResultsReader {
   void for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each);
   // An analysis's predictions in time order, at one time the string's row
   // (pack NULL) first, then by pack.
-  std::vector<PredictionRecord> predictions(std::int64_t analysis_id);
+  std::vector<PredictionRow> predictions(std::int64_t analysis_id);
   // An analysis's parasitic estimates in time order, as they are stepped
   // (episode 0 where none was recorded).
   void for_each_parasitic(std::int64_t analysis_id, const std::function<void(const ParasiticRow&)>& each);

@@ -138,16 +138,16 @@ void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::funct
   }
 }
 
-std::vector<PredictionRecord> ResultsReader::predictions(std::int64_t analysis_id) {
+std::vector<PredictionRow> ResultsReader::predictions(std::int64_t analysis_id) {
   Statement s(*db_,
               "SELECT rowid, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, "
               "eod_time_median_s, eod_time_max_s, verdict, probability_complete "
               "FROM predictions WHERE analysis_id = ? ORDER BY time_s, pack, rowid",
               "reading the predictions");
   s.bind(1, analysis_id);
-  std::vector<PredictionRecord> out;
+  std::vector<PredictionRow> out;
   while (s.step()) {
-    PredictionRecord r;
+    PredictionRow r;
     r.time_s = col(s, 1);
     if (!s.is_null(2)) r.pack = static_cast<int>(s.column_int(2));
     r.soc_eom_min = col(s, 3);

@@ -218,7 +218,7 @@ struct ResultsStore::Buffer {
     s.bind(1, run).bind(2, r.time_s);
     if (r.pack) s.bind(3, *r.pack); else s.bind_null(3);
     s.bind(4, r.soc_eom_min).bind(5, r.soc_eom_median).bind(6, r.soc_eom_max).bind(7, r.eod_time_min_s);
-    s.bind(8, r.eod_time_median_s).bind(9, r.eod_time_max_s).bind(10, r.verdict).bind(11, r.probability_complete);
+    s.bind(8, r.eod_time_median_s).bind(9, r.eod_time_max_s).bind(10, to_string(r.verdict)).bind(11, r.probability_complete);
     s.bind(12, analysis);
     s.run();
   }

@@ -169,7 +169,9 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
         // Share of the spread that reaches the plan's end.
         const double lo = p.eod_time_median_s - spread, hi = p.eod_time_median_s + spread;
         p.probability_complete = std::clamp((hi - plan_end_s) / (hi - lo), 0.0, 1.0);
-        p.verdict = p.probability_complete >= 0.95 ? "safe" : p.probability_complete <= 0.05 ? "unsafe" : "uncertain";
+        p.verdict = p.probability_complete >= 0.95   ? Verdict::kSafe
+                    : p.probability_complete <= 0.05 ? Verdict::kUnsafe
+                                                     : Verdict::kUncertain;
         db.add_prediction(id, p);
       }
     }

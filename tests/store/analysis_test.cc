@@ -55,7 +55,7 @@ std::int64_t write_run(ResultsStore& store) {
       p.soc_eom_min = 0.1;
       p.soc_eom_median = 0.2;
       p.soc_eom_max = 0.3;
-      p.verdict = t >= 1.0 ? "unsafe" : "safe";
+      p.verdict = t >= 1.0 ? Verdict::kUnsafe : Verdict::kSafe;
       store.add_prediction(run, p);
     }
     if (t >= 0.5) store.add_parasitic(run, {t, 4.0, 5.0, 5.1});
@@ -82,7 +82,7 @@ AnalysisRows rows_from(double soc, double first_unsafe_s) {
   r.estimates.push_back({2.0, 1, soc - 0.1, 0.02, 18, 0, 0});
   PredictionRow p;
   p.time_s = first_unsafe_s;
-  p.verdict = "unsafe";
+  p.verdict = Verdict::kUnsafe;
   r.predictions.push_back(p);
   r.parasitic.push_back({1.5, 4.0, 4.8, 4.9});
   r.events.push_back({1.2, EventKind::kDetection, "detected later"});

@@ -60,7 +60,7 @@ std::int64_t write_run(ResultsStore& store, std::optional<std::int64_t> campaign
       p.soc_eom_min = 0.1;
       p.soc_eom_median = 0.2;
       p.soc_eom_max = 0.3;
-      p.verdict = t >= 2.0 ? "unsafe" : "safe";
+      p.verdict = t >= 2.0 ? Verdict::kUnsafe : Verdict::kSafe;
       p.probability_complete = t >= 2.0 ? 0.1 : 0.99;
       store.add_prediction(run, p);
     }

@@ -36,7 +36,7 @@ RunHeader header(const std::string& name, std::optional<std::int64_t> campaign, 
   return h;
 }
 
-PredictionRow prediction(double t, std::optional<int> pack, double soc_median, const char* verdict) {
+PredictionRow prediction(double t, std::optional<int> pack, double soc_median, Verdict verdict) {
   PredictionRow p;
   p.time_s = t;
   p.pack = pack;
@@ -76,9 +76,9 @@ class RunRowsTest : public ::testing::Test {
     for (int pack : {2, 1}) {
       for (double t : {0.2, 0.1, 0.0}) store.add_estimate(run, {t, pack, 0.9 - t, 0.01, 20.0, 0.0, 0.5});
     }
-    store.add_prediction(run, prediction(1.0, 2, 0.4, "unsafe"));
-    store.add_prediction(run, prediction(1.0, std::nullopt, 0.3, "uncertain"));
-    store.add_prediction(run, prediction(0.5, 1, 0.6, "safe"));
+    store.add_prediction(run, prediction(1.0, 2, 0.4, Verdict::kUnsafe));
+    store.add_prediction(run, prediction(1.0, std::nullopt, 0.3, Verdict::kUncertain));
+    store.add_prediction(run, prediction(0.5, 1, 0.6, Verdict::kSafe));
     store.add_parasitic(run, {0.2, 2.0, 10.0, 10.1, 1});
     store.add_parasitic(run, {0.1, 1.9, 11.0, 11.0, 0});
     store.add_event(run, {0.2, EventKind::kCutoff, "pack 1 at 17 V"});
@@ -91,7 +91,7 @@ class RunRowsTest : public ::testing::Test {
     a.hilstand_version = "0.1.0";
     a.created_at = kStart + std::chrono::seconds(3);
     AnalysisRows rows;
-    rows.predictions.push_back(prediction(0.5, std::nullopt, 0.7, "safe"));
+    rows.predictions.push_back(prediction(0.5, std::nullopt, 0.7, Verdict::kSafe));
     rows.events.push_back({0.12, EventKind::kDetection, "reanalysis detection"});
     reanalysis = store.write_analysis(a, rows);
   }

@@ -23,6 +23,7 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
@@ -34,9 +35,11 @@
 #include <thread>
 
 #include "commands.h"
+#include "analysis/make_analysis.h"
+#include "campaign/campaign.h"
 #include "common/error.h"
 #include "experiments/experiment.h"
-#include "stand/campaign.h"
+#include "stand/stand_provider.h"
 #include "stand/validate_stand.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
@@ -202,11 +205,23 @@ int run_run(const RunArgs& a) {
   std::atomic<bool> stop{false};
   SignalWatcher signals(stop);
 
+  MacNetStandOptions stand_options;
+  stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
+  stand_options.real_time = a.real_time;
+  MacNetStandProvider stands(stand_options);
+
   CampaignOptions options;
-  options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
-  options.real_time = a.real_time;
   options.max_reconnects = a.reconnects;
-  options.make_analysis = make_prognoser_analysis;  // real time or not: decided by run_campaign from the stand
+  // Real time or not: decided once, from the opened stand.
+  options.make_analysis = [](const experiments::Experiment& e, bool real_time) -> std::unique_ptr<LiveAnalysis> {
+    auto live = analysis::make_live_analysis(e, real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline);
+    // For tests only (read here and nowhere else): every prediction that many
+    // milliseconds slower, to show that a real-time run does not wait for them.
+    if (const char* delay = std::getenv("HILSTAND_TEST_PREDICTION_DELAY_MS")) {
+      live->slow_predictions_for_tests(std::chrono::milliseconds(std::strtol(delay, nullptr, 10)));
+    }
+    return live;
+  };
   options.log = [&](const std::string& line) {
     if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
     fmt::print(stderr, "{}\n", line);
@@ -226,7 +241,7 @@ int run_run(const RunArgs& a) {
     }
   };
 
-  const CampaignResult result = run_campaign(campaign, store, options, stop);
+  const CampaignResult result = run_campaign(campaign, store, stands, options, stop);
   if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
 
   // The summary comes from the database itself: what is reported is what was stored.
