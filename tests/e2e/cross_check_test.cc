@@ -8,8 +8,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cstdlib>
+#include <functional>
+#include <vector>
 
 #include "e2e_fixture.h"
 
@@ -21,7 +25,7 @@ using ::testing::HasSubstr;
 using ::testing::IsEmpty;
 using ::testing::Not;
 
-constexpr int kExitOk = 0, kExitFailed = 4, kExitUnsafe = 5;
+constexpr int kExitOk = 0, kExitAborted = 3, kExitFailed = 4, kExitUnsafe = 5;
 
 // The shipped Edge-540 stand with absolute battery paths and a 2 s watchdog.
 // (Built with append rather than `"\"" + std::string`, which g++ 12 at -O3
@@ -190,37 +194,84 @@ class SecondClient : public StateDir {
   }
   // Sends `sp` while hilstand runs (at most `limit`), contending for the
   // channel's 100 ms set-point slots as a rival client would: the cycler takes
-  // one set point per 100 ms, whoever's comes first. The other client tries
-  // every millisecond from just before the next slot opens until it has the
-  // slot or hilstand has (a refusal, Result 3, a few ms into the slot), then
-  // waits for the slot after. Whatever the phase of hilstand's cadence, its
-  // set points then win a good share of the slots and drive the channel
-  // between ours, with a few calls per 100 ms, not a flood.
-  void drive_while_running(Child& run, const macnet::SetPoint& sp, std::chrono::milliseconds limit) {
+  // one set point per 10 of its 10 ms ticks, whoever's comes first. The other
+  // client tries every 200 us from just before the next slot opens until it
+  // has the slot or hilstand has (a refusal, Result 3, 12 ms on end), then
+  // waits for the slot after: a few calls per slot, not a flood. Returns the
+  // slots it won.
+  int drive_while_running(Child& run, const macnet::SetPoint& sp, std::chrono::milliseconds limit) {
     macnet::ClientOptions o;
     o.reply_timeout = 1000ms;
     macnet::MacNetClient other(transport::make_stream(stand_.cycler_uri()), [] { return Clock::now(); }, o);
-    ASSERT_EQ(other.connect().status, transport::IoStatus::kOk);
+    EXPECT_EQ(other.connect().status, transport::IoStatus::kOk);
     const auto deadline = Clock::now() + limit;
+    int won = 0;
     bool refused = false;              // this slot has refused us
     Clock::time_point refused_since;   // since then
     while (run.running() && Clock::now() < deadline) {
       const auto r = other.set_direct_output(0, sp);
       const auto now = Clock::now();
       if (r.ok()) {
+        ++won;
         refused = false;
         std::this_thread::sleep_until(now + 98ms);  // just before our next slot opens
       } else if (!refused) {
         refused = true;
         refused_since = now;
-        std::this_thread::sleep_for(1ms);
+        std::this_thread::sleep_for(200us);
       } else if (now - refused_since < 12ms) {
-        std::this_thread::sleep_for(1ms);  // the slot may not have opened yet
+        std::this_thread::sleep_for(200us);  // the slot may not have opened yet
       } else {
         refused = false;  // hilstand took this one
         std::this_thread::sleep_until(refused_since + 94ms);
       }
     }
+    return won;
+  }
+
+  // Whether a rival can win a slot at all depends on where hilstand's 100 ms
+  // cadence falls among the cycler's 10 ms ticks, which is set afresh by each
+  // run: the rival wins only between the tick a slot opens on and hilstand's
+  // own set point, and that gap can be a few hundred microseconds, too short
+  // to hit on a loaded machine. So a run in which the rival won fewer than
+  // kEnoughSlots slots in 15 s and hilstand went on proves nothing: it is
+  // stopped with Ctrl-C (and must stop safely), and a new run, with a new
+  // phase, takes its place. kEnoughSlots slots in 15 s are more than
+  // max_throttle_rejections (10) in some 10 s, since each slot the rival wins
+  // refuses hilstand's set point: a run that goes on past that is a failure.
+  // `before` runs once hilstand is running, before the contest. Returns the
+  // exit status of the run the rival did contend.
+  static constexpr int kEnoughSlots = 20;
+  int contend(const macnet::SetPoint& sp, const std::function<void()>& before = {}) {
+    std::vector<int> inconclusive;
+    for (int attempt = 1; attempt <= 4; ++attempt) {
+      auto run = start(30.0);
+      wait_until_running(2.0);
+      if (before) before();
+      const int won = drive_while_running(*run, sp, 15s);
+      if (!run->running() || won >= kEnoughSlots) {
+        const int status = run->wait(15s);
+        output_ = fmt::format("run {}: the rival won {} slots\n{}", attempt, won, run->output());
+        return status;
+      }
+      inconclusive.push_back(won);
+      fmt::print("run {}: the rival won {} slots in 15 s, too few to tell; stopping it for a new run\n", attempt, won);
+      run->signal(SIGINT);
+      EXPECT_EQ(run->wait(15s), kExitAborted) << "the rival won " << won << " slots\n" << run->output();
+      expect_stand_safe();
+    }
+    ADD_FAILURE() << "in 4 runs the rival never won enough slots to contend: it won "
+                  << ::testing::PrintToString(inconclusive);
+    return -1;
+  }
+  // The reason the last run ended with, every run before it stopped by contend().
+  std::string last_reason() {
+    const auto all = runs(db_);
+    EXPECT_FALSE(all.empty());
+    if (all.empty()) return "";
+    for (std::size_t k = 0; k + 1 < all.size(); ++k) EXPECT_EQ(all[k].outcome, "aborted");
+    EXPECT_EQ(all.back().outcome, "failed");
+    return all.back().reason;
   }
   std::string only_reason() {
     const auto all = runs(db_);
@@ -237,41 +288,38 @@ class SecondClient : public StateDir {
   }
 
   SimStand stand_;
+  std::string output_;  // of the run contend() returned the status of
 };
 
 TEST_F(SecondClient, SetPointsThatAreNotOursEndTheRunSafely) {
-  auto run = start(30.0);
-  wait_until_running(2.0);
   macnet::SetPoint sp;
   sp.current_a = 5.0;
   sp.mode = macnet::ChannelMode::kDischarge;
-  drive_while_running(*run, sp, 15s);
-  EXPECT_EQ(run->wait(15s), kExitFailed) << run->output();
-  EXPECT_THAT(only_reason(), AnyOf(HasSubstr("does not follow its set point"), HasSubstr("throttle storm")));
+  EXPECT_EQ(contend(sp), kExitFailed) << output_;
+  EXPECT_THAT(last_reason(), AnyOf(HasSubstr("does not follow its set point"), HasSubstr("throttle storm")));
   expect_stand_safe();
 }
 
 TEST_F(SecondClient, ChargingAfterLooseningTheLimitsEndsTheRunSafely) {
-  auto run = start(30.0);
-  wait_until_running(2.0);
-  macnet::ClientOptions o;
-  macnet::MacNetClient other(transport::make_stream(stand_.cycler_uri()), [] { return Clock::now(); }, o);
-  ASSERT_EQ(other.connect().status, transport::IoStatus::kOk);
-  macnet::SafetyLimits loose;
-  loose.v_safe_max_v = 100;
-  loose.v_safe_min_v = 0;
-  loose.i_safe_chg_a = 50;
-  loose.i_safe_dis_a = 200;
-  loose.p_bat_safe_chg_w = 5000;
-  loose.p_bat_safe_dis_w = 5000;
-  ASSERT_TRUE(other.set_safety_limits(0, loose).ok());
-  other.close();
+  const auto loosen_the_cycler_limits = [&] {
+    macnet::ClientOptions o;
+    macnet::MacNetClient other(transport::make_stream(stand_.cycler_uri()), [] { return Clock::now(); }, o);
+    ASSERT_EQ(other.connect().status, transport::IoStatus::kOk);
+    macnet::SafetyLimits loose;
+    loose.v_safe_max_v = 100;
+    loose.v_safe_min_v = 0;
+    loose.i_safe_chg_a = 50;
+    loose.i_safe_dis_a = 200;
+    loose.p_bat_safe_chg_w = 5000;
+    loose.p_bat_safe_dis_w = 5000;
+    ASSERT_TRUE(other.set_safety_limits(0, loose).ok());
+    other.close();
+  };
   macnet::SetPoint sp;
   sp.current_a = 5.0;
   sp.mode = macnet::ChannelMode::kCharge;
-  drive_while_running(*run, sp, 15s);
-  EXPECT_EQ(run->wait(15s), kExitFailed) << run->output();
-  EXPECT_THAT(only_reason(), AnyOf(HasSubstr("charge current"), HasSubstr("does not follow its set point"),
+  EXPECT_EQ(contend(sp, loosen_the_cycler_limits), kExitFailed) << output_;
+  EXPECT_THAT(last_reason(), AnyOf(HasSubstr("charge current"), HasSubstr("does not follow its set point"),
                                    HasSubstr("throttle storm")));
   expect_stand_safe();
 }
