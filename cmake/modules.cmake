@@ -24,7 +24,7 @@ hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threa
 hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common fmt::fmt)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
-hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay)
+hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
 hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_demand)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.

@@ -2,7 +2,7 @@
 
 # build/bin/hilstand-sim: the simulated test stand (drivers/sim).
 add_executable(hilstand-sim ${CMAKE_CURRENT_SOURCE_DIR}/hilstand-sim/main.cc)
-target_link_libraries(hilstand-sim PRIVATE hilstand_sim CLI11::CLI11 Boost::headers Threads::Threads)
+target_link_libraries(hilstand-sim PRIVATE hilstand_sim CLI11::CLI11 fmt::fmt)
 hilstand_warnings(hilstand-sim)
 
 # build/bin/hilstand-diagnosis-figures: the detector figures of src/diagnosis/README.md.

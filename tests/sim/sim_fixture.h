@@ -132,6 +132,20 @@ struct Session {
   }
 };
 
+// Through a stall injected just now for `stall`: the first call times out, every
+// call in the stall times out, the first after it is answered.
+inline void expect_timeouts_through_a_stall(Session& s, std::chrono::milliseconds stall) {
+  const auto stalled = std::chrono::steady_clock::now();
+  EXPECT_EQ(s->system_info().status, macnet::CallStatus::kTimeout);
+  auto again = s->system_info();
+  while (!again.ok() && std::chrono::steady_clock::now() - stalled < 10s) {
+    EXPECT_EQ(again.status, macnet::CallStatus::kTimeout) << again.message;
+    again = s->system_info();
+  }
+  EXPECT_TRUE(again.ok()) << again.message;
+  EXPECT_GE(std::chrono::steady_clock::now() - stalled, stall);  // not during the stall
+}
+
 // The relay board, spoken to with the real codec over the simulator's pty (or TCP).
 class RelayLink {
  public:

@@ -295,18 +295,7 @@ TEST(SimRig, AStalledCyclerTimesOutThenAnswersAgain) {
   auto sim = start_sim(write_rig("stall.toml", one_channel_rig(1.0, 0.0)), {"--virtual-time"});
   Session s(sim->addresses().cycler.at(0), test_options(300ms));
   s.fault({{"Kind", "stall"}, {"Duration_s", 0.5}});
-  const auto stalled = std::chrono::steady_clock::now();
-  auto r = s->system_info();
-  EXPECT_EQ(r.status, CallStatus::kTimeout);
-  // Ask again until it answers: every call in the stall times out, the first
-  // after it is answered.
-  auto again = s->system_info();
-  while (!again.ok() && std::chrono::steady_clock::now() - stalled < 10s) {
-    EXPECT_EQ(again.status, CallStatus::kTimeout) << again.message;
-    again = s->system_info();
-  }
-  EXPECT_TRUE(again.ok()) << again.message;
-  EXPECT_GE(std::chrono::steady_clock::now() - stalled, 500ms);  // not during the stall
+  expect_timeouts_through_a_stall(s, 500ms);
 }
 
 TEST(SimRig, GarbageBeforeAReplyIsDroppedByTheClient) {
