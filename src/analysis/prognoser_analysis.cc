@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace hilstand::analysis {
@@ -81,8 +82,7 @@ void PrognoserAnalysis::take_finished(AnalysisOutput& out) {
 
 AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
   AnalysisOutput out;
-  voltages_[0] = s.pack1_voltage_v;
-  if (voltages_.size() > 1) voltages_[1] = s.pack2_voltage_v;
+  std::copy_n(s.pack_voltage_v.begin(), std::min(voltages_.size(), s.pack_voltage_v.size()), voltages_.begin());
   PrognoserInput in;
   in.time_s = s.time_s;
   in.battery_current_a = s.battery_current_a;

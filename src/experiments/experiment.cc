@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "common/error.h"
+#include "common/packs.h"
 #include "common/table.h"
 #include "demand/flight_plan.h"
 
@@ -208,10 +209,10 @@ void read_battery(Reader& rd, const toml::table& root, Experiment& e) {
     r.error(packs, "'pack' must be an array of tables: write each pack as [[battery.pack]]");
     return;
   }
-  if (list->empty() || list->size() > 2) {
-    r.error(packs, fmt::format("{} packs given: expected 1 or 2 [[battery.pack]] (the store records two pack "
-                               "voltages)",
-                               list->size()));
+  if (list->empty() || list->size() > kMaxPacksPerString) {
+    r.error(packs, fmt::format("{} packs given: expected 1 to {} [[battery.pack]] (packs in series in one string; "
+                               "the store records up to {} pack voltages)",
+                               list->size(), kMaxPacksPerString, kMaxPacksPerString));
   }
   for (const auto& node : *list) {
     const toml::table& p = *node.as_table();

@@ -56,12 +56,14 @@ std::vector<std::size_t> decimation_indices(const std::vector<const std::vector<
 void decimate(RunData& run, std::size_t max_points) {
   auto& s = run.samples;
   if (s.time_s.size() > max_points) {
-    const auto idx = decimation_indices(
-        {&s.pack1_voltage_v, &s.pack2_voltage_v, &s.battery_current_a, &run.power.measured_w}, max_points);
-    for (auto* v : {&s.time_s, &s.pack1_voltage_v, &s.pack2_voltage_v, &s.string_voltage_v, &s.battery_current_a,
-                    &s.set_current_a, &s.parasitic_resistance_ohm}) {
+    std::vector<const std::vector<double>*> shown = {&s.battery_current_a, &run.power.measured_w};
+    for (const auto& v : s.pack_voltage_v) shown.push_back(&v);
+    const auto idx = decimation_indices(shown, max_points);
+    for (auto* v : {&s.time_s, &s.string_voltage_v, &s.battery_current_a, &s.set_current_a,
+                    &s.parasitic_resistance_ohm}) {
       keep(*v, idx);
     }
+    for (auto& v : s.pack_voltage_v) keep(v, idx);
     auto& p = run.power;
     for (auto* v : {&p.time_s, &p.measured_w, &p.measured_wh, &p.predicted_w, &p.predicted_wh}) {
       if (!v->empty()) keep(*v, idx);

@@ -127,10 +127,11 @@ json run_json(const RunData& r) {
 
   const auto& s = r.samples;
   json samples = {{"t", rounded(s.time_s, 3)},
-                  {"v1", rounded(s.pack1_voltage_v, 4)},
-                  {"v2", rounded(s.pack2_voltage_v, 4)},
                   {"i", rounded(s.battery_current_a, 4)},
                   {"rp", rounded(s.parasitic_resistance_ohm, 4)}};
+  for (std::size_t k = 0; k < s.pack_voltage_v.size(); ++k) {
+    samples[fmt::format("v{}", k + 1)] = rounded(s.pack_voltage_v[k], 4);  // v1 .. vN, N >= 2
+  }
   json estimates = json::array();
   for (const auto& e : r.estimates) {
     estimates.push_back({{"pack", e.pack}, {"t", rounded(e.time_s, 3)}, {"soc", rounded(e.soc, 6)},

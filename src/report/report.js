@@ -332,6 +332,13 @@
       C.bins.map((b) => [`${num(b.lower, 1)}–${num(b.upper, 1)}`, b.count, num(b.mean_probability, 3), num(b.observed_fraction, 3)]), 1));
   }
 
+  // A run's pack voltages, v1 .. vN (N >= 2), in string order.
+  function packVoltages(S) {
+    const out = [];
+    for (let n = 1; S[`v${n}`] !== undefined; ++n) out.push(S[`v${n}`]);
+    return out;
+  }
+
   function overlaySection() {
     const sec = el('section', { id: 'campaign' });
     root.append(sec);
@@ -340,16 +347,18 @@
     const marks = [].concat(...D.runs.map((r, k) => eventMarks(r, PALETTE[k % PALETTE.length]).filter((e) => !e.label.includes('state_change'))));
     // Fig. 10 top: pack voltages.
     {
-      const tables = D.runs.map((r) => [r.samples.t, r.samples.v1, r.samples.v2]);
+      const tables = D.runs.map((r) => [r.samples.t, ...packVoltages(r.samples)]);
       const j = join(tables);
       const series = [];
+      let col = 1;
       D.runs.forEach((r, k) => {
         const c = PALETTE[k % PALETTE.length];
-        series.push({ label: `${runLabel(r)} B1 (V)`, data: j[1 + 2 * k], color: c, width: 1 });
-        series.push({ label: `${runLabel(r)} B2 (V)`, data: j[2 + 2 * k], color: c, width: 1, dash: [6, 3] });
+        packVoltages(r.samples).forEach((_, n) => {
+          series.push({ label: `${runLabel(r)} B${n + 1} (V)`, data: j[col++], color: c, width: 1, dash: n ? [6, 3] : undefined });
+        });
       });
       chart(sec, { id: 'campaign-voltage', title: 'Pack voltages, every run (Fig. 10 top)', yLabel: 'voltage (V)',
-        caption: 'Solid B1, dashed B2. Drag to zoom, double-click to reset; markers: R relay, D detection, C cut-off.',
+        caption: 'Solid B1, dashed B2 (and any further packs). Drag to zoom, double-click to reset; markers: R relay, D detection, C cut-off.',
         x: j[0], series, events: marks, syncKey: sync });
     }
     // Fig. 10 bottom: SOC estimates with +-2 sigma bands.
@@ -425,7 +434,7 @@
     const sync = `run-${i.id}`, marks = eventMarks(r), id = (s) => `run${i.id}-${s}`;
     const S = r.samples;
     chart(sec, { id: id('voltage'), title: 'Pack voltages (Fig. 10 top)', yLabel: 'voltage (V)', x: S.t, syncKey: sync, events: marks,
-      series: [{ label: 'B1 (V)', data: S.v1, color: PALETTE[0], digits: 3 }, { label: 'B2 (V)', data: S.v2, color: PALETTE[1], digits: 3 }] });
+      series: packVoltages(S).map((v, n) => ({ label: `B${n + 1} (V)`, data: v, color: PALETTE[n % PALETTE.length], digits: 3 })) });
     if (r.estimates.length) {
       const j = join(r.estimates.map((e) => [e.t, e.soc.map((s, n) => (s === null || e.std[n] === null ? null : s + 2 * e.std[n])), e.soc,
         e.soc.map((s, n) => (s === null || e.std[n] === null ? null : s - 2 * e.std[n]))]));

@@ -60,8 +60,10 @@ enum class MissionResult { kCompleted, kCutoff, kUnknown };
 const char* to_string(MissionResult r);
 
 struct SampleSeries {
-  std::vector<double> time_s, pack1_voltage_v, pack2_voltage_v, string_voltage_v, battery_current_a,
-      set_current_a, parasitic_resistance_ohm;
+  std::vector<double> time_s, string_voltage_v, battery_current_a, set_current_a, parasitic_resistance_ohm;
+  // One series per pack in string order (at least two, as the report always
+  // showed B1 and B2; a pack the string lacks is all NaN).
+  std::vector<std::vector<double>> pack_voltage_v;
 };
 
 struct PackEstimates {

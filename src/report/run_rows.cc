@@ -2,6 +2,7 @@
 
 #include "report/run_rows.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace hilstand::report {
@@ -30,15 +31,20 @@ RunInfo read_run_info(store::ResultsReader& reader, std::int64_t run_id) {
 
 SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id) {
   SampleSeries out;
+  out.pack_voltage_v.resize(kMaxPacksPerString);
+  std::size_t packs = 2;
   reader.for_each_sample(run_id, [&](const store::SampleRow& r) {
     out.time_s.push_back(r.time_s);
-    out.pack1_voltage_v.push_back(r.pack1_voltage_v);
-    out.pack2_voltage_v.push_back(r.pack2_voltage_v);
+    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
+      out.pack_voltage_v[k].push_back(r.pack_voltage_v[k]);
+      if (!std::isnan(r.pack_voltage_v[k])) packs = std::max(packs, k + 1);
+    }
     out.string_voltage_v.push_back(r.string_voltage_v);
     out.battery_current_a.push_back(std::isnan(r.battery_current_a) ? r.cycler_current_a : r.battery_current_a);
     out.set_current_a.push_back(r.set_current_a);
     out.parasitic_resistance_ohm.push_back(r.parasitic_resistance_ohm);
   });
+  out.pack_voltage_v.resize(packs);
   return out;
 }
 

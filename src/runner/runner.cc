@@ -200,8 +200,8 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       sample.cycler_current_a = reading.cycler_current_a;
       sample.battery_current_a = reading.battery_current_a;
       sample.string_voltage_v = reading.string_voltage_v;
-      if (!reading.pack_voltage_v.empty()) sample.pack1_voltage_v = reading.pack_voltage_v[0];
-      if (reading.pack_voltage_v.size() > 1) sample.pack2_voltage_v = reading.pack_voltage_v[1];
+      const std::size_t packs = std::min(reading.pack_voltage_v.size(), sample.pack_voltage_v.size());
+      std::copy_n(reading.pack_voltage_v.begin(), packs, sample.pack_voltage_v.begin());
       sample.relay_closed = !is_open_circuit(connected_ohm_);
       if (sample.relay_closed) sample.parasitic_resistance_ohm = connected_ohm_;
       try {

@@ -3,6 +3,7 @@
 // units in every name. Times are run time in seconds from the start of the run
 // (the cycler's clock), except the wall-clock start and end of a run.
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -12,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/packs.h"
 #include "common/verdict.h"
 
 namespace hilstand::store {
@@ -39,6 +41,12 @@ struct RunHeader {
   std::optional<std::int64_t> seed;
 };
 
+constexpr std::array<double, kMaxPacksPerString> no_pack_voltages() {
+  std::array<double, kMaxPacksPerString> v{};
+  v.fill(kNoValue);
+  return v;
+}
+
 // One 10 Hz reading. A quantity not measured is kNoValue (stored as NULL).
 struct SampleRow {
   double time_s = 0;
@@ -46,8 +54,10 @@ struct SampleRow {
   double cycler_current_a = kNoValue;    // what the cycler measured
   double battery_current_a = kNoValue;   // through the packs (cycler plus parasitic)
   double string_voltage_v = kNoValue;
-  double pack1_voltage_v = kNoValue;
-  double pack2_voltage_v = kNoValue;
+  // Pack k's voltage (0-based, string order) in pack_voltage_v[k]; packs the
+  // string does not have are kNoValue. A fixed array, so a sample stays a
+  // plain value the store buffers without allocating.
+  std::array<double, kMaxPacksPerString> pack_voltage_v = no_pack_voltages();
   bool relay_closed = false;
   double parasitic_resistance_ohm = kNoValue;  // connected resistance; kNoValue when none
 };

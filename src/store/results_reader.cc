@@ -353,13 +353,26 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
       if (a.kind == "live") analysis = a.id;
     }
   }
+  std::string samples_sql;
   const char* sql = nullptr;
   switch (table) {
-    case ExportTable::kSamples:
-      sql = "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, pack1_voltage_v, "
-            "pack2_voltage_v, relay_closed, parasitic_resistance_ohm FROM samples WHERE run_id = ? "
-            "ORDER BY time_s, rowid";
+    case ExportTable::kSamples: {
+      // pack1..packN, N the run's pack count (at least 2, the columns every
+      // version has had), so a 2-pack run exports as it always did.
+      Statement count(*db_,
+                      "SELECT MAX(CASE WHEN pack8_voltage_v IS NOT NULL THEN 8 WHEN pack7_voltage_v IS NOT NULL THEN 7 "
+                      "WHEN pack6_voltage_v IS NOT NULL THEN 6 WHEN pack5_voltage_v IS NOT NULL THEN 5 "
+                      "WHEN pack4_voltage_v IS NOT NULL THEN 4 WHEN pack3_voltage_v IS NOT NULL THEN 3 ELSE 2 END) "
+                      "FROM samples WHERE run_id = ?",
+                      "counting a run's packs");
+      count.bind(1, run_id);
+      const std::int64_t packs = count.step() && !count.is_null(0) ? count.column_int(0) : 2;
+      samples_sql = "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v";
+      for (std::int64_t k = 1; k <= packs; ++k) samples_sql += fmt::format(", pack{}_voltage_v", k);
+      samples_sql += ", relay_closed, parasitic_resistance_ohm FROM samples WHERE run_id = ? ORDER BY time_s, rowid";
+      sql = samples_sql.c_str();
       break;
+    }
     case ExportTable::kEvents:
       sql = "SELECT time_s, kind, detail FROM events WHERE run_id = ?1 AND (analysis_id IS NULL OR analysis_id = ?2) "
             "ORDER BY time_s, rowid";

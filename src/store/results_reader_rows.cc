@@ -94,7 +94,8 @@ CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {
 void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<void(const SampleRow&)>& each) {
   Statement s(*db_,
               "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, "
-              "pack1_voltage_v, pack2_voltage_v, relay_closed, parasitic_resistance_ohm "
+              "relay_closed, parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, pack3_voltage_v, "
+              "pack4_voltage_v, pack5_voltage_v, pack6_voltage_v, pack7_voltage_v, pack8_voltage_v "
               "FROM samples WHERE run_id = ? ORDER BY time_s, rowid",
               "reading the samples");
   s.bind(1, run_id);
@@ -105,10 +106,9 @@ void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<voi
     r.cycler_current_a = col(s, 2);
     r.battery_current_a = col(s, 3);
     r.string_voltage_v = col(s, 4);
-    r.pack1_voltage_v = col(s, 5);
-    r.pack2_voltage_v = col(s, 6);
-    r.relay_closed = s.column_int(7) != 0;
-    r.parasitic_resistance_ohm = col(s, 8);
+    r.relay_closed = s.column_int(5) != 0;
+    r.parasitic_resistance_ohm = col(s, 6);
+    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) r.pack_voltage_v[k] = col(s, 7 + static_cast<int>(k));
     each(r);
   }
 }

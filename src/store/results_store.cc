@@ -152,8 +152,9 @@ struct ResultsStore::Buffer {
   explicit Buffer(Database& db)
       : insert_sample(db,
                       "INSERT INTO samples (run_id, time_s, set_current_a, cycler_current_a, battery_current_a, "
-                      "string_voltage_v, pack1_voltage_v, pack2_voltage_v, relay_closed, parasitic_resistance_ohm) "
-                      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                      "string_voltage_v, relay_closed, parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, "
+                      "pack3_voltage_v, pack4_voltage_v, pack5_voltage_v, pack6_voltage_v, pack7_voltage_v, "
+                      "pack8_voltage_v) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                       "inserting a sample"),
         insert_estimate(db,
                         "INSERT INTO estimates (run_id, time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis, "
@@ -566,8 +567,11 @@ void ResultsStore::write_buffer() {
   Buffer& b = *buffer_;
   for (const auto& [run, r] : b.samples) {
     b.insert_sample.bind(1, run).bind(2, r.time_s).bind(3, r.set_current_a).bind(4, r.cycler_current_a);
-    b.insert_sample.bind(5, r.battery_current_a).bind(6, r.string_voltage_v).bind(7, r.pack1_voltage_v);
-    b.insert_sample.bind(8, r.pack2_voltage_v).bind(9, r.relay_closed ? 1 : 0).bind(10, r.parasitic_resistance_ohm);
+    b.insert_sample.bind(5, r.battery_current_a).bind(6, r.string_voltage_v);
+    b.insert_sample.bind(7, r.relay_closed ? 1 : 0).bind(8, r.parasitic_resistance_ohm);
+    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
+      b.insert_sample.bind(9 + static_cast<int>(k), r.pack_voltage_v[k]);
+    }
     b.insert_sample.run();
   }
   for (const auto& k : b.estimates) b.write_estimate(k.run_id, k.analysis_id, k.row);

@@ -4,6 +4,7 @@
 
 #include <string>
 
+#include "common/packs.h"
 #include "common/version.h"
 
 namespace hilstand::store {
@@ -393,8 +394,33 @@ SELECT v.run_id, r.experiment_name AS name, v.time_s, v.kind, v.detail
 FROM events v JOIN runs r ON r.id = v.run_id;
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4};
+// Version 5: up to kMaxPacksPerString packs per string. The further packs are
+// columns beside pack1/pack2 (ADD COLUMN rewrites nothing: old rows read NULL),
+// so queries written against pack1_voltage_v and pack2_voltage_v keep working
+// and a sample stays one row; the view gives one row per pack for queries over
+// any number of packs.
+constexpr const char* kMigration5 = R"sql(
+ALTER TABLE samples ADD COLUMN pack3_voltage_v REAL;
+ALTER TABLE samples ADD COLUMN pack4_voltage_v REAL;
+ALTER TABLE samples ADD COLUMN pack5_voltage_v REAL;
+ALTER TABLE samples ADD COLUMN pack6_voltage_v REAL;
+ALTER TABLE samples ADD COLUMN pack7_voltage_v REAL;
+ALTER TABLE samples ADD COLUMN pack8_voltage_v REAL;
+
+CREATE VIEW sample_pack_voltages AS
+          SELECT run_id, time_s, 1 AS pack, pack1_voltage_v AS voltage_v FROM samples WHERE pack1_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 2, pack2_voltage_v FROM samples WHERE pack2_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 3, pack3_voltage_v FROM samples WHERE pack3_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 4, pack4_voltage_v FROM samples WHERE pack4_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 5, pack5_voltage_v FROM samples WHERE pack5_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 6, pack6_voltage_v FROM samples WHERE pack6_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 7, pack7_voltage_v FROM samples WHERE pack7_voltage_v IS NOT NULL
+UNION ALL SELECT run_id, time_s, 8, pack8_voltage_v FROM samples WHERE pack8_voltage_v IS NOT NULL;
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
+static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_voltage_v .. pack8_voltage_v");
 
 }  // namespace
 

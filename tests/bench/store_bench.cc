@@ -48,8 +48,8 @@ void BM_StoreSamples(benchmark::State& state) {
       s.cycler_current_a = 19.99;
       s.battery_current_a = 19.99;
       s.string_voltage_v = 40.0 - 1e-4 * t;
-      s.pack1_voltage_v = 20.0 - 5e-5 * t;
-      s.pack2_voltage_v = 20.0 - 5e-5 * t;
+      s.pack_voltage_v[0] = 20.0 - 5e-5 * t;
+      s.pack_voltage_v[1] = 20.0 - 5e-5 * t;
       store.add_sample(run, s);
       ++rows;
       if (with_estimates) {

@@ -169,6 +169,27 @@ TEST_F(ExperimentTest, ValidFileBecomesPlainStructsInSiUnits) {
   EXPECT_EQ(e.metadata.extra.at("humidity"), "40 %");
 }
 
+// A string of up to eight packs in series is accepted; a ninth is refused at
+// the packs' first table, naming the file and the limit.
+TEST_F(ExperimentTest, UpToEightPacksAreAcceptedAndANinthIsRefusedAtItsFileAndLine) {
+  const std::string pack = "[[battery.pack]]\nfile = \"../batteries/pack.toml\"\n\n";
+  std::string six;
+  for (int k = 0; k < 6; ++k) six += pack;
+  // (The test rig's channel has two packs, which is reported too: only the count is checked here.)
+  const auto eight = problems(variant("[profile]", six + "[profile]", "eight.toml"));
+  EXPECT_THAT(all(eight), ::testing::Not(HasSubstr("packs given"))) << all(eight);
+
+  const std::string path = variant("[profile]", six + pack + "[profile]", "nine.toml");
+  const auto ds = problems(path);
+  const auto count = std::find_if(ds.begin(), ds.end(), [](const Diagnostic& d) {
+    return d.message.find("packs given") != std::string::npos;
+  });
+  ASSERT_NE(count, ds.end()) << all(ds);
+  EXPECT_EQ(count->file, path);
+  EXPECT_EQ(count->line, line_of(kExperiment, "[[battery.pack]]"));
+  EXPECT_THAT(count->message, HasSubstr("9 packs given: expected 1 to 8 [[battery.pack]]"));
+}
+
 TEST_F(ExperimentTest, UnknownKeyIsReportedAtItsPosition) {
   const std::string path = variant("seed = 5", "seed = 5\nsed = 6");
   const auto ds = problems(path);

@@ -122,8 +122,8 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
       row.set_current_a = row.cycler_current_a = s.i_load;
       row.battery_current_a = s.i_load + i_p;
       row.string_voltage_v = v;
-      row.pack1_voltage_v = s.v1;
-      row.pack2_voltage_v = s.v2;
+      row.pack_voltage_v[0] = s.v1;
+      row.pack_voltage_v[1] = s.v2;
       row.relay_closed = s.closed;
       row.parasitic_resistance_ohm = s.closed ? rp : store::kNoValue;
       db.add_sample(id, row);

@@ -195,7 +195,7 @@ TEST(ReportEpisodes, EachEpisodeOfAParasiticLoadIsShownWithItsOwnEstimate) {
       const double t = 0.1 * k;
       store::SampleRow row;
       row.time_s = t;
-      row.string_voltage_v = row.pack1_voltage_v + row.pack2_voltage_v;
+      row.string_voltage_v = row.pack_voltage_v[0] + row.pack_voltage_v[1];
       db.add_sample(id, row);
       const bool first = t >= 20 && t <= 40, second = t >= 60 && t <= 70;
       if (!first && !second) continue;

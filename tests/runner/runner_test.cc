@@ -213,8 +213,8 @@ TEST_F(RunnerTest, PackCutoffEndsTheRunAsPlanned) {
   EXPECT_TRUE(r.reached_cutoff);
   EXPECT_EQ(r.state, RunState::kFinished);
   EXPECT_THAT(r.reason, HasSubstr("reached"));
-  EXPECT_LE(std::min(recorder.samples.back().pack1_voltage_v, recorder.samples.back().pack2_voltage_v), 17.0);
-  EXPECT_GT(recorder.samples[recorder.samples.size() - 2].pack1_voltage_v, 17.0);  // within one sample
+  EXPECT_LE(std::min(recorder.samples.back().pack_voltage_v[0], recorder.samples.back().pack_voltage_v[1]), 17.0);
+  EXPECT_GT(recorder.samples[recorder.samples.size() - 2].pack_voltage_v[0], 17.0);  // within one sample
   EXPECT_TRUE(recorder.has_event(EventKind::kCutoff));
   expect_left_safe();
 }

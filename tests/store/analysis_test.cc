@@ -45,8 +45,8 @@ std::int64_t write_run(ResultsStore& store) {
     const double t = i * 0.1;
     SampleRow s;
     s.time_s = t;
-    s.pack1_voltage_v = 20 - t;
-    s.pack2_voltage_v = 20 - t;
+    s.pack_voltage_v[0] = 20 - t;
+    s.pack_voltage_v[1] = 20 - t;
     store.add_sample(run, s);
     store.add_estimate(run, {t, 1, 0.9 - 0.01 * i, 0.01, 20 - t, 0, 0});
     if (i % 10 == 0) {

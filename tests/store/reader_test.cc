@@ -47,8 +47,8 @@ std::int64_t write_run(ResultsStore& store, std::optional<std::int64_t> campaign
     SampleRow s;
     s.time_s = t;
     s.set_current_a = 20;
-    s.pack1_voltage_v = 20.0 - t;
-    s.pack2_voltage_v = 20.1 - t;
+    s.pack_voltage_v[0] = 20.0 - t;
+    s.pack_voltage_v[1] = 20.1 - t;
     s.relay_closed = t >= 1.0;
     s.parasitic_resistance_ohm = t >= 1.0 ? 10.0 : kNoValue;
     store.add_sample(run, s);

@@ -63,7 +63,7 @@ class RunRowsTest : public ::testing::Test {
       SampleRow s;
       s.time_s = t;
       s.cycler_current_a = 10 + t;
-      s.pack1_voltage_v = 20 - t;
+      s.pack_voltage_v[0] = 20 - t;
       s.relay_closed = t > 0.15;
       store.add_sample(run, s);
     }
@@ -175,7 +175,7 @@ TEST_F(RunRowsTest, SamplesComeInTimeOrderTiesInTheOrderWritten) {
   EXPECT_DOUBLE_EQ(s[3].time_s, 0.2);
   EXPECT_TRUE(s[3].relay_closed);
   EXPECT_FALSE(s[0].relay_closed);
-  EXPECT_DOUBLE_EQ(s[3].pack1_voltage_v, 19.8);
+  EXPECT_DOUBLE_EQ(s[3].pack_voltage_v[0], 19.8);
   // The streaming form hands over the same rows in the same order.
   std::vector<double> streamed;
   reader.for_each_sample(run, [&](const SampleRow& r) { streamed.push_back(r.cycler_current_a); });

@@ -86,7 +86,7 @@ TEST_F(SchemaV4Test, AVersion3DatabaseWithRunsMigratesIntactAndAcceptsUnsafeStop
     ASSERT_TRUE(store.live_analysis_id(run));
     store.end_run(run, RunOutcome::kUnsafeStop, "the relays did not open", kStart);
   }
-  EXPECT_EQ(count(db_path, "PRAGMA user_version"), 4);
+  EXPECT_EQ(count(db_path, "PRAGMA user_version"), kSchemaVersion);
   EXPECT_EQ(text_of(db_path, "PRAGMA integrity_check"), "ok");
   EXPECT_EQ(count(db_path, "SELECT COUNT(*) FROM pragma_foreign_key_check"), 0);
   // Every row of the old runs is there, with its id, the open one marked interrupted.

@@ -48,8 +48,8 @@ SampleRow sample(double t) {
   s.cycler_current_a = 19.9;
   s.battery_current_a = 19.9;
   s.string_voltage_v = 40 - 0.001 * t;
-  s.pack1_voltage_v = 20 - 0.0005 * t;
-  s.pack2_voltage_v = 20 - 0.0005 * t;
+  s.pack_voltage_v[0] = 20 - 0.0005 * t;
+  s.pack_voltage_v[1] = 20 - 0.0005 * t;
   return s;
 }
 
