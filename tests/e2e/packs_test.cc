@@ -13,15 +13,22 @@
 namespace hilstand::e2e {
 namespace {
 
+// `"path"`, built by append: `"\"" + std::string` trips g++ 12's -Wrestrict at -O3.
+std::string quoted(const std::string& path) {
+  std::string q("\"");
+  q.append(path).append("\"");
+  return q;
+}
+
 // paper-nominal.toml on the four-pack rig, B3 and B4 added, for the first 60 s of the flight.
 std::string four_pack_experiment(const TempDir& dir) {
   std::string text = read_text(source("experiments/paper-nominal.toml"));
   text = std::regex_replace(text, std::regex("\"\\.\\./"), std::string("\"") + source(""));
   text = std::regex_replace(text, std::regex("name = \"paper-nominal\""), "name = \"four-packs\"");
   text = std::regex_replace(text, std::regex("\"[^\"]*profiles/rigs/edge540-stand.toml\""),
-                            "\"" + source("tests/e2e/data/four-pack-stand.toml") + "\"");
+                            quoted(source("tests/e2e/data/four-pack-stand.toml")));
   text = std::regex_replace(text, std::regex("\"[^\"]*profiles/currents/edge540-sample-b12.csv\""),
-                            "\"" + first_seconds_of_flight(dir, 60) + "\"");
+                            quoted(first_seconds_of_flight(dir, 60)));
   text = std::regex_replace(text, std::regex("pack_serials = \\[\"B1\", \"B2\"\\]"),
                             "pack_serials = [\"B1\", \"B2\", \"B3\", \"B4\"]");
   const std::size_t at = text.find("[profile]");
