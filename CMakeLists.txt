@@ -39,13 +39,16 @@ endfunction()
 
 # One static library per module directory, so that a module and its tests build
 # without the rest of the tree.
-#   hilstand_module(NAME DIR dir [DEPS targets...])
+#   hilstand_module(NAME DIR dir [DEPS targets...] [PRIVATE targets...])
 # The build enforces the layers: a module's headers are found only through its
 # own include root, build/modules/<name>/<dir> (a link to the source
-# directory), which only the modules that list it in DEPS inherit. A module
-# that includes a header of one it does not depend on fails to compile.
+# directory), which only the modules that link it inherit. DEPS are the
+# modules and libraries its headers include, passed on to whoever links it;
+# PRIVATE are those only its sources include, linked but not passed on. A
+# module or test that includes a header of one it does not link itself fails
+# to compile, even when something it links uses that module inside.
 function(hilstand_module name)
-  cmake_parse_arguments(ARG "" "DIR" "DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "DIR" "DEPS;PRIVATE" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*.cc)
   get_filename_component(leaf ${ARG_DIR} NAME)
   set(root ${CMAKE_CURRENT_BINARY_DIR}/modules/${name})
@@ -58,12 +61,12 @@ function(hilstand_module name)
   if(NOT sources)  # headers only (or not written yet)
     add_library(${name} INTERFACE)
     target_include_directories(${name} INTERFACE ${dirs})
-    target_link_libraries(${name} INTERFACE ${ARG_DEPS})
+    target_link_libraries(${name} INTERFACE ${ARG_DEPS} ${ARG_PRIVATE})
     return()
   endif()
   add_library(${name} STATIC ${sources})
   target_include_directories(${name} PUBLIC ${dirs})
-  target_link_libraries(${name} PUBLIC ${ARG_DEPS})
+  target_link_libraries(${name} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE})
   hilstand_warnings(${name})
 endfunction()
 

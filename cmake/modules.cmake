@@ -1,31 +1,32 @@
-# The libraries of hilstand, each after every module it depends on (DEPS). Each
-# globs its own directory; its headers reach only the modules that list it
-# (hilstand_module in CMakeLists.txt).
+# The libraries of hilstand, lowest layer first. Each globs its own directory.
+# DEPS: what its headers include (dependents inherit them); PRIVATE: what only
+# its sources include (hilstand_module in CMakeLists.txt). A core module (src/)
+# never lists a driver (drivers/).
 
 # Core (src/): no sockets, no main.
-hilstand_module(hilstand_common DIR src/common DEPS fmt::fmt tomlplusplus::tomlplusplus)
+hilstand_module(hilstand_common DIR src/common DEPS tomlplusplus::tomlplusplus PRIVATE fmt::fmt)
 hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
-hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis Eigen3::Eigen Boost::headers Threads::Threads)
-hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 OpenSSL::Crypto hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_demand hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
+hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
+hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common PRIVATE OpenSSL::Crypto fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common PRIVATE hilstand_demand fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json PRIVATE fmt::fmt)
 include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report
 hilstand_module(hilstand_runner DIR src/runner DEPS hilstand_common hilstand_model hilstand_store)
 # The analysis of a run, live or offline (reprocess): the runner's LiveAnalysis role filled by the prognoser.
-hilstand_module(hilstand_analysis DIR src/analysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_experiments hilstand_demand hilstand_model hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
+hilstand_module(hilstand_analysis DIR src/analysis DEPS hilstand_runner hilstand_store hilstand_prognosis hilstand_experiments hilstand_demand hilstand_model PRIVATE hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 # Orchestration: campaigns and runs in the store, stands from a StandProvider (drivers/stand implements it).
-hilstand_module(hilstand_campaign DIR src/campaign DEPS hilstand_runner hilstand_experiments hilstand_store hilstand_common fmt::fmt)
+hilstand_module(hilstand_campaign DIR src/campaign DEPS hilstand_runner hilstand_experiments hilstand_store PRIVATE hilstand_common fmt::fmt)
 
 # Drivers (drivers/): byte streams, device protocols.
-hilstand_module(hilstand_transport DIR drivers/transport DEPS Boost::boost Threads::Threads hilstand_common fmt::fmt)
-hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilstand_common fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common fmt::fmt)
-hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common fmt::fmt Threads::Threads)
-hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
-hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments hilstand_sim hilstand_process hilstand_demand)
+hilstand_module(hilstand_transport DIR drivers/transport PRIVATE Boost::boost Threads::Threads hilstand_common fmt::fmt)
+hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport nlohmann_json::nlohmann_json PRIVATE hilstand_common fmt::fmt)
+hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common PRIVATE fmt::fmt)
+hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common PRIVATE fmt::fmt Threads::Threads)
+hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay PRIVATE Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
+hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_experiments PRIVATE hilstand_sim hilstand_process hilstand_demand)
 
 # Everything the hilstand command line links; add a module here when a subcommand uses it.
 add_library(hilstand_cli_deps INTERFACE)

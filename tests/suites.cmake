@@ -2,7 +2,7 @@ hilstand_test_suite(common_tests DIR common DEPS hilstand_common)
 hilstand_test_suite(model_tests DIR model DEPS hilstand_model)
 hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
 hilstand_test_suite(campaign_tests DIR campaign DEPS hilstand_campaign hilstand_store)  # fake stands, a real SQLite file
-hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport)
+hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport hilstand_common)
 hilstand_test_suite(macnet_tests DIR macnet DEPS hilstand_macnet hilstand_stand)  # macnet_stand_test: the cycler role on MacNet
 hilstand_test_suite(relay_tests DIR relay DEPS hilstand_relay)
 hilstand_test_suite(sim_tests DIR sim DEPS hilstand_sim hilstand_process hilstand_macnet hilstand_relay hilstand_transport)  # server_test: SimServer in-process

@@ -81,12 +81,6 @@ std::optional<bool> verdict_correct(Verdict verdict, bool completed) {
   return std::nullopt;
 }
 
-std::optional<bool> verdict_correct(std::string_view verdict, bool completed) {
-  const std::optional<Verdict> v = parse_verdict(verdict);
-  if (!v) return std::nullopt;
-  return verdict_correct(*v, completed);
-}
-
 namespace {
 
 void count(VerdictTally& t, std::optional<bool> ok) {
@@ -104,12 +98,6 @@ void count(VerdictTally& t, std::optional<bool> ok) {
 VerdictTally tally_verdicts(std::span<const Verdict> verdicts, bool completed) {
   VerdictTally t;
   for (const Verdict v : verdicts) count(t, verdict_correct(v, completed));
-  return t;
-}
-
-VerdictTally tally_verdicts(std::span<const std::string> verdicts, bool completed) {
-  VerdictTally t;
-  for (const auto& v : verdicts) count(t, verdict_correct(std::string_view(v), completed));
   return t;
 }
 

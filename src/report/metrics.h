@@ -79,14 +79,11 @@ EodMetrics eod_metrics(std::span<const EodPrediction> predictions, double true_e
 // mission completed, kUnsafe when it did not; kUncertain commits to neither
 // and is nullopt.
 std::optional<bool> verdict_correct(Verdict verdict, bool completed);
-// The same for a verdict's text (parse_verdict); text that is no verdict commits to nothing.
-std::optional<bool> verdict_correct(std::string_view verdict, bool completed);
 
 struct VerdictTally {
   std::size_t right = 0, wrong = 0, undecided = 0;
 };
 VerdictTally tally_verdicts(std::span<const Verdict> verdicts, bool completed);
-VerdictTally tally_verdicts(std::span<const std::string> verdicts, bool completed);  // as text
 
 // One forecast of the completion probability and what happened.
 struct ProbabilityForecast {

@@ -100,12 +100,14 @@ TEST(EodMetrics, EveryPredictionAfterTheCutoffLeavesNothingToScore) {
 }
 
 TEST(Verdicts, SafeIsRightWhenCompletedUnsafeWhenNotUncertainIsNeither) {
-  EXPECT_EQ(verdict_correct("safe", true), true);
-  EXPECT_EQ(verdict_correct("safe", false), false);
-  EXPECT_EQ(verdict_correct("unsafe", false), true);
-  EXPECT_EQ(verdict_correct("unsafe", true), false);
-  EXPECT_EQ(verdict_correct("uncertain", true), std::nullopt);
-  const std::vector<std::string> v = {"safe", "safe", "uncertain", "unsafe", "unsafe", "unsafe"};
+  EXPECT_EQ(verdict_correct(Verdict::kSafe, true), true);
+  EXPECT_EQ(verdict_correct(Verdict::kSafe, false), false);
+  EXPECT_EQ(verdict_correct(Verdict::kUnsafe, false), true);
+  EXPECT_EQ(verdict_correct(Verdict::kUnsafe, true), false);
+  EXPECT_EQ(verdict_correct(Verdict::kUncertain, true), std::nullopt);
+  EXPECT_EQ(verdict_correct(Verdict::kUncertain, false), std::nullopt);
+  const std::vector<Verdict> v = {Verdict::kSafe,   Verdict::kSafe,   Verdict::kUncertain,
+                                  Verdict::kUnsafe, Verdict::kUnsafe, Verdict::kUnsafe};
   const VerdictTally t = tally_verdicts(v, false);
   EXPECT_EQ(t.right, 3u);
   EXPECT_EQ(t.wrong, 2u);

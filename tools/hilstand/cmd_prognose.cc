@@ -77,8 +77,8 @@ void add_prognose(CLI::App& app, int& exit_code) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--plan", args->plan_path, "Flight plan (TOML)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--data", args->data_path,
-                  "Recorded run: time_s,battery_current_a,motor_current_a,pack1_voltage_v,pack2_voltage_v "
-                  "(currents over the interval ending at the row)")
+                  "Recorded run: time_s,battery_current_a,motor_current_a,pack1_voltage_v,...,packN_voltage_v "
+                  "one voltage per pack (currents over the interval ending at the row)")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("--out", args->out_path, "Output CSV, one row per prediction (default: standard output)");
