@@ -49,13 +49,17 @@ SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id) {
 }
 
 std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int64_t analysis_id) {
+  // The rows come in time order, the packs of one time together: each goes to
+  // its pack's series (a string has few packs), which end up in pack order.
   std::vector<PackEstimates> out;
   reader.for_each_estimate(analysis_id, [&](const store::EstimateRow& r) {
-    if (out.empty() || out.back().pack != r.pack) out.push_back(PackEstimates{r.pack, {}, {}, {}});
-    out.back().time_s.push_back(r.time_s);
-    out.back().soc.push_back(r.soc);
-    out.back().soc_std.push_back(r.soc_std);
+    auto it = std::find_if(out.begin(), out.end(), [&](const PackEstimates& p) { return p.pack == r.pack; });
+    if (it == out.end()) it = out.insert(out.end(), PackEstimates{r.pack, {}, {}, {}});
+    it->time_s.push_back(r.time_s);
+    it->soc.push_back(r.soc);
+    it->soc_std.push_back(r.soc_std);
   });
+  std::sort(out.begin(), out.end(), [](const PackEstimates& a, const PackEstimates& b) { return a.pack < b.pack; });
   return out;
 }
 

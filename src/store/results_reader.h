@@ -172,7 +172,8 @@ class ResultsReader {
   // (one row in memory), or all of them.
   void for_each_sample(std::int64_t run_id, const std::function<void(const SampleRow&)>& each);
   std::vector<SampleRow> samples(std::int64_t run_id);
-  // An analysis's estimates, by pack, then in time order, as they are stepped.
+  // An analysis's estimates in time order, the packs of one time in pack
+  // order, as they are stepped: the order of the index, so nothing is sorted.
   void for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each);
   // An analysis's predictions in time order, at one time the string's row
   // (pack NULL) first, then by pack.

@@ -122,7 +122,7 @@ std::vector<SampleRow> ResultsReader::samples(std::int64_t run_id) {
 void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each) {
   Statement s(*db_,
               "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
-              "WHERE analysis_id = ? ORDER BY pack, time_s, rowid",
+              "WHERE analysis_id = ? ORDER BY time_s, pack, rowid",  // estimates_by_analysis: no sort
               "reading the estimates");
   s.bind(1, analysis_id);
   EstimateRow r;

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -53,8 +54,14 @@ TEST_F(ReportTest, ACampaignReadsEveryRunInOrderWithItsData) {
   EXPECT_EQ(nominal.samples.time_s.size(), campaign_->sample_counts[0]);
   EXPECT_EQ(rp1.samples.time_s.size(), campaign_->sample_counts[1]);
   ASSERT_EQ(nominal.estimates.size(), 2u);
+  EXPECT_EQ(nominal.estimates[0].pack, 1);
   EXPECT_EQ(nominal.estimates[1].pack, 2);
-  EXPECT_EQ(nominal.estimates[0].time_s.size(), nominal.samples.time_s.size());
+  for (const PackEstimates& e : nominal.estimates) {  // each pack's own series, in time order
+    EXPECT_EQ(e.time_s.size(), nominal.samples.time_s.size());
+    EXPECT_EQ(e.soc.size(), e.time_s.size());
+    EXPECT_TRUE(std::is_sorted(e.time_s.begin(), e.time_s.end()));
+    EXPECT_LT(e.soc.back(), e.soc.front());  // a discharge
+  }
   // The nominal run flies the whole 810 s plan; the 1 ohm run is cut off well before.
   EXPECT_NEAR(nominal.samples.time_s.back(), 810.0, 1e-6);
   EXPECT_FALSE(nominal.cutoff_time_s);

@@ -183,12 +183,12 @@ TEST_F(RunRowsTest, SamplesComeInTimeOrderTiesInTheOrderWritten) {
   EXPECT_TRUE(reader.samples(second).empty());
 }
 
-TEST_F(RunRowsTest, EstimatesComeByPackThenTime) {
+TEST_F(RunRowsTest, EstimatesComeByTimeThenPack) {
   ResultsReader reader(db_path);
   const std::int64_t live = reader.find_analysis(run, "").id;
   std::vector<std::pair<int, double>> seen;
   reader.for_each_estimate(live, [&](const EstimateRow& e) { seen.emplace_back(e.pack, e.time_s); });
-  EXPECT_EQ(seen, (std::vector<std::pair<int, double>>{{1, 0.0}, {1, 0.1}, {1, 0.2}, {2, 0.0}, {2, 0.1}, {2, 0.2}}));
+  EXPECT_EQ(seen, (std::vector<std::pair<int, double>>{{1, 0.0}, {2, 0.0}, {1, 0.1}, {2, 0.1}, {1, 0.2}, {2, 0.2}}));
   std::size_t n = 0;
   reader.for_each_estimate(reanalysis, [&](const EstimateRow&) { ++n; });
   EXPECT_EQ(n, 0u);  // the re-analysis wrote none
