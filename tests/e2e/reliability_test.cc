@@ -224,7 +224,9 @@ TEST_F(Reliability, CtrlCDuringARelaySwitchLeavesTheStandSafe) {
   const auto deadline = Clock::now() + 5s;
   while (!stand_.relay_commanded(3) && Clock::now() < deadline) std::this_thread::sleep_for(1ms);
   run->signal(SIGINT);
-  EXPECT_EQ(run->wait(10s), kExitAborted) << run->output();
+  // A bound against a hang, not a speed limit: under ThreadSanitizer on a
+  // loaded machine the stop and its bookkeeping took over 10 s once.
+  EXPECT_EQ(run->wait(30s), kExitAborted) << run->output();
   expect_stand_safe();
 
   const auto all = runs(db_);
