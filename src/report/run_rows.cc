@@ -30,21 +30,28 @@ RunInfo read_run_info(store::ResultsReader& reader, std::int64_t run_id) {
 }
 
 SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id) {
+  // Series for packs 1 and 2 from the start; a further pack's from the first
+  // row that has it on, NaN in the rows before.
   SampleSeries out;
-  out.pack_voltage_v.resize(kMaxPacksPerString);
-  std::size_t packs = 2;
+  out.pack_voltage_v.resize(2);
   reader.for_each_sample(run_id, [&](const store::SampleRow& r) {
-    out.time_s.push_back(r.time_s);
-    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
-      out.pack_voltage_v[k].push_back(r.pack_voltage_v[k]);
-      if (!std::isnan(r.pack_voltage_v[k])) packs = std::max(packs, k + 1);
+    std::size_t present = 2;
+    for (std::size_t k = r.pack_voltage_v.size(); k > 2; --k) {
+      if (!std::isnan(r.pack_voltage_v[k - 1])) {
+        present = k;
+        break;
+      }
     }
+    if (present > out.pack_voltage_v.size()) {
+      out.pack_voltage_v.resize(present, std::vector<double>(out.time_s.size(), store::kNoValue));
+    }
+    out.time_s.push_back(r.time_s);
+    for (std::size_t k = 0; k < out.pack_voltage_v.size(); ++k) out.pack_voltage_v[k].push_back(r.pack_voltage_v[k]);
     out.string_voltage_v.push_back(r.string_voltage_v);
     out.battery_current_a.push_back(std::isnan(r.battery_current_a) ? r.cycler_current_a : r.battery_current_a);
     out.set_current_a.push_back(r.set_current_a);
     out.parasitic_resistance_ohm.push_back(r.parasitic_resistance_ohm);
   });
-  out.pack_voltage_v.resize(packs);
   return out;
 }
 
@@ -58,7 +65,7 @@ std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int
     it->time_s.push_back(r.time_s);
     it->soc.push_back(r.soc);
     it->soc_std.push_back(r.soc_std);
-  });
+  }, store::ResultsReader::EstimateColumns::kSocOnly);
   std::sort(out.begin(), out.end(), [](const PackEstimates& a, const PackEstimates& b) { return a.pack < b.pack; });
   return out;
 }

@@ -14,7 +14,9 @@ namespace hilstand::report {
 // The run's header; the analysis fields are left for the caller. Throws
 // InputError when there is no such run.
 RunInfo read_run_info(store::ResultsReader& reader, std::int64_t run_id);
-// Samples in time order; the battery current is the cycler's where the battery's was not measured.
+// Samples in time order; the battery current is the cycler's where the battery's
+// was not measured. One voltage series per pack up to the highest pack any row
+// has (at least two), NaN where a row has none for that pack.
 SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id);
 std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int64_t analysis_id);
 // The string-level rows when there are any, otherwise at each time the pack

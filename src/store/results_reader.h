@@ -174,7 +174,11 @@ class ResultsReader {
   std::vector<SampleRow> samples(std::int64_t run_id);
   // An analysis's estimates in time order, the packs of one time in pack
   // order, as they are stepped: the order of the index, so nothing is sorted.
-  void for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each);
+  // kSocOnly reads time, pack, soc and soc_std and leaves the rest kNoValue
+  // (what the report draws, at about half the cost per row).
+  enum class EstimateColumns { kAll, kSocOnly };
+  void for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each,
+                         EstimateColumns columns = EstimateColumns::kAll);
   // An analysis's predictions in time order, at one time the string's row
   // (pack NULL) first, then by pack.
   std::vector<PredictionRow> predictions(std::int64_t analysis_id);

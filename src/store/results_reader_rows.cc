@@ -92,10 +92,17 @@ CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {
 }
 
 void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<void(const SampleRow&)>& each) {
+  // Column 9 is the highest pack with a voltage in the row (2 when packs 3-8
+  // are NULL, as in every two-pack run), worked out inside SQLite: a row costs
+  // one call per pack it has rather than one per pack column.
+  static_assert(kMaxPacksPerString == 8, "the query names pack1_voltage_v .. pack8_voltage_v");
   Statement s(*db_,
               "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, "
-              "relay_closed, parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, pack3_voltage_v, "
-              "pack4_voltage_v, pack5_voltage_v, pack6_voltage_v, pack7_voltage_v, pack8_voltage_v "
+              "relay_closed, parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, "
+              "CASE WHEN pack8_voltage_v IS NOT NULL THEN 8 WHEN pack7_voltage_v IS NOT NULL THEN 7 "
+              "WHEN pack6_voltage_v IS NOT NULL THEN 6 WHEN pack5_voltage_v IS NOT NULL THEN 5 "
+              "WHEN pack4_voltage_v IS NOT NULL THEN 4 WHEN pack3_voltage_v IS NOT NULL THEN 3 ELSE 2 END, "
+              "pack3_voltage_v, pack4_voltage_v, pack5_voltage_v, pack6_voltage_v, pack7_voltage_v, pack8_voltage_v "
               "FROM samples WHERE run_id = ? ORDER BY time_s, rowid",
               "reading the samples");
   s.bind(1, run_id);
@@ -108,7 +115,12 @@ void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<voi
     r.string_voltage_v = col(s, 4);
     r.relay_closed = s.column_int(5) != 0;
     r.parasitic_resistance_ohm = col(s, 6);
-    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) r.pack_voltage_v[k] = col(s, 7 + static_cast<int>(k));
+    r.pack_voltage_v[0] = col(s, 7);
+    r.pack_voltage_v[1] = col(s, 8);
+    const auto present = static_cast<std::size_t>(s.column_int(9));
+    for (std::size_t k = 2; k < r.pack_voltage_v.size(); ++k) {
+      r.pack_voltage_v[k] = k < present ? col(s, 8 + static_cast<int>(k)) : kNoValue;
+    }
     each(r);
   }
 }
@@ -119,10 +131,14 @@ std::vector<SampleRow> ResultsReader::samples(std::int64_t run_id) {
   return out;
 }
 
-void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each) {
+void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each,
+                                      EstimateColumns columns) {
+  const bool all = columns == EstimateColumns::kAll;
   Statement s(*db_,
-              "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
-              "WHERE analysis_id = ? ORDER BY time_s, pack, rowid",  // estimates_by_analysis: no sort
+              all ? "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
+                    "WHERE analysis_id = ? ORDER BY time_s, pack, rowid"  // estimates_by_analysis: no sort
+                  : "SELECT time_s, pack, soc, soc_std FROM estimates "
+                    "WHERE analysis_id = ? ORDER BY time_s, pack, rowid",
               "reading the estimates");
   s.bind(1, analysis_id);
   EstimateRow r;
@@ -131,9 +147,11 @@ void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::funct
     r.pack = static_cast<int>(s.column_int(1));
     r.soc = col(s, 2);
     r.soc_std = col(s, 3);
-    r.voltage_est_v = col(s, 4);
-    r.innovation_v = col(s, 5);
-    r.nis = col(s, 6);
+    if (all) {
+      r.voltage_est_v = col(s, 4);
+      r.innovation_v = col(s, 5);
+      r.nis = col(s, 6);
+    }
     each(r);
   }
 }

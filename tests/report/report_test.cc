@@ -14,6 +14,9 @@
 #include "support/input_error.h"
 #include "report/html_report.h"
 #include "report/report_data.h"
+#include "report/run_rows.h"
+#include "store/results_reader.h"
+#include "store/results_store.h"
 
 namespace hilstand::report {
 namespace {
@@ -179,6 +182,51 @@ TEST_F(ReportTest, TextThatLooksLikeMarkupCannotCloseTheDataBlock) {
   write_html_report(d, {}, out);
   const auto j = nlohmann::json::parse(embedded_json(out.str()));
   EXPECT_EQ(j["runs"][0]["info"]["reason"], "</script><script>alert(1)</script>");
+}
+
+// A pack that first reads in the middle of a run gets its series from the
+// first row on, NaN until it reads; packs no row has get none beyond B1 and B2.
+TEST(ReportSamples, EachPackHasASeriesAsLongAsTheRunNaNWhereItDidNotRead) {
+  const fs::path dir = fs::temp_directory_path() / fmt::format("hilstand-report-samples-{}", ::getpid());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string db_path = (dir / "results.db").string();
+  std::int64_t three = 0, one = 0;
+  {
+    store::ResultsStore db(db_path);
+    store::RunHeader h;
+    h.experiment_name = "late-pack";
+    h.hilstand_version = "test";
+    h.stand_identity = "test";
+    h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
+    three = db.begin_run(h);
+    one = db.begin_run(h);
+    for (int k = 0; k < 5; ++k) {
+      store::SampleRow row;
+      row.time_s = 0.1 * k;
+      row.pack_voltage_v[0] = 20.0 + k;
+      db.add_sample(one, row);
+      row.pack_voltage_v[1] = 21.0 + k;
+      if (k >= 3) row.pack_voltage_v[2] = 22.0 + k;
+      db.add_sample(three, row);
+    }
+  }
+  store::ResultsReader reader(db_path);
+  const SampleSeries s = read_samples(reader, three);
+  ASSERT_EQ(s.time_s.size(), 5u);
+  ASSERT_EQ(s.pack_voltage_v.size(), 3u);
+  for (const auto& v : s.pack_voltage_v) EXPECT_EQ(v.size(), 5u);
+  EXPECT_DOUBLE_EQ(s.pack_voltage_v[0][4], 24.0);
+  EXPECT_DOUBLE_EQ(s.pack_voltage_v[1][0], 21.0);
+  for (int k = 0; k < 3; ++k) EXPECT_TRUE(std::isnan(s.pack_voltage_v[2][k])) << k;
+  EXPECT_DOUBLE_EQ(s.pack_voltage_v[2][3], 25.0);
+  EXPECT_DOUBLE_EQ(s.pack_voltage_v[2][4], 26.0);
+
+  const SampleSeries single = read_samples(reader, one);
+  ASSERT_EQ(single.pack_voltage_v.size(), 2u);
+  EXPECT_DOUBLE_EQ(single.pack_voltage_v[0][2], 22.0);
+  for (double v : single.pack_voltage_v[1]) EXPECT_TRUE(std::isnan(v));
+  fs::remove_all(dir);
 }
 
 // A load that comes and goes (issue 10): the live analysis records each

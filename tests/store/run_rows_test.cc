@@ -183,12 +183,67 @@ TEST_F(RunRowsTest, SamplesComeInTimeOrderTiesInTheOrderWritten) {
   EXPECT_TRUE(reader.samples(second).empty());
 }
 
+// Each row has the packs it was written with, whichever of packs 3-8 they are:
+// a reading missing from a row (NULL) is kNoValue there and nowhere else.
+TEST_F(RunRowsTest, EachSampleCarriesThePackVoltagesOfItsOwnRow) {
+  const std::int64_t packs_run = [&] {
+    ResultsStore store(db_path);
+    const std::int64_t id = store.begin_run(header("packs", std::nullopt, 0));
+    SampleRow s;
+    s.pack_voltage_v[0] = 20.0;  // packs 1 and 2 only
+    s.pack_voltage_v[1] = 20.5;
+    store.add_sample(id, s);
+    s.time_s = 0.1;
+    s.pack_voltage_v[4] = 21.0;  // pack 5 without packs 3 and 4
+    store.add_sample(id, s);
+    s.time_s = 0.2;
+    s.pack_voltage_v = no_pack_voltages();
+    s.pack_voltage_v[2] = 19.0;  // pack 3 alone
+    s.pack_voltage_v[7] = 18.0;  // and pack 8
+    store.add_sample(id, s);
+    store.end_run(id, RunOutcome::kCompleted, "done", kStart + std::chrono::seconds(1));
+    return id;
+  }();
+  ResultsReader reader(db_path);
+  const std::vector<SampleRow> s = reader.samples(packs_run);
+  ASSERT_EQ(s.size(), 3u);
+  auto present = [](const SampleRow& r) {
+    std::vector<std::pair<std::size_t, double>> out;
+    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
+      if (!std::isnan(r.pack_voltage_v[k])) out.emplace_back(k + 1, r.pack_voltage_v[k]);
+    }
+    return out;
+  };
+  using Packs = std::vector<std::pair<std::size_t, double>>;
+  EXPECT_EQ(present(s[0]), (Packs{{1, 20.0}, {2, 20.5}}));
+  EXPECT_EQ(present(s[1]), (Packs{{1, 20.0}, {2, 20.5}, {5, 21.0}}));
+  EXPECT_EQ(present(s[2]), (Packs{{3, 19.0}, {8, 18.0}}));
+}
+
 TEST_F(RunRowsTest, EstimatesComeByTimeThenPack) {
   ResultsReader reader(db_path);
   const std::int64_t live = reader.find_analysis(run, "").id;
   std::vector<std::pair<int, double>> seen;
   reader.for_each_estimate(live, [&](const EstimateRow& e) { seen.emplace_back(e.pack, e.time_s); });
   EXPECT_EQ(seen, (std::vector<std::pair<int, double>>{{1, 0.0}, {2, 0.0}, {1, 0.1}, {2, 0.1}, {1, 0.2}, {2, 0.2}}));
+  // All columns by default; the SoC alone when asked, the rest left kNoValue.
+  std::vector<EstimateRow> all, soc;
+  reader.for_each_estimate(live, [&](const EstimateRow& e) { all.push_back(e); });
+  reader.for_each_estimate(live, [&](const EstimateRow& e) { soc.push_back(e); },
+                           ResultsReader::EstimateColumns::kSocOnly);
+  ASSERT_EQ(all.size(), 6u);
+  ASSERT_EQ(soc.size(), 6u);
+  for (std::size_t k = 0; k < all.size(); ++k) {
+    EXPECT_EQ(soc[k].pack, all[k].pack);
+    EXPECT_DOUBLE_EQ(soc[k].time_s, all[k].time_s);
+    EXPECT_DOUBLE_EQ(soc[k].soc, all[k].soc);
+    EXPECT_DOUBLE_EQ(soc[k].soc_std, 0.01);
+    EXPECT_DOUBLE_EQ(all[k].voltage_est_v, 20.0);
+    EXPECT_DOUBLE_EQ(all[k].innovation_v, 0.0);
+    EXPECT_DOUBLE_EQ(all[k].nis, 0.5);
+    EXPECT_TRUE(std::isnan(soc[k].voltage_est_v) && std::isnan(soc[k].innovation_v) && std::isnan(soc[k].nis));
+  }
+  EXPECT_DOUBLE_EQ(all[2].soc, 0.8);  // pack 1 at 0.1 s
   std::size_t n = 0;
   reader.for_each_estimate(reanalysis, [&](const EstimateRow&) { ++n; });
   EXPECT_EQ(n, 0u);  // the re-analysis wrote none
