@@ -6,10 +6,12 @@
 # Core (src/): no sockets, no main.
 hilstand_module(hilstand_common DIR src/common DEPS tomlplusplus::tomlplusplus PRIVATE fmt::fmt)
 hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
+# Recorded lab data (Maccor, Arbin, Battery Data Format, NASA, hilstand files) read by column name and unit.
+hilstand_module(hilstand_data DIR src/data DEPS hilstand_common PRIVATE fmt::fmt)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
-hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
+hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis hilstand_data Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
 hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common PRIVATE OpenSSL::Crypto fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_experiments DIR src/experiments DEPS hilstand_model hilstand_common PRIVATE hilstand_demand fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_report DIR src/report DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json PRIVATE fmt::fmt)
@@ -33,5 +35,6 @@ add_library(hilstand_cli_deps INTERFACE)
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_campaign hilstand_stand)  # hilstand run
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_macnet)  # hilstand probe
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experiments hilstand_model hilstand_estimation hilstand_report hilstand_demand)
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_data)  # estimate, prognose, simulate --profile
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess

@@ -1,5 +1,6 @@
 hilstand_test_suite(common_tests DIR common DEPS hilstand_common)
 hilstand_test_suite(model_tests DIR model DEPS hilstand_model)
+hilstand_test_suite(data_tests DIR data DEPS hilstand_data hilstand_store)  # tests/data/samples: one small file per format
 hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
 hilstand_test_suite(campaign_tests DIR campaign DEPS hilstand_campaign hilstand_store)  # fake stands, a real SQLite file
 hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport hilstand_common)

@@ -2,62 +2,19 @@
 
 #include <fmt/format.h>
 
-#include <charconv>
 #include <fstream>
 #include <sstream>
 
 #include "common/error.h"
+#include "common/fields.h"
 
 namespace hilstand {
 namespace {
 
-enum class Separator { kComma, kTab, kSpaces };
-
 Separator detect_separator(std::string_view header) {
   if (header.find(',') != std::string_view::npos) return Separator::kComma;
   if (header.find('\t') != std::string_view::npos) return Separator::kTab;
-  return Separator::kSpaces;
-}
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
-  return s;
-}
-
-std::vector<std::string_view> split(std::string_view line, Separator sep) {
-  std::vector<std::string_view> fields;
-  if (sep == Separator::kSpaces) {
-    std::size_t i = 0;
-    while (i < line.size()) {
-      while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-      if (i >= line.size()) break;
-      std::size_t j = i;
-      while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-      fields.push_back(line.substr(i, j - i));
-      i = j;
-    }
-    return fields;
-  }
-  const char c = sep == Separator::kComma ? ',' : '\t';
-  std::size_t start = 0;
-  for (;;) {
-    const std::size_t pos = line.find(c, start);
-    fields.push_back(trim(line.substr(start, pos == std::string_view::npos ? std::string_view::npos : pos - start)));
-    if (pos == std::string_view::npos) break;
-    start = pos + 1;
-  }
-  return fields;
-}
-
-std::optional<double> parse_double(std::string_view field) {
-  double value = 0;
-  const char* first = field.data();
-  const char* last = field.data() + field.size();
-  if (first != last && *first == '+') ++first;
-  const auto [ptr, ec] = std::from_chars(first, last, value);
-  if (ec != std::errc() || ptr != last || first == last) return std::nullopt;
-  return value;
+  return Separator::kBlanks;
 }
 
 }  // namespace
@@ -88,6 +45,7 @@ NumericTable parse_numeric_table(std::string_view text, const std::string& path)
   table.path = path;
   std::vector<std::string> problems;
   Separator sep = Separator::kComma;
+  std::vector<std::string_view> fields;
   bool have_header = false;
   std::int64_t line_number = 0;
   std::size_t pos = 0;
@@ -96,18 +54,19 @@ NumericTable parse_numeric_table(std::string_view text, const std::string& path)
     std::string_view line = text.substr(pos, end == std::string_view::npos ? std::string_view::npos : end - pos);
     pos = end == std::string_view::npos ? text.size() + 1 : end + 1;
     ++line_number;
-    const std::string_view content = trim(line);
+    const std::string_view content = trim_blanks(line);
     if (content.empty() || content.front() == '#') continue;
     if (!have_header) {
       sep = detect_separator(content);
-      for (auto name : split(content, sep)) table.columns.emplace_back(name);
+      split_fields(content, sep, fields);
+      for (auto name : fields) table.columns.emplace_back(name);
       for (std::size_t i = 0; i < table.columns.size(); ++i) {
         if (table.columns[i].empty()) throw InputError(path, line_number, fmt::format("header column {} has no name", i + 1));
       }
       have_header = true;
       continue;
     }
-    const auto fields = split(content, sep);
+    split_fields(content, sep, fields);
     if (fields.size() != table.columns.size()) {
       problems.push_back(fmt::format("{}:{}: expected {} fields ({}), found {}", path, line_number,
                                      table.columns.size(), excerpt(fmt::format("{}", fmt::join(table.columns, ","))),
@@ -117,7 +76,7 @@ NumericTable parse_numeric_table(std::string_view text, const std::string& path)
     std::vector<double> row(fields.size());
     bool ok = true;
     for (std::size_t i = 0; i < fields.size(); ++i) {
-      const auto value = parse_double(fields[i]);
+      const auto value = parse_number(fields[i]);
       if (!value) {
         problems.push_back(fmt::format("{}:{}: column '{}': '{}' is not a number", path, line_number,
                                        excerpt(table.columns[i]), excerpt(fields[i])));

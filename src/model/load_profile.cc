@@ -25,35 +25,48 @@ double LoadProfile::value_at(double t_s) const {
 }
 
 LoadProfile profile_from_table(const NumericTable& table) {
-  LoadProfile p;
-  p.path = table.path;
   const std::size_t t_col = table.require_column("time_s");
   std::size_t v_col = 0;
+  LoadProfile::Kind kind = LoadProfile::Kind::kCurrent;
   if (auto c = table.find_column("current_a")) {
     v_col = *c;
-    p.kind = LoadProfile::Kind::kCurrent;
   } else if (auto w = table.find_column("power_w")) {
     v_col = *w;
-    p.kind = LoadProfile::Kind::kPower;
+    kind = LoadProfile::Kind::kPower;
   } else {
     throw InputError(table.path, 1, fmt::format("a profile needs a 'current_a' or a 'power_w' column (it has: {})",
                                                 fmt::join(table.columns, ", ")));
   }
-  if (table.rows.size() < 2) throw InputError(table.path, 0, "a profile needs at least two samples");
-  std::vector<std::string> problems;
-  for (std::size_t i = 0; i < table.rows.size(); ++i) {
-    const double t = table.rows[i][t_col];
-    const double v = table.rows[i][v_col];
-    const auto line = table.row_lines[i];
-    if (!std::isfinite(t) || !std::isfinite(v)) {
-      problems.push_back(fmt::format("{}:{}: non-finite value", table.path, line));
-    } else if (i > 0 && !(t > p.time_s.back())) {
-      problems.push_back(fmt::format("{}:{}: time_s {} does not increase (previous {})", table.path, line, t,
-                                     p.time_s.back()));
-    }
-    p.time_s.push_back(t);
-    p.value.push_back(v);
+  std::vector<double> time, value;
+  time.reserve(table.rows.size());
+  value.reserve(table.rows.size());
+  for (const auto& row : table.rows) {
+    time.push_back(row[t_col]);
+    value.push_back(row[v_col]);
   }
+  return profile_from_series(table.path, kind, std::move(time), std::move(value), table.row_lines);
+}
+
+LoadProfile profile_from_series(const std::string& path, LoadProfile::Kind kind, std::vector<double> time_s,
+                                std::vector<double> value, const std::vector<std::int64_t>& lines) {
+  LoadProfile p;
+  p.path = path;
+  p.kind = kind;
+  if (time_s.size() < 2) throw InputError(path, 0, "a profile needs at least two samples");
+  auto line_of = [&](std::size_t i) { return i < lines.size() ? lines[i] : static_cast<std::int64_t>(0); };
+  std::vector<std::string> problems;
+  for (std::size_t i = 0; i < time_s.size(); ++i) {
+    const double t = time_s[i];
+    const double v = value[i];
+    if (!std::isfinite(t) || !std::isfinite(v)) {
+      problems.push_back(fmt::format("{}:{}: non-finite value", path, line_of(i)));
+    } else if (i > 0 && !(t > time_s[i - 1])) {
+      problems.push_back(fmt::format("{}:{}: time_s {} does not increase (previous {})", path, line_of(i), t,
+                                     time_s[i - 1]));
+    }
+  }
+  p.time_s = std::move(time_s);
+  p.value = std::move(value);
   if (problems.empty()) {
     // Every row against the smallest step, not the median: with few rows the
     // median is itself a gap (0, 0.1, 1e9 has median step 1e9).
@@ -67,7 +80,7 @@ LoadProfile profile_from_table(const NumericTable& table) {
       if (gap > 1.5 * step) {
         problems.push_back(fmt::format("{}:{}: gap of {:.3f} s before this sample (the profile steps every {:.3f} s, "
                                        "line {}; every step must be within 1.5x of that)",
-                                       table.path, table.row_lines[i], gap, step, table.row_lines[finest]));
+                                       path, line_of(i), gap, step, line_of(finest)));
       }
     }
   }

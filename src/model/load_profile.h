@@ -3,6 +3,7 @@
 // sampled at a fixed rate (10 Hz for the paper's flights), held constant
 // between samples (zero-order hold, as a cycler replays set points).
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -30,5 +31,8 @@ struct LoadProfile {
 // median), every value finite. Each problem names the file and the line.
 LoadProfile load_profile(const std::string& path);
 LoadProfile profile_from_table(const NumericTable& table);
+// The same checks on series already read (lines: the file line of each sample, for messages).
+LoadProfile profile_from_series(const std::string& path, LoadProfile::Kind kind, std::vector<double> time_s,
+                                std::vector<double> value, const std::vector<std::int64_t>& lines);
 
 }  // namespace hilstand

@@ -16,42 +16,39 @@ std::string pack_column(std::size_t k) { return fmt::format("pack{}_voltage_v", 
 
 }  // namespace
 
-RecordedRun read_recorded_run(const std::string& path) {
-  const NumericTable t = read_numeric_table(path);
-  const std::size_t time_col = t.require_column("time_s");
-  const std::size_t i_col = t.require_column("battery_current_a");
-  const std::size_t i_m_col = t.require_column("motor_current_a");
-  std::vector<std::size_t> v_cols{t.require_column(pack_column(0))};
-  while (auto c = t.find_column(pack_column(v_cols.size()))) v_cols.push_back(*c);
-  if (t.rows.empty()) throw InputError(path, 0, "no data rows; expected a header and at least one row");
-
+RecordedRun recorded_run_from(data::Recording data) {
   RecordedRun run;
-  run.path = path;
-  run.samples.reserve(t.rows.size());
-  for (std::size_t k = 0; k < t.rows.size(); ++k) {
-    const auto& row = t.rows[k];
-    const std::int64_t line = t.row_lines[k];
-    auto finite = [&](std::size_t col) {
-      if (!std::isfinite(row[col])) {
-        throw InputError(path, line, fmt::format("{} is {}; every value must be a finite number", t.columns[col], row[col]));
-      }
-      return row[col];
-    };
-    RecordedSample s;
-    s.time_s = finite(time_col);
-    if (k > 0 && s.time_s <= run.samples.back().time_s) {
-      throw InputError(path, line,
-                       fmt::format("time {} is not after the previous row's {}; rows must be in time order", s.time_s,
-                                   run.samples.back().time_s));
-    }
-    s.battery_current_a = finite(i_col);
-    s.motor_current_a = finite(i_m_col);
-    for (std::size_t c : v_cols) s.pack_voltage_v.push_back(finite(c));
-    run.samples.push_back(std::move(s));
-    run.lines.push_back(line);
+  run.path = data.path;
+  const std::vector<double> current = data::current_or_from_power(data);
+  const std::vector<double>* motor = &data.motor_current_a;
+  if (motor->empty()) {
+    motor = &current;
+    run.notes.push_back("no motor (cycler) current column: the battery's current stands for it, so the diagnosis "
+                        "sees no parasitic load");
   }
+  std::vector<const std::vector<double>*> packs;
+  for (const auto& v : data.pack_voltage_v) packs.push_back(&v);
+  if (packs.empty()) {
+    if (data.voltage_v.empty()) {
+      throw InputError(data.path, 0, "no pack voltage columns (pack1_voltage_v, ...) and no voltage column");
+    }
+    packs.push_back(&data.voltage_v);
+    run.notes.push_back("no pack voltage columns: the one voltage is one pack's");
+  }
+  run.samples.reserve(data.size());
+  for (std::size_t k = 0; k < data.size(); ++k) {
+    RecordedSample s;
+    s.time_s = data.time_s[k];
+    s.battery_current_a = current[k];
+    s.motor_current_a = (*motor)[k];
+    for (const auto* v : packs) s.pack_voltage_v.push_back((*v)[k]);
+    run.samples.push_back(std::move(s));
+  }
+  run.lines = std::move(data.lines);
   return run;
 }
+
+RecordedRun read_recorded_run(const std::string& path) { return recorded_run_from(data::read_recording(path)); }
 
 void write_recorded_run_csv(std::ostream& out, const RecordedRun& run) {
   std::string header = "time_s,battery_current_a,motor_current_a";

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "data/recording.h"
 #include "diagnosis/noisy_run.h"
 #include "model/battery_model.h"
 #include "model/load_profile.h"
@@ -31,12 +32,19 @@ struct RecordedRun {
   std::string path;
   std::vector<RecordedSample> samples;
   std::vector<std::int64_t> lines;  // file line of each sample, for messages
+  std::vector<std::string> notes;   // what stood in for a quantity the file lacks
   std::size_t pack_count() const { return samples.empty() ? 0 : samples.front().pack_voltage_v.size(); }
 };
 
-// Reads and checks a run file: the required columns (a missing one is named,
-// with the columns the file has), at least one row, every value finite, times
-// strictly increasing. Throws InputError naming the file and line.
+// A run from recorded data of any format src/data reads (a run file as above,
+// or a lab's export): the battery current (or power / voltage); the motor
+// current, or the battery's where the file has one current only (then the
+// diagnosis sees no parasitic load, as noted); pack1..N voltages, or the one
+// voltage as one pack. Throws InputError naming the file.
+RecordedRun recorded_run_from(data::Recording data);
+// Reads and checks a file (data::read_recording, then recorded_run_from): at
+// least one row, every value used finite, times strictly increasing. Throws
+// InputError naming the file and line.
 RecordedRun read_recorded_run(const std::string& path);
 void write_recorded_run_csv(std::ostream& out, const RecordedRun& run);
 

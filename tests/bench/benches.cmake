@@ -5,3 +5,4 @@ hilstand_bench(hilstand-bench-sim SOURCES sim_bench.cc DEPS hilstand_macnet hils
 add_dependencies(hilstand-bench-sim hilstand-sim)
 hilstand_bench(hilstand-bench-report SOURCES report_bench.cc DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
 hilstand_bench(hilstand-bench-store SOURCES store_bench.cc DEPS hilstand_store)
+hilstand_bench(hilstand-bench-data SOURCES data_bench.cc DEPS hilstand_data fmt::fmt)

@@ -67,7 +67,7 @@ TEST_F(Cli, SimulateRejectsABadProfileWithItsLine) {
   const auto csv = write("bad.csv", "time_s,current_a\n0,1\n0.1,x\n0.2,1\n");
   const auto r = run("simulate --battery " + source("profiles/batteries/edge540-pack.toml") + " --profile " + csv);
   EXPECT_EQ(r.status, 2);
-  EXPECT_THAT(r.output, HasSubstr("bad.csv:3: column 'current_a': 'x' is not a number"));
+  EXPECT_THAT(r.output, HasSubstr("bad.csv:3: column 'current_a': 'x' is not a finite number"));
 }
 
 TEST_F(Cli, SimulateRejectsABadBatteryFileWithItsLine) {
@@ -96,6 +96,72 @@ TEST_F(Cli, EstimateRunsOnRecordedDataAndReportsBadRows) {
   const auto rb = run("estimate --battery " + source("profiles/batteries/edge540-pack.toml") + " --data " + bad);
   EXPECT_EQ(rb.status, 2);
   EXPECT_THAT(rb.output, HasSubstr("bad.csv:3:"));
+}
+
+// One discharge written as hilstand, an Arbin export (discharge negative, a
+// date column) and a Maccor text export (preamble, a clock, the current
+// without sign and its C/D state) estimates the same, and prognose reads the
+// Maccor file as a one-pack run.
+TEST_F(Cli, EstimateAndPrognoseReadALabsExportsAsHilstandsOwnFiles) {
+  std::string profile = "time_s,current_a\n";
+  for (int k = 0; k <= 3000; ++k) profile += std::to_string(k * 0.1) + (k < 2500 ? ",20\n" : ",-5\n");
+  const auto csv = write("p.csv", profile);
+  const auto sim = (dir_ / "sim.csv").string();
+  ASSERT_EQ(run("simulate --battery " + source("profiles/batteries/edge540-pack.toml") + " --profile " + csv +
+                " --out " + sim).status, 0);
+  std::ifstream in(sim);
+  std::string line;
+  std::getline(in, line);  // time_s,current_a,voltage_v,soc
+  std::string arbin = "Data_Point,Test_Time(s),Date_Time,Current(A),Voltage(V)\n";
+  std::string maccor = "Today's Date:\t15 December 2026\nFilename:\tX\tTester Channel:\t1\n"
+                       "Rec#\tCyc#\tTestTime\tAmps\tVolts\tState\t\n";
+  int rec = 0;
+  while (std::getline(in, line)) {
+    double t = 0, i = 0, v = 0, soc = 0;
+    ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf", &t, &i, &v, &soc), 4) << line;
+    ++rec;
+    char clock[64];
+    const int whole = static_cast<int>(t);
+    std::snprintf(clock, sizeof clock, "0d %02d:%02d:%.4f", whole / 3600, (whole / 60) % 60, t - 60 * (whole / 60));
+    char a_row[160], m_row[160];
+    std::snprintf(a_row, sizeof a_row, "%d,%.10g,12/10/2026 09:00:00,%.10g,%.10g\n", rec, t, -i, v);
+    std::snprintf(m_row, sizeof m_row, "%d\t0\t%s\t%.10g\t%.10g\t%s\t\n", rec, clock, std::abs(i), v,
+                  i > 0 ? "D" : i < 0 ? "C" : "R");
+    arbin += a_row;
+    maccor += m_row;
+  }
+  const auto arbin_path = write("arbin.csv", arbin);
+  const auto maccor_path = write("maccor.txt", maccor);
+  auto final_soc = [&](const std::string& data) {
+    const auto r = run("estimate --battery " + source("profiles/batteries/edge540-pack.toml") + " --data " + data +
+                       " --current-applies-forward --soc0 0.8 --out " + (dir_ / "est.csv").string());
+    EXPECT_EQ(r.status, 0) << r.output;
+    const auto at = r.output.find("final SOC");
+    return std::make_pair(at == std::string::npos ? std::string("(none)") : r.output.substr(at, 30), r.output);
+  };
+  const auto own = final_soc(sim);
+  const auto from_arbin = final_soc(arbin_path);
+  const auto from_maccor = final_soc(maccor_path);
+  EXPECT_NE(own.first, "(none)");
+  EXPECT_EQ(from_arbin.first, own.first) << from_arbin.second;
+  EXPECT_EQ(from_maccor.first, own.first) << from_maccor.second;
+  EXPECT_THAT(from_arbin.second, HasSubstr("Arbin export"));
+  EXPECT_THAT(from_arbin.second, HasSubstr("discharge is negative in the file (Arbin's convention)"));
+  EXPECT_THAT(from_maccor.second, HasSubstr("header on line 3 after 2 lines of preamble"));
+  EXPECT_THAT(from_maccor.second, HasSubstr("the current's sign from column 'State'"));
+
+  const auto p = run("prognose --battery " + source("profiles/batteries/edge540-pack.toml") + " --plan " +
+                     source("profiles/flightplans/edge540-sample.toml") + " --data " + maccor_path +
+                     " --samples 0 --out " + (dir_ / "prog.csv").string());
+  EXPECT_EQ(p.status, 0) << p.output;
+  EXPECT_THAT(p.output, HasSubstr("(1 packs)"));
+  EXPECT_THAT(p.output, HasSubstr("the battery's current stands for it"));
+  // A file that names its columns otherwise, chosen by hand.
+  const auto odd = write("odd.csv", "Elapsed,I_meas,U\n0,20000,20\n0.1,20000,19.9\n0.2,20000,19.8\n");
+  const auto ro = run("estimate --battery " + source("profiles/batteries/edge540-pack.toml") + " --data " + odd +
+                      " --columns \"time=Elapsed:s,current=I_meas:mA,voltage=U:V\"");
+  EXPECT_EQ(ro.status, 0) << ro.output;
+  EXPECT_THAT(ro.output, HasSubstr("current: column 'I_meas' (chosen with --columns), in mA"));
 }
 
 TEST_F(Cli, ValidateReportsEveryProblemWithFileLineAndColumn) {

@@ -9,6 +9,7 @@
 #include "commands.h"
 #include "common/error.h"
 #include "common/table.h"
+#include "data_args.h"
 #include "estimation/pack_estimator.h"
 #include "model/battery_file.h"
 #include "output.h"
@@ -19,6 +20,7 @@ namespace {
 struct EstimateArgs {
   std::string battery_path;
   std::string data_path;
+  DataArgs data;
   std::string out_path;
   double soc0 = 1.0;
   std::optional<double> voltage_noise_v;
@@ -26,41 +28,38 @@ struct EstimateArgs {
   bool current_applies_forward = false;
 };
 
-// The recorded samples: time_s,current_a,voltage_v, or NASA's playback layout
-// (Timestamp, power, voltage; current = power / voltage).
+// The recorded samples (src/data reads any format it knows): the current, or
+// power / voltage; the voltage, or the one pack's.
 struct Recording {
   std::vector<PackSample> samples;
   std::vector<std::int64_t> lines;
 };
 
-Recording read_recording(const std::string& path) {
-  const NumericTable t = read_numeric_table(path);
-  Recording r;
-  const bool nasa = !t.find_column("time_s") && t.find_column("Timestamp");
-  const std::size_t time_col = t.require_column(nasa ? "Timestamp" : "time_s");
-  const std::size_t v_col = t.require_column(nasa ? "voltage" : "voltage_v");
-  const std::size_t i_col = t.require_column(nasa ? "power" : "current_a");
-  if (t.rows.empty()) throw InputError(path, 0, "no data rows; expected a header and at least one row");
-  for (std::size_t k = 0; k < t.rows.size(); ++k) {
-    const auto& row = t.rows[k];
-    const double v = row[v_col];
-    double i = row[i_col];
-    if (nasa) i = v != 0 ? i / v : std::nan("");  // power / voltage
-    if (!std::isfinite(row[time_col]))
-      throw InputError(path, t.row_lines[k], "time is not a finite number");
-    if (k > 0 && row[time_col] <= t.rows[k - 1][time_col])
-      throw InputError(path, t.row_lines[k],
-                       fmt::format("time {} is not after the previous row's {}; rows must be in time order",
-                                   row[time_col], t.rows[k - 1][time_col]));
-    r.samples.push_back({row[time_col], i, v});
-    r.lines.push_back(t.row_lines[k]);
+Recording read_recording(const std::string& path, const DataArgs& args) {
+  data::Recording d = read_data(path, args);
+  const std::vector<double> current = data::current_or_from_power(d);
+  const std::vector<double>* voltage = &d.voltage_v;
+  if (voltage->empty()) {
+    if (d.pack_voltage_v.size() != 1) {
+      throw InputError(path, 0,
+                       d.pack_voltage_v.empty()
+                           ? std::string("no voltage column; name one with --columns voltage=NAME")
+                           : fmt::format("{} pack voltages and no string voltage: estimate one pack with --columns "
+                                         "voltage=NAME",
+                                         d.pack_voltage_v.size()));
+    }
+    voltage = &d.pack_voltage_v[0];
   }
+  Recording r;
+  r.samples.reserve(d.size());
+  for (std::size_t k = 0; k < d.size(); ++k) r.samples.push_back({d.time_s[k], current[k], (*voltage)[k]});
+  r.lines = d.lines;
   return r;
 }
 
 int run_estimate(const EstimateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
-  Recording rec = read_recording(a.data_path);
+  Recording rec = read_recording(a.data_path, a.data);
   // A profile written by `hilstand simulate` holds each row's current until the
   // next row; the estimator wants the current over the interval ending at the row.
   if (a.current_applies_forward) {
@@ -101,9 +100,11 @@ void add_estimate(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand("estimate", "Estimate state of charge (UKF) over a recorded current/voltage run");
   cmd->add_option("--battery", args->battery_path, "Battery parameter file (TOML)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--data", args->data_path,
-                  "Recorded run: time_s,current_a,voltage_v, or NASA playback (Timestamp power ... voltage)")
+                  "Recorded data: hilstand's time_s,current_a,voltage_v, a Maccor, Arbin or Battery Data Format export, "
+                  "or NASA playback (columns found by name, units from the header; see --columns)")
       ->required()
       ->check(CLI::ExistingFile);
+  add_data_options(cmd, args->data);
   cmd->add_option("--out", args->out_path, "Output CSV (default: standard output)");
   cmd->add_option("--soc0", args->soc0, "Initial SOC guess, 0..1 (default 1; its 1-sigma is --soc0-std)")
       ->check(CLI::Range(0.0, 1.0));

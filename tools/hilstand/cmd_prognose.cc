@@ -8,6 +8,7 @@
 #include <string>
 
 #include "commands.h"
+#include "data_args.h"
 #include "common/error.h"
 #include "demand/flight_plan.h"
 #include "demand/power_demand.h"
@@ -22,6 +23,7 @@ struct PrognoseArgs {
   std::string battery_path;
   std::string plan_path;
   std::string data_path;
+  DataArgs data;
   std::string out_path;
   std::string string_name = "b12";
   double interval_s = 30.0;
@@ -37,7 +39,8 @@ int run_prognose(const PrognoseArgs& a) {
   const FlightPlan plan = load_flight_plan(a.plan_path);
   const auto id = parse_battery_string_id(a.string_name);
   if (!id) throw InputError(fmt::format("--string {}: expected b12 or b34", a.string_name));
-  const RecordedRun run = read_recorded_run(a.data_path);
+  const RecordedRun run = recorded_run_from(read_data(a.data_path, a.data));
+  for (const auto& n : run.notes) fmt::print(stderr, "  {}\n", n);
 
   PrognoserSettings s;
   s.prediction_interval_s = a.interval_s;
@@ -78,9 +81,11 @@ void add_prognose(CLI::App& app, int& exit_code) {
   cmd->add_option("--plan", args->plan_path, "Flight plan (TOML)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--data", args->data_path,
                   "Recorded run: time_s,battery_current_a,motor_current_a,pack1_voltage_v,...,packN_voltage_v "
-                  "one voltage per pack (currents over the interval ending at the row)")
+                  "(currents over the interval ending at the row), or a lab's export with one current and one "
+                  "voltage (src/data reads Maccor, Arbin, Battery Data Format, NASA playback; see --columns)")
       ->required()
       ->check(CLI::ExistingFile);
+  add_data_options(cmd, args->data);
   cmd->add_option("--out", args->out_path, "Output CSV, one row per prediction (default: standard output)");
   cmd->add_option("--string", args->string_name, "Battery string of the plan: b12 (default) or b34");
   cmd->add_option("--interval", args->interval_s, "Seconds between predictions (default 30)")

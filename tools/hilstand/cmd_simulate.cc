@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "commands.h"
+#include "data_args.h"
 #include "common/table.h"
 #include "model/battery_file.h"
 #include "model/simulate.h"
@@ -16,6 +17,7 @@ namespace {
 struct SimulateArgs {
   std::string battery_path;
   std::string profile_path;
+  DataArgs data;
   double dt_s = 0;
   double soc0 = 1.0;
   std::optional<double> cutoff_v;
@@ -23,9 +25,19 @@ struct SimulateArgs {
   bool rk4 = false;
 };
 
+// The profile's current, or its power where it gives no current (src/data reads the file).
+LoadProfile read_profile(const std::string& path, const DataArgs& args) {
+  data::Recording d = read_data(path, args);
+  if (!d.current_a.empty()) {
+    return profile_from_series(path, LoadProfile::Kind::kCurrent, d.time_s, d.current_a, d.lines);
+  }
+  if (!d.power_w.empty()) return profile_from_series(path, LoadProfile::Kind::kPower, d.time_s, d.power_w, d.lines);
+  throw InputError(path, 0, "a profile needs a current or a power column (current_a, Current(A), power_w, ...)");
+}
+
 int run_simulate(const SimulateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
-  const LoadProfile profile = load_profile(a.profile_path);
+  const LoadProfile profile = read_profile(a.profile_path, a.data);
   SimulationOptions options;
   options.dt_s = a.dt_s > 0 ? a.dt_s : profile.nominal_step_s();
   options.soc0 = a.soc0;
@@ -51,9 +63,12 @@ void add_simulate(CLI::App& app, int& exit_code) {
   auto args = std::make_shared<SimulateArgs>();
   CLI::App* cmd = app.add_subcommand("simulate", "Simulate one battery along a current or power profile");
   cmd->add_option("--battery", args->battery_path, "Battery parameter file (TOML)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--profile", args->profile_path, "Profile CSV: time_s and current_a or power_w")
+  cmd->add_option("--profile", args->profile_path,
+                  "Profile: time and current (or power), e.g. time_s,current_a, or a lab's export (src/data reads "
+                  "Maccor, Arbin, Battery Data Format, NASA playback; see --columns)")
       ->required()
       ->check(CLI::ExistingFile);
+  add_data_options(cmd, args->data);
   cmd->add_option("--dt", args->dt_s, "Integration step in s (default: the profile's sample spacing)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--soc0", args->soc0, "Initial state of charge, 0..1")->check(CLI::Range(0.0, 1.0));

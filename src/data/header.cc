@@ -1,0 +1,454 @@
+#include "data/header.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+
+#include "common/error.h"
+#include "common/fields.h"
+
+namespace hilstand::data {
+namespace {
+
+std::string lower(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+std::string letters_and_digits(std::string_view s) {
+  std::string out;
+  for (char c : s) {
+    if (std::isalnum(static_cast<unsigned char>(c))) out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  }
+  return out;
+}
+
+struct UnitEntry {
+  std::string_view name;
+  Dimension dimension;
+  double scale;
+};
+
+constexpr std::array kUnits{
+    UnitEntry{"s", Dimension::kTime, 1},           UnitEntry{"sec", Dimension::kTime, 1},
+    UnitEntry{"secs", Dimension::kTime, 1},        UnitEntry{"second", Dimension::kTime, 1},
+    UnitEntry{"seconds", Dimension::kTime, 1},     UnitEntry{"ms", Dimension::kTime, 1e-3},
+    UnitEntry{"millisecond", Dimension::kTime, 1e-3}, UnitEntry{"milliseconds", Dimension::kTime, 1e-3},
+    UnitEntry{"min", Dimension::kTime, 60},        UnitEntry{"minute", Dimension::kTime, 60},
+    UnitEntry{"minutes", Dimension::kTime, 60},    UnitEntry{"h", Dimension::kTime, 3600},
+    UnitEntry{"hr", Dimension::kTime, 3600},       UnitEntry{"hour", Dimension::kTime, 3600},
+    UnitEntry{"hours", Dimension::kTime, 3600},    UnitEntry{"a", Dimension::kCurrent, 1},
+    UnitEntry{"amp", Dimension::kCurrent, 1},      UnitEntry{"amps", Dimension::kCurrent, 1},
+    UnitEntry{"ampere", Dimension::kCurrent, 1},   UnitEntry{"amperes", Dimension::kCurrent, 1},
+    UnitEntry{"ma", Dimension::kCurrent, 1e-3},    UnitEntry{"milliamp", Dimension::kCurrent, 1e-3},
+    UnitEntry{"milliamps", Dimension::kCurrent, 1e-3}, UnitEntry{"milliampere", Dimension::kCurrent, 1e-3},
+    UnitEntry{"v", Dimension::kVoltage, 1},        UnitEntry{"volt", Dimension::kVoltage, 1},
+    UnitEntry{"volts", Dimension::kVoltage, 1},    UnitEntry{"mv", Dimension::kVoltage, 1e-3},
+    UnitEntry{"millivolt", Dimension::kVoltage, 1e-3}, UnitEntry{"millivolts", Dimension::kVoltage, 1e-3},
+    UnitEntry{"w", Dimension::kPower, 1},          UnitEntry{"watt", Dimension::kPower, 1},
+    UnitEntry{"watts", Dimension::kPower, 1},      UnitEntry{"mw", Dimension::kPower, 1e-3},
+    UnitEntry{"milliwatt", Dimension::kPower, 1e-3}, UnitEntry{"kw", Dimension::kPower, 1e3},
+    UnitEntry{"kilowatt", Dimension::kPower, 1e3},
+};
+
+const UnitEntry* find_unit(std::string_view unit) {
+  const std::string u = lower(trim_blanks(unit));
+  for (const auto& e : kUnits) {
+    if (e.name == u) return &e;
+  }
+  return nullptr;
+}
+
+// The names each quantity is found by (HeaderName::base), best first. "test"
+// is Maccor's "Test (Sec)"; a name is taken only with a unit of its dimension,
+// given or implied ("Amps", "Volts", "Watts" imply theirs).
+struct RoleNames {
+  Role role;
+  std::vector<std::string_view> bases;
+};
+const std::vector<RoleNames>& role_names() {
+  static const std::vector<RoleNames> names{
+      {Role::kTime, {"testtime", "time", "test", "elapsedtime", "elapsed", "totaltime", "timestamp"}},
+      {Role::kCurrent, {"batterycurrent", "current", "amps", "amp"}},
+      {Role::kMotorCurrent, {"motorcurrent", "cyclercurrent"}},
+      {Role::kVoltage, {"stringvoltage", "voltage", "volts", "volt", "terminalvoltage", "cellvoltage"}},
+      {Role::kPower, {"power", "watts", "watt"}},
+  };
+  return names;
+}
+
+std::optional<std::string_view> implied_unit(std::string_view base) {
+  if (base == "amps" || base == "amp") return "a";
+  if (base == "volts" || base == "volt") return "v";
+  if (base == "watts" || base == "watt") return "w";
+  return std::nullopt;
+}
+
+// "pack3voltage" -> 3
+std::optional<int> pack_number(std::string_view base) {
+  if (base.size() < 12 || base.substr(0, 4) != "pack" || base.substr(base.size() - 7) != "voltage") return std::nullopt;
+  const std::string_view digits = base.substr(4, base.size() - 11);
+  if (digits.empty() || digits.size() > 1 || digits[0] < '1' || digits[0] > '8') return std::nullopt;
+  return digits[0] - '0';
+}
+
+// The unit a known format gives columns that name none.
+std::optional<std::string_view> format_unit(Format f, Role role, std::string_view base) {
+  if (f == Format::kNasaPlayback) {
+    if (role == Role::kTime && base == "timestamp") return "s";
+    if (role == Role::kVoltage && base == "voltage") return "v";
+    if (role == Role::kPower && base == "power") return "w";
+  }
+  if (f == Format::kMaccor) {  // TestTime (a clock or seconds), and the CSV export's bare Current, Voltage
+    if (role == Role::kTime && base == "testtime") return "s";
+    if (role == Role::kCurrent && base == "current") return "a";
+    if (role == Role::kVoltage && base == "voltage") return "v";
+  }
+  return std::nullopt;
+}
+
+bool has_base(const std::vector<HeaderName>& names, std::string_view base) {
+  return std::any_of(names.begin(), names.end(), [&](const HeaderName& n) { return n.base == base; });
+}
+
+std::optional<std::size_t> find_raw(const std::vector<HeaderName>& names, std::string_view raw) {
+  const std::string want = lower(trim_blanks(raw));
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (lower(names[i].raw) == want) return i;
+  }
+  return std::nullopt;
+}
+
+// Columns whose base is one of the role's names, best name first. "test" is
+// taken only with a unit of time ("Test (Sec)", not a column of step names),
+// every name so when need_unit is set.
+std::vector<std::size_t> candidates(const std::vector<HeaderName>& names, Role role, Format format,
+                                    bool need_unit = false) {
+  for (const auto& rn : role_names()) {
+    if (rn.role != role) continue;
+    for (std::string_view base : rn.bases) {
+      std::vector<std::size_t> found;
+      for (std::size_t i = 0; i < names.size(); ++i) {
+        if (names[i].base != base) continue;
+        const bool needs_unit = need_unit || base == "test";
+        std::optional<std::string> unit = names[i].unit;
+        if (!unit) {
+          if (auto u = implied_unit(base)) unit = std::string(*u);
+          if (auto u = format_unit(format, role, base)) unit = std::string(*u);
+        }
+        if (needs_unit && (!unit || !unit_scale(*unit, dimension_of(role)))) continue;
+        found.push_back(i);
+      }
+      if (!found.empty()) return found;
+    }
+  }
+  return {};
+}
+
+// The unit as hilstand writes it: "A" for a, amp, ampere; "mA", "V", "s", ...
+std::string symbol(std::string_view unit) {
+  const UnitEntry* e = find_unit(unit);
+  if (e == nullptr) return std::string(unit);
+  static constexpr std::array<std::string_view, 4> base{"s", "A", "V", "W"};
+  const std::string_view b = base[static_cast<std::size_t>(e->dimension)];
+  if (e->dimension == Dimension::kTime) {
+    return e->scale == 1e-3 ? "ms" : e->scale == 60 ? "min" : e->scale == 3600 ? "h" : "s";
+  }
+  std::string out = e->scale == 1e-3 ? "m" : e->scale == 1e3 ? "k" : "";  // (append: g++ 12's -Wrestrict)
+  out.append(b);
+  return out;
+}
+
+}  // namespace
+
+std::string role_label(Role role, int pack) {
+  switch (role) {
+    case Role::kTime: return "time";
+    case Role::kCurrent: return "current";
+    case Role::kVoltage: return "voltage";
+    case Role::kPower: return "power";
+    case Role::kMotorCurrent: return "motor_current";
+    case Role::kPackVoltage: return fmt::format("pack{}", pack);
+  }
+  return "?";
+}
+
+Dimension dimension_of(Role role) {
+  switch (role) {
+    case Role::kTime: return Dimension::kTime;
+    case Role::kCurrent:
+    case Role::kMotorCurrent: return Dimension::kCurrent;
+    case Role::kVoltage:
+    case Role::kPackVoltage: return Dimension::kVoltage;
+    case Role::kPower: return Dimension::kPower;
+  }
+  return Dimension::kTime;
+}
+
+std::optional<double> unit_scale(std::string_view unit, Dimension d) {
+  const UnitEntry* e = find_unit(unit);
+  if (e == nullptr || e->dimension != d) return std::nullopt;
+  return e->scale;
+}
+
+std::string units_of(Dimension d) {
+  std::string out;
+  for (const auto& e : kUnits) {
+    if (e.dimension != d) continue;
+    if (!out.empty()) out += ", ";
+    out += e.name;
+  }
+  return out;
+}
+
+HeaderName parse_header_name(std::string_view field) {
+  HeaderName h;
+  field = trim_blanks(field);
+  if (field.size() >= 2 && field.front() == '"' && field.back() == '"') field = trim_blanks(field.substr(1, field.size() - 2));
+  h.raw = std::string(field);
+  std::string_view name = field;
+  // "Name(unit)", "Name (unit)", "Name[unit]"
+  if (!name.empty() && (name.back() == ')' || name.back() == ']')) {
+    const char open = name.back() == ')' ? '(' : '[';
+    const std::size_t at = name.rfind(open);
+    if (at != std::string_view::npos && at > 0) {
+      h.unit = lower(trim_blanks(name.substr(at + 1, name.size() - at - 2)));
+      name = trim_blanks(name.substr(0, at));
+    }
+  }
+  // "Name / unit" (the Battery Data Format's labels)
+  if (!h.unit) {
+    const std::size_t slash = name.rfind(" / ");
+    if (slash != std::string_view::npos) {
+      h.unit = lower(trim_blanks(name.substr(slash + 3)));
+      name = trim_blanks(name.substr(0, slash));
+    }
+  }
+  // "name_unit": the last word after an underscore, when it is a unit
+  if (!h.unit) {
+    const std::size_t us = name.rfind('_');
+    if (us != std::string_view::npos && us > 0 && find_unit(name.substr(us + 1))) {
+      h.unit = lower(name.substr(us + 1));
+      name = name.substr(0, us);
+    }
+  }
+  h.base = letters_and_digits(name);
+  return h;
+}
+
+std::string_view format_name(Format f) {
+  switch (f) {
+    case Format::kTable: return "table";
+    case Format::kHilstand: return "hilstand";
+    case Format::kBatteryDataFormat: return "Battery Data Format";
+    case Format::kArbin: return "Arbin export";
+    case Format::kMaccor: return "Maccor text export";
+    case Format::kNasaPlayback: return "NASA playback";
+  }
+  return "table";
+}
+
+Format detect_format(const std::vector<HeaderName>& names, bool had_preamble) {
+  auto raw = [&](std::string_view r) { return find_raw(names, r).has_value(); };
+  auto base = [&](std::string_view b) { return has_base(names, b); };
+  // The Battery Data Format's required columns, by machine name or label.
+  if ((raw("test_time_second") || raw("Test Time / s")) &&
+      (raw("current_ampere") || raw("voltage_volt") || raw("Current / A") || raw("Voltage / V"))) {
+    return Format::kBatteryDataFormat;
+  }
+  // Arbin: Test_Time(s) or "Test Time (s)" beside its bookkeeping columns.
+  const bool test_time_with_unit = std::any_of(names.begin(), names.end(), [](const HeaderName& n) {
+    return n.base == "testtime" && n.unit && unit_scale(*n.unit, Dimension::kTime);
+  });
+  if (test_time_with_unit && (base("datapoint") || base("stepindex") || base("cycleindex") || base("datetime"))) {
+    return Format::kArbin;
+  }
+  // Maccor: Rec# and Cyc# (text export) or Rec and "Cycle C" (CSV export).
+  if (base("rec") || base("cyc") || base("cyclec") ||
+      ((base("amps") || base("volts")) && (had_preamble || base("test") || base("testtime")))) {
+    return Format::kMaccor;
+  }
+  if (raw("Timestamp") && (raw("power") || raw("voltage")) && !base("time")) return Format::kNasaPlayback;
+  if (raw("time_s")) return Format::kHilstand;
+  return Format::kTable;
+}
+
+bool looks_like_header(const std::vector<HeaderName>& names, const std::vector<ColumnChoice>& choices) {
+  bool time = false, other = false;
+  for (const auto& c : choices) {
+    if (!find_raw(names, c.column)) return false;
+    if (c.role == Role::kTime) time = true;
+    else other = true;
+  }
+  const Format f = detect_format(names, false);
+  // A time column with its unit: a line of preamble that merely says "time" is no header.
+  if (!time) time = !candidates(names, Role::kTime, f, true).empty();
+  if (!other) {
+    other = !candidates(names, Role::kCurrent, f).empty() || !candidates(names, Role::kVoltage, f).empty() ||
+            !candidates(names, Role::kPower, f).empty() ||
+            std::any_of(names.begin(), names.end(), [](const HeaderName& n) { return pack_number(n.base).has_value(); });
+  }
+  return time && other;
+}
+
+Assignment assign_columns(const std::vector<HeaderName>& names, Format format, const std::vector<ColumnChoice>& choices,
+                          const std::string& path, std::int64_t header_line) {
+  std::vector<std::string> raw;
+  for (const auto& n : names) raw.push_back(n.raw);
+  const std::string all = excerpt(fmt::format("{}", fmt::join(raw, ", ")), 300);
+
+  auto make = [&](Role role, int pack, std::size_t index, std::optional<std::string> unit_override,
+                  bool by_hand) -> Assigned {
+    const HeaderName& n = names[index];
+    std::optional<std::string> unit = unit_override ? unit_override : n.unit;
+    std::string unit_source = unit_override ? "as given" : n.unit ? "from the header" : "";
+    if (!unit) {
+      if (auto u = implied_unit(n.base)) {
+        unit = std::string(*u);
+        unit_source = fmt::format("as '{}' says", n.raw);
+      } else if (auto f = format_unit(format, role, n.base)) {
+        unit = std::string(*f);
+        unit_source = fmt::format("the {} convention", format_name(format));
+      }
+    }
+    const Dimension d = dimension_of(role);
+    if (!unit) {
+      throw InputError(path, header_line,
+                       fmt::format("column '{}' ({}) gives no unit: name it with one, e.g. {}, or give --columns "
+                                   "{}={}:UNIT ({})",
+                                   excerpt(n.raw), role_label(role, pack),
+                                   d == Dimension::kTime      ? "time_s or Test_Time(s)"
+                                   : d == Dimension::kCurrent ? "current_a or Current(mA)"
+                                   : d == Dimension::kVoltage ? "voltage_v or Voltage(V)"
+                                                              : "power_w or Power(W)",
+                                   role_label(role, pack), excerpt(n.raw), units_of(d)));
+    }
+    const auto scale = unit_scale(*unit, d);
+    if (!scale) {
+      throw InputError(path, header_line,
+                       fmt::format("column '{}' ({}): '{}' is not a unit of {} (known: {})", excerpt(n.raw),
+                                   role_label(role, pack), excerpt(*unit), role_label(role, pack), units_of(d)));
+    }
+    Assigned a;
+    a.role = role;
+    a.pack = pack;
+    a.index = index;
+    a.scale = *scale;
+    a.note = fmt::format("{}: column '{}' ({}), in {} ({})", role_label(role, pack), n.raw,
+                         by_hand ? "chosen with --columns" : "found by name", symbol(*unit), unit_source);
+    return a;
+  };
+
+  std::vector<bool> taken(names.size(), false);
+  auto pick = [&](Role role, bool required) -> std::optional<Assigned> {
+    for (const auto& c : choices) {
+      if (c.role != role) continue;
+      const auto i = find_raw(names, c.column);
+      if (!i) {
+        throw InputError(path, header_line,
+                         fmt::format("--columns {}={}: no such column in the header (it has: {})", role_label(role, 0),
+                                     excerpt(c.column), all));
+      }
+      taken[*i] = true;
+      return make(role, 0, *i, c.unit, true);
+    }
+    std::vector<std::size_t> found = candidates(names, role, format);
+    found.erase(std::remove_if(found.begin(), found.end(), [&](std::size_t i) { return taken[i]; }), found.end());
+    if (found.size() > 1) {
+      std::vector<std::string> which;
+      for (auto i : found) which.push_back(fmt::format("'{}'", names[i].raw));
+      throw InputError(path, header_line,
+                       fmt::format("{} columns could be the {}: {}; choose one with --columns {}=NAME",
+                                   found.size(), role_label(role, 0), fmt::join(which, ", "), role_label(role, 0)));
+    }
+    if (found.empty()) {
+      if (required) {
+        throw InputError(path, header_line,
+                         fmt::format("no {} column (it has: {}); name one with --columns {}=NAME", role_label(role, 0),
+                                     all, role_label(role, 0)));
+      }
+      return std::nullopt;
+    }
+    taken[found[0]] = true;
+    return make(role, 0, found[0], std::nullopt, false);
+  };
+
+  Assignment a;
+  a.time = *pick(Role::kTime, true);
+  a.current = pick(Role::kCurrent, false);
+  a.motor_current = pick(Role::kMotorCurrent, false);
+  a.voltage = pick(Role::kVoltage, false);
+  a.power = pick(Role::kPower, false);
+  for (int pack = 1; pack <= 8; ++pack) {
+    std::optional<std::size_t> index;
+    std::optional<std::string> unit;
+    bool by_hand = false;
+    for (const auto& c : choices) {
+      if (c.role == Role::kPackVoltage && c.pack == pack) {
+        index = find_raw(names, c.column);
+        if (!index) {
+          throw InputError(path, header_line,
+                           fmt::format("--columns pack{}={}: no such column in the header (it has: {})", pack,
+                                       excerpt(c.column), all));
+        }
+        unit = c.unit;
+        by_hand = true;
+      }
+    }
+    if (!index) {
+      for (std::size_t i = 0; i < names.size(); ++i) {
+        if (pack_number(names[i].base) == pack && !taken[i]) {
+          if (index) {
+            throw InputError(path, header_line,
+                             fmt::format("two columns could be pack {}'s voltage: '{}' and '{}'; choose one with "
+                                         "--columns pack{}=NAME",
+                                         pack, names[*index].raw, names[i].raw, pack));
+          }
+          index = i;
+        }
+      }
+    }
+    if (!index) break;  // packs are numbered from 1 without a gap
+    taken[*index] = true;
+    a.packs.push_back(make(Role::kPackVoltage, pack, *index, unit, by_hand));
+  }
+
+  // The sign of a discharge current in each format (README.md gives the sources).
+  switch (format) {
+    case Format::kArbin:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "Arbin's convention";
+      break;
+    case Format::kBatteryDataFormat:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "the Battery Data Format's convention";
+      break;
+    case Format::kMaccor:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "taken as given: a Maccor export gives the current without sign, and this one has no State "
+                        "or MD column to give it; --discharge-negative if the file counts discharge negative";
+      for (std::size_t i = 0; i < names.size(); ++i) {
+        if (names[i].base == "md" || names[i].base == "state") a.mode_column = i;
+      }
+      break;
+    case Format::kNasaPlayback:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "the NASA playback files' convention";
+      break;
+    case Format::kHilstand:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "hilstand's convention";
+      break;
+    case Format::kTable:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "hilstand's convention, the file's format being unknown; --discharge-negative if the file "
+                        "counts discharge negative";
+      break;
+  }
+  return a;
+}
+
+}  // namespace hilstand::data

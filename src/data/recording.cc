@@ -1,0 +1,387 @@
+#include "data/recording.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <iterator>
+
+#include "common/error.h"
+#include "common/fields.h"
+#include "data/header.h"
+
+namespace hilstand::data {
+namespace {
+
+constexpr std::size_t kHeaderSearchLines = 200;  // a Maccor export's preamble is a dozen lines
+constexpr std::size_t kMaxProblems = 10;
+
+// A time as a number of seconds, or a clock: hh:mm:ss[.f], with days before
+// it as "d hh:mm:ss" or "d.hh:mm:ss" (how Maccor and Arbin print long tests).
+std::optional<double> parse_time(std::string_view field) {
+  if (auto v = parse_number(field)) return v;
+  field = trim_blanks(field);
+  double days = 0;
+  const std::size_t colon = field.find(':');
+  if (colon == std::string_view::npos) return std::nullopt;
+  const std::size_t day_end = field.find_first_of(" .", 0);
+  if (day_end != std::string_view::npos && day_end < colon) {
+    std::string_view day = field.substr(0, day_end);
+    if (!day.empty() && (day.back() == 'd' || day.back() == 'D')) day.remove_suffix(1);  // Maccor's "0d 00:00:5.05"
+    const auto d = parse_number(day);
+    if (!d || *d < 0 || *d != std::floor(*d)) return std::nullopt;
+    days = *d;
+    field = trim_blanks(field.substr(day_end + 1));
+  }
+  std::array<double, 3> parts{};
+  std::size_t n = 0, start = 0;
+  while (n < 3) {
+    const std::size_t pos = field.find(':', start);
+    const auto v = parse_number(field.substr(start, pos == std::string_view::npos ? std::string_view::npos : pos - start));
+    if (!v || *v < 0) return std::nullopt;
+    parts[n++] = *v;
+    if (pos == std::string_view::npos) break;
+    start = pos + 1;
+  }
+  if (n != 3 || parts[1] >= 60 || parts[2] >= 60) return std::nullopt;
+  return days * 86400 + parts[0] * 3600 + parts[1] * 60 + parts[2];
+}
+
+// The separator of a header line, checked against the next data line: a file
+// whose header mixes tabs and blanks (NASA's playback files) is split on
+// blanks when that gives the header and the row the same number of fields.
+Separator choose_separator(std::string_view header, std::string_view next_row) {
+  if (header.find(',') != std::string_view::npos) return Separator::kComma;
+  if (header.find('\t') == std::string_view::npos) return Separator::kBlanks;
+  std::vector<std::string_view> h, r;
+  split_fields(header, Separator::kTab, h);
+  split_fields(next_row, Separator::kTab, r);
+  if (next_row.empty() || h.size() == r.size()) return Separator::kTab;
+  split_fields(header, Separator::kBlanks, h);
+  split_fields(next_row, Separator::kBlanks, r);
+  return h.size() == r.size() ? Separator::kBlanks : Separator::kTab;
+}
+
+struct Line {
+  std::string_view text;  // trimmed
+  std::int64_t number = 0;
+};
+
+class Lines {
+ public:
+  explicit Lines(std::string_view text) : text_(text) {
+    if (text_.substr(0, 3) == "\xEF\xBB\xBF") text_.remove_prefix(3);  // a UTF-8 byte-order mark
+  }
+  // The next line that is neither blank nor a '#' comment.
+  std::optional<Line> next() {
+    while (pos_ <= text_.size()) {
+      const std::size_t end = text_.find('\n', pos_);
+      const std::string_view line =
+          text_.substr(pos_, end == std::string_view::npos ? std::string_view::npos : end - pos_);
+      pos_ = end == std::string_view::npos ? text_.size() + 1 : end + 1;
+      ++number_;
+      const std::string_view content = trim_blanks(line);
+      if (content.empty() || content.front() == '#') continue;
+      return Line{content, number_};
+    }
+    return std::nullopt;
+  }
+
+ private:
+  std::string_view text_;
+  std::size_t pos_ = 0;
+  std::int64_t number_ = 0;
+};
+
+// One column the reader fills: where it is, how to turn a field into the value.
+struct Used {
+  Role role = Role::kTime;
+  int pack = 0;
+  std::size_t index = 0;
+  std::string name;
+  double scale = 1;
+  std::vector<double>* out = nullptr;
+};
+
+bool same_name(std::string_view a, std::string_view b) {  // as header.cc's find_raw: case aside
+  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
+           return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
+         });
+}
+
+std::string names_list(const std::vector<std::string>& names) {
+  return excerpt(fmt::format("{}", fmt::join(names, ", ")), 300);
+}
+
+}  // namespace
+
+std::vector<ColumnChoice> parse_column_choices(std::string_view spec, std::string_view option) {
+  std::vector<ColumnChoice> out;
+  std::size_t start = 0;
+  while (start <= spec.size()) {
+    const std::size_t comma = spec.find(',', start);
+    const std::string_view item =
+        trim_blanks(spec.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    start = comma == std::string_view::npos ? spec.size() + 1 : comma + 1;
+    if (item.empty()) continue;
+    const std::size_t eq = item.find('=');
+    if (eq == std::string_view::npos || eq == 0 || eq + 1 == item.size()) {
+      throw InputError(fmt::format("{} '{}': expected role=column or role=column:unit (roles: time, current, "
+                                   "voltage, power, motor_current, pack1 .. pack8)",
+                                   option, excerpt(item)));
+    }
+    ColumnChoice c;
+    const std::string_view role = trim_blanks(item.substr(0, eq));
+    std::string_view column = trim_blanks(item.substr(eq + 1));
+    if (role == "time") c.role = Role::kTime;
+    else if (role == "current") c.role = Role::kCurrent;
+    else if (role == "voltage") c.role = Role::kVoltage;
+    else if (role == "power") c.role = Role::kPower;
+    else if (role == "motor_current") c.role = Role::kMotorCurrent;
+    else if (role.size() >= 5 && role.substr(0, 4) == "pack" && parse_number(role.substr(4)) &&
+             *parse_number(role.substr(4)) >= 1 && *parse_number(role.substr(4)) <= 8 &&
+             std::floor(*parse_number(role.substr(4))) == *parse_number(role.substr(4))) {
+      c.role = Role::kPackVoltage;
+      c.pack = static_cast<int>(*parse_number(role.substr(4)));
+    } else {
+      throw InputError(fmt::format("{} '{}': unknown role '{}' (roles: time, current, voltage, power, "
+                                   "motor_current, pack1 .. pack8)",
+                                   option, excerpt(item), excerpt(role)));
+    }
+    const std::size_t colon = column.rfind(':');
+    if (colon != std::string_view::npos) {
+      const std::string unit(trim_blanks(column.substr(colon + 1)));
+      if (!unit_scale(unit, dimension_of(c.role))) {
+        throw InputError(fmt::format("{} '{}': '{}' is not a unit of {} ({})", option, excerpt(item), excerpt(unit),
+                                     role_label(c.role, c.pack), units_of(dimension_of(c.role))));
+      }
+      c.unit = unit;
+      column = trim_blanks(column.substr(0, colon));
+    }
+    c.column = std::string(column);
+    for (const auto& o : out) {
+      if (o.role == c.role && o.pack == c.pack) {
+        throw InputError(fmt::format("{}: {} is chosen twice", option, role_label(c.role, c.pack)));
+      }
+    }
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
+  Recording rec;
+  rec.path = path;
+  Lines lines(text);
+
+  // The header: the first line that names the columns asked for, or one that
+  // has a time and a current, voltage or power column.
+  std::vector<std::string_view> fields;
+  std::optional<Line> header;
+  std::vector<Line> skipped;
+  std::vector<HeaderName> names;
+  Separator sep = Separator::kComma;
+  for (std::size_t n = 0; n < kHeaderSearchLines; ++n) {
+    auto line = lines.next();
+    if (!line) break;
+    // The separator is settled with the line after, when this one looks like the header.
+    for (Separator s : {Separator::kTab, Separator::kComma, Separator::kBlanks}) {
+      if (s == Separator::kTab && line->text.find('\t') == std::string_view::npos) continue;
+      if (s == Separator::kComma && line->text.find(',') == std::string_view::npos) continue;
+      split_fields(line->text, s, fields);
+      names.clear();
+      for (auto f : fields) names.push_back(parse_header_name(f));
+      if (looks_like_header(names, options.columns)) {
+        header = line;
+        break;
+      }
+    }
+    if (header) break;
+    skipped.push_back(*line);
+  }
+  if (!header && !options.columns.empty()) {
+    // Name the columns asked for that no line has.
+    std::vector<std::string> missing;
+    for (const auto& c : options.columns) {
+      Lines again(text);
+      bool seen = false;
+      for (std::size_t n = 0; n < kHeaderSearchLines && !seen; ++n) {
+        auto line = again.next();
+        if (!line) break;
+        for (Separator s : {Separator::kTab, Separator::kComma, Separator::kBlanks}) {
+          split_fields(line->text, s, fields);
+          for (auto f : fields) seen = seen || same_name(parse_header_name(f).raw, c.column);
+        }
+      }
+      if (!seen) missing.push_back(fmt::format("'{}'", excerpt(c.column)));
+    }
+    if (!missing.empty()) {
+      throw InputError(path, 0,
+                       fmt::format("--columns: no line of the first {} names {}", kHeaderSearchLines,
+                                   fmt::join(missing, ", ")));
+    }
+  }
+  if (!header) {
+    const std::string wanted =
+        options.columns.empty()
+            ? "a time column with its unit (time_s, Test_Time(s), test_time_second, ...) and a current, voltage or "
+              "power column"
+            : "every column given with --columns";
+    throw InputError(path, 0,
+                     fmt::format("no header line found in the first {} lines: expected {}; README.md in "
+                                 "src/data lists the names hilstand knows, and --columns names others",
+                                 kHeaderSearchLines, wanted));
+  }
+  std::optional<Line> first_row = lines.next();
+  sep = choose_separator(header->text, first_row ? first_row->text : std::string_view());
+  split_fields(header->text, sep, fields);
+  names.clear();
+  for (auto f : fields) names.push_back(parse_header_name(f));
+  std::vector<std::string> raw_names;
+  for (const auto& n : names) raw_names.push_back(n.raw);
+
+  const Format format = detect_format(names, !skipped.empty());
+  rec.format = std::string(format_name(format));
+  if (!skipped.empty()) {
+    rec.notes.push_back(fmt::format("header on line {} after {} line{} of preamble; {}-separated", header->number,
+                                    skipped.size(), skipped.size() == 1 ? "" : "s", separator_name(sep)));
+  }
+
+  // Which column fills each quantity, and its unit.
+  const Assignment a = assign_columns(names, format, options.columns, path, header->number);
+  std::vector<Used> used;
+  auto use = [&](const Assigned& col, std::vector<double>* out) {
+    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, out});
+    rec.notes.push_back(col.note);
+  };
+  use(a.time, &rec.time_s);
+  if (a.current) use(*a.current, &rec.current_a);
+  if (a.voltage) use(*a.voltage, &rec.voltage_v);
+  if (a.power) use(*a.power, &rec.power_w);
+  if (a.motor_current) use(*a.motor_current, &rec.motor_current_a);
+  rec.pack_voltage_v.resize(a.packs.size());
+  for (std::size_t k = 0; k < a.packs.size(); ++k) use(a.packs[k], &rec.pack_voltage_v[k]);
+
+  // The sign of a discharge current: the user's word, else the format's.
+  const DischargeSign discharge = options.discharge.value_or(a.discharge);
+  const double current_sign = discharge == DischargeSign::kNegative ? -1.0 : 1.0;
+  // A Maccor export gives the current without its sign, and the step's mode
+  // (C, D, R, ...) in a column of its own: the mode gives the sign, unless the
+  // user gave the convention.
+  // (A plain index and flag: g++ 12 warns of an optional read in the row loop.)
+  const bool use_mode = !options.discharge && a.mode_column.has_value();
+  const std::size_t mode_col = a.mode_column.value_or(0);
+  if (use_mode) {
+    rec.notes.push_back(fmt::format("the current's sign from column '{}': C charge, D discharge (the file gives the "
+                                    "current without sign)",
+                                    names[mode_col].raw));
+  } else if (a.current || a.motor_current || a.power) {
+    rec.notes.push_back(fmt::format("discharge is {} in the file ({}); hilstand counts it positive",
+                                    discharge == DischargeSign::kNegative ? "negative" : "positive",
+                                    options.discharge ? "as given" : a.discharge_why));
+  }
+
+  // Rows.
+  std::vector<std::string> problems;
+  std::size_t problem_count = 0;
+  auto problem = [&](std::int64_t line, std::string what) {
+    if (++problem_count <= kMaxProblems) problems.push_back(fmt::format("{}:{}: {}", path, line, what));
+  };
+  const std::size_t width = names.size();
+  std::vector<double> values(used.size());
+  std::optional<Line> line = first_row;
+  double last_time = -std::numeric_limits<double>::infinity();
+  for (; line; line = lines.next()) {
+    split_fields(line->text, sep, fields);
+    // A trailing separator (an empty last field) is tolerated in a row as in the header.
+    if (fields.size() == width + 1 && trim_blanks(fields.back()).empty()) fields.pop_back();
+    if (fields.size() != width) {
+      problem(line->number, fmt::format("{} fields where the header has {}", fields.size(), width));
+      continue;
+    }
+    bool ok = true;
+    for (std::size_t u = 0; u < used.size() && ok; ++u) {
+      const std::string_view f = fields[used[u].index];
+      const auto v = used[u].role == Role::kTime ? parse_time(f) : parse_number(f);
+      if (!v || !std::isfinite(*v)) {
+        problem(line->number, f.empty() ? fmt::format("column '{}' is empty", excerpt(used[u].name))
+                                        : fmt::format("column '{}': '{}' is not a finite number", excerpt(used[u].name),
+                                                      excerpt(f)));
+        ok = false;
+        break;
+      }
+      values[u] = *v * used[u].scale;
+      const bool signed_quantity =
+          used[u].role == Role::kCurrent || used[u].role == Role::kMotorCurrent || used[u].role == Role::kPower;
+      if (signed_quantity) {
+        values[u] *= current_sign;
+        if (use_mode) {
+          const std::string_view mode = trim_blanks(fields[mode_col]);
+          const char m = mode.empty() ? ' ' : static_cast<char>(std::toupper(static_cast<unsigned char>(mode[0])));
+          if (m == 'C') values[u] = -std::abs(values[u]);
+          if (m == 'D') values[u] = std::abs(values[u]);
+        }
+      }
+    }
+    if (!ok) continue;
+    if (values[0] <= last_time) {
+      problem(line->number, fmt::format("time {} s is not after the previous row's {} s; rows must be in time order",
+                                        values[0], last_time));
+      continue;
+    }
+    last_time = values[0];
+    for (std::size_t u = 0; u < used.size(); ++u) used[u].out->push_back(values[u]);
+    rec.lines.push_back(line->number);
+  }
+  if (problem_count > 0) {
+    std::string message = fmt::format("{} bad row{} (columns: {}):", problem_count, problem_count == 1 ? "" : "s",
+                                      names_list(raw_names));
+    for (const auto& p : problems) message += "\n  " + p;
+    if (problem_count > kMaxProblems) message += fmt::format("\n  ... and {} more", problem_count - kMaxProblems);
+    throw InputError(message);
+  }
+  if (rec.time_s.empty()) throw InputError(path, header->number, "no data rows after the header");
+  return rec;
+}
+
+Recording read_recording(const std::string& path, const ReadOptions& options) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, "cannot open file for reading");
+  // One read into a buffer of the file's size: no copies as a stream grows.
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in ? static_cast<std::streamoff>(in.tellg()) : -1;
+  std::string text;
+  if (size >= 0) {
+    text.resize(static_cast<std::size_t>(size));
+    in.seekg(0);
+    if (!in.read(text.data(), size)) throw InputError(path, 0, "read error");
+  } else {  // a pipe (e.g. <(zcat run.csv.gz)): no size to ask for
+    in.clear();
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    if (in.bad()) throw InputError(path, 0, "read error");
+  }
+  return parse_recording(text, path, options);
+}
+
+std::vector<double> current_or_from_power(Recording& r) {
+  if (!r.current_a.empty()) return r.current_a;
+  if (r.power_w.empty() || r.voltage_v.empty()) {
+    throw InputError(r.path, 0, "the file has no current column, nor power and voltage to work it out from");
+  }
+  std::vector<double> i(r.size());
+  for (std::size_t k = 0; k < i.size(); ++k) {
+    if (r.voltage_v[k] <= 0) {
+      throw InputError(r.path, r.lines[k],
+                       fmt::format("voltage {} V: the current cannot be worked out from power / voltage", r.voltage_v[k]));
+    }
+    i[k] = r.power_w[k] / r.voltage_v[k];
+  }
+  r.notes.push_back("current = power / voltage (the file gives no current)");
+  return i;
+}
+
+}  // namespace hilstand::data
