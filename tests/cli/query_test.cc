@@ -11,9 +11,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "data/recording.h"
 #include "support/shell_command.h"
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -138,6 +140,41 @@ class Query : public ::testing::Test {
   fs::path dir_;
   std::string db_;
 };
+
+// The samples of a real run as Battery Data Format files, one per pack, read
+// back by hilstand's own reader: each pack's voltage and the battery current
+// (charge positive in the file) at every sample, and never over a file.
+TEST_F(Query, ExportWritesBatteryDataFormatFilesThatReadBack) {
+  record_a_run();
+  const std::string out = (dir_ / "bdf").string();
+  const auto r = run("export 1 --format bdf --out-dir " + out + " --db " + db_);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("run1-pack2.bdf.csv"));
+  const std::string csv = (dir_ / "samples.csv").string();
+  ASSERT_EQ(run("export 1 --format csv --db " + db_ + " > " + csv).status, 0);
+  const auto own = hilstand::data::read_recording(csv);
+  ASSERT_EQ(own.pack_voltage_v.size(), 2u);
+  ASSERT_GT(own.size(), 20u);
+  for (int pack = 1; pack <= 2; ++pack) {
+    const auto bdf = hilstand::data::read_recording(out + "/run1-pack" + std::to_string(pack) + ".bdf.csv");
+    EXPECT_EQ(bdf.format, "Battery Data Format");
+    ASSERT_EQ(bdf.size(), own.size());
+    for (std::size_t k = 0; k < bdf.size(); ++k) {
+      EXPECT_NEAR(bdf.time_s[k], own.time_s[k], 1e-9) << k;
+      EXPECT_NEAR(bdf.voltage_v[k], own.pack_voltage_v[pack - 1][k], 1e-8) << k;
+      EXPECT_NEAR(bdf.current_a[k], own.current_a[k], 1e-8) << k;
+    }
+    EXPECT_GT(bdf.current_a.back(), 5.0);  // the 10 A discharge, positive again once read
+  }
+  std::ifstream first(out + "/run1-pack1.bdf.csv");
+  std::string header;
+  std::getline(first, header);
+  EXPECT_EQ(header, "test_time_second,voltage_volt,current_ampere,unix_time_second");
+  const auto again = run("export 1 --format bdf --out-dir " + out + " --db " + db_);
+  EXPECT_EQ(again.status, 2);
+  EXPECT_THAT(again.output, HasSubstr("does not write over it"));
+  EXPECT_EQ(run("export 1 --format bdf --db " + db_).status, 2);  // no --out-dir
+}
 
 TEST_F(Query, LeavesTheDirectoryOfAClosedDatabaseAsItFoundIt) {
   record_a_run();

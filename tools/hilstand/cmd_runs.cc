@@ -3,7 +3,13 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 #include <iostream>
 #include <memory>
@@ -11,6 +17,7 @@
 
 #include "commands.h"
 #include "common/error.h"
+#include "data/bdf_writer.h"
 #include "store/results_reader.h"
 
 namespace hilstand::cli {
@@ -156,6 +163,71 @@ void add_show(CLI::App& app, int& exit_code) {
   });
 }
 
+// "2026-12-18T16:45:00.123Z" (how the store writes times) as seconds since 1970.
+std::optional<double> utc_seconds(const std::string& text) {
+  std::tm tm{};
+  int ms = 0;
+  if (std::sscanf(text.c_str(), "%d-%d-%dT%d:%d:%d.%dZ", &tm.tm_year, &tm.tm_mon, &tm.tm_mday, &tm.tm_hour, &tm.tm_min,
+                  &tm.tm_sec, &ms) != 7) {
+    return std::nullopt;
+  }
+  tm.tm_year -= 1900;
+  tm.tm_mon -= 1;
+  return static_cast<double>(timegm(&tm)) + ms / 1000.0;
+}
+
+// --format bdf: the run's samples as Battery Data Format CSV, one file per
+// pack (its voltage, the battery current), in out_dir; never over a file.
+int export_bdf(ResultsReader& reader, std::int64_t run, const std::string& out_dir) {
+  namespace fs = std::filesystem;
+  if (out_dir.empty()) throw InputError("--format bdf writes one file per pack: give the directory with --out-dir");
+  const store::RunRecord info = reader.run(run);
+  const std::vector<store::SampleRow> samples = reader.samples(run);
+  std::size_t packs = 0;
+  for (const auto& r : samples) {
+    for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
+      if (!std::isnan(r.pack_voltage_v[k])) packs = std::max(packs, k + 1);
+    }
+  }
+  if (packs == 0) throw InputError(fmt::format("run {} has no pack voltages to export", run));
+  fs::create_directories(out_dir);
+  const std::optional<double> unix_start = utc_seconds(info.started_at_utc);
+  auto file = [&](std::size_t k) { return fs::path(out_dir) / fmt::format("run{}-pack{}.bdf.csv", run, k + 1); };
+  for (std::size_t k = 0; k < packs; ++k) {  // all checked before any is written
+    if (fs::exists(file(k))) {
+      throw InputError(file(k).string(), 0,
+                       "exists: hilstand does not write over it; remove it or give another --out-dir");
+    }
+  }
+  for (std::size_t k = 0; k < packs; ++k) {
+    const fs::path path = file(k);
+    std::ofstream out(path, std::ios::binary);
+    if (!out) throw InputError(path.string(), 0, "cannot open for writing");
+    data::BdfWriter bdf(out, unix_start);
+    std::size_t without_voltage = 0, cycler_current = 0;
+    for (const auto& r : samples) {
+      const double v = r.pack_voltage_v[k];
+      double i = r.battery_current_a;
+      if (std::isnan(i)) {
+        i = r.cycler_current_a;  // no battery current measured: the cycler's is the packs'
+        ++cycler_current;
+      }
+      if (std::isnan(v) || std::isnan(i)) {
+        ++without_voltage;
+        continue;
+      }
+      bdf.row(r.time_s, v, i);
+    }
+    out.close();
+    if (!out) throw InputError(path.string(), 0, "write error");
+    fmt::print(stderr, "wrote {} ({} rows", path.string(), bdf.rows());
+    if (without_voltage > 0) fmt::print(stderr, "; {} samples without a reading left out", without_voltage);
+    if (cycler_current > 0) fmt::print(stderr, "; the cycler's current in {} rows without the battery's", cycler_current);
+    fmt::print(stderr, ")\n");
+  }
+  return kExitOk;
+}
+
 void add_export(CLI::App& app, int& exit_code) {
   struct Args {
     std::string db = kDefaultDb;
@@ -163,17 +235,25 @@ void add_export(CLI::App& app, int& exit_code) {
     std::string table = "samples";
     std::string format = "csv";
     std::string analysis;
+    std::string out_dir;
   };
   auto a = std::make_shared<Args>();
-  CLI::App* cmd = app.add_subcommand("export", "Write one table of one run as CSV or JSON to standard output");
+  CLI::App* cmd = app.add_subcommand(
+      "export", "Write one table of one run as CSV or JSON to standard output, or its samples as Battery Data Format "
+                "files (one per pack)");
   cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
   cmd->add_option("--table", a->table, "samples, events, estimates, predictions or parasitic");
-  cmd->add_option("--format", a->format, "csv or json");
+  cmd->add_option("--format", a->format,
+                  "csv or json; or bdf: the samples as Battery Data Format CSV, DIR/run<ID>-pack<N>.bdf.csv");
+  cmd->add_option("--out-dir", a->out_dir, "For --format bdf: the directory of the files (made if missing)");
   cmd->add_option("--analysis", a->analysis,
                   "For estimates, predictions, parasitic and events: which analysis (id or name; default the live one)");
   cmd->add_option("--db", a->db, "Results database (default results.db)");
   cmd->callback([a, &exit_code] {
-    require_format(a->format, {"csv", "json"});
+    require_format(a->format, {"csv", "json", "bdf"});
+    if (a->format == "bdf" && a->table != "samples") {
+      throw InputError(fmt::format("--format bdf exports the samples, not --table {}", a->table));
+    }
     const auto table = store::parse_export_table(a->table);
     if (!table) {
       throw InputError(fmt::format("--table {}: expected samples, events, estimates, predictions or parasitic", a->table));
@@ -183,6 +263,7 @@ void add_export(CLI::App& app, int& exit_code) {
         fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, a->db, a->db);
         return kExitBadInput;
       }
+      if (a->format == "bdf") return export_bdf(reader, a->run, a->out_dir);
       write(reader.export_table(a->run, *table, reader.find_analysis(a->run, a->analysis).id), a->format);
       return kExitOk;
     });
