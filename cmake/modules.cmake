@@ -9,7 +9,7 @@ hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
 # Recorded lab data (Maccor, Arbin, Battery Data Format, NASA, hilstand files) read by column name and unit.
 hilstand_module(hilstand_data DIR src/data DEPS hilstand_common PRIVATE fmt::fmt)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
-hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model)
+hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model PRIVATE fmt::fmt)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
 hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis hilstand_data Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
 hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common PRIVATE OpenSSL::Crypto fmt::fmt nlohmann_json::nlohmann_json)

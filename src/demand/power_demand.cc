@@ -1,5 +1,7 @@
 #include "demand/power_demand.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -88,6 +90,28 @@ PowerDemand sample_power_demand(const FlightPlan& plan, BatteryStringId id, cons
   for (std::size_t k = 0; k <= n; ++k) median_w[k] = string_power_w(plan, id, static_cast<double>(k) * options.dt_s);
   return PowerDemand(std::move(median_w), options.dt_s, options.lower_fraction.value_or(plan.lower_fraction),
                      options.upper_fraction.value_or(plan.upper_fraction));
+}
+
+std::vector<std::string> replay_against_demand(const ReplayedLoad& replayed, const PowerDemand& demand,
+                                               double length_tolerance_s) {
+  std::vector<std::string> out;
+  const double plan_s = demand.end_s();
+  if (std::abs(replayed.duration_s - plan_s) > length_tolerance_s) {
+    out.push_back(fmt::format("the replayed profile lasts {:.1f} s and the flight plan the prognoser predicts with "
+                              "{:.1f} s (more than the {:.0f} s between predictions apart): its end of mission is "
+                              "not the run's",
+                              replayed.duration_s, plan_s, length_tolerance_s));
+  }
+  const double median = demand.energy_wh();
+  const double lo = median * (1 - demand.lower_fraction()), hi = median * (1 + demand.upper_fraction());
+  if (replayed.energy_wh < lo || replayed.energy_wh > hi) {
+    out.push_back(fmt::format("the replayed profile draws {:.1f} Wh from the string, {:.0f} % of the flight plan's "
+                              "{:.1f} Wh, outside its bounds (-{:.0f} % / +{:.0f} %): the predictions are for another "
+                              "load",
+                              replayed.energy_wh, median > 0 ? 100 * replayed.energy_wh / median : 0.0, median,
+                              100 * demand.lower_fraction(), 100 * demand.upper_fraction()));
+  }
+  return out;
 }
 
 }  // namespace hilstand

@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <optional>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -80,5 +81,20 @@ class PowerDemand {
 };
 
 PowerDemand sample_power_demand(const FlightPlan& plan, BatteryStringId id, const DemandOptions& options = {});
+
+// What was (or will be) replayed, to set against the demand the prognoser
+// predicts with: the profile's length and its energy from the string.
+struct ReplayedLoad {
+  double duration_s = 0;
+  double energy_wh = 0;
+};
+// One sentence for each of length and energy where the replayed load is not
+// the demand's flight: a length that differs from the plan's by more than
+// length_tolerance_s (the prediction interval: the end of mission predicted is
+// then another instant), an energy outside the demand's bounds (median x
+// (1 - lower) .. x (1 + upper)). Empty when both agree. The predictions then
+// answer for a flight that is not the one flown: `validate` and the report say so.
+std::vector<std::string> replay_against_demand(const ReplayedLoad& replayed, const PowerDemand& demand,
+                                               double length_tolerance_s);
 
 }  // namespace hilstand

@@ -114,4 +114,10 @@ Campaign load_plan(const std::string& path);
 // The resolved experiment as JSON, for the store's runs.settings_json.
 std::string settings_json(const Experiment& e);
 
+// Where the replayed profile and the flight plan the prognoser predicts with
+// differ in length or energy (the string's, from the battery model along the
+// profile) by more than the prognoser's load bounds: one sentence each, empty
+// when they agree (replay_check.cc). `validate` and `run` print them.
+std::vector<std::string> replay_warnings(const Experiment& e);
+
 }  // namespace hilstand::experiments

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include <filesystem>
+#include <cmath>
 #include <limits>
 
 #include "demand/flight_plan.h"
@@ -70,8 +71,8 @@ std::optional<std::string> run_flight_plan(const RunInfo& info) {
   return p.string();
 }
 
-void add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options, PlanCache& plans,
-                         std::vector<std::string>& warnings) {
+const PowerDemand* add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options,
+                                       PlanCache& plans, std::vector<std::string>& warnings) {
   std::optional<std::string> plan_path;
   if (!options.flight_plan_path.empty()) {
     plan_path = options.flight_plan_path;
@@ -80,14 +81,14 @@ void add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOption
   }
   if (!plan_path) {
     p.flight_plan = "none recorded in the run's settings (give one with --flight-plan)";
-    return;
+    return nullptr;
   }
   std::string why_not;
   const PowerDemand* demand = plans.get(*plan_path, why_not);
   if (demand == nullptr) {
     p.flight_plan = fmt::format("{} could not be read: {}", *plan_path, why_not);
     warnings.push_back(fmt::format("run {}: flight plan {}", info.id, p.flight_plan));
-    return;
+    return nullptr;
   }
   p.flight_plan = *plan_path;
   p.lower_fraction = demand->lower_fraction();
@@ -98,6 +99,19 @@ void add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOption
                                                              : std::numeric_limits<double>::quiet_NaN();
   }
   p.predicted_wh = cumulative_wh(p.time_s, p.predicted_w);
+  return demand;
+}
+
+ReplayedLoad replayed_load(const SampleSeries& s) {
+  ReplayedLoad r;
+  if (s.time_s.size() < 2) return r;
+  r.duration_s = s.time_s.back() - s.time_s.front();
+  for (std::size_t k = 0; k + 1 < s.time_s.size(); ++k) {
+    const double i = std::isnan(s.set_current_a[k]) ? s.battery_current_a[k] : s.set_current_a[k];
+    const double w = s.string_voltage_v[k] * i;
+    if (std::isfinite(w) && w > 0) r.energy_wh += w * (s.time_s[k + 1] - s.time_s[k]) / 3600.0;
+  }
+  return r;
 }
 
 }  // namespace hilstand::report

@@ -33,8 +33,14 @@ class PlanCache {
 std::optional<std::string> run_flight_plan(const RunInfo& info);
 
 // Fills p.predicted_w / predicted_wh and p.flight_plan (the plan used, or why
-// there is none; a plan that cannot be read is also a warning).
-void add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options, PlanCache& plans,
-                         std::vector<std::string>& warnings);
+// there is none; a plan that cannot be read is also a warning). Returns the
+// plan's demand (owned by `plans`), or nullptr.
+const PowerDemand* add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options,
+                                       PlanCache& plans, std::vector<std::string>& warnings);
+
+// What a completed run replayed, to set against its plan (replay_against_demand):
+// its length, and the string's energy at the set point (the battery current
+// where no set point was recorded), the parasitic load's left out.
+ReplayedLoad replayed_load(const SampleSeries& s);
 
 }  // namespace hilstand::report

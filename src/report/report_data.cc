@@ -78,7 +78,17 @@ ReportData load_report_data(const std::string& db_path, const RunSelection& sele
       }
     }
     run.power = measured_power(run.samples);
-    add_predicted_power(run.power, run.info, options, plans, data.warnings);
+    const PowerDemand* demand = add_predicted_power(run.power, run.info, options, plans, data.warnings);
+    if (demand != nullptr && run.info.outcome == store::RunOutcome::kCompleted && !run.cutoff_time_s) {
+      // A run that replayed its whole profile (no cut-off ended it), set against
+      // the plan it was predicted with; the length within the spacing of its predictions.
+      double interval_s = 30;
+      const auto& pt = run.predictions.time_s;
+      if (pt.size() >= 2) interval_s = (pt.back() - pt.front()) / static_cast<double>(pt.size() - 1);
+      for (const auto& w : replay_against_demand(replayed_load(run.samples), *demand, interval_s)) {
+        data.warnings.push_back(fmt::format("run {} ({}): {}", id, run.info.name, w));
+      }
+    }
     run.metrics = run_metrics(run, options.metrics);
     if (run.metrics.result != MissionResult::kUnknown) {
       const bool completed = run.metrics.result == MissionResult::kCompleted;

@@ -480,3 +480,43 @@ TEST(ShippedExperiments, ValidateWhenTheirReferencedFilesExist) {
 
 }  // namespace
 }  // namespace hilstand::experiments
+
+namespace hilstand::experiments {
+namespace {
+
+// The shipped paper experiment replays the sample flight the prognoser
+// predicts with: no warning. A 600 s constant current against the same 810 s
+// plan is too short; the flight's profile at twice its current has too much
+// energy. Each is said, with its numbers.
+TEST(ReplayWarnings, AProfileThatIsNotThePlansFlightIsSaid) {
+  const Loaded<Experiment> paper = read_experiment(std::string(HILSTAND_SOURCE_DIR) + "/experiments/paper-nominal.toml");
+  ASSERT_TRUE(paper.ok()) << all(paper.diagnostics);
+  EXPECT_TRUE(replay_warnings(*paper.value).empty());
+
+  Experiment short_run = *paper.value;
+  std::vector<double> t, i;
+  for (int k = 0; k <= 6000; ++k) {
+    t.push_back(0.1 * k);
+    i.push_back(20.0);
+  }
+  short_run.profile.time_s = t;
+  short_run.profile.value = i;
+  const auto w = replay_warnings(short_run);
+  ASSERT_EQ(w.size(), 1u);  // about the flight's energy, in the bounds
+  EXPECT_THAT(w[0], ::testing::HasSubstr("lasts 600.0 s and the flight plan the prognoser predicts with 810.0 s"));
+
+  Experiment doubled = *paper.value;
+  for (double& v : doubled.profile.value) v *= 2;
+  const auto d = replay_warnings(doubled);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_THAT(d[0], ::testing::HasSubstr("Wh from the string"));
+  EXPECT_THAT(d[0], ::testing::HasSubstr("outside its bounds (-30 % / +30 %)"));
+  // Half the current: too little.
+  Experiment halved = *paper.value;
+  for (double& v : halved.profile.value) v *= 0.5;
+  ASSERT_EQ(replay_warnings(halved).size(), 1u);
+  EXPECT_THAT(replay_warnings(halved)[0], ::testing::HasSubstr("outside its bounds"));
+}
+
+}  // namespace
+}  // namespace hilstand::experiments

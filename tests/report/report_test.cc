@@ -8,6 +8,9 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <tuple>
+
+#include <nlohmann/json.hpp>
 
 #include "campaign_fixture.h"
 #include "common/error.h"
@@ -182,6 +185,55 @@ TEST_F(ReportTest, TextThatLooksLikeMarkupCannotCloseTheDataBlock) {
   write_html_report(d, {}, out);
   const auto j = nlohmann::json::parse(embedded_json(out.str()));
   EXPECT_EQ(j["runs"][0]["info"]["reason"], "</script><script>alert(1)</script>");
+}
+
+// A completed run whose replayed profile is not the flight its plan describes
+// (600 s against the sample plan's 810 s) is a warning in the report; one of
+// the plan's length and energy is not, nor is a run a cut-off ended early.
+TEST(ReportReplay, AProfileThatIsNotThePlansFlightIsAWarning) {
+  const fs::path dir = fs::temp_directory_path() / fmt::format("hilstand-report-replay-{}", ::getpid());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string db_path = (dir / "results.db").string();
+  const std::string plan = std::string(HILSTAND_SOURCE_DIR) + "/profiles/flightplans/edge540-sample.toml";
+  std::vector<std::int64_t> ids;
+  {
+    store::ResultsStore db(db_path);
+    // (length s, string W at 20 A, ended by a cut-off)
+    for (const auto& [length_s, string_w, cutoff] :
+         {std::tuple{600.0, 800.0, false}, std::tuple{810.0, 732.0, false}, std::tuple{300.0, 800.0, true}}) {
+      store::RunHeader h;
+      h.experiment_name = fmt::format("run-{:.0f}s", length_s);
+      h.hilstand_version = "test";
+      h.stand_identity = "test";
+      h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'796'000'000));
+      h.settings_json = nlohmann::json{{"flight_plan_path", plan}}.dump();
+      const std::int64_t id = db.begin_run(h);
+      for (int k = 0; k <= static_cast<int>(length_s * 10); ++k) {
+        store::SampleRow row;
+        row.time_s = 0.1 * k;
+        row.set_current_a = 20;
+        row.battery_current_a = 20;
+        row.string_voltage_v = string_w / 20;
+        row.pack_voltage_v[0] = row.pack_voltage_v[1] = row.string_voltage_v / 2;
+        db.add_sample(id, row);
+      }
+      if (cutoff) db.add_event(id, {length_s, store::EventKind::kCutoff, "pack 1 at 17 V"});
+      db.end_run(id, store::RunOutcome::kCompleted, "done", h.started_at + std::chrono::seconds(900));
+      ids.push_back(id);
+    }
+  }
+  const ReportData d = load_report_data(db_path, {ids, std::nullopt});
+  std::vector<std::string> about_replay;
+  for (const auto& w : d.warnings) {
+    if (w.find("replayed profile") != std::string::npos) about_replay.push_back(w);
+  }
+  ASSERT_EQ(about_replay.size(), 1u) << ::testing::PrintToString(d.warnings);
+  EXPECT_NE(about_replay[0].find("run-600s"), std::string::npos) << about_replay[0];
+  EXPECT_NE(about_replay[0].find("lasts 600.0 s and the flight plan the prognoser predicts with 810.0 s"),
+            std::string::npos)
+      << about_replay[0];
+  fs::remove_all(dir);
 }
 
 // A pack that first reads in the middle of a run gets its series from the

@@ -163,6 +163,9 @@ int run_run(const RunArgs& a) {
   // Validate everything before anything is opened or energised.
   const experiments::Campaign campaign = load_checked_plan(a.path);
   const bool tty = isatty(STDERR_FILENO) == 1;
+  for (const auto& e : campaign.experiments) {  // a warning, not a refusal: the run is still the operator's to make
+    for (const auto& w : experiments::replay_warnings(e)) fmt::print(stderr, "hilstand: warning: {}: {}\n", e.name, w);
+  }
 
   // A stand an earlier stop could not make safe is not energised again until
   // the operator says it has been looked at.

@@ -44,12 +44,17 @@ int run_validate(const std::string& path) {
     return kExitBadInput;
   }
   const auto& c = *loaded.value;
+  auto warnings = [](const experiments::Experiment& e) {
+    for (const auto& w : experiments::replay_warnings(e)) fmt::print("    warning: {}\n", w);
+  };
   if (c.single_experiment) {
     fmt::print("{}: valid experiment\n  {}\n", path, describe(c.experiments.front()));
+    warnings(c.experiments.front());
   } else {
     fmt::print("{}: valid campaign '{}', {} run(s) in order:\n", path, c.name, c.experiments.size());
     for (std::size_t i = 0; i < c.experiments.size(); ++i) {
       fmt::print("  {}. {}\n", i + 1, describe(c.experiments[i]));
+      warnings(c.experiments[i]);
     }
   }
   return kExitOk;
