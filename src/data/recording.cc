@@ -292,13 +292,16 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     if (++problem_count <= kMaxProblems) problems.push_back(fmt::format("{}:{}: {}", path, line, what));
   };
   const std::size_t width = names.size();
+  const bool header_ends_empty = !names.empty() && names.back().raw.empty();
   std::vector<double> values(used.size());
   std::optional<Line> line = first_row;
   double last_time = -std::numeric_limits<double>::infinity();
   for (; line; line = lines.next()) {
     split_fields(line->text, sep, fields);
-    // A trailing separator (an empty last field) is tolerated in a row as in the header.
+    // A trailing separator (an empty last field) is tolerated in a row, and
+    // its absence in a row where the header has one (Maccor's trailing tab).
     if (fields.size() == width + 1 && trim_blanks(fields.back()).empty()) fields.pop_back();
+    if (fields.size() + 1 == width && header_ends_empty) fields.emplace_back();
     if (fields.size() != width) {
       problem(line->number, fmt::format("{} fields where the header has {}", fields.size(), width));
       continue;

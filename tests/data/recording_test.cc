@@ -114,6 +114,10 @@ TEST(Recording, MaccorTimesAsDaysAndAClock) {
   EXPECT_DOUBLE_EQ(r.time_s[1], 86400 + 3723.5);
   EXPECT_DOUBLE_EQ(r.time_s[2], 2 * 86400);
   EXPECT_DOUBLE_EQ(r.current_a[2], -0.5);  // C: charging
+  // The header's trailing tab, on some rows and not others.
+  const Recording t = parse_recording("Rec#\tTestTime\tAmps\tVolts\tState\t\n1\t0\t1\t4\tD\t\n2\t1\t1\t4\tD\n",
+                                      "m.txt");
+  EXPECT_EQ(t.size(), 2u);
 }
 
 TEST(Recording, TheSignCanBeGivenByHand) {
