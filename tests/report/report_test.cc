@@ -26,6 +26,16 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// The header of a run the tests write by hand, started at a fixed instant.
+store::RunHeader test_run(const std::string& name) {
+  store::RunHeader h;
+  h.experiment_name = name;
+  h.hilstand_version = "test";
+  h.stand_identity = "test";
+  h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
+  return h;
+}
+
 class ReportTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -202,11 +212,7 @@ TEST(ReportReplay, AProfileThatIsNotThePlansFlightIsAWarning) {
     // (length s, string W at 20 A, ended by a cut-off)
     for (const auto& [length_s, string_w, cutoff] :
          {std::tuple{600.0, 800.0, false}, std::tuple{810.0, 732.0, false}, std::tuple{300.0, 800.0, true}}) {
-      store::RunHeader h;
-      h.experiment_name = fmt::format("run-{:.0f}s", length_s);
-      h.hilstand_version = "test";
-      h.stand_identity = "test";
-      h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'796'000'000));
+      store::RunHeader h = test_run(fmt::format("run-{:.0f}s", length_s));
       h.settings_json = nlohmann::json{{"flight_plan_path", plan}}.dump();
       const std::int64_t id = db.begin_run(h);
       for (int k = 0; k <= static_cast<int>(length_s * 10); ++k) {
@@ -246,11 +252,7 @@ TEST(ReportSamples, EachPackHasASeriesAsLongAsTheRunNaNWhereItDidNotRead) {
   std::int64_t three = 0, one = 0;
   {
     store::ResultsStore db(db_path);
-    store::RunHeader h;
-    h.experiment_name = "late-pack";
-    h.hilstand_version = "test";
-    h.stand_identity = "test";
-    h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
+    const store::RunHeader h = test_run("late-pack");
     three = db.begin_run(h);
     one = db.begin_run(h);
     for (int k = 0; k < 5; ++k) {
@@ -292,11 +294,7 @@ TEST(ReportEpisodes, EachEpisodeOfAParasiticLoadIsShownWithItsOwnEstimate) {
   std::int64_t id = 0;
   {
     store::ResultsStore db(db_path);
-    store::RunHeader h;
-    h.experiment_name = "two-loads";
-    h.hilstand_version = "test";
-    h.stand_identity = "test";
-    h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
+    const store::RunHeader h = test_run("two-loads");
     id = db.begin_run(h);
     for (int k = 0; k <= 1000; ++k) {
       const double t = 0.1 * k;
