@@ -120,6 +120,13 @@ TEST(Recording, MaccorTimesAsDaysAndAClock) {
   EXPECT_EQ(t.size(), 2u);
 }
 
+TEST(Recording, QuotedFieldsMayHoldTheSeparator) {
+  const Recording r = parse_recording(
+      "\"time_s\",\"current_a\",\"note\"\n0,1,\"rest, then a \"\"pulse\"\"\"\n1,2,plain\n", "q.csv");
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_DOUBLE_EQ(r.current_a[1], 2.0);
+}
+
 TEST(Recording, TheSignCanBeGivenByHand) {
   ReadOptions o;
   o.discharge = DischargeSign::kNegative;
