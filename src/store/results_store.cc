@@ -10,6 +10,8 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include <cerrno>
 #include <cstring>
 #include <ctime>
@@ -569,8 +571,10 @@ void ResultsStore::write_buffer() {
     b.insert_sample.bind(1, run).bind(2, r.time_s).bind(3, r.set_current_a).bind(4, r.cycler_current_a);
     b.insert_sample.bind(5, r.battery_current_a).bind(6, r.string_voltage_v);
     b.insert_sample.bind(7, r.relay_closed ? 1 : 0).bind(8, r.parasitic_resistance_ohm);
+    // Packs the string lacks stay NULL without a call each: run() clears the
+    // bindings after every row, so a parameter not bound is NULL.
     for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
-      b.insert_sample.bind(9 + static_cast<int>(k), r.pack_voltage_v[k]);
+      if (!std::isnan(r.pack_voltage_v[k])) b.insert_sample.bind(9 + static_cast<int>(k), r.pack_voltage_v[k]);
     }
     b.insert_sample.run();
   }

@@ -94,7 +94,8 @@ class Statement {
 
   // Steps once: true when a row is ready, false when done.
   bool step();
-  // Steps to completion of a statement that returns no rows, then resets it.
+  // Steps to completion of a statement that returns no rows, then resets it
+  // (its bindings cleared: every parameter is NULL until bound again).
   void run();
   void reset();  // ready for new bindings (clears the old ones)
 
