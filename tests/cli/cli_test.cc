@@ -164,6 +164,20 @@ TEST_F(Cli, EstimateAndPrognoseReadALabsExportsAsHilstandsOwnFiles) {
   EXPECT_THAT(ro.output, HasSubstr("current: column 'I_meas' (chosen with --columns), in mA"));
 }
 
+// What the reader makes of a file, shown before it is used; a bad file is refused at its line.
+TEST_F(Cli, InspectShowsWhatARecordedDataFileHolds) {
+  const auto r = run("inspect " + source("tests/data/samples/maccor.txt"));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("Maccor text export, 10 rows from line 5 to 14"));
+  EXPECT_THAT(r.output, HasSubstr("the current's sign from column 'State'"));
+  EXPECT_THAT(r.output, HasSubstr("median step 1 s"));
+  EXPECT_THAT(r.output, HasSubstr("          -1 .. 2            A (discharge positive)"));  // the current's range
+  const auto bad = write("bad.csv", "time_s,current_a\n0,1\n1,oops\n");
+  const auto rb = run("inspect " + bad);
+  EXPECT_EQ(rb.status, 2);
+  EXPECT_THAT(rb.output, HasSubstr("bad.csv:3: column 'current_a': 'oops' is not a finite number"));
+}
+
 TEST_F(Cli, ValidateReportsEveryProblemWithFileLineAndColumn) {
   const auto exp = write("e.toml", "[experiment]\nname = \"x\"\nbogus = 1\n[stand]\nrig = \"missing.toml\"\n");
   const auto r = run("validate " + exp);

@@ -19,6 +19,7 @@ void add_show(CLI::App& app, int& exit_code);
 void add_export(CLI::App& app, int& exit_code);
 void add_query(CLI::App& app, int& exit_code);
 void add_estimate(CLI::App& app, int& exit_code);
+void add_inspect(CLI::App& app, int& exit_code);  // recorded data, as estimate and prognose read it
 void add_profile(CLI::App& app, int& exit_code);
 void add_prognose(CLI::App& app, int& exit_code);
 void add_probe(CLI::App& app, int& exit_code);

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   hilstand::cli::add_export(app, exit_code);
   hilstand::cli::add_query(app, exit_code);
   hilstand::cli::add_estimate(app, exit_code);
+  hilstand::cli::add_inspect(app, exit_code);
   hilstand::cli::add_profile(app, exit_code);
   hilstand::cli::add_prognose(app, exit_code);
   hilstand::cli::add_probe(app, exit_code);
