@@ -1,12 +1,13 @@
 // replay_warnings: the experiment's current profile set against the flight
 // plan its prognoser predicts with (experiment.h).
 
+#include <algorithm>
 #include <chrono>
-#include <cmath>
 
+#include "common/open_circuit.h"
 #include "demand/power_demand.h"
 #include "experiments/experiment.h"
-#include "model/simulate.h"
+#include "model/battery_string.h"
 
 namespace hilstand::experiments {
 
@@ -24,23 +25,15 @@ std::vector<std::string> replay_warnings(const Experiment& e) {
       replayed.energy_wh += e.profile.value[k] * (e.profile.time_s[k + 1] - e.profile.time_s[k]) / 3600.0;
     }
   } else {
-    // The string's energy along the current profile: each pack simulated from
-    // the initial SOC (the packs carry the same current), voltages summed.
-    std::vector<double> string_v;
-    std::vector<double> current;
-    for (const PackSpec& p : e.battery.packs) {
-      SimulationOptions so;
-      so.dt_s = e.profile.nominal_step_s();
-      so.soc0 = e.battery.initial_soc;
-      const SimulationResult r = simulate(BatteryModel(p.params), e.profile, so);
-      if (string_v.empty()) {
-        string_v.assign(r.samples.size(), 0.0);
-        for (const auto& s : r.samples) current.push_back(s.current_a);
-      }
-      for (std::size_t k = 0; k < r.samples.size() && k < string_v.size(); ++k) string_v[k] += r.samples[k].voltage_v;
-    }
-    for (std::size_t k = 0; k + 1 < string_v.size(); ++k) {
-      replayed.energy_wh += std::max(0.0, string_v[k] * current[k]) * e.profile.nominal_step_s() / 3600.0;
+    // The string's energy along the current profile: the packs in series
+    // (model/battery_string.h) from the initial SOC, each sample's current held to the next.
+    std::vector<BatteryParams> packs;
+    for (const PackSpec& p : e.battery.packs) packs.push_back(p.params);
+    BatteryString string(std::move(packs), e.battery.initial_soc);
+    for (std::size_t k = 0; k + 1 < e.profile.time_s.size(); ++k) {
+      const double i = e.profile.value[k], dt = e.profile.time_s[k + 1] - e.profile.time_s[k];
+      replayed.energy_wh += std::max(0.0, string.voltage_v() * i) * dt / 3600.0;
+      string.step(i, kOpenCircuitOhm, dt);
     }
   }
   const double interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();

@@ -359,11 +359,7 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
     case ExportTable::kSamples: {
       // pack1..packN, N the run's pack count (at least 2, the columns every
       // version has had), so a 2-pack run exports as it always did.
-      Statement count(*db_,
-                      "SELECT MAX(CASE WHEN pack8_voltage_v IS NOT NULL THEN 8 WHEN pack7_voltage_v IS NOT NULL THEN 7 "
-                      "WHEN pack6_voltage_v IS NOT NULL THEN 6 WHEN pack5_voltage_v IS NOT NULL THEN 5 "
-                      "WHEN pack4_voltage_v IS NOT NULL THEN 4 WHEN pack3_voltage_v IS NOT NULL THEN 3 ELSE 2 END) "
-                      "FROM samples WHERE run_id = ?",
+      Statement count(*db_, "SELECT MAX(" + highest_pack_sql() + ") FROM samples WHERE run_id = ?",
                       "counting a run's packs");
       count.bind(1, run_id);
       const std::int64_t packs = count.step() && !count.is_null(0) ? count.column_int(0) : 2;

@@ -6,6 +6,7 @@
 
 #include "common/error.h"
 #include "store/results_reader.h"
+#include "store/schema.h"
 
 namespace hilstand::store {
 namespace {
@@ -95,16 +96,12 @@ void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<voi
   // Column 9 is the highest pack with a voltage in the row (2 when packs 3-8
   // are NULL, as in every two-pack run), worked out inside SQLite: a row costs
   // one call per pack it has rather than one per pack column.
-  static_assert(kMaxPacksPerString == 8, "the query names pack1_voltage_v .. pack8_voltage_v");
-  Statement s(*db_,
-              "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, "
-              "relay_closed, parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, "
-              "CASE WHEN pack8_voltage_v IS NOT NULL THEN 8 WHEN pack7_voltage_v IS NOT NULL THEN 7 "
-              "WHEN pack6_voltage_v IS NOT NULL THEN 6 WHEN pack5_voltage_v IS NOT NULL THEN 5 "
-              "WHEN pack4_voltage_v IS NOT NULL THEN 4 WHEN pack3_voltage_v IS NOT NULL THEN 3 ELSE 2 END, "
-              "pack3_voltage_v, pack4_voltage_v, pack5_voltage_v, pack6_voltage_v, pack7_voltage_v, pack8_voltage_v "
-              "FROM samples WHERE run_id = ? ORDER BY time_s, rowid",
-              "reading the samples");
+  std::string sql =
+      "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v, relay_closed, "
+      "parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, " + highest_pack_sql();
+  for (std::size_t k = 3; k <= kMaxPacksPerString; ++k) sql += fmt::format(", pack{}_voltage_v", k);
+  sql += " FROM samples WHERE run_id = ? ORDER BY time_s, rowid";
+  Statement s(*db_, sql, "reading the samples");
   s.bind(1, run_id);
   SampleRow r;
   while (s.step()) {

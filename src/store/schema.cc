@@ -424,6 +424,14 @@ static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_volt
 
 }  // namespace
 
+std::string highest_pack_sql() {
+  std::string sql = "CASE";
+  for (std::size_t k = kMaxPacksPerString; k > 2; --k) {
+    sql += fmt::format(" WHEN pack{0}_voltage_v IS NOT NULL THEN {0}", k);
+  }
+  return sql + " ELSE 2 END";
+}
+
 const char* migration_sql(int to_version) {
   if (to_version < 1 || to_version > kSchemaVersion) return nullptr;
   return kMigrations[to_version - 1];

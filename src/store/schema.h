@@ -28,6 +28,11 @@ struct SchemaCheck {
 // newer schema is refused with a StoreError that says so.
 SchemaCheck check_and_migrate(Database& db, bool may_write);
 
+// A SQL expression over a samples row: the highest pack with a voltage in it
+// (CASE WHEN pack8_voltage_v IS NOT NULL THEN 8 ... ELSE 2 END; 2 when packs
+// 3.. are NULL, the columns every version has had).
+std::string highest_pack_sql();
+
 // The SQL of migration `to_version` (1..kSchemaVersion), for tests that build an old database by hand.
 const char* migration_sql(int to_version);
 
