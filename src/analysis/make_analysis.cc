@@ -4,8 +4,20 @@
 
 namespace hilstand::analysis {
 
+namespace {
+
+// A run with no plan (a procedure) is estimated, never predicted
+// (prognoser_settings sets predict = false): the prognoser still takes a
+// demand, and this one, never used, says so.
+PowerDemand no_demand(double load_bound_fraction) {
+  return PowerDemand({0.0, 0.0}, 0.1, load_bound_fraction, load_bound_fraction);
+}
+
+}  // namespace
+
 AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallback_dir) {
   std::vector<BatteryParams> packs = pack_params(s, fallback_dir);
+  if (s.flight_plan_path.empty()) return {std::move(packs), no_demand(s.load_bound_fraction)};
   const FlightPlan plan = load_flight_plan(find_file(s.flight_plan_path, fallback_dir, "flight plan"));
   return {std::move(packs), string_demand(plan, s.load_bound_fraction)};
 }
@@ -13,6 +25,7 @@ AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallba
 AnalysisInputs inputs_from_experiment(const experiments::Experiment& e, const RunSettings& s) {
   std::vector<BatteryParams> packs;
   for (const auto& p : e.battery.packs) packs.push_back(p.params);
+  if (e.flight_plan_path.empty()) return {std::move(packs), no_demand(s.load_bound_fraction)};
   return {std::move(packs), string_demand(load_flight_plan(e.flight_plan_path), s.load_bound_fraction)};
 }
 

@@ -202,6 +202,7 @@ PrognoserSettings prognoser_settings(const RunSettings& a) {
   s.completion.cutoff_v = a.cutoff_v;
   s.completion.seed = a.seed;
   s.completion.samples = a.completion_samples;
+  s.predict = !a.flight_plan_path.empty();  // a procedure run without a plan is estimated only
   return s;  // predict_inline is PrognoserAnalysis's to set (inline unless real time)
 }
 

@@ -14,10 +14,13 @@
 #include "common/packs.h"
 #include "common/table.h"
 #include "demand/flight_plan.h"
+#include "experiments/reader.h"
 
 namespace hilstand::experiments {
 namespace fs = std::filesystem;
 namespace {
+
+using detail::Reader;
 
 std::optional<std::string> read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -44,64 +47,6 @@ std::string join_diagnostics(const std::vector<Diagnostic>& ds) {
   }
   return s;
 }
-
-// What every section reader shares: the TOML reader that collects problems,
-// the directory paths are relative to, and problems found in other files.
-class Reader {
- public:
-  Reader(TomlReader& r, const std::string& path) : r_(r), dir_(fs::path(path).parent_path()) {}
-
-  TomlReader& toml() { return r_; }
-  std::vector<Diagnostic>& extra() { return extra_; }
-
-  std::string resolve(const std::string& relative) const {
-    const fs::path p(relative);
-    return (p.is_absolute() ? p : dir_ / p).lexically_normal().string();
-  }
-
-  // A path key: resolved, and reported when the file does not exist.
-  std::optional<std::string> file(const toml::table& t, std::string_view key, std::string_view what,
-                                  bool required = true) {
-    const auto rel = r_.string(t, key, required);
-    if (!rel) return std::nullopt;
-    const std::string path = resolve(*rel);
-    std::error_code ec;
-    if (!fs::is_regular_file(path, ec)) {
-      r_.error(r_.node(t, key), fmt::format("'{}': {} '{}' does not exist (resolved to {}; paths are relative to "
-                                            "the directory of the file that names them)",
-                                            key, what, excerpt(*rel), excerpt(path, 200)));
-      return std::nullopt;
-    }
-    return path;
-  }
-
-  // A quantity that must satisfy `in_range`, described by `expected` in the message.
-  std::optional<double> quantity(const toml::table& t, std::string_view key, Dimension d, bool required,
-                                 const std::function<bool(double)>& in_range, std::string_view expected,
-                                 std::string_view si_unit) {
-    const auto v = r_.quantity(t, key, d, required);
-    if (v && !in_range(*v)) {
-      r_.error(r_.node(t, key), fmt::format("'{}' = {} {} is out of range: expected {}", key, *v, si_unit, expected));
-      return std::nullopt;
-    }
-    return v;
-  }
-
-  std::optional<double> number(const toml::table& t, std::string_view key, bool required,
-                               const std::function<bool(double)>& in_range, std::string_view expected) {
-    const auto v = r_.number(t, key, required);
-    if (v && !in_range(*v)) {
-      r_.error(r_.node(t, key), fmt::format("'{}' = {} is out of range: expected {}", key, *v, expected));
-      return std::nullopt;
-    }
-    return v;
-  }
-
- private:
-  TomlReader& r_;
-  fs::path dir_;
-  std::vector<Diagnostic> extra_;
-};
 
 std::chrono::milliseconds to_ms(double seconds) {
   return std::chrono::milliseconds(static_cast<std::int64_t>(std::llround(seconds * 1000.0)));
@@ -397,10 +342,14 @@ void read_parasitic(Reader& rd, const toml::table& root, Experiment& e, bool pro
       r.error(r.node(p, "until"), fmt::format("'until' ({} s) must be after 'at' ({} s)", *until, *at));
       continue;
     }
-    if (profile_ok && *at >= e.profile.end_s()) {
-      r.error(r.node(p, "at"), fmt::format("the parasitic load connects at {} s, after the profile ends at {} s "
-                                           "({}): it would never be switched in",
-                                           *at, e.profile.end_s(), e.profile_path));
+    if (profile_ok && *at >= planned_duration_s(e)) {
+      r.error(r.node(p, "at"),
+              e.procedure ? fmt::format("the parasitic load connects at {} s, after the longest the procedure can "
+                                        "last ({} s): it would never be switched in",
+                                        *at, planned_duration_s(e))
+                          : fmt::format("the parasitic load connects at {} s, after the profile ends at {} s "
+                                        "({}): it would never be switched in",
+                                        *at, e.profile.end_s(), e.profile_path));
       continue;
     }
     events.push_back({{*at, *res, until}, &p});
@@ -478,20 +427,28 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   e.text = std::string(text);
   const toml::table& root = r.root();
   r.check_keys(root,
-               {"experiment", "stand", "battery", "profile", "flight_plan", "parasitic", "safety", "prognoser",
-                "metadata"},
+               {"experiment", "stand", "battery", "profile", "procedure", "flight_plan", "parasitic", "safety",
+                "prognoser", "metadata"},
                "the experiment file");
   read_header(rd, root, e);
   read_stand(rd, root, e);
   read_battery(rd, root, e);
   bool profile_ok = false;
-  read_profile(rd, root, e, profile_ok);
-  read_flight_plan(rd, root, e);
+  const bool has_procedure = root.contains("procedure");
+  if (has_procedure && root.contains("profile")) {
+    r.error(root.get("procedure")->source(),
+            "the experiment has both [profile] and [procedure]: a run replays a current profile or plays a procedure, "
+            "not both (a procedure replays a profile with a step of kind = \"profile\")");
+  } else if (!has_procedure) {
+    read_profile(rd, root, e, profile_ok);
+  }
+  if (!has_procedure || root.contains("flight_plan")) read_flight_plan(rd, root, e);
   read_safety(rd, root, e);
+  if (has_procedure) detail::read_procedure(rd, root, e, profile_ok);
   read_prognoser(rd, root, e);
   read_parasitic(rd, root, e, profile_ok);
   read_metadata(rd, root, e);
-  if (profile_ok) check_profile_limits(rd, root, e);
+  if (profile_ok && !e.procedure) check_profile_limits(rd, root, e);
   check_rig(rd, root, e);
   // Whether the relay bank can make each scheduled resistance is the stand's
   // question (drivers/stand/validate_stand.h), answered with the bank's own code.
@@ -499,6 +456,11 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   out.diagnostics.insert(out.diagnostics.end(), rd.extra().begin(), rd.extra().end());
   if (out.diagnostics.empty()) out.value = std::move(e);
   return out;
+}
+
+double planned_duration_s(const Experiment& e) {
+  if (e.procedure) return procedure_bound_s(*e.procedure);
+  return e.profile.time_s.empty() ? 0.0 : e.profile.end_s() - e.profile.start_s();
 }
 
 Loaded<Experiment> read_experiment(const std::string& path) {
@@ -563,10 +525,11 @@ void read_variations(TomlReader& r, const toml::table& vary, const Experiment& b
   if (const toml::array* a = values("parasitic_resistance")) {
     const auto at = r.quantity(vary, "parasitic_at", Dimension::kTime, true);
     const auto until = r.quantity(vary, "parasitic_until", Dimension::kTime, false);
-    if (at && (*at < 0 || *at >= base.profile.end_s())) {
+    if (at && (*at < 0 || *at >= planned_duration_s(base))) {
       r.error(r.node(vary, "parasitic_at"), fmt::format("'parasitic_at' = {} s must be within the base experiment's "
-                                                        "profile, 0 to {} s",
-                                                        *at, base.profile.end_s()));
+                                                        "{}, 0 to {} s",
+                                                        *at, base.procedure ? "procedure" : "profile",
+                                                        planned_duration_s(base)));
       return;
     }
     if (until && at && *until <= *at) {
@@ -752,6 +715,15 @@ std::string settings_json(const Experiment& e) {
   j["profile_path"] = e.profile_path;
   j["profile_end_s"] = e.profile.time_s.empty() ? 0.0 : e.profile.end_s();
   j["flight_plan_path"] = e.flight_plan_path;
+  if (e.procedure) {
+    ordered_json steps = ordered_json::array();
+    for (const ProcedureStep& st : e.procedure->steps) {
+      ordered_json until = ordered_json::array();
+      for (const StopCondition& c : st.until) until.push_back(describe(c));
+      steps.push_back({{"name", st.name}, {"kind", to_string(st.kind)}, {"until", until}});
+    }
+    j["procedure"] = {{"steps", steps}, {"bound_s", procedure_bound_s(*e.procedure)}};
+  }
   ordered_json parasitic = ordered_json::array();
   for (const ParasiticEvent& p : e.parasitic) {
     ordered_json ev = {{"at_s", p.at_s}, {"resistance_ohm", p.resistance_ohm}};

@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/procedure.h"
 #include "common/safety_limits.h"
 #include "common/toml_reader.h"
 #include "model/battery_file.h"
@@ -78,8 +79,13 @@ struct Experiment {
   std::uint64_t seed = 0;
   StandSpec stand;
   BatterySpec battery;
+  // What the cycler does: a replayed current profile ([profile]), or a
+  // procedure of steps with stop conditions ([procedure]); exactly one.
   std::string profile_path;
-  LoadProfile profile;  // loaded and checked against the safety limits
+  LoadProfile profile;  // loaded and checked against the safety limits; empty for a procedure
+  std::optional<Procedure> procedure;
+  // The plan the prognoser predicts against; a procedure may have none
+  // (its runs are estimated, not predicted).
   std::string flight_plan_path;
   std::vector<ParasiticEvent> parasitic;  // sorted by at_s, not overlapping
   SafetyLimits safety;
@@ -87,6 +93,9 @@ struct Experiment {
   Metadata metadata;
   std::string variation;  // set for a run a campaign derived from its base, e.g. "parasitic_resistance = 10 ohm"
 };
+
+// How long the run lasts at most: the profile's length, or the procedure's bound.
+double planned_duration_s(const Experiment& e);
 
 struct Campaign {
   std::string path;

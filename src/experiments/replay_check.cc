@@ -12,6 +12,8 @@
 namespace hilstand::experiments {
 
 std::vector<std::string> replay_warnings(const Experiment& e) {
+  // A procedure's length depends on its stop conditions: nothing to compare.
+  if (e.procedure || e.flight_plan_path.empty()) return {};
   const FlightPlan plan = load_flight_plan(e.flight_plan_path);
   DemandOptions options;
   options.lower_fraction = e.prognoser.load_bound_fraction;

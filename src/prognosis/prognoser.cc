@@ -87,7 +87,7 @@ const PrognoserOutput& Prognoser::update(const PrognoserInput& in) {
   out_.diagnosis = diagnoser_.update(DiagnosisInput{in.time_s, in.battery_current_a, in.motor_current_a, string_voltage_v});
 
   const double plan_time_s = in.time_s - settings_.plan_start_s;
-  out_.prediction_due = plan_time_s >= next_prediction_s_ - kTimeSlackS && plan_time_s >= -kTimeSlackS &&
+  out_.prediction_due = settings_.predict && plan_time_s >= next_prediction_s_ - kTimeSlackS && plan_time_s >= -kTimeSlackS &&
                         plan_time_s <= demand().end_s() + kTimeSlackS;
   out_.prediction.reset();
   if (out_.prediction_due) {

@@ -50,6 +50,7 @@ struct PrognoserSettings {
   PredictorOptions predictor;             // dt, cut-off per pack, sigma-point combination
   CompletionOptions completion;           // samples (0: no probability), seed, load distribution
   bool predict_inline = true;             // false: update() only flags that a prediction is due
+  bool predict = true;                    // false: estimates and diagnosis only (a run with no plan)
 };
 
 // One sample of the run. Logger's convention (as PackSample): the voltages are

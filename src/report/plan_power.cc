@@ -17,7 +17,11 @@ namespace {
 
 std::optional<std::string> find_flight_plan(const nlohmann::json& j) {
   if (j.is_object()) {
-    if (auto it = j.find("flight_plan_path"); it != j.end() && it->is_string()) return it->get<std::string>();
+    if (auto it = j.find("flight_plan_path"); it != j.end() && it->is_string()) {
+      // Empty: the run had no plan (a procedure), so nothing was predicted.
+      if (it->get_ref<const std::string&>().empty()) return std::nullopt;
+      return it->get<std::string>();
+    }
     if (auto it = j.find("flight_plan"); it != j.end()) {
       if (it->is_string()) return it->get<std::string>();
       if (it->is_object()) {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <limits>
 
 namespace hilstand {
 namespace {
@@ -125,16 +126,51 @@ void Runner::prepare(const RunPlan& plan) {
                            limits.i_max_discharge_a, std::chrono::duration<double>(plan.limits.watchdog).count()));
 }
 
+void Runner::record_steps() {
+  if (!program_) return;
+  for (std::size_t index : program_->take_begun()) {
+    const ProcedureStep& st = plan_->procedure->steps[index];
+    std::string until;
+    for (const auto& c : st.until) until += (until.empty() ? " until " : " or ") + describe(c);
+    record_event(now_s_, EventKind::kStep,
+                 fmt::format("step {} '{}' ({}){}", program_->steps_played(), st.name, to_string(st.kind), until));
+  }
+  for (const StepRow& row : program_->take_ended()) {
+    try {
+      recorder_.step(row);
+    } catch (const std::exception& e) {
+      throw RecorderFailure(e.what());
+    }
+  }
+}
+
 void Runner::loop(const RunPlan& plan, RunResult& result) {
   const double tick_s = std::chrono::duration<double>(plan.tick).count();
-  const double t0 = plan.profile.start_s();
-  const double total_s = plan.profile.end_s() - t0;
-  const long ticks = std::lround(total_s / tick_s);
-  double setpoint_a = plan.profile.value_at(t0);
+  const bool procedure = plan.procedure.has_value();
+  const double t0 = procedure ? 0.0 : plan.profile.start_s();
+  if (procedure) {
+    program_.emplace(*plan.procedure, plan.packs, static_cast<double>(plan.packs) * plan.limits.pack_max_voltage_v);
+  }
+  // A procedure ends with its last step; its bound (every step has one) only
+  // sizes the loop and the progress line.
+  const double total_s = procedure ? program_->bound_s() : plan.profile.end_s() - t0;
+  // (Each step ends on the first reading at or past its condition, up to a tick late.)
+  const long ticks = procedure ? static_cast<long>(std::ceil(total_s / tick_s) + plan.procedure->steps.size()) + 1
+                               : std::lround(total_s / tick_s);
+  double last_string_v = std::numeric_limits<double>::quiet_NaN();
+  auto setpoint_at = [&](double time_s) {
+    if (!procedure) return plan.profile.value_at(t0 + time_s);
+    // The procedure's set point, never beyond the experiment's limits (a power
+    // step's current grows as the voltage falls).
+    return std::clamp(program_->setpoint_a(time_s, last_string_v), -plan.limits.max_charge_current_a,
+                      plan.limits.max_discharge_current_a);
+  };
+  double setpoint_a = setpoint_at(0.0);
   energised_ = true;
   cycler_.start_direct(setpoint_a);
   accepted_setpoint_a_ = setpoint_a;
   record_event(0, EventKind::kStateChange, fmt::format("running: direct mode at {:.3f} A", setpoint_a));
+  record_steps();
   const PlausibilitySettings& ps = plan.plausibility;
   const double window_s = std::chrono::duration<double>(ps.window).count();
   auto fail = [&](double time_s, std::string why) {
@@ -164,7 +200,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
                      is_open_circuit(wanted_ohm) ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
         connected_ohm_ = wanted_ohm;
       }
-      setpoint_a = plan.profile.value_at(t0 + now_s_);
+      setpoint_a = setpoint_at(now_s_);
       if (k > 0) {
         switch (cycler_.set_current(setpoint_a)) {
           case SetPointResult::kOk: accepted_setpoint_a_ = setpoint_a; break;
@@ -204,6 +240,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       std::copy_n(reading.pack_voltage_v.begin(), packs, sample.pack_voltage_v.begin());
       sample.relay_closed = !is_open_circuit(connected_ohm_);
       if (sample.relay_closed) sample.parasitic_resistance_ohm = connected_ohm_;
+      last_sample_s_ = sample.time_s;
       try {
         recorder_.sample(sample);
       } catch (const std::exception& e) {
@@ -278,6 +315,16 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
                                 reading.cycler_current_a, accepted_setpoint_a_, setpoint_misses_, sample.time_s,
                                 sp_tol_a));
       }
+      if (program_) {
+        last_string_v = reading.string_voltage_v;
+        program_->observe(sample);
+        record_steps();
+        if (program_->done()) {
+          result.outcome = RunOutcome::kCompleted;
+          result.reason = fmt::format("procedure done: {} step(s) in {:.1f} s", program_->steps_played(), sample.time_s);
+          return;
+        }
+      }
       if (progress_ && (k + 1) % 10 == 0) {
         progress_({sample.time_s, total_s, reading.pack_voltage_v, analysis_.status_line()});
       }
@@ -295,6 +342,10 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
                    fmt::format("link re-established (reconnect {} of at most {}): {}; resumed at {:.3f} A",
                                result.reconnects, plan.max_reconnects, describe(found), setpoint_a));
     }
+  }
+  if (program_) {
+    // Cannot happen while every step is bounded; said plainly if it does.
+    return fail(now_s_, fmt::format("the procedure did not end within its bound of {:.1f} s", total_s));
   }
   result.outcome = RunOutcome::kCompleted;
   result.reason = fmt::format("profile done ({:.1f} s)", total_s);
@@ -336,6 +387,15 @@ void Runner::stop_safely(RunResult& result) {
         recorder_failed_ = true;
         recorder_error_ = e.what();
       }
+    }
+  }
+  if (!recorder_failed_ && program_) {
+    // The step in progress when the run ended, ended for the run's reason.
+    try {
+      if (auto row = program_->close(last_sample_s_, result.reason)) recorder_.step(*row);
+    } catch (const std::exception& e) {
+      recorder_failed_ = true;
+      recorder_error_ = e.what();
     }
   }
   if (!recorder_failed_) {
@@ -425,6 +485,7 @@ RunResult Runner::run(const RunPlan& plan) {
     result.reason = fmt::format("error at {:.1f} s: {}", now_s_, e.what());
   }
   stop_safely(result);
+  program_.reset();
   plan_ = nullptr;
   return result;
 }

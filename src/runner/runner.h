@@ -13,8 +13,10 @@
 #include <vector>
 
 #include "common/open_circuit.h"
+#include "common/procedure.h"
 #include "common/safety_limits.h"
 #include "model/load_profile.h"
+#include "runner/procedure_program.h"
 #include "runner/records.h"
 #include "runner/run_state.h"
 #include "runner/stand.h"
@@ -62,6 +64,9 @@ struct PlausibilitySettings {
 
 struct RunPlan {
   LoadProfile profile;  // current set points, replayed from profile.start_s()
+  // When set, the run plays this instead of the profile: steps with stop
+  // conditions (procedure_program.h); it ends when its last step ends.
+  std::optional<Procedure> procedure;
   std::vector<ParasiticStep> parasitic;
   SafetyLimits limits;  // per pack, from the experiment
   PlausibilitySettings plausibility;
@@ -95,6 +100,7 @@ class RunRecorder {
   virtual void parasitic(const ParasiticRow& p) = 0;
   virtual void prediction(const PredictionRow& p) = 0;
   virtual void event(const EventRow& e) = 0;  // committed at once
+  virtual void step(const StepRow& s) = 0;    // a procedure step that ended; committed at once
   virtual void flush() = 0;                   // commits what is buffered
 };
 
@@ -154,6 +160,8 @@ class Runner {
   void record_event(double time_s, EventKind kind, std::string detail);
   void apply(const AnalysisOutput& out);
   double scheduled_resistance(const RunPlan& plan, double time_s) const;
+  // The procedure's steps that began and ended, into the recorder.
+  void record_steps();
 
   Cycler& cycler_;
   ParasiticLoad& load_;
@@ -164,6 +172,7 @@ class Runner {
   RunStateMachine machine_;
   std::function<void(const Progress&)> progress_;
   double now_s_ = 0;
+  double last_sample_s_ = 0;  // the time of the last sample taken
   double connected_ohm_ = kOpenCircuitOhm;  // as last commanded
   double accepted_setpoint_a_ = 0;  // the last set point the cycler took
   long next_tick_ = 1;              // the pacer's next tick, also after the loop
@@ -173,6 +182,7 @@ class Runner {
   std::deque<double> late_times_s_;      // late ticks within the window (bounded)
   std::deque<double> outlier_times_s_;   // readings far off the set point within the window (bounded)
   const RunPlan* plan_ = nullptr;  // during run()
+  std::optional<ProcedureProgram> program_;  // a procedure run, during run()
   bool energised_ = false;          // direct mode was started or a relay connected
   bool recorder_failed_ = false;
   std::string recorder_error_;

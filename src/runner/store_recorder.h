@@ -17,6 +17,7 @@ class StoreRecorder : public RunRecorder {
   void parasitic(const ParasiticRow& p) override { store_.add_parasitic(run_id_, p); }
   void prediction(const PredictionRow& p) override { store_.add_prediction(run_id_, p); }
   void event(const EventRow& e) override { store_.add_event(run_id_, e); }
+  void step(const StepRow& s) override { store_.add_step(run_id_, s); }
   void flush() override { store_.flush(); }
 
  private:

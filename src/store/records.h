@@ -103,6 +103,7 @@ enum class EventKind {
   kReconnect,
   kError,
   kInfo,
+  kStep,  // a procedure step began: "step 2 'relax' (rest)"
 };
 std::string_view to_string(EventKind k);  // "state_change", "relay_switch", ...
 std::optional<EventKind> parse_event_kind(std::string_view s);  // nullopt for any other text
@@ -111,6 +112,18 @@ struct EventRow {
   double time_s = 0;
   EventKind kind = EventKind::kInfo;
   std::string detail;
+};
+
+// One step of a procedure run, as it went: when it began and ended and why
+// (the steps table, schema version 6). index is 1-based, in the order played.
+struct StepRow {
+  int index = 0;
+  std::string name;
+  std::string kind;        // "rest", "current", "power", "pulses", "profile"
+  double started_s = 0;
+  double ended_s = 0;
+  std::string end_reason;  // "pack voltage <= 17.2 V", "duration 1800 s", "run ended: ..."
+  double charge_c = 0;     // passed during the step, discharge positive
 };
 
 // A re-analysis of a run's samples (hilstand reprocess): its identity and

@@ -32,13 +32,14 @@ std::string_view to_string(EventKind k) {
     case EventKind::kReconnect: return "reconnect";
     case EventKind::kError: return "error";
     case EventKind::kInfo: return "info";
+    case EventKind::kStep: return "step";
   }
   return "info";
 }
 
 std::optional<EventKind> parse_event_kind(std::string_view s) {
   for (EventKind k : {EventKind::kStateChange, EventKind::kRelaySwitch, EventKind::kDetection, EventKind::kCutoff,
-                      EventKind::kThrottleRejection, EventKind::kReconnect, EventKind::kError, EventKind::kInfo}) {
+                      EventKind::kThrottleRejection, EventKind::kReconnect, EventKind::kError, EventKind::kInfo, EventKind::kStep}) {
     if (to_string(k) == s) return k;
   }
   return std::nullopt;
@@ -173,6 +174,10 @@ struct ResultsStore::Buffer {
                          "inserting a parasitic estimate"),
         insert_event(db, "INSERT INTO events (run_id, time_s, kind, detail, analysis_id) VALUES (?, ?, ?, ?, ?)",
                      "inserting an event"),
+        insert_step(db,
+                    "INSERT INTO steps (run_id, step_index, name, kind, started_s, ended_s, end_reason, charge_c) "
+                    "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                    "inserting a procedure step"),
         insert_campaign(db,
                         "INSERT INTO campaigns (name, file_path, file_text, file_sha256, created_at_utc, notes) "
                         "VALUES (?, ?, ?, ?, ?, ?)",
@@ -192,7 +197,7 @@ struct ResultsStore::Buffer {
         find_live(db, "SELECT id FROM analyses WHERE run_id = ? AND kind = 'live'", "finding a run's live analysis") {}
 
   std::size_t size() const {
-    return samples.size() + estimates.size() + predictions.size() + parasitic.size() + events.size();
+    return samples.size() + estimates.size() + predictions.size() + parasitic.size() + events.size() + steps.size();
   }
   void clear() {
     samples.clear();
@@ -200,6 +205,7 @@ struct ResultsStore::Buffer {
     predictions.clear();
     parasitic.clear();
     events.clear();
+    steps.clear();
     batch_start_s.reset();
   }
 
@@ -236,13 +242,20 @@ struct ResultsStore::Buffer {
     insert_event.run();
   }
 
-  Statement insert_sample, insert_estimate, insert_prediction, insert_parasitic, insert_event;
+  void write_step(std::int64_t run, const StepRow& r) {
+    insert_step.bind(1, run).bind(2, r.index).bind(3, r.name).bind(4, r.kind).bind(5, r.started_s);
+    insert_step.bind(6, r.ended_s).bind(7, r.end_reason).bind(8, r.charge_c);
+    insert_step.run();
+  }
+
+  Statement insert_sample, insert_estimate, insert_prediction, insert_parasitic, insert_event, insert_step;
   Statement insert_campaign, insert_run, end_run, insert_analysis, find_live;
   std::vector<std::pair<std::int64_t, SampleRow>> samples;
   std::vector<Keyed<EstimateRow>> estimates;
   std::vector<Keyed<PredictionRow>> predictions;
   std::vector<Keyed<ParasiticRow>> parasitic;
   std::vector<Keyed<EventRow>> events;
+  std::vector<std::pair<std::int64_t, StepRow>> steps;
   std::optional<double> batch_start_s;  // run time of the oldest buffered row
 };
 
@@ -521,6 +534,12 @@ void ResultsStore::add_event(std::int64_t run_id, const EventRow& event) {
   flush();
 }
 
+void ResultsStore::add_step(std::int64_t run_id, const StepRow& step) {
+  buffer_->steps.push_back({run_id, step});
+  ++status_.rows_added;
+  flush();
+}
+
 std::int64_t ResultsStore::write_analysis(const AnalysisHeader& h, const AnalysisRows& rows) {
   flush();
   const std::string operation = fmt::format("writing analysis '{}' of run {}", h.name, h.run_id);
@@ -582,6 +601,7 @@ void ResultsStore::write_buffer() {
   for (const auto& k : b.predictions) b.write_prediction(k.run_id, k.analysis_id, k.row);
   for (const auto& k : b.parasitic) b.write_parasitic(k.run_id, k.analysis_id, k.row);
   for (const auto& k : b.events) b.write_event(k.run_id, k.analysis_id, k.row);
+  for (const auto& [run, row] : b.steps) b.write_step(run, row);
 }
 
 void ResultsStore::flush() {

@@ -87,6 +87,8 @@ class ResultsStore {
   // A detection is what the live analysis concluded, so it is recorded as the
   // live analysis's (events.analysis_id); every other kind is the run's.
   void add_event(std::int64_t run_id, const EventRow& event);
+  // A procedure step that has ended; committed at once, as events are.
+  void add_step(std::int64_t run_id, const StepRow& step);
 
   // A new analysis of an ended run and all its rows, in one transaction (the
   // buffered rows are committed first): either all of it is in the database

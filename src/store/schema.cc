@@ -418,7 +418,22 @@ UNION ALL SELECT run_id, time_s, 7, pack7_voltage_v FROM samples WHERE pack7_vol
 UNION ALL SELECT run_id, time_s, 8, pack8_voltage_v FROM samples WHERE pack8_voltage_v IS NOT NULL;
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5};
+// Version 6: procedure runs record their steps, one row each as it ended.
+constexpr const char* kMigration6 = R"sql(
+CREATE TABLE steps (
+  run_id      INTEGER NOT NULL REFERENCES runs(id),
+  step_index  INTEGER NOT NULL,
+  name        TEXT NOT NULL,
+  kind        TEXT NOT NULL,
+  started_s   REAL NOT NULL,
+  ended_s     REAL NOT NULL,
+  end_reason  TEXT NOT NULL,
+  charge_c    REAL,
+  PRIMARY KEY (run_id, step_index)
+);
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_voltage_v .. pack8_voltage_v");
 

@@ -128,6 +128,8 @@ struct MemoryRecorder : RunRecorder {
   void parasitic(const ParasiticRow&) override {}
   void prediction(const PredictionRow&) override {}
   void event(const EventRow& e) override { events.push_back(e); }
+  std::vector<StepRow> steps;
+  void step(const StepRow& s) override { steps.push_back(s); }
   void flush() override {
     if (fail_after_samples >= 0) throw std::runtime_error("disk I/O error");
     ++flushes;
@@ -405,6 +407,190 @@ TEST_F(CrossCheck, TicksTooLateToHold10HzEndARealTimeRun) {
   EXPECT_THAT(r.reason, HasSubstr("too slow to hold 10 Hz"));
   EXPECT_EQ(r.ticks, 29 + PlausibilitySettings{}.max_late_ticks);  // the 11th late tick is not read
   expect_left_safe();
+}
+
+// Procedures (common/procedure.h): steps with stop conditions, played by the runner.
+StopCondition lasting(double s) { return {StopCondition::Kind::kDuration, s}; }
+
+ProcedureStep current_step(std::string name, double a, std::vector<StopCondition> until) {
+  ProcedureStep s;
+  s.name = std::move(name);
+  s.kind = ProcedureStep::Kind::kCurrent;
+  s.current_a = a;
+  s.until = std::move(until);
+  return s;
+}
+
+ProcedureStep rest_step(std::string name, double seconds) {
+  ProcedureStep s;
+  s.name = std::move(name);
+  s.kind = ProcedureStep::Kind::kRest;
+  s.until = {lasting(seconds)};
+  return s;
+}
+
+RunPlan procedure_plan(Procedure p) {
+  RunPlan plan;
+  plan.procedure = std::move(p);
+  return plan;
+}
+
+// The set point the runner sent for the interval ending at time t.
+double set_at(const MemoryRecorder& r, double t_s) {
+  for (const auto& s : r.samples) {
+    if (std::abs(s.time_s - t_s) < 1e-6) return s.set_current_a;
+  }
+  ADD_FAILURE() << "no sample at " << t_s << " s";
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+TEST_F(RunnerTest, ProcedurePlaysItsStepsInOrderAndRecordsWhyEachEnded) {
+  Procedure p;
+  p.steps.push_back(current_step("discharge", 30, {{StopCondition::Kind::kPackVoltageBelow, 20.0}, lasting(3600)}));
+  p.steps.push_back(rest_step("relax", 20));
+  ProcedureStep pulses;
+  pulses.name = "pulses";
+  pulses.kind = ProcedureStep::Kind::kPulses;
+  pulses.high_a = 40;
+  pulses.low_a = 5;
+  pulses.high_s = 2;
+  pulses.low_s = 3;
+  pulses.count = 4;
+  pulses.until = {lasting(600)};
+  p.steps.push_back(pulses);
+  const RunResult r = runner.run(procedure_plan(p));
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
+  EXPECT_FALSE(r.reached_cutoff);
+  EXPECT_THAT(r.reason, HasSubstr("procedure done: 3 step(s)"));
+  ASSERT_EQ(recorder.steps.size(), 3u);
+  const StepRow& d = recorder.steps[0];
+  EXPECT_EQ(d.index, 1);
+  EXPECT_EQ(d.name, "discharge");
+  EXPECT_EQ(d.kind, "current");
+  EXPECT_EQ(d.started_s, 0.0);
+  EXPECT_EQ(d.end_reason, "pack voltage <= 20 V");
+  // It ended on the first reading at or below 20 V, and not before.
+  const SampleRow* end = nullptr;
+  for (const auto& s : recorder.samples) {
+    if (std::abs(s.time_s - d.ended_s) < 1e-9) end = &s;
+    if (s.time_s < d.ended_s - 1e-9) {
+      ASSERT_GT(std::min(s.pack_voltage_v[0], s.pack_voltage_v[1]), 20.0);
+    }
+  }
+  ASSERT_NE(end, nullptr);
+  EXPECT_LE(std::min(end->pack_voltage_v[0], end->pack_voltage_v[1]), 20.0);
+  EXPECT_NEAR(d.charge_c, 30.0 * d.ended_s, 1e-6);
+  const StepRow& rest = recorder.steps[1];
+  EXPECT_EQ(rest.started_s, d.ended_s);
+  EXPECT_NEAR(rest.ended_s - rest.started_s, 20.0, 1e-6);
+  EXPECT_EQ(rest.end_reason, "duration 20 s");
+  EXPECT_NEAR(rest.charge_c, 0.0, 1e-9);
+  EXPECT_EQ(set_at(recorder, rest.started_s + 5.0), 0.0);
+  const StepRow& pu = recorder.steps[2];
+  EXPECT_EQ(pu.end_reason, "4 pulses done");
+  EXPECT_NEAR(pu.ended_s - pu.started_s, 20.0, 1e-6);
+  // 2 s high then 3 s low, four times: the set point in force over (t - 0.1, t].
+  EXPECT_EQ(set_at(recorder, pu.started_s + 0.1), 40.0);
+  EXPECT_EQ(set_at(recorder, pu.started_s + 2.0), 40.0);
+  EXPECT_EQ(set_at(recorder, pu.started_s + 2.1), 5.0);
+  EXPECT_EQ(set_at(recorder, pu.started_s + 5.1), 40.0);
+  EXPECT_EQ(set_at(recorder, pu.started_s + 20.0), 5.0);
+  EXPECT_NEAR(pu.charge_c, 4 * (40.0 * 2 + 5.0 * 3), 1e-6);
+  EXPECT_NEAR(recorder.samples.back().time_s, pu.ended_s, 1e-9);
+  // Each step's beginning is an event, with what ends it.
+  int begun = 0;
+  for (const auto& e : recorder.events) {
+    if (e.kind != EventKind::kStep) continue;
+    ++begun;
+    if (begun == 1) {
+      EXPECT_EQ(e.detail, "step 1 'discharge' (current) until pack voltage <= 20 V or duration 3600 s");
+    }
+  }
+  EXPECT_EQ(begun, 3);
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, ALoopEndsOnItsOwnConditionAndTheProcedureGoesOn) {
+  Procedure p;
+  ProcedureLoop loop;
+  loop.name = "pulse train";
+  loop.repeat = 50;
+  loop.until = {{StopCondition::Kind::kCharge, 3000.0}};  // 100 s of 30 A: ends inside the 4th pass
+  loop.first_step = 0;
+  p.loops.push_back(loop);
+  for (int pass = 0; pass < loop.repeat; ++pass) {
+    ProcedureStep on = current_step(fmt::format("on {}", pass + 1), 30, {lasting(30)});
+    on.loops = {0};
+    ProcedureStep off = rest_step(fmt::format("off {}", pass + 1), 10);
+    off.loops = {0};
+    p.steps.push_back(on);
+    p.steps.push_back(off);
+  }
+  p.loops[0].end_step = p.steps.size();
+  p.steps.push_back(rest_step("after", 5));
+  const RunResult r = runner.run(procedure_plan(p));
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
+  ASSERT_EQ(recorder.steps.size(), 8u);  // on/off three times, the fourth "on", then "after"
+  EXPECT_EQ(recorder.steps[6].name, "on 4");
+  EXPECT_EQ(recorder.steps[6].end_reason, "loop 'pulse train' ended: charge 0.833333 Ah");
+  EXPECT_NEAR(recorder.steps[6].ended_s, 3 * 40.0 + 10.0, 1e-6);
+  EXPECT_EQ(recorder.steps[7].name, "after");
+  EXPECT_NEAR(recorder.steps[7].ended_s - recorder.steps[7].started_s, 5.0, 1e-6);
+}
+
+TEST_F(RunnerTest, APowerStepHoldsThePowerAsTheVoltageFalls) {
+  Procedure p;
+  ProcedureStep w;
+  w.name = "constant power";
+  w.kind = ProcedureStep::Kind::kPower;
+  w.power_w = 800;
+  w.until = {lasting(120)};
+  p.steps.push_back(w);
+  runner.run(procedure_plan(p));
+  ASSERT_EQ(recorder.samples.size(), 1200u);
+  // Each set point is the power over the last reading's voltage.
+  for (std::size_t k = 1; k < recorder.samples.size(); ++k) {
+    EXPECT_NEAR(recorder.samples[k].set_current_a * recorder.samples[k - 1].string_voltage_v, 800.0, 1e-6);
+  }
+  // Before the first reading: the highest the string may have, so the smallest current.
+  EXPECT_NEAR(recorder.samples[0].set_current_a, 800.0 / (2 * 21.25), 1e-9);
+}
+
+TEST_F(RunnerTest, TheCutOffEndsAProcedureInsideAStepAndThatStepSaysSo) {
+  Procedure p;
+  p.steps.push_back(current_step("deep", 90, {lasting(4 * 3600)}));
+  p.steps.push_back(rest_step("never", 60));
+  const RunResult r = runner.run(procedure_plan(p));
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
+  EXPECT_TRUE(r.reached_cutoff);
+  ASSERT_EQ(recorder.steps.size(), 1u);
+  EXPECT_THAT(recorder.steps[0].end_reason, HasSubstr("run ended: pack"));
+  EXPECT_THAT(recorder.steps[0].end_reason, HasSubstr("cut-off 17.00 V"));
+  EXPECT_NEAR(recorder.steps[0].ended_s, recorder.samples.back().time_s, 1e-9);
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, AnOperatorStopEndsTheStepInProgress) {
+  pacer.stop_at_tick_flag = &stop;
+  pacer.stop_tick = 150;
+  Procedure p;
+  p.steps.push_back(current_step("long", 10, {lasting(600)}));
+  const RunResult r = runner.run(procedure_plan(p));
+  EXPECT_EQ(r.outcome, RunOutcome::kAborted);
+  ASSERT_EQ(recorder.steps.size(), 1u);
+  EXPECT_THAT(recorder.steps[0].end_reason, HasSubstr("run ended: operator stop"));
+  expect_left_safe();
+}
+
+TEST_F(RunnerTest, ChargeAndVoltageConditionsEndAStepOnTheirSample) {
+  Procedure p;
+  p.steps.push_back(current_step("ten amps", 10, {{StopCondition::Kind::kCharge, 100.0}, lasting(600)}));
+  p.steps.push_back(current_step("string", 50, {{StopCondition::Kind::kStringVoltageBelow, 39.0}, lasting(3600)}));
+  runner.run(procedure_plan(p));
+  ASSERT_EQ(recorder.steps.size(), 2u);
+  EXPECT_NEAR(recorder.steps[0].ended_s, 10.0, 1e-6);
+  EXPECT_EQ(recorder.steps[0].end_reason, "charge 0.0277778 Ah");
+  EXPECT_EQ(recorder.steps[1].end_reason, "string voltage <= 39 V");
 }
 
 }  // namespace

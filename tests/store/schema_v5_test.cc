@@ -58,7 +58,7 @@ TEST(SchemaV5Test, AVersion4DatabaseWithSamplesMigratesIntactAndOldQueriesStillW
     EXPECT_TRUE(store.open_report().migrated);
     EXPECT_EQ(store.open_report().schema_version_found, 4);
   }
-  EXPECT_EQ(count(db_path, "PRAGMA user_version"), 5);
+  EXPECT_EQ(count(db_path, "PRAGMA user_version"), kSchemaVersion);
   EXPECT_EQ(text_of(db_path, "PRAGMA integrity_check"), "ok");
   EXPECT_EQ(text_of(db_path, query), before);  // the query a lab engineer wrote for version 4
   EXPECT_EQ(count(db_path, "SELECT COUNT(*) FROM samples WHERE pack3_voltage_v IS NOT NULL "

@@ -1,0 +1,84 @@
+#pragma once
+// The experiment reader's shared helper (internal to src/experiments): the
+// TOML reader that collects problems, the directory paths are relative to,
+// and problems found in other files.
+
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "common/error.h"
+#include "common/toml_reader.h"
+#include "experiments/experiment.h"
+
+namespace hilstand::experiments::detail {
+
+// What every section reader shares: the TOML reader that collects problems,
+// the directory paths are relative to, and problems found in other files.
+class Reader {
+ public:
+  Reader(TomlReader& r, const std::string& path) : r_(r), dir_(std::filesystem::path(path).parent_path()) {}
+
+  TomlReader& toml() { return r_; }
+  std::vector<Diagnostic>& extra() { return extra_; }
+
+  std::string resolve(const std::string& relative) const {
+    const std::filesystem::path p(relative);
+    return (p.is_absolute() ? p : dir_ / p).lexically_normal().string();
+  }
+
+  // A path key: resolved, and reported when the file does not exist.
+  std::optional<std::string> file(const toml::table& t, std::string_view key, std::string_view what,
+                                  bool required = true) {
+    const auto rel = r_.string(t, key, required);
+    if (!rel) return std::nullopt;
+    const std::string path = resolve(*rel);
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+      r_.error(r_.node(t, key), fmt::format("'{}': {} '{}' does not exist (resolved to {}; paths are relative to "
+                                            "the directory of the file that names them)",
+                                            key, what, excerpt(*rel), excerpt(path, 200)));
+      return std::nullopt;
+    }
+    return path;
+  }
+
+  // A quantity that must satisfy `in_range`, described by `expected` in the message.
+  std::optional<double> quantity(const toml::table& t, std::string_view key, Dimension d, bool required,
+                                 const std::function<bool(double)>& in_range, std::string_view expected,
+                                 std::string_view si_unit) {
+    const auto v = r_.quantity(t, key, d, required);
+    if (v && !in_range(*v)) {
+      r_.error(r_.node(t, key), fmt::format("'{}' = {} {} is out of range: expected {}", key, *v, si_unit, expected));
+      return std::nullopt;
+    }
+    return v;
+  }
+
+  std::optional<double> number(const toml::table& t, std::string_view key, bool required,
+                               const std::function<bool(double)>& in_range, std::string_view expected) {
+    const auto v = r_.number(t, key, required);
+    if (v && !in_range(*v)) {
+      r_.error(r_.node(t, key), fmt::format("'{}' = {} is out of range: expected {}", key, *v, expected));
+      return std::nullopt;
+    }
+    return v;
+  }
+
+ private:
+  TomlReader& r_;
+  std::filesystem::path dir_;
+  std::vector<Diagnostic> extra_;
+};
+
+// The [procedure] table (procedure_reader.cc): its steps unrolled into
+// e.procedure, each checked against e.safety (read first). `ok`: it was read
+// without a problem.
+void read_procedure(Reader& rd, const toml::table& root, Experiment& e, bool& ok);
+
+}  // namespace hilstand::experiments::detail
