@@ -142,15 +142,14 @@ void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>&
 
   if (k == "loop") {
     check_keys({"repeat", "step"});
-    const auto repeat = r.integer(t, "repeat");
-    if (!repeat) {
-      c.ok = false;
-      return;
-    }
-    if (*repeat < 1 || *repeat > kMaxRepeat) {
+    std::optional<std::int64_t> repeat = r.integer(t, "repeat");
+    if (!repeat) c.ok = false;
+    if (repeat && (*repeat < 1 || *repeat > kMaxRepeat)) {
       fail(c, r.node(t, "repeat"), fmt::format("{} 'repeat' = {} is out of range: expected 1..{}", what, *repeat, kMaxRepeat));
-      return;
+      repeat.reset();
     }
+    // A bad repeat count still has its steps checked, once.
+    if (!repeat) repeat = 1;
     const toml::array* inner = t.get_as<toml::array>("step");
     if (!inner || inner->empty() || !inner->is_array_of_tables()) {
       fail(c, &t, fmt::format("{} a loop needs its steps: one [[...step]] table each under it", what));

@@ -132,7 +132,7 @@ void Runner::record_steps() {
     const ProcedureStep& st = plan_->procedure->steps[index];
     std::string until;
     for (const auto& c : st.until) until += (until.empty() ? " until " : " or ") + describe(c);
-    record_event(now_s_, EventKind::kStep,
+    record_event(last_sample_s_, EventKind::kStep,  // it began at that reading (0 for the first)
                  fmt::format("step {} '{}' ({}){}", program_->steps_played(), st.name, to_string(st.kind), until));
   }
   for (const StepRow& row : program_->take_ended()) {
@@ -326,7 +326,11 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         }
       }
       if (progress_ && (k + 1) % 10 == 0) {
-        progress_({sample.time_s, total_s, reading.pack_voltage_v, analysis_.status_line()});
+        std::string step;
+        if (program_ && program_->current()) {
+          step = fmt::format("step {} '{}'", program_->steps_played(), program_->current()->name);
+        }
+        progress_({sample.time_s, total_s, reading.pack_voltage_v, analysis_.status_line(), std::move(step)});
       }
     } catch (const DeviceError& e) {
       if (!e.link_lost() || result.reconnects >= plan.max_reconnects) throw;

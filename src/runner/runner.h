@@ -126,6 +126,7 @@ struct Progress {
   double total_s = 0;
   std::vector<double> pack_voltage_v;
   std::string analysis;  // LiveAnalysis::status_line()
+  std::string step;      // a procedure's step in progress: "step 3 'pulse (pass 1 of 30)'"; empty for a profile
 };
 
 class Runner {

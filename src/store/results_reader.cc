@@ -151,12 +151,22 @@ void fill_episodes(Database& db, const std::vector<RunSummary*>& runs, std::opti
 
 }  // namespace
 
+namespace {
+
+// A procedure run's steps, in the order played.
+constexpr const char* kStepsSql =
+    "SELECT step_index AS step, name, kind, started_s, ended_s, end_reason, charge_c / 3600.0 AS charge_ah FROM steps "
+    "WHERE run_id = ?1 ORDER BY step_index";
+
+}  // namespace
+
 std::optional<ExportTable> parse_export_table(std::string_view name) {
   if (name == "samples") return ExportTable::kSamples;
   if (name == "events") return ExportTable::kEvents;
   if (name == "estimates") return ExportTable::kEstimates;
   if (name == "predictions") return ExportTable::kPredictions;
   if (name == "parasitic") return ExportTable::kParasitic;
+  if (name == "steps") return ExportTable::kSteps;
   return std::nullopt;
 }
 
@@ -339,6 +349,9 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
               "reading a run's events");
   e.bind(1, run_id);
   d.events = collect(e);
+  Statement st(*db_, kStepsSql, "reading a run's procedure steps");
+  st.bind(1, run_id);
+  d.steps = collect(st);
   d.analyses = list_analyses(run_id);
   return d;
 }
@@ -386,10 +399,11 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
       sql = "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates "
             "WHERE run_id = ?1 AND analysis_id = ?2 ORDER BY time_s, rowid";
       break;
+    case ExportTable::kSteps: sql = kStepsSql; break;  // the run's own, as the samples
   }
   Statement s(*db_, sql, "exporting a table");
   s.bind(1, run_id);
-  if (table != ExportTable::kSamples) s.bind(2, analysis);
+  if (table != ExportTable::kSamples && table != ExportTable::kSteps) s.bind(2, analysis);
   return collect(s);
 }
 

@@ -92,6 +92,7 @@ struct RunDetails {
   // Rows of the live analysis; event_count counts the run's events and the live analysis's.
   std::int64_t estimate_count = 0, prediction_count = 0, parasitic_count = 0, event_count = 0;
   QueryResult events;  // time_s, kind, detail: the run's and the live analysis's
+  QueryResult steps;   // a procedure run's steps (the steps table); no rows for a profile replay
   std::vector<AnalysisSummary> analyses;  // every analysis of the run, live first
 };
 
@@ -117,8 +118,8 @@ struct CampaignRecord {
   std::vector<std::int64_t> run_ids;
 };
 
-enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic };
-std::optional<ExportTable> parse_export_table(std::string_view name);  // "samples", ..., "parasitic"
+enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic, kSteps };
+std::optional<ExportTable> parse_export_table(std::string_view name);  // "samples", ..., "parasitic", "steps"
 
 class ResultsReader {
  public:

@@ -518,5 +518,153 @@ TEST(ReplayWarnings, AProfileThatIsNotThePlansFlightIsSaid) {
   EXPECT_THAT(replay_warnings(halved)[0], ::testing::HasSubstr("outside its bounds"));
 }
 
+// Procedures: [procedure] instead of [profile], steps with stop conditions.
+constexpr const char* kProcedure = R"([procedure]
+
+[[procedure.step]]
+name = "discharge"
+kind = "current"
+current = { value = 3.25, unit = "A" }
+until_pack_voltage_below = { value = 17.2, unit = "V" }
+duration = { value = 3, unit = "h" }
+
+[[procedure.step]]
+kind = "rest"
+duration = { value = 30, unit = "min" }
+
+[[procedure.step]]
+name = "train"
+kind = "loop"
+repeat = 3
+until_charge = { value = 2, unit = "Ah" }
+
+  [[procedure.step.step]]
+  name = "pulse"
+  kind = "pulses"
+  high = { value = 20, unit = "A" }
+  high_duration = { value = 10, unit = "s" }
+  low_duration = { value = 20, unit = "s" }
+  count = 2
+
+  [[procedure.step.step]]
+  name = "hold"
+  kind = "power"
+  power = { value = 200, unit = "W" }
+  duration = { value = 60, unit = "s" }
+
+[[procedure.step]]
+name = "flight"
+kind = "profile"
+file = "../currents/flight.csv"
+)";
+
+std::string procedure_text(const std::string& procedure = kProcedure) {
+  std::string text = kExperiment;
+  const std::string profile = "[profile]\ncurrent = \"../currents/flight.csv\"\n";
+  text.replace(text.find(profile), profile.size(), procedure);
+  return text;
+}
+
+TEST_F(ExperimentTest, ProcedureStepsAreReadInOrderWithLoopsUnrolled) {
+  const std::string path = write("experiments/p.toml", procedure_text());
+  const auto loaded = read_experiment(path);
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  const Experiment& e = *loaded.value;
+  ASSERT_TRUE(e.procedure.has_value());
+  EXPECT_TRUE(e.profile.time_s.empty());
+  const auto& steps = e.procedure->steps;
+  ASSERT_EQ(steps.size(), 2u + 3 * 2 + 1);
+  EXPECT_EQ(steps[0].name, "discharge");
+  EXPECT_EQ(steps[0].kind, ProcedureStep::Kind::kCurrent);
+  EXPECT_DOUBLE_EQ(steps[0].current_a, 3.25);
+  ASSERT_EQ(steps[0].until.size(), 2u);
+  EXPECT_EQ(steps[0].until[0].kind, StopCondition::Kind::kDuration);
+  EXPECT_DOUBLE_EQ(steps[0].until[0].value, 3 * 3600.0);
+  EXPECT_EQ(steps[0].until[1].kind, StopCondition::Kind::kPackVoltageBelow);
+  EXPECT_DOUBLE_EQ(steps[0].until[1].value, 17.2);
+  EXPECT_EQ(steps[1].name, "step 2");  // unnamed: its place
+  EXPECT_DOUBLE_EQ(steps[1].until[0].value, 1800.0);
+  EXPECT_EQ(steps[2].name, "pulse (pass 1 of 3)");
+  EXPECT_EQ(steps[2].kind, ProcedureStep::Kind::kPulses);
+  EXPECT_DOUBLE_EQ(steps[2].high_a, 20.0);
+  EXPECT_DOUBLE_EQ(steps[2].low_a, 0.0);
+  EXPECT_EQ(steps[2].count, 2);
+  EXPECT_EQ(steps[3].name, "hold (pass 1 of 3)");
+  EXPECT_DOUBLE_EQ(steps[3].power_w, 200.0);
+  EXPECT_EQ(steps[7].name, "hold (pass 3 of 3)");
+  ASSERT_EQ(e.procedure->loops.size(), 1u);
+  const ProcedureLoop& loop = e.procedure->loops[0];
+  EXPECT_EQ(loop.name, "train");
+  EXPECT_EQ(loop.first_step, 2u);
+  EXPECT_EQ(loop.end_step, 8u);
+  ASSERT_EQ(loop.until.size(), 1u);
+  EXPECT_DOUBLE_EQ(loop.until[0].value, 2 * 3600.0);
+  for (std::size_t k = 2; k < 8; ++k) EXPECT_EQ(steps[k].loops, std::vector<std::size_t>{0});
+  EXPECT_TRUE(steps[8].loops.empty());
+  EXPECT_EQ(steps[8].kind, ProcedureStep::Kind::kProfile);
+  EXPECT_DOUBLE_EQ(steps[8].profile_time_s.front(), 0.0);
+  EXPECT_DOUBLE_EQ(steps[8].profile_time_s.back(), 10.0);
+  // The longest it can last: every step's bound.
+  EXPECT_DOUBLE_EQ(planned_duration_s(e), 3 * 3600.0 + 1800.0 + 3 * (60.0 + 60.0) + 10.0);
+  // The flight plan is still there when given; recorded with the run.
+  const auto j = nlohmann::json::parse(settings_json(e));
+  EXPECT_EQ(j["procedure"]["steps"].size(), steps.size());
+  EXPECT_EQ(j["procedure"]["steps"][0]["until"][1], "pack voltage <= 17.2 V");
+}
+
+TEST_F(ExperimentTest, AProcedureNeedsNoFlightPlan) {
+  std::string text = procedure_text();
+  const std::string plan = "[flight_plan]\nfile = \"../plans/plan.toml\"\n";
+  text.replace(text.find(plan), plan.size(), "");
+  const auto loaded = read_experiment(write("experiments/p.toml", text));
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  EXPECT_TRUE(loaded.value->flight_plan_path.empty());
+  EXPECT_TRUE(replay_warnings(*loaded.value).empty());
+}
+
+TEST_F(ExperimentTest, ProcedureMistakesAreReportedAtTheirStep) {
+  struct Case {
+    std::string from, to, expected;
+  };
+  const std::vector<Case> cases = {
+      {"kind = \"rest\"\nduration = { value = 30, unit = \"min\" }", "kind = \"rest\"",
+       "step 'step 2': give it a 'duration'"},
+      {"kind = \"rest\"", "kind = \"nap\"", "kind = \"nap\" is not a step"},
+      {"current = { value = 3.25, unit = \"A\" }", "current = { value = 80, unit = \"A\" }",
+       "'current' = 80 A is outside the experiment's limits"},
+      {"until_pack_voltage_below = { value = 17.2, unit = \"V\" }",
+       "until_pack_voltage_below = { value = 16.9, unit = \"V\" }", "the cut-off ends the run first"},
+      {"repeat = 3", "repeat = 0", "'repeat' = 0 is out of range"},
+      {"power = { value = 200, unit = \"W\" }", "power = { value = 2000, unit = \"W\" }",
+       "draws up to 58.82 A at the cut-off"},
+      {"count = 2", "count = 2\n  colour = \"red\"", "unknown key 'colour' for kind = \"pulses\""},
+      {"file = \"../currents/flight.csv\"\n", "file = \"../currents/missing.csv\"\n", "does not exist"},
+  };
+  for (const auto& c : cases) {
+    std::string text = procedure_text();
+    const auto at = text.find(c.from);
+    ASSERT_NE(at, std::string::npos) << c.from;
+    text.replace(at, c.from.size(), c.to);
+    const std::string path = write("experiments/bad.toml", text);
+    const auto d = problems(path);
+    ASSERT_FALSE(d.empty()) << c.expected;
+    EXPECT_THAT(all(d), HasSubstr(c.expected));
+    EXPECT_THAT(all(d), HasSubstr(path + ":"));
+    EXPECT_GT(d.front().line, 0) << c.expected;
+  }
+}
+
+TEST_F(ExperimentTest, ProfileAndProcedureTogetherAreRefused) {
+  std::string text = procedure_text() + "\n[profile]\ncurrent = \"../currents/flight.csv\"\n";
+  EXPECT_THAT(all(problems(write("experiments/both.toml", text))), HasSubstr("both [profile] and [procedure]"));
+}
+
+TEST_F(ExperimentTest, ShippedCharacterizationFilesAreValid) {
+  for (const char* f : {"characterize-low-current.toml", "characterize-pulses.toml", "characterize-campaign.toml"}) {
+    const auto loaded = read_plan(std::string(HILSTAND_SOURCE_DIR) + "/experiments/" + f);
+    EXPECT_TRUE(loaded.ok()) << f << "\n" << all(loaded.diagnostics);
+  }
+}
+
 }  // namespace
 }  // namespace hilstand::experiments

@@ -234,8 +234,9 @@ int run_run(const RunArgs& a) {
     if (a.quiet) return;
     std::string volts;
     for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
-    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s  packs{} V  {}", e.name, p.time_s, p.total_s, volts,
-                                         p.analysis);
+    const std::string step = p.step.empty() ? std::string() : fmt::format("  {}", p.step);
+    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s{}  packs{} V  {}", e.name, p.time_s, p.total_s, step,
+                                         volts, p.analysis);
     if (tty) {
       fmt::print(stderr, "\r\033[K{}", line);
     } else if (p.time_s - last_logged_s >= 30.0 || p.time_s < last_logged_s) {

@@ -140,6 +140,10 @@ void add_show(CLI::App& app, int& exit_code) {
       }
       fmt::print("  rows              {} samples, {} estimates, {} predictions, {} parasitic, {} events\n",
                  s.sample_count, d->estimate_count, d->prediction_count, d->parasitic_count, d->event_count);
+      if (!d->steps.rows.empty()) {
+        fmt::print("procedure steps (when each began and ended, and why):\n");
+        store::write_table(d->steps, std::cout);
+      }
       if (!d->events.rows.empty()) {
         fmt::print("events (the run's and the live analysis's):\n");
         store::write_table(d->events, std::cout);
@@ -242,7 +246,7 @@ void add_export(CLI::App& app, int& exit_code) {
       "export", "Write one table of one run as CSV or JSON to standard output, or its samples as Battery Data Format "
                 "files (one per pack)");
   cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
-  cmd->add_option("--table", a->table, "samples, events, estimates, predictions or parasitic");
+  cmd->add_option("--table", a->table, "samples, events, estimates, predictions, parasitic or steps");
   cmd->add_option("--format", a->format,
                   "csv or json; or bdf: the samples as Battery Data Format CSV, DIR/run<ID>-pack<N>.bdf.csv");
   cmd->add_option("--out-dir", a->out_dir, "For --format bdf: the directory of the files (made if missing)");
@@ -256,7 +260,7 @@ void add_export(CLI::App& app, int& exit_code) {
     }
     const auto table = store::parse_export_table(a->table);
     if (!table) {
-      throw InputError(fmt::format("--table {}: expected samples, events, estimates, predictions or parasitic", a->table));
+      throw InputError(fmt::format("--table {}: expected samples, events, estimates, predictions, parasitic or steps", a->table));
     }
     exit_code = reading(a->db, [&](ResultsReader& reader) {
       if (!reader.show_run(a->run)) {

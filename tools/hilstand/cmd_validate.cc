@@ -18,8 +18,15 @@ std::string describe(const experiments::Experiment& e) {
                           ? fmt::format("simulated rig {} channel {}", e.stand.rig_path, e.stand.channel)
                           : fmt::format("cycler {} channel {}, relays {}", e.stand.cycler_uri, e.stand.channel,
                                         e.stand.relay_uri);
-  double peak_a = 0;
-  for (double v : e.profile.value) peak_a = std::max(peak_a, v);
+  std::string load;
+  if (e.procedure) {
+    load = fmt::format("procedure of {} step(s), at most {:.1f} s", e.procedure->steps.size(),
+                       experiments::planned_duration_s(e));
+  } else {
+    double peak_a = 0;
+    for (double v : e.profile.value) peak_a = std::max(peak_a, v);
+    load = fmt::format("profile {:.1f} s, peak {:.1f} A", experiments::planned_duration_s(e), peak_a);
+  }
   std::string parasitic = "no parasitic load";
   if (!e.parasitic.empty()) {
     parasitic.clear();
@@ -29,9 +36,9 @@ std::string describe(const experiments::Experiment& e) {
       if (p.until_s) parasitic += fmt::format(" until {} s", *p.until_s);
     }
   }
-  return fmt::format("{}: {}; {} pack(s) from SOC {}; profile {:.1f} s, peak {:.1f} A; {}; cut-off {} V per pack",
-                     e.name, stand, e.battery.packs.size(), e.battery.initial_soc, e.profile.end_s() - e.profile.start_s(),
-                     peak_a, parasitic, e.safety.pack_min_voltage_v);
+  return fmt::format("{}: {}; {} pack(s) from SOC {}; {}; {}; cut-off {} V per pack{}", e.name, stand,
+                     e.battery.packs.size(), e.battery.initial_soc, load, parasitic, e.safety.pack_min_voltage_v,
+                     e.flight_plan_path.empty() ? "; no flight plan (estimated, not predicted)" : "");
 }
 
 int run_validate(const std::string& path) {
