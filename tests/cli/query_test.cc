@@ -246,4 +246,52 @@ TEST_F(Query, PeakMemoryDoesNotGrowWithTheNumberOfRows) {
   EXPECT_LT(json.peak_rss_kib, small.peak_rss_kib + 32 * 1024);
 }
 
+// A procedure run end to end on the simulated rig: `hilstand run` plays the
+// steps, `show` and `export --table steps` say when each began and ended and
+// why, and a re-analysis of a run with no flight plan estimates without predicting.
+TEST_F(Query, AProcedureRunStoresItsStepsAndReprocessesWithoutAPlan) {
+  const std::string pack = source("profiles/batteries/edge540-pack.toml");
+  std::ofstream(dir_ / "p.toml")
+      << "[experiment]\nname = \"steps\"\nseed = 4\n[stand]\nrig = \"" << source("profiles/rigs/lab-stand.toml")
+      << "\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n[[battery.pack]]\nfile = \"" << pack
+      << "\"\n[[battery.pack]]\nfile = \"" << pack
+      << "\"\n[procedure]\n"
+         "[[procedure.step]]\nname = \"settle\"\nkind = \"rest\"\nduration = { value = 2, unit = \"s\" }\n"
+         "[[procedure.step]]\nname = \"draw\"\nkind = \"current\"\ncurrent = { value = 20, unit = \"A\" }\n"
+         "until_charge = { value = 60, unit = \"C\" }\nduration = { value = 60, unit = \"s\" }\n"
+         "[[procedure.step]]\nname = \"blips\"\nkind = \"pulses\"\nhigh = { value = 10, unit = \"A\" }\n"
+         "high_duration = { value = 1, unit = \"s\" }\nlow_duration = { value = 1, unit = \"s\" }\ncount = 3\n"
+         "[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\n"
+         "pack_max_voltage = { value = 21.25, unit = \"V\" }\n"
+         "max_discharge_current = { value = 40, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
+         "watchdog = { value = 2, unit = \"s\" }\n"
+         "[prognoser]\nprediction_interval = { value = 30, unit = \"s\" }\nload_bound_fraction = 0.3\n"
+         "detection_threshold = { value = 0.5, unit = \"A\" }\n";
+  const auto r = run("run --quiet " + (dir_ / "p.toml").string() + " --db " + db_);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("procedure done: 3 step(s) in 11.0 s"));
+  const auto show = run("show 1 --db " + db_);
+  ASSERT_EQ(show.status, 0) << show.output;
+  EXPECT_THAT(show.output, HasSubstr("procedure steps"));
+  EXPECT_THAT(show.output, HasSubstr("draw    current          2        5  charge 0.0166667 Ah"));
+  const auto events = run("export 1 --table events --db " + db_);
+  EXPECT_THAT(events.output, HasSubstr("2,step,step 2 'draw' (current) until duration 60 s or charge 0.0166667 Ah"));
+  const auto steps = run("export 1 --table steps --db " + db_);
+  ASSERT_EQ(steps.status, 0) << steps.output;
+  // 20 A until 60 C: 3 s (the cycler's noise does not move it by a tick).
+  EXPECT_THAT(steps.output, HasSubstr("step,name,kind,started_s,ended_s,end_reason,charge_ah"));
+  EXPECT_THAT(steps.output, HasSubstr("1,settle,rest,0,2,duration 2 s,"));
+  EXPECT_THAT(steps.output, HasSubstr("2,draw,current,2,5,charge 0.0166667 Ah,"));
+  EXPECT_THAT(steps.output, HasSubstr("3,blips,pulses,5,11,3 pulses done,"));
+  const auto samples = run("query --format csv \"SELECT COUNT(*) AS n, MAX(set_current_a) AS peak FROM samples\" --db " + db_);
+  EXPECT_THAT(samples.output, HasSubstr("110,20"));
+  const auto predictions = run("query --format csv \"SELECT COUNT(*) AS n FROM predictions\" --db " + db_);
+  EXPECT_THAT(predictions.output, HasSubstr("\n0"));
+  const auto re = run("reprocess 1 --name again --db " + db_);
+  ASSERT_EQ(re.status, 0) << re.output;
+  const auto estimates = run("query --format csv \"SELECT COUNT(*) FROM estimates e JOIN analyses a ON a.id = e.analysis_id "
+                             "WHERE a.name = 'again'\" --db " + db_);
+  EXPECT_THAT(estimates.output, HasSubstr("\n220"));
+}
+
 }  // namespace
