@@ -1,6 +1,8 @@
 #include "analysis/make_analysis.h"
 
 #include "demand/flight_plan.h"
+#include "demand/recorded_demand.h"
+#include "model/load_profile.h"
 
 namespace hilstand::analysis {
 
@@ -17,6 +19,11 @@ PowerDemand no_demand(double load_bound_fraction) {
 
 AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallback_dir) {
   std::vector<BatteryParams> packs = pack_params(s, fallback_dir);
+  if (!s.recorded_demand_path.empty()) {
+    const LoadProfile recorded = load_profile(find_file(s.recorded_demand_path, fallback_dir, "recorded demand"));
+    PowerDemand demand = recorded_power_demand(recorded, packs, s.initial_soc, s.load_bound_fraction, s.load_bound_fraction);
+    return {std::move(packs), std::move(demand)};
+  }
   if (s.flight_plan_path.empty()) return {std::move(packs), no_demand(s.load_bound_fraction)};
   const FlightPlan plan = load_flight_plan(find_file(s.flight_plan_path, fallback_dir, "flight plan"));
   return {std::move(packs), string_demand(plan, s.load_bound_fraction)};
@@ -25,6 +32,11 @@ AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallba
 AnalysisInputs inputs_from_experiment(const experiments::Experiment& e, const RunSettings& s) {
   std::vector<BatteryParams> packs;
   for (const auto& p : e.battery.packs) packs.push_back(p.params);
+  if (!e.recorded_demand_path.empty()) {
+    PowerDemand demand = recorded_power_demand(e.recorded_demand, packs, s.initial_soc, s.load_bound_fraction,
+                                               s.load_bound_fraction);
+    return {std::move(packs), std::move(demand)};
+  }
   if (e.flight_plan_path.empty()) return {std::move(packs), no_demand(s.load_bound_fraction)};
   return {std::move(packs), string_demand(load_flight_plan(e.flight_plan_path), s.load_bound_fraction)};
 }

@@ -38,6 +38,7 @@ RunSettings run_settings(const experiments::Experiment& e) {
   s.cutoff_v = e.safety.pack_min_voltage_v;
   s.seed = e.seed;
   s.flight_plan_path = e.flight_plan_path;
+  s.recorded_demand_path = e.recorded_demand_path;
   for (const auto& p : e.battery.packs) s.packs.push_back({p.battery_path, p.params.q_max_c, p.params.R_s_ohm});
   return s;
 }
@@ -55,6 +56,7 @@ RunSettings settings_from_run(std::string_view settings_json, const std::string&
   s.cutoff_v = need(j, "/safety/pack_min_voltage_v", where).get<double>();
   s.seed = need(j, "/seed", where).get<std::uint64_t>();
   s.flight_plan_path = need(j, "/flight_plan_path", where).get<std::string>();
+  if (auto it = j.find("recorded_demand_path"); it != j.end() && it->is_string()) s.recorded_demand_path = *it;
   for (const json& p : need(j, "/battery/packs", where)) {
     s.packs.push_back({p.at("battery_path").get<std::string>(), p.at("q_max_c").get<double>(),
                        p.at("R_s_ohm").get<double>()});
@@ -78,7 +80,7 @@ void apply(TomlReader& r, RunSettings& s) {
   if (const toml::table* t = r.table(root, "prognoser", false)) {
     r.check_keys(*t,
                  {"load_bound_fraction", "prediction_interval", "detection_threshold", "detection_debounce",
-                  "completion_samples", "flight_plan"},
+                  "completion_samples", "flight_plan", "recorded_demand"},
                  "[prognoser]");
     if (auto v = r.number(*t, "load_bound_fraction", false)) {
       if (*v >= 0 && *v < 1) {
@@ -117,7 +119,18 @@ void apply(TomlReader& r, RunSettings& s) {
         r.error(r.node(*t, "completion_samples"), "completion_samples: expected 0 (no probability) to 1000000");
       }
     }
-    if (auto v = r.string(*t, "flight_plan", false)) out.flight_plan_path = resolve(*v);
+    if (t->contains("flight_plan") && t->contains("recorded_demand")) {
+      r.error(r.node(*t, "recorded_demand"), "give 'flight_plan' or 'recorded_demand', not both");
+    }
+    // One replaces the other: the re-analysis predicts against what is named here.
+    if (auto v = r.string(*t, "flight_plan", false)) {
+      out.flight_plan_path = resolve(*v);
+      out.recorded_demand_path.clear();
+    }
+    if (auto v = r.string(*t, "recorded_demand", false)) {
+      out.recorded_demand_path = resolve(*v);
+      out.flight_plan_path.clear();
+    }
   }
   if (const toml::node* packs = root.get("pack")) {
     const toml::array* a = packs->as_array();
@@ -202,7 +215,7 @@ PrognoserSettings prognoser_settings(const RunSettings& a) {
   s.completion.cutoff_v = a.cutoff_v;
   s.completion.seed = a.seed;
   s.completion.samples = a.completion_samples;
-  s.predict = !a.flight_plan_path.empty();  // a procedure run without a plan is estimated only
+  s.predict = has_demand(a);  // a procedure run without a plan is estimated only
   return s;  // predict_inline is PrognoserAnalysis's to set (inline unless real time)
 }
 
@@ -212,6 +225,8 @@ PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction) {
   options.upper_fraction = load_bound_fraction;
   return sample_power_demand(plan, BatteryStringId::kB12, options);
 }
+
+bool has_demand(const RunSettings& s) { return !s.flight_plan_path.empty() || !s.recorded_demand_path.empty(); }
 
 std::string to_json(const RunSettings& s) {
   nlohmann::ordered_json packs = nlohmann::ordered_json::array();
@@ -227,6 +242,7 @@ std::string to_json(const RunSettings& s) {
                               {"pack_min_voltage_v", s.cutoff_v},
                               {"seed", s.seed},
                               {"flight_plan_path", s.flight_plan_path},
+                              {"recorded_demand_path", s.recorded_demand_path},
                               {"packs", packs}};
   return j.dump();
 }

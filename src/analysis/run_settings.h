@@ -37,6 +37,9 @@ struct RunSettings {
   double cutoff_v = 17.0;  // per pack
   std::uint64_t seed = 0;  // the completion probability's sampling
   std::string flight_plan_path;
+  // Instead of a flight plan: a recorded current or power profile the demand
+  // is made from (demand/recorded_demand.h). Neither: estimates only.
+  std::string recorded_demand_path;
   std::vector<PackSettings> packs;  // in string order
 };
 
@@ -63,6 +66,8 @@ std::vector<BatteryParams> pack_params(const RunSettings& s, const std::string& 
 PrognoserSettings prognoser_settings(const RunSettings& s);
 // The B1,2 string's power demand along the plan, with the run's load bounds.
 PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction);
+// Whether the run predicts at all: it has a flight plan or a recorded demand.
+bool has_demand(const RunSettings& s);
 std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what);
 
 // As recorded in analyses.settings_json.

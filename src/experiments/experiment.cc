@@ -372,7 +372,24 @@ void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
   TomlReader& r = rd.toml();
   const auto* t = r.table(root, "flight_plan");
   if (!t) return;
-  r.check_keys(*t, {"file"}, "[flight_plan]");
+  r.check_keys(*t, {"file", "recorded"}, "[flight_plan]");
+  if (t->contains("recorded")) {
+    if (t->contains("file")) {
+      r.error(r.node(*t, "recorded"), "[flight_plan] takes 'file' (a flight plan) or 'recorded' (a recorded current or "
+                                      "power profile), not both");
+      return;
+    }
+    const auto recorded = rd.file(*t, "recorded", "recorded demand profile");
+    if (!recorded) return;
+    try {
+      e.recorded_demand = load_profile(*recorded);
+      e.recorded_demand_path = *recorded;
+    } catch (const InputError& err) {
+      r.error(r.node(*t, "recorded"),
+              fmt::format("recorded demand '{}' could not be loaded:\n{}", *recorded, indent(err.what())));
+    }
+    return;
+  }
   const auto path = rd.file(*t, "file", "flight plan");
   if (!path) return;
   e.flight_plan_path = *path;
@@ -715,6 +732,7 @@ std::string settings_json(const Experiment& e) {
   j["profile_path"] = e.profile_path;
   j["profile_end_s"] = e.profile.time_s.empty() ? 0.0 : e.profile.end_s();
   j["flight_plan_path"] = e.flight_plan_path;
+  if (!e.recorded_demand_path.empty()) j["recorded_demand_path"] = e.recorded_demand_path;
   if (e.procedure) {
     ordered_json steps = ordered_json::array();
     for (const ProcedureStep& st : e.procedure->steps) {

@@ -84,9 +84,13 @@ struct Experiment {
   std::string profile_path;
   LoadProfile profile;  // loaded and checked against the safety limits; empty for a procedure
   std::optional<Procedure> procedure;
-  // The plan the prognoser predicts against; a procedure may have none
-  // (its runs are estimated, not predicted).
+  // What the prognoser predicts against: a flight plan ([flight_plan] file),
+  // or a recorded current or power profile ([flight_plan] recorded: a real
+  // flight log, demand/recorded_demand.h); a procedure may have neither (its
+  // runs are estimated, not predicted).
   std::string flight_plan_path;
+  std::string recorded_demand_path;
+  LoadProfile recorded_demand;  // loaded and checked; empty unless recorded_demand_path
   std::vector<ParasiticEvent> parasitic;  // sorted by at_s, not overlapping
   SafetyLimits safety;
   PrognoserSpec prognoser;

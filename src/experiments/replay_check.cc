@@ -6,6 +6,7 @@
 
 #include "common/open_circuit.h"
 #include "demand/power_demand.h"
+#include "demand/recorded_demand.h"
 #include "experiments/experiment.h"
 #include "model/battery_string.h"
 
@@ -13,12 +14,19 @@ namespace hilstand::experiments {
 
 std::vector<std::string> replay_warnings(const Experiment& e) {
   // A procedure's length depends on its stop conditions: nothing to compare.
-  if (e.procedure || e.flight_plan_path.empty()) return {};
-  const FlightPlan plan = load_flight_plan(e.flight_plan_path);
-  DemandOptions options;
-  options.lower_fraction = e.prognoser.load_bound_fraction;
-  options.upper_fraction = e.prognoser.load_bound_fraction;
-  const PowerDemand demand = sample_power_demand(plan, BatteryStringId::kB12, options);
+  if (e.procedure || (e.flight_plan_path.empty() && e.recorded_demand_path.empty())) return {};
+  std::vector<BatteryParams> packs;
+  for (const PackSpec& p : e.battery.packs) packs.push_back(p.params);
+  const double bound = e.prognoser.load_bound_fraction;
+  const PowerDemand demand = [&] {
+    if (!e.recorded_demand_path.empty()) {
+      return recorded_power_demand(e.recorded_demand, packs, e.battery.initial_soc, bound, bound);
+    }
+    DemandOptions options;
+    options.lower_fraction = bound;
+    options.upper_fraction = bound;
+    return sample_power_demand(load_flight_plan(e.flight_plan_path), BatteryStringId::kB12, options);
+  }();
 
   ReplayedLoad replayed;
   replayed.duration_s = e.profile.end_s() - e.profile.start_s();
@@ -29,9 +37,7 @@ std::vector<std::string> replay_warnings(const Experiment& e) {
   } else {
     // The string's energy along the current profile: the packs in series
     // (model/battery_string.h) from the initial SOC, each sample's current held to the next.
-    std::vector<BatteryParams> packs;
-    for (const PackSpec& p : e.battery.packs) packs.push_back(p.params);
-    BatteryString string(std::move(packs), e.battery.initial_soc);
+    BatteryString string(packs, e.battery.initial_soc);
     for (std::size_t k = 0; k + 1 < e.profile.time_s.size(); ++k) {
       const double i = e.profile.value[k], dt = e.profile.time_s[k + 1] - e.profile.time_s[k];
       replayed.energy_wh += std::max(0.0, string.voltage_v() * i) * dt / 3600.0;

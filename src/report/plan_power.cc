@@ -9,6 +9,8 @@
 #include <cmath>
 #include <limits>
 
+#include "analysis/make_analysis.h"
+#include "analysis/run_settings.h"
 #include "demand/flight_plan.h"
 #include "report/run_power.h"
 
@@ -61,6 +63,32 @@ const PowerDemand* PlanCache::get(const std::string& path, std::string& why_not)
   return slot.first.get();
 }
 
+std::optional<std::string> run_recorded_demand(const RunInfo& info) {
+  const nlohmann::json settings = nlohmann::json::parse(info.settings_json, nullptr, /*allow_exceptions=*/false);
+  if (!settings.is_object()) return std::nullopt;
+  const auto it = settings.find("recorded_demand_path");
+  if (it == settings.end() || !it->is_string() || it->get_ref<const std::string&>().empty()) return std::nullopt;
+  return it->get<std::string>();
+}
+
+const PowerDemand* PlanCache::get_recorded(const RunInfo& info, std::string& why_not) {
+  if (auto it = recorded_.find(info.id); it != recorded_.end()) return it->second.get();
+  try {
+    // As the run's own analysis made it (analysis/make_analysis.h), from the
+    // same settings, its files looked for beside the experiment as well.
+    const std::string where = fmt::format("run {}", info.id);
+    const analysis::RunSettings s = analysis::settings_from_run(info.settings_json, where);
+    const std::string dir = std::filesystem::path(info.experiment_path).parent_path().string();
+    analysis::AnalysisInputs inputs = analysis::inputs_from_files(s, dir);
+    auto& slot = recorded_[info.id];
+    slot = std::make_unique<PowerDemand>(std::move(inputs.demand));
+    return slot.get();
+  } catch (const std::exception& e) {
+    why_not = e.what();
+    return nullptr;
+  }
+}
+
 std::optional<std::string> run_flight_plan(const RunInfo& info) {
   nlohmann::json settings = nlohmann::json::parse(info.settings_json, nullptr, /*allow_exceptions=*/false);
   if (settings.is_discarded()) return std::nullopt;
@@ -78,23 +106,26 @@ std::optional<std::string> run_flight_plan(const RunInfo& info) {
 const PowerDemand* add_predicted_power(PowerSeries& p, const RunInfo& info, const ReportOptions& options,
                                        PlanCache& plans, std::vector<std::string>& warnings) {
   std::optional<std::string> plan_path;
+  const std::optional<std::string> recorded =
+      options.flight_plan_path.empty() ? run_recorded_demand(info) : std::optional<std::string>();
   if (!options.flight_plan_path.empty()) {
     plan_path = options.flight_plan_path;
-  } else {
+  } else if (!recorded) {
     plan_path = run_flight_plan(info);
   }
-  if (!plan_path) {
+  if (!plan_path && !recorded) {
     p.flight_plan = "none recorded in the run's settings (give one with --flight-plan)";
     return nullptr;
   }
   std::string why_not;
-  const PowerDemand* demand = plans.get(*plan_path, why_not);
+  const PowerDemand* demand = recorded ? plans.get_recorded(info, why_not) : plans.get(*plan_path, why_not);
+  const std::string name = recorded ? fmt::format("recorded demand {}", *recorded) : *plan_path;
   if (demand == nullptr) {
-    p.flight_plan = fmt::format("{} could not be read: {}", *plan_path, why_not);
+    p.flight_plan = fmt::format("{} could not be read: {}", name, why_not);
     warnings.push_back(fmt::format("run {}: flight plan {}", info.id, p.flight_plan));
     return nullptr;
   }
-  p.flight_plan = *plan_path;
+  p.flight_plan = name;
   p.lower_fraction = demand->lower_fraction();
   p.upper_fraction = demand->upper_fraction();
   p.predicted_w.resize(p.time_s.size());

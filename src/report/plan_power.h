@@ -4,6 +4,7 @@
 // store has no column for it, so it is recomputed from the plan: the one the
 // report was given, or the run's own, found in its settings.
 
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <optional>
@@ -21,10 +22,18 @@ class PlanCache {
  public:
   // The plan's demand, or nullptr with `why_not` set.
   const PowerDemand* get(const std::string& path, std::string& why_not);
+  // A run that predicted against a recorded profile ([flight_plan] recorded):
+  // the same demand, rebuilt from the run's settings (its packs and initial
+  // SOC turn a current profile into power); nullptr with `why_not` set.
+  const PowerDemand* get_recorded(const RunInfo& info, std::string& why_not);
 
  private:
   std::map<std::string, std::pair<std::unique_ptr<PowerDemand>, std::string>> cache_;
+  std::map<std::int64_t, std::unique_ptr<PowerDemand>> recorded_;  // by run id
 };
+
+// The recorded demand profile the run predicted against, from its settings; nullopt when none.
+std::optional<std::string> run_recorded_demand(const RunInfo& info);
 
 // The run's flight plan: a "flight_plan" entry anywhere in its settings (a
 // path, or an object with "path" or "file"), or the runner's

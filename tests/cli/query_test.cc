@@ -294,4 +294,39 @@ TEST_F(Query, AProcedureRunStoresItsStepsAndReprocessesWithoutAPlan) {
   EXPECT_THAT(estimates.output, HasSubstr("\n220"));
 }
 
+// A flight log as the prognoser's demand, end to end: the replayed current is
+// also what the live prognoser predicts against, and the report draws it.
+TEST_F(Query, ARecordedDemandIsPredictedAgainstLiveAndDrawnInTheReport) {
+  std::string profile = "time_s,current_a\n";
+  for (int k = 0; k <= 600; ++k) profile += std::to_string(k * 0.1) + "," + (k < 300 ? "20" : "10") + "\n";
+  std::ofstream(dir_ / "log.csv") << profile;
+  const std::string pack = source("profiles/batteries/edge540-pack.toml");
+  std::ofstream(dir_ / "e.toml")
+      << "[experiment]\nname = \"log\"\nseed = 3\n[stand]\nrig = \"" << source("profiles/rigs/edge540-stand.toml")
+      << "\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n[[battery.pack]]\nfile = \"" << pack
+      << "\"\n[[battery.pack]]\nfile = \"" << pack << "\"\n[profile]\ncurrent = \"log.csv\"\n"
+      << "[flight_plan]\nrecorded = \"log.csv\"\n"
+         "[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\n"
+         "pack_max_voltage = { value = 21.25, unit = \"V\" }\n"
+         "max_discharge_current = { value = 100, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
+         "watchdog = { value = 2, unit = \"s\" }\n"
+         "[prognoser]\nprediction_interval = { value = 10, unit = \"s\" }\nload_bound_fraction = 0.3\n"
+         "detection_threshold = { value = 0.5, unit = \"A\" }\n";
+  const auto validate = run("validate " + (dir_ / "e.toml").string());
+  ASSERT_EQ(validate.status, 0) << validate.output;
+  EXPECT_THAT(validate.output, ::testing::Not(HasSubstr("warning")));
+  const auto r = run("run --quiet " + (dir_ / "e.toml").string() + " --db " + db_);
+  ASSERT_EQ(r.status, 0) << r.output;
+  // Predictions every 10 s over the 60 s log, as against a plan of that length.
+  const auto n = run("query --format csv \"SELECT COUNT(DISTINCT time_s) FROM predictions\" --db " + db_);
+  EXPECT_THAT(n.output, HasSubstr("\n7"));
+  const std::string html = (dir_ / "r.html").string();
+  const auto rep = run("report 1 --db " + db_ + " -o " + html);
+  ASSERT_EQ(rep.status, 0) << rep.output;
+  std::ifstream in(html);
+  const std::string page((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(page, HasSubstr("recorded demand " + (dir_ / "log.csv").string()));
+  EXPECT_THAT(rep.output, ::testing::Not(HasSubstr("could not be read")));
+}
+
 }  // namespace

@@ -666,5 +666,34 @@ TEST_F(ExperimentTest, ShippedCharacterizationFilesAreValid) {
   }
 }
 
+// A flight log as the prognoser's demand: [flight_plan] recorded.
+TEST_F(ExperimentTest, ARecordedProfileCanBeTheDemandAndIsSetAgainstTheReplay) {
+  const std::string plan = "[flight_plan]\nfile = \"../plans/plan.toml\"\n";
+  {
+    const auto loaded = read_experiment(variant(plan, "[flight_plan]\nrecorded = \"../currents/flight.csv\"\n"));
+    ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+    EXPECT_TRUE(loaded.value->flight_plan_path.empty());
+    EXPECT_EQ(loaded.value->recorded_demand.time_s.size(), 101u);
+    EXPECT_TRUE(replay_warnings(*loaded.value).empty());  // the replay is its own demand
+    const auto j = nlohmann::json::parse(settings_json(*loaded.value));
+    EXPECT_EQ(j["recorded_demand_path"], loaded.value->recorded_demand_path);
+  }
+  {
+    // A demand half as long as the replay is said, as a plan's would be.
+    std::string csv = "time_s,power_w\n";
+    for (int i = 0; i <= 50; ++i) csv += fmt::format("{:.1f},800\n", i * 0.1);
+    write("currents/short.csv", csv);
+    const auto loaded = read_experiment(variant(plan, "[flight_plan]\nrecorded = \"../currents/short.csv\"\n"));
+    ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+    const auto w = replay_warnings(*loaded.value);
+    ASSERT_FALSE(w.empty());
+    EXPECT_THAT(w.front(), HasSubstr("5"));
+  }
+  EXPECT_THAT(all(problems(variant(plan, "[flight_plan]\nfile = \"../plans/plan.toml\"\nrecorded = \"../currents/flight.csv\"\n"))),
+              HasSubstr("not both"));
+  EXPECT_THAT(all(problems(variant(plan, "[flight_plan]\nrecorded = \"../currents/none.csv\"\n"))),
+              HasSubstr("recorded demand profile"));
+}
+
 }  // namespace
 }  // namespace hilstand::experiments
