@@ -25,7 +25,20 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
     for (const auto& d : loaded.diagnostics) fuzz::check(!d.message.empty() && !d.format().empty());
     if (loaded.value) {
       const experiments::Experiment& e = *loaded.value;
-      fuzz::check(e.profile.time_s.size() >= 2 && e.profile.time_s.size() == e.profile.value.size());
+      if (e.procedure) {
+        // A procedure always ends: every step has a finite bound, every value is finite.
+        fuzz::check(e.profile.time_s.empty() && !e.procedure->steps.empty());
+        fuzz::check(std::isfinite(procedure_bound_s(*e.procedure)));
+        for (const auto& st : e.procedure->steps) {
+          fuzz::check(std::isfinite(step_bound_s(st)) && step_bound_s(st) > 0);
+          fuzz::check(std::isfinite(st.current_a) && std::isfinite(st.power_w) && std::isfinite(st.high_a) &&
+                      std::isfinite(st.low_a));
+          for (const auto& c : st.until) fuzz::check(std::isfinite(c.value) && c.value > 0);
+          for (std::size_t loop : st.loops) fuzz::check(loop < e.procedure->loops.size());
+        }
+      } else {
+        fuzz::check(e.profile.time_s.size() >= 2 && e.profile.time_s.size() == e.profile.value.size());
+      }
       for (std::size_t i = 1; i < e.parasitic.size(); ++i) fuzz::check(e.parasitic[i - 1].at_s <= e.parasitic[i].at_s);
       // Every number the run will use is finite: a unit conversion must not turn a large value into inf.
       for (const auto& p : e.parasitic) {
