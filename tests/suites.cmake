@@ -28,8 +28,9 @@ hilstand_test_suite(cli_tests DIR cli DEPS hilstand_data)  # query_test reads an
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
 hilstand_test_suite(analysis_tests DIR analysis DEPS hilstand_analysis hilstand_store)
 add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
-# SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound; the reliability
+# SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound, and the
+# characterization campaign (3.5 h of rig time), its fits and 8 flights; the reliability
 # tests drive the same processes under the sanitizers.
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
-                    SLOW PaperCampaign.*)
+                    hilstand_model SLOW PaperCampaign.* Characterization.*)
 add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
