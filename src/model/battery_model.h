@@ -2,9 +2,13 @@
 // The six-element equivalent-circuit battery model (paper Section 3, Fig. 3;
 // full equations in src/model/README.md, after NASA's
 // BatteryCircuit model). One pure, const model shared by the UKF, the predictor
-// and the simulated rig, so all three run the same equations.
+// and the simulated rig, so all three run the same equations; the equations
+// themselves are templates in equations.h, which the parameter fit runs on
+// ceres::Jet.
 
 #include <Eigen/Core>
+
+#include "model/equations.h"
 
 namespace hilstand {
 
@@ -54,7 +58,7 @@ class BatteryModel {
   const BatteryParams& params() const { return p_; }
 
   // Eq. 4: SOC = 1 - (q_max - q_b) / C_max.
-  double soc(const BatteryState& x) const { return 1.0 - (p_.q_max_c - x.q_b_c()) / p_.C_max_c; }
+  double soc(const BatteryState& x) const { return equations::soc(p_, x.q_b_c()); }
   double C_b(double soc) const;   // Eq. 1
   double C_cp(double soc) const;  // Eq. 2
   double R_cp(double soc) const;  // Eq. 3
