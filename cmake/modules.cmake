@@ -10,6 +10,8 @@ hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
 hilstand_module(hilstand_data DIR src/data DEPS hilstand_common PRIVATE fmt::fmt)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model PRIVATE fmt::fmt)
+# Parameter identification (hilstand fit): the model fitted to recorded voltage with Ceres Solver.
+hilstand_module(hilstand_fit DIR src/fit DEPS hilstand_model PRIVATE hilstand_common Ceres::ceres fmt::fmt)
 hilstand_module(hilstand_diagnosis DIR src/diagnosis DEPS hilstand_model)
 hilstand_module(hilstand_prognosis DIR src/prognosis DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis hilstand_data Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
 hilstand_module(hilstand_store DIR src/store DEPS SQLite::SQLite3 hilstand_common PRIVATE OpenSSL::Crypto fmt::fmt nlohmann_json::nlohmann_json)
@@ -38,3 +40,4 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experi
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_data)  # estimate, prognose, simulate --profile
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_fit)  # hilstand fit

@@ -33,3 +33,7 @@ add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bi
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
                     SLOW PaperCampaign.*)
 add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
+# SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges.
+hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common
+                    SLOW Generalization.*)
+add_dependencies(fit_tests hilstand)  # cli_fit_test runs build/bin/hilstand fit

@@ -1,0 +1,581 @@
+#include "fit/fit.h"
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <random>
+
+#include "common/error.h"
+#include "model/battery_file.h"
+#include "model/equations.h"
+
+namespace hilstand::fit {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+struct ParamInfo {
+  std::string_view name;
+  std::string_view unit;
+  double BatteryParams::*field;
+};
+
+constexpr std::array<ParamInfo, kParamCount> kParams = {{
+    {"q_max", "C", &BatteryParams::q_max_c},
+    {"C_max", "C", &BatteryParams::C_max_c},
+    {"C_b0", "F", &BatteryParams::C_b0_f},
+    {"C_b1", "F", &BatteryParams::C_b1_f},
+    {"C_b2", "F", &BatteryParams::C_b2_f},
+    {"C_b3", "F", &BatteryParams::C_b3_f},
+    {"R_s", "ohm", &BatteryParams::R_s_ohm},
+    {"C_s", "F", &BatteryParams::C_s_f},
+    {"R_cp0", "ohm", &BatteryParams::R_cp0_ohm},
+    {"R_cp1", "ohm", &BatteryParams::R_cp1_ohm},
+    {"R_cp2", "", &BatteryParams::R_cp2},
+    {"C_cp0", "F", &BatteryParams::C_cp0_f},
+    {"C_cp1", "F", &BatteryParams::C_cp1_f},
+    {"C_cp2", "", &BatteryParams::C_cp2},
+    {"R_self", "ohm", &BatteryParams::R_self_ohm},
+}};
+
+std::size_t index(Param p) { return static_cast<std::size_t>(p); }
+
+// The parameters on the fit's scalar type, with BatteryParams' names so that
+// model/equations.h runs on them.
+template <typename T>
+struct FitParams {
+  T q_max_c, C_max_c, C_b0_f, C_b1_f, C_b2_f, C_b3_f, R_s_ohm, C_s_f, R_cp0_ohm, R_cp1_ohm, R_cp2, C_cp0_f, C_cp1_f,
+      C_cp2, R_self_ohm;
+};
+
+template <typename T>
+constexpr std::array<T FitParams<T>::*, kParamCount> kFitFields = {
+    &FitParams<T>::q_max_c,   &FitParams<T>::C_max_c, &FitParams<T>::C_b0_f,  &FitParams<T>::C_b1_f,
+    &FitParams<T>::C_b2_f,    &FitParams<T>::C_b3_f,  &FitParams<T>::R_s_ohm, &FitParams<T>::C_s_f,
+    &FitParams<T>::R_cp0_ohm, &FitParams<T>::R_cp1_ohm, &FitParams<T>::R_cp2, &FitParams<T>::C_cp0_f,
+    &FitParams<T>::C_cp1_f,   &FitParams<T>::C_cp2,   &FitParams<T>::R_self_ohm};
+
+double value_of(double x) { return x; }
+template <int N>
+double value_of(const ceres::Jet<double, N>& x) {
+  return x.a;
+}
+
+// The optimiser works on x_k = p_k / scale_k, each of order one at the start,
+// so that a step in q_max (thousands of coulombs) and one in R_s (tens of
+// milliohms) weigh alike and the normal equations are well conditioned.
+std::array<double, kParamCount> scales_for(const BatteryParams& start) {
+  std::array<double, kParamCount> s{};
+  for (std::size_t k = 0; k < kParamCount; ++k) s[k] = std::abs(start.*(kParams[k].field));
+  // A parameter that starts at zero borrows the scale of its neighbour.
+  auto fallback = [&](Param p, double v) {
+    if (!(s[index(p)] > 0)) s[index(p)] = v > 0 ? v : 1.0;
+  };
+  fallback(Param::kCb2, s[index(Param::kCb1)]);
+  fallback(Param::kCb3, s[index(Param::kCb1)]);
+  fallback(Param::kCb0, s[index(Param::kCb1)]);
+  fallback(Param::kRcp1, s[index(Param::kRcp0)]);
+  fallback(Param::kCcp1, s[index(Param::kCcp0)]);
+  for (Param p : {Param::kRcp2, Param::kCcp2}) fallback(p, 1.0);
+  for (auto& v : s) {
+    if (!(v > 0)) v = 1.0;
+  }
+  return s;
+}
+
+constexpr double kChargeScaleC = 10.0;  // of the free initial RC charges
+
+// The blocks of one data set after the 15 shared ones: initial SOC, q_cp, q_cs.
+constexpr int kSetBlocks = 3;
+
+// Voltage residuals of one data set: the model simulated along its current.
+class SimulationResidual {
+ public:
+  SimulationResidual(const DataSet& set, const std::array<double, kParamCount>& scales, Integrator integrator)
+      : set_(set), scales_(scales), integrator_(integrator) {}
+
+  template <typename T>
+  bool operator()(T const* const* x, T* residuals) const {
+    FitParams<T> p;
+    for (std::size_t k = 0; k < kParamCount; ++k) p.*(kFitFields<T>[k]) = x[k][0] * scales_[k];
+    const T& soc0 = x[kParamCount][0];
+    equations::State<T> s{p.q_max_c - (1.0 - soc0) * p.C_max_c, x[kParamCount + 1][0] * kChargeScaleC,
+                          x[kParamCount + 2][0] * kChargeScaleC};
+    const std::size_t n = set_.time_s.size();
+    for (std::size_t k = 0; k < n; ++k) {
+      if (k > 0) {
+        const double dt_s = set_.time_s[k] - set_.time_s[k - 1];
+        s = integrator_ == Integrator::kEuler ? equations::euler_step(p, s, set_.current_a[k], dt_s)
+                                              : equations::rk4_step(p, s, set_.current_a[k], dt_s);
+      }
+      residuals[k] = equations::voltage_v(p, s) - set_.voltage_v[k];
+      // A trial step that takes the model somewhere unphysical: reject it.
+      if (!std::isfinite(value_of(residuals[k]))) return false;
+    }
+    return true;
+  }
+
+ private:
+  const DataSet& set_;
+  std::array<double, kParamCount> scales_;
+  Integrator integrator_;
+};
+
+// Physical constraints that couple parameters, as one-sided penalties (zero
+// when satisfied): C_b > 0, C_cp > 0 and R_cp > 0 over SOC 0..1, C_max <= q_max,
+// and the RC time constants in the order the start has them.
+class ConstraintPenalty {
+ public:
+  static constexpr int kGrid = 11;  // SOC 0, 0.1, ..., 1
+  static constexpr int kResiduals = 4 * kGrid + 1;
+
+  ConstraintPenalty(const BatteryParams& start, const std::array<double, kParamCount>& scales, double weight)
+      : scales_(scales), weight_(weight) {
+    const BatteryModel m(start);
+    for (int j = 0; j < kGrid; ++j) {
+      const double soc = j / double(kGrid - 1);
+      const double tau_cp = m.R_cp(soc) * m.C_cp(soc);
+      const double tau_s = start.R_s_ohm * start.C_s_f;
+      tau_s_first_[j] = tau_s >= tau_cp;
+      tau_ref_s_ = std::max(tau_ref_s_, std::max(tau_s, tau_cp));
+      C_b_ref_f_ = std::max(C_b_ref_f_, std::abs(m.C_b(soc)));
+      C_cp_ref_f_ = std::max(C_cp_ref_f_, std::abs(m.C_cp(soc)));
+      R_cp_ref_ohm_ = std::max(R_cp_ref_ohm_, std::abs(m.R_cp(soc)));
+    }
+  }
+
+  template <typename T>
+  bool operator()(T const* const* x, T* r) const {
+    FitParams<T> p;
+    for (std::size_t k = 0; k < kParamCount; ++k) p.*(kFitFields<T>[k]) = x[k][0] * scales_[k];
+    // max(0, margin - value / reference): the margin keeps the quantity off zero.
+    auto below = [&](const T& v, double ref) {
+      const T d = 1e-3 - v / ref;
+      return d > T(0.0) ? T(weight_) * d : T(0.0);
+    };
+    int i = 0;
+    for (int j = 0; j < kGrid; ++j) {
+      const double soc = j / double(kGrid - 1);
+      const T s(soc);
+      r[i++] = below(equations::C_b(p, s), C_b_ref_f_);
+      r[i++] = below(equations::C_cp(p, s), C_cp_ref_f_);
+      r[i++] = below(equations::R_cp(p, s), R_cp_ref_ohm_);
+      const T gap = p.R_s_ohm * p.C_s_f - equations::R_cp(p, s) * equations::C_cp(p, s);
+      r[i++] = below(tau_s_first_[j] ? gap : -gap, tau_ref_s_) ;
+    }
+    r[i++] = below(p.q_max_c - p.C_max_c, scales_[index(Param::kQMax)]);
+    return true;
+  }
+
+ private:
+  std::array<double, kParamCount> scales_;
+  double weight_;
+  std::array<bool, kGrid> tau_s_first_{};
+  double tau_ref_s_ = 0, C_b_ref_f_ = 0, C_cp_ref_f_ = 0, R_cp_ref_ohm_ = 0;
+};
+
+class ProgressCallback : public ceres::IterationCallback {
+ public:
+  explicit ProgressCallback(const std::function<void(int, double)>& f) : f_(f) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    f_(s.iteration, s.cost);
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const std::function<void(int, double)>& f_;
+};
+
+void check_set(const DataSet& d) {
+  const std::string where = d.source.empty() ? d.name : d.source;
+  if (d.time_s.size() < 2) throw InputError(where, 0, fmt::format("data set '{}' has {} rows; a fit needs at least 2", d.name, d.time_s.size()));
+  if (d.current_a.size() != d.time_s.size() || d.voltage_v.size() != d.time_s.size()) {
+    throw InputError(where, 0, fmt::format("data set '{}': {} times, {} currents, {} voltages; they must match",
+                                           d.name, d.time_s.size(), d.current_a.size(), d.voltage_v.size()));
+  }
+  for (std::size_t k = 0; k < d.time_s.size(); ++k) {
+    if (!std::isfinite(d.time_s[k]) || !std::isfinite(d.current_a[k]) || !std::isfinite(d.voltage_v[k])) {
+      throw InputError(where, 0, fmt::format("data set '{}' row {}: time, current and voltage must be finite", d.name, k + 1));
+    }
+    if (k > 0 && !(d.time_s[k] > d.time_s[k - 1])) {
+      throw InputError(where, 0, fmt::format("data set '{}' row {}: time {} s does not follow {} s", d.name, k + 1,
+                                             d.time_s[k], d.time_s[k - 1]));
+    }
+  }
+  if (d.initial_soc && !(*d.initial_soc >= 0 && *d.initial_soc <= 1)) {
+    throw InputError(where, 0, fmt::format("data set '{}': initial SOC {} is outside 0..1", d.name, *d.initial_soc));
+  }
+}
+
+}  // namespace
+
+std::string_view param_name(Param p) { return kParams[index(p)].name; }
+std::string_view param_unit(Param p) { return kParams[index(p)].unit; }
+
+std::optional<Param> parse_param(std::string_view name) {
+  for (std::size_t k = 0; k < kParamCount; ++k) {
+    if (kParams[k].name == name) return static_cast<Param>(k);
+  }
+  return std::nullopt;
+}
+
+double get(const BatteryParams& p, Param which) { return p.*(kParams[index(which)].field); }
+void set(BatteryParams& p, Param which, double value) { p.*(kParams[index(which)].field) = value; }
+
+std::vector<Param> all_params() {
+  std::vector<Param> v;
+  for (std::size_t k = 0; k < kParamCount; ++k) v.push_back(static_cast<Param>(k));
+  return v;
+}
+
+std::vector<Param> parse_free_list(std::string_view list, std::string_view option) {
+  if (list == "all") return all_params();
+  std::vector<Param> out;
+  std::size_t pos = 0;
+  while (pos <= list.size()) {
+    const std::size_t comma = std::min(list.find(',', pos), list.size());
+    std::string_view name = list.substr(pos, comma - pos);
+    while (!name.empty() && name.front() == ' ') name.remove_prefix(1);
+    while (!name.empty() && name.back() == ' ') name.remove_suffix(1);
+    const auto p = parse_param(name);
+    if (!p) {
+      std::string names;
+      for (const auto& k : kParams) names += (names.empty() ? "" : ", ") + std::string(k.name);
+      throw InputError(fmt::format("{}: unknown parameter '{}' (expected all, or a comma-separated list of: {})",
+                                   option, excerpt(name), names));
+    }
+    if (std::find(out.begin(), out.end(), *p) != out.end()) {
+      throw InputError(fmt::format("{}: parameter '{}' is listed twice", option, name));
+    }
+    out.push_back(*p);
+    pos = comma + 1;
+  }
+  return out;
+}
+
+BatteryState initial_state(const BatteryParams& p, const DataSet& set) {
+  return BatteryModel(p).state_at_soc(set.initial_soc.value_or(1.0));
+}
+
+std::vector<double> simulate_voltage(const BatteryParams& p, const std::vector<double>& time_s,
+                                     const std::vector<double>& current_a, const BatteryState& x0,
+                                     Integrator integrator, BatteryState* final_state) {
+  const BatteryModel m(p);
+  std::vector<double> v(time_s.size());
+  BatteryState x = x0;
+  for (std::size_t k = 0; k < time_s.size(); ++k) {
+    if (k > 0) x = m.step(x, current_a[k], time_s[k] - time_s[k - 1], integrator);
+    v[k] = m.voltage_v(x);
+  }
+  if (final_state) *final_state = x;
+  return v;
+}
+
+double rmse_v(const std::vector<double>& modelled_v, const std::vector<double>& measured_v) {
+  double sum = 0;
+  const std::size_t n = std::min(modelled_v.size(), measured_v.size());
+  for (std::size_t k = 0; k < n; ++k) sum += (modelled_v[k] - measured_v[k]) * (modelled_v[k] - measured_v[k]);
+  return n > 0 ? std::sqrt(sum / double(n)) : kNaN;
+}
+
+DataSet synthetic_data_set(std::string name, const BatteryParams& truth, const std::vector<double>& time_s,
+                           const std::vector<double>& current_a, double initial_soc, double voltage_noise_v,
+                           double current_noise_a, unsigned seed) {
+  DataSet d;
+  d.name = std::move(name);
+  d.source = fmt::format("simulated {} (seed {})", d.name, seed);
+  d.time_s = time_s;
+  d.initial_soc = initial_soc;
+  d.voltage_v = simulate_voltage(truth, time_s, current_a, BatteryModel(truth).state_at_soc(initial_soc));
+  d.current_a = current_a;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  for (std::size_t k = 0; k < time_s.size(); ++k) {
+    d.voltage_v[k] += voltage_noise_v * unit(rng);
+    d.current_a[k] += current_noise_a * unit(rng);
+  }
+  return d;
+}
+
+FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options) {
+  if (sets.empty()) throw InputError("the fit needs at least one data set");
+  for (const auto& d : sets) check_set(d);
+  if (const auto problems = check_params(start); !problems.empty()) {
+    std::string all;
+    for (const auto& p : problems) all += "\n  " + p;
+    throw InputError(fmt::format("the start parameters are not physical:{}", all));
+  }
+  const auto scales = scales_for(start);
+  std::array<double, kParamCount> x{};
+  for (std::size_t k = 0; k < kParamCount; ++k) x[k] = start.*(kParams[k].field) / scales[k];
+  // Per set: initial SOC, q_cp / kChargeScaleC, q_cs / kChargeScaleC.
+  std::vector<std::array<double, kSetBlocks>> set_x(sets.size());
+  std::size_t rows = 0;
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    set_x[d] = {sets[d].initial_soc.value_or(1.0), 0.0, 0.0};
+    rows += sets[d].time_s.size();
+  }
+  auto is_free = [&](Param p) { return std::find(options.free.begin(), options.free.end(), p) != options.free.end(); };
+
+  ceres::Problem::Options problem_options;
+  ceres::Problem problem(problem_options);
+  for (std::size_t k = 0; k < kParamCount; ++k) problem.AddParameterBlock(&x[k], 1);
+  for (auto& sx : set_x) {
+    for (auto& v : sx) problem.AddParameterBlock(&v, 1);
+  }
+  constexpr int kStride = 8;  // Jet width: the per-pack fit's two parameters in one pass, a full fit in two
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    auto* cost = new ceres::DynamicAutoDiffCostFunction<SimulationResidual, kStride>(
+        new SimulationResidual(sets[d], scales, options.integrator));
+    std::vector<double*> blocks;
+    for (std::size_t k = 0; k < kParamCount; ++k) {
+      cost->AddParameterBlock(1);
+      blocks.push_back(&x[k]);
+    }
+    for (auto& v : set_x[d]) {
+      cost->AddParameterBlock(1);
+      blocks.push_back(&v);
+    }
+    cost->SetNumResiduals(static_cast<int>(sets[d].time_s.size()));
+    problem.AddResidualBlock(cost, nullptr, blocks);
+  }
+  {
+    // Strong enough that a 1 % violation outweighs a 10 mV misfit on every row.
+    const double weight = 1.0 * std::sqrt(double(rows));
+    auto* cost = new ceres::DynamicAutoDiffCostFunction<ConstraintPenalty, kStride>(
+        new ConstraintPenalty(start, scales, weight));
+    std::vector<double*> blocks;
+    for (std::size_t k = 0; k < kParamCount; ++k) {
+      cost->AddParameterBlock(1);
+      blocks.push_back(&x[k]);
+    }
+    cost->SetNumResiduals(ConstraintPenalty::kResiduals);
+    problem.AddResidualBlock(cost, nullptr, blocks);
+  }
+
+  // Bounds on single parameters (README.md, "Bounds").
+  for (std::size_t k = 0; k < kParamCount; ++k) {
+    const auto p = static_cast<Param>(k);
+    if (!is_free(p)) {
+      problem.SetParameterBlockConstant(&x[k]);
+      continue;
+    }
+    const double s = scales[k];
+    switch (p) {
+      case Param::kQMax: case Param::kCMax: case Param::kRs: case Param::kCs: case Param::kRcp0: case Param::kCcp0:
+      case Param::kRself:
+        // Positive, and within a factor 1000 of the start either way.
+        problem.SetParameterLowerBound(&x[k], 0, 1e-3 * std::abs(x[k]));
+        problem.SetParameterUpperBound(&x[k], 0, 1e3 * std::abs(x[k]));
+        break;
+      case Param::kRcp1: case Param::kCcp1:
+        if (get(start, p) >= 0) problem.SetParameterLowerBound(&x[k], 0, 0.0);
+        break;
+      case Param::kRcp2: case Param::kCcp2:
+        problem.SetParameterLowerBound(&x[k], 0, -100.0 / s);
+        problem.SetParameterUpperBound(&x[k], 0, 100.0 / s);
+        break;
+      default:
+        break;  // C_b0..C_b3: any sign; C_b > 0 over SOC 0..1 is the penalty's
+    }
+  }
+  std::vector<bool> soc_free(sets.size()), rc_free(sets.size());
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    soc_free[d] = !sets[d].initial_soc.has_value();
+    rc_free[d] = !sets[d].rest_at_start;
+    if (soc_free[d]) {
+      problem.SetParameterLowerBound(&set_x[d][0], 0, 0.0);
+      problem.SetParameterUpperBound(&set_x[d][0], 0, 1.0);
+    } else {
+      problem.SetParameterBlockConstant(&set_x[d][0]);
+    }
+    if (!rc_free[d]) {
+      problem.SetParameterBlockConstant(&set_x[d][1]);
+      problem.SetParameterBlockConstant(&set_x[d][2]);
+    }
+  }
+
+  FitResult result;
+  result.start = start;
+  auto params_from = [&] {
+    BatteryParams p = start;
+    for (std::size_t k = 0; k < kParamCount; ++k) p.*(kParams[k].field) = x[k] * scales[k];
+    return p;
+  };
+  auto state_of = [&](const BatteryParams& p, std::size_t d) {
+    BatteryState s = BatteryModel(p).state_at_soc(set_x[d][0]);
+    s.q_cp_c() = set_x[d][1] * kChargeScaleC;
+    s.q_cs_c() = set_x[d][2] * kChargeScaleC;
+    return s;
+  };
+  auto overall_rmse = [&](const BatteryParams& p, std::vector<SetResult>* per_set) {
+    double sum = 0;
+    for (std::size_t d = 0; d < sets.size(); ++d) {
+      const auto v = simulate_voltage(p, sets[d].time_s, sets[d].current_a, state_of(p, d), options.integrator);
+      const double r = rmse_v(v, sets[d].voltage_v);
+      sum += r * r * double(v.size());
+      if (per_set) {
+        SetResult s;
+        s.name = sets[d].name;
+        s.initial_soc = set_x[d][0];
+        s.initial_soc_free = soc_free[d];
+        s.rmse_v = r;
+        s.modelled_v = v;
+        per_set->push_back(std::move(s));
+      }
+    }
+    return std::sqrt(sum / double(rows));
+  };
+  result.start_rmse_v = overall_rmse(start, nullptr);
+
+  ceres::Solver::Options so;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = options.max_iterations;
+  so.function_tolerance = 1e-10;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-10;
+  so.num_threads = 1;
+  so.logging_type = ceres::SILENT;
+  std::unique_ptr<ProgressCallback> callback;
+  if (options.progress) {
+    callback = std::make_unique<ProgressCallback>(options.progress);
+    so.callbacks.push_back(callback.get());
+  }
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  result.solver.iterations = static_cast<int>(summary.iterations.size()) - 1;
+  result.solver.termination = ceres::TerminationTypeToString(summary.termination_type);
+  result.solver.usable = summary.IsSolutionUsable();
+  result.solver.initial_cost = summary.initial_cost;
+  result.solver.final_cost = summary.final_cost;
+  result.solver.time_s = summary.total_time_in_seconds;
+  result.solver.brief = summary.BriefReport();
+
+  result.fitted = params_from();
+  result.rmse_v = overall_rmse(result.fitted, &result.sets);
+  result.problems = check_params(result.fitted);
+
+  // Uncertainty: the covariance of the free blocks at the optimum, (J^T J)^-1
+  // in the scaled variables, times the residual variance.
+  std::vector<const double*> free_blocks;
+  std::vector<std::string> block_names;
+  std::vector<double> block_scales;
+  for (Param p : options.free) {
+    free_blocks.push_back(&x[index(p)]);
+    block_names.emplace_back(param_name(p));
+    block_scales.push_back(scales[index(p)]);
+  }
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    if (soc_free[d]) {
+      free_blocks.push_back(&set_x[d][0]);
+      block_names.push_back(fmt::format("initial SOC of {}", sets[d].name));
+      block_scales.push_back(1.0);
+    }
+    if (rc_free[d]) {
+      for (int j = 1; j <= 2; ++j) {
+        free_blocks.push_back(&set_x[d][j]);
+        block_names.push_back(fmt::format("initial {} of {}", j == 1 ? "q_cp" : "q_cs", sets[d].name));
+        block_scales.push_back(kChargeScaleC);
+      }
+    }
+  }
+  const std::size_t m = free_blocks.size();
+  const double dof = double(rows) - double(m);
+  result.residual_sigma_v = dof > 0 ? std::sqrt(2.0 * summary.final_cost / dof) : kNaN;
+  const double variance = result.residual_sigma_v * result.residual_sigma_v;
+
+  const auto n = static_cast<Eigen::Index>(m);
+  Eigen::MatrixXd cov = Eigen::MatrixXd::Constant(n, n, kNaN);
+  std::vector<bool> in_null_space(m, false);
+  if (m > 0) {
+    // Rank: the eigenvalues of J^T J in the scaled variables. A direction whose
+    // eigenvalue is below 1e-12 of the largest changes the residuals by less
+    // than a millionth of the best-determined one: the data cannot see it.
+    ceres::Problem::EvaluateOptions eo;
+    for (const double* b : free_blocks) eo.parameter_blocks.push_back(const_cast<double*>(b));
+    ceres::CRSMatrix jac;
+    double cost = 0;
+    if (problem.Evaluate(eo, &cost, nullptr, nullptr, &jac)) {
+      Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(n, n);
+      for (int r = 0; r < jac.num_rows; ++r) {
+        for (int a = jac.rows[r]; a < jac.rows[r + 1]; ++a) {
+          for (int b = jac.rows[r]; b < jac.rows[r + 1]; ++b) {
+            JtJ(jac.cols[a], jac.cols[b]) += jac.values[a] * jac.values[b];
+          }
+        }
+      }
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(JtJ);
+      const double lambda_max = eig.eigenvalues().cwiseAbs().maxCoeff();
+      for (long i = 0; i < long(m); ++i) {
+        if (!(eig.eigenvalues()(i) > 1e-12 * lambda_max)) {
+          result.covariance_rank_deficient = true;
+          for (long j = 0; j < long(m); ++j) {
+            if (std::abs(eig.eigenvectors()(j, i)) > 0.1) in_null_space[std::size_t(j)] = true;
+          }
+        }
+      }
+    }
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    co.null_space_rank = -1;  // a pseudo-inverse; the null space is flagged above
+    co.min_reciprocal_condition_number = 1e-12;
+    co.num_threads = 1;
+    ceres::Covariance covariance(co);
+    if (covariance.Compute(free_blocks, &problem)) {
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> c(n, n);
+      if (covariance.GetCovarianceMatrix(free_blocks, c.data())) {
+        for (long i = 0; i < long(m); ++i) {
+          for (long j = 0; j < long(m); ++j) {
+            cov(i, j) = c(i, j) * variance * block_scales[std::size_t(i)] * block_scales[std::size_t(j)];
+          }
+        }
+      }
+    }
+  }
+
+  auto sigma_of = [&](std::size_t i) {
+    return in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, cov(long(i), long(i))));
+  };
+  for (std::size_t i = 0; i < options.free.size(); ++i) {
+    const Param p = options.free[i];
+    ParamResult r;
+    r.param = p;
+    r.start = get(start, p);
+    r.fitted = get(result.fitted, p);
+    r.sigma = sigma_of(i);
+    std::vector<std::string> why;
+    if (in_null_space[i]) why.emplace_back("the covariance is rank-deficient in its direction");
+    if (!in_null_space[i] && !std::isfinite(r.sigma)) why.emplace_back("no covariance at the optimum");
+    if (std::isfinite(r.sigma) && !(r.sigma <= options.max_relative_sigma * std::abs(r.fitted))) {
+      why.push_back(fmt::format("1-sigma is {:.0f} % of its value (limit {:.0f} %)",
+                                100 * r.sigma / std::abs(r.fitted), 100 * options.max_relative_sigma));
+    }
+    for (std::size_t j = 0; j < m; ++j) {
+      if (j == i || !std::isfinite(cov(long(i), long(j)))) continue;
+      const double denom = std::sqrt(cov(long(i), long(i)) * cov(long(j), long(j)));
+      if (!(denom > 0)) continue;
+      const double corr = cov(long(i), long(j)) / denom;
+      if (std::abs(corr) > options.max_abs_correlation) {
+        why.push_back(fmt::format("correlation {:+.4f} with {}", corr, block_names[j]));
+      }
+    }
+    r.identifiable = why.empty();
+    for (std::size_t k = 0; k < why.size(); ++k) r.why += (k ? "; " : "") + why[k];
+    result.params.push_back(r);
+  }
+  std::size_t i = options.free.size();
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    if (soc_free[d]) result.sets[d].initial_soc_sigma = sigma_of(i++);
+    if (rc_free[d]) i += 2;
+  }
+  return result;
+}
+
+}  // namespace hilstand::fit
