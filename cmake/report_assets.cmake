@@ -5,7 +5,8 @@ set(report_assets
   kUplotCss=${CMAKE_CURRENT_SOURCE_DIR}/third_party/uplot/uPlot.min.css
   kUplotLicense=${CMAKE_CURRENT_SOURCE_DIR}/third_party/uplot/LICENSE
   kReportJs=${CMAKE_CURRENT_SOURCE_DIR}/src/report/report.js
-  kReportCss=${CMAKE_CURRENT_SOURCE_DIR}/src/report/report.css)
+  kReportCss=${CMAKE_CURRENT_SOURCE_DIR}/src/report/report.css
+  kFitReportJs=${CMAKE_CURRENT_SOURCE_DIR}/src/report/fit_report.js)
 set(report_asset_paths "")
 foreach(entry IN LISTS report_assets)
   string(REGEX REPLACE "^[^=]*=" "" path "${entry}")

@@ -113,9 +113,10 @@ class SimulationResidual {
         s = integrator_ == Integrator::kEuler ? equations::euler_step(p, s, set_.current_a[k], dt_s)
                                               : equations::rk4_step(p, s, set_.current_a[k], dt_s);
       }
-      residuals[k] = equations::voltage_v(p, s) - set_.voltage_v[k];
+      const T v = equations::voltage_v(p, s);
       // A trial step that takes the model somewhere unphysical: reject it.
-      if (!std::isfinite(value_of(residuals[k]))) return false;
+      if (!std::isfinite(value_of(v))) return false;
+      residuals[k] = set_.is_held_out(k) ? T(0.0) : v - set_.voltage_v[k];
     }
     return true;
   }
@@ -207,6 +208,10 @@ void check_set(const DataSet& d) {
                                              d.time_s[k], d.time_s[k - 1]));
     }
   }
+  if (!d.held_out.empty() && d.held_out.size() != d.time_s.size()) {
+    throw InputError(where, 0, fmt::format("data set '{}': {} held-out flags for {} rows", d.name, d.held_out.size(),
+                                           d.time_s.size()));
+  }
   if (d.initial_soc && !(*d.initial_soc >= 0 && *d.initial_soc <= 1)) {
     throw InputError(where, 0, fmt::format("data set '{}': initial SOC {} is outside 0..1", d.name, *d.initial_soc));
   }
@@ -283,6 +288,14 @@ double rmse_v(const std::vector<double>& modelled_v, const std::vector<double>& 
   return n > 0 ? std::sqrt(sum / double(n)) : kNaN;
 }
 
+std::string series_text(const DataSet& set) {
+  std::string out = "time_s,current_a,voltage_v\n";
+  for (std::size_t k = 0; k < set.time_s.size(); ++k) {
+    out += fmt::format("{},{},{}\n", set.time_s[k], set.current_a[k], set.voltage_v[k]);
+  }
+  return out;
+}
+
 DataSet synthetic_data_set(std::string name, const BatteryParams& truth, const std::vector<double>& time_s,
                            const std::vector<double>& current_a, double initial_soc, double voltage_noise_v,
                            double current_noise_a, unsigned seed) {
@@ -318,8 +331,9 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   std::size_t rows = 0;
   for (std::size_t d = 0; d < sets.size(); ++d) {
     set_x[d] = {sets[d].initial_soc.value_or(1.0), 0.0, 0.0};
-    rows += sets[d].time_s.size();
+    for (std::size_t k = 0; k < sets[d].time_s.size(); ++k) rows += sets[d].is_held_out(k) ? 0 : 1;
   }
+  if (rows == 0) throw InputError("every row of every data set is held out: the fit has nothing to fit");
   auto is_free = [&](Param p) { return std::find(options.free.begin(), options.free.end(), p) != options.free.end(); };
 
   ceres::Problem::Options problem_options;
@@ -417,14 +431,28 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     double sum = 0;
     for (std::size_t d = 0; d < sets.size(); ++d) {
       const auto v = simulate_voltage(p, sets[d].time_s, sets[d].current_a, state_of(p, d), options.integrator);
-      const double r = rmse_v(v, sets[d].voltage_v);
-      sum += r * r * double(v.size());
+      double seen = 0, held = 0;
+      std::size_t n_seen = 0, n_held = 0;
+      for (std::size_t k = 0; k < v.size(); ++k) {
+        const double e = v[k] - sets[d].voltage_v[k];
+        if (sets[d].is_held_out(k)) {
+          held += e * e;
+          ++n_held;
+        } else {
+          seen += e * e;
+          ++n_seen;
+        }
+      }
+      sum += seen;
       if (per_set) {
         SetResult s;
         s.name = sets[d].name;
         s.initial_soc = set_x[d][0];
         s.initial_soc_free = soc_free[d];
-        s.rmse_v = r;
+        s.rmse_v = n_seen ? std::sqrt(seen / double(n_seen)) : kNaN;
+        s.held_out_rmse_v = n_held ? std::sqrt(held / double(n_held)) : kNaN;
+        s.fitted_rows = n_seen;
+        s.held_out_rows = n_held;
         s.modelled_v = v;
         per_set->push_back(std::move(s));
       }
@@ -450,6 +478,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   }
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
+  result.solver.name = fmt::format("Ceres Solver {}, Levenberg-Marquardt, automatic derivatives", CERES_VERSION_STRING);
   result.solver.iterations = static_cast<int>(summary.iterations.size()) - 1;
   result.solver.termination = ceres::TerminationTypeToString(summary.termination_type);
   result.solver.usable = summary.IsSolutionUsable();

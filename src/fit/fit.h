@@ -45,6 +45,12 @@ struct DataSet {
   std::vector<double> voltage_v;  // measured terminal voltage
   std::optional<double> initial_soc;  // known; nullopt: an extra parameter of this set
   bool rest_at_start = true;  // RC pairs discharged at the first row; false: q_cp, q_cs free too
+  // Rows the fit must not see (empty: none): the model is simulated through
+  // them, so the state carries on, but their residuals do not count. The
+  // held-out checks predict them (SetResult::held_out_rmse_v).
+  std::vector<bool> held_out;
+
+  bool is_held_out(std::size_t row) const { return row < held_out.size() && held_out[row]; }
 };
 
 struct FitOptions {
@@ -72,11 +78,14 @@ struct SetResult {
   double initial_soc = 1;
   bool initial_soc_free = false;
   double initial_soc_sigma = 0;
-  double rmse_v = 0;
+  double rmse_v = 0;           // over the rows the fit saw
+  double held_out_rmse_v = 0;  // over the held-out rows (NaN when there are none)
+  std::size_t fitted_rows = 0, held_out_rows = 0;
   std::vector<double> modelled_v;  // the fitted model's voltage at each row
 };
 
 struct SolverSummary {
+  std::string name;         // "Ceres Solver 2.1.0, Levenberg-Marquardt, automatic derivatives"
   int iterations = 0;
   std::string termination;  // "CONVERGENCE", "NO_CONVERGENCE", "FAILURE", ...
   bool usable = false;      // Ceres found a solution (converged or stopped at the iteration limit)
@@ -90,7 +99,7 @@ struct FitResult {
   BatteryParams fitted;
   std::vector<ParamResult> params;  // the free ones, in the order asked
   std::vector<SetResult> sets;
-  double start_rmse_v = 0;  // the start's RMSE over every row of every set
+  double start_rmse_v = 0;  // the start's RMSE over every row the fit saw, of every set
   double rmse_v = 0;        // the fit's
   double residual_sigma_v = 0;  // sqrt(sum of squares / (rows - free parameters))
   bool covariance_rank_deficient = false;
@@ -111,6 +120,10 @@ std::vector<double> simulate_voltage(const BatteryParams& p, const std::vector<d
 // The initial state of a set: at rest at its initial SOC (1 when not given).
 BatteryState initial_state(const BatteryParams& p, const DataSet& set);
 double rmse_v(const std::vector<double>& modelled_v, const std::vector<double>& measured_v);
+// A data set's series as the text its SHA-256 is taken of when it has no file
+// of its own (a stored run): "time_s,current_a,voltage_v" and one line a row,
+// each number in the shortest form that reads back to the same double.
+std::string series_text(const DataSet& set);
 
 // A discharge the model makes with known parameters, for tests, benchmarks and
 // the held-out checks: the true current drives the model from rest at

@@ -78,7 +78,180 @@ const toml::node* param_node(const toml::table& root, std::string_view key) {
   return nullptr;
 }
 
+bool is_sha256_hex(std::string_view s) {
+  return s.size() == 64 && std::all_of(s.begin(), s.end(), [](char c) {
+           return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
+         });
+}
+
+// "YYYY-MM-DDTHH:MM:SSZ", UTC.
+bool is_utc_date(std::string_view s) {
+  constexpr std::string_view kPattern = "dddd-dd-ddTdd:dd:ddZ";
+  if (s.size() != kPattern.size()) return false;
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    if (kPattern[k] == 'd' ? !(s[k] >= '0' && s[k] <= '9') : s[k] != kPattern[k]) return false;
+  }
+  return true;
+}
+
+std::optional<Provenance> read_provenance(TomlReader& r, const toml::table& root) {
+  const auto* t = r.table(root, "provenance", false);
+  if (!t) return std::nullopt;
+  r.check_keys(*t, {"tool", "hilstand_version", "date_utc", "start", "free", "rmse", "solver", "iterations",
+                    "termination", "source"},
+               "[provenance]");
+  Provenance p;
+  p.tool = r.string(*t, "tool").value_or("");
+  p.hilstand_version = r.string(*t, "hilstand_version").value_or("");
+  p.date_utc = r.string(*t, "date_utc").value_or("");
+  if (r.node(*t, "date_utc") && t->get_as<std::string>("date_utc") && !is_utc_date(p.date_utc)) {
+    r.error(r.node(*t, "date_utc"), fmt::format("date_utc must be UTC as YYYY-MM-DDTHH:MM:SSZ, not \"{}\"",
+                                                excerpt(p.date_utc)));
+  }
+  p.start = r.string(*t, "start", false).value_or("");
+  p.solver = r.string(*t, "solver").value_or("");
+  p.termination = r.string(*t, "termination").value_or("");
+  if (auto it = r.integer(*t, "iterations")) {
+    if (*it < 0) r.error(r.node(*t, "iterations"), "iterations must not be negative");
+    p.iterations = *it;
+  }
+  if (auto rmse = r.quantity(*t, "rmse", Dimension::kVoltage)) {
+    if (!(*rmse >= 0)) r.error(r.node(*t, "rmse"), "rmse must not be negative");
+    p.rmse_v = *rmse;
+  }
+  if (const toml::node* free = t->get("free")) {
+    const toml::array* list = free->as_array();
+    if (!list) r.error(free, "free must be an array of parameter names, e.g. [\"q_max\", \"R_s\"]");
+    for (std::size_t k = 0; list && k < list->size(); ++k) {
+      const auto* name = (*list)[k].as_string();
+      if (!name || !find_param_key(name->get())) {
+        r.error(&(*list)[k], fmt::format("free[{}] must be a parameter name (one of: {})", k, param_key_list()));
+      } else {
+        p.free.push_back(name->get());
+      }
+    }
+  } else {
+    r.error(t->source(), "[provenance] is missing 'free' (the parameters the fit changed)");
+  }
+  const toml::node* sources = t->get("source");
+  const toml::array* list = sources ? sources->as_array() : nullptr;
+  if (!list || list->empty()) {
+    const std::string message = "[provenance] needs at least one [[provenance.source]] (name, source, sha256, rows, rmse)";
+    if (sources) {
+      r.error(sources, message);
+    } else {
+      r.error(t->source(), message);
+    }
+  }
+  for (std::size_t k = 0; list && k < list->size(); ++k) {
+    const toml::table* s = (*list)[k].as_table();
+    if (!s) {
+      r.error(&(*list)[k], "each [[provenance.source]] must be a table");
+      continue;
+    }
+    r.check_keys(*s, {"name", "source", "sha256", "rows", "rmse"}, "[[provenance.source]]");
+    ProvenanceSource src;
+    src.name = r.string(*s, "name").value_or("");
+    src.source = r.string(*s, "source").value_or("");
+    src.sha256 = r.string(*s, "sha256").value_or("");
+    if (s->get_as<std::string>("sha256") && !is_sha256_hex(src.sha256)) {
+      r.error(r.node(*s, "sha256"), fmt::format("sha256 must be 64 lowercase hex digits, not \"{}\"",
+                                                excerpt(src.sha256)));
+    }
+    if (auto rows = r.integer(*s, "rows")) {
+      if (*rows < 1) r.error(r.node(*s, "rows"), "rows must be at least 1");
+      src.rows = *rows;
+    }
+    if (auto rmse = r.quantity(*s, "rmse", Dimension::kVoltage)) {
+      if (!(*rmse >= 0)) r.error(r.node(*s, "rmse"), "rmse must not be negative");
+      src.rmse_v = *rmse;
+    }
+    p.sources.push_back(std::move(src));
+  }
+  return p;
+}
+
+// A TOML basic string.
+std::string toml_string(std::string_view s) {
+  std::string out = "\"";
+  for (unsigned char c : s) {
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\n': out += "\\n"; break;
+      case '\t': out += "\\t"; break;
+      case '\r': out += "\\r"; break;
+      default:
+        if (c < 0x20 || c == 0x7f) {
+          out += fmt::format("\\u{:04X}", c);
+        } else {
+          out += static_cast<char>(c);
+        }
+    }
+  }
+  return out + "\"";
+}
+
+// The shortest text that reads back to the same double, always with a '.' or
+// an exponent so TOML reads it as a float.
+std::string toml_float(double v) {
+  std::string s = fmt::format("{}", v);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string_view unit_of(Dimension d) {
+  switch (d) {
+    case Dimension::kCharge: return "C";
+    case Dimension::kCapacitance: return "F";
+    case Dimension::kResistance: return "ohm";
+    default: return "";
+  }
+}
+
 }  // namespace
+
+std::string format_battery_file(const BatteryFile& file) {
+  std::string out;
+  out += "[battery]\n";
+  out += "name = " + toml_string(file.name) + "\n";
+  out += "source = " + toml_string(file.source) + "\n";
+  if (!file.kind.empty()) out += "kind = " + toml_string(file.kind) + "\n";
+  out += "\n[parameters]\n";
+  for (const auto& k : kParamKeys) {
+    const double v = file.params.*(k.field);
+    if (k.dimension == Dimension::kDimensionless) {
+      out += fmt::format("{:<6} = {}\n", k.key, toml_float(v));
+    } else {
+      out += fmt::format("{:<6} = {{ value = {}, unit = \"{}\" }}\n", k.key, toml_float(v), unit_of(k.dimension));
+    }
+  }
+  if (file.provenance) {
+    const Provenance& p = *file.provenance;
+    out += "\n# How these parameters were identified (src/model/README.md, \"Provenance\").\n";
+    out += "[provenance]\n";
+    out += "tool = " + toml_string(p.tool) + "\n";
+    out += "hilstand_version = " + toml_string(p.hilstand_version) + "\n";
+    out += "date_utc = " + toml_string(p.date_utc) + "\n";
+    if (!p.start.empty()) out += "start = " + toml_string(p.start) + "\n";
+    out += "free = [";
+    for (std::size_t k = 0; k < p.free.size(); ++k) out += (k ? ", " : "") + toml_string(p.free[k]);
+    out += "]\n";
+    out += fmt::format("rmse = {{ value = {}, unit = \"V\" }}\n", toml_float(p.rmse_v));
+    out += "solver = " + toml_string(p.solver) + "\n";
+    out += fmt::format("iterations = {}\n", p.iterations);
+    out += "termination = " + toml_string(p.termination) + "\n";
+    for (const auto& s : p.sources) {
+      out += "\n[[provenance.source]]\n";
+      out += "name = " + toml_string(s.name) + "\n";
+      out += "source = " + toml_string(s.source) + "\n";
+      out += "sha256 = " + toml_string(s.sha256) + "\n";
+      out += fmt::format("rows = {}\n", s.rows);
+      out += fmt::format("rmse = {{ value = {}, unit = \"V\" }}\n", toml_float(s.rmse_v));
+    }
+  }
+  return out;
+}
 
 std::vector<std::string> check_params(const BatteryParams& p) {
   std::vector<std::string> problems;
@@ -191,13 +364,15 @@ BatteryFile parse_battery_file_in(const std::string& path, std::string_view text
   BatteryFile file;
   file.path = path;
   const toml::table& root = r.root();
-  r.check_keys(root, {"battery", "parameters", "topology", "overrides"}, "the battery file");
+  r.check_keys(root, {"battery", "parameters", "topology", "overrides", "provenance"}, "the battery file");
   if (const auto* meta = r.table(root, "battery")) {
     r.check_keys(*meta, {"name", "source", "kind"}, "[battery]");
     file.name = r.string(*meta, "name").value_or("");
     file.source = r.string(*meta, "source").value_or("");
     if (auto kind = r.string(*meta, "kind", false); kind && *kind != "cell" && *kind != "pack") {
       r.error(r.node(*meta, "kind"), fmt::format("kind must be \"cell\" or \"pack\", not \"{}\"", excerpt(*kind)));
+    } else if (kind) {
+      file.kind = *kind;
     }
   }
   const auto* params = root.get_as<toml::table>("parameters");
@@ -230,6 +405,7 @@ BatteryFile parse_battery_file_in(const std::string& path, std::string_view text
   if (const auto* overrides = r.table(root, "overrides", false)) {
     read_params(r, *overrides, false, file.params, "overrides");
   }
+  file.provenance = read_provenance(r, root);
   if (r.ok()) {
     for (const std::string& problem : check_params(file.params)) {
       const std::string key = problem.substr(0, problem.find_first_of(":."));

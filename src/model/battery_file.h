@@ -2,6 +2,7 @@
 // Battery parameter files (profiles/batteries/*.toml): a full parameter set, or
 // a cell file times a series/parallel topology, with optional overrides.
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -11,11 +12,37 @@
 
 namespace hilstand {
 
+// Where a fitted parameter set came from ([provenance], written by `hilstand
+// fit`; keys in src/model/README.md, "Provenance"). Read and checked, never
+// compared: the parameters are what every command uses.
+struct ProvenanceSource {
+  std::string name;
+  std::string source;  // a file path, or "run 4 pack 1 in results.db"
+  std::string sha256;  // 64 lowercase hex digits
+  std::int64_t rows = 0;
+  double rmse_v = 0;
+};
+
+struct Provenance {
+  std::string tool;              // "hilstand fit"
+  std::string hilstand_version;
+  std::string date_utc;          // "2025-01-31T12:00:00Z"
+  std::string start;             // the start parameter file
+  std::vector<std::string> free; // parameter keys, as in [parameters]
+  double rmse_v = 0;             // over every row of every source
+  std::string solver;            // e.g. "Ceres Solver 2.1.0, Levenberg-Marquardt"
+  std::int64_t iterations = 0;
+  std::string termination;       // "CONVERGENCE", "NO_CONVERGENCE", ...
+  std::vector<ProvenanceSource> sources;
+};
+
 struct BatteryFile {
   std::string path;
   std::string name;
   std::string source;  // where the numbers come from
+  std::string kind;    // "cell", "pack" or empty
   BatteryParams params;
+  std::optional<Provenance> provenance;
 };
 
 // Loads and checks a battery file. Every problem (syntax, missing or unknown key,
@@ -25,6 +52,11 @@ BatteryFile load_battery_file(const std::string& path);
 // The same from text in memory; `path` names it in messages and anchors a
 // topology's relative cell path.
 BatteryFile parse_battery_file(const std::string& path, std::string_view text);
+
+// The text of a battery file with the full parameter set (no topology), the
+// [battery] table and the provenance when there is one: what
+// parse_battery_file reads back to the same values, bit for bit.
+std::string format_battery_file(const BatteryFile& file);
 
 // A pack of `series` cells in series, each of `parallel` cells in parallel
 // (parallel may be fractional, to scale to a measured capacity). Charges and

@@ -11,5 +11,6 @@ extern const std::string_view kUplotCss;      // third_party/uplot/uPlot.min.css
 extern const std::string_view kUplotLicense;  // third_party/uplot/LICENSE
 extern const std::string_view kReportJs;      // src/report/report.js
 extern const std::string_view kReportCss;     // src/report/report.css
+extern const std::string_view kFitReportJs;   // src/report/fit_report.js
 
 }  // namespace hilstand::report::assets

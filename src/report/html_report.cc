@@ -6,6 +6,7 @@
 #include <string_view>
 
 #include "report/assets.h"
+#include "report/html_text.h"
 
 namespace hilstand::report {
 namespace {
@@ -185,7 +186,8 @@ json run_json(const RunData& r) {
           {"metrics", run_metrics_json(r)}};
 }
 
-// JSON inside <script> must not contain "</" (it would close the element early).
+}  // namespace
+
 std::string script_safe(std::string s) {
   std::string out;
   out.reserve(s.size());
@@ -213,8 +215,6 @@ std::string html_escape(std::string_view s) {
   }
   return out;
 }
-
-}  // namespace
 
 nlohmann::json metrics_json(const ReportData& data) {
   json runs = json::array();

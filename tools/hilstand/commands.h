@@ -25,5 +25,6 @@ void add_prognose(CLI::App& app, int& exit_code);
 void add_probe(CLI::App& app, int& exit_code);
 void add_run(CLI::App& app, int& exit_code);
 void add_reprocess(CLI::App& app, int& exit_code);
+void add_fit(CLI::App& app, int& exit_code);  // parameter identification (src/fit)
 
 }  // namespace hilstand::cli

@@ -1,0 +1,108 @@
+// build/bin/hilstand-fit-heldout: the held-out figures of src/fit/README.md.
+// Fits NASA's real 18650 cell on part of its playback discharge and predicts
+// the rest, and fits simulated discharges at one load and predicts others.
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <string>
+
+#include "data/recording.h"
+#include "fit/fit.h"
+#include "fit/held_out.h"
+#include "model/battery_file.h"
+
+namespace {
+
+using namespace hilstand;
+
+void print_case(const fit::HeldOutCase& c, double seconds) {
+  fmt::print("  {}\n    fit RMSE {:.1f} mV on {} rows; held-out RMSE {:.1f} mV on {} rows ({} iterations, {}, {:.1f} s)\n",
+             c.how, 1e3 * c.fit_rmse_v, c.fitted_rows, 1e3 * c.held_out_rmse_v, c.held_out_rows,
+             c.result.solver.iterations, c.result.solver.termination, seconds);
+}
+
+template <typename F>
+fit::HeldOutCase timed(F&& f) {
+  const auto t0 = std::chrono::steady_clock::now();
+  fit::HeldOutCase c = f();
+  print_case(c, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return c;
+}
+
+std::string free_names(const std::vector<fit::Param>& free) {
+  if (free.size() == fit::kParamCount) return "all";
+  std::string s;
+  for (auto p : free) s += (s.empty() ? "" : ",") + std::string(fit::param_name(p));
+  return s.empty() ? "(none: initial SOC only)" : s;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"hilstand-fit-heldout: held-out RMSE of hilstand fit on the NASA cell and on simulated discharges"};
+  std::string root = HILSTAND_SOURCE_DIR;
+  std::string free = "all";
+  bool skip_simulated = false;
+  app.add_option("--source-dir", root, "The hilstand source tree (default: the one this was built from)");
+  app.add_option("--free", free, "Parameters to fit (default all)");
+  app.add_flag("--real-only", skip_simulated, "Only the NASA cell");
+  CLI11_PARSE(app, argc, argv);
+
+  const std::string cell_path = root + "/profiles/batteries/nasa-18650-cell.toml";
+  const std::string data_path = root + "/profiles/measurements/nasa-playback/PlaybackScn2Constant.txt";
+  const BatteryParams start = load_battery_file(cell_path).params;
+  data::Recording rec = data::read_recording(data_path);
+  fit::DataSet real;
+  real.name = "PlaybackScn2Constant";
+  real.source = data_path;
+  real.time_s = rec.time_s;
+  real.current_a = data::current_or_from_power(rec);
+  real.voltage_v = rec.voltage_v;  // initial SOC unknown: fitted
+
+  fit::FitOptions options;
+  options.free = fit::parse_free_list(free);
+  fit::FitOptions soc_only;
+  soc_only.free = {};
+
+  fmt::print("NASA 18650 cell, {} ({} rows at 1 Hz, 8 W constant power), start {}\n", data_path, real.time_s.size(),
+             cell_path);
+  fmt::print("free: {}; initial SOC fitted\n", free_names(options.free));
+  fmt::print("baseline, the start's parameters (initial SOC fitted on the same rows):\n");
+  timed([&] { return fit::hold_out_tail(real, start, soc_only, 0.6); });
+  timed([&] { return fit::hold_out_alternate_blocks(real, start, soc_only, 10); });
+  fmt::print("fitted:\n");
+  timed([&] { return fit::hold_out_tail(real, start, options, 0.6); });
+  timed([&] { return fit::hold_out_alternate_blocks(real, start, options, 10); });
+  timed([&] { return fit::hold_out_alternate_blocks(real, start, options, 4); });
+  if (skip_simulated) return 0;
+
+  // A "true" cell unlike the file in most parameters; the fit starts from the file.
+  BatteryParams truth = start;
+  truth.q_max_c *= 0.97;
+  truth.C_b1_f *= 1.02;
+  truth.C_b3_f *= 1.15;
+  truth.R_s_ohm *= 1.3;
+  truth.C_s_f *= 0.8;
+  truth.R_cp0_ohm *= 0.8;
+  truth.R_cp1_ohm *= 1.2;
+  truth.C_cp0_f *= 1.4;
+  const double noise_v = 0.005, noise_a = 0.005;
+  auto constant = [](double a) { return [a](double) { return a; }; };
+  auto pulses = [](double t) { return std::fmod(t, 90.0) < 30.0 ? 3.0 : 0.5; };
+  const fit::DataSet c1 = fit::simulated_discharge("constant 1 A", truth, constant(1.0), 1.0, 3.2, 20000, 1.0, noise_v, noise_a, 1);
+  const fit::DataSet c2 = fit::simulated_discharge("constant 2 A", truth, constant(2.0), 1.0, 3.2, 20000, 1.0, noise_v, noise_a, 2);
+  const fit::DataSet p3 = fit::simulated_discharge("pulses 3 A / 0.5 A", truth, pulses, 1.0, 3.2, 20000, 1.0, noise_v, noise_a, 3);
+  fmt::print("\nsimulated 18650 cell (the file's parameters changed by 2..40 %; noise {} mV, {} mA), 1 Hz to 3.2 V, "
+             "start {}:\n",
+             1e3 * noise_v, 1e3 * noise_a, cell_path);
+  fmt::print("baseline, the start's parameters:\n");
+  timed([&] { return fit::hold_out_sets({p3}, {c1, c2}, start, soc_only); });
+  fmt::print("fitted:\n");
+  timed([&] { return fit::hold_out_sets({p3}, {c1, c2}, start, options); });
+  timed([&] { return fit::hold_out_sets({c2}, {c1, p3}, start, options); });
+  timed([&] { return fit::hold_out_sets({c1, p3}, {c2}, start, options); });
+  return 0;
+}
