@@ -34,6 +34,6 @@ hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilst
                     SLOW PaperCampaign.*)
 add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
 # SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges.
-hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common
-                    SLOW Generalization.*)
-add_dependencies(fit_tests hilstand)  # cli_fit_test runs build/bin/hilstand fit
+hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store
+                    SLOW Generalization.* FitCli.RecoversEachPacksQmaxAndRsFromAStoredRun)
+add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin/hilstand fit and hilstand run
