@@ -60,10 +60,10 @@ constexpr std::array<T FitParams<T>::*, kParamCount> kFitFields = {
     &FitParams<T>::R_cp0_ohm, &FitParams<T>::R_cp1_ohm, &FitParams<T>::R_cp2, &FitParams<T>::C_cp0_f,
     &FitParams<T>::C_cp1_f,   &FitParams<T>::C_cp2,   &FitParams<T>::R_self_ohm};
 
-double value_of(double x) { return x; }
+bool is_finite(double x) { return std::isfinite(x); }
 template <int N>
-double value_of(const ceres::Jet<double, N>& x) {
-  return x.a;
+bool is_finite(const ceres::Jet<double, N>& x) {
+  return std::isfinite(x.a) && x.v.array().isFinite().all();  // the value and every derivative
 }
 
 // The optimiser works on x_k = p_k / scale_k, each of order one at the start,
@@ -115,7 +115,7 @@ class SimulationResidual {
       }
       const T v = equations::voltage_v(p, s);
       // A trial step that takes the model somewhere unphysical: reject it.
-      if (!std::isfinite(value_of(v))) return false;
+      if (!is_finite(v)) return false;
       residuals[k] = set_.is_held_out(k) ? T(0.0) : v - set_.voltage_v[k];
     }
     return true;
@@ -133,10 +133,14 @@ class SimulationResidual {
 class ConstraintPenalty {
  public:
   static constexpr int kGrid = 11;  // SOC 0, 0.1, ..., 1
-  static constexpr int kResiduals = 4 * kGrid + 1;
+  static constexpr int kResiduals = 5 * kGrid + 2;
 
-  ConstraintPenalty(const BatteryParams& start, const std::array<double, kParamCount>& scales, double weight)
-      : scales_(scales), weight_(weight) {
+  // max_dt_s: the longest time step of the data. A time constant shorter than
+  // that makes the forward-Euler step overshoot and oscillate (1 - dt/tau < 0),
+  // so both are kept at or above it.
+  ConstraintPenalty(const BatteryParams& start, const std::array<double, kParamCount>& scales, double weight,
+                    double max_dt_s)
+      : scales_(scales), weight_(weight), max_dt_s_(max_dt_s) {
     const BatteryModel m(start);
     for (int j = 0; j < kGrid; ++j) {
       const double soc = j / double(kGrid - 1);
@@ -167,8 +171,10 @@ class ConstraintPenalty {
       r[i++] = below(equations::C_cp(p, s), C_cp_ref_f_);
       r[i++] = below(equations::R_cp(p, s), R_cp_ref_ohm_);
       const T gap = p.R_s_ohm * p.C_s_f - equations::R_cp(p, s) * equations::C_cp(p, s);
-      r[i++] = below(tau_s_first_[j] ? gap : -gap, tau_ref_s_) ;
+      r[i++] = below(tau_s_first_[j] ? gap : -gap, tau_ref_s_);
+      r[i++] = below(equations::R_cp(p, s) * equations::C_cp(p, s) - max_dt_s_, max_dt_s_);
     }
+    r[i++] = below(p.R_s_ohm * p.C_s_f - max_dt_s_, max_dt_s_);
     r[i++] = below(p.q_max_c - p.C_max_c, scales_[index(Param::kQMax)]);
     return true;
   }
@@ -176,6 +182,7 @@ class ConstraintPenalty {
  private:
   std::array<double, kParamCount> scales_;
   double weight_;
+  double max_dt_s_;
   std::array<bool, kGrid> tau_s_first_{};
   double tau_ref_s_ = 0, C_b_ref_f_ = 0, C_cp_ref_f_ = 0, R_cp_ref_ohm_ = 0;
 };
@@ -334,6 +341,10 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     for (std::size_t k = 0; k < sets[d].time_s.size(); ++k) rows += sets[d].is_held_out(k) ? 0 : 1;
   }
   if (rows == 0) throw InputError("every row of every data set is held out: the fit has nothing to fit");
+  double max_dt_s = 0;
+  for (const auto& d : sets) {
+    for (std::size_t k = 1; k < d.time_s.size(); ++k) max_dt_s = std::max(max_dt_s, d.time_s[k] - d.time_s[k - 1]);
+  }
   auto is_free = [&](Param p) { return std::find(options.free.begin(), options.free.end(), p) != options.free.end(); };
 
   ceres::Problem::Options problem_options;
@@ -362,7 +373,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     // Strong enough that a 1 % violation outweighs a 10 mV misfit on every row.
     const double weight = 1.0 * std::sqrt(double(rows));
     auto* cost = new ceres::DynamicAutoDiffCostFunction<ConstraintPenalty, kStride>(
-        new ConstraintPenalty(start, scales, weight));
+        new ConstraintPenalty(start, scales, weight, max_dt_s));
     std::vector<double*> blocks;
     for (std::size_t k = 0; k < kParamCount; ++k) {
       cost->AddParameterBlock(1);

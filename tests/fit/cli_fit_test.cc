@@ -12,6 +12,7 @@
 
 #include "../report/real_campaign.h"
 #include "../store/temp_dir.h"
+#include "common/error.h"
 #include "data/recording.h"
 #include "fit/fit.h"
 #include "model/battery_file.h"

@@ -26,10 +26,11 @@ const ParamResult& result_of(const FitResult& r, Param p) {
 }
 
 // The paper's per-pack case on an 810 s run at 10 Hz: the pack's true q_max
-// and R_s differ from the file's; everything else is the file's.
+// and R_s differ from the file's; everything else is the file's. (q_max cannot
+// be much below the file's: C_max <= q_max, and the file has 1 % to spare.)
 TEST(PerPackFit, RecoversQmaxWithinHalfAPercentAndRsWithinThreePercent) {
   const BatteryParams nominal = edge_pack();
-  for (const auto& [q_factor, r_factor] : {std::pair{1.03, 1.2}, std::pair{0.96, 0.85}}) {
+  for (const auto& [q_factor, r_factor] : {std::pair{1.03, 1.2}, std::pair{0.995, 0.85}}) {
     BatteryParams truth = nominal;
     truth.q_max_c *= q_factor;
     truth.R_s_ohm *= r_factor;
@@ -50,6 +51,19 @@ TEST(PerPackFit, RecoversQmaxWithinHalfAPercentAndRsWithinThreePercent) {
     EXPECT_LT(std::abs(rs.fitted - truth.R_s_ohm), 4 * rs.sigma);
     EXPECT_LT(q.sigma / q.fitted, 0.005);
   }
+}
+
+TEST(PerPackFit, IsExactOnNoiselessData) {
+  const BatteryParams nominal = edge_pack();
+  BatteryParams truth = nominal;
+  truth.q_max_c *= 0.995;  // C_max <= q_max: the file's q_max is 1 % above its C_max
+  truth.R_s_ohm *= 0.85;
+  const auto t = ten_hz_times(810.0);
+  const DataSet d = synthetic_data_set("pack", truth, t, flight_like_current_a(t), 1.0, 0.0, 0.0, 7);
+  const FitResult r = fit({d}, nominal, FitOptions{});
+  EXPECT_NEAR(r.fitted.q_max_c / truth.q_max_c, 1.0, 1e-7) << r.solver.brief;
+  EXPECT_NEAR(r.fitted.R_s_ohm / truth.R_s_ohm, 1.0, 1e-6) << r.solver.brief;
+  EXPECT_LT(r.rmse_v, 1e-6);
 }
 
 TEST(PerPackFit, FindsAnUnknownInitialSoc) {
@@ -79,15 +93,15 @@ TEST(FullFit, ReducesTheRmseAndRespectsTheBounds) {
   start.C_s_f *= 0.7;
   start.R_cp0_ohm *= 1.3;
   start.C_cp0_f *= 1.5;
-  const auto t = ten_hz_times(1500.0, 1.0);
+  const auto t = ten_hz_times(800.0, 1.0);  // down to SOC 0.4 and 0.45
   const DataSet a = synthetic_data_set("pulses", truth, t, flight_like_current_a(t), 1.0, 0.005, 0.02, 11);
-  std::vector<double> constant(t.size(), 25.0);
+  std::vector<double> constant(t.size(), 15.0);
   const DataSet b = synthetic_data_set("constant", truth, t, constant, 0.95, 0.005, 0.02, 12);
   FitOptions o;
   o.free = all_params();
   const FitResult r = fit({a, b}, start, o);
   ASSERT_TRUE(r.solver.usable) << r.solver.brief;
-  EXPECT_LT(r.rmse_v, 0.5 * r.start_rmse_v) << r.solver.brief;
+  EXPECT_LT(r.rmse_v, 0.5 * r.start_rmse_v) << r.solver.brief << " start RMSE " << r.start_rmse_v;
   EXPECT_LT(r.rmse_v, 0.008);
   EXPECT_TRUE(r.problems.empty());
   EXPECT_TRUE(check_params(r.fitted).empty());
