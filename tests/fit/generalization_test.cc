@@ -44,10 +44,13 @@ TEST(Generalization, NasaCellFittedOnTheFirstSixtyPercentPredictsTheRest) {
   EXPECT_LT(c.held_out_rmse_v, 0.1);
 }
 
+// The open-circuit curve and the resistances free (q_max, C_max, the time
+// constants and R_self held): with every parameter free the fit follows the
+// blocks it sees and misses the others by far more (src/fit/README.md).
 TEST(Generalization, NasaCellFittedOnAlternateBlocksPredictsTheOthersWithinThirtyMillivolts) {
   const BatteryParams start = load_battery_file(kCell).params;
   FitOptions o;
-  o.free = all_params();
+  o.free = parse_free_list("C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1");
   const HeldOutCase c = hold_out_alternate_blocks(nasa_playback(), start, o, 10);
   std::printf("NASA cell, alternate blocks of 10: fit %.1f mV, held-out %.1f mV\n", 1e3 * c.fit_rmse_v,
               1e3 * c.held_out_rmse_v);

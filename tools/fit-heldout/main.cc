@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <string>
@@ -44,10 +45,14 @@ std::string free_names(const std::vector<fit::Param>& free) {
 int main(int argc, char** argv) {
   CLI::App app{"hilstand-fit-heldout: held-out RMSE of hilstand fit on the NASA cell and on simulated discharges"};
   std::string root = HILSTAND_SOURCE_DIR;
-  std::string free = "all";
+  // The chemistry case (every parameter), and the open-circuit curve with the
+  // resistances (q_max, C_max, the time constants and R_self held), which
+  // generalizes better on this file (src/fit/README.md).
+  std::vector<std::string> free_sets = {"all", "C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1"};
   bool skip_simulated = false;
   app.add_option("--source-dir", root, "The hilstand source tree (default: the one this was built from)");
-  app.add_option("--free", free, "Parameters to fit (default all)");
+  app.add_option("--free", free_sets, "Parameter sets to fit, each all or a comma-separated list (default: all, and "
+                                      "C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1)");
   app.add_flag("--real-only", skip_simulated, "Only the NASA cell");
   CLI11_PARSE(app, argc, argv);
 
@@ -62,21 +67,31 @@ int main(int argc, char** argv) {
   real.current_a = data::current_or_from_power(rec);
   real.voltage_v = rec.voltage_v;  // initial SOC unknown: fitted
 
-  fit::FitOptions options;
-  options.free = fit::parse_free_list(free);
   fit::FitOptions soc_only;
   soc_only.free = {};
-
-  fmt::print("NASA 18650 cell, {} ({} rows at 1 Hz, 8 W constant power), start {}\n", data_path, real.time_s.size(),
-             cell_path);
-  fmt::print("free: {}; initial SOC fitted\n", free_names(options.free));
+  fmt::print("NASA 18650 cell, {} ({} rows at 1 Hz, 8 W constant power), start {}; initial SOC fitted\n", data_path,
+             real.time_s.size(), cell_path);
+  {
+    fit::DataSet whole = real;
+    whole.initial_soc = 1.0;
+    const auto v = fit::simulate_voltage(start, whole.time_s, whole.current_a, fit::initial_state(start, whole));
+    double worst = 0;
+    for (std::size_t k = 0; k < v.size(); ++k) worst = std::max(worst, std::abs(v[k] - whole.voltage_v[k]));
+    fmt::print("the start from SOC 1 over the whole file: RMSE {:.1f} mV, worst {:.0f} mV\n",
+               1e3 * fit::rmse_v(v, whole.voltage_v), 1e3 * worst);
+  }
   fmt::print("baseline, the start's parameters (initial SOC fitted on the same rows):\n");
   timed([&] { return fit::hold_out_tail(real, start, soc_only, 0.6); });
   timed([&] { return fit::hold_out_alternate_blocks(real, start, soc_only, 10); });
-  fmt::print("fitted:\n");
-  timed([&] { return fit::hold_out_tail(real, start, options, 0.6); });
-  timed([&] { return fit::hold_out_alternate_blocks(real, start, options, 10); });
-  timed([&] { return fit::hold_out_alternate_blocks(real, start, options, 4); });
+  timed([&] { return fit::hold_out_alternate_blocks(real, start, soc_only, 4); });
+  for (const auto& free : free_sets) {
+    fit::FitOptions options;
+    options.free = fit::parse_free_list(free);
+    fmt::print("fitted, free {}:\n", free_names(options.free));
+    timed([&] { return fit::hold_out_tail(real, start, options, 0.6); });
+    timed([&] { return fit::hold_out_alternate_blocks(real, start, options, 10); });
+    timed([&] { return fit::hold_out_alternate_blocks(real, start, options, 4); });
+  }
   if (skip_simulated) return 0;
 
   // A "true" cell unlike the file in most parameters; the fit starts from the file.
@@ -100,9 +115,13 @@ int main(int argc, char** argv) {
              1e3 * noise_v, 1e3 * noise_a, cell_path);
   fmt::print("baseline, the start's parameters:\n");
   timed([&] { return fit::hold_out_sets({p3}, {c1, c2}, start, soc_only); });
-  fmt::print("fitted:\n");
-  timed([&] { return fit::hold_out_sets({p3}, {c1, c2}, start, options); });
-  timed([&] { return fit::hold_out_sets({c2}, {c1, p3}, start, options); });
-  timed([&] { return fit::hold_out_sets({c1, p3}, {c2}, start, options); });
+  for (const auto& free : free_sets) {
+    fit::FitOptions options;
+    options.free = fit::parse_free_list(free);
+    fmt::print("fitted, free {}:\n", free_names(options.free));
+    timed([&] { return fit::hold_out_sets({p3}, {c1, c2}, start, options); });
+    timed([&] { return fit::hold_out_sets({c2}, {c1, p3}, start, options); });
+    timed([&] { return fit::hold_out_sets({c1, p3}, {c2}, start, options); });
+  }
   return 0;
 }
