@@ -111,8 +111,10 @@ TEST_F(FitCli, FitsRecordedFilesAndWritesABatteryFileWithItsProvenance) {
   EXPECT_THAT(html, HasSubstr("\"residual_v\""));
   EXPECT_THAT(html, HasSubstr("first"));
   EXPECT_THAT(html, HasSubstr("second"));
-  EXPECT_EQ(html.find("http://"), std::string::npos);
-  EXPECT_EQ(html.find("https://"), std::string::npos);
+  // Nothing is fetched: no external script, style or image (the page's policy forbids it too).
+  EXPECT_EQ(html.find("<script src"), std::string::npos);
+  EXPECT_EQ(html.find("<link"), std::string::npos);
+  EXPECT_THAT(html, HasSubstr("default-src 'none'"));
 }
 
 TEST_F(FitCli, RefusesToOverwriteWithoutForce) {

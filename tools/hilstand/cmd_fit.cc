@@ -217,6 +217,7 @@ int run_fit(const FitArgs& a) {
   BatteryFile out;
   out.name = start.name.empty() ? "fitted" : start.name + " (fitted)";
   out.kind = start.kind;
+  out.params = r.fitted;
   Provenance p;
   p.tool = "hilstand fit";
   p.hilstand_version = kVersion;
