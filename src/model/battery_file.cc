@@ -149,7 +149,7 @@ std::optional<Provenance> read_provenance(TomlReader& r, const toml::table& root
       r.error(&(*list)[k], "each [[provenance.source]] must be a table");
       continue;
     }
-    r.check_keys(*s, {"name", "source", "sha256", "rows", "rmse"}, "[[provenance.source]]");
+    r.check_keys(*s, {"name", "source", "sha256", "rows", "rmse", "initial_soc"}, "[[provenance.source]]");
     ProvenanceSource src;
     src.name = r.string(*s, "name").value_or("");
     src.source = r.string(*s, "source").value_or("");
@@ -165,6 +165,10 @@ std::optional<Provenance> read_provenance(TomlReader& r, const toml::table& root
     if (auto rmse = r.quantity(*s, "rmse", Dimension::kVoltage)) {
       if (!(*rmse >= 0)) r.error(r.node(*s, "rmse"), "rmse must not be negative");
       src.rmse_v = *rmse;
+    }
+    if (auto soc = r.number(*s, "initial_soc", false)) {
+      if (!(*soc >= 0 && *soc <= 1)) r.error(r.node(*s, "initial_soc"), "initial_soc must be within 0..1");
+      src.initial_soc = *soc;
     }
     p.sources.push_back(std::move(src));
   }
@@ -248,6 +252,7 @@ std::string format_battery_file(const BatteryFile& file) {
       out += "sha256 = " + toml_string(s.sha256) + "\n";
       out += fmt::format("rows = {}\n", s.rows);
       out += fmt::format("rmse = {{ value = {}, unit = \"V\" }}\n", toml_float(s.rmse_v));
+      if (s.initial_soc) out += fmt::format("initial_soc = {}\n", toml_float(*s.initial_soc));
     }
   }
   return out;

@@ -21,6 +21,7 @@ struct ProvenanceSource {
   std::string sha256;  // 64 lowercase hex digits
   std::int64_t rows = 0;
   double rmse_v = 0;
+  std::optional<double> initial_soc;  // the source's initial SOC, given or fitted
 };
 
 struct Provenance {

@@ -89,6 +89,7 @@ TEST_F(FitCli, FitsRecordedFilesAndWritesABatteryFileWithItsProvenance) {
   EXPECT_EQ(p.sources[0].source, a);
   EXPECT_GT(p.iterations, 0);
   EXPECT_EQ(p.date_utc.size(), 20u);
+  EXPECT_EQ(p.sources[0].initial_soc, 1.0);
 
   // The file reproduces the RMSE it states.
   double sum = 0;
@@ -169,7 +170,7 @@ TEST_F(FitCli, BatteryFileRejectsABadProvenance) {
   p.free = {"q_max"};
   p.solver = "s";
   p.termination = "CONVERGENCE";
-  p.sources.push_back({"a", "a.csv", std::string(64, 'a'), 10, 0.01});
+  p.sources.push_back({"a", "a.csv", std::string(64, 'a'), 10, 0.01, std::nullopt});
   f.provenance = p;
   const std::string good = format_battery_file(f);
   const BatteryFile back = parse_battery_file("good.toml", good);
@@ -191,6 +192,7 @@ TEST_F(FitCli, BatteryFileRejectsABadProvenance) {
   EXPECT_THAT(bad("free = [\"q_max\"]", "free = [\"q_maxx\"]"), HasSubstr("free[0]"));
   EXPECT_THAT(bad("termination", "terminator"), HasSubstr("terminator"));
   EXPECT_THAT(bad("rows = 10", "rows = 0"), HasSubstr("rows"));
+  EXPECT_THAT(bad("rows = 10", "rows = 10\ninitial_soc = 1.5"), HasSubstr("initial_soc"));
 }
 
 // The paper's per-pack case on the simulated rig: a run stored by `hilstand

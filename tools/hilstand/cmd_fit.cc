@@ -231,7 +231,7 @@ int run_fit(const FitArgs& a) {
   std::string sources;
   for (std::size_t d = 0; d < sets.size(); ++d) {
     p.sources.push_back({sets[d].name, sets[d].source, sets[d].sha256, static_cast<std::int64_t>(sets[d].time_s.size()),
-                         r.sets[d].rmse_v});
+                         r.sets[d].rmse_v, r.sets[d].initial_soc});
     sources += (d ? ", " : "") + sets[d].source;
   }
   out.source = fmt::format("hilstand fit of {} from {}", a.free, sources);
