@@ -597,8 +597,10 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
       why.push_back(fmt::format("1-sigma is {:.0f} % of its value (limit {:.0f} %)",
                                 100 * r.sigma / std::abs(r.fitted), 100 * options.max_relative_sigma));
     }
-    for (std::size_t j = 0; j < m; ++j) {
-      if (j == i || !std::isfinite(cov(long(i), long(j)))) continue;
+    // A pseudo-inverse's correlations along a null space say nothing: only
+    // those among the parameters the data do determine are reported.
+    for (std::size_t j = 0; j < m && !in_null_space[i]; ++j) {
+      if (j == i || in_null_space[j] || !std::isfinite(cov(long(i), long(j)))) continue;
       const double denom = std::sqrt(cov(long(i), long(i)) * cov(long(j), long(j)));
       if (!(denom > 0)) continue;
       const double corr = cov(long(i), long(j)) / denom;

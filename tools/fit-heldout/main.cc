@@ -19,7 +19,15 @@ namespace {
 
 using namespace hilstand;
 
+bool g_verbose = false;
+
 void print_case(const fit::HeldOutCase& c, double seconds) {
+  if (g_verbose) {
+    for (const auto& p : c.result.params) {
+      fmt::print("    {:<7} {:>12.6g} -> {:>12.6g} +- {:<10.3g} {}\n", fit::param_name(p.param), p.start, p.fitted,
+                 p.sigma, p.identifiable ? "" : p.why);
+    }
+  }
   fmt::print("  {}\n    fit RMSE {:.1f} mV on {} rows; held-out RMSE {:.1f} mV on {} rows ({} iterations, {}, {:.1f} s)\n",
              c.how, 1e3 * c.fit_rmse_v, c.fitted_rows, 1e3 * c.held_out_rmse_v, c.held_out_rows,
              c.result.solver.iterations, c.result.solver.termination, seconds);
@@ -54,6 +62,7 @@ int main(int argc, char** argv) {
   app.add_option("--free", free_sets, "Parameter sets to fit, each all or a comma-separated list (default: all, and "
                                       "C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1)");
   app.add_flag("--real-only", skip_simulated, "Only the NASA cell");
+  app.add_flag("--verbose", g_verbose, "Print each case's fitted parameters");
   CLI11_PARSE(app, argc, argv);
 
   const std::string cell_path = root + "/profiles/batteries/nasa-18650-cell.toml";
