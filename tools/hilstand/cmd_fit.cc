@@ -27,7 +27,7 @@ namespace hilstand::cli {
 namespace {
 
 struct FitArgs {
-  std::optional<std::int64_t> run;
+  std::vector<std::int64_t> runs;  // fitted together (e.g. the two characterization runs)
   std::string db = "results.db";
   int pack = 1;
   std::vector<std::string> data;
@@ -72,8 +72,7 @@ fit::DataSet from_file(const std::string& path, const FitArgs& a) {
   return s;
 }
 
-fit::DataSet from_run(const FitArgs& a) {
-  const std::int64_t id = *a.run;
+fit::DataSet from_run(const FitArgs& a, std::int64_t id) {
   store::ResultsReader reader(a.db);
   const store::RunRecord run = reader.run(id);  // InputError naming the database when there is none
   const std::string where = fmt::format("run {} in {}", id, a.db);
@@ -165,9 +164,9 @@ report::FitReportData report_data(const fit::FitResult& r, const std::vector<fit
 }
 
 int run_fit(const FitArgs& a) {
-  if (a.run.has_value() == !a.data.empty()) {
-    throw InputError("name the data to fit: a stored run (--run ID [--db FILE] [--pack N]) or recorded files "
-                     "(--data FILE...), not both and not neither");
+  if (a.runs.empty() == a.data.empty()) {
+    throw InputError("name the data to fit: stored runs (--run ID [--run ID...] [--db FILE] [--pack N]) or recorded "
+                     "files (--data FILE...), not both and not neither");
   }
   if (a.initial_soc && !(*a.initial_soc >= 0 && *a.initial_soc <= 1)) {
     throw InputError(fmt::format("--initial-soc {}: must be within 0..1", *a.initial_soc));
@@ -182,9 +181,9 @@ int run_fit(const FitArgs& a) {
   const BatteryFile start = load_battery_file(a.battery);
 
   std::vector<fit::DataSet> sets;
-  if (a.run) {
+  if (!a.runs.empty()) {
     try {
-      sets.push_back(from_run(a));
+      for (std::int64_t id : a.runs) sets.push_back(from_run(a, id));
     } catch (const store::StoreError& e) {
       throw InputError(a.db, 0, e.what());
     }
@@ -261,7 +260,9 @@ void add_fit(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<FitArgs>();
   CLI::App* cmd = app.add_subcommand(
       "fit", "Identify battery parameters from a stored run or recorded files (Ceres); write a battery file");
-  cmd->add_option("--run", a->run, "A stored run's id (see hilstand runs): pack N's voltage and the battery current");
+  cmd->add_option("--run", a->runs,
+                  "A stored run's id (see hilstand runs): pack N's voltage and the battery current; repeat it to fit "
+                  "several runs at once (e.g. --run 1 --run 2)");
   cmd->add_option("--db", a->db, "Results database of --run (default results.db)");
   cmd->add_option("--pack", a->pack, "Which pack of --run, 1-based (default 1)");
   cmd->add_option("--data", a->data,
