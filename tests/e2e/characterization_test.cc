@@ -38,16 +38,27 @@ std::string run_tool(const TempDir& dir, const std::vector<std::string>& args, c
 // The lab flight (experiments/lab-flight.toml) with its packs replaced by `packs`
 // ([[battery.pack]] tables), and the campaign over it, written into `dir`.
 std::string lab_flight_campaign(const TempDir& dir, const std::string& tag, const std::string& packs) {
+  // The experiment's "../" paths made absolute (it is written elsewhere).
+  std::string root = "\"";
+  root.append(HILSTAND_SOURCE_DIR).append("/");
   std::string e = read_text(source("experiments/lab-flight.toml"));
-  e = std::regex_replace(e, std::regex("\"\\.\\./"), "\"" + source("") + "/");
+  e = std::regex_replace(e, std::regex("\"\\.\\./"), root);
   const auto first = e.find("[[battery.pack]]");
   const auto end = e.find("[profile]");
-  e.replace(first, end - first, packs + "\n");
+  std::string pack_tables = packs;
+  pack_tables.append("\n");
+  e.replace(first, end - first, pack_tables);
+  std::string experiment_name = tag;
+  experiment_name.append("-flight.toml");
+  dir.write(experiment_name, e);
   std::string c = read_text(source("experiments/lab-flight-campaign.toml"));
-  dir.write(tag + "-flight.toml", e);
-  c.replace(c.find("base = \"lab-flight.toml\""), std::string("base = \"lab-flight.toml\"").size(),
-            "base = \"" + tag + "-flight.toml\"");
-  return dir.write(tag + "-campaign.toml", c);
+  const std::string base = "base = \"lab-flight.toml\"";
+  std::string our_base = "base = \"";
+  our_base.append(experiment_name).append("\"");
+  c.replace(c.find(base), base.size(), our_base);
+  std::string campaign_name = tag;
+  campaign_name.append("-campaign.toml");
+  return dir.write(campaign_name, c);
 }
 
 TEST(Characterization, TheFitFindsEachPackAndTheFlightsEndAsWithTheTrueValues) {
@@ -68,23 +79,23 @@ TEST(Characterization, TheFitFindsEachPackAndTheFlightsEndAsWithTheTrueValues) {
   std::string fitted_packs, true_packs;
   for (int pack = 1; pack <= 2; ++pack) {
     SCOPED_TRACE(pack);
-    const std::string out = dir.file("B" + std::to_string(pack) + ".toml");
+    const std::string n = std::to_string(pack);
+    const std::string out = dir.file(fmt::format("B{}.toml", n));
     run_tool(dir,
              {"fit", "--run", std::to_string(stored[0].id), "--run", std::to_string(stored[1].id), "--pack",
               std::to_string(pack), "--db", db, "--battery", nominal, "-o", out, "--quiet"},
-             "fit" + std::to_string(pack) + ".log");
+             fmt::format("fit{}.log", n));
     const BatteryFile f = load_battery_file(out);
     const double q_true = start.q_max_c * (1 + kTrue[pack - 1].q_max_deviation);
     const double r_true = start.R_s_ohm * (1 + kTrue[pack - 1].R_s_deviation);
     EXPECT_NEAR(f.params.q_max_c, q_true, 0.005 * q_true);
     EXPECT_NEAR(f.params.R_s_ohm, r_true, 0.03 * r_true);
-    RecordProperty("pack" + std::to_string(pack) + "_q_max_error",
-                   std::to_string((f.params.q_max_c - q_true) / q_true));
-    RecordProperty("pack" + std::to_string(pack) + "_R_s_error", std::to_string((f.params.R_s_ohm - r_true) / r_true));
+    RecordProperty(fmt::format("pack{}_q_max_error", n), fmt::format("{:.3g}", (f.params.q_max_c - q_true) / q_true));
+    RecordProperty(fmt::format("pack{}_R_s_error", n), fmt::format("{:.3g}", (f.params.R_s_ohm - r_true) / r_true));
     // Everything else is the start's: the per-pack case frees q_max and R_s only.
     EXPECT_EQ(f.params.C_max_c, start.C_max_c);
     EXPECT_EQ(f.params.C_s_f, start.C_s_f);
-    fitted_packs += "[[battery.pack]]\nfile = \"" + out + "\"\n";
+    fitted_packs += fmt::format("[[battery.pack]]\nfile = \"{}\"\n", out);
     true_packs += fmt::format("[[battery.pack]]\nfile = \"{}\"\nq_max = {{ value = {:.6f}, unit = \"C\" }}\n"
                               "R_s = {{ value = {:.8f}, unit = \"ohm\" }}\n",
                               nominal, q_true, r_true);
