@@ -5,6 +5,7 @@
 
 #include "report/assets.h"
 #include "report/html_text.h"
+#include "report/report_data.h"
 
 namespace hilstand::report {
 namespace {
@@ -16,9 +17,14 @@ json number_or_null(double v, double step) {
   return std::round(v / step) * step;
 }
 
-json series(const std::vector<double>& v, double step) {
+// The points the page draws: every one up to kMaxPoints, else the run
+// report's min/max decimation over all three series, so no peak of the
+// voltage or the residual is lost.
+constexpr std::size_t kMaxPoints = 4000;
+
+json series(const std::vector<double>& v, const std::vector<std::size_t>& at, double step) {
   json a = json::array();
-  for (double x : v) a.push_back(number_or_null(x, step));
+  for (std::size_t k : at) a.push_back(number_or_null(v[k], step));
   return a;
 }
 
@@ -29,14 +35,16 @@ void write_fit_report(const FitReportData& data, std::ostream& out) {
   for (const auto& s : data.sets) {
     std::vector<double> residual(s.time_s.size());
     for (std::size_t k = 0; k < residual.size(); ++k) residual[k] = s.modelled_v[k] - s.measured_v[k];
+    const std::vector<std::size_t> at = decimation_indices({&s.measured_v, &s.modelled_v, &residual}, kMaxPoints);
     sets.push_back({{"name", s.name},
                     {"source", s.source},
                     {"sha256", s.sha256},
                     {"rmse_v", s.rmse_v},
-                    {"t", series(s.time_s, 1e-3)},
-                    {"measured_v", series(s.measured_v, 1e-5)},
-                    {"modelled_v", series(s.modelled_v, 1e-5)},
-                    {"residual_v", series(residual, 1e-5)}});
+                    {"rows", s.time_s.size()},
+                    {"t", series(s.time_s, at, 1e-3)},
+                    {"measured_v", series(s.measured_v, at, 1e-5)},
+                    {"modelled_v", series(s.modelled_v, at, 1e-5)},
+                    {"residual_v", series(residual, at, 1e-5)}});
   }
   json params = json::array();
   for (const auto& p : data.params) {

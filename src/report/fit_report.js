@@ -35,10 +35,28 @@
   root.appendChild(table);
 
   const width = () => Math.max(480, Math.min(1230, root.clientWidth - 20));
+  // ?selftest: each figure says how many points it drew and how many pixels
+  // of its plot area are not background (the browser test reads them).
+  const selftest = /[?&]selftest\b/.test(location.search);
+  const counted = {
+    draw: [(u) => {
+      let points = 0;
+      for (let s = 1; s < u.data.length; s++) for (const y of u.data[s]) if (y !== null && y !== undefined) points++;
+      const fig = u.root.parentNode;
+      fig.setAttribute('data-points-drawn', points);
+      if (selftest) {
+        const b = u.bbox, img = u.ctx.getImageData(b.left, b.top, b.width, b.height).data;
+        let ink = 0;
+        for (let k = 3; k < img.length; k += 4) if (img[k] > 0) ink++;
+        fig.setAttribute('data-ink-pixels', ink);
+      }
+    }],
+  };
   let drawn = 0;
   D.sets.forEach((s, k) => {
     root.appendChild(el('h2', {}, `${s.name}: RMSE ${mv(s.rmse_v)}`));
-    root.appendChild(el('p', { class: 'sub' }, `${s.source}, sha256 ${s.sha256}`));
+    const shown = s.t.length < s.rows ? `; ${s.t.length} of its ${s.rows} rows drawn (the lowest and highest of each stretch kept)` : '';
+    root.appendChild(el('p', { class: 'sub' }, `${s.source}, sha256 ${s.sha256}${shown}`));
     const fig1 = el('div', { class: 'figure', id: `fit-voltage-${k}` });
     fig1.appendChild(el('div', { class: 'figtitle' }, 'Terminal voltage, measured and modelled'));
     root.appendChild(fig1);
@@ -48,6 +66,7 @@
       cursor: { sync: { key: sync.key } },
       scales: { x: { time: false } },
       axes: [{ label: 'time (s)' }, { label: 'voltage (V)' }],
+      hooks: counted,
       series: [{ label: 't (s)' },
         { label: 'measured (V)', stroke: '#1f77b4', width: 1.5 },
         { label: 'model (V)', stroke: '#d62728', width: 1.5, dash: [6, 3] }],
@@ -60,6 +79,7 @@
       cursor: { sync: { key: sync.key } },
       scales: { x: { time: false } },
       axes: [{ label: 'time (s)' }, { label: 'residual (mV)' }],
+      hooks: counted,
       series: [{ label: 't (s)' }, { label: 'residual (mV)', stroke: '#444', width: 1 }],
     }, [s.t, s.residual_v.map((v) => (v === null ? null : 1000 * v))], fig2);
     drawn += 2;

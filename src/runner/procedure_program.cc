@@ -107,17 +107,21 @@ std::optional<ProcedureProgram::Ending> ProcedureProgram::ending(const SampleRow
   return std::nullopt;
 }
 
-void ProcedureProgram::end(double time_s, std::string reason, std::size_t next) {
+StepRow ProcedureProgram::row(double ended_s, std::string reason) const {
   const ProcedureStep& step = procedure_.steps[index_];
-  StepRow row;
-  row.index = played_;
-  row.name = step.name;
-  row.kind = std::string(to_string(step.kind));
-  row.started_s = step_start_s_;
-  row.ended_s = time_s;
-  row.end_reason = std::move(reason);
-  row.charge_c = step_charge_c_;
-  ended_.push_back(std::move(row));
+  StepRow r;
+  r.index = played_;
+  r.name = step.name;
+  r.kind = std::string(to_string(step.kind));
+  r.started_s = step_start_s_;
+  r.ended_s = ended_s;
+  r.end_reason = std::move(reason);
+  r.charge_c = step_charge_c_;
+  return r;
+}
+
+void ProcedureProgram::end(double time_s, std::string reason, std::size_t next) {
+  ended_.push_back(row(time_s, std::move(reason)));
   begin(next, time_s);
 }
 
@@ -146,17 +150,9 @@ std::vector<std::size_t> ProcedureProgram::take_begun() {
 
 std::optional<StepRow> ProcedureProgram::close(double time_s, const std::string& why) {
   if (done()) return std::nullopt;
-  const ProcedureStep& step = procedure_.steps[index_];
-  StepRow row;
-  row.index = played_;
-  row.name = step.name;
-  row.kind = std::string(to_string(step.kind));
-  row.started_s = step_start_s_;
-  row.ended_s = std::max({time_s, last_time_s_, step_start_s_});
-  row.end_reason = "run ended: " + why;
-  row.charge_c = step_charge_c_;
+  StepRow r = row(std::max({time_s, last_time_s_, step_start_s_}), "run ended: " + why);
   index_ = procedure_.steps.size();
-  return row;
+  return r;
 }
 
 }  // namespace hilstand

@@ -48,6 +48,7 @@ class ProcedureProgram {
  private:
   void begin(std::size_t index, double time_s);
   void end(double time_s, std::string reason, std::size_t next);
+  StepRow row(double ended_s, std::string reason) const;  // the step in progress, ended
   // The reason the step or a loop around it is over at this reading, and
   // where to go next; nullopt while it goes on.
   struct Ending {

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include <sstream>
 
 #include "real_campaign.h"
+#include "report/fit_report.h"
 #include "report/html_report.h"
 #include "report/report_data.h"
 
@@ -150,6 +152,62 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
                artefacts / "report.screenshot.log");
   ASSERT_TRUE(fs::exists(png)) << read_file(artefacts / "report.screenshot.log.stderr");
   EXPECT_GT(fs::file_size(png), 30000u) << "the screenshot is nearly empty";
+  fs::remove_all(tmp);
+}
+
+// The fit report (hilstand fit --report): both figures of every data set draw
+// their points, decimated when a set is long, in headless Chromium.
+TEST(BrowserTest, TheFitReportDrawsEveryDataSet) {
+  const std::string chromium = chromium_path();
+  ASSERT_FALSE(chromium.empty()) << "Chromium is not installed: run tools/setup-deps (Debian package chromium) "
+                                    "or set HILSTAND_CHROMIUM to its path";
+  const fs::path artefacts = fs::path(HILSTAND_BINARY_DIR) / "test-artefacts" / "report";
+  fs::create_directories(artefacts);
+  const fs::path tmp = fs::temp_directory_path() / fmt::format("hilstand-fit-browser-test-{}", ::getpid());
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+  FitReportData data;
+  data.title = "fit browser test";
+  data.generated_by = "hilstand test";
+  data.solver = "test";
+  for (std::size_t rows : {500u, 50000u}) {
+    FitReportSet s;
+    s.name = fmt::format("set of {}", rows);
+    for (std::size_t k = 0; k < rows; ++k) {
+      const double t = 0.1 * static_cast<double>(k);
+      s.time_s.push_back(t);
+      s.measured_v.push_back(20.0 - 2.0 * static_cast<double>(k) / static_cast<double>(rows) + 0.002 * std::sin(t));
+      s.modelled_v.push_back(20.0 - 2.0 * static_cast<double>(k) / static_cast<double>(rows));
+    }
+    data.sets.push_back(std::move(s));
+  }
+  data.params.push_back({"q_max", "C", 1.0, 1.1, 0.01, true, ""});
+  const fs::path html = artefacts / "fit.html";
+  {
+    std::ofstream out(html, std::ios::binary | std::ios::trunc);
+    write_fit_report(data, out);
+  }
+  const fs::path dom_path = artefacts / "fit.dom.html";
+  ASSERT_EQ(run_chromium(chromium, tmp / "profile",
+                         fmt::format("--virtual-time-budget=30000 --dump-dom 'file://{}?selftest'", html.string()),
+                         dom_path),
+            0)
+      << read_file(dom_path.string() + ".stderr");
+  const std::string dom = read_file(dom_path);
+  ASSERT_NE(dom.find("data-report-ready=\"1\""), std::string::npos)
+      << "the page's script did not finish; Chromium said:\n" << read_file(dom_path.string() + ".stderr");
+  std::map<std::string, std::pair<long, long>> figures;  // id -> points, ink
+  const std::regex div(R"re(<div class="figure" id="(fit-[a-z]+-[0-9]+)" data-points-drawn="([0-9]+)" data-ink-pixels="([0-9]+)")re");
+  for (auto it = std::sregex_iterator(dom.begin(), dom.end(), div); it != std::sregex_iterator(); ++it) {
+    figures[(*it)[1]] = {std::stol((*it)[2]), std::stol((*it)[3])};
+  }
+  ASSERT_EQ(figures.size(), 4u) << dom.substr(0, 3000);
+  EXPECT_EQ(figures["fit-voltage-0"].first, 2 * 500);  // short: every row, measured and modelled
+  EXPECT_EQ(figures["fit-residual-0"].first, 500);
+  EXPECT_GT(figures["fit-voltage-1"].first, 2 * 1000);  // long: decimated, not to nothing
+  EXPECT_LE(figures["fit-voltage-1"].first, 2 * 4000 + 20);
+  for (const auto& [id, f] : figures) EXPECT_GT(f.second, 100) << id << ": nothing drawn on the canvas";
+  EXPECT_NE(dom.find("of its 50000 rows drawn"), std::string::npos);
   fs::remove_all(tmp);
 }
 
