@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -116,23 +117,31 @@ class Query : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(dir_); }
 
+  // An experiment on the simulated rig `rig` with two nominal packs; `load` is
+  // its [profile] or [procedure] and its [flight_plan], as the test needs.
+  std::string experiment(const std::string& name, int seed, const std::string& rig, const std::string& load,
+                         double max_discharge_a = 100, double prediction_interval_s = 30) const {
+    const std::string pack = source("profiles/batteries/edge540-pack.toml");
+    return fmt::format(
+        "[experiment]\nname = \"{}\"\nseed = {}\n[stand]\nrig = \"{}\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n"
+        "[[battery.pack]]\nfile = \"{}\"\n[[battery.pack]]\nfile = \"{}\"\n{}"
+        "[safety]\npack_min_voltage = {{ value = 17, unit = \"V\" }}\npack_max_voltage = {{ value = 21.25, unit = \"V\" }}\n"
+        "max_discharge_current = {{ value = {}, unit = \"A\" }}\nmax_charge_current = {{ value = 0, unit = \"A\" }}\n"
+        "watchdog = {{ value = 2, unit = \"s\" }}\n"
+        "[prognoser]\nprediction_interval = {{ value = {}, unit = \"s\" }}\nload_bound_fraction = 0.3\n"
+        "detection_threshold = {{ value = 0.5, unit = \"A\" }}\n",
+        name, seed, source(rig), pack, pack, load, max_discharge_a, prediction_interval_s);
+  }
+
   // A real database: `hilstand run` of 3 s at 10 A on the simulated rig.
   void record_a_run() {
     std::string profile = "time_s,current_a\n";
     for (int k = 0; k <= 30; ++k) profile += std::to_string(k * 0.1) + "," + (k == 0 ? "0" : "10") + "\n";
     std::ofstream(dir_ / "p.csv") << profile;
-    const std::string pack = source("profiles/batteries/edge540-pack.toml");
-    std::ofstream(dir_ / "e.toml")
-        << "[experiment]\nname = \"short\"\nseed = 3\n[stand]\nrig = \"" << source("profiles/rigs/edge540-stand.toml")
-        << "\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n[[battery.pack]]\nfile = \"" << pack
-        << "\"\n[[battery.pack]]\nfile = \"" << pack << "\"\n[profile]\ncurrent = \"" << (dir_ / "p.csv").string()
-        << "\"\n[flight_plan]\nfile = \"" << source("profiles/flightplans/edge540-sample.toml")
-        << "\"\n[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\n"
-           "pack_max_voltage = { value = 21.25, unit = \"V\" }\n"
-           "max_discharge_current = { value = 100, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
-           "watchdog = { value = 2, unit = \"s\" }\n"
-           "[prognoser]\nprediction_interval = { value = 30, unit = \"s\" }\nload_bound_fraction = 0.3\n"
-           "detection_threshold = { value = 0.5, unit = \"A\" }\n";
+    std::ofstream(dir_ / "e.toml") << experiment(
+        "short", 3, "profiles/rigs/edge540-stand.toml",
+        fmt::format("[profile]\ncurrent = \"{}\"\n[flight_plan]\nfile = \"{}\"\n", (dir_ / "p.csv").string(),
+                    source("profiles/flightplans/edge540-sample.toml")));
     const auto r = run("run --quiet " + (dir_ / "e.toml").string() + " --db " + db_);
     ASSERT_EQ(r.status, 0) << r.output;
   }
@@ -250,23 +259,15 @@ TEST_F(Query, PeakMemoryDoesNotGrowWithTheNumberOfRows) {
 // steps, `show` and `export --table steps` say when each began and ended and
 // why, and a re-analysis of a run with no flight plan estimates without predicting.
 TEST_F(Query, AProcedureRunStoresItsStepsAndReprocessesWithoutAPlan) {
-  const std::string pack = source("profiles/batteries/edge540-pack.toml");
-  std::ofstream(dir_ / "p.toml")
-      << "[experiment]\nname = \"steps\"\nseed = 4\n[stand]\nrig = \"" << source("profiles/rigs/lab-stand.toml")
-      << "\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n[[battery.pack]]\nfile = \"" << pack
-      << "\"\n[[battery.pack]]\nfile = \"" << pack
-      << "\"\n[procedure]\n"
-         "[[procedure.step]]\nname = \"settle\"\nkind = \"rest\"\nduration = { value = 2, unit = \"s\" }\n"
-         "[[procedure.step]]\nname = \"draw\"\nkind = \"current\"\ncurrent = { value = 20, unit = \"A\" }\n"
-         "until_charge = { value = 60, unit = \"C\" }\nduration = { value = 60, unit = \"s\" }\n"
-         "[[procedure.step]]\nname = \"blips\"\nkind = \"pulses\"\nhigh = { value = 10, unit = \"A\" }\n"
-         "high_duration = { value = 1, unit = \"s\" }\nlow_duration = { value = 1, unit = \"s\" }\ncount = 3\n"
-         "[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\n"
-         "pack_max_voltage = { value = 21.25, unit = \"V\" }\n"
-         "max_discharge_current = { value = 40, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
-         "watchdog = { value = 2, unit = \"s\" }\n"
-         "[prognoser]\nprediction_interval = { value = 30, unit = \"s\" }\nload_bound_fraction = 0.3\n"
-         "detection_threshold = { value = 0.5, unit = \"A\" }\n";
+  std::ofstream(dir_ / "p.toml") << experiment(
+      "steps", 4, "profiles/rigs/lab-stand.toml",
+      "[procedure]\n"
+      "[[procedure.step]]\nname = \"settle\"\nkind = \"rest\"\nduration = { value = 2, unit = \"s\" }\n"
+      "[[procedure.step]]\nname = \"draw\"\nkind = \"current\"\ncurrent = { value = 20, unit = \"A\" }\n"
+      "until_charge = { value = 60, unit = \"C\" }\nduration = { value = 60, unit = \"s\" }\n"
+      "[[procedure.step]]\nname = \"blips\"\nkind = \"pulses\"\nhigh = { value = 10, unit = \"A\" }\n"
+      "high_duration = { value = 1, unit = \"s\" }\nlow_duration = { value = 1, unit = \"s\" }\ncount = 3\n",
+      40);
   const auto r = run("run --quiet " + (dir_ / "p.toml").string() + " --db " + db_);
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("procedure done: 3 step(s) in 11.0 s"));
@@ -300,18 +301,9 @@ TEST_F(Query, ARecordedDemandIsPredictedAgainstLiveAndDrawnInTheReport) {
   std::string profile = "time_s,current_a\n";
   for (int k = 0; k <= 600; ++k) profile += std::to_string(k * 0.1) + "," + (k < 300 ? "20" : "10") + "\n";
   std::ofstream(dir_ / "log.csv") << profile;
-  const std::string pack = source("profiles/batteries/edge540-pack.toml");
-  std::ofstream(dir_ / "e.toml")
-      << "[experiment]\nname = \"log\"\nseed = 3\n[stand]\nrig = \"" << source("profiles/rigs/edge540-stand.toml")
-      << "\"\nchannel = 1\n[battery]\ninitial_soc = 1.0\n[[battery.pack]]\nfile = \"" << pack
-      << "\"\n[[battery.pack]]\nfile = \"" << pack << "\"\n[profile]\ncurrent = \"log.csv\"\n"
-      << "[flight_plan]\nrecorded = \"log.csv\"\n"
-         "[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\n"
-         "pack_max_voltage = { value = 21.25, unit = \"V\" }\n"
-         "max_discharge_current = { value = 100, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
-         "watchdog = { value = 2, unit = \"s\" }\n"
-         "[prognoser]\nprediction_interval = { value = 10, unit = \"s\" }\nload_bound_fraction = 0.3\n"
-         "detection_threshold = { value = 0.5, unit = \"A\" }\n";
+  std::ofstream(dir_ / "e.toml") << experiment("log", 3, "profiles/rigs/edge540-stand.toml",
+                                               "[profile]\ncurrent = \"log.csv\"\n[flight_plan]\nrecorded = \"log.csv\"\n",
+                                               100, 10);
   const auto validate = run("validate " + (dir_ / "e.toml").string());
   ASSERT_EQ(validate.status, 0) << validate.output;
   EXPECT_THAT(validate.output, ::testing::Not(HasSubstr("warning")));

@@ -73,15 +73,31 @@ std::map<std::string, Chart> charts_in(const std::string& dom) {
   return out;
 }
 
+// What a browser test needs: Chromium, the artefacts directory kept after the
+// test, and a scratch directory of its own.
+struct BrowserSetup {
+  std::string chromium;
+  fs::path artefacts, tmp;
+};
+BrowserSetup browser_setup(const std::string& name) {
+  BrowserSetup b;
+  b.chromium = chromium_path();
+  b.artefacts = fs::path(HILSTAND_BINARY_DIR) / "test-artefacts" / "report";
+  fs::create_directories(b.artefacts);
+  b.tmp = fs::temp_directory_path() / fmt::format("hilstand-{}-{}", name, ::getpid());
+  fs::remove_all(b.tmp);
+  fs::create_directories(b.tmp);
+  return b;
+}
+constexpr const char* kNoChromium =
+    "Chromium is not installed: run tools/setup-deps (Debian package chromium) or set HILSTAND_CHROMIUM to its path";
+
 TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
-  const std::string chromium = chromium_path();
-  ASSERT_FALSE(chromium.empty()) << "Chromium is not installed: run tools/setup-deps (Debian package chromium) "
-                                    "or set HILSTAND_CHROMIUM to its path";
-  const fs::path artefacts = fs::path(HILSTAND_BINARY_DIR) / "test-artefacts" / "report";
-  fs::create_directories(artefacts);
-  const fs::path tmp = fs::temp_directory_path() / fmt::format("hilstand-browser-test-{}", ::getpid());
-  fs::remove_all(tmp);
-  fs::create_directories(tmp);
+  const BrowserSetup b = browser_setup("browser-test");
+  ASSERT_FALSE(b.chromium.empty()) << kNoChromium;
+  const std::string& chromium = b.chromium;
+  const fs::path& artefacts = b.artefacts;
+  const fs::path& tmp = b.tmp;
 
   // A real campaign of `hilstand run` on the simulated stand: the first 360 s
   // of the sample flight, nominal and with 1 ohm from 120 s (which reaches the
@@ -158,14 +174,11 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
 // The fit report (hilstand fit --report): both figures of every data set draw
 // their points, decimated when a set is long, in headless Chromium.
 TEST(BrowserTest, TheFitReportDrawsEveryDataSet) {
-  const std::string chromium = chromium_path();
-  ASSERT_FALSE(chromium.empty()) << "Chromium is not installed: run tools/setup-deps (Debian package chromium) "
-                                    "or set HILSTAND_CHROMIUM to its path";
-  const fs::path artefacts = fs::path(HILSTAND_BINARY_DIR) / "test-artefacts" / "report";
-  fs::create_directories(artefacts);
-  const fs::path tmp = fs::temp_directory_path() / fmt::format("hilstand-fit-browser-test-{}", ::getpid());
-  fs::remove_all(tmp);
-  fs::create_directories(tmp);
+  const BrowserSetup b = browser_setup("fit-browser-test");
+  ASSERT_FALSE(b.chromium.empty()) << kNoChromium;
+  const std::string& chromium = b.chromium;
+  const fs::path& artefacts = b.artefacts;
+  const fs::path& tmp = b.tmp;
   FitReportData data;
   data.title = "fit browser test";
   data.generated_by = "hilstand test";
