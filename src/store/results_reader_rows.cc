@@ -35,7 +35,7 @@ E parse_column(const Statement& s, int i, std::optional<E> (*parse)(std::string_
 
 constexpr std::string_view kOutcomes = "running, completed, aborted, failed, interrupted, unsafe_stop";
 constexpr std::string_view kEventKinds =
-    "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info";
+    "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info, step";
 constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
 
 }  // namespace
