@@ -46,16 +46,18 @@ int run_probe(const ProbeArgs& a) {
              a.uri, s.system_id, s.system_type, s.controller_boards, s.test_channels, s.aux_boards, s.aux_channels);
   int failures = 0;
   for (int c = 0; c < s.test_channels; ++c) {
+    // An experiment's `channel` counts from 1; MacNet's Chan from 0. Both, labelled.
+    const std::string channel = fmt::format("channel {} (MacNet Chan {})", c + 1, c);
     const auto rd = client.channel_readings(c);
     if (!rd.ok()) {
-      fmt::print("channel {}: no readings ({}): {}\n", c, macnet::to_string(rd.status), rd.message);
+      fmt::print("{}: no readings ({}): {}\n", channel, macnet::to_string(rd.status), rd.message);
       ++failures;
       continue;
     }
     const auto& r = rd.value;
-    fmt::print("channel {}: Stat {} RF1 {} RF2 {}  TestTime {:.1f} s  StepTime {:.1f} s  Current {:.3f} A  "
+    fmt::print("{}: Stat {} RF1 {} RF2 {}  TestTime {:.1f} s  StepTime {:.1f} s  Current {:.3f} A  "
                "Voltage {:.3f} V  Capacity {:.4f} Ah  Energy {:.3f} Wh  TesterTime {}\n",
-               c, r.stat, r.rf1, r.rf2, r.test_time_s, r.step_time_s, r.current_a, r.voltage_v, r.capacity_ah,
+               channel, r.stat, r.rf1, r.rf2, r.test_time_s, r.step_time_s, r.current_a, r.voltage_v, r.capacity_ah,
                r.energy_wh, r.tester_time);
     const auto aux = client.aux_readings(c);
     if (!aux.ok()) {
