@@ -49,6 +49,25 @@ int run_chromium(const std::string& chromium, const fs::path& profile, const std
   return std::system(cmd.c_str());
 }
 
+// The page's DOM after its script ran (?selftest), kept at dom_path; false
+// with `why` when Chromium failed or the script did not finish.
+bool selftest_dom(const std::string& chromium, const fs::path& profile, const fs::path& html, const fs::path& dom_path,
+                  std::string& dom, std::string& why) {
+  const int status = run_chromium(
+      chromium, profile, fmt::format("--virtual-time-budget=30000 --dump-dom 'file://{}?selftest'", html.string()),
+      dom_path);
+  dom = read_file(dom_path);
+  if (status != 0) {
+    why = fmt::format("Chromium exited with {}:\n{}", status, read_file(dom_path.string() + ".stderr"));
+    return false;
+  }
+  if (dom.find("data-report-ready=\"1\"") == std::string::npos) {
+    why = "the page's script did not finish; Chromium said:\n" + read_file(dom_path.string() + ".stderr");
+    return false;
+  }
+  return true;
+}
+
 struct Chart {
   long points = -1, series = -1, ink = -1;
 };
@@ -122,15 +141,8 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
     write_html_report(data, {"hilstand browser test", "hilstand test"}, out);
   }
 
-  const fs::path dom_path = artefacts / "report.dom.html";
-  ASSERT_EQ(run_chromium(chromium, tmp / "profile-dom",
-                         fmt::format("--virtual-time-budget=30000 --dump-dom 'file://{}?selftest'", html.string()),
-                         dom_path),
-            0)
-      << read_file(dom_path.string() + ".stderr");
-  const std::string dom = read_file(dom_path);
-  ASSERT_NE(dom.find("data-report-ready=\"1\""), std::string::npos)
-      << "the page's script did not finish; Chromium said:\n" << read_file(dom_path.string() + ".stderr");
+  std::string dom, why;
+  ASSERT_TRUE(selftest_dom(chromium, tmp / "profile-dom", html, artefacts / "report.dom.html", dom, why)) << why;
 
   const auto charts = charts_in(dom);
   const auto n0 = static_cast<long>(campaign.sample_counts[0]), n1 = static_cast<long>(campaign.sample_counts[1]);
@@ -200,15 +212,8 @@ TEST(BrowserTest, TheFitReportDrawsEveryDataSet) {
     std::ofstream out(html, std::ios::binary | std::ios::trunc);
     write_fit_report(data, out);
   }
-  const fs::path dom_path = artefacts / "fit.dom.html";
-  ASSERT_EQ(run_chromium(chromium, tmp / "profile",
-                         fmt::format("--virtual-time-budget=30000 --dump-dom 'file://{}?selftest'", html.string()),
-                         dom_path),
-            0)
-      << read_file(dom_path.string() + ".stderr");
-  const std::string dom = read_file(dom_path);
-  ASSERT_NE(dom.find("data-report-ready=\"1\""), std::string::npos)
-      << "the page's script did not finish; Chromium said:\n" << read_file(dom_path.string() + ".stderr");
+  std::string dom, why;
+  ASSERT_TRUE(selftest_dom(chromium, tmp / "profile", html, artefacts / "fit.dom.html", dom, why)) << why;
   std::map<std::string, std::pair<long, long>> figures;  // id -> points, ink
   const std::regex div(R"re(<div class="figure" id="(fit-[a-z]+-[0-9]+)" data-points-drawn="([0-9]+)" data-ink-pixels="([0-9]+)")re");
   for (auto it = std::sregex_iterator(dom.begin(), dom.end(), div); it != std::sregex_iterator(); ++it) {
