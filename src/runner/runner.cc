@@ -26,7 +26,63 @@ constexpr double kWaveformEndGraceS = 5.0;
 // The cycler's test time may stand still this long while it reports the test running.
 constexpr double kTestClockStallS = 2.0;
 
+// Awaits one TickCall on a TickIo: suspends only when the TickIo queued it.
+struct TickAwaiter {
+  TickIo& io;
+  TickCall call;
+  bool await_ready() const noexcept { return false; }
+  bool await_suspend(std::coroutine_handle<> h) {
+    call.waiting = h;
+    return !io.submit(call);
+  }
+  TickCall await_resume() {
+    if (call.error) std::rethrow_exception(call.error);
+    return std::move(call);
+  }
+};
+
 }  // namespace
+
+bool DirectTickIo::submit(TickCall& call) {
+  try {
+    switch (call.kind) {
+      case TickCall::Kind::kSetCurrent: call.set_result = call.cycler->set_current(call.current_a); break;
+      case TickCall::Kind::kRead: call.reading = call.cycler->read(); break;
+      case TickCall::Kind::kTick: call.lateness = pacer_.wait_for_tick(call.tick); break;
+    }
+  } catch (...) {
+    call.error = std::current_exception();
+  }
+  return true;
+}
+
+Task<SetPointResult> Runner::set_current(double current_a) {
+  TickCall call;
+  call.kind = TickCall::Kind::kSetCurrent;
+  call.cycler = &cycler_;
+  call.current_a = current_a;
+  TickAwaiter awaiter{*io_, std::move(call)};
+  const TickCall done = co_await awaiter;
+  co_return done.set_result;
+}
+
+Task<StandReading> Runner::read() {
+  TickCall call;
+  call.kind = TickCall::Kind::kRead;
+  call.cycler = &cycler_;
+  TickAwaiter awaiter{*io_, std::move(call)};
+  TickCall done = co_await awaiter;
+  co_return std::move(done.reading);
+}
+
+Task<std::chrono::nanoseconds> Runner::wait_for_tick(long tick) {
+  TickCall call;
+  call.kind = TickCall::Kind::kTick;
+  call.tick = tick;
+  TickAwaiter awaiter{*io_, std::move(call)};
+  const TickCall done = co_await awaiter;
+  co_return done.lateness;
+}
 
 WaveformPlay waveform_play(const RunPlan& plan) {
   WaveformPlay w;
@@ -171,7 +227,7 @@ void Runner::record_steps() {
   }
 }
 
-void Runner::loop(const RunPlan& plan, RunResult& result) {
+Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
   const double tick_s = std::chrono::duration<double>(plan.tick).count();
   const bool procedure = plan.procedure.has_value();
   const bool waveform = plan.waveform && !procedure;
@@ -224,7 +280,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
     if (stop_requested_.load()) {
       result.outcome = RunOutcome::kAborted;
       result.reason = fmt::format("operator stop at {:.1f} s", now_s_);
-      return;
+      co_return;
     }
     try {
       const double wanted_ohm = scheduled_resistance(plan, now_s_);
@@ -242,13 +298,15 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       }
       setpoint_a = setpoint_at(now_s_);
       if (k > 0 && !waveform) {
-        switch (cycler_.set_current(setpoint_a)) {
+        Task<SetPointResult> set = set_current(setpoint_a);
+        const SetPointResult taken = co_await set;
+        switch (taken) {
           case SetPointResult::kOk: accepted_setpoint_a_ = setpoint_a; break;
           case SetPointResult::kTooFast:
             ++result.throttle_rejections;
             record_event(now_s_, EventKind::kThrottleRejection, fmt::format("set point {:.3f} A refused (Result 3)", setpoint_a));
             if (over_in_window(throttle_times_s_, now_s_, window_s, ps.max_throttle_rejections)) {
-              return fail(now_s_, fmt::format("throttle storm: more than {} set points refused (Result 3) within {:g} s "
+              co_return fail(now_s_, fmt::format("throttle storm: more than {} set points refused (Result 3) within {:g} s "
                                               "at {:.1f} s; the profile is no longer the one planned",
                                               ps.max_throttle_rejections, window_s, now_s_));
             }
@@ -258,30 +316,32 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         }
       }
       load_.keep_alive();
-      const auto lateness = pacer_.wait_for_tick(k + 1);
+      Task<std::chrono::nanoseconds> tick = wait_for_tick(k + 1);
+      const auto lateness = co_await tick;
       next_tick_ = k + 2;
       if (pacer_.real_time()) {
         result.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
         if (lateness > ps.late_tick && over_in_window(late_times_s_, now_s_, window_s, ps.max_late_ticks)) {
-          return fail(now_s_, fmt::format("the stand's replies are too slow to hold 10 Hz: more than {} ticks over {} ms "
+          co_return fail(now_s_, fmt::format("the stand's replies are too slow to hold 10 Hz: more than {} ticks over {} ms "
                                           "late within {:g} s at {:.1f} s (the last {:.0f} ms late)",
                                           ps.max_late_ticks, ps.late_tick.count(), window_s, now_s_,
                                           std::chrono::duration<double, std::milli>(lateness).count()));
         }
       }
-      const StandReading reading = cycler_.read();
+      Task<StandReading> next = read();
+      const StandReading reading = co_await next;
       ++result.ticks;
       if (waveform) {
         // The cycler's clock is the run's: believed only while it moves forward.
         if (!std::isfinite(reading.test_time_s) || reading.test_time_s + 1e-6 < test_time_s) {
-          return fail(test_time_s, fmt::format("the cycler's test time went from {:.2f} s to {} s: the test playing "
+          co_return fail(test_time_s, fmt::format("the cycler's test time went from {:.2f} s to {} s: the test playing "
                                                "is not the one started (reset or restarted on the tester?)",
                                                test_time_s, reading.test_time_s));
         }
         const bool moved = reading.test_time_s > test_time_s + 1e-9;
         stalled_ticks = moved || reading.status != ChannelStatus::kRunning ? 0 : stalled_ticks + 1;
         if (static_cast<double>(stalled_ticks) * tick_s >= kTestClockStallS) {
-          return fail(test_time_s, fmt::format("the cycler's test time stood at {:.2f} s for {} readings while the "
+          co_return fail(test_time_s, fmt::format("the cycler's test time stood at {:.2f} s for {} readings while the "
                                                "channel reported its test running: its clock or its replies are stuck",
                                                test_time_s, stalled_ticks));
         }
@@ -309,7 +369,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       } catch (const std::exception& e) {
         throw RecorderFailure(e.what());
       }
-      if (std::string why = implausible(plan, reading, sample.time_s); !why.empty()) return fail(sample.time_s, why);
+      if (std::string why = implausible(plan, reading, sample.time_s); !why.empty()) co_return fail(sample.time_s, why);
       apply(analysis_.on_sample(sample));
 
       if (waveform && reading.status == ChannelStatus::kEndedNormally) {
@@ -319,7 +379,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
                               : fmt::format("the cycler ended the waveform at {:.1f} s of {:.1f} s ({})", sample.time_s,
                                             total_s, reading.status_detail);
         if (!whole) record_event(sample.time_s, EventKind::kError, result.reason);
-        return;
+        co_return;
       }
       if (reading.status != ChannelStatus::kRunning) {
         const bool voltage = reading.status == ChannelStatus::kEndedAtVoltageLimit;
@@ -328,7 +388,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         result.reason = fmt::format("the cycler ended the test at {:.1f} s ({}{})", sample.time_s,
                                     reading.status_detail, voltage ? ": voltage limit" : "");
         record_event(sample.time_s, voltage ? EventKind::kCutoff : EventKind::kError, result.reason);
-        return;
+        co_return;
       }
       for (std::size_t p = 0; p < reading.pack_voltage_v.size(); ++p) {
         if (reading.pack_voltage_v[p] <= plan.limits.pack_min_voltage_v) {
@@ -337,7 +397,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
           result.reason = fmt::format("pack {} reached {:.3f} V (cut-off {:.2f} V) at {:.1f} s", p + 1,
                                       reading.pack_voltage_v[p], plan.limits.pack_min_voltage_v, sample.time_s);
           record_event(sample.time_s, EventKind::kCutoff, result.reason);
-          return;
+          co_return;
         }
       }
       if (reading.battery_current_a > plan.limits.max_discharge_current_a) {
@@ -345,7 +405,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         result.reason = fmt::format("battery current {:.2f} A above the {:.1f} A limit at {:.1f} s",
                                     reading.battery_current_a, plan.limits.max_discharge_current_a, sample.time_s);
         record_event(sample.time_s, EventKind::kError, result.reason);
-        return;
+        co_return;
       }
       // The relays, by current balance (the board answers nothing): the residual
       // must be what the connected resistance draws, V / R, or 0 when all is open.
@@ -354,7 +414,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       const double balance_tol_a = ps.balance_tolerance_a + ps.balance_tolerance_fraction * std::abs(expected_a);
       balance_misses_ = std::abs(residual_a - expected_a) > balance_tol_a ? balance_misses_ + 1 : 0;
       if (balance_misses_ >= ps.balance_debounce_samples) {
-        return fail(sample.time_s,
+        co_return fail(sample.time_s,
                     fmt::format("current balance off at {:.1f} s: battery minus cycler current is {:.2f} A for {} "
                                 "readings, expected {:.2f} A ({}); {}",
                                 sample.time_s, residual_a, balance_misses_, expected_a,
@@ -372,7 +432,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
       setpoint_misses_ = sp_error_a > sp_tol_a ? setpoint_misses_ + 1 : 0;
       if (sp_error_a > ps.setpoint_outlier_factor * sp_tol_a &&
           over_in_window(outlier_times_s_, sample.time_s, window_s, ps.max_setpoint_outliers)) {
-        return fail(sample.time_s,
+        co_return fail(sample.time_s,
                     fmt::format("the cycler current does not follow its set point: more than {} readings off it by over "
                                 "{:.2f} A within {:g} s, the last {:.2f} A measured (4,7) at {:.1f} s with {:.2f} A set; "
                                 "is another client driving the channel?",
@@ -380,7 +440,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
                                 reading.cycler_current_a, sample.time_s, accepted_setpoint_a_));
       }
       if (setpoint_misses_ >= ps.setpoint_debounce_samples) {
-        return fail(sample.time_s,
+        co_return fail(sample.time_s,
                     fmt::format("the cycler current does not follow its set point: {:.2f} A measured (4,7), {:.2f} A "
                                 "set, for {} readings to {:.1f} s (tolerance {:.2f} A); is another client driving the "
                                 "channel?",
@@ -394,7 +454,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
         if (program_->done()) {
           result.outcome = RunOutcome::kCompleted;
           result.reason = fmt::format("procedure done: {} step(s) in {:.1f} s", program_->steps_played(), sample.time_s);
-          return;
+          co_return;
         }
       }
       if (progress_ && (k + 1) % 10 == 0) {
@@ -428,10 +488,10 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
   }
   if (program_) {
     // Cannot happen while every step is bounded; said plainly if it does.
-    return fail(now_s_, fmt::format("the procedure did not end within its bound of {:.1f} s", total_s));
+    co_return fail(now_s_, fmt::format("the procedure did not end within its bound of {:.1f} s", total_s));
   }
   if (waveform) {
-    return fail(now_s_, fmt::format("the cycler had not ended the {:.1f} s waveform within {:.1f} s of the "
+    co_return fail(now_s_, fmt::format("the cycler had not ended the {:.1f} s waveform within {:.1f} s of the "
                                     "controller's clock (its own test time is {:.1f} s): its clock runs slow, or the "
                                     "test is stuck",
                                     total_s, total_s + kWaveformEndGraceS, test_time_s));
@@ -440,7 +500,7 @@ void Runner::loop(const RunPlan& plan, RunResult& result) {
   result.reason = fmt::format("profile done ({:.1f} s)", total_s);
 }
 
-void Runner::stop_safely(RunResult& result) {
+Task<> Runner::stop_safely(RunResult& result) {
   machine_.transition(RunState::kStopping);
   // Each step runs even when an earlier one fails; the drivers bound each in time.
   std::vector<std::string> problems;
@@ -460,7 +520,8 @@ void Runner::stop_safely(RunResult& result) {
   // nothing, so the battery current says whether a resistor is still across.
   std::string unsafe_note;
   if (plan_ && (energised_ || !relays_opened)) {
-    const StopCheck check = verify_safe(*plan_, relays_opened);
+    Task<StopCheck> verify = verify_safe(*plan_, relays_opened);
+    const StopCheck check = co_await verify;
     if (check.unsafe) {
       result.left_unsafe = true;
       result.outcome = RunOutcome::kUnsafeStop;
@@ -513,14 +574,16 @@ void Runner::stop_safely(RunResult& result) {
   result.state = machine_.state();
 }
 
-Runner::StopCheck Runner::verify_safe(const RunPlan& plan, bool relays_opened) {
+Task<Runner::StopCheck> Runner::verify_safe(const RunPlan& plan, bool relays_opened) {
   const PlausibilitySettings& ps = plan.plausibility;
   double residual_sum_a = 0, cycler_sum_a = 0, voltage_v = 0;
   int n = 0;
   try {
     for (int i = 0; i <= ps.stop_verify_samples; ++i) {
-      pacer_.wait_for_tick(next_tick_++);
-      const StandReading r = cycler_.read();
+      Task<std::chrono::nanoseconds> tick = wait_for_tick(next_tick_++);
+      co_await tick;
+      Task<StandReading> next = read();
+      const StandReading r = co_await next;
       if (i == 0) continue;  // the first reading may predate the switch
       residual_sum_a += r.battery_current_a - r.cycler_current_a;
       cycler_sum_a += r.cycler_current_a;
@@ -528,39 +591,46 @@ Runner::StopCheck Runner::verify_safe(const RunPlan& plan, bool relays_opened) {
       ++n;
     }
   } catch (const std::exception& e) {
-    return {!relays_opened,
+    co_return StopCheck{!relays_opened,
             fmt::format("the stand could not be read after the stop ({}), so no current was shown to have stopped{}",
                         e.what(), relays_opened ? "" : " and the relays were not opened: check the resistor bank")};
   }
-  if (n == 0) return {};
+  if (n == 0) co_return StopCheck{};
   const double residual_a = residual_sum_a / n, cycler_a = cycler_sum_a / n;
   if (!std::isfinite(residual_a) || std::abs(residual_a) > ps.balance_tolerance_a) {
-    return {true, fmt::format("after output off and all relays open the battery current still exceeds the cycler's by "
+    co_return StopCheck{true, fmt::format("after output off and all relays open the battery current still exceeds the cycler's by "
                               "{:.2f} A (mean of {} readings at {:.2f} V: about {:.2f} ohm across the string); a relay "
                               "is stuck closed or the relay board ignores commands. Disconnect the resistor bank's "
                               "supply before touching the stand",
                               residual_a, n, voltage_v, std::abs(residual_a) > 0 ? voltage_v / std::abs(residual_a) : 0.0)};
   }
   if (!std::isfinite(cycler_a) || std::abs(cycler_a) > ps.balance_tolerance_a) {
-    return {true, fmt::format("after output off the cycler still carries {:.2f} A (mean of {} readings): its output "
+    co_return StopCheck{true, fmt::format("after output off the cycler still carries {:.2f} A (mean of {} readings): its output "
                               "did not go off; stop the channel on the tester",
                               cycler_a, n)};
   }
   if (!relays_opened) {
-    return {false, fmt::format("the relays did not answer, but no current flows through the string (residual {:.3f} A)",
+    co_return StopCheck{false, fmt::format("the relays did not answer, but no current flows through the string (residual {:.3f} A)",
                                residual_a)};
   }
-  return {};
+  co_return StopCheck{};
 }
 
 RunResult Runner::run(const RunPlan& plan) {
+  DirectTickIo io(pacer_);
+  return run_to_end(run_async(plan, io));
+}
+
+Task<RunResult> Runner::run_async(const RunPlan& plan, TickIo& io) {
   RunResult result;
   plan_ = &plan;
+  io_ = &io;
   machine_.transition(RunState::kPreparing);
   try {
     prepare(plan);
     machine_.transition(RunState::kRunning);
-    loop(plan, result);
+    Task<> body = loop(plan, result);
+    co_await body;
   } catch (const RecorderFailure& e) {
     recorder_failed_ = true;
     recorder_error_ = e.what();
@@ -573,10 +643,12 @@ RunResult Runner::run(const RunPlan& plan) {
     result.outcome = RunOutcome::kFailed;
     result.reason = fmt::format("error at {:.1f} s: {}", now_s_, e.what());
   }
-  stop_safely(result);
+  Task<> stop = stop_safely(result);
+  co_await stop;
   program_.reset();
   plan_ = nullptr;
-  return result;
+  io_ = nullptr;
+  co_return result;
 }
 
 }  // namespace hilstand

@@ -6,7 +6,9 @@
 
 #include <atomic>
 #include <chrono>
+#include <coroutine>
 #include <deque>
+#include <exception>
 #include <functional>
 #include <optional>
 #include <string>
@@ -20,6 +22,7 @@
 #include "runner/records.h"
 #include "runner/run_state.h"
 #include "runner/stand.h"
+#include "runner/task.h"
 
 namespace hilstand {
 
@@ -137,6 +140,42 @@ struct Progress {
   std::string step;      // a procedure's step in progress: "step 3 'pulse (pass 1 of 30)'"; empty for a profile
 };
 
+// One of a run's per-tick device calls (a set point, a reading, the wait for
+// the next tick), as the runner's loop awaits it. A TickIo carries it out:
+// DirectTickIo at once on the run's own devices (Runner::run), the
+// orchestrator batched with every other run's calls (orchestrator.h).
+struct TickCall {
+  enum class Kind { kSetCurrent, kRead, kTick };
+  Kind kind = Kind::kRead;
+  Cycler* cycler = nullptr;  // kSetCurrent, kRead
+  double current_a = 0;      // kSetCurrent
+  long tick = 0;             // kTick: the run's own tick number, 1 for the first wait
+  // What came back; `error` (a DeviceError, usually) is rethrown in the run.
+  SetPointResult set_result = SetPointResult::kOk;
+  StandReading reading;
+  std::chrono::nanoseconds lateness{0};
+  std::exception_ptr error;
+  std::coroutine_handle<> waiting;  // resumed by the TickIo when it queued the call
+};
+
+class TickIo {
+ public:
+  virtual ~TickIo() = default;
+  // Carries out `call` and returns true, or queues it and returns false, and
+  // then resumes call.waiting once the call is done (never from inside submit).
+  virtual bool submit(TickCall& call) = 0;
+};
+
+// Every call at once, on the call's cycler and this pacer; errors are kept in the call.
+class DirectTickIo : public TickIo {
+ public:
+  explicit DirectTickIo(Pacer& pacer) : pacer_(pacer) {}
+  bool submit(TickCall& call) override;
+
+ private:
+  Pacer& pacer_;
+};
+
 class Runner {
  public:
   Runner(Cycler& cycler, ParasiticLoad& load, LiveAnalysis& analysis, RunRecorder& recorder, Pacer& pacer,
@@ -148,13 +187,20 @@ class Runner {
   // Runs the plan to its end. Never throws: every failure becomes the result's
   // outcome and reason, after the stand has been left safe.
   RunResult run(const RunPlan& plan);
+  // The same, with the per-tick device calls carried out by `io` (the
+  // orchestrator's, for many runs on one thread). `plan` and `io` must outlive the task.
+  Task<RunResult> run_async(const RunPlan& plan, TickIo& io);
 
   RunState state() const { return machine_.state(); }
 
  private:
   void prepare(const RunPlan& plan);
-  void loop(const RunPlan& plan, RunResult& result);
-  void stop_safely(RunResult& result);
+  Task<> loop(const RunPlan& plan, RunResult& result);
+  Task<> stop_safely(RunResult& result);
+  // The per-tick device calls, through io_.
+  Task<SetPointResult> set_current(double current_a);
+  Task<StandReading> read();
+  Task<std::chrono::nanoseconds> wait_for_tick(long tick);
   // Every reading against physics and the experiment; the reason it is not believed, or empty.
   std::string implausible(const RunPlan& plan, const StandReading& reading, double time_s);
   // Reads the stand after the stop: whether it was shown safe, and what was seen.
@@ -162,7 +208,7 @@ class Runner {
     bool unsafe = false;
     std::string note;
   };
-  StopCheck verify_safe(const RunPlan& plan, bool relays_opened);
+  Task<StopCheck> verify_safe(const RunPlan& plan, bool relays_opened);
   // Counts one event at time_s in a window of the last `window` seconds; true
   // when there are more than `max` in it. O(1) amortised, bounded memory.
   static bool over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max);
@@ -191,6 +237,7 @@ class Runner {
   std::deque<double> late_times_s_;      // late ticks within the window (bounded)
   std::deque<double> outlier_times_s_;   // readings far off the set point within the window (bounded)
   const RunPlan* plan_ = nullptr;  // during run()
+  TickIo* io_ = nullptr;           // during run()
   std::optional<ProcedureProgram> program_;  // a procedure run, during run()
   bool energised_ = false;          // direct mode was started or a relay connected
   bool recorder_failed_ = false;
