@@ -158,6 +158,15 @@ struct TickCall {
   std::coroutine_handle<> waiting;  // resumed by the TickIo when it queued the call
 };
 
+// Several channels' calls over the one link they share (a MacNet connection
+// to one cycler): carried out together, each call's result or error in it.
+class TickLink {
+ public:
+  virtual ~TickLink() = default;
+  // Every call is kSetCurrent or kRead on a cycler whose tick_link() is this.
+  virtual void carry(const std::vector<TickCall*>& calls) = 0;
+};
+
 class TickIo {
  public:
   virtual ~TickIo() = default;

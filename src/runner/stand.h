@@ -117,9 +117,15 @@ struct WaveformStarted {
   bool resumed = false;  // after a reconnect: the test was still playing
 };
 
+class TickLink;  // runner.h
+
 class Cycler {
  public:
   virtual ~Cycler() = default;
+  // The link this channel shares with others of its cycler, over which the
+  // orchestrator carries every run's set points and readings of a tick
+  // together (pipelined); nullptr: this cycler's calls are made one by one.
+  virtual TickLink* tick_link() { return nullptr; }
   virtual StandInfo identify() = 0;
   virtual void program_limits(const CyclerLimits& limits) = 0;
   // Enters direct mode sinking `current_a`; the cycler's watchdog runs from here on.
