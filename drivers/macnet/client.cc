@@ -411,6 +411,23 @@ std::pair<CallResult<ChannelReadings>, CallResult<AuxReadings>> MacNetClient::re
   return {readings_from(r[0], chan), aux_from(r[1], chan)};
 }
 
+std::vector<std::pair<CallResult<ChannelReadings>, CallResult<AuxReadings>>> MacNetClient::readings_and_aux_many(
+    const std::vector<int>& chans) {
+  std::vector<MacNetRequest> q;
+  q.reserve(2 * chans.size());
+  for (int c : chans) {
+    q.push_back({4, 7, c, Json::object()});
+    q.push_back({4, 4, c, Json::object()});
+  }
+  const auto r = macnet_many(q);
+  std::vector<std::pair<CallResult<ChannelReadings>, CallResult<AuxReadings>>> out;
+  out.reserve(chans.size());
+  for (std::size_t k = 0; k < chans.size(); ++k) {
+    out.emplace_back(readings_from(r[2 * k], chans[k]), aux_from(r[2 * k + 1], chans[k]));
+  }
+  return out;
+}
+
 CallResult<AuxReadings> MacNetClient::aux_readings(int chan) {
   return aux_from(command(4, 4, chan, Json::object()), chan);
 }

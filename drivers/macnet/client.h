@@ -125,6 +125,9 @@ class MacNetClient {
   // foreign id is sent its batches one request at a time.
   // (4,7) and (4,4) of one channel in one batch: a tick's reading in one round trip.
   std::pair<CallResult<ChannelReadings>, CallResult<AuxReadings>> readings_and_aux(int chan);
+  // (4,7) and (4,4) of every channel in one batch: a tick's readings of many channels in one round trip.
+  std::vector<std::pair<CallResult<ChannelReadings>, CallResult<AuxReadings>>> readings_and_aux_many(
+      const std::vector<int>& chans);
   std::vector<CallResult<ChannelReadings>> channel_readings_many(const std::vector<int>& chans);  // (4,7) each
   std::vector<CallResult<AuxReadings>> aux_readings_many(const std::vector<int>& chans);          // (4,4) each
   std::vector<CallResult<int>> set_direct_output_many(const std::vector<std::pair<int, SetPoint>>& set_points);  // (6,8) each

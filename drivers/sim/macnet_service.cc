@@ -228,9 +228,10 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
   const Json& p = request.params;
   if (!p.is_object()) throw ParamError{invalid("hilstand.sim params must be an object")};
   for (auto it = p.begin(); it != p.end(); ++it) {
-    if (it.key() != "Advance_s" && it.key() != "Fault" && it.key() != "Upload" && it.key() != "Brief") {
-      throw ParamError{
-          invalid(fmt::format("Unknown key {} (hilstand.sim takes Advance_s, Fault, Upload and Brief)", it.key()))};
+    if (it.key() != "Advance_s" && it.key() != "Fault" && it.key() != "Upload" && it.key() != "Brief" &&
+        it.key() != "Renew") {
+      throw ParamError{invalid(
+          fmt::format("Unknown key {} (hilstand.sim takes Advance_s, Fault, Upload, Renew and Brief)", it.key()))};
     }
   }
   auto brief = p.find("Brief");
@@ -240,6 +241,23 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
     Json state = sim_state(wall_now);
     state["Uploaded"] = upload(p["Upload"]);
     return {request.id, state, std::nullopt};
+  }
+  if (p.contains("Renew")) {
+    // A channel made as a fresh simulator with that seed has it (SimRig::renew_channel).
+    const Json& rj = p["Renew"];
+    if (!rj.is_object()) throw ParamError{invalid("Renew must be an object: {\"Chan\": 0, \"Seed\": 1}")};
+    const double chan = required_number(rj, "Chan");
+    const double seed = required_number(rj, "Seed");
+    if (!(chan >= 0 && chan < static_cast<double>(rig_.channel_count())) || chan != std::floor(chan)) {
+      throw ParamError{invalid(fmt::format("Invalid Renew.Chan {}: the rig has channels 0..{}", chan,
+                                           rig_.channel_count() - 1))};
+    }
+    if (!(seed >= 0 && seed <= 9007199254740992.0) || seed != std::floor(seed)) {
+      throw ParamError{invalid(fmt::format("Invalid Renew.Seed {}: a non-negative integer", seed))};
+    }
+    if (!rig_.renew_channel(static_cast<std::size_t>(chan), static_cast<std::uint64_t>(seed))) {
+      throw ParamError{invalid(fmt::format("Renew.Chan {}: a test is active on the channel; stop it first", chan))};
+    }
   }
   if (p.contains("Advance_s")) {
     if (!options_.virtual_time) {

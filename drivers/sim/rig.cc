@@ -11,8 +11,7 @@ SimRig::SimRig(const RigConfig& config) : config_(config), faults_(config.faults
   for (std::size_t c = 0; c < config.channels.size(); ++c) {
     // Each channel has its own noise stream, so adding a channel does not
     // change the readings of the others.
-    const std::uint64_t seed = config.seed * 0x9E3779B97F4A7C15ULL + c;
-    channels_.emplace_back(config.channels[c], config.noise, seed, config.watchdog.count());
+    channels_.emplace_back(config.channels[c], config.noise, channel_seed(config.seed, c), config.watchdog.count());
     for (const auto& r : config.channels[c].relays) relays_[r.relay] = {static_cast<int>(c), r.resistance_ohm, false};
     if (const auto& e = config.channels[c].eload) {
       EloadState& st = eloads_[c];
@@ -25,6 +24,14 @@ SimRig::SimRig(const RigConfig& config) : config_(config), faults_(config.faults
   for (const auto& [relay, state] : relays_) {
     channel_relays_[static_cast<std::size_t>(state.channel)].emplace_back(relay, &state);
   }
+}
+
+std::uint64_t SimRig::channel_seed(std::uint64_t seed, std::size_t c) { return seed * 0x9E3779B97F4A7C15ULL + c; }
+
+bool SimRig::renew_channel(std::size_t c, std::uint64_t seed) {
+  if (channels_.at(c).stat() == 2) return false;  // a test is active on it
+  channels_[c] = SimChannel(config_.channels[c], config_.noise, channel_seed(seed, c), config_.watchdog.count());
+  return true;
 }
 
 void SimRig::advance_to(double t_s, WallClock::time_point wall_now) {

@@ -61,6 +61,15 @@ class SimRig {
   void advance_to(double t_s, WallClock::time_point wall_now);
 
   std::size_t channel_count() const { return channels_.size(); }
+  // Channel c's own noise stream for a rig seed: each channel has its own,
+  // so adding a channel does not change the readings of the others.
+  static std::uint64_t channel_seed(std::uint64_t seed, std::size_t c);
+  // Makes channel c what a simulator started with --seed `seed` has there:
+  // its packs as the rig file describes them, at their initial state of
+  // charge, with that seed's noise stream. For parallel runs on one
+  // simulator, each with its experiment's seed. False (nothing changed)
+  // while a test is active on the channel.
+  bool renew_channel(std::size_t c, std::uint64_t seed);
   SimChannel& channel(std::size_t c) { return channels_.at(c); }
   const SimChannel& channel(std::size_t c) const { return channels_.at(c); }
 

@@ -164,7 +164,13 @@ SetPointResult MacNetCycler::set_current(double current_a) {
   macnet::SetPoint sp;
   sp.current_a = current_a;
   sp.mode = macnet::ChannelMode::kDischarge;
-  auto r = client_.set_direct_output(channel_, sp);
+  return set_point_taken(client_.set_direct_output(channel_, sp), current_a);
+}
+
+SetPointResult MacNetCycler::set_point_taken(macnet::CallResult<int> r, double current_a) {
+  macnet::SetPoint sp;
+  sp.current_a = current_a;
+  sp.mode = macnet::ChannelMode::kDischarge;
   if (r.status == macnet::CallStatus::kThrottled && real_time_) {
     // A tick that started a little early after a late one: wait the few
     // milliseconds the cycler's 100 ms rule asks rather than drop the set point.
@@ -190,6 +196,11 @@ SetPointResult MacNetCycler::set_current(double current_a) {
 
 StandReading MacNetCycler::read() {
   const auto [ch, aux] = client_.readings_and_aux(channel_);  // one round trip
+  return reading_from(ch, aux);
+}
+
+StandReading MacNetCycler::reading_from(const macnet::CallResult<macnet::ChannelReadings>& ch,
+                                        const macnet::CallResult<macnet::AuxReadings>& aux) const {
   if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
   if (!aux.ok()) fail("auxiliary readings (4,4)", aux.status, aux.message);
   if (aux.value.values.size() < packs_ + 1) {
@@ -209,6 +220,49 @@ StandReading MacNetCycler::read() {
     s.status_detail = fmt::format("Stat {}, RF1 {}, RF2 {}", ch.value.stat, ch.value.rf1, ch.value.rf2);
   }
   return s;
+}
+
+void MacNetTickLink::carry(const std::vector<TickCall*>& calls) {
+  std::vector<std::pair<int, macnet::SetPoint>> set_points;
+  std::vector<std::pair<TickCall*, MacNetCycler*>> sets, reads;
+  std::vector<int> read_channels;
+  for (TickCall* c : calls) {
+    auto* cycler = dynamic_cast<MacNetCycler*>(c->cycler);
+    if (!cycler) {
+      c->error = std::make_exception_ptr(std::logic_error("MacNetTickLink: a call for a cycler not on MacNet"));
+      continue;
+    }
+    if (c->kind == TickCall::Kind::kSetCurrent) {
+      macnet::SetPoint sp;
+      sp.current_a = c->current_a;
+      sp.mode = macnet::ChannelMode::kDischarge;
+      set_points.emplace_back(cycler->channel(), sp);
+      sets.emplace_back(c, cycler);
+    } else if (c->kind == TickCall::Kind::kRead) {
+      read_channels.push_back(cycler->channel());
+      reads.emplace_back(c, cycler);
+    }
+  }
+  if (!sets.empty()) {
+    auto replies = client_.set_direct_output_many(set_points);
+    for (std::size_t k = 0; k < sets.size(); ++k) {
+      try {
+        sets[k].first->set_result = sets[k].second->set_point_taken(std::move(replies[k]), sets[k].first->current_a);
+      } catch (...) {
+        sets[k].first->error = std::current_exception();
+      }
+    }
+  }
+  if (!reads.empty()) {
+    const auto replies = client_.readings_and_aux_many(read_channels);
+    for (std::size_t k = 0; k < reads.size(); ++k) {
+      try {
+        reads[k].first->reading = reads[k].second->reading_from(replies[k].first, replies[k].second);
+      } catch (...) {
+        reads[k].first->error = std::current_exception();
+      }
+    }
+  }
 }
 
 void MacNetCycler::output_off() {

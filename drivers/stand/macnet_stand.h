@@ -12,6 +12,7 @@
 #include "macnet/client.h"
 #include "macnet/waveform.h"
 #include "relay/relay_bank.h"
+#include "runner/runner.h"
 #include "runner/stand.h"
 
 namespace hilstand {
@@ -92,6 +93,17 @@ class MacNetCycler : public Cycler {
   // Notes for the run record (e.g. the state preparation found the channel in).
   void on_note(std::function<void(const std::string&)> note) { note_ = std::move(note); }
 
+  // Channels sharing this cycler's connection in parallel runs (MacNetTickLink).
+  TickLink* tick_link() override { return tick_link_; }
+  void set_tick_link(TickLink* link) { tick_link_ = link; }
+  int channel() const { return channel_; }
+  // What a (6,8) reply means for the run (retried here as set_current does),
+  // and a (4,7) and (4,4) pair as a reading: the halves of set_current() and
+  // read() that MacNetTickLink uses on replies it fetched for many channels.
+  SetPointResult set_point_taken(macnet::CallResult<int> reply, double current_a);
+  StandReading reading_from(const macnet::CallResult<macnet::ChannelReadings>& ch,
+                            const macnet::CallResult<macnet::AuxReadings>& aux) const;
+
  private:
   [[noreturn]] void fail(const std::string& what, macnet::CallStatus status, const std::string& message) const;
   void make_channel_idle();
@@ -104,6 +116,21 @@ class MacNetCycler : public Cycler {
   bool started_ = false;  // this object's (6,7) or (6,2) was taken and the test not yet reset
   WaveformDelivery delivery_;
   std::function<void(const std::string&)> note_;
+  TickLink* tick_link_ = nullptr;
+};
+
+// The channels of one MacNet connection, carried together each tick: every
+// channel's set point in one pipelined batch, every channel's (4,7) and
+// (4,4) in another, so a tick costs two round trips however many channels
+// run. Each call's own error (a refused set point, a bad reply) stays in its
+// call; a link that fails fails every call of the batch.
+class MacNetTickLink : public TickLink {
+ public:
+  explicit MacNetTickLink(macnet::MacNetClient& client) : client_(client) {}
+  void carry(const std::vector<TickCall*>& calls) override;
+
+ private:
+  macnet::MacNetClient& client_;
 };
 
 class RelayParasiticLoad : public ParasiticLoad {

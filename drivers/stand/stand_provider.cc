@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <filesystem>
+#include <map>
 #include <optional>
 #include <stdexcept>
 #include <vector>
@@ -12,6 +14,7 @@
 #include "process/sim_process.h"
 #include "eload/electronic_load.h"
 #include "relay/relay_bank.h"
+#include "sim/rig_file.h"
 #include "stand/eload_parasitic_load.h"
 #include "stand/macnet_stand.h"
 #include "stand/stand_links.h"
@@ -124,6 +127,200 @@ class MacNetOpenStand : public OpenStand {
 std::unique_ptr<OpenStand> MacNetStandProvider::open(const experiments::Experiment& e) {
   return std::make_unique<MacNetOpenStand>(e, open_stand_links(e, options_.sim_executable, options_.real_time),
                                            options_.sim_executable);
+}
+
+}  // namespace hilstand
+
+namespace hilstand {
+
+struct MacNetParallelStands::Group {
+  Group(std::string key_, StandLinks links_, std::optional<sim::RigConfig> rig_)
+      : key(std::move(key_)),
+        links(std::move(links_)),
+        rig(std::move(rig_)),
+        client(transport::make_stream(links.cycler_uri), now_fn(), client_options()),
+        link(client),
+        virtual_pacer(client, clock, std::chrono::milliseconds(100)) {}
+
+  macnet::NowFn now_fn() {
+    if (links.virtual_time) return [this] { return clock.now(); };
+    return [] { return std::chrono::steady_clock::now(); };
+  }
+
+  std::string key;  // the rig file, or the cycler's URI
+  StandLinks links;
+  std::optional<sim::RigConfig> rig;  // a simulated rig's
+  VirtualClock clock;
+  macnet::MacNetClient client;
+  MacNetTickLink link;
+  SimVirtualPacer virtual_pacer;
+  std::map<int, std::string> channels;     // in use: channel (1-based) -> experiment
+  std::map<std::string, std::string> relay_links;  // hardware relay URIs in use -> experiment
+};
+
+namespace {
+
+// One run's stand among parallel ones: its channel on the group's connection,
+// its own relay-board link, the shared pacer.
+class ParallelOpenStand : public OpenStand {
+ public:
+  ParallelOpenStand(MacNetParallelStands::Group& g, const experiments::Experiment& e, relay::RelayBankConfig bank,
+                    std::string relay_uri, Pacer& pacer)
+      : group_(g),
+        experiment_(e.name),
+        channel_(e.stand.channel),
+        relay_uri_(std::move(relay_uri)),
+        identity_(fmt::format("{}, channel {}", g.links.identity, e.stand.channel)),
+        cycler_(g.client, e.stand.channel - 1, e.battery.packs.size(), !g.links.virtual_time),
+        bank_(transport::make_stream(relay_uri_, transport::SerialSettings{}), std::move(bank)),
+        load_(bank_),
+        pacer_(pacer) {
+    cycler_.set_tick_link(&g.link);
+    cycler_.set_waveform_delivery(g.links.waveforms);
+  }
+  ~ParallelOpenStand() override { release(); }
+
+  const std::string& identity() const override { return identity_; }
+  bool real_time() const override { return !group_.links.virtual_time; }
+  std::optional<std::string> connect() override {
+    const auto r = bank_.connect();
+    if (!r.ok()) return fmt::format("relay bank {}: {}", relay_uri_, r.message);
+    return std::nullopt;
+  }
+  Cycler& cycler() override { return cycler_; }
+  ParasiticLoad& load() override { return load_; }
+  Pacer& pacer() override { return pacer_; }
+  void on_note(std::function<void(const std::string&)> note) override { cycler_.on_note(std::move(note)); }
+  StandLinkCounters counters() const override {
+    // The connection's, shared with the other runs on it.
+    StandLinkCounters c;
+    c.stale_replies_dropped = group_.client.counters().stale_replies_dropped;
+    c.foreign_id_replies_accepted = group_.client.counters().foreign_id_replies_accepted;
+    return c;
+  }
+  std::optional<std::string> post_mortem() override {
+    std::string cause = group_.links.post_mortem();
+    if (cause.empty()) return std::nullopt;
+    return cause;
+  }
+  void close() override {
+    cycler_.on_note({});
+    bank_.close();
+    release();
+  }
+
+ private:
+  void release() {
+    auto it = group_.channels.find(channel_);
+    if (it != group_.channels.end() && it->second == experiment_) group_.channels.erase(it);
+    auto r = group_.relay_links.find(relay_uri_);
+    if (r != group_.relay_links.end() && r->second == experiment_) group_.relay_links.erase(r);
+  }
+
+  MacNetParallelStands::Group& group_;
+  std::string experiment_;
+  int channel_;
+  std::string relay_uri_;
+  std::string identity_;
+  MacNetCycler cycler_;
+  relay::RelayBank bank_;
+  RelayParasiticLoad load_;
+  Pacer& pacer_;
+};
+
+std::string group_key(const experiments::Experiment& e) {
+  if (e.stand.kind != experiments::StandSpec::Kind::kSimulatedRig) return e.stand.cycler_uri;
+  std::error_code ec;
+  const auto canonical = std::filesystem::weakly_canonical(e.stand.rig_path, ec);
+  return ec ? e.stand.rig_path : canonical.string();
+}
+
+}  // namespace
+
+// One tick for every group: in real time one steady schedule, started at the
+// first tick (after every run has prepared); in virtual time every simulator
+// advanced once.
+class MacNetParallelStands::SharedPacer : public Pacer {
+ public:
+  explicit SharedPacer(MacNetParallelStands& owner) : owner_(owner) {}
+  std::chrono::nanoseconds wait_for_tick(long tick) override {
+    if (owner_.options_.real_time) {
+      if (!steady_) {
+        steady_.emplace(std::chrono::milliseconds(100));
+        first_tick_ = tick - 1;
+      }
+      return steady_->wait_for_tick(tick - first_tick_);
+    }
+    for (auto& g : owner_.groups_) g->virtual_pacer.wait_for_tick(tick);
+    return std::chrono::nanoseconds(0);
+  }
+  bool real_time() const override { return owner_.options_.real_time; }
+
+ private:
+  MacNetParallelStands& owner_;
+  std::optional<SteadyPacer> steady_;
+  long first_tick_ = 0;
+};
+
+MacNetParallelStands::MacNetParallelStands(MacNetStandOptions options)
+    : options_(std::move(options)), pacer_(std::make_unique<SharedPacer>(*this)) {}
+
+MacNetParallelStands::~MacNetParallelStands() = default;
+
+Pacer& MacNetParallelStands::pacer() { return *pacer_; }
+
+std::unique_ptr<OpenStand> MacNetParallelStands::open(const experiments::Experiment& e) {
+  if (e.stand.load == experiments::StandSpec::Load::kElectronicLoad) {
+    throw std::runtime_error(fmt::format("{}: [stand] load = \"eload\" cannot run in parallel yet; run it on its own "
+                                         "(parallel = false)",
+                                         e.name));
+  }
+  const std::string key = group_key(e);
+  Group* group = nullptr;
+  for (auto& g : groups_) {
+    if (g->key == key) group = g.get();
+  }
+  if (!group) {
+    std::optional<sim::RigConfig> rig;
+    if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig) rig = sim::load_rig_file(e.stand.rig_path);
+    groups_.push_back(std::make_unique<Group>(key, open_stand_links(e, options_.sim_executable, options_.real_time),
+                                              std::move(rig)));
+    group = groups_.back().get();
+  }
+  if (auto busy = group->channels.find(e.stand.channel); busy != group->channels.end()) {
+    throw std::runtime_error(fmt::format("channel {} of {} is running {}: two runs cannot share a channel",
+                                         e.stand.channel, group->links.identity, busy->second));
+  }
+  relay::RelayBankConfig bank;
+  std::string relay_uri;
+  if (group->rig) {
+    const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
+    if (channel >= group->rig->channels.size()) {
+      throw InputError(e.path, 0, fmt::format("[stand] channel {}: the rig {} has {} channel(s)", e.stand.channel,
+                                              e.stand.rig_path, group->rig->channels.size()));
+    }
+    for (const auto& r : group->rig->channels[channel].relays) bank.channels.push_back({r.relay, r.resistance_ohm});
+    relay_uri = group->links.relay_uri;  // the simulator's board takes a connection per run
+    // What a simulator of its own, started with the experiment's seed, has on the channel.
+    const auto renewed = group->client.call(
+        "hilstand.sim", macnet::Json{{"Renew", {{"Chan", e.stand.channel - 1}, {"Seed", e.seed}}}, {"Brief", true}});
+    if (!renewed.ok()) {
+      throw std::runtime_error(fmt::format("{}: renewing channel {} for {}: {}", group->links.identity,
+                                           e.stand.channel, e.name, renewed.message));
+    }
+  } else {
+    for (const auto& r : e.stand.relay_bank) bank.channels.push_back({r.relay, r.resistance_ohm});
+    relay_uri = e.stand.relay_uri;
+    if (auto busy = group->relay_links.find(relay_uri); busy != group->relay_links.end()) {
+      throw std::runtime_error(fmt::format("the relay board {} is {}'s: each run in parallel needs a relay board link "
+                                           "of its own (or run them one after another)",
+                                           relay_uri, busy->second));
+    }
+  }
+  auto stand = std::make_unique<ParallelOpenStand>(*group, e, std::move(bank), relay_uri, *pacer_);
+  group->channels[e.stand.channel] = e.name;
+  if (!group->rig) group->relay_links[relay_uri] = e.name;
+  return stand;
 }
 
 }  // namespace hilstand

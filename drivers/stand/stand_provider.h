@@ -7,6 +7,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "campaign/stand_provider.h"
 #include "experiments/experiment.h"
@@ -27,6 +28,32 @@ class MacNetStandProvider : public StandProvider {
 
  private:
   MacNetStandOptions options_;
+};
+
+// Stands for runs in parallel. Experiments on one simulated rig share one
+// hilstand-sim (started at the first, stopped when the provider goes) and one
+// MacNet connection; before each run its channel is renewed with the
+// experiment's seed ("hilstand.sim" Renew), so it reads what it would on a
+// simulator of its own. Experiments on one cycler URI share its connection.
+// Each run has its own relay-board link (one per run; a board on a serial
+// port cannot be shared, so two runs naming one are refused). A channel is
+// one run's until its stand is closed. The electronic load is not offered
+// here yet (refused, saying so).
+class MacNetParallelStands : public ParallelStandProvider {
+ public:
+  explicit MacNetParallelStands(MacNetStandOptions options);
+  ~MacNetParallelStands() override;
+  std::unique_ptr<OpenStand> open(const experiments::Experiment& e) override;
+  Pacer& pacer() override;
+  bool real_time() const override { return options_.real_time; }
+
+  struct Group;  // one simulator or cycler, its connection and its channels in use
+
+ private:
+  MacNetStandOptions options_;
+  std::vector<std::unique_ptr<Group>> groups_;
+  class SharedPacer;
+  std::unique_ptr<SharedPacer> pacer_;
 };
 
 }  // namespace hilstand

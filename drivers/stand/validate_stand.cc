@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+
 #include <limits>
 #include <utility>
 
@@ -146,19 +148,40 @@ std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std:
   return out;
 }
 
-experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path) {
+experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path, const std::vector<int>& channels) {
   auto loaded = experiments::read_plan(path);
   if (!loaded.ok()) return loaded;
-  for (const auto& e : loaded.value->experiments) {
-    const auto ds = check_stand(e, e.variation.empty() ? e.path : path);
-    loaded.diagnostics.insert(loaded.diagnostics.end(), ds.begin(), ds.end());
+  if (!channels.empty()) {
+    try {
+      experiments::schedule_on_channels(*loaded.value, channels);
+    } catch (const InputError& e) {
+      loaded.diagnostics.push_back({path, 0, 0, e.what()});
+      loaded.value.reset();
+      return loaded;
+    }
+  }
+  const experiments::Campaign& c = *loaded.value;
+  for (const auto& e : c.experiments) {
+    const std::string file = e.variation.empty() || !c.channels.empty() ? e.path : path;
+    // Each experiment on each channel it may be given.
+    std::vector<int> on = c.channels.empty() || !c.parallel ? std::vector<int>{e.stand.channel} : c.channels;
+    for (int ch : on) {
+      experiments::Experiment at = e;
+      at.stand.channel = ch;
+      const auto ds = check_stand(at, file);
+      for (const auto& d : ds) {
+        const bool seen = std::any_of(loaded.diagnostics.begin(), loaded.diagnostics.end(),
+                                      [&](const Diagnostic& x) { return x.format() == d.format(); });
+        if (!seen) loaded.diagnostics.push_back(d);
+      }
+    }
   }
   if (!loaded.ok()) loaded.value.reset();
   return loaded;
 }
 
-experiments::Campaign load_checked_plan(const std::string& path) {
-  auto loaded = read_checked_plan(path);
+experiments::Campaign load_checked_plan(const std::string& path, const std::vector<int>& channels) {
+  auto loaded = read_checked_plan(path, channels);
   if (!loaded.ok()) {
     std::string message;
     for (const auto& d : loaded.diagnostics) {

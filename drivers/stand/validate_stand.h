@@ -21,9 +21,14 @@ namespace hilstand {
 // campaign for a run its vary derived, else the experiment).
 std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file);
 
-// read_plan, then check_stand on every run; `value` only when both found nothing.
-experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path);
+// read_plan, then check_stand on every run; `value` only when both found
+// nothing. With `channels` (hilstand run --channels) the plan is first
+// scheduled on them (experiments::schedule_on_channels). A campaign with a
+// channels list is checked on every channel of it, since each experiment may
+// run on any.
+experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path,
+                                                             const std::vector<int>& channels = {});
 // As read_checked_plan, throwing InputError listing every diagnostic.
-experiments::Campaign load_checked_plan(const std::string& path);
+experiments::Campaign load_checked_plan(const std::string& path, const std::vector<int>& channels = {});
 
 }  // namespace hilstand

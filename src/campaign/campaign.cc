@@ -4,9 +4,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
 #include <optional>
 
 #include "common/version.h"
+#include "runner/orchestrator.h"
 #include "runner/store_recorder.h"
 
 namespace hilstand {
@@ -83,24 +85,107 @@ RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {
   return plan;
 }
 
+namespace {
+
+// Where a campaign's records go: the single-run store (one after another) or
+// the one writer of runs in parallel.
+struct RunSink {
+  std::function<std::int64_t(const store::CampaignHeader&)> campaign;
+  std::function<std::int64_t(const store::RunHeader&)> begin;
+  std::function<void(std::int64_t, const EventRow&)> event;
+  std::function<void(std::int64_t, RunOutcome, const std::string&)> end;
+};
+
+std::optional<std::int64_t> begin_campaign(const experiments::Campaign& campaign, RunSink& sink) {
+  if (campaign.single_experiment) return std::nullopt;
+  store::CampaignHeader header;
+  header.name = campaign.name;
+  header.file_path = campaign.path;
+  header.file_text = campaign.text;
+  header.created_at = std::chrono::system_clock::now();
+  header.notes = campaign.description;
+  return sink.campaign(header);
+}
+
+// A stand that does not open still gets a run row saying why.
+CampaignRun unavailable(const experiments::Experiment& e, const std::exception& ex, RunSink& sink,
+                        std::optional<std::int64_t> campaign_id, std::size_t position) {
+  CampaignRun run;
+  run.name = e.name;
+  run.channel = e.stand.channel;
+  run.run_id = sink.begin(run_header(e, named_stand(e), campaign_id, static_cast<std::int64_t>(position)));
+  run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
+  sink.end(run.run_id, RunOutcome::kFailed, run.result.reason);
+  return run;
+}
+
+// After the runner (or a failure before it): the stand's post-mortem, the
+// lateness and link counters, the run's end in the store, the stand closed.
+void finish_run(CampaignRun& run, const experiments::Experiment& e, OpenStand& stand, RunSink& sink,
+                std::chrono::steady_clock::time_point started, const std::function<void(const std::string&)>& log) {
+  if (run.result.outcome != RunOutcome::kCompleted) {
+    // The link errors are the symptom; the stand may know the cause.
+    if (const auto cause = stand.post_mortem()) run.result.reason += "; " + *cause;
+  }
+  run.duration_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  if (!run.result.tick_lateness_ms.empty()) {
+    const std::string lateness = lateness_summary(run.result.tick_lateness_ms);
+    log(fmt::format("{}: {}", e.name, lateness));
+    try {
+      sink.event(run.run_id, {static_cast<double>(run.result.ticks) * 0.1, EventKind::kInfo, lateness});
+    } catch (const std::exception&) {
+      // The end of the run below reports a store that no longer writes.
+    }
+  }
+  const StandLinkCounters counters = stand.counters();
+  if (run.result.throttle_rejections > 0 || counters.stale_replies_dropped > 0 ||
+      counters.foreign_id_replies_accepted > 0) {
+    log(fmt::format("{}: {} throttle rejection(s), {} stale repl(ies) dropped, {} repl(ies) with a foreign id "
+                    "accepted",
+                    e.name, run.result.throttle_rejections, counters.stale_replies_dropped,
+                    counters.foreign_id_replies_accepted));
+  }
+  try {
+    sink.end(run.run_id, run.result.outcome, run.result.reason);
+  } catch (const std::exception& ex) {
+    // The run stays open in the file (the next open marks it interrupted), or
+    // it lost rows: either way its outcome is not reported as complete.
+    run.result.data_complete = false;
+    if (run.result.outcome == RunOutcome::kCompleted) run.result.outcome = RunOutcome::kFailed;
+    run.result.reason += fmt::format("; the store could not record the end of the run: {}", ex.what());
+  }
+  stand.close();
+  log(fmt::format("run {} ({}): {}: {}", run.run_id, e.name, store::to_string(run.result.outcome), run.result.reason));
+}
+
+bool left_unsafe(const std::vector<CampaignRun>& runs) {
+  return std::any_of(runs.begin(), runs.end(),
+                     [](const CampaignRun& r) { return r.result.outcome == RunOutcome::kUnsafeStop; });
+}
+
+std::string run_intro(const CampaignRun& run, const experiments::Experiment& e, const OpenStand& stand) {
+  return fmt::format("run {} ({}): {} on {}", run.run_id, e.name, e.variation.empty() ? e.description : e.variation,
+                     stand.identity());
+}
+
+}  // namespace
+
 CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
                             StandProvider& stands, const CampaignOptions& options,
                             const std::atomic<bool>& stop_requested) {
   auto log = [&](const std::string& line) {
     if (options.log) options.log(line);
   };
+  RunSink sink;
+  sink.campaign = [&](const store::CampaignHeader& h) { return store.create_campaign(h); };
+  sink.begin = [&](const store::RunHeader& h) { return store.begin_run(h); };
+  sink.event = [&](std::int64_t id, const EventRow& ev) { store.add_event(id, ev); };
+  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why) {
+    store.end_run(id, o, why, std::chrono::system_clock::now());
+  };
   CampaignResult result;
-  std::optional<std::int64_t> campaign_id;
-  if (!campaign.single_experiment) {
-    store::CampaignHeader header;
-    header.name = campaign.name;
-    header.file_path = campaign.path;
-    header.file_text = campaign.text;
-    header.created_at = std::chrono::system_clock::now();
-    header.notes = campaign.description;
-    campaign_id = store.create_campaign(header);
-    result.campaign_id = *campaign_id;
-  }
+  const std::optional<std::int64_t> campaign_id = begin_campaign(campaign, sink);
+  if (campaign_id) result.campaign_id = *campaign_id;
   for (std::size_t i = 0; i < campaign.experiments.size(); ++i) {
     const experiments::Experiment& e = campaign.experiments[i];
     if (stop_requested.load()) {
@@ -108,29 +193,25 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       log(fmt::format("stopped: {} not run", e.name));
       continue;
     }
-    if (std::any_of(result.runs.begin(), result.runs.end(),
-                    [](const CampaignRun& r) { return r.result.outcome == RunOutcome::kUnsafeStop; })) {
+    if (left_unsafe(result.runs)) {
       // A stand left unsafe is not energised again until someone has looked at it.
       result.stopped = true;
       log(fmt::format("{} not run: an earlier run's stop could not make the stand safe", e.name));
       continue;
     }
-    CampaignRun run;
-    run.name = e.name;
     std::unique_ptr<OpenStand> stand;
     try {
       stand = stands.open(e);
     } catch (const std::exception& ex) {
-      run.run_id = store.begin_run(run_header(e, named_stand(e), campaign_id, static_cast<std::int64_t>(i)));
-      run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
-      store.end_run(run.run_id, RunOutcome::kFailed, run.result.reason, std::chrono::system_clock::now());
-      log(fmt::format("{}: failed: {}", e.name, run.result.reason));
-      result.runs.push_back(std::move(run));
+      result.runs.push_back(unavailable(e, ex, sink, campaign_id, i));
+      log(fmt::format("{}: failed: {}", e.name, result.runs.back().result.reason));
       continue;
     }
+    CampaignRun run;
+    run.name = e.name;
+    run.channel = e.stand.channel;
     run.run_id = store.begin_run(run_header(e, stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
-    log(fmt::format("run {} ({}): {} on {}", run.run_id, e.name, e.variation.empty() ? e.description : e.variation,
-                    stand->identity()));
+    log(run_intro(run, e, *stand));
 
     const auto started = std::chrono::steady_clock::now();
     StoreRecorder recorder(store, run.run_id);
@@ -157,41 +238,141 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       // energised; after, the runner has already stopped the stand safely.
       run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
     }
-    if (run.result.outcome != RunOutcome::kCompleted) {
-      // The link errors above are the symptom; the stand may know the cause.
-      if (const auto cause = stand->post_mortem()) run.result.reason += "; " + *cause;
-    }
-    run.duration_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    if (!run.result.tick_lateness_ms.empty()) {
-      const std::string lateness = lateness_summary(run.result.tick_lateness_ms);
-      log(fmt::format("{}: {}", e.name, lateness));
-      try {
-        store.add_event(run.run_id, {run.result.ticks * 0.1, EventKind::kInfo, lateness});
-      } catch (const std::exception&) {
-        // The end of the run below reports a store that no longer writes.
-      }
-    }
-    const StandLinkCounters counters = stand->counters();
-    if (run.result.throttle_rejections > 0 || counters.stale_replies_dropped > 0 ||
-        counters.foreign_id_replies_accepted > 0) {
-      log(fmt::format("{}: {} throttle rejection(s), {} stale repl(ies) dropped, {} repl(ies) with a foreign id "
-                      "accepted",
-                      e.name, run.result.throttle_rejections, counters.stale_replies_dropped,
-                      counters.foreign_id_replies_accepted));
-    }
-    try {
-      store.end_run(run.run_id, run.result.outcome, run.result.reason, std::chrono::system_clock::now());
-    } catch (const std::exception& ex) {
-      // The run stays open in the file; the next open marks it interrupted.
-      run.result.data_complete = false;
-      if (run.result.outcome == RunOutcome::kCompleted) run.result.outcome = RunOutcome::kFailed;
-      run.result.reason += fmt::format("; the store could not record the end of the run: {}", ex.what());
-    }
-    stand->close();
-    log(fmt::format("run {} ({}): {}: {}", run.run_id, e.name, store::to_string(run.result.outcome), run.result.reason));
+    finish_run(run, e, *stand, sink, started, log);
     result.runs.push_back(std::move(run));
     if (stop_requested.load()) result.stopped = true;
   }
+  return result;
+}
+
+namespace {
+
+// One experiment of a parallel campaign from its start to its end.
+struct ParallelRun {
+  std::size_t position = 0;
+  experiments::Experiment experiment;  // with the channel it runs on
+  CampaignRun run;
+  std::unique_ptr<OpenStand> stand;
+  std::unique_ptr<SharedStoreRecorder> recorder;
+  std::unique_ptr<LiveAnalysis> analysis;
+  std::chrono::steady_clock::time_point started;
+};
+
+}  // namespace
+
+CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, store::StoreWriter& writer,
+                                     ParallelStandProvider& stands, const CampaignOptions& options,
+                                     const std::atomic<bool>& stop_requested) {
+  auto log = [&](const std::string& line) {
+    if (options.log) options.log(line);
+  };
+  RunSink sink;
+  sink.campaign = [&](const store::CampaignHeader& h) { return writer.create_campaign(h); };
+  sink.begin = [&](const store::RunHeader& h) { return writer.begin_run(h); };
+  sink.event = [&](std::int64_t id, const EventRow& ev) { writer.add_event(id, ev); };
+  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why) {
+    writer.end_run(id, o, why, std::chrono::system_clock::now());
+  };
+  CampaignResult result;
+  const std::optional<std::int64_t> campaign_id = begin_campaign(campaign, sink);
+  if (campaign_id) result.campaign_id = *campaign_id;
+
+  Orchestrator orchestrator(stands.pacer(), stop_requested);
+  std::vector<std::unique_ptr<ParallelRun>> runs;  // started, in the order started
+  std::size_t next = 0;                            // the next experiment to start
+  bool refused = false;                            // a stand was left unsafe: start nothing more
+
+  // Starts experiment `next` (on `channel` when given); false when it ended
+  // before running (its stand did not open or connect), so the channel is
+  // still free.
+  std::function<bool(std::optional<int>)> start_next;
+  auto end_of = [&](ParallelRun& pr, std::optional<int> channel) {
+    finish_run(pr.run, pr.experiment, *pr.stand, sink, pr.started, log);
+    if (pr.run.result.outcome == RunOutcome::kUnsafeStop) refused = true;
+    result.runs.push_back(pr.run);
+    pr.analysis.reset();
+    pr.stand.reset();
+    // The channel is free: the next experiment waiting for one takes it.
+    if (channel) {
+      while (next < campaign.experiments.size() && !start_next(channel)) {
+      }
+    }
+  };
+  start_next = [&](std::optional<int> channel) -> bool {
+    const std::size_t i = next++;
+    const experiments::Experiment& planned = campaign.experiments[i];
+    if (stop_requested.load() || refused) {
+      result.stopped = true;
+      log(refused ? fmt::format("{} not run: an earlier run's stop could not make its stand safe", planned.name)
+                  : fmt::format("stopped: {} not run", planned.name));
+      return false;
+    }
+    auto pr = std::make_unique<ParallelRun>();
+    pr->position = i;
+    pr->experiment = planned;
+    if (channel) pr->experiment.stand.channel = *channel;
+    const experiments::Experiment& e = pr->experiment;
+    pr->run.name = e.name;
+    pr->run.channel = e.stand.channel;
+    try {
+      pr->stand = stands.open(e);
+    } catch (const std::exception& ex) {
+      result.runs.push_back(unavailable(e, ex, sink, campaign_id, i));
+      log(fmt::format("{}: failed: {}", e.name, result.runs.back().result.reason));
+      return false;
+    }
+    pr->run.run_id = writer.begin_run(run_header(e, pr->stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
+    log(run_intro(pr->run, e, *pr->stand));
+    pr->started = std::chrono::steady_clock::now();
+    pr->recorder = std::make_unique<SharedStoreRecorder>(writer, pr->run.run_id, SharedStoreRecorder::Events::kPosted);
+    ParallelRun& ref = *pr;
+    runs.push_back(std::move(pr));
+    try {
+      if (const auto not_ready = ref.stand->connect()) {
+        ref.run.result = failed_before_start(*not_ready);
+        end_of(ref, std::nullopt);
+        return false;
+      }
+      ref.stand->on_note([&ref, &log](const std::string& note) {
+        ref.recorder->event({0, EventKind::kInfo, note});
+        log(fmt::format("{}: {}", ref.experiment.name, note));
+      });
+      ref.analysis = options.make_analysis(e, ref.stand->real_time());
+      OrchestratedRun o;
+      o.name = e.name;
+      o.cycler = &ref.stand->cycler();
+      o.load = &ref.stand->load();
+      o.analysis = ref.analysis.get();
+      o.recorder = ref.recorder.get();
+      o.plan = make_run_plan(e, options.max_reconnects);
+      if (options.progress) o.progress = [&ref, &options](const Progress& p) { options.progress(ref.experiment, p); };
+      o.on_end = [&ref, &end_of, channel](const RunResult& r) {
+        ref.run.result = r;
+        end_of(ref, channel);
+      };
+      orchestrator.add(std::move(o));
+    } catch (const std::exception& ex) {
+      // Nothing was energised: the runner had not started.
+      ref.run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
+      end_of(ref, std::nullopt);
+      return false;
+    }
+    return true;
+  };
+
+  if (campaign.channels.empty()) {
+    while (next < campaign.experiments.size()) start_next(std::nullopt);
+  } else {
+    for (int channel : campaign.channels) {
+      while (next < campaign.experiments.size() && !start_next(channel)) {
+      }
+    }
+  }
+  orchestrator.run();
+  std::stable_sort(result.runs.begin(), result.runs.end(),
+                   [](const CampaignRun& a, const CampaignRun& b) { return a.run_id < b.run_id; });
+  if (stop_requested.load()) result.stopped = true;
+  result.orchestrator = orchestrator.stats();
   return result;
 }
 

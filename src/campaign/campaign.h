@@ -12,8 +12,10 @@
 
 #include "campaign/stand_provider.h"
 #include "experiments/experiment.h"
+#include "runner/orchestrator.h"
 #include "runner/runner.h"
 #include "store/results_store.h"
+#include "store/store_writer.h"
 
 namespace hilstand {
 
@@ -30,6 +32,7 @@ struct CampaignOptions {
 struct CampaignRun {
   std::int64_t run_id = 0;
   std::string name;
+  int channel = 0;  // the channel it ran on
   RunResult result;
   double duration_s = 0;
 };
@@ -38,6 +41,7 @@ struct CampaignResult {
   std::int64_t campaign_id = 0;
   std::vector<CampaignRun> runs;
   bool stopped = false;  // the operator stopped it, or a stand was left unsafe; later experiments did not run
+  OrchestratorStats orchestrator;  // runs in parallel: the loop's ticks, batches and timings
 };
 
 // Runs every experiment of `campaign` in order into `store`, each on the stand
@@ -50,6 +54,19 @@ struct CampaignResult {
 CampaignResult run_campaign(const experiments::Campaign& campaign, store::ResultsStore& store,
                             StandProvider& stands, const CampaignOptions& options,
                             const std::atomic<bool>& stop_requested);
+
+// Runs every experiment of a parallel campaign at once, on one thread (the
+// Orchestrator): each on its own channel, or, when the campaign lists
+// channels, started on the first free one and the rest as channels free up.
+// Every run's rows go through `writer` (one connection, transactions across
+// runs). Each run ends alone: its failure, its stop or its limits leave the
+// others running. An operator stop ends every run (aborted) and starts no
+// more; a run whose stop left its stand unsafe starts no more either (those
+// running go on: their stands are their own). Results in the order the runs
+// were started (by run id).
+CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, store::StoreWriter& writer,
+                                     ParallelStandProvider& stands, const CampaignOptions& options,
+                                     const std::atomic<bool>& stop_requested);
 
 // The store settings of a run. The README promises that a controller killed
 // mid-run loses under 1 s of samples; see the derivation in campaign.cc.

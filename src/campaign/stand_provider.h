@@ -61,4 +61,15 @@ class StandProvider {
   virtual std::unique_ptr<OpenStand> open(const experiments::Experiment& e) = 0;
 };
 
+// The stands of runs in parallel (a campaign with parallel = true): runs on
+// one cycler share its connection, over which their calls of a tick go
+// together (Cycler::tick_link), and on a simulated rig its simulator; one
+// pacer ticks them all. Several stands of it are open at once.
+class ParallelStandProvider : public StandProvider {
+ public:
+  // The one pacer of every stand it opens (each OpenStand::pacer() is this).
+  virtual Pacer& pacer() = 0;
+  virtual bool real_time() const = 0;
+};
+
 }  // namespace hilstand

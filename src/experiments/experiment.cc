@@ -674,6 +674,63 @@ std::string canonical_text(const std::string& path) {
   return ec ? fs::path(path).lexically_normal().string() : c.string();
 }
 
+// [campaign] parallel, channels and rig: where and how the experiments run.
+void read_scheduling(TomlReader& r, Reader& rd, const toml::table& t, Campaign& c) {
+  c.parallel = r.boolean(t, "parallel", false).value_or(false);
+  if (t.contains("rig")) {
+    if (auto rig = rd.file(t, "rig", "rig file")) {
+      c.rig_path = *rig;
+      for (auto& e : c.experiments) {
+        e.stand = StandSpec{};
+        e.stand.kind = StandSpec::Kind::kSimulatedRig;
+        e.stand.rig_path = c.rig_path;
+      }
+    }
+  }
+  if (t.contains("channels")) {
+    const toml::node* n = r.node(t, "channels");
+    const toml::array* list = n->as_array();
+    if (!list || list->empty()) {
+      r.error(n, "'channels' must be a non-empty list of channel numbers (1-based), e.g. [1, 2, 3, 4]");
+      return;
+    }
+    for (const auto& item : *list) {
+      const auto* v = item.as_integer();
+      if (!v || v->get() < 1 || v->get() > 4096) {
+        r.error(&item, "each entry of 'channels' must be a channel number from 1 (the rig's or the cycler's, 1-based)");
+        return;
+      }
+      const int ch = static_cast<int>(v->get());
+      if (std::find(c.channels.begin(), c.channels.end(), ch) != c.channels.end()) {
+        r.error(&item, fmt::format("channel {} is listed twice in 'channels'", ch));
+        return;
+      }
+      c.channels.push_back(ch);
+    }
+    for (std::size_t k = 0; k < c.experiments.size(); ++k) {
+      c.experiments[k].stand.channel = c.channels[k % c.channels.size()];
+    }
+  } else if (c.parallel) {
+    // Each on its own channel: two on one cannot run at once.
+    for (std::size_t a = 0; a < c.experiments.size(); ++a) {
+      for (std::size_t b = a + 1; b < c.experiments.size(); ++b) {
+        const StandSpec& x = c.experiments[a].stand;
+        const StandSpec& y = c.experiments[b].stand;
+        const bool same_stand = x.kind == y.kind && (x.kind == StandSpec::Kind::kSimulatedRig
+                                                         ? canonical_text(x.rig_path) == canonical_text(y.rig_path)
+                                                         : x.cycler_uri == y.cycler_uri);
+        if (same_stand && x.channel == y.channel) {
+          r.error(&t, fmt::format("parallel = true: {} and {} both run on channel {} of {}; give the campaign a "
+                                  "'channels' list to schedule them onto, or give them different channels",
+                                  c.experiments[a].name, c.experiments[b].name, x.channel,
+                                  x.kind == StandSpec::Kind::kSimulatedRig ? x.rig_path : x.cycler_uri));
+          return;
+        }
+      }
+    }
+  }
+}
+
 // A campaign names experiments only: one that names itself, or another
 // campaign (which could name it back), is reported with the chain of files.
 bool includes_campaign(TomlReader& r, const toml::node* where, const std::string& campaign_path,
@@ -830,7 +887,8 @@ Loaded<Campaign> read_plan(const std::string& path) {
   r.check_keys(root, {"campaign"}, "the campaign file");
   std::vector<Diagnostic> nested;
   if (const auto* t = r.table(root, "campaign")) {
-    r.check_keys(*t, {"name", "description", "experiments", "base", "vary"}, "[campaign]");
+    r.check_keys(*t, {"name", "description", "experiments", "base", "vary", "parallel", "channels", "rig"},
+                 "[campaign]");
     c.name = r.string(*t, "name").value_or("");
     c.description = r.string(*t, "description", false).value_or("");
     const bool listed = t->contains("experiments");
@@ -872,9 +930,70 @@ Loaded<Campaign> read_plan(const std::string& path) {
       }
     }
   }
+  if (const auto* t = r.table(root, "campaign")) read_scheduling(r, rd, *t, c);
   out.diagnostics = r.diagnostics();
   out.diagnostics.insert(out.diagnostics.end(), nested.begin(), nested.end());
   if (out.diagnostics.empty()) out.value = std::move(c);
+  return out;
+}
+
+void schedule_on_channels(Campaign& c, const std::vector<int>& channels) {
+  if (channels.empty()) throw InputError(c.path, 0, "no channels to run on");
+  for (std::size_t a = 0; a < channels.size(); ++a) {
+    if (channels[a] < 1) throw InputError(c.path, 0, fmt::format("channel {}: channels are numbered from 1", channels[a]));
+    for (std::size_t b = a + 1; b < channels.size(); ++b) {
+      if (channels[a] == channels[b]) throw InputError(c.path, 0, fmt::format("channel {} is listed twice", channels[a]));
+    }
+  }
+  if (c.single_experiment) {
+    // The one experiment on every channel at once: a campaign of it.
+    const Experiment one = c.experiments.front();
+    c.experiments.clear();
+    for (int ch : channels) {
+      Experiment e = one;
+      e.stand.channel = ch;
+      e.variation = fmt::format("channel {}", ch);
+      c.experiments.push_back(std::move(e));
+    }
+    c.single_experiment = false;
+    c.parallel = true;
+  }
+  c.channels = channels;
+  for (std::size_t k = 0; k < c.experiments.size(); ++k) c.experiments[k].stand.channel = channels[k % channels.size()];
+}
+
+std::vector<int> parse_channel_list(std::string_view text, std::string_view what) {
+  std::vector<int> out;
+  auto bad = [&](std::string_view why) {
+    return InputError(fmt::format("{} '{}': {} (e.g. 1-4 or 1,3,5-8)", what, excerpt(std::string(text)), why));
+  };
+  auto number = [&](std::string_view s) {
+    if (s.empty() || s.size() > 4 || s.find_first_not_of("0123456789") != std::string_view::npos) {
+      throw bad(fmt::format("'{}' is not a channel number", excerpt(std::string(s))));
+    }
+    const int v = std::stoi(std::string(s));
+    if (v < 1) throw bad("channels are numbered from 1");
+    return v;
+  };
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', start), text.size());
+    const std::string_view part = text.substr(start, comma - start);
+    const std::size_t dash = part.find('-');
+    if (dash == std::string_view::npos) {
+      out.push_back(number(part));
+    } else {
+      const int lo = number(part.substr(0, dash)), hi = number(part.substr(dash + 1));
+      if (hi < lo) throw bad(fmt::format("the range {}-{} goes backwards", lo, hi));
+      for (int v = lo; v <= hi; ++v) out.push_back(v);
+    }
+    start = comma + 1;
+  }
+  for (std::size_t a = 0; a < out.size(); ++a) {
+    for (std::size_t b = a + 1; b < out.size(); ++b) {
+      if (out[a] == out[b]) throw bad(fmt::format("channel {} is listed twice", out[a]));
+    }
+  }
   return out;
 }
 

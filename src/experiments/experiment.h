@@ -129,6 +129,18 @@ struct Campaign {
   std::string description;
   bool single_experiment = false;  // the file was an experiment, run as a campaign of one
   std::vector<Experiment> experiments;  // in run order
+  // parallel = true: the experiments run at once, each on its own channel
+  // (hilstand's orchestrator), instead of one after another.
+  bool parallel = false;
+  // channels = [1, 2, 3, 4]: the channels to run the experiments on, instead
+  // of each experiment's own [stand] channel. One after another, experiment k
+  // runs on channels[k % n]; in parallel each starts on the first channel of
+  // the list that is free, in order, as soon as one is. Each experiment's
+  // stand.channel holds its first assignment.
+  std::vector<int> channels;
+  // rig = "...": every experiment on this simulated rig instead of its own
+  // [stand] (the resolved path; empty: each its own).
+  std::string rig_path;
 };
 
 template <typename T>
@@ -144,6 +156,16 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
 Loaded<Campaign> read_plan(const std::string& path);
 // As read_plan, throwing InputError listing every diagnostic.
 Campaign load_plan(const std::string& path);
+
+// Runs `c` on `channels` instead of its own (hilstand run --channels): as a
+// campaign's 'channels' list, which it replaces. A single experiment becomes
+// one run per channel, run in parallel (variation "channel N"). Throws
+// InputError for an empty list or a channel listed twice.
+void schedule_on_channels(Campaign& c, const std::vector<int>& channels);
+
+// "1-4", "1,3,5-8": channel numbers (1-based), in the order given. Throws
+// InputError naming `what` for anything else.
+std::vector<int> parse_channel_list(std::string_view text, std::string_view what);
 
 // The resolved experiment as JSON, for the store's runs.settings_json.
 std::string settings_json(const Experiment& e);

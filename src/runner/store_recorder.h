@@ -32,21 +32,39 @@ class StoreRecorder : public RunRecorder {
 // One of many runs writing through one StoreWriter. A StoreError from any
 // call (this run's rows failed, its queue is full, the store failed) ends the
 // run through the runner's RecorderFailure path, as with StoreRecorder.
+// With Events::kPosted (runs sharing one loop, the orchestrator) an event or
+// a step is committed at once by the writer's thread but the call does not
+// wait for it; flush() does.
 class SharedStoreRecorder : public RunRecorder {
  public:
-  SharedStoreRecorder(store::StoreWriter& writer, std::int64_t run_id) : writer_(writer), run_id_(run_id) {}
+  enum class Events { kDurableOnReturn, kPosted };
+  SharedStoreRecorder(store::StoreWriter& writer, std::int64_t run_id, Events events = Events::kDurableOnReturn)
+      : writer_(writer), run_id_(run_id), posted_(events == Events::kPosted) {}
 
   void sample(const SampleRow& s) override { writer_.add_sample(run_id_, s); }
   void estimate(const EstimateRow& e) override { writer_.add_estimate(run_id_, e); }
   void parasitic(const ParasiticRow& p) override { writer_.add_parasitic(run_id_, p); }
   void prediction(const PredictionRow& p) override { writer_.add_prediction(run_id_, p); }
-  void event(const EventRow& e) override { writer_.add_event(run_id_, e); }
-  void step(const StepRow& s) override { writer_.add_step(run_id_, s); }
+  void event(const EventRow& e) override {
+    if (posted_) {
+      writer_.post_event(run_id_, e);
+    } else {
+      writer_.add_event(run_id_, e);
+    }
+  }
+  void step(const StepRow& s) override {
+    if (posted_) {
+      writer_.post_step(run_id_, s);
+    } else {
+      writer_.add_step(run_id_, s);
+    }
+  }
   void flush() override { writer_.flush(run_id_); }
 
  private:
   store::StoreWriter& writer_;
   std::int64_t run_id_;
+  bool posted_;
 };
 
 }  // namespace hilstand

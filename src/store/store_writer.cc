@@ -166,6 +166,11 @@ void StoreWriter::add_step(std::int64_t run_id, const StepRow& step) {
   wait_durable(run_id, enqueue(run_id, step, step.ended_s, true));
 }
 
+void StoreWriter::post_event(std::int64_t run_id, const EventRow& event) {
+  enqueue(run_id, event, event.time_s, true);
+}
+void StoreWriter::post_step(std::int64_t run_id, const StepRow& step) { enqueue(run_id, step, step.ended_s, true); }
+
 void StoreWriter::flush(std::int64_t run_id) {
   std::uint64_t seq = 0;
   {

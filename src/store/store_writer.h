@@ -94,6 +94,11 @@ class StoreWriter {
   // Committed before they return, with every row queued before them for the run.
   void add_event(std::int64_t run_id, const EventRow& event);
   void add_step(std::int64_t run_id, const StepRow& step);
+  // As add_event, but returns at once: the event commits at once all the
+  // same (the writer does not wait for a batch), and flush() or end_run()
+  // waits for it. For a loop that serves many runs and must not wait on one.
+  void post_event(std::int64_t run_id, const EventRow& event);
+  void post_step(std::int64_t run_id, const StepRow& step);
   // Returns when every row queued for the run is in the database; throws StoreError when some never will be.
   void flush(std::int64_t run_id);
   // Commits the run's queued rows and its end. When it returns normally,

@@ -28,7 +28,10 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <algorithm>
+#include <cmath>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <sstream>
 #include <memory>
@@ -36,6 +39,7 @@
 
 #include "commands.h"
 #include "analysis/make_analysis.h"
+#include "analysis/prediction_pool.h"
 #include "campaign/campaign.h"
 #include "common/error.h"
 #include "experiments/experiment.h"
@@ -43,6 +47,7 @@
 #include "stand/validate_stand.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
+#include "store/store_writer.h"
 
 namespace hilstand::cli {
 namespace {
@@ -59,6 +64,8 @@ struct RunArgs {
   std::string sim;
   bool quiet = false;
   bool acknowledge_unsafe = false;
+  std::string channels;  // --channels 1-4
+  bool parallel = false;
 };
 
 // "This stand was left unsafe": one file per stand in the state directory.
@@ -149,13 +156,107 @@ class SignalWatcher {
   std::thread thread_;
 };
 
+// The progress of runs in parallel, compactly: on a terminal a block of one
+// line per run (redrawn at most twice a second; with more runs than fit, the
+// first ones and a summary of the rest), else a summary line every minute of
+// run time. A run's line goes when it has not moved for two seconds (it ended).
+class ParallelProgress {
+ public:
+  explicit ParallelProgress(bool tty) : tty_(tty) {
+    if (const char* rows = std::getenv("LINES")) max_rows_ = std::max(3, std::atoi(rows) - 2);
+  }
+
+  void update(const experiments::Experiment& e, const Progress& p) {
+    const auto now = std::chrono::steady_clock::now();
+    Line& line = lines_[{e.stand.channel, e.name}];
+    std::string volts;
+    for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
+    line.text = fmt::format("ch {:>3} {:<16} {:6.1f} / {:.0f} s  packs{} V  {}", e.stand.channel, e.name, p.time_s,
+                            p.total_s, volts, p.analysis);
+    line.time_s = p.time_s;
+    line.min_pack_v = p.pack_voltage_v.empty() ? 0.0 : *std::min_element(p.pack_voltage_v.begin(), p.pack_voltage_v.end());
+    line.seen = now;
+    if (tty_) {
+      if (now - drawn_at_ < std::chrono::milliseconds(500)) return;
+      draw(now);
+    } else if (p.time_s >= next_summary_s_) {
+      next_summary_s_ = (std::floor(p.time_s / 60.0) + 1) * 60.0;
+      fmt::print(stderr, "{}\n", summary(now));
+    }
+  }
+  // Erases the block drawn on the terminal (before another line is printed).
+  void clear() {
+    if (!tty_ || drawn_ == 0) return;
+    fmt::print(stderr, "\033[{}F\033[J", drawn_);
+    drawn_ = 0;
+  }
+
+ private:
+  struct Line {
+    std::string text;
+    double time_s = 0;
+    double min_pack_v = 0;
+    std::chrono::steady_clock::time_point seen;
+  };
+  void forget_ended(std::chrono::steady_clock::time_point now) {
+    for (auto it = lines_.begin(); it != lines_.end();) {
+      it = now - it->second.seen > std::chrono::seconds(2) ? lines_.erase(it) : std::next(it);
+    }
+  }
+  std::string summary(std::chrono::steady_clock::time_point now) {
+    forget_ended(now);
+    if (lines_.empty()) return "no run active";
+    double lo_t = 1e300, hi_t = -1e300, lo_v = 1e300;
+    int lo_ch = 0;
+    for (const auto& [key, l] : lines_) {
+      lo_t = std::min(lo_t, l.time_s);
+      hi_t = std::max(hi_t, l.time_s);
+      if (l.min_pack_v < lo_v) {
+        lo_v = l.min_pack_v;
+        lo_ch = key.first;
+      }
+    }
+    return fmt::format("{} run(s) active, at {:.0f}..{:.0f} s; lowest pack {:.2f} V (channel {})", lines_.size(), lo_t,
+                       hi_t, lo_v, lo_ch);
+  }
+  void draw(std::chrono::steady_clock::time_point now) {
+    clear();
+    forget_ended(now);
+    std::string block;
+    int rows = 0;
+    const int room = static_cast<int>(lines_.size()) <= max_rows_ ? max_rows_ : max_rows_ - 1;
+    for (const auto& [key, l] : lines_) {
+      if (rows == room) break;
+      block += fmt::format("{}\n", l.text.substr(0, 160));
+      ++rows;
+    }
+    if (static_cast<int>(lines_.size()) > rows) {
+      block += fmt::format("... {}\n", summary(now));
+      ++rows;
+    }
+    fmt::print(stderr, "{}", block);
+    drawn_ = rows;
+    drawn_at_ = now;
+  }
+
+  bool tty_;
+  int max_rows_ = 20;
+  std::map<std::pair<int, std::string>, Line> lines_;  // by channel, then name
+  int drawn_ = 0;
+  std::chrono::steady_clock::time_point drawn_at_{};
+  double next_summary_s_ = 60.0;
+};
+
 std::string fmt_opt(const std::optional<double>& v, const char* spec) {
   return v ? fmt::format(fmt::runtime(spec), *v) : std::string("-");
 }
 
 int run_run(const RunArgs& a) {
   // Validate everything before anything is opened or energised.
-  const experiments::Campaign campaign = load_checked_plan(a.path);
+  const std::vector<int> channels =
+      a.channels.empty() ? std::vector<int>{} : experiments::parse_channel_list(a.channels, "--channels");
+  experiments::Campaign campaign = load_checked_plan(a.path, channels);
+  if (a.parallel) campaign.parallel = true;
   const bool tty = isatty(STDERR_FILENO) == 1;
   for (const auto& e : campaign.experiments) {  // a warning, not a refusal: the run is still the operator's to make
     for (const auto& w : experiments::replay_warnings(e)) fmt::print(stderr, "hilstand: warning: {}: {}\n", e.name, w);
@@ -193,8 +294,18 @@ int run_run(const RunArgs& a) {
   // A file-size limit (ulimit -f) must be a store error that stops the stand
   // safely, not SIGXFSZ killing the controller with the current flowing.
   ::signal(SIGXFSZ, SIG_IGN);
-  store::ResultsStore store(a.db, run_store_options());
-  const auto& report = store.open_report();
+  // One connection either way: one after another through the store, in
+  // parallel through its writer (which commits every run's rows together).
+  std::optional<store::ResultsStore> store;
+  std::optional<store::StoreWriter> writer;
+  if (campaign.parallel) {
+    store::WriterOptions wo;
+    wo.store = run_store_options();
+    writer.emplace(a.db, wo);
+  } else {
+    store.emplace(a.db, run_store_options());
+  }
+  const auto& report = writer ? writer->open_report() : store->open_report();
   for (auto id : report.interrupted_runs) {
     fmt::print(stderr, "hilstand: run {} was left open by a process that died: marked interrupted (quick_check: {})\n",
                id, report.quick_check);
@@ -210,8 +321,12 @@ int run_run(const RunArgs& a) {
   CampaignOptions options;
   options.max_reconnects = a.reconnects;
   // Real time or not: decided once, from the opened stand.
-  options.make_analysis = [](const experiments::Experiment& e, bool real_time) -> std::unique_ptr<LiveAnalysis> {
-    auto live = analysis::make_live_analysis(e, real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline);
+  // Runs in parallel share the machine's prediction workers.
+  std::optional<analysis::PredictionPool> pool;
+  if (campaign.parallel) pool.emplace();
+  options.make_analysis = [&pool](const experiments::Experiment& e, bool real_time) -> std::unique_ptr<LiveAnalysis> {
+    auto live = analysis::make_live_analysis(e, real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline,
+                                             pool ? &*pool : nullptr);
     // For tests only (read here and nowhere else): every prediction that many
     // milliseconds slower, to show that a real-time run does not wait for them.
     if (const char* delay = std::getenv("HILSTAND_TEST_PREDICTION_DELAY_MS")) {
@@ -224,8 +339,13 @@ int run_run(const RunArgs& a) {
     fmt::print(stderr, "{}\n", line);
   };
   double last_logged_s = -1e9;
+  ParallelProgress board(tty);
   options.progress = [&](const experiments::Experiment& e, const Progress& p) {
     if (a.quiet) return;
+    if (campaign.parallel) {
+      board.update(e, p);
+      return;
+    }
     std::string volts;
     for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
     const std::string step = p.step.empty() ? std::string() : fmt::format("  {}", p.step);
@@ -239,8 +359,32 @@ int run_run(const RunArgs& a) {
     }
   };
 
-  const CampaignResult result = run_campaign(campaign, store, stands, options, stop);
-  if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
+  if (campaign.parallel) {
+    options.log = [&](const std::string& line) {
+      if (!a.quiet) board.clear();
+      fmt::print(stderr, "{}\n", line);
+    };
+  }
+  CampaignResult result;
+  if (campaign.parallel) {
+    MacNetParallelStands parallel_stands(stand_options);
+    result = run_campaign_parallel(campaign, *writer, parallel_stands, options, stop);
+    const auto& o = result.orchestrator;
+    fmt::print(stderr, "hilstand: {} run(s) in parallel, at most {} at once: {} ticks, {} device calls in {} batches{}\n",
+               result.runs.size(), o.most_runs, o.ticks, o.device_calls, o.device_batches,
+               o.tick_lateness_ms.empty() ? std::string() : fmt::format("; {}", lateness_summary(o.tick_lateness_ms)));
+    const auto ps = pool->stats();
+    if (ps.submitted > 0) {
+      fmt::print(stderr, "hilstand: predictions on {} worker(s): {} run, {} stale (waited over {} ms)\n",
+                 pool->workers(), ps.run, ps.stale, pool->max_wait().count());
+    }
+  } else {
+    result = run_campaign(campaign, *store, stands, options, stop);
+  }
+  if (tty && !a.quiet) {
+    board.clear();
+    fmt::print(stderr, "\r\033[K");
+  }
 
   // The summary comes from the database itself: what is reported is what was stored.
   store::ResultsReader reader(a.db);
@@ -263,8 +407,12 @@ int run_run(const RunArgs& a) {
     if (run.result.outcome == RunOutcome::kUnsafeStop) {
       exit_code = kExitUnsafe;
       for (const auto& e : campaign.experiments) {
-        if (e.name != run.name) continue;
-        const std::string key = UnsafeMarkers::stand_key(e);
+        if (e.name != run.name || (run.channel != 0 && e.stand.channel != run.channel && campaign.channels.empty())) {
+          continue;
+        }
+        experiments::Experiment on = e;
+        if (run.channel != 0) on.stand.channel = run.channel;  // where it ran
+        const std::string key = UnsafeMarkers::stand_key(on);
         markers.write(key, fmt::format("run {} ({}) in {}: {}", run.run_id, run.name,
                                        std::filesystem::absolute(a.db).string(), run.result.reason));
         fmt::print(stderr,
@@ -294,6 +442,11 @@ void add_run(CLI::App& app, int& exit_code) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--sim", args->sim, "The hilstand-sim executable (default: beside hilstand)");
   cmd->add_flag("--quiet", args->quiet, "No progress lines");
+  cmd->add_option("--channels", args->channels,
+                  "Run on these channels (e.g. 1-4 or 1,3,5-8) instead of the file's: a campaign is scheduled onto "
+                  "them; a single experiment runs on each of them at once");
+  cmd->add_flag("--parallel", args->parallel,
+                "Run a campaign's experiments at once, each on its own channel (as parallel = true in the file)");
   cmd->add_flag("--acknowledge-unsafe", args->acknowledge_unsafe,
                 "Start even though an earlier run left this stand unsafe (exit 5, unsafe_stop): say so only after "
                 "checking that no resistor is across the string and the channel is off");
