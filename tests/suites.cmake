@@ -29,11 +29,12 @@ hilstand_test_suite(cli_tests DIR cli DEPS hilstand_data)  # query_test reads an
 add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
 hilstand_test_suite(analysis_tests DIR analysis DEPS hilstand_analysis hilstand_store)
 add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
-# SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound, and the
+# SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound, the shipped
+# parallel campaign against the same one by one, and the
 # characterization campaign (3.5 h of rig time), its fits and 8 flights; the reliability
 # tests drive the same processes under the sanitizers.
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
-                    hilstand_model SLOW PaperCampaign.* Characterization.*)
+                    hilstand_model SLOW PaperCampaign.* Characterization.* ParallelCampaign.*)
 add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
 # SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges.
 hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store

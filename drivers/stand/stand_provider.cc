@@ -244,7 +244,7 @@ class MacNetParallelStands::SharedPacer : public Pacer {
  public:
   explicit SharedPacer(MacNetParallelStands& owner) : owner_(owner) {}
   std::chrono::nanoseconds wait_for_tick(long tick) override {
-    if (owner_.options_.real_time) {
+    if (owner_.real_time()) {
       if (!steady_) {
         steady_.emplace(std::chrono::milliseconds(100));
         first_tick_ = tick - 1;
@@ -254,7 +254,7 @@ class MacNetParallelStands::SharedPacer : public Pacer {
     for (auto& g : owner_.groups_) g->virtual_pacer.wait_for_tick(tick);
     return std::chrono::nanoseconds(0);
   }
-  bool real_time() const override { return owner_.options_.real_time; }
+  bool real_time() const override { return owner_.real_time(); }
 
  private:
   MacNetParallelStands& owner_;
@@ -283,8 +283,17 @@ std::unique_ptr<OpenStand> MacNetParallelStands::open(const experiments::Experim
   if (!group) {
     std::optional<sim::RigConfig> rig;
     if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig) rig = sim::load_rig_file(e.stand.rig_path);
-    groups_.push_back(std::make_unique<Group>(key, open_stand_links(e, options_.sim_executable, options_.real_time),
-                                              std::move(rig)));
+    StandLinks links = open_stand_links(e, options_.sim_executable, options_.real_time);
+    const bool paced = !links.virtual_time;
+    if (real_time_ && *real_time_ != paced) {
+      throw std::runtime_error(fmt::format("{} would be paced {} and the runs already open {}: runs in parallel share "
+                                           "one clock (hardware is real time; a simulated rig is virtual unless "
+                                           "--real-time)",
+                                           links.identity, paced ? "in real time" : "in virtual time",
+                                           *real_time_ ? "in real time" : "in virtual time"));
+    }
+    real_time_ = paced;
+    groups_.push_back(std::make_unique<Group>(key, std::move(links), std::move(rig)));
     group = groups_.back().get();
   }
   if (auto busy = group->channels.find(e.stand.channel); busy != group->channels.end()) {
@@ -311,15 +320,19 @@ std::unique_ptr<OpenStand> MacNetParallelStands::open(const experiments::Experim
   } else {
     for (const auto& r : e.stand.relay_bank) bank.channels.push_back({r.relay, r.resistance_ohm});
     relay_uri = e.stand.relay_uri;
-    if (auto busy = group->relay_links.find(relay_uri); busy != group->relay_links.end()) {
-      throw std::runtime_error(fmt::format("the relay board {} is {}'s: each run in parallel needs a relay board link "
-                                           "of its own (or run them one after another)",
+    // A board on a serial port takes one link: two runs cannot both open it.
+    // (One on TCP may take a connection per run, as hilstand-sim's does; one
+    // that does not refuses the second, and that run fails to connect, saying so.)
+    if (auto busy = group->relay_links.find(relay_uri);
+        busy != group->relay_links.end() && relay_uri.rfind("serial:", 0) == 0) {
+      throw std::runtime_error(fmt::format("the relay board {} is {}'s: a board on a serial port takes one link, and "
+                                           "each run in parallel needs its own (or run them one after another)",
                                            relay_uri, busy->second));
     }
   }
   auto stand = std::make_unique<ParallelOpenStand>(*group, e, std::move(bank), relay_uri, *pacer_);
   group->channels[e.stand.channel] = e.name;
-  if (!group->rig) group->relay_links[relay_uri] = e.name;
+  if (!group->rig && relay_uri.rfind("serial:", 0) == 0) group->relay_links[relay_uri] = e.name;
   return stand;
 }
 

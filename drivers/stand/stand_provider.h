@@ -6,6 +6,7 @@
 // (src/campaign) sees only the StandProvider interface.
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -45,12 +46,16 @@ class MacNetParallelStands : public ParallelStandProvider {
   ~MacNetParallelStands() override;
   std::unique_ptr<OpenStand> open(const experiments::Experiment& e) override;
   Pacer& pacer() override;
-  bool real_time() const override { return options_.real_time; }
+  // Hardware is paced on the wall clock, and so is a simulated rig with
+  // MacNetStandOptions::real_time; the first stand opened decides, and a stand
+  // that would be paced otherwise is refused (one pacer ticks them all).
+  bool real_time() const override { return real_time_.value_or(options_.real_time); }
 
   struct Group;  // one simulator or cycler, its connection and its channels in use
 
  private:
   MacNetStandOptions options_;
+  std::optional<bool> real_time_;
   std::vector<std::unique_ptr<Group>> groups_;
   class SharedPacer;
   std::unique_ptr<SharedPacer> pacer_;

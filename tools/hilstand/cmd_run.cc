@@ -294,6 +294,12 @@ int run_run(const RunArgs& a) {
   // A file-size limit (ulimit -f) must be a store error that stops the stand
   // safely, not SIGXFSZ killing the controller with the current flowing.
   ::signal(SIGXFSZ, SIG_IGN);
+  // Before any thread starts (the store's writer, the prediction workers): a
+  // thread started earlier would not have the stop signals blocked, and one
+  // delivered to it would kill the controller with the current flowing.
+  std::atomic<bool> stop{false};
+  SignalWatcher signals(stop);
+
   // One connection either way: one after another through the store, in
   // parallel through its writer (which commits every run's rows together).
   std::optional<store::ResultsStore> store;
@@ -310,8 +316,6 @@ int run_run(const RunArgs& a) {
     fmt::print(stderr, "hilstand: run {} was left open by a process that died: marked interrupted (quick_check: {})\n",
                id, report.quick_check);
   }
-  std::atomic<bool> stop{false};
-  SignalWatcher signals(stop);
 
   MacNetStandOptions stand_options;
   stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;

@@ -1,0 +1,227 @@
+// Runs in parallel (issue 13): a campaign's experiments at once on the
+// channels of one simulated stand, through one `hilstand run` process. What
+// they record must be what running them one by one records (the same seeds,
+// the same channels), and one run's end must not disturb the others.
+
+#include <fmt/format.h>
+#include <gmock/gmock.h>
+
+#include <algorithm>
+#include <regex>
+
+#include "e2e_fixture.h"
+
+namespace hilstand::e2e {
+namespace {
+
+using ::testing::HasSubstr;
+
+const std::string kFourChannelRig = source("profiles/rigs/edge540-4ch.toml");
+
+// Rows of a table, every column, in a fixed order.
+std::vector<std::vector<store::Value>> rows(const std::string& db, const std::string& table, const std::string& order) {
+  return store::ResultsReader(db).query("SELECT * FROM " + table + " ORDER BY " + order).rows;
+}
+
+void expect_same_rows(const std::string& a, const std::string& b) {
+  const std::vector<std::pair<std::string, std::string>> tables = {
+      {"samples", "run_id, time_s"},
+      {"estimates", "run_id, time_s, pack"},
+      {"predictions", "run_id, time_s, pack"},
+      {"parasitic_estimates", "run_id, time_s"},
+      {"events", "run_id, time_s, kind, detail"}};
+  for (const auto& [table, order] : tables) {
+    const auto ra = rows(a, table, order);
+    const auto rb = rows(b, table, order);
+    EXPECT_FALSE(ra.empty()) << table;
+    ASSERT_EQ(ra.size(), rb.size()) << table;
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i < ra.size(); ++i) differ += ra[i] != rb[i];
+    EXPECT_EQ(differ, 0u) << table << ": rows that differ";
+  }
+}
+
+class Parallel : public ::testing::Test {
+ protected:
+  // Four experiments (no load, 10, 5 and 1 ohm at 20 s) on the first
+  // `duration_s` of the flight, each its own seed, on the four-channel rig.
+  std::vector<std::string> experiments(double duration_s, const std::string& extra_for_last = "") {
+    const std::string flight = first_seconds_of_flight(dir_, duration_s);
+    std::vector<std::string> files;
+    const std::vector<double> loads = {0, 10, 5, 1};
+    for (std::size_t k = 0; k < loads.size(); ++k) {
+      ExperimentSpec spec;
+      spec.name = loads[k] == 0 ? "nominal" : fmt::format("rp{:g}", loads[k]);
+      spec.stand = fmt::format("rig = \"{}\"\nchannel = 1\n", kFourChannelRig);
+      spec.profile_path = flight;
+      if (loads[k] > 0) spec.parasitic.push_back({20, loads[k]});
+      spec.watchdog_s = 2.0;
+      std::string text = experiment_toml(spec);
+      text = std::regex_replace(text, std::regex("seed = 11"), fmt::format("seed = {}", k + 1));
+      if (k + 1 == loads.size()) text = std::regex_replace(text, std::regex("\\[safety\\]"), extra_for_last + "[safety]");
+      files.push_back(dir_.write(spec.name + ".toml", text));
+    }
+    return files;
+  }
+  std::string campaign(const std::string& name, const std::vector<std::string>& files, bool parallel,
+                       const std::string& extra = "channels = [1, 2, 3, 4]\n") {
+    std::string list;
+    for (const auto& f : files) list += fmt::format("{}\"{}\"", list.empty() ? "" : ", ", f);
+    return dir_.write(name + ".toml", fmt::format("[campaign]\nname = \"{}\"\nexperiments = [{}]\nparallel = {}\n{}",
+                                                  name, list, parallel ? "true" : "false", extra));
+  }
+  int run(const std::string& file, const std::string& db, std::vector<std::string> extra = {},
+          std::chrono::milliseconds timeout = 300s) {
+    auto child = start_hilstand_run(dir_, file, db, std::move(extra), {}, fs::path(db).stem().string() + ".log");
+    const int status = child->wait(timeout);
+    last_output_ = child->output();
+    return status;
+  }
+
+  TempDir dir_;
+  std::string last_output_;
+};
+
+TEST_F(Parallel, FourRunsAtOnceRecordWhatTheyRecordOneByOne) {
+  const auto files = experiments(60);
+  const std::string par = dir_.file("parallel.db"), seq = dir_.file("one-by-one.db");
+  ASSERT_EQ(run(campaign("at-once", files, true), par), 0) << last_output_;
+  EXPECT_THAT(last_output_, HasSubstr("4 run(s) in parallel, at most 4 at once"));
+  ASSERT_EQ(run(campaign("one-by-one", files, false), seq), 0) << last_output_;
+  const auto runs_par = runs(par), runs_seq = runs(seq);
+  ASSERT_EQ(runs_par.size(), 4u);
+  ASSERT_EQ(runs_seq.size(), 4u);
+  for (const auto& r : runs_par) EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
+  expect_same_rows(par, seq);
+  // Each on its own channel, as the settings recorded with it say.
+  const auto channels =
+      store::ResultsReader(par).query("SELECT json_extract(settings_json, '$.stand.channel') FROM runs ORDER BY id");
+  ASSERT_EQ(channels.rows.size(), 4u);
+  for (std::size_t k = 0; k < 4; ++k) EXPECT_EQ(std::get<std::int64_t>(channels.rows[k][0]), static_cast<std::int64_t>(k + 1));
+}
+
+TEST_F(Parallel, ARunAtItsLimitsEndsAloneAndTheOthersComplete) {
+  // The 1 ohm run may draw at most 30 A: its load takes it over at 20 s.
+  const auto files = experiments(40, "");
+  std::string text = read_text(files.back());
+  text = std::regex_replace(text, std::regex("max_discharge_current = \\{ value = 100"),
+                            "max_discharge_current = { value = 30");
+  dir_.write("rp1.toml", text);
+  const std::string db = dir_.file("limits.db");
+  EXPECT_EQ(run(campaign("limits", files, true), db), 4) << last_output_;  // a run failed
+  for (const auto& r : runs(db)) {
+    if (r.name == "rp1") {
+      EXPECT_EQ(r.outcome, "failed");
+      EXPECT_THAT(r.reason, HasSubstr("above the 30.0 A limit"));
+      EXPECT_LT(r.duration_s.value_or(99), 21.0);
+    } else {
+      EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
+      EXPECT_NEAR(r.duration_s.value_or(0), 40.0, 0.2) << r.name;
+    }
+  }
+}
+
+TEST_F(Parallel, OneExperimentOnSeveralChannelsAtOnce) {
+  const auto files = experiments(30);
+  const std::string db = dir_.file("channels.db");
+  ASSERT_EQ(run(files[1], db, {"--channels", "2-4"}), 0) << last_output_;
+  const auto r = store::ResultsReader(db).query(
+      "SELECT experiment_name, json_extract(settings_json, '$.stand.channel'), outcome FROM runs ORDER BY id");
+  ASSERT_EQ(r.rows.size(), 3u);
+  for (std::size_t k = 0; k < 3; ++k) {
+    EXPECT_EQ(std::get<std::string>(r.rows[k][0]), "rp10");
+    EXPECT_EQ(std::get<std::int64_t>(r.rows[k][1]), static_cast<std::int64_t>(k + 2));
+    EXPECT_EQ(std::get<std::string>(r.rows[k][2]), "completed");
+  }
+  // Each channel its own noise: the same experiment reads differently on each.
+  EXPECT_GT(scalar_double(db, "SELECT COUNT(DISTINCT pack1_voltage_v) FROM samples WHERE time_s = 10.0"), 1.0);
+}
+
+TEST_F(Parallel, MoreExperimentsThanChannelsWaitForOneToFree) {
+  const auto files = experiments(30);
+  const std::string db = dir_.file("queue.db");
+  ASSERT_EQ(run(campaign("queue", files, true, "channels = [3, 4]\n"), db), 0) << last_output_;
+  const auto r = store::ResultsReader(db).query(
+      "SELECT experiment_name, json_extract(settings_json, '$.stand.channel'), outcome FROM runs ORDER BY id");
+  ASSERT_EQ(r.rows.size(), 4u);
+  std::vector<std::int64_t> used;
+  for (const auto& row : r.rows) {
+    EXPECT_EQ(std::get<std::string>(row[2]), "completed");
+    used.push_back(std::get<std::int64_t>(row[1]));
+  }
+  EXPECT_THAT(used, ::testing::Each(::testing::AnyOf(3, 4)));
+  EXPECT_THAT(last_output_, HasSubstr("at most 2 at once"));
+}
+
+TEST_F(Parallel, TwoExperimentsOnOneChannelAreRefusedBeforeAnythingRuns) {
+  const auto files = experiments(30);
+  const std::string db = dir_.file("refused.db");
+  EXPECT_EQ(run(campaign("same-channel", files, true, ""), db), 2);
+  EXPECT_THAT(last_output_, HasSubstr("both run on channel 1"));
+  EXPECT_FALSE(fs::exists(db));
+  EXPECT_EQ(run(files[0], db, {"--channels", "2-x"}), 2);
+  EXPECT_THAT(last_output_, HasSubstr("--channels '2-x'"));
+  EXPECT_EQ(run(files[0], db, {"--channels", "9"}), 2);  // the rig has four
+  EXPECT_THAT(last_output_, HasSubstr("channel 9"));
+  EXPECT_FALSE(fs::exists(db));
+}
+
+// Ctrl-C stops every run, and each stand is left safe: on the simulator the
+// test started, every channel's output off and every relay open.
+TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
+  SimStand stand(kFourChannelRig);
+  const std::string flight = first_seconds_of_flight(dir_, 120);
+  std::vector<std::string> files;
+  for (int ch = 1; ch <= 4; ++ch) {
+    ExperimentSpec spec;
+    spec.name = fmt::format("ch{}", ch);
+    spec.stand = fmt::format("cycler = \"{}\"\nrelays = \"{}\"\nchannel = {}\n", stand.cycler_uri(),
+                             stand.process().addresses().relay.front(), ch);
+    for (int k = 0; k < 3; ++k) {
+      spec.stand += fmt::format("[[stand.relay]]\nrelay = {}\nresistance = {{ value = {}, unit = \"ohm\" }}\n",
+                                3 * (ch - 1) + k + 1, std::vector<int>{10, 5, 1}[static_cast<std::size_t>(k)]);
+    }
+    spec.profile_path = flight;
+    spec.parasitic.push_back({1.0, 10});
+    spec.watchdog_s = 2.0;
+    files.push_back(dir_.write(spec.name + ".toml", experiment_toml(spec)));
+  }
+  const std::string db = dir_.file("ctrl-c.db");
+  auto child = start_hilstand_run(dir_, campaign("ctrl-c", files, true, ""), db);
+  // Every run under way, with its resistor connected.
+  const auto deadline = Clock::now() + 30s;
+  while (Clock::now() < deadline && stand.relays_not_open().size() < 4) std::this_thread::sleep_for(50ms);
+  ASSERT_EQ(stand.relays_not_open().size(), 4u) << child->output();
+  child->signal(SIGINT);
+  EXPECT_EQ(child->wait(30s), 3) << child->output();
+  EXPECT_TRUE(stand.relays_not_open().empty());
+  const auto st = stand.state();
+  for (const auto& ch : st["Channels"]) EXPECT_EQ(ch["LoadCurrent_A"].get<double>(), 0.0);
+  const auto all = runs(db);
+  ASSERT_EQ(all.size(), 4u);
+  for (const auto& r : all) {
+    EXPECT_EQ(r.outcome, "aborted") << r.name << ": " << r.reason;
+    const auto kinds = event_kinds(db, r.id);
+    EXPECT_TRUE(std::find(kinds.begin(), kinds.end(), "relay_switch") != kinds.end()) << r.name;
+  }
+  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE detail LIKE 'stop verified%'"), 4.0);
+}
+
+// The shipped campaign, whole: under 5 s here in virtual time (quoted in the
+// issue's closing note), and the same rows as one by one.
+TEST(ParallelCampaign, TheShippedCampaignRecordsWhatItRecordsOneByOne) {
+  TempDir dir;
+  const std::string par = dir.file("parallel.db"), seq = dir.file("one-by-one.db");
+  auto a = start_hilstand_run(dir, source("experiments/paper-campaign-parallel.toml"), par, {"--quiet"}, {}, "a.log");
+  ASSERT_EQ(a->wait(300s), 0) << a->output();
+  std::string text = read_text(source("experiments/paper-campaign-parallel.toml"));
+  text = std::regex_replace(text, std::regex("parallel = true"), "parallel = false");
+  text = std::regex_replace(text, std::regex("\"paper-"), fmt::format("\"{}", source("experiments/paper-")));
+  text = std::regex_replace(text, std::regex("\"\\.\\./profiles/"), fmt::format("\"{}", source("profiles/")));
+  auto b = start_hilstand_run(dir, dir.write("one-by-one.toml", text), seq, {"--quiet"}, {}, "b.log");
+  ASSERT_EQ(b->wait(300s), 0) << b->output();
+  expect_same_rows(par, seq);
+}
+
+}  // namespace
+}  // namespace hilstand::e2e
