@@ -167,17 +167,17 @@ SetPointResult MacNetCycler::set_current(double current_a) {
   return set_point_taken(client_.set_direct_output(channel_, sp), current_a);
 }
 
-SetPointResult MacNetCycler::set_point_taken(macnet::CallResult<int> r, double current_a) {
+SetPointResult MacNetCycler::set_point_taken(macnet::CallResult<int> r, double current_a, bool retry) {
   macnet::SetPoint sp;
   sp.current_a = current_a;
   sp.mode = macnet::ChannelMode::kDischarge;
-  if (r.status == macnet::CallStatus::kThrottled && real_time_) {
+  if (r.status == macnet::CallStatus::kThrottled && real_time_ && retry) {
     // A tick that started a little early after a late one: wait the few
     // milliseconds the cycler's 100 ms rule asks rather than drop the set point.
     std::this_thread::sleep_until(client_.next_set_point_time(channel_));
     r = client_.set_direct_output(channel_, sp);
   }
-  if (r.status == macnet::CallStatus::kTooFast && real_time_) {
+  if (r.status == macnet::CallStatus::kTooFast && real_time_ && retry) {
     // The cycler counts 10 ms ticks: jitter on the link can make 100 ms look
     // like 9 ticks. One tick later the set point is welcome (and still counted).
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -245,9 +245,35 @@ void MacNetTickLink::carry(const std::vector<TickCall*>& calls) {
   }
   if (!sets.empty()) {
     auto replies = client_.set_direct_output_many(set_points);
+    // In real time a set point refused for coming too soon (the client's 100 ms
+    // rule, kThrottled, or the cycler's 10 ms ticks, kTooFast) is sent again
+    // once it may go, as set_current does for one channel: here all of them
+    // after one wait, in one more batch, rather than a wait and a round trip each.
+    std::vector<std::size_t> again;
+    auto wait_until = std::chrono::steady_clock::now();
+    for (std::size_t k = 0; k < sets.size(); ++k) {
+      const auto status = replies[k].status;
+      if (!sets[k].second->real_time() ||
+          (status != macnet::CallStatus::kThrottled && status != macnet::CallStatus::kTooFast)) {
+        continue;
+      }
+      again.push_back(k);
+      const auto when = status == macnet::CallStatus::kThrottled
+                            ? client_.next_set_point_time(set_points[k].first)
+                            : std::chrono::steady_clock::now() + std::chrono::milliseconds(10);
+      wait_until = std::max(wait_until, when);
+    }
+    if (!again.empty()) {
+      std::this_thread::sleep_until(wait_until);
+      std::vector<std::pair<int, macnet::SetPoint>> retry;
+      for (std::size_t k : again) retry.push_back(set_points[k]);
+      auto second = client_.set_direct_output_many(retry);
+      for (std::size_t j = 0; j < again.size(); ++j) replies[again[j]] = std::move(second[j]);
+    }
     for (std::size_t k = 0; k < sets.size(); ++k) {
       try {
-        sets[k].first->set_result = sets[k].second->set_point_taken(std::move(replies[k]), sets[k].first->current_a);
+        sets[k].first->set_result =
+            sets[k].second->set_point_taken(std::move(replies[k]), sets[k].first->current_a, /*retry=*/false);
       } catch (...) {
         sets[k].first->error = std::current_exception();
       }

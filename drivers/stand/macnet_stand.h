@@ -97,10 +97,13 @@ class MacNetCycler : public Cycler {
   TickLink* tick_link() override { return tick_link_; }
   void set_tick_link(TickLink* link) { tick_link_ = link; }
   int channel() const { return channel_; }
-  // What a (6,8) reply means for the run (retried here as set_current does),
-  // and a (4,7) and (4,4) pair as a reading: the halves of set_current() and
-  // read() that MacNetTickLink uses on replies it fetched for many channels.
-  SetPointResult set_point_taken(macnet::CallResult<int> reply, double current_a);
+  // What a (6,8) reply means for the run (with `retry`, in real time one
+  // refused for coming too soon is sent again once it may go, as
+  // set_current does), and a (4,7) and (4,4) pair as a reading: the halves of
+  // set_current() and read() that MacNetTickLink uses on replies it fetched
+  // for many channels.
+  SetPointResult set_point_taken(macnet::CallResult<int> reply, double current_a, bool retry = true);
+  bool real_time() const { return real_time_; }
   StandReading reading_from(const macnet::CallResult<macnet::ChannelReadings>& ch,
                             const macnet::CallResult<macnet::AuxReadings>& aux) const;
 

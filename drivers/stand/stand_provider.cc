@@ -246,7 +246,7 @@ class MacNetParallelStands::SharedPacer : public Pacer {
   std::chrono::nanoseconds wait_for_tick(long tick) override {
     if (owner_.real_time()) {
       if (!steady_) {
-        steady_.emplace(std::chrono::milliseconds(100));
+        steady_.emplace(std::chrono::milliseconds(100), std::chrono::nanoseconds(0));
         first_tick_ = tick - 1;
       }
       return steady_->wait_for_tick(tick - first_tick_);

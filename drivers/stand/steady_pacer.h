@@ -5,6 +5,7 @@
 // returned for the record; a tick more than a period late re-bases the schedule.
 
 #include <chrono>
+#include <optional>
 #include <thread>
 
 #include "runner/stand.h"
@@ -13,7 +14,13 @@ namespace hilstand {
 
 class SteadyPacer : public Pacer {
  public:
-  explicit SteadyPacer(std::chrono::nanoseconds period) : period_(period), start_(std::chrono::steady_clock::now()) {}
+  // A tick more than `rebase_after` late moves the schedule on from it
+  // (default: a period). Runs in parallel use 0: their set points of a tick go
+  // out together after every run's processing, so a tick delayed once delays
+  // every later set point by the cycler's 100 ms rule, and a schedule that
+  // stayed put would count every later tick late by that one delay.
+  explicit SteadyPacer(std::chrono::nanoseconds period, std::optional<std::chrono::nanoseconds> rebase_after = {})
+      : period_(period), rebase_after_(rebase_after.value_or(period)), start_(std::chrono::steady_clock::now()) {}
 
   std::chrono::nanoseconds wait_for_tick(long tick) override {
     const auto due = start_ + tick * period_;
@@ -22,13 +29,14 @@ class SteadyPacer : public Pacer {
     // More than a period late (a stall, or an outage and a reconnect): the
     // cycler's 100 ms rule forbids catching up, so the schedule moves on from
     // here rather than count every later tick late by the outage.
-    if (late > period_) start_ += late;
+    if (late > rebase_after_) start_ += late;
     return late.count() > 0 ? late : std::chrono::nanoseconds(0);
   }
   bool real_time() const override { return true; }
 
  private:
   std::chrono::nanoseconds period_;
+  std::chrono::nanoseconds rebase_after_;
   std::chrono::steady_clock::time_point start_;
 };
 

@@ -5,6 +5,9 @@
 #include <algorithm>
 
 #include <limits>
+#include <map>
+#include <string>
+#include <variant>
 #include <utility>
 
 #include "common/error.h"
@@ -38,7 +41,11 @@ std::string bank_text(const relay::RelayBankConfig& bank) {
 
 }  // namespace
 
-std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file) {
+struct RigFileCache {
+  std::map<std::string, std::variant<sim::RigConfig, std::string>> rigs;  // the rig, or why it did not load
+};
+
+std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file, RigFileCache* rigs) {
   using experiments::StandSpec;
   std::vector<Diagnostic> out;
   const std::string run = e.variation.empty() ? fmt::format("run '{}'", e.name)
@@ -62,13 +69,21 @@ std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std:
   eload::ElectronicLoadConfig load;
   std::string load_where;
   if (e.stand.kind == StandSpec::Kind::kSimulatedRig) {
-    sim::RigConfig rig;
-    try {
-      rig = sim::load_rig_file(e.stand.rig_path);
-    } catch (const InputError& err) {
-      problem(fmt::format("rig file '{}' could not be loaded:\n{}", e.stand.rig_path, indent(err.what())));
+    RigFileCache own;
+    RigFileCache& cache = rigs ? *rigs : own;
+    auto [it, fresh] = cache.rigs.try_emplace(e.stand.rig_path);
+    if (fresh) {
+      try {
+        it->second = sim::load_rig_file(e.stand.rig_path);
+      } catch (const InputError& err) {
+        it->second = std::string(err.what());
+      }
+    }
+    if (const auto* error = std::get_if<std::string>(&it->second)) {
+      problem(fmt::format("rig file '{}' could not be loaded:\n{}", e.stand.rig_path, indent(*error)));
       return out;
     }
+    const sim::RigConfig& rig = std::get<sim::RigConfig>(it->second);
     const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
     if (channel >= rig.channels.size()) {
       problem(fmt::format("[stand] channel {}: the rig '{}' has {} channel(s)", e.stand.channel, e.stand.rig_path,
@@ -161,6 +176,7 @@ experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& 
     }
   }
   const experiments::Campaign& c = *loaded.value;
+  RigFileCache rigs;
   for (const auto& e : c.experiments) {
     const std::string file = e.variation.empty() || !c.channels.empty() ? e.path : path;
     // Each experiment on each channel it may be given.
@@ -168,7 +184,7 @@ experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& 
     for (int ch : on) {
       experiments::Experiment at = e;
       at.stand.channel = ch;
-      const auto ds = check_stand(at, file);
+      const auto ds = check_stand(at, file, &rigs);
       for (const auto& d : ds) {
         const bool seen = std::any_of(loaded.diagnostics.begin(), loaded.diagnostics.end(),
                                       [&](const Diagnostic& x) { return x.format() == d.format(); });

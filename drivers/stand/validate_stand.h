@@ -17,9 +17,14 @@
 
 namespace hilstand {
 
+// Rig files already loaded, by path, or why one did not load: a plan of many
+// runs on one rig (a channel list, --channels 1-256) loads it once.
+struct RigFileCache;
+
 // The stand problems of one run; `file` names the file the run comes from (the
 // campaign for a run its vary derived, else the experiment).
-std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file);
+std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file,
+                                    RigFileCache* rigs = nullptr);
 
 // read_plan, then check_stand on every run; `value` only when both found
 // nothing. With `channels` (hilstand run --channels) the plan is first

@@ -1,13 +1,23 @@
 #include "analysis/prediction_pool.h"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <algorithm>
 
 namespace hilstand::analysis {
 
-PredictionPool::PredictionPool(std::size_t workers, std::chrono::milliseconds max_wait) : max_wait_(max_wait) {
+PredictionPool::PredictionPool(std::size_t workers, std::chrono::milliseconds max_wait, int nice) : max_wait_(max_wait) {
   if (workers == 0) workers = std::max(1u, std::thread::hardware_concurrency());
   threads_.reserve(workers);
-  for (std::size_t k = 0; k < workers; ++k) threads_.emplace_back([this] { worker_loop(); });
+  for (std::size_t k = 0; k < workers; ++k) {
+    threads_.emplace_back([this, nice] {
+      // Linux schedules threads alone: the nice value of this one only. A
+      // failure leaves it at the loop's priority, which is merely less kind.
+      if (nice > 0) (void)::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), nice);
+      worker_loop();
+    });
+  }
 }
 
 PredictionPool::~PredictionPool() {

@@ -32,8 +32,12 @@ struct PredictionPoolStats {
 
 class PredictionPool {
  public:
-  // workers = 0: one per hardware thread (at least one).
-  explicit PredictionPool(std::size_t workers = 0, std::chrono::milliseconds max_wait = std::chrono::seconds(5));
+  // workers = 0: one per hardware thread (at least one). `nice` > 0 lowers
+  // the workers' scheduling priority by that much (setpriority on each
+  // worker thread), so that on a loaded machine the 10 Hz loop is served
+  // before the predictions: they are delayed, the ticks are not.
+  explicit PredictionPool(std::size_t workers = 0, std::chrono::milliseconds max_wait = std::chrono::seconds(5),
+                          int nice = 0);
   ~PredictionPool();  // lets the jobs already queued run (or go stale), then joins
   PredictionPool(const PredictionPool&) = delete;
   PredictionPool& operator=(const PredictionPool&) = delete;

@@ -33,7 +33,7 @@ class PrognoserAnalysis : public LiveAnalysis {
   AnalysisOutput finish() override;
   std::string status_line() const override { return status_; }
 
-  int predictions_skipped() const { return skipped_; }  // real time: one was due while the last still ran
+  int predictions_skipped() const override { return skipped_; }  // real time: one was due while the last still ran
   int predictions_stale() const;  // real time: dropped after waiting longer than the pool's max_wait
 
   // For tests only: each prediction takes this much longer (inline or on the

@@ -232,6 +232,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
         Runner runner(cycler, load, *analysis, recorder, pacer, stop_requested);
         if (options.progress) runner.on_progress([&](const Progress& p) { options.progress(e, p); });
         run.result = runner.run(make_run_plan(e, options.max_reconnects));
+        run.predictions_skipped = analysis->predictions_skipped();
       }
     } catch (const std::exception& ex) {
       // Before the runner started (the analysis failing to build) nothing was
@@ -239,6 +240,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
       run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
     }
     finish_run(run, e, *stand, sink, started, log);
+    if (options.ended) options.ended(e, run);
     result.runs.push_back(std::move(run));
     if (stop_requested.load()) result.stopped = true;
   }
@@ -287,7 +289,9 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
   // still free.
   std::function<bool(std::optional<int>)> start_next;
   auto end_of = [&](ParallelRun& pr, std::optional<int> channel) {
+    if (pr.analysis) pr.run.predictions_skipped = pr.analysis->predictions_skipped();
     finish_run(pr.run, pr.experiment, *pr.stand, sink, pr.started, log);
+    if (options.ended) options.ended(pr.experiment, pr.run);
     if (pr.run.result.outcome == RunOutcome::kUnsafeStop) refused = true;
     result.runs.push_back(pr.run);
     pr.analysis.reset();

@@ -19,6 +19,8 @@
 
 namespace hilstand {
 
+struct CampaignRun;
+
 struct CampaignOptions {
   int max_reconnects = 0;  // a lost link aborts the run unless this is > 0
   // Builds the live analysis (the prognoser) for an experiment. real_time is
@@ -27,12 +29,15 @@ struct CampaignOptions {
   std::function<std::unique_ptr<LiveAnalysis>(const experiments::Experiment&, bool real_time)> make_analysis;
   std::function<void(const std::string&)> log;  // one line at a time
   std::function<void(const experiments::Experiment&, const Progress&)> progress;
+  // A run has ended and its end is recorded (its progress stops here).
+  std::function<void(const experiments::Experiment&, const CampaignRun&)> ended;
 };
 
 struct CampaignRun {
   std::int64_t run_id = 0;
   std::string name;
   int channel = 0;  // the channel it ran on
+  int predictions_skipped = 0;  // LiveAnalysis::predictions_skipped at its end
   RunResult result;
   double duration_s = 0;
 };

@@ -138,6 +138,7 @@ void Orchestrator::carry_device_calls() {
 
 std::vector<RunResult> Orchestrator::run() {
   auto work_from = std::chrono::steady_clock::now();
+  std::optional<std::chrono::steady_clock::time_point> first_tick;
   for (;;) {
     if (stop_all_.load()) {
       for (auto& e : entries_) e->stop.store(true);
@@ -166,6 +167,9 @@ std::vector<RunResult> Orchestrator::run() {
       ++stats_.ticks;
       if (pacer_.real_time()) {
         stats_.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
+        if (!first_tick) first_tick = work_from;
+        stats_.schedule_drift_ms = std::chrono::duration<double, std::milli>(work_from - *first_tick).count() -
+                                   100.0 * static_cast<double>(stats_.tick_lateness_ms.size() - 1);
       }
       for (TickCall* c : calls) {
         c->lateness = lateness;

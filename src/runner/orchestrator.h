@@ -52,6 +52,9 @@ struct OrchestratorStats {
   // Per tick, the loop's own time: from the tick's start until every run waits
   // for the next one (device round trips included), in ms.
   std::vector<double> tick_work_ms;
+  // From the first tick's start to the last's, beyond (ticks - 1) periods of
+  // 100 ms: how far the 10 Hz schedule moved on late ticks (real time).
+  double schedule_drift_ms = 0;
 };
 
 class Orchestrator final : private TickIo {

@@ -130,6 +130,9 @@ class LiveAnalysis {
   // Called once when the loop ends: waits for predictions still running.
   virtual AnalysisOutput finish() = 0;
   virtual std::string status_line() const = 0;  // latest SOC and verdict, for progress
+  // Predictions that fell due while the last was still being made, and were
+  // skipped (real time: the loop never waits for one).
+  virtual int predictions_skipped() const { return 0; }
 };
 
 struct Progress {

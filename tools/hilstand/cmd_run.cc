@@ -17,6 +17,7 @@
 // and passes --acknowledge-unsafe.
 
 #include <pthread.h>
+#include <sys/resource.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -184,6 +185,11 @@ class ParallelProgress {
       fmt::print(stderr, "{}\n", summary(now));
     }
   }
+  // The run has ended: its line goes.
+  void ended(const experiments::Experiment& e) {
+    lines_.erase({e.stand.channel, e.name});
+    if (tty_ && drawn_ > 0) draw(std::chrono::steady_clock::now());
+  }
   // Erases the block drawn on the terminal (before another line is printed).
   void clear() {
     if (!tty_ || drawn_ == 0) return;
@@ -247,6 +253,54 @@ class ParallelProgress {
   double next_summary_s_ = 60.0;
 };
 
+double quantile_ms(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
+}
+
+double cpu_seconds(int who) {
+  rusage u{};
+  ::getrusage(who, &u);
+  auto s = [](const timeval& t) { return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_usec) * 1e-6; };
+  return s(u.ru_utime) + s(u.ru_stime);
+}
+
+// What a parallel campaign cost: the loop's ticks and their lateness, the
+// device round trips, the predictions, the store, the CPU of this process and
+// of the simulators it started (measured, for the figures).
+void print_parallel_figures(const CampaignResult& result, const analysis::PredictionPool& pool,
+                            const store::StoreWriter& writer, std::chrono::steady_clock::duration wall) {
+  const auto& o = result.orchestrator;
+  fmt::print(stderr, "hilstand: {} run(s) in parallel, at most {} at once: {} ticks, {} device calls in {} batches\n",
+             result.runs.size(), o.most_runs, o.ticks, o.device_calls, o.device_batches);
+  if (!o.tick_lateness_ms.empty()) {
+    const auto late = [&](double ms) {
+      return std::count_if(o.tick_lateness_ms.begin(), o.tick_lateness_ms.end(), [ms](double l) { return l > ms; });
+    };
+    fmt::print(stderr, "hilstand: {}; ticks over 10 ms late: {}, over 50 ms: {}; the 10 Hz schedule moved {:.0f} ms on "
+               "late ticks\n",
+               lateness_summary(o.tick_lateness_ms), late(10), late(50), o.schedule_drift_ms);
+  }
+  fmt::print(stderr, "hilstand: the loop's work per tick (every run's calls and analysis): median {:.2f} ms, 99th "
+             "percentile {:.2f} ms, worst {:.2f} ms\n",
+             quantile_ms(o.tick_work_ms, 0.5), quantile_ms(o.tick_work_ms, 0.99), quantile_ms(o.tick_work_ms, 1.0));
+  int skipped = 0;
+  for (const auto& r : result.runs) skipped += r.predictions_skipped;
+  const auto ps = pool.stats();
+  fmt::print(stderr, "hilstand: predictions: {} made on {} worker(s), {} skipped (one still running when the next fell "
+             "due), {} stale (waited over {} ms)\n",
+             ps.run, pool.workers(), skipped, ps.stale, pool.max_wait().count());
+  const auto ws = writer.stats();
+  fmt::print(stderr, "hilstand: store: {} rows in {} commits, commit median {:.1f} ms, 99th percentile {:.1f} ms\n",
+             ws.rows_committed, ws.commits, quantile_ms(ws.commit_ms, 0.5), quantile_ms(ws.commit_ms, 0.99));
+  const double wall_s = std::chrono::duration<double>(wall).count();
+  const double self_s = cpu_seconds(RUSAGE_SELF), sims_s = cpu_seconds(RUSAGE_CHILDREN);
+  fmt::print(stderr, "hilstand: CPU over {:.1f} s: this process {:.1f} s ({:.0f} % of one core), the simulator(s) {:.1f} s "
+             "({:.0f} %)\n",
+             wall_s, self_s, 100 * self_s / wall_s, sims_s, 100 * sims_s / wall_s);
+}
+
 std::string fmt_opt(const std::optional<double>& v, const char* spec) {
   return v ? fmt::format(fmt::runtime(spec), *v) : std::string("-");
 }
@@ -258,8 +312,24 @@ int run_run(const RunArgs& a) {
   experiments::Campaign campaign = load_checked_plan(a.path, channels);
   if (a.parallel) campaign.parallel = true;
   const bool tty = isatty(STDERR_FILENO) == 1;
-  for (const auto& e : campaign.experiments) {  // a warning, not a refusal: the run is still the operator's to make
-    for (const auto& w : experiments::replay_warnings(e)) fmt::print(stderr, "hilstand: warning: {}: {}\n", e.name, w);
+  {
+    // A warning, not a refusal: the run is still the operator's to make. Said
+    // once however many runs it concerns (one experiment on many channels).
+    std::vector<std::pair<std::string, int>> warnings;
+    for (const auto& e : campaign.experiments) {
+      for (const auto& w : experiments::replay_warnings(e)) {
+        const std::string line = fmt::format("{}: {}", e.name, w);
+        auto it = std::find_if(warnings.begin(), warnings.end(), [&](const auto& x) { return x.first == line; });
+        if (it == warnings.end()) {
+          warnings.emplace_back(line, 1);
+        } else {
+          ++it->second;
+        }
+      }
+    }
+    for (const auto& [line, n] : warnings) {
+      fmt::print(stderr, "hilstand: warning: {}{}\n", line, n > 1 ? fmt::format(" ({} runs)", n) : std::string());
+    }
   }
 
   // A stand an earlier stop could not make safe is not energised again until
@@ -326,8 +396,17 @@ int run_run(const RunArgs& a) {
   options.max_reconnects = a.reconnects;
   // Real time or not: decided once, from the opened stand.
   // Runs in parallel share the machine's prediction workers.
+  // A prediction may wait for a worker up to the shortest prediction interval
+  // of the runs (the next one is due then; at 256 runs all due at once a burst
+  // takes seconds to clear), and the workers yield to the loop (nice 10).
   std::optional<analysis::PredictionPool> pool;
-  if (campaign.parallel) pool.emplace();
+  if (campaign.parallel) {
+    std::chrono::milliseconds interval{30000};
+    for (const auto& e : campaign.experiments) {
+      if (e.prognoser.prediction_interval.count() > 0) interval = std::min(interval, e.prognoser.prediction_interval);
+    }
+    pool.emplace(0, std::max(interval, std::chrono::milliseconds(1000)), 10);
+  }
   options.make_analysis = [&pool](const experiments::Experiment& e, bool real_time) -> std::unique_ptr<LiveAnalysis> {
     auto live = analysis::make_live_analysis(e, real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline,
                                              pool ? &*pool : nullptr);
@@ -364,6 +443,7 @@ int run_run(const RunArgs& a) {
   };
 
   if (campaign.parallel) {
+    options.ended = [&](const experiments::Experiment& e, const CampaignRun&) { board.ended(e); };
     options.log = [&](const std::string& line) {
       if (!a.quiet) board.clear();
       fmt::print(stderr, "{}\n", line);
@@ -371,17 +451,12 @@ int run_run(const RunArgs& a) {
   }
   CampaignResult result;
   if (campaign.parallel) {
-    MacNetParallelStands parallel_stands(stand_options);
-    result = run_campaign_parallel(campaign, *writer, parallel_stands, options, stop);
-    const auto& o = result.orchestrator;
-    fmt::print(stderr, "hilstand: {} run(s) in parallel, at most {} at once: {} ticks, {} device calls in {} batches{}\n",
-               result.runs.size(), o.most_runs, o.ticks, o.device_calls, o.device_batches,
-               o.tick_lateness_ms.empty() ? std::string() : fmt::format("; {}", lateness_summary(o.tick_lateness_ms)));
-    const auto ps = pool->stats();
-    if (ps.submitted > 0) {
-      fmt::print(stderr, "hilstand: predictions on {} worker(s): {} run, {} stale (waited over {} ms)\n",
-                 pool->workers(), ps.run, ps.stale, pool->max_wait().count());
-    }
+    const auto wall_start = std::chrono::steady_clock::now();
+    {
+      MacNetParallelStands parallel_stands(stand_options);
+      result = run_campaign_parallel(campaign, *writer, parallel_stands, options, stop);
+    }  // the simulators have stopped: their CPU time is ours to read
+    print_parallel_figures(result, *pool, *writer, std::chrono::steady_clock::now() - wall_start);
   } else {
     result = run_campaign(campaign, *store, stands, options, stop);
   }
