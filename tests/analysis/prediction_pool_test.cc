@@ -6,6 +6,8 @@
 #include "analysis/prediction_pool.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <future>
@@ -45,6 +47,17 @@ TEST(PredictionPool, AJobThatWaitedPastTheBoundIsDroppedAndCounted) {
   EXPECT_EQ(st.submitted, 2u);
   EXPECT_EQ(st.run, 1u);
   EXPECT_EQ(st.stale, 1u);
+}
+
+TEST(PredictionPool, NiceWorkersYieldToTheLoop) {
+  const int loop = ::getpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()));
+  std::promise<int> seen;
+  {
+    PredictionPool pool(1, 10s, 10);
+    pool.submit([&] { seen.set_value(::getpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()))); }, [] {});
+  }
+  EXPECT_EQ(seen.get_future().get(), std::min(loop + 10, 19));
+  EXPECT_EQ(::getpriority(PRIO_PROCESS, static_cast<id_t>(::gettid())), loop);  // the caller's own is untouched
 }
 
 TEST(PredictionPool, SizedToTheMachineByDefault) {

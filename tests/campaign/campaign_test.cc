@@ -110,6 +110,7 @@ class FakeOpenStand : public OpenStand {
     return rig_.behaviour.post_mortem;
   }
   void close() override { log_.closed.push_back(name_); }
+  FakeRig& rig() { return rig_; }
 
  private:
   std::string name_;
@@ -133,6 +134,47 @@ class FakeProvider : public StandProvider {
  private:
   std::atomic<bool>& stop_;
   StandLog& log_;
+};
+
+// Stands for runs in parallel: one clock for every stand open, as one
+// simulator's is for its channels; the channel each opened on is logged.
+class FakeParallelProvider : public ParallelStandProvider, private Pacer {
+ public:
+  FakeParallelProvider(std::atomic<bool>& stop, StandLog& log) : stop_(stop), log_(log) {}
+  std::map<std::string, FakeBehaviour> behaviour;
+  std::vector<std::string> channels;  // "name@channel", in the order opened
+  std::size_t most_open = 0;
+  std::unique_ptr<OpenStand> open(const experiments::Experiment& e) override {
+    log_.opened.push_back(e.name);
+    channels.push_back(fmt::format("{}@{}", e.name, e.stand.channel));
+    const FakeBehaviour b = behaviour.count(e.name) ? behaviour.at(e.name) : FakeBehaviour{};
+    if (!b.open_error.empty()) throw std::runtime_error(b.open_error);
+    auto stand = std::make_unique<Tracked>(e.name, b, &stop_, log_, *this);
+    open_.push_back(stand.get());
+    most_open = std::max(most_open, open_.size());
+    return stand;
+  }
+  Pacer& pacer() override { return *this; }
+  bool real_time() const override { return false; }
+
+ private:
+  class Tracked : public FakeOpenStand {
+   public:
+    Tracked(std::string name, FakeBehaviour b, std::atomic<bool>* stop, StandLog& log, FakeParallelProvider& owner)
+        : FakeOpenStand(std::move(name), std::move(b), stop, log), owner_(owner) {}
+    ~Tracked() override { std::erase(owner_.open_, this); }
+    Pacer& pacer() override { return owner_; }
+
+   private:
+    FakeParallelProvider& owner_;
+  };
+  std::chrono::nanoseconds wait_for_tick(long tick) override {
+    for (Tracked* s : open_) s->rig().wait_for_tick(tick);
+    return {};
+  }
+  std::atomic<bool>& stop_;
+  StandLog& log_;
+  std::vector<Tracked*> open_;
 };
 
 struct NoAnalysis : LiveAnalysis {
@@ -311,6 +353,101 @@ TEST(LatenessSummary, GivesMedianPercentileAndWorst) {
   EXPECT_EQ(lateness_summary({}), "no real-time ticks");
   EXPECT_EQ(lateness_summary({3.0, 1.0, 2.0}),
             "tick lateness over 3 ticks: median 2.000 ms, 99th percentile 3.000 ms, worst 3.000 ms");
+}
+
+}  // namespace
+}  // namespace hilstand
+
+namespace hilstand {
+namespace {
+
+struct ParallelCampaignTest : CampaignTest {
+  FakeParallelProvider parallel{stop, stands};
+  CampaignResult run_parallel(experiments::Campaign c) {
+    c.parallel = true;
+    CampaignOptions options;
+    options.make_analysis = [](const experiments::Experiment&, bool) { return std::make_unique<NoAnalysis>(); };
+    options.log = [this](const std::string& line) { log.push_back(line); };
+    store::WriterOptions wo;
+    wo.store = run_store_options();
+    store::StoreWriter writer(db, wo);
+    return run_campaign_parallel(c, writer, parallel, options, stop);
+  }
+};
+
+TEST_F(ParallelCampaignTest, EveryExperimentRunsAtOnceIntoItsOwnRowThroughOneWriter) {
+  experiments::Campaign c = campaign_of({"a", "b", "c"});
+  for (int k = 0; k < 3; ++k) c.experiments[static_cast<std::size_t>(k)].stand.channel = k + 1;
+  const CampaignResult r = run_parallel(c);
+  EXPECT_FALSE(r.stopped);
+  ASSERT_EQ(r.runs.size(), 3u);
+  for (const auto& run : r.runs) EXPECT_EQ(run.result.outcome, RunOutcome::kCompleted) << run.result.reason;
+  EXPECT_EQ(r.orchestrator.most_runs, 3u);
+  EXPECT_EQ(parallel.most_open, 3u);
+  EXPECT_LT(r.orchestrator.ticks, 40);  // one clock: 2 s and the stop check, not three times that
+  EXPECT_EQ(stands.closed.size(), 3u);
+  const auto runs = stored_runs();
+  ASSERT_EQ(runs.size(), 3u);
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    EXPECT_EQ(runs[i].outcome, "completed");
+    EXPECT_EQ(runs[i].sample_count, 20);
+    EXPECT_EQ(runs[i].campaign_position, static_cast<std::int64_t>(i));
+  }
+}
+
+TEST_F(ParallelCampaignTest, AStandThatFailsFailsItsRunAloneAndTheOthersComplete) {
+  parallel.behaviour["a"].open_error = "bench 3 has no rig";
+  parallel.behaviour["b"].connect_error = "relay bank: connection refused";
+  parallel.behaviour["c"].stop_at_tick = 1000;  // never
+  const CampaignResult r = run_parallel(campaign_of({"a", "b", "c"}));
+  ASSERT_EQ(r.runs.size(), 3u);
+  const auto runs = stored_runs();
+  ASSERT_EQ(runs.size(), 3u);
+  EXPECT_EQ(runs[0].outcome, "failed");
+  EXPECT_EQ(runs[0].reason, "stand not available: bench 3 has no rig");
+  EXPECT_EQ(runs[1].outcome, "failed");
+  EXPECT_EQ(runs[1].reason, "relay bank: connection refused");
+  EXPECT_EQ(runs[2].outcome, "completed");
+  EXPECT_EQ(runs[2].sample_count, 20);
+}
+
+TEST_F(ParallelCampaignTest, ExperimentsWaitForAChannelAndTakeItWhenItFrees) {
+  experiments::Campaign c = campaign_of({"a", "b", "c"});
+  c.channels = {7, 3};
+  const CampaignResult r = run_parallel(c);
+  ASSERT_EQ(r.runs.size(), 3u);
+  for (const auto& run : r.runs) EXPECT_EQ(run.result.outcome, RunOutcome::kCompleted) << run.result.reason;
+  EXPECT_EQ(r.orchestrator.most_runs, 2u);
+  // a and b start on 7 and 3; c on the first freed (a's, who ended first: both equally long, a started first).
+  ASSERT_EQ(parallel.channels.size(), 3u);
+  EXPECT_EQ(parallel.channels[0], "a@7");
+  EXPECT_EQ(parallel.channels[1], "b@3");
+  EXPECT_EQ(parallel.channels[2], "c@7");
+  EXPECT_EQ(r.runs[2].channel, 7);
+}
+
+TEST_F(ParallelCampaignTest, AnUnsafeStopStartsNothingMoreAndTheRunsUnderWayFinish) {
+  experiments::Campaign c = campaign_of({"a", "b", "c"});
+  c.channels = {1, 2};
+  parallel.behaviour["a"].relay_stuck_closed = true;
+  const CampaignResult r = run_parallel(c);
+  EXPECT_TRUE(r.stopped);
+  ASSERT_EQ(r.runs.size(), 2u);
+  EXPECT_EQ(r.runs[0].result.outcome, RunOutcome::kUnsafeStop);
+  EXPECT_EQ(r.runs[1].result.outcome, RunOutcome::kCompleted);
+  EXPECT_EQ(stands.opened, (std::vector<std::string>{"a", "b"}));  // c never opened
+  EXPECT_THAT(log, Contains("c not run: an earlier run's stop could not make its stand safe"));
+}
+
+TEST_F(ParallelCampaignTest, AnOperatorStopAbortsEveryRunAndStartsNoMore) {
+  experiments::Campaign c = campaign_of({"a", "b", "c"});
+  c.channels = {1, 2};
+  parallel.behaviour["a"].stop_at_tick = 5;
+  const CampaignResult r = run_parallel(c);
+  EXPECT_TRUE(r.stopped);
+  ASSERT_EQ(r.runs.size(), 2u);
+  for (const auto& run : r.runs) EXPECT_EQ(run.result.outcome, RunOutcome::kAborted);
+  EXPECT_THAT(log, Contains("stopped: c not run"));
 }
 
 }  // namespace

@@ -192,6 +192,20 @@ TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
   const auto deadline = Clock::now() + 30s;
   while (Clock::now() < deadline && stand.relays_not_open().size() < 4) std::this_thread::sleep_for(50ms);
   ASSERT_EQ(stand.relays_not_open().size(), 4u) << child->output();
+  // While they run: one line each, by channel, from the database being written.
+  std::this_thread::sleep_for(1s);  // a committed batch of samples and the relay's
+  const std::string listing = dir_.file("active.json");
+  ASSERT_EQ(std::system(fmt::format("{} runs --active --format json --db {} > {}", binary("hilstand"), db, listing).c_str()),
+            0);
+  const auto active = macnet::Json::parse(read_text(listing));
+  ASSERT_EQ(active.size(), 4u) << active.dump();
+  for (std::size_t k = 0; k < 4; ++k) {
+    EXPECT_EQ(active[k]["channel"], static_cast<int>(k + 1));
+    EXPECT_EQ(active[k]["name"], fmt::format("ch{}", k + 1));
+    EXPECT_GT(active[k]["run_time_s"].get<double>(), 1.0);
+    EXPECT_EQ(active[k]["relay_ohm"], 10.0);
+    EXPECT_GT(active[k]["pack1_v"].get<double>(), 19.0);
+  }
   child->signal(SIGINT);
   EXPECT_EQ(child->wait(30s), 3) << child->output();
   EXPECT_TRUE(stand.relays_not_open().empty());

@@ -452,6 +452,89 @@ TEST_F(ExperimentTest, FileThatIsNeitherIsRefused) {
   EXPECT_THROW(load_plan(dir_.string() + "/experiments/x.toml"), InputError);
 }
 
+TEST_F(ExperimentTest, ACampaignRunsInParallelOnTheChannelsItListsAndTheRigItNames) {
+  write("experiments/a.toml", kExperiment);
+  std::string b = kExperiment;
+  b.replace(b.find("t-nominal"), 9, "t-other");
+  write("experiments/b.toml", b);
+  write("experiments/c2.toml", kExperiment);
+  const std::string path = write("experiments/c.toml",
+                                 "[campaign]\nname = \"at once\"\nexperiments = [\"a.toml\", \"b.toml\", \"c2.toml\"]\n"
+                                 "parallel = true\nchannels = [3, 1]\nrig = \"../rigs/stand.toml\"\n");
+  const auto loaded = read_plan(path);
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  const Campaign& c = *loaded.value;
+  EXPECT_TRUE(c.parallel);
+  EXPECT_EQ(c.channels, (std::vector<int>{3, 1}));
+  EXPECT_EQ(fs::path(c.rig_path).filename(), "stand.toml");
+  ASSERT_EQ(c.experiments.size(), 3u);
+  // Each one's first channel, in the order of the list; every one on the campaign's rig.
+  EXPECT_EQ(c.experiments[0].stand.channel, 3);
+  EXPECT_EQ(c.experiments[1].stand.channel, 1);
+  EXPECT_EQ(c.experiments[2].stand.channel, 3);
+  for (const auto& e : c.experiments) {
+    EXPECT_EQ(e.stand.kind, StandSpec::Kind::kSimulatedRig);
+    EXPECT_EQ(e.stand.rig_path, c.rig_path);
+  }
+}
+
+TEST_F(ExperimentTest, ParallelCampaignMistakesAreReportedAtTheirLine) {
+  write("experiments/a.toml", kExperiment);
+  std::string b = kExperiment;
+  b.replace(b.find("t-nominal"), 9, "t-other");
+  write("experiments/b.toml", b);
+  const std::string head = "[campaign]\nname = \"x\"\nexperiments = [\"a.toml\", \"b.toml\"]\n";
+  // Two on one channel, with no list to schedule them onto.
+  auto ds = read_plan(write("experiments/c.toml", head + "parallel = true\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("t-nominal and t-other both run on channel 1"));
+  ds = read_plan(write("experiments/c.toml", head + "channels = [1, 2, 1]\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_EQ(ds[0].line, 4);
+  EXPECT_THAT(ds[0].message, HasSubstr("channel 1 is listed twice"));
+  ds = read_plan(write("experiments/c.toml", head + "channels = [0]\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("channel number from 1"));
+  ds = read_plan(write("experiments/c.toml", head + "channels = []\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("non-empty list"));
+  ds = read_plan(write("experiments/c.toml", head + "parallel = \"yes\"\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  ds = read_plan(write("experiments/c.toml", head + "rig = \"../rigs/absent.toml\"\n")).diagnostics;
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_THAT(ds[0].message, HasSubstr("absent.toml"));
+}
+
+TEST(ChannelList, RangesAndListsInTheOrderGiven) {
+  EXPECT_EQ(parse_channel_list("1-4", "--channels"), (std::vector<int>{1, 2, 3, 4}));
+  EXPECT_EQ(parse_channel_list("7,1,3-4", "--channels"), (std::vector<int>{7, 1, 3, 4}));
+  EXPECT_EQ(parse_channel_list("12", "--channels"), (std::vector<int>{12}));
+  for (const char* bad : {"", "0", "2-1", "1,,2", "a", "1-", "-3", "1,2,1", "1-3,2", "99999"}) {
+    try {
+      parse_channel_list(bad, "--channels");
+      ADD_FAILURE() << "'" << bad << "' was taken";
+    } catch (const InputError& e) {
+      EXPECT_THAT(e.what(), HasSubstr(fmt::format("--channels '{}'", bad)));
+    }
+  }
+}
+
+TEST_F(ExperimentTest, OneExperimentOnSeveralChannelsBecomesARunOnEach) {
+  auto loaded = read_plan(write("experiments/a.toml", kExperiment));
+  ASSERT_TRUE(loaded.ok()) << all(loaded.diagnostics);
+  Campaign c = *loaded.value;
+  schedule_on_channels(c, {2, 5});
+  EXPECT_FALSE(c.single_experiment);
+  EXPECT_TRUE(c.parallel);
+  ASSERT_EQ(c.experiments.size(), 2u);
+  EXPECT_EQ(c.experiments[0].stand.channel, 2);
+  EXPECT_EQ(c.experiments[1].stand.channel, 5);
+  EXPECT_EQ(c.experiments[1].variation, "channel 5");
+  EXPECT_EQ(c.experiments[1].name, "t-nominal");
+  EXPECT_THROW(schedule_on_channels(c, {}), InputError);
+  EXPECT_THROW(schedule_on_channels(c, {1, 1}), InputError);
+}
+
 // The shipped experiments reference the rig, profile and flight plan other
 // parts of the project provide; once those exist, every shipped file must validate.
 TEST(ShippedExperiments, ValidateWhenTheirReferencedFilesExist) {

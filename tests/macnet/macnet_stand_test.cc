@@ -198,3 +198,68 @@ TEST(MacNetStand, AResetTheCyclerRefusesKeepsItsResultCode) {
 
 }  // namespace
 }  // namespace hilstand
+
+namespace hilstand {
+namespace {
+
+// Runs in parallel: the channels of one connection carried together by
+// MacNetTickLink, each answer to its own channel, one channel's refusal its own.
+TEST(MacNetTickLink, EveryChannelsSetPointAndReadingGoTogetherAndAnErrorStaysWithItsChannel) {
+  Fixture f([](const Request& r, int) {
+    Json res = default_result(r);
+    const int chan = r.params.value("Chan", 0);
+    if (fnum_of(r) == 407) res["Current"] = -10.0 * (chan + 1);  // each channel its own current
+    if (fnum_of(r) == 404) res["AuxValues"] = {11.0 + chan, 11.0 + chan, 10.0 * (chan + 1)};
+    if (fnum_of(r) == 608 && chan == 2) res["Result"] = 4;  // direct mode not active on channel 3
+    return encode_result(r.id, res);
+  });
+  MacNetTickLink link(f.client);
+  std::vector<std::unique_ptr<MacNetCycler>> cyclers;
+  for (int ch = 0; ch < 4; ++ch) {
+    cyclers.push_back(std::make_unique<MacNetCycler>(f.client, ch, 2, /*real_time=*/false));
+    cyclers.back()->set_tick_link(&link);
+    EXPECT_EQ(cyclers.back()->tick_link(), &link);
+  }
+  std::vector<TickCall> sets(4), reads(4);
+  std::vector<TickCall*> calls;
+  for (int ch = 0; ch < 4; ++ch) {
+    sets[ch].kind = TickCall::Kind::kSetCurrent;
+    sets[ch].cycler = cyclers[ch].get();
+    sets[ch].current_a = 5.0 + ch;
+    reads[ch].kind = TickCall::Kind::kRead;
+    reads[ch].cycler = cyclers[ch].get();
+    calls.push_back(&sets[ch]);
+    calls.push_back(&reads[ch]);
+  }
+  const auto sent_before = f.client.counters().requests_sent;
+  link.carry(calls);
+  // Four set points, then four (4,7) and four (4,4).
+  EXPECT_EQ(f.client.counters().requests_sent - sent_before, 12u);
+  for (int ch = 0; ch < 4; ++ch) {
+    SCOPED_TRACE(ch);
+    if (ch == 2) {
+      ASSERT_TRUE(sets[ch].error);
+      try {
+        std::rethrow_exception(sets[ch].error);
+      } catch (const DeviceError& e) {
+        EXPECT_THAT(e.what(), HasSubstr("Result 4"));
+      }
+    } else {
+      EXPECT_FALSE(sets[ch].error);
+      EXPECT_EQ(sets[ch].set_result, SetPointResult::kOk);
+    }
+    ASSERT_FALSE(reads[ch].error);
+    EXPECT_DOUBLE_EQ(reads[ch].reading.cycler_current_a, 10.0 * (ch + 1));
+    EXPECT_DOUBLE_EQ(reads[ch].reading.battery_current_a, 10.0 * (ch + 1));
+    EXPECT_EQ(reads[ch].reading.pack_voltage_v, (std::vector<double>{11.0 + ch, 11.0 + ch}));
+  }
+  // The set points in request order, each with its own channel and current.
+  std::vector<std::pair<int, double>> set_points;
+  for (const auto& r : f.cycler.requests()) {
+    if (fnum_of(r) == 608) set_points.emplace_back(r.params.value("Chan", -1), r.params.value("Current", 0.0));
+  }
+  EXPECT_EQ(set_points, (std::vector<std::pair<int, double>>{{0, 5.0}, {1, 6.0}, {2, 7.0}, {3, 8.0}}));
+}
+
+}  // namespace
+}  // namespace hilstand

@@ -108,3 +108,63 @@ TEST(Pipelining, WithSeveralRequestsInFlightAForeignIdMatchesNothingAndSuchALink
 
 }  // namespace
 }  // namespace hilstand::simtest
+
+namespace hilstand::simtest {
+namespace {
+
+TEST(Pipelining, ReadingsAndAuxOfManyChannelsComeInOneBatchEachPairItsChannels) {
+  auto sim = start_sim(stand_rig(), {"--virtual-time"});
+  Session s(sim->addresses().cycler.at(0));
+  s.start_discharge(0, 10.0);
+  s.advance(0.5);
+  const auto r = s->readings_and_aux_many({1, 0});
+  ASSERT_EQ(r.size(), 2u);
+  for (const auto& [ch, aux] : r) {
+    ASSERT_TRUE(ch.ok()) << ch.message;
+    ASSERT_TRUE(aux.ok()) << aux.message;
+  }
+  EXPECT_EQ(r[0].first.value.chan, 1);
+  EXPECT_EQ(r[1].first.value.chan, 0);
+  EXPECT_NEAR(-r[1].first.value.current_a, 10.0, 0.1);
+  EXPECT_NEAR(r[1].second.value.values.at(2), 10.0, 0.1);  // the battery current sensor of channel 0
+  EXPECT_NEAR(r[0].second.value.values.at(2), 0.0, 0.1);
+}
+
+// "hilstand.sim" Renew: a channel made what a fresh simulator has there, for
+// runs in parallel on one simulator; never under a test that is running.
+TEST(SimRenew, AChannelIsRenewedToItsFreshStateOnlyWhenNoTestIsActive) {
+  auto sim = start_sim(stand_rig(), {"--virtual-time"});
+  Session s(sim->addresses().cycler.at(0));
+  const auto fresh = s->aux_readings(0);
+  ASSERT_TRUE(fresh.ok()) << fresh.message;
+  s.start_discharge(0, 60.0);
+  s.advance(0.5);
+  auto renew = [&](const Json& p) { return s->call("hilstand.sim", Json{{"Renew", p}}); };
+  const auto busy = renew({{"Chan", 0}, {"Seed", 3}});
+  EXPECT_FALSE(busy.ok());
+  EXPECT_THAT(busy.message, HasSubstr("a test is active on the channel"));
+  for (int k = 0; k < 90; ++k) {  // 90 s at 60 A, inside the watchdog
+    ASSERT_TRUE(s.set_current(0, 60.0).ok());
+    s.advance(1.0);
+  }
+  ASSERT_TRUE(s->suspend(0).ok());
+  ASSERT_TRUE(s->reset(0).ok());
+  s.advance(5);
+  const auto drained = s->aux_readings(0);
+  ASSERT_TRUE(drained.ok());
+  EXPECT_LT(drained.value.values[0], fresh.value.values[0] - 0.1);  // 1.5 Ah of the pack's 6.6
+  const auto ok = renew({{"Chan", 0}, {"Seed", 3}});
+  ASSERT_TRUE(ok.ok()) << ok.message;
+  const auto renewed = s->aux_readings(0);
+  ASSERT_TRUE(renewed.ok());
+  EXPECT_NEAR(renewed.value.values[0], fresh.value.values[0], 0.02);  // full again, within the sensor noise
+  for (const Json& bad : {Json{{"Chan", 9}, {"Seed", 1}}, Json{{"Chan", 0}, {"Seed", -1}}, Json{{"Chan", 0.5}, {"Seed", 1}},
+                          Json{{"Seed", 1}}, Json(3)}) {
+    const auto r = renew(bad);
+    EXPECT_FALSE(r.ok()) << bad.dump();
+    EXPECT_THAT(r.message, HasSubstr("Renew")) << bad.dump();
+  }
+}
+
+}  // namespace
+}  // namespace hilstand::simtest

@@ -150,6 +150,33 @@ TEST_F(StoreWriterTest, AnEventIsDurableOnReturnWithTheRowsBeforeIt) {
   EXPECT_EQ(scalar(db, "SELECT COUNT(*) FROM samples"), 4);
 }
 
+// A posted event (a loop serving many runs) returns at once, is committed
+// at once all the same, and flush() waits for it.
+TEST_F(StoreWriterTest, APostedEventCommitsWithoutTheCallerWaitingAndFlushWaitsForIt) {
+  WriterOptions options;
+  options.max_batch_wait = std::chrono::milliseconds(60000);  // rows alone would wait a minute
+  StoreWriter writer(db_path, options);
+  const std::int64_t run = writer.begin_run(header(1));
+  writer.add_sample(run, sample(0));
+  writer.post_event(run, {0.0, EventKind::kRelaySwitch, "10 ohm connected"});
+  StepRow step;
+  step.name = "rest";
+  step.kind = "rest";
+  writer.post_step(run, step);
+  Database db(db_path, OpenMode::kReadOnly);
+  // Urgent: committed within moments, not with the minute's batch.
+  for (int i = 0; i < 500 && scalar(db, "SELECT COUNT(*) FROM events WHERE kind = 'relay_switch'") == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  EXPECT_EQ(scalar(db, "SELECT COUNT(*) FROM events WHERE kind = 'relay_switch'"), 1);
+  EXPECT_EQ(scalar(db, "SELECT COUNT(*) FROM samples"), 1);  // with the rows before it
+  writer.add_sample(run, sample(1));
+  writer.post_event(run, {0.1, EventKind::kInfo, "second"});
+  writer.flush(run);
+  EXPECT_EQ(scalar(db, "SELECT COUNT(*) FROM events WHERE detail = 'second'"), 1);
+  EXPECT_EQ(scalar(db, "SELECT COUNT(*) FROM steps"), 1);
+}
+
 // The writer killed mid-write with many runs going: each run loses under 1 s
 // of samples, the file opens, and every run is marked interrupted.
 TEST_F(StoreWriterTest, AKilledWriterLosesUnderOneSecondOfEveryRunAndTheFileOpens) {

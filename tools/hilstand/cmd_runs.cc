@@ -83,14 +83,42 @@ void add_runs(CLI::App& app, int& exit_code) {
   struct Args {
     std::string db = kDefaultDb;
     std::string format = "table";
+    bool active = false;
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand("runs", "List the runs in a results database");
   cmd->add_option("--db", a->db, "Results database (default results.db)");
   cmd->add_option("--format", a->format, "table or json");
+  cmd->add_flag("--active", a->active,
+                "Only the runs still being written, one line each by channel: run time, pack voltages, relay, the "
+                "latest verdict (read while they run)");
   cmd->callback([a, &exit_code] {
     require_format(a->format, {"table", "json"});
     exit_code = reading(a->db, [&](ResultsReader& reader) {
+      if (a->active) {
+        // The latest committed sample and prediction of each open run (at
+        // most half a second behind the run: the store's batch).
+        const auto r = reader.query(R"(
+          SELECT r.id AS run, json_extract(r.settings_json, '$.stand.channel') AS channel, r.experiment_name AS name,
+                 s.time_s AS run_time_s, s.pack1_voltage_v AS pack1_v, s.pack2_voltage_v AS pack2_v,
+                 CASE WHEN s.relay_closed THEN s.parasitic_resistance_ohm END AS relay_ohm,
+                 p.verdict, p.probability_complete
+          FROM runs r
+          LEFT JOIN samples s ON s.run_id = r.id
+               AND s.time_s = (SELECT max(time_s) FROM samples WHERE run_id = r.id)
+          LEFT JOIN predictions p ON p.run_id = r.id
+               AND p.rowid = (SELECT rowid FROM predictions WHERE run_id = r.id ORDER BY time_s DESC, pack LIMIT 1)
+          WHERE r.outcome = 'running'
+          ORDER BY channel, r.id)");
+        if (a->format == "json") {
+          store::write_json(r, std::cout);
+        } else if (r.rows.empty()) {
+          fmt::print("no run is being written in {}\n", a->db);
+        } else {
+          store::write_table(r, std::cout);
+        }
+        return kExitOk;
+      }
       const auto runs = reader.list_runs();
       if (a->format == "json") {
         store::write_json(runs_table(runs), std::cout);
