@@ -215,6 +215,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
 
     const auto started = std::chrono::steady_clock::now();
     StoreRecorder recorder(store, run.run_id);
+    std::atomic<bool> run_stop{false};  // this run alone (CampaignOptions::started)
     // The run row exists: from here on, whatever fails ends this run as
     // `failed` with the reason, never a row left open for the next start.
     try {
@@ -230,6 +231,8 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
         Pacer& pacer = stand->pacer();
         std::unique_ptr<LiveAnalysis> analysis = options.make_analysis(e, stand->real_time());
         Runner runner(cycler, load, *analysis, recorder, pacer, stop_requested);
+        runner.stop_also_on(run_stop);
+        if (options.started) options.started(run.run_id, [&run_stop] { run_stop.store(true); });
         if (options.progress) runner.on_progress([&](const Progress& p) { options.progress(e, p); });
         run.result = runner.run(make_run_plan(e, options.max_reconnects));
         run.predictions_skipped = analysis->predictions_skipped();
@@ -354,7 +357,8 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
         ref.run.result = r;
         end_of(ref, channel);
       };
-      orchestrator.add(std::move(o));
+      const std::size_t index = orchestrator.add(std::move(o));
+      if (options.started) options.started(ref.run.run_id, [&orchestrator, index] { orchestrator.stop(index); });
     } catch (const std::exception& ex) {
       // Nothing was energised: the runner had not started.
       ref.run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));

@@ -31,6 +31,10 @@ struct CampaignOptions {
   std::function<void(const experiments::Experiment&, const Progress&)> progress;
   // A run has ended and its end is recorded (its progress stops here).
   std::function<void(const experiments::Experiment&, const CampaignRun&)> ended;
+  // A run has started (its row exists): `stop` stops it alone, as an operator
+  // stop of that run (thread-safe; it may be called until `ended`); the
+  // campaign goes on with its other runs.
+  std::function<void(std::int64_t run_id, std::function<void()> stop)> started;
 };
 
 struct CampaignRun {

@@ -277,7 +277,7 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
   int stalled_ticks = 0;    // readings in a row in which that clock did not move
   for (long k = 0; k < ticks; ++k) {
     now_s_ = waveform ? test_time_s : static_cast<double>(k) * tick_s;
-    if (stop_requested_.load()) {
+    if (stop_requested_.load() || (run_stop_ && run_stop_->load())) {
       result.outcome = RunOutcome::kAborted;
       result.reason = fmt::format("operator stop at {:.1f} s", now_s_);
       co_return;

@@ -195,6 +195,9 @@ class Runner {
 
   // Called about once a second of run time.
   void on_progress(std::function<void(const Progress&)> f) { progress_ = std::move(f); }
+  // A second stop request, for this run alone (the first may be a campaign's
+  // or the whole process's): either one stops the run as an operator stop.
+  void stop_also_on(const std::atomic<bool>& run_stop) { run_stop_ = &run_stop; }
 
   // Runs the plan to its end. Never throws: every failure becomes the result's
   // outcome and reason, after the stand has been left safe.
@@ -236,6 +239,7 @@ class Runner {
   RunRecorder& recorder_;
   Pacer& pacer_;
   const std::atomic<bool>& stop_requested_;
+  const std::atomic<bool>* run_stop_ = nullptr;
   RunStateMachine machine_;
   std::function<void(const Progress&)> progress_;
   double now_s_ = 0;

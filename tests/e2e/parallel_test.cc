@@ -166,12 +166,11 @@ TEST_F(Parallel, TwoExperimentsOnOneChannelAreRefusedBeforeAnythingRuns) {
   EXPECT_FALSE(fs::exists(db));
 }
 
-// Ctrl-C stops every run, and each stand is left safe: on the simulator the
-// test started, every channel's output off and every relay open.
-TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
-  SimStand stand(kFourChannelRig);
-  const std::string flight = first_seconds_of_flight(dir_, 120);
-  std::vector<std::string> files;
+// Four runs on the simulator the test started (real time), each on its own
+// channel and relays, a 10 ohm load from 1 s: the campaign file.
+std::string four_channel_campaign(const TempDir& dir, const SimStand& stand, const std::string& name) {
+  const std::string flight = first_seconds_of_flight(dir, 120);
+  std::string list;
   for (int ch = 1; ch <= 4; ++ch) {
     ExperimentSpec spec;
     spec.name = fmt::format("ch{}", ch);
@@ -184,14 +183,26 @@ TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
     spec.profile_path = flight;
     spec.parasitic.push_back({1.0, 10});
     spec.watchdog_s = 2.0;
-    files.push_back(dir_.write(spec.name + ".toml", experiment_toml(spec)));
+    list += fmt::format("{}\"{}\"", list.empty() ? "" : ", ", dir.write(spec.name + ".toml", experiment_toml(spec)));
   }
-  const std::string db = dir_.file("ctrl-c.db");
-  auto child = start_hilstand_run(dir_, campaign("ctrl-c", files, true, ""), db);
-  // Every run under way, with its resistor connected.
+  return dir.write(name + ".toml", fmt::format("[campaign]\nname = \"{}\"\nexperiments = [{}]\nparallel = true\n",
+                                               name, list));
+}
+
+// Waits until every channel's resistor is connected: every run under way.
+bool all_under_way(SimStand& stand) {
   const auto deadline = Clock::now() + 30s;
   while (Clock::now() < deadline && stand.relays_not_open().size() < 4) std::this_thread::sleep_for(50ms);
-  ASSERT_EQ(stand.relays_not_open().size(), 4u) << child->output();
+  return stand.relays_not_open().size() == 4;
+}
+
+// Ctrl-C stops every run, and each stand is left safe: on the simulator the
+// test started, every channel's output off and every relay open.
+TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
+  SimStand stand(kFourChannelRig);
+  const std::string db = dir_.file("ctrl-c.db");
+  auto child = start_hilstand_run(dir_, four_channel_campaign(dir_, stand, "ctrl-c"), db);
+  ASSERT_TRUE(all_under_way(stand)) << child->output();
   // While they run: one line each, by channel, from the database being written.
   std::this_thread::sleep_for(1s);  // a committed batch of samples and the relay's
   const std::string listing = dir_.file("active.json");
@@ -219,6 +230,46 @@ TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
     EXPECT_TRUE(std::find(kinds.begin(), kinds.end(), "relay_switch") != kinds.end()) << r.name;
   }
   EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM events WHERE detail LIKE 'stop verified%'"), 4.0);
+}
+
+// `hilstand stop RUN`: a signal to the controller for that run alone. Its
+// stand is made safe; the other three go on.
+TEST_F(Parallel, OneRunIsStoppedAloneByASignalForIt) {
+  SimStand stand(kFourChannelRig);
+  const std::string db = dir_.file("stop-one.db");
+  auto child = start_hilstand_run(dir_, four_channel_campaign(dir_, stand, "stop-one"), db);
+  ASSERT_TRUE(all_under_way(stand)) << child->output();
+  const std::string out = dir_.file("stop.out");
+  ASSERT_EQ(std::system(fmt::format("{} stop 2 --db {} > {} 2>&1", binary("hilstand"), db, out).c_str()), 0)
+      << read_text(out);
+  EXPECT_THAT(read_text(out), HasSubstr("to stop run 2"));
+  // Run 2 (channel 2) ends; its relays (4-6) open; the others keep theirs closed.
+  const auto deadline = Clock::now() + 10s;
+  std::string outcome = "running";
+  while (Clock::now() < deadline && outcome == "running") {
+    for (const auto& r : runs(db)) {
+      if (r.id == 2) outcome = r.outcome;
+    }
+    std::this_thread::sleep_for(50ms);
+  }
+  EXPECT_EQ(outcome, "aborted") << child->output();
+  EXPECT_EQ(stand.relays_not_open(), (std::vector<int>{1, 7, 10}));
+  EXPECT_EQ(stand.state()["Channels"][1]["LoadCurrent_A"].get<double>(), 0.0);
+  for (const auto& r : runs(db)) {
+    if (r.id != 2) {
+      EXPECT_EQ(r.outcome, "running") << r.name;
+    }
+  }
+  // A stop for a run that is not running is refused, and changes nothing.
+  EXPECT_NE(std::system(fmt::format("{} stop 2 --db {} > {} 2>&1", binary("hilstand"), db, out).c_str()), 0);
+  EXPECT_THAT(read_text(out), HasSubstr("run 2 is not running (aborted)"));
+  child->signal(SIGINT);
+  EXPECT_EQ(child->wait(30s), 3) << child->output();
+  EXPECT_THAT(child->output(), HasSubstr("stop requested for run 2"));
+  const auto all = runs(db);
+  ASSERT_EQ(all.size(), 4u);
+  EXPECT_THAT(all[1].reason, HasSubstr("operator stop"));
+  EXPECT_TRUE(stand.relays_not_open().empty());
 }
 
 // The shipped campaign, whole: under 5 s here in virtual time (quoted in the

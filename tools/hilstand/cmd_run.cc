@@ -24,10 +24,12 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <algorithm>
 #include <cmath>
@@ -36,6 +38,7 @@
 #include <optional>
 #include <sstream>
 #include <memory>
+#include <mutex>
 #include <thread>
 
 #include "commands.h"
@@ -122,21 +125,63 @@ class UnsafeMarkers {
   std::filesystem::path dir_;
 };
 
+// The runs of this process that `hilstand stop` may stop one at a time: each
+// run's own stop, from its start to its end. Thread-safe (the signal thread
+// calls stop()).
+class RunStops {
+ public:
+  void add(std::int64_t run, std::function<void()> stop) {
+    const std::lock_guard lock(mutex_);
+    stops_[run] = std::move(stop);
+  }
+  void remove(std::int64_t run) {
+    const std::lock_guard lock(mutex_);
+    stops_.erase(run);
+  }
+  bool stop(std::int64_t run) {
+    const std::lock_guard lock(mutex_);
+    auto it = stops_.find(run);
+    if (it == stops_.end()) return false;
+    it->second();
+    return true;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::map<std::int64_t, std::function<void()>> stops_;
+};
+
 // SIGINT and SIGTERM are taken by a thread (sigwait) rather than a handler, so
 // the stop request is an ordinary atomic owned here. The runner sees it within
-// one tick and stops the stand safely.
+// one tick and stops the stand safely. `hilstand stop`'s signal (carrying a
+// run id) stops that run alone.
 class SignalWatcher {
  public:
-  explicit SignalWatcher(std::atomic<bool>& stop) : stop_(stop) {
+  SignalWatcher(std::atomic<bool>& stop, RunStops& runs) : stop_(stop), runs_(runs) {
     sigemptyset(&set_);
     sigaddset(&set_, SIGINT);
     sigaddset(&set_, SIGTERM);
     sigaddset(&set_, SIGUSR1);  // ours, to end the thread
+    sigaddset(&set_, stop_run_signal());
     pthread_sigmask(SIG_BLOCK, &set_, nullptr);
     thread_ = std::thread([this] {
       for (;;) {
-        int sig = 0;
-        if (sigwait(&set_, &sig) != 0 || sig == SIGUSR1) return;
+        siginfo_t info{};
+        const int sig = sigwaitinfo(&set_, &info);
+        if (sig < 0) {
+          if (errno == EINTR) continue;
+          return;
+        }
+        if (sig == SIGUSR1) return;
+        if (sig == stop_run_signal()) {
+          const std::int64_t run = info.si_value.sival_int;
+          if (runs_.stop(run)) {
+            fmt::print(stderr, "\nhilstand: stop requested for run {}; stopping its stand safely\n", run);
+          } else {
+            fmt::print(stderr, "\nhilstand: a stop for run {}, which is not running here: ignored\n", run);
+          }
+          continue;
+        }
         stop_.store(true);
         const char msg[] = "\nhilstand: stop requested; stopping the stand safely\n";
         (void)!write(STDERR_FILENO, msg, sizeof msg - 1);
@@ -153,6 +198,7 @@ class SignalWatcher {
 
  private:
   std::atomic<bool>& stop_;
+  RunStops& runs_;
   sigset_t set_;
   std::thread thread_;
 };
@@ -368,7 +414,8 @@ int run_run(const RunArgs& a) {
   // thread started earlier would not have the stop signals blocked, and one
   // delivered to it would kill the controller with the current flowing.
   std::atomic<bool> stop{false};
-  SignalWatcher signals(stop);
+  RunStops run_stops;
+  SignalWatcher signals(stop, run_stops);
 
   // One connection either way: one after another through the store, in
   // parallel through its writer (which commits every run's rows together).
@@ -442,8 +489,12 @@ int run_run(const RunArgs& a) {
     }
   };
 
+  options.started = [&](std::int64_t run, std::function<void()> stop_run) { run_stops.add(run, std::move(stop_run)); };
+  options.ended = [&](const experiments::Experiment& e, const CampaignRun& run) {
+    run_stops.remove(run.run_id);
+    if (campaign.parallel) board.ended(e);
+  };
   if (campaign.parallel) {
-    options.ended = [&](const experiments::Experiment& e, const CampaignRun&) { board.ended(e); };
     options.log = [&](const std::string& line) {
       if (!a.quiet) board.clear();
       fmt::print(stderr, "{}\n", line);
