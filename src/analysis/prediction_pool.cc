@@ -1,6 +1,7 @@
 #include "analysis/prediction_pool.h"
 
 #include <sys/resource.h>
+#include <cerrno>
 #include <unistd.h>
 
 #include <algorithm>
@@ -14,7 +15,13 @@ PredictionPool::PredictionPool(std::size_t workers, std::chrono::milliseconds ma
     threads_.emplace_back([this, nice] {
       // Linux schedules threads alone: the nice value of this one only. A
       // failure leaves it at the loop's priority, which is merely less kind.
-      if (nice > 0) (void)::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), nice);
+      if (nice > 0) {
+        // Relative to the niceness it was started with (the loop's).
+        const auto tid = static_cast<id_t>(::gettid());
+        errno = 0;
+        const int now = ::getpriority(PRIO_PROCESS, tid);
+        if (errno == 0) (void)::setpriority(PRIO_PROCESS, tid, std::min(now + nice, 19));
+      }
       worker_loop();
     });
   }

@@ -106,15 +106,7 @@ void Orchestrator::carry_device_calls() {
   for (TickCall* c : calls) {
     TickLink* link = c->cycler->tick_link();
     if (!link) {
-      try {
-        if (c->kind == TickCall::Kind::kSetCurrent) {
-          c->set_result = c->cycler->set_current(c->current_a);
-        } else {
-          c->reading = c->cycler->read();
-        }
-      } catch (...) {
-        c->error = std::current_exception();
-      }
+      carry_directly(*c);
       ++stats_.device_calls;
       continue;
     }

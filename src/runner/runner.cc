@@ -43,13 +43,25 @@ struct TickAwaiter {
 
 }  // namespace
 
-bool DirectTickIo::submit(TickCall& call) {
+void carry_directly(TickCall& call) {
   try {
-    switch (call.kind) {
-      case TickCall::Kind::kSetCurrent: call.set_result = call.cycler->set_current(call.current_a); break;
-      case TickCall::Kind::kRead: call.reading = call.cycler->read(); break;
-      case TickCall::Kind::kTick: call.lateness = pacer_.wait_for_tick(call.tick); break;
+    if (call.kind == TickCall::Kind::kSetCurrent) {
+      call.set_result = call.cycler->set_current(call.current_a);
+    } else if (call.kind == TickCall::Kind::kRead) {
+      call.reading = call.cycler->read();
     }
+  } catch (...) {
+    call.error = std::current_exception();
+  }
+}
+
+bool DirectTickIo::submit(TickCall& call) {
+  if (call.kind != TickCall::Kind::kTick) {
+    carry_directly(call);
+    return true;
+  }
+  try {
+    call.lateness = pacer_.wait_for_tick(call.tick);
   } catch (...) {
     call.error = std::current_exception();
   }

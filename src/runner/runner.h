@@ -161,6 +161,10 @@ struct TickCall {
   std::coroutine_handle<> waiting;  // resumed by the TickIo when it queued the call
 };
 
+// Carries out one kSetCurrent or kRead on the call's own cycler, any error
+// kept in the call: what every TickIo does for a cycler without a link.
+void carry_directly(TickCall& call);
+
 // Several channels' calls over the one link they share (a MacNet connection
 // to one cycler): carried out together, each call's result or error in it.
 class TickLink {

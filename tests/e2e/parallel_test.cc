@@ -153,6 +153,28 @@ TEST_F(Parallel, MoreExperimentsThanChannelsWaitForOneToFree) {
   EXPECT_THAT(last_output_, HasSubstr("at most 2 at once"));
 }
 
+TEST_F(Parallel, RunsOnTwoSimulatedStandsAtOnceShareOneClock) {
+  const auto files = experiments(30);
+  // Two on the four-channel rig, two on the two-channel paper stand: two simulators.
+  std::vector<std::string> mixed;
+  for (std::size_t k = 0; k < files.size(); ++k) {
+    std::string text = read_text(files[k]);
+    if (k >= 2) text = std::regex_replace(text, std::regex("edge540-4ch\\.toml"), "edge540-stand.toml");
+    text = std::regex_replace(text, std::regex("channel = 1"), fmt::format("channel = {}", k % 2 + 1));
+    mixed.push_back(dir_.write(fmt::format("mixed{}.toml", k), text));
+  }
+  const std::string db = dir_.file("two-stands.db");
+  ASSERT_EQ(run(campaign("two-stands", mixed, true, ""), db), 0) << last_output_;
+  EXPECT_THAT(last_output_, HasSubstr("at most 4 at once"));
+  const auto r = store::ResultsReader(db).query("SELECT stand_identity, outcome FROM runs ORDER BY id");
+  ASSERT_EQ(r.rows.size(), 4u);
+  for (std::size_t k = 0; k < 4; ++k) {
+    EXPECT_THAT(std::get<std::string>(r.rows[k][0]), HasSubstr(k < 2 ? "edge540-4ch.toml" : "edge540-stand.toml"));
+    EXPECT_EQ(std::get<std::string>(r.rows[k][1]), "completed");
+  }
+  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM samples"), 4 * 300.0);
+}
+
 TEST_F(Parallel, TwoExperimentsOnOneChannelAreRefusedBeforeAnythingRuns) {
   const auto files = experiments(30);
   const std::string db = dir_.file("refused.db");

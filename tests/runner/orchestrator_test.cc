@@ -41,17 +41,7 @@ struct FakeLink : TickLink {
     ++batches;
     batch_sizes.push_back(calls.size());
     if (fail) throw DeviceError("cycler link", "connection reset", true);
-    for (TickCall* c : calls) {
-      try {
-        if (c->kind == TickCall::Kind::kSetCurrent) {
-          c->set_result = c->cycler->set_current(c->current_a);
-        } else {
-          c->reading = c->cycler->read();
-        }
-      } catch (...) {
-        c->error = std::current_exception();
-      }
-    }
+    for (TickCall* c : calls) carry_directly(*c);
   }
 };
 
