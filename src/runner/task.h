@@ -1,9 +1,16 @@
 #pragma once
 // Task<T>: a coroutine returning T, started when it is awaited or when its
-// owner calls start(), and resuming whoever awaited it when it ends
-// (symmetric transfer, so a chain of awaits that all complete at once runs
-// straight through without growing the stack). An exception inside is
-// rethrown to the awaiter.
+// owner calls start(), and resuming whoever awaited it when it ends. An
+// exception inside is rethrown to the awaiter.
+//
+// Awaited, a task is run at once inside the awaiter's await_suspend; if it
+// ends there, the awaiter goes on without suspending, so a chain of awaits
+// that all complete at once (a single run: every device call answers at once)
+// never nests: the stack does not grow with the number of awaits. (Symmetric
+// transfer alone would need the compiler to make every transfer a tail call,
+// which it does not under AddressSanitizer: a run overflowed its stack after
+// about 200 ticks there.) Only a task that suspends and is resumed later, by
+// whoever completes what it waits for, resumes its awaiter from its end.
 //
 // The runner's loop is one (runner.h): its per-tick device calls are awaited,
 // so a single run drives its own devices straight through (every await
@@ -26,12 +33,16 @@ namespace task_detail {
 struct PromiseBase {
   std::coroutine_handle<> continuation = std::noop_coroutine();
   std::exception_ptr error;
+  // Being run inside its awaiter's await_suspend: at its end it returns there
+  // rather than resuming the awaiter (which has not suspended).
+  bool inline_start = false;
 
   std::suspend_always initial_suspend() noexcept { return {}; }
   struct FinalAwaiter {
     bool await_ready() noexcept { return false; }
     template <typename Promise>
     std::coroutine_handle<> await_suspend(std::coroutine_handle<Promise> h) noexcept {
+      if (h.promise().inline_start) return std::noop_coroutine();
       return h.promise().continuation;
     }
     void await_resume() noexcept {}
@@ -86,11 +97,16 @@ class [[nodiscard]] Task {
     if (h_) h_.destroy();
   }
 
-  // Awaited from another coroutine: runs it, and resumes the awaiter when it ends.
+  // Awaited from another coroutine: runs it now; the awaiter suspends only if
+  // it did not end, and is then resumed by its end.
   bool await_ready() const noexcept { return false; }
-  std::coroutine_handle<> await_suspend(std::coroutine_handle<> awaiter) noexcept {
-    h_.promise().continuation = awaiter;
-    return h_;
+  bool await_suspend(std::coroutine_handle<> awaiter) noexcept {
+    auto& p = h_.promise();
+    p.continuation = awaiter;
+    p.inline_start = true;
+    h_.resume();
+    p.inline_start = false;
+    return !h_.done();
   }
   T await_resume() { return h_.promise().take(); }
 

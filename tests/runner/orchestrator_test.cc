@@ -269,3 +269,57 @@ TEST_F(OrchestratorTest, ARunEndingCanHandItsChannelToTheNext) {
 
 }  // namespace
 }  // namespace hilstand
+
+namespace hilstand {
+namespace {
+
+using namespace fakes;
+
+// Hours of ticks, alone and through the orchestrator: every await that
+// completes at once returns before the next, so the stack does not grow with
+// the run's length (under AddressSanitizer, without tail calls, it did).
+TEST(LongRuns, TwoHoursOfTicksAloneAndInTheLoopKeepTheStackFlat) {
+  const RunPlan plan = constant_plan(1.0, 7200);
+  {
+    FakeStand stand;
+    VirtualPacer pacer(stand);
+    NoAnalysis analysis;
+    MemoryRecorder recorder;
+    std::atomic<bool> stop{false};
+    Runner runner(stand, stand, analysis, recorder, pacer, stop);
+    const RunResult r = runner.run(plan);
+    EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
+    EXPECT_EQ(recorder.samples.size(), 72000u);
+  }
+  struct OneClock : Pacer {
+    std::vector<FakeStand*> stands;
+    std::chrono::nanoseconds wait_for_tick(long) override {
+      for (auto* s : stands) s->advance(0.1);
+      return {};
+    }
+    bool real_time() const override { return false; }
+  } clock;
+  std::atomic<bool> stop_all{false};
+  Orchestrator o(clock, stop_all);
+  std::vector<std::unique_ptr<FakeStand>> stands;
+  std::vector<std::unique_ptr<NoAnalysis>> analyses;
+  std::vector<std::unique_ptr<MemoryRecorder>> recorders;
+  for (int k = 0; k < 2; ++k) {
+    stands.push_back(std::make_unique<FakeStand>());
+    analyses.push_back(std::make_unique<NoAnalysis>());
+    recorders.push_back(std::make_unique<MemoryRecorder>());
+    clock.stands.push_back(stands.back().get());
+    OrchestratedRun r;
+    r.cycler = stands.back().get();
+    r.load = stands.back().get();
+    r.analysis = analyses.back().get();
+    r.recorder = recorders.back().get();
+    r.plan = plan;
+    o.add(std::move(r));
+  }
+  for (const auto& r : o.run()) EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
+  for (const auto& rec : recorders) EXPECT_EQ(rec->samples.size(), 72000u);
+}
+
+}  // namespace
+}  // namespace hilstand
