@@ -121,6 +121,43 @@ struct CampaignRecord {
 enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic, kSteps };
 std::optional<ExportTable> parse_export_table(std::string_view name);  // "samples", ..., "parasitic", "steps"
 
+// Following runs while they are written (drivers/web, the live view): rows
+// by rowid, so a reader that keeps the last rowid it read of each table reads
+// only what was committed since. Rowids only grow while a run writes (rows are
+// never deleted), and a run's rows of one table are in time order by rowid.
+struct RowMarks {  // the last rowid read of each table; 0 before any
+  std::int64_t samples = 0, estimates = 0, predictions = 0, parasitic = 0, events = 0;
+};
+
+template <typename Row>
+struct RunRow {
+  std::int64_t run_id = 0;
+  Row row;
+};
+
+// New rows of the runs and of their live analyses, each table in rowid order.
+struct FollowedRows {
+  std::vector<RunRow<SampleRow>> samples;
+  std::vector<RunRow<EstimateRow>> estimates;
+  std::vector<RunRow<PredictionRow>> predictions;
+  std::vector<RunRow<ParasiticRow>> parasitic;
+  std::vector<RunRow<EventRow>> events;  // the run's own and its live analysis's
+  bool more = false;  // a table gave as many rows as it was allowed: more are waiting
+};
+
+// A run's row as the live view shows it: no experiment text, the profile's
+// length from its settings.
+struct RunStatus {
+  std::int64_t id = 0;
+  std::optional<std::int64_t> campaign_id, campaign_position;
+  std::string name;
+  RunOutcome outcome = RunOutcome::kRunning;  // as stored
+  std::string reason;
+  std::string started_at_utc;
+  std::optional<std::string> ended_at_utc;
+  double profile_end_s = kNoValue;  // settings_json's profile_end_s; kNoValue when not recorded
+};
+
 class ResultsReader {
  public:
   // Opens an existing database read-only. Refuses a missing file, another
@@ -189,6 +226,17 @@ class ResultsReader {
   // The run's own events (relays, cut-off, state changes) and the analysis
   // `analysis_id`'s (its detections), in time order.
   std::vector<EventRow> events(std::int64_t run_id, std::int64_t analysis_id);
+
+  // Following runs (results_reader_follow.cc). The last rowid of each table now.
+  RowMarks last_marks();
+  // Rows after `marks` (all runs), at most `limit` per table; `marks` moves
+  // past every row read (rows of other analyses are skipped, not returned).
+  FollowedRows rows_after(RowMarks& marks, std::size_t limit);
+  // One run's rows up to `upto` (inclusive), in time order: what a follower
+  // that started at `upto` has not read through rows_after.
+  FollowedRows run_rows_upto(std::int64_t run_id, const RowMarks& upto);
+  // Every run, by id.
+  std::vector<RunStatus> run_statuses();
 
   // Whether a ResultsStore holds the writer lock now (a run may be in progress).
   bool writer_active() const;
