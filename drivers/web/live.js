@@ -177,7 +177,7 @@
     if (spec.yRange) scales.y = { range: spec.yRange };
     const width = Math.max(480, Math.min(root.clientWidth - 40, 1220));
     const u = new uPlot({ width, height: spec.height || 260, series, scales,
-      axes: [{ label: spec.xLabel || 'time (s)' }, { label: spec.yLabel, size: 60 }],
+      axes: [{ label: spec.xLabel || 'time (s)' }, { label: spec.yLabel, size: 60, values: (u, vals) => vals.map((v) => (v === null ? '' : String(+v.toPrecision(4)))) }],
       bands: (spec.bands || []).map(([a, b, color]) => ({ series: [a, b], fill: color })),
       cursor: { sync: { key: 'run' }, drag: { x: true, y: false } },
       plugins: [eventsPlugin()] }, spec.data(), target);

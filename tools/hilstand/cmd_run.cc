@@ -43,6 +43,7 @@
 #include "stand/validate_stand.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
+#include "web/server.h"
 
 namespace hilstand::cli {
 namespace {
@@ -59,6 +60,7 @@ struct RunArgs {
   std::string sim;
   bool quiet = false;
   bool acknowledge_unsafe = false;
+  LiveViewArgs live;  // --serve, --token-file
 };
 
 // "This stand was left unsafe": one file per stand in the state directory.
@@ -201,6 +203,11 @@ int run_run(const RunArgs& a) {
   }
   std::atomic<bool> stop{false};
   SignalWatcher signals(stop);
+  // --serve: the live view, on its own thread and connection. Its Stop is the
+  // stop Ctrl-C makes; runs go one at a time here, so a running run the page
+  // names is the one running.
+  const auto live = start_live_view(a.live, a.db, [&stop](std::int64_t) { stop.store(true); return true; },
+                                    [&stop] { stop.store(true); });
 
   MacNetStandOptions stand_options;
   stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
@@ -229,8 +236,8 @@ int run_run(const RunArgs& a) {
     std::string volts;
     for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
     const std::string step = p.step.empty() ? std::string() : fmt::format("  {}", p.step);
-    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s{}  packs{} V  {}", e.name, p.time_s, p.total_s, step,
-                                         volts, p.analysis);
+    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s ({}){}  packs{} V  {}", e.name, p.time_s, p.total_s,
+                                         progress_extras(e, p.time_s, p.total_s), step, volts, p.analysis);
     if (tty) {
       fmt::print(stderr, "\r\033[K{}", line);
     } else if (p.time_s - last_logged_s >= 30.0 || p.time_s < last_logged_s) {
@@ -294,6 +301,7 @@ void add_run(CLI::App& app, int& exit_code) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--sim", args->sim, "The hilstand-sim executable (default: beside hilstand)");
   cmd->add_flag("--quiet", args->quiet, "No progress lines");
+  add_live_view_options(cmd, args->live);
   cmd->add_flag("--acknowledge-unsafe", args->acknowledge_unsafe,
                 "Start even though an earlier run left this stand unsafe (exit 5, unsafe_stop): say so only after "
                 "checking that no resistor is across the string and the channel is off");

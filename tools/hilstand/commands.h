@@ -4,7 +4,17 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdint>
+#include <functional>
+#include <memory>
 #include <string>
+
+namespace hilstand::experiments {
+struct Experiment;
+}
+namespace hilstand::web {
+class LiveServer;
+}
 
 namespace hilstand::cli {
 
@@ -31,5 +41,20 @@ void add_probe(CLI::App& app, int& exit_code);
 void add_run(CLI::App& app, int& exit_code);
 void add_reprocess(CLI::App& app, int& exit_code);
 void add_fit(CLI::App& app, int& exit_code);  // parameter identification (src/fit)
+void add_serve(CLI::App& app, int& exit_code);  // the live view of a database, read only (cmd_serve.cc)
+
+// hilstand run --serve (cmd_serve.cc): the live view with a Stop button.
+struct LiveViewArgs {
+  std::string serve;       // [HOST:]PORT; empty: no live view
+  std::string token_file;  // the token; empty: a random one (loopback only)
+};
+void add_live_view_options(CLI::App* cmd, LiveViewArgs& a);
+// Starts the live view of `db` and prints its address with the token;
+// nullptr when a.serve is empty. Throws InputError for a bad address or token.
+std::unique_ptr<web::LiveServer> start_live_view(const LiveViewArgs& a, const std::string& db,
+                                                 std::function<bool(std::int64_t run_id)> stop_run,
+                                                 std::function<void()> stop_all);
+// What the progress line adds: the time left of the profile and the relay schedule now and next.
+std::string progress_extras(const experiments::Experiment& e, double time_s, double total_s);
 
 }  // namespace hilstand::cli
