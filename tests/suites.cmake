@@ -39,3 +39,8 @@ add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hil
 hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store
                     SLOW Generalization.* FitCli.RecoversEachPacksQmaxAndRsFromAStoredRun)
 add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin/hilstand fit and hilstand run
+# The live view (drivers/web): its server over loopback sockets on a real SQLite file, and (SLOW: a real-time
+# run and headless Chromium, not instrumented) the page against `hilstand run --serve`.
+hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_process nlohmann_json::nlohmann_json fmt::fmt
+                    OpenSSL::Crypto SLOW LiveBrowser.*)
+add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-line tests run build/bin/hilstand

@@ -78,6 +78,13 @@ void PrognoserAnalysis::add_prediction(const PrognosisReport& r, AnalysisOutput&
                         std::isfinite(r.probability) ? fmt::format(", P(complete) {:.0f} %", 100 * r.probability) : "");
 }
 
+std::string PrognoserAnalysis::status_line() const {
+  if (episode_ == 0) return status_;
+  const std::string rp = std::isfinite(episode_R_p_ohm_) ? fmt::format(", R_p {:.2f} ohm", episode_R_p_ohm_) : "";
+  return episode_open_ ? fmt::format("{}; load detected at {:.1f} s{}", status_, onset_s_, rp)
+                       : fmt::format("{}; load ended (episode {}){}", status_, episode_, rp);
+}
+
 void PrognoserAnalysis::take_finished(AnalysisOutput& out) {
   std::optional<PrognosisReport> done;
   {
@@ -126,6 +133,7 @@ AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
   episode_open_ = d.detected;
   if (d.detected) {
     episode_R_p_ohm_ = d.R_p_median_ohm;
+    onset_s_ = d.onset_time_s.value_or(s.time_s);
     ParasiticRow row{s.time_s, d.i_p_a, or_no_value(d.R_p_ohm), or_no_value(d.R_p_median_ohm)};
     row.episode = d.episode;  // the predictor is fed this episode's median only, and none between episodes
     out.parasitic = row;

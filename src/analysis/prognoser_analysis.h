@@ -31,7 +31,8 @@ class PrognoserAnalysis : public LiveAnalysis {
 
   AnalysisOutput on_sample(const SampleRow& s) override;
   AnalysisOutput finish() override;
-  std::string status_line() const override { return status_; }
+  // The latest prediction, and the parasitic load detected (or ended) with its estimate.
+  std::string status_line() const override;
 
   int predictions_skipped() const { return skipped_; }  // real time: one was due while the last still ran
   int predictions_stale() const;  // real time: dropped after waiting longer than the pool's max_wait
@@ -52,6 +53,7 @@ class PrognoserAnalysis : public LiveAnalysis {
   double episode_R_p_ohm_ = 0; // its median so far
   int skipped_ = 0;
   std::string status_;
+  double onset_s_ = 0;  // the open episode's onset, for the status line
   std::vector<double> voltages_;
   std::chrono::milliseconds test_prediction_delay_{0};
 
