@@ -158,6 +158,7 @@ std::string fmt_opt(const std::optional<double>& v, const char* spec) {
 int run_run(const RunArgs& a) {
   // Validate everything before anything is opened or energised.
   const experiments::Campaign campaign = load_checked_plan(a.path);
+  check_live_view_args(a.live);
   const bool tty = isatty(STDERR_FILENO) == 1;
   for (const auto& e : campaign.experiments) {  // a warning, not a refusal: the run is still the operator's to make
     for (const auto& w : experiments::replay_warnings(e)) fmt::print(stderr, "hilstand: warning: {}: {}\n", e.name, w);

@@ -92,6 +92,10 @@ int run_serve(const ServeArgs& a) {
 
 }  // namespace
 
+void check_live_view_args(const LiveViewArgs& a) {
+  if (!a.serve.empty()) (void)server_options(a.serve, a.token_file, "", "hilstand run");
+}
+
 std::unique_ptr<web::LiveServer> start_live_view(const LiveViewArgs& a, const std::string& db,
                                                  std::function<bool(std::int64_t)> stop_run,
                                                  std::function<void()> stop_all) {

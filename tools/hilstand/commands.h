@@ -49,6 +49,8 @@ struct LiveViewArgs {
   std::string token_file;  // the token; empty: a random one (loopback only)
 };
 void add_live_view_options(CLI::App* cmd, LiveViewArgs& a);
+// Throws InputError for a bad address or token, before anything is opened.
+void check_live_view_args(const LiveViewArgs& a);
 // Starts the live view of `db` and prints its address with the token;
 // nullptr when a.serve is empty. Throws InputError for a bad address or token.
 std::unique_ptr<web::LiveServer> start_live_view(const LiveViewArgs& a, const std::string& db,
