@@ -3,8 +3,9 @@
 // (drivers/web/server.h). Nothing else is fetched; the only request that
 // changes anything is POST /stop, sent with the token from this page's URL.
 // For tests: every chart's container carries data-points (x values drawn),
-// <body> data-snapshot="1" once the run's rows arrived and data-updates (row
-// events applied); the run's header carries data-verdict and data-state.
+// <body> data-snapshot="1" once the run's rows arrived, data-updates (row
+// events applied) and data-first-draw-ms; the run's header carries
+// data-verdict, data-prediction-t and data-state.
 (function () {
   'use strict';
 
@@ -192,6 +193,8 @@
       c.fig.setAttribute('data-points', d[0].length);
     }
     document.body.setAttribute('data-drawn-at', Date.now());
+    // From navigation start to the run's figures first drawn with its rows (the page-load benchmark reads it).
+    if (!document.body.hasAttribute('data-first-draw-ms')) document.body.setAttribute('data-first-draw-ms', Math.round(performance.now()));
   }
   function scheduleDraw() {
     if (drawPending) return;

@@ -14,3 +14,11 @@ target_link_libraries(hilstand-bench-sim-channels PRIVATE hilstand_macnet hilsta
 target_compile_definitions(hilstand-bench-sim-channels PRIVATE HILSTAND_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 hilstand_warnings(hilstand-bench-sim-channels)
 add_dependencies(hilstand-bench-sim-channels hilstand-sim)
+# Not a Google Benchmark: the live view's latency, page load and cost to the 10 Hz loop (drivers/web/README.md).
+add_executable(hilstand-bench-web web_bench.cc)
+target_link_libraries(hilstand-bench-web PRIVATE hilstand_web hilstand_store fmt::fmt nlohmann_json::nlohmann_json OpenSSL::Crypto)
+target_include_directories(hilstand-bench-web PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/web: its clients
+target_compile_definitions(hilstand-bench-web PRIVATE HILSTAND_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
+hilstand_warnings(hilstand-bench-web)
+add_dependencies(hilstand-bench-web hilstand hilstand-sim)

@@ -17,6 +17,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -113,7 +114,12 @@ class Chromium {
     const std::string session = attached["sessionId"];
     call("Page.enable", json::object(), session);
     call("Runtime.enable", json::object(), session);
+    targets_[session] = target["targetId"];
     return session;
+  }
+  void close_page(const std::string& session) {
+    call("Target.closeTarget", {{"targetId", targets_.at(session)}});
+    targets_.erase(session);
   }
   void navigate(const std::string& session, const std::string& url) {
     call("Page.navigate", {{"url", url}}, session);
@@ -178,6 +184,7 @@ class Chromium {
   int write_fd_ = -1, read_fd_ = -1;
   int last_id_ = 0;
   std::string buffer_;
+  std::map<std::string, std::string> targets_;  // session id -> target id
 };
 
 }  // namespace hilstand::web::testing
