@@ -262,8 +262,9 @@ void ticks(double seconds) {
 
 int main(int argc, char** argv) {
   ::signal(SIGPIPE, SIG_IGN);
-  const std::string what = argc > 1 ? argv[1] : "all";
-  const double arg = argc > 2 ? std::stod(argv[2]) : 0;
+  // tools/bench passes Google Benchmark's flags to every bench: they mean "all" here.
+  const std::string what = argc > 1 && std::strncmp(argv[1], "--", 2) != 0 ? argv[1] : "all";
+  const double arg = what != "all" && argc > 2 ? std::stod(argv[2]) : 0;
   if (what == "latency" || what == "all") {
     latency(1, arg > 0 ? arg : 30);
     latency(64, arg > 0 ? arg : 30);
