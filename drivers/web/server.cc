@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include <deque>
+#include <future>
 #include <set>
 #include <thread>
 
@@ -64,7 +65,8 @@ class LiveServer::Impl {
 
   void start();
   void accept();
-  void poll();
+  void poll();       // poll_once, then again after poll_interval
+  void poll_once();  // reads what was written since the last and sends it
   void keepalive();
   void handle(std::shared_ptr<Session> session, http::request<http::string_body>& req);
   void open_stream(std::shared_ptr<Session> session, const RequestTarget& target);
@@ -295,6 +297,18 @@ LiveServer::Impl::Impl(ServerOptions options) : o(std::move(options)), page(page
 }
 
 LiveServer::Impl::~Impl() {
+  if (thread.joinable()) {
+    // One last read, so the pages show how the runs ended, and a moment for
+    // the writes; bounded, as everything here.
+    auto polled = std::make_shared<std::promise<void>>();
+    asio::post(io, [this, polled] {
+      poll_once();
+      polled->set_value();
+    });
+    if (polled->get_future().wait_for(std::chrono::seconds(1)) == std::future_status::ready) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+  }
   io.stop();
   if (thread.joinable()) thread.join();
   boost::system::error_code ignored;
@@ -333,6 +347,14 @@ bool LiveServer::Impl::watched(std::int64_t run_id) const {
 }
 
 void LiveServer::Impl::poll() {
+  poll_once();
+  poll_timer.expires_after(o.poll_interval);
+  poll_timer.async_wait([this](boost::system::error_code ec) {
+    if (!ec) poll();
+  });
+}
+
+void LiveServer::Impl::poll_once() {
   ++stats.polls;
   try {
     FeedUpdate update = feed->poll([this](std::int64_t id) { return watched(id); });
@@ -352,10 +374,6 @@ void LiveServer::Impl::poll() {
     ++stats.poll_errors;
     if (o.log) o.log(fmt::format("live view: reading {} failed: {}", o.db_path, e.what()));
   }
-  poll_timer.expires_after(o.poll_interval);
-  poll_timer.async_wait([this](boost::system::error_code ec) {
-    if (!ec) poll();
-  });
 }
 
 void LiveServer::Impl::keepalive() {
