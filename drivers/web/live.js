@@ -92,7 +92,8 @@
     return r.state === 'running' ? 'none detected' : '–';
   }
   function relayCell(r) {
-    if (r.relay_closed === undefined) return '–';
+    // The last sample's relay; after the end the stop has opened it (see the events).
+    if (r.relay_closed === undefined || r.state !== 'running') return '–';
     return r.relay_closed ? `closed ${num(r.rp_connected_ohm, 1)} Ω` : 'open';
   }
   function alarmCell(r) {
@@ -114,7 +115,7 @@
       const stop = O.can_stop && r.state === 'running' ? stopButton('Stop', r.id) : '';
       const tr = el('tr', { class: `state-${r.state}`, 'data-run': r.id, 'data-state': r.state, 'data-verdict': r.verdict || '' },
         el('td', {}, link), el('td', { text: r.name }), el('td', { text: r.state, title: r.reason }),
-        el('td', { class: 'num', text: clock(r.elapsed_s) }), el('td', { class: 'num', text: clock(r.remaining_s) }),
+        el('td', { class: 'num', text: clock(r.elapsed_s) }), el('td', { class: 'num', text: r.state === 'running' ? clock(r.remaining_s) : '–' }),
         el('td', { class: 'num', text: r.pack_v ? r.pack_v.map((v) => num(v, 2)).join(' ') : '–' }),
         el('td', {}, verdictCell(r)), el('td', { class: 'num', text: num(r.eod_median_s, 0) }),
         el('td', {}, parasiticCell(r)), el('td', { text: relayCell(r) }), el('td', {}, alarmCell(r)), el('td', {}, stop));
