@@ -58,9 +58,9 @@ class LiveFeed {
   // but that no process writes is interrupted); nullopt for no such run.
   std::optional<std::string> state(std::int64_t run_id) const;
 
+ private:
   struct Model;  // a run's rows, in live_feed.cc
 
- private:
   void refresh_runs();
   Model& load(const store::RunStatus& status);
   void apply(store::FollowedRows&& rows, std::map<std::int64_t, bool>& touched);

@@ -3,8 +3,8 @@
 //
 //   hilstand-bench-web latency [SECONDS]   sample handed to the store -> parsed by an SSE client, 1 and 64 runs
 //   hilstand-bench-web page [REPEATS]      headless Chromium: navigation start -> the run's figures first drawn
-//   hilstand-bench-web ticks [SECONDS]     tick lateness of a real-time simulated run: no --serve, --serve alone,
-//                                          --serve with 10 SSE clients
+//   hilstand-bench-web ticks [SECONDS [REPEATS]]  tick lateness of a real-time simulated run: no --serve,
+//                                          --serve alone, --serve with 10 SSE clients (in turn, REPEATS times)
 //   hilstand-bench-web                     all three
 
 #include <fmt/format.h>
@@ -248,13 +248,29 @@ Lateness one_run(double seconds, bool serve, int viewers) {
   return out;
 }
 
-void ticks(double seconds) {
-  for (const auto& [label, serve, viewers] :
-       std::vector<std::tuple<std::string, bool, int>>{{"without --serve", false, 0},
-                                                       {"--serve, no viewer", true, 0},
-                                                       {"--serve, 10 SSE viewers of the run", true, 10}}) {
-    const Lateness l = one_run(seconds, serve, viewers);
-    fmt::print("ticks, {:.0f} s real-time simulated run, {}: {}\n", seconds, label, l.summary);
+void ticks(double seconds, int repeats) {
+  // The three set-ups in turn, `repeats` times, so a change in the machine's
+  // load falls on all three alike.
+  const std::vector<std::tuple<std::string, bool, int>> setups = {
+      {"without --serve", false, 0}, {"--serve, no viewer", true, 0}, {"--serve, 10 SSE viewers of the run", true, 10}};
+  std::vector<std::vector<Lateness>> results(setups.size());
+  for (int r = 0; r < repeats; ++r) {
+    for (std::size_t k = 0; k < setups.size(); ++k) {
+      const auto& [label, serve, viewers] = setups[k];
+      results[k].push_back(one_run(seconds, serve, viewers));
+      fmt::print("ticks, {:.0f} s real-time simulated run, {}: {}\n", seconds, label, results[k].back().summary);
+    }
+  }
+  for (std::size_t k = 0; k < setups.size(); ++k) {
+    std::vector<double> med, p99, worst;
+    for (const auto& l : results[k]) {
+      med.push_back(l.median_ms);
+      p99.push_back(l.p99_ms);
+      worst.push_back(l.worst_ms);
+    }
+    fmt::print("ticks, {} over {} runs: median of the medians {:.3f} ms, of the 99th percentiles {:.3f} ms, of the "
+               "worst {:.3f} ms\n",
+               std::get<0>(setups[k]), repeats, quantile(med, 0.5), quantile(p99, 0.5), quantile(worst, 0.5));
   }
 }
 
@@ -270,9 +286,10 @@ int main(int argc, char** argv) {
     latency(64, arg > 0 ? arg : 30);
   }
   if (what == "page" || what == "all") page_load(arg > 0 ? static_cast<int>(arg) : 5);
-  if (what == "ticks" || what == "all") ticks(arg > 0 ? arg : 60);
+  const int repeats = what == "ticks" && argc > 3 ? std::stoi(argv[3]) : 1;
+  if (what == "ticks" || what == "all") ticks(arg > 0 ? arg : 60, repeats);
   if (what != "all" && what != "latency" && what != "page" && what != "ticks") {
-    fmt::print(stderr, "usage: hilstand-bench-web [latency|page|ticks] [SECONDS|REPEATS]\n");
+    fmt::print(stderr, "usage: hilstand-bench-web [latency [SECONDS] | page [REPEATS] | ticks [SECONDS [REPEATS]]]\n");
     return 2;
   }
   return 0;
