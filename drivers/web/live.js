@@ -186,6 +186,11 @@
     charts.push({ u, fig, spec });
   }
 
+  // For the latency benchmark: [first new sample's run time, last one's, wall-clock ms when drawn], the last 2000 draws.
+  const drawLog = [];
+  window.hilstandDrawLog = drawLog;
+  let undrawnFrom = null;
+
   function redraw() {
     drawPending = false;
     for (const c of charts) {
@@ -193,6 +198,17 @@
       c.u.setData(d);
       c.fig.setAttribute('data-points', d[0].length);
     }
+    const ts = R.samples.t || [];
+    if (undrawnFrom !== null && ts.length) {
+      const entry = [undrawnFrom, ts[ts.length - 1]];
+      // uPlot draws in a microtask queued by setData; this one runs after it.
+      queueMicrotask(() => {
+        entry.push(performance.timeOrigin + performance.now());
+        drawLog.push(entry);
+        if (drawLog.length > 2000) drawLog.shift();
+      });
+    }
+    undrawnFrom = null;
     document.body.setAttribute('data-drawn-at', Date.now());
     // From navigation start to the run's figures first drawn with its rows (the page-load benchmark reads it).
     if (!document.body.hasAttribute('data-first-draw-ms')) document.body.setAttribute('data-first-draw-ms', Math.round(performance.now()));
@@ -211,6 +227,7 @@
     }
   }
   function appendRows(rows) {
+    if (undrawnFrom === null && rows.samples.t && rows.samples.t.length) undrawnFrom = rows.samples.t[0];
     append(R.samples, rows.samples);
     for (const e of rows.estimates) {
       let p = R.estimates.find((x) => x.pack === e.pack);

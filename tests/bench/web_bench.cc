@@ -2,6 +2,7 @@
 // "Measured"). Not a Google Benchmark: each part prints what it measured.
 //
 //   hilstand-bench-web latency [SECONDS]   sample handed to the store -> parsed by an SSE client, 1 and 64 runs
+//   hilstand-bench-web draw [SECONDS]      sample handed to the store -> drawn by a headless Chromium page, 1 and 64 runs
 //   hilstand-bench-web page [REPEATS]      headless Chromium: navigation start -> the run's figures first drawn
 //   hilstand-bench-web ticks [SECONDS [REPEATS]]  tick lateness of a real-time simulated run: no --serve,
 //                                          --serve alone, --serve with 10 SSE clients (in turn, REPEATS times)
@@ -125,6 +126,84 @@ void latency(int runs, double seconds) {
   fmt::print("latency, {} run(s) at 10 Hz for {:.0f} s: {} of {} samples received; p50 {:.0f} ms, p99 {:.0f} ms, max {:.0f} ms\n",
              runs, seconds, all.size(), expected, quantile(all, 0.5), quantile(all, 0.99),
              all.empty() ? std::nan("") : *std::max_element(all.begin(), all.end()));
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+}
+
+// ---------- to the page's draw ----------
+
+// `runs` runs written at 10 Hz as above; one headless Chromium page watches
+// the first. The page logs, for each draw, the run times of the samples it
+// drew and the wall-clock time uPlot had drawn them (window.hilstandDrawLog);
+// the bench knows the wall-clock time it handed each sample to the store.
+void draw_latency(int runs, double seconds) {
+  const std::string chromium = wt::chromium_path();
+  if (chromium.empty()) {
+    fmt::print("draw: Chromium is not installed (Debian package chromium, or HILSTAND_CHROMIUM)\n");
+    return;
+  }
+  const std::string dir = wt::make_temp_dir("bench-draw");
+  const std::string db = dir + "/results.db";
+  const long ticks = std::lround(seconds * 10);
+  std::vector<double> taken_ms(static_cast<std::size_t>(ticks + 1), -1);  // run 1's, wall clock
+  auto wall_ms = [] {
+    return std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
+  };
+  std::vector<double> latencies;
+  {
+    hilstand::store::WriterOptions wo;
+    wo.store.batch_interval_s = 0.5;
+    hilstand::store::StoreWriter writer(db, wo);
+    std::vector<std::int64_t> ids;
+    for (int r = 0; r < runs; ++r) {
+      hilstand::store::RunHeader h;
+      h.experiment_name = fmt::format("bench-{}", r);
+      h.experiment_path = "bench.toml";
+      h.hilstand_version = "bench";
+      h.stand_identity = "bench";
+      h.started_at = std::chrono::system_clock::now();
+      ids.push_back(writer.begin_run(h));
+    }
+    hilstand::web::ServerOptions o;
+    o.db_path = db;
+    auto server = std::make_unique<hilstand::web::LiveServer>(o);
+    wt::Chromium c(chromium, dir + "/profile", dir + "/chromium.log");
+    const std::string page = c.open_page();
+    c.navigate(page, fmt::format("http://127.0.0.1:{}/?run={}", server->port(), ids[0]));
+    if (!c.wait_for(page, "document.body.dataset.snapshot === '1'", 30s)) {
+      fmt::print("draw: the page did not load\n");
+      return;
+    }
+    auto next = Clock::now();
+    for (long k = 1; k <= ticks; ++k) {
+      next += 100ms;
+      std::this_thread::sleep_until(next);
+      for (int r = 0; r < runs; ++r) {
+        hilstand::store::SampleRow s;
+        s.time_s = static_cast<double>(k) * 0.1;
+        s.battery_current_a = 20;
+        s.string_voltage_v = 40;
+        s.pack_voltage_v[0] = s.pack_voltage_v[1] = 20;
+        if (r == 0) taken_ms[static_cast<std::size_t>(k)] = wall_ms();
+        writer.add_sample(ids[static_cast<std::size_t>(r)], s);
+        for (int p = 1; p <= 2; ++p) writer.add_estimate(ids[static_cast<std::size_t>(r)], {s.time_s, p, 0.9, 0.01});
+      }
+    }
+    std::this_thread::sleep_for(1500ms);
+    const json log = json::parse(c.evaluate(page, "JSON.stringify(window.hilstandDrawLog)").get<std::string>());
+    for (const auto& e : log) {
+      const long from = std::lround(e[0].get<double>() * 10), to = std::lround(e[1].get<double>() * 10);
+      for (long k = std::max(1L, from); k <= std::min(to, ticks); ++k) {
+        if (taken_ms[static_cast<std::size_t>(k)] >= 0) latencies.push_back(e[2].get<double>() - taken_ms[static_cast<std::size_t>(k)]);
+      }
+    }
+    server.reset();
+    for (auto id : ids) writer.end_run(id, hilstand::store::RunOutcome::kCompleted, "bench", std::chrono::system_clock::now());
+  }
+  fmt::print("draw latency, page watching 1 of {} run(s) at 10 Hz for {:.0f} s: {} of {} samples drawn; p50 {:.0f} ms, "
+             "p99 {:.0f} ms, max {:.0f} ms\n",
+             runs, seconds, latencies.size(), ticks, quantile(latencies, 0.5), quantile(latencies, 0.99),
+             latencies.empty() ? std::nan("") : *std::max_element(latencies.begin(), latencies.end()));
   std::error_code ec;
   fs::remove_all(dir, ec);
 }
@@ -285,11 +364,15 @@ int main(int argc, char** argv) {
     latency(1, arg > 0 ? arg : 30);
     latency(64, arg > 0 ? arg : 30);
   }
+  if (what == "draw" || what == "all") {
+    draw_latency(1, arg > 0 ? arg : 30);
+    draw_latency(64, arg > 0 ? arg : 30);
+  }
   if (what == "page" || what == "all") page_load(arg > 0 ? static_cast<int>(arg) : 5);
   const int repeats = what == "ticks" && argc > 3 ? std::stoi(argv[3]) : 1;
   if (what == "ticks" || what == "all") ticks(arg > 0 ? arg : 60, repeats);
-  if (what != "all" && what != "latency" && what != "page" && what != "ticks") {
-    fmt::print(stderr, "usage: hilstand-bench-web [latency [SECONDS] | page [REPEATS] | ticks [SECONDS [REPEATS]]]\n");
+  if (what != "all" && what != "latency" && what != "draw" && what != "page" && what != "ticks") {
+    fmt::print(stderr, "usage: hilstand-bench-web [latency [SECONDS] | draw [SECONDS] | page [REPEATS] | ticks [SECONDS [REPEATS]]]\n");
     return 2;
   }
   return 0;
