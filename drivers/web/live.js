@@ -83,6 +83,7 @@
   let overview = null;
 
   function verdictCell(r) {
+    if (!r.verdict && r.first_unsafe_s !== undefined) return el('span', { class: 'verdict-unsafe', text: `unsafe from ${num(r.first_unsafe_s, 0)} s` });
     if (!r.verdict) return el('span', { class: 'meh', text: '–' });
     return el('span', { class: `verdict-${r.verdict}`, text: `${r.verdict}${r.p_complete === null || r.p_complete === undefined ? '' : ` (P ${num(100 * r.p_complete, 0)} %)`}` });
   }

@@ -206,6 +206,14 @@ void LiveFeed::refresh_runs() {
     return r.outcome == store::RunOutcome::kRunning;
   });
   writer_active_ = any_running && store::writer_active(db_path_);
+  const auto ended = static_cast<std::size_t>(std::count_if(runs_.begin(), runs_.end(), [](const store::RunStatus& r) {
+    return r.outcome != store::RunOutcome::kRunning;
+  }));
+  if (ended != summarised_ended_) {
+    summaries_.clear();
+    for (auto& s : reader_->list_runs()) summaries_.emplace(s.id, std::move(s));
+    summarised_ended_ = ended;
+  }
   for (const auto& r : runs_) {
     auto it = models_.find(r.id);
     if (it != models_.end()) {
@@ -312,7 +320,17 @@ std::string LiveFeed::overview_json() const {
     }
     json j;
     auto it = models_.find(r.id);
-    if (it != models_.end()) j = it->second->overview_json(state);
+    if (it != models_.end()) {
+      j = it->second->overview_json(state);
+    } else if (auto s = summaries_.find(r.id); s != summaries_.end()) {
+      const auto& sum = s->second;
+      if (sum.duration_s) j["elapsed_s"] = rounded(*sum.duration_s, 1);
+      j["samples"] = sum.sample_count;
+      if (sum.rp_estimate_ohm) j["rp_estimate_ohm"] = rounded(*sum.rp_estimate_ohm, 3);
+      if (sum.first_unsafe_time_s) j["first_unsafe_s"] = rounded(*sum.first_unsafe_time_s, 1);
+      if (sum.first_detection_time_s) j["detection_t"] = rounded(*sum.first_detection_time_s, 1);
+      j["rp_episode"] = sum.rp_episodes.size();
+    }
     j["id"] = r.id;
     j["name"] = r.name;
     j["state"] = state;

@@ -70,6 +70,10 @@ class LiveFeed {
   std::unique_ptr<store::ResultsReader> reader_;
   store::RowMarks marks_;
   std::vector<store::RunStatus> runs_;
+  // The run_summary of each ended run without a model (its duration, R_p
+  // estimate, first unsafe verdict), read again only when a run has ended.
+  std::map<std::int64_t, store::RunSummary> summaries_;
+  std::size_t summarised_ended_ = 0;
   bool writer_active_ = false;
   std::map<std::int64_t, std::unique_ptr<Model>> models_;
   struct Plans;

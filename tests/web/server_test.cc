@@ -163,6 +163,11 @@ TEST(LiveServer, AStopNeedsThePostAndTheTokenAndNamesARunningRun) {
   const std::string token = server.token();
   const auto port = server.port();
   const std::string target = fmt::format("/stop?run={}", run);
+  // The ended run is summarised from the database (its duration and samples), not loaded.
+  const json overview = json::parse(request(port, "GET", "/api/runs").body);
+  EXPECT_EQ(overview["runs"][0]["state"], "completed");
+  EXPECT_DOUBLE_EQ(overview["runs"][0]["elapsed_s"].get<double>(), 0.5);
+  EXPECT_EQ(overview["runs"][0]["samples"], 5);
 
   // No token, a wrong one of the same length, a prefix of it, in the header or the query: 403.
   std::string wrong = token;
