@@ -125,6 +125,7 @@
     overviewBox.replaceChildren(t);
     if (runId !== null) {
       const r = O.runs.find((x) => x.id === runId);
+      if (!r) runHeader.textContent = `There is no run ${runId} in ${O.db} (or it is not among the runs listed).`;
       if (r) {
         runHeader.setAttribute('data-state', r.state);
         runHeader.setAttribute('data-verdict', r.verdict || '');
