@@ -7,6 +7,7 @@
 #include <boost/beast/http.hpp>
 #include <fmt/format.h>
 
+#include <array>
 #include <deque>
 #include <future>
 #include <set>
@@ -110,10 +111,28 @@ class LiveServer::Impl::Session : public std::enable_shared_from_this<Session> {
   void send(http::response<Body>&& res) {
     auto shared = std::make_shared<http::response<Body>>(std::move(res));
     stream_.expires_after(kRequestTimeout);
-    http::async_write(stream_, *shared, [self = shared_from_this(), shared](beast::error_code, std::size_t) {
+    http::async_write(stream_, *shared, [self = shared_from_this(), shared](beast::error_code ec, std::size_t) {
+      if (ec) {
+        self->stream_.close();
+        return;
+      }
+      // A lingering close: end our side, then read until the client ends
+      // its own (at most a second), so a request body left unread (413)
+      // does not reset the connection before the client has read the answer.
       beast::error_code ignored;
-      self->stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
-      self->stream_.close();
+      self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+      self->stream_.expires_after(std::chrono::seconds(1));
+      self->drain();
+    });
+  }
+
+  void drain() {
+    stream_.async_read_some(asio::buffer(discard_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) {
+        self->stream_.close();
+      } else {
+        self->drain();
+      }
     });
   }
 
@@ -165,6 +184,7 @@ class LiveServer::Impl::Session : public std::enable_shared_from_this<Session> {
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   http::request_parser<http::string_body> parser_;
+  std::array<char, 1024> discard_{};
 };
 
 // One event-stream client: a bounded queue of frames, written one at a time.
