@@ -93,18 +93,19 @@ namespace {
 
 // The terminal's progress line has what the page has: the time left, the
 // relay schedule (next switch, then what is across the string) and a
-// detected load with its estimate. Not a terminal here, so a line every 30 s
-// of run time: at 1 s and at 31 s of a 40 s virtual-time run with 1 ohm from 10 s.
+// detected load with its estimate. On a terminal (util-linux `script` gives
+// one) a line a second: a 15 s virtual-time run with 1 ohm from 5 s.
 TEST(ProgressLine, ShowsTheTimeLeftTheRelayAndADetectedLoad) {
   const std::string dir = testing::make_temp_dir("progress");
   ::setenv("HILSTAND_STATE_DIR", (dir + "/state").c_str(), 1);
-  const std::string experiment = testing::short_experiment(dir, 40, 10);
-  const auto r = hilstand::testing::run_shell(fmt::format("{} run {} --db {}/results.db", hilstand(), experiment, dir));
+  const std::string experiment = testing::short_experiment(dir, 15, 5);
+  const auto r = hilstand::testing::run_shell(
+      fmt::format("script -qec '{} run {} --db {}/results.db' /dev/null", hilstand(), experiment, dir));
   ::unsetenv("HILSTAND_STATE_DIR");
   EXPECT_EQ(r.status, 0) << r.output;
-  EXPECT_THAT(r.output, HasSubstr("1.0 / 40 s (39 s left  relay open, 1 ohm at 10 s)")) << r.output;
-  EXPECT_THAT(r.output, HasSubstr("31.0 / 40 s (9 s left  R_p 1 ohm since 10 s)")) << r.output;
-  EXPECT_THAT(r.output, ::testing::ContainsRegex("load detected at 1[0-9]\\.[0-9] s, R_p [01]\\.[0-9][0-9] ohm"))
+  EXPECT_THAT(r.output, HasSubstr("1.0 / 15 s (14 s left  relay open, 1 ohm at 5 s)")) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("10.0 / 15 s (5 s left  R_p 1 ohm since 5 s)")) << r.output;
+  EXPECT_THAT(r.output, ::testing::ContainsRegex("load detected at [5-9]\\.[0-9] s, R_p [01]\\.[0-9][0-9] ohm"))
       << r.output;
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
