@@ -52,6 +52,7 @@
 #include "store/results_reader.h"
 #include "store/results_store.h"
 #include "store/store_writer.h"
+#include "web/server.h"
 
 namespace hilstand::cli {
 namespace {
@@ -70,6 +71,7 @@ struct RunArgs {
   bool acknowledge_unsafe = false;
   std::string channels;  // --channels 1-4
   bool parallel = false;
+  LiveViewArgs live;  // --serve, --token-file
 };
 
 // "This stand was left unsafe": one file per stand in the state directory.
@@ -218,8 +220,8 @@ class ParallelProgress {
     Line& line = lines_[{e.stand.channel, e.name}];
     std::string volts;
     for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
-    line.text = fmt::format("ch {:>3} {:<16} {:6.1f} / {:.0f} s  packs{} V  {}", e.stand.channel, e.name, p.time_s,
-                            p.total_s, volts, p.analysis);
+    line.text = fmt::format("ch {:>3} {:<16} {:6.1f} / {:.0f} s ({})  packs{} V  {}", e.stand.channel, e.name, p.time_s,
+                            p.total_s, progress_extras(e, p.time_s, p.total_s), volts, p.analysis);
     line.time_s = p.time_s;
     line.min_pack_v = p.pack_voltage_v.empty() ? 0.0 : *std::min_element(p.pack_voltage_v.begin(), p.pack_voltage_v.end());
     line.seen = now;
@@ -357,6 +359,7 @@ int run_run(const RunArgs& a) {
       a.channels.empty() ? std::vector<int>{} : experiments::parse_channel_list(a.channels, "--channels");
   experiments::Campaign campaign = load_checked_plan(a.path, channels);
   if (a.parallel) campaign.parallel = true;
+  check_live_view_args(a.live);
   const bool tty = isatty(STDERR_FILENO) == 1;
   {
     // A warning, not a refusal: the run is still the operator's to make. Said
@@ -433,6 +436,10 @@ int run_run(const RunArgs& a) {
     fmt::print(stderr, "hilstand: run {} was left open by a process that died: marked interrupted (quick_check: {})\n",
                id, report.quick_check);
   }
+  // --serve: the live view, on its own thread and connection. Its Stop for
+  // one run is `hilstand stop`'s for that run; for all, Ctrl-C's.
+  const auto live = start_live_view(
+      a.live, a.db, [&run_stops](std::int64_t run) { return run_stops.stop(run); }, [&stop] { stop.store(true); });
 
   MacNetStandOptions stand_options;
   stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
@@ -479,8 +486,8 @@ int run_run(const RunArgs& a) {
     std::string volts;
     for (double v : p.pack_voltage_v) volts += fmt::format(" {:.2f}", v);
     const std::string step = p.step.empty() ? std::string() : fmt::format("  {}", p.step);
-    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s{}  packs{} V  {}", e.name, p.time_s, p.total_s, step,
-                                         volts, p.analysis);
+    const std::string line = fmt::format("{}: {:6.1f} / {:.0f} s ({}){}  packs{} V  {}", e.name, p.time_s, p.total_s,
+                                         progress_extras(e, p.time_s, p.total_s), step, volts, p.analysis);
     if (tty) {
       fmt::print(stderr, "\r\033[K{}", line);
     } else if (p.time_s - last_logged_s >= 30.0 || p.time_s < last_logged_s) {
@@ -577,6 +584,7 @@ void add_run(CLI::App& app, int& exit_code) {
                   "them; a single experiment runs on each of them at once");
   cmd->add_flag("--parallel", args->parallel,
                 "Run a campaign's experiments at once, each on its own channel (as parallel = true in the file)");
+  add_live_view_options(cmd, args->live);
   cmd->add_flag("--acknowledge-unsafe", args->acknowledge_unsafe,
                 "Start even though an earlier run left this stand unsafe (exit 5, unsafe_stop): say so only after "
                 "checking that no resistor is across the string and the channel is off");

@@ -4,7 +4,17 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdint>
+#include <functional>
+#include <memory>
 #include <string>
+
+namespace hilstand::experiments {
+struct Experiment;
+}
+namespace hilstand::web {
+class LiveServer;
+}
 
 namespace hilstand::cli {
 
@@ -36,5 +46,22 @@ void add_stop(CLI::App& app, int& exit_code);  // one run of a hilstand run in p
 // The signal `hilstand stop` sends a `hilstand run` to stop one run: a
 // real-time signal whose value is the run id (sigqueue).
 int stop_run_signal();
+void add_serve(CLI::App& app, int& exit_code);  // the live view of a database, read only (cmd_serve.cc)
+
+// hilstand run --serve (cmd_serve.cc): the live view with a Stop button.
+struct LiveViewArgs {
+  std::string serve;       // [HOST:]PORT; empty: no live view
+  std::string token_file;  // the token; empty: a random one (loopback only)
+};
+void add_live_view_options(CLI::App* cmd, LiveViewArgs& a);
+// Throws InputError for a bad address or token, before anything is opened.
+void check_live_view_args(const LiveViewArgs& a);
+// Starts the live view of `db` and prints its address with the token;
+// nullptr when a.serve is empty. Throws InputError for a bad address or token.
+std::unique_ptr<web::LiveServer> start_live_view(const LiveViewArgs& a, const std::string& db,
+                                                 std::function<bool(std::int64_t run_id)> stop_run,
+                                                 std::function<void()> stop_all);
+// What the progress line adds: the time left of the profile and the relay schedule now and next.
+std::string progress_extras(const experiments::Experiment& e, double time_s, double total_s);
 
 }  // namespace hilstand::cli
