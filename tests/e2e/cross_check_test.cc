@@ -257,7 +257,16 @@ class SecondClient : public StateDir {
       inconclusive.push_back(won);
       fmt::print("run {}: the rival won {} slots in 15 s, too few to tell; stopping it for a new run\n", attempt, won);
       run->signal(SIGINT);
-      EXPECT_EQ(run->wait(15s), kExitAborted) << "the rival won " << won << " slots\n" << run->output();
+      const int status = run->wait(15s);
+      if (status == kExitFailed) {
+        // The run ended on its own as the stop went out: the rival's last
+        // slots were enough after all, and the run saw them (its reason is
+        // checked by the caller, as for any run that ended by itself).
+        output_ = fmt::format("run {}: the rival won {} slots, and the run ended as it was stopped\n{}", attempt, won,
+                              run->output());
+        return status;
+      }
+      EXPECT_EQ(status, kExitAborted) << "the rival won " << won << " slots\n" << run->output();
       expect_stand_safe();
     }
     ADD_FAILURE() << "in 4 runs the rival never won enough slots to contend: it won "

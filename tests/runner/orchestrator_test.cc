@@ -280,17 +280,7 @@ using namespace fakes;
 // the run's length (under AddressSanitizer, without tail calls, it did).
 TEST(LongRuns, TwoHoursOfTicksAloneAndInTheLoopKeepTheStackFlat) {
   const RunPlan plan = constant_plan(1.0, 7200);
-  {
-    FakeStand stand;
-    VirtualPacer pacer(stand);
-    NoAnalysis analysis;
-    MemoryRecorder recorder;
-    std::atomic<bool> stop{false};
-    Runner runner(stand, stand, analysis, recorder, pacer, stop);
-    const RunResult r = runner.run(plan);
-    EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
-    EXPECT_EQ(recorder.samples.size(), 72000u);
-  }
+  EXPECT_EQ(alone(plan).size(), 72000u);
   struct OneClock : Pacer {
     std::vector<FakeStand*> stands;
     std::chrono::nanoseconds wait_for_tick(long) override {
