@@ -160,6 +160,12 @@ AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
   return out;
 }
 
+bool PrognoserAnalysis::predicting() const {
+  if (!real_time_) return false;
+  std::lock_guard lock(mutex_);
+  return busy_;
+}
+
 AnalysisOutput PrognoserAnalysis::finish() {
   AnalysisOutput out;
   if (real_time_) {

@@ -34,7 +34,8 @@ class PrognoserAnalysis : public LiveAnalysis {
   // The latest prediction, and the parasitic load detected (or ended) with its estimate.
   std::string status_line() const override;
 
-  int predictions_skipped() const override { return skipped_; }  // real time: one was due while the last still ran
+  int predictions_skipped() const override { return skipped_; }
+  bool predicting() const override;  // real time: one was due while the last still ran
   int predictions_stale() const;  // real time: dropped after waiting longer than the pool's max_wait
 
   // For tests only: each prediction takes this much longer (inline or on the

@@ -25,6 +25,8 @@ CyclerLimits cycler_limits(const RunPlan& plan) { return cycler_limits_for(plan.
 constexpr double kWaveformEndGraceS = 5.0;
 // The cycler's test time may stand still this long while it reports the test running.
 constexpr double kTestClockStallS = 2.0;
+// At the stop, ticks to wait for a prediction still being made (a minute at 10 Hz).
+constexpr int kFinishWaitTicks = 600;
 
 // Awaits one TickCall on a TickIo: suspends only when the TickIo queued it.
 struct TickAwaiter {
@@ -558,6 +560,17 @@ Task<> Runner::stop_safely(RunResult& result) {
     } catch (const std::exception& e) {
       recorder_failed_ = true;
       recorder_error_ = e.what();
+    }
+  }
+  // A prediction still being made (on a worker, in real time): waited for a
+  // tick at a time, the stand already safe, so that runs sharing the loop are
+  // not held (at most kFinishWaitTicks; finish() then waits for the rest).
+  for (int waited = 0; waited < kFinishWaitTicks && analysis_.predicting(); ++waited) {
+    Task<std::chrono::nanoseconds> tick = wait_for_tick(next_tick_++);
+    try {
+      co_await tick;
+    } catch (const std::exception&) {
+      break;  // the pacer failed (a simulator gone): finish() waits on its own
     }
   }
   if (!recorder_failed_) {

@@ -133,6 +133,10 @@ class LiveAnalysis {
   // Predictions that fell due while the last was still being made, and were
   // skipped (real time: the loop never waits for one).
   virtual int predictions_skipped() const { return 0; }
+  // A prediction is still being made elsewhere (real time): finish() would
+  // wait for it. The runner waits tick by tick instead, so that in a loop of
+  // many runs the others go on meanwhile.
+  virtual bool predicting() const { return false; }
 };
 
 struct Progress {

@@ -313,3 +313,46 @@ TEST(LongRuns, TwoHoursOfTicksAloneAndInTheLoopKeepTheStackFlat) {
 
 }  // namespace
 }  // namespace hilstand
+
+namespace hilstand {
+namespace {
+
+using namespace fakes;
+
+// An analysis whose last prediction is still being made for `busy_ticks`
+// finish() calls' worth of polls: the run waits for it tick by tick.
+struct SlowToFinish : NoAnalysis {
+  int busy_polls = 0;
+  mutable int polls = 0;
+  bool finished = false;
+  bool predicting() const override { return ++polls <= busy_polls; }
+  AnalysisOutput finish() override {
+    finished = true;
+    return {};
+  }
+};
+
+TEST_F(OrchestratorTest, ARunWaitingForItsLastPredictionDoesNotHoldTheOthers) {
+  SlowToFinish slow;
+  slow.busy_polls = 50;  // five seconds of ticks
+  Orchestrator o(pacer, stop_all);
+  OrchestratedRun short_run = run_on(0, constant_plan(20, 2));
+  short_run.analysis = &slow;
+  o.add(std::move(short_run));
+  o.add(run_on(1, constant_plan(20, 10)));
+  long ticks_when_finished = -1;
+  pacer.at_tick = [&](long tick) {
+    if (slow.finished && ticks_when_finished < 0) ticks_when_finished = tick;
+  };
+  const auto results = o.run();
+  EXPECT_EQ(results[0].outcome, RunOutcome::kCompleted) << results[0].reason;
+  EXPECT_EQ(results[1].outcome, RunOutcome::kCompleted) << results[1].reason;
+  EXPECT_TRUE(slow.finished);
+  // 2 s of profile, the stop check, then 5 s waited a tick at a time; the other run had every tick meanwhile.
+  EXPECT_GT(ticks_when_finished, 20 + 50);
+  EXPECT_EQ(channel(1).recorder.samples.size(), 100u);
+  EXPECT_EQ(channel(0).recorder.samples.size(), 20u);
+}
+
+}  // namespace
+}  // namespace hilstand
