@@ -6,29 +6,12 @@
 
 #include "common/error.h"
 #include "store/results_reader.h"
+#include "store/row_columns.h"
 
 namespace hilstand::store {
 namespace {
 
-double col(const Statement& s, int i) { return s.is_null(i) ? kNoValue : s.column_double(i); }
-
-std::optional<std::int64_t> col_int(const Statement& s, int i) {
-  if (s.is_null(i)) return std::nullopt;
-  return s.column_int(i);
-}
-
-std::string col_text(const Statement& s, int i) { return s.is_null(i) ? std::string() : s.column_text(i); }
-
-template <typename E>
-E parse_or_throw(const Statement& s, int i, std::optional<E> (*parse)(std::string_view), const std::string& db_path,
-                 std::string_view table, std::string_view column, std::int64_t rowid) {
-  const std::string text = col_text(s, i);
-  if (auto v = parse(text)) return *v;
-  throw StoreError(db_path, fmt::format("reading {}", table), 0,
-                   fmt::format("{}.{} of row {} is '{}', which this hilstand does not know; the file may have been "
-                               "written by a newer hilstand",
-                               table, column, rowid, excerpt(text)));
-}
+using namespace row_columns;
 
 // The columns of a sample after rowid and run_id, and their reading.
 std::string sample_columns() {
@@ -77,7 +60,7 @@ PredictionRow prediction_at(const Statement& s, int first, const std::string& db
   r.eod_time_min_s = col(s, first + 5);
   r.eod_time_median_s = col(s, first + 6);
   r.eod_time_max_s = col(s, first + 7);
-  r.verdict = parse_or_throw(s, first + 8, &parse_verdict, db, "predictions", "verdict", rowid);
+  r.verdict = parse_column(s, first + 8, &parse_verdict, db, "predictions", "verdict", rowid, kVerdicts);
   r.probability_complete = col(s, first + 9);
   return r;
 }
@@ -95,7 +78,7 @@ ParasiticRow parasitic_at(const Statement& s, int first) {
 
 constexpr const char* kEventColumns = "time_s, kind, detail";
 EventRow event_at(const Statement& s, int first, const std::string& db, std::int64_t rowid) {
-  return {col(s, first), parse_or_throw(s, first + 1, &parse_event_kind, db, "events", "kind", rowid),
+  return {col(s, first), parse_column(s, first + 1, &parse_event_kind, db, "events", "kind", rowid, kEventKinds),
           col_text(s, first + 2)};
 }
 
@@ -247,7 +230,7 @@ std::vector<RunStatus> ResultsReader::run_statuses() {
     r.campaign_id = col_int(s, 1);
     r.campaign_position = col_int(s, 2);
     r.name = col_text(s, 3);
-    r.outcome = parse_or_throw(s, 4, &parse_outcome, path(), "runs", "outcome", r.id);
+    r.outcome = parse_column(s, 4, &parse_outcome, path(), "runs", "outcome", r.id, kOutcomes);
     r.reason = col_text(s, 5);
     r.started_at_utc = col_text(s, 6);
     if (!s.is_null(7)) r.ended_at_utc = s.column_text(7);

@@ -6,37 +6,13 @@
 
 #include "common/error.h"
 #include "store/results_reader.h"
+#include "store/row_columns.h"
 #include "store/schema.h"
 
 namespace hilstand::store {
 namespace {
 
-double col(const Statement& s, int i) { return s.is_null(i) ? kNoValue : s.column_double(i); }
-
-std::optional<std::int64_t> col_int(const Statement& s, int i) {
-  if (s.is_null(i)) return std::nullopt;
-  return s.column_int(i);
-}
-
-std::string col_text(const Statement& s, int i) { return s.is_null(i) ? std::string() : s.column_text(i); }
-
-// The enum of a stored text column; text no value of E has is an error naming
-// where it was found, e.g. "predictions.verdict of row 12 is 'maybe'".
-template <typename E>
-E parse_column(const Statement& s, int i, std::optional<E> (*parse)(std::string_view), const std::string& db_path,
-               std::string_view table, std::string_view column, std::int64_t rowid, std::string_view known) {
-  const std::string text = col_text(s, i);
-  if (auto v = parse(text)) return *v;
-  throw StoreError(db_path, fmt::format("reading {}", table), 0,
-                   fmt::format("{}.{} of row {} is '{}', which this hilstand does not know (it knows {}); the file "
-                               "may have been written by a newer hilstand",
-                               table, column, rowid, excerpt(text), known));
-}
-
-constexpr std::string_view kOutcomes = "running, completed, aborted, failed, interrupted, unsafe_stop";
-constexpr std::string_view kEventKinds =
-    "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info, step";
-constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
+using namespace row_columns;
 
 }  // namespace
 
