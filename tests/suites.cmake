@@ -45,3 +45,5 @@ add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin
 hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_process nlohmann_json::nlohmann_json fmt::fmt
                     OpenSSL::Crypto SLOW LiveBrowser.*)
 add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-line tests run build/bin/hilstand
+# The lab store on PostgreSQL: each test binary starts throwaway servers of its own (tests/support/pg_server.h).
+hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store hilstand_common fmt::fmt)
