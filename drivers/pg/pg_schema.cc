@@ -27,8 +27,9 @@ static_assert(kPgSchemaVersion >= store::kSchemaVersion,
 //     reads both; a reader that shows column names gives them in SQLite's case);
 //   - the live analysis is made by a PL/pgSQL trigger (jsonb for SQLite's
 //     json_extract), and the views' printf/group_concat are format/string_agg;
-//   - forward_marks records, per run and table, the last journal row
-//     forwarded, in the same transaction as the rows (exactly once);
+//     (the forwarder's mark of how far a run's table has come is that
+//     column's maximum, read through the same unique index: the mark is
+//     committed with the rows by construction);
 //   - hilstand_schema holds the identity and version (SQLite: PRAGMAs).
 constexpr const char* kSchema7 = R"sql(
 CREATE TABLE hilstand_schema (
@@ -225,14 +226,6 @@ CREATE TABLE run_inputs (
   PRIMARY KEY (run_id, role, path)
 );
 
-CREATE TABLE forward_marks (
-  run_uuid      TEXT NOT NULL,
-  table_name    TEXT NOT NULL,
-  source_rowid  BIGINT NOT NULL,
-  forwarded_at  TIMESTAMPTZ NOT NULL DEFAULT now(),
-  PRIMARY KEY (run_uuid, table_name)
-);
-
 -- %#.3g of C's printf, as SQLite's printf writes it in rp_episodes.
 CREATE FUNCTION hilstand_g3(x DOUBLE PRECISION) RETURNS TEXT LANGUAGE sql IMMUTABLE AS $$
   SELECT CASE
@@ -325,7 +318,7 @@ UNION ALL SELECT run_id, time_s, 8, pack8_voltage_v FROM samples WHERE pack8_vol
 
 constexpr const char* kTables[] = {"hilstand_schema", "campaigns", "runs", "analyses", "samples", "events",
                                    "estimates", "predictions", "parasitic_estimates", "steps", "input_files",
-                                   "run_inputs", "forward_marks", nullptr};
+                                   "run_inputs", nullptr};
 
 // Any lock key will do as long as every hilstand uses the same one: "HILS".
 constexpr std::int64_t kSchemaLockKey = 0x48494C53;
