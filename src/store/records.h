@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/input_file.h"
 #include "common/packs.h"
 #include "common/verdict.h"
 
@@ -26,6 +27,7 @@ struct CampaignHeader {
   std::string file_text;  // its text; its SHA-256 is computed by the store
   std::chrono::system_clock::time_point created_at;
   std::string notes;
+  std::string uuid;  // empty: the store makes a random one (version 4)
 };
 
 struct RunHeader {
@@ -39,6 +41,13 @@ struct RunHeader {
   std::optional<std::int64_t> campaign_position;  // 0-based order in the campaign
   std::string settings_json = "{}";  // the resolved experiment, for queries with json_extract
   std::optional<std::int64_t> seed;
+  // Schema version 7. uuid: empty, the store makes a random one (version 4).
+  std::string uuid;
+  std::string stand_host;      // the host the run ran on (gethostname)
+  std::string cycler_serial;   // the cycler's serial where known, else empty
+  std::optional<std::int64_t> channel;  // the stand's channel, 1-based
+  // Every file the run read, as read (run_inputs; the bytes once in input_files).
+  std::vector<InputFile> inputs;
 };
 
 constexpr std::array<double, kMaxPacksPerString> no_pack_voltages() {

@@ -109,6 +109,15 @@ struct RunRecord {
   std::string reason;
   std::string settings_json;
   std::optional<std::int64_t> seed;
+  // Schema version 7 (a run migrated from before it has a UUID and empty host and serial).
+  std::string uuid, stand_host, cycler_serial;
+  std::optional<std::int64_t> channel;
+};
+
+// One file a run read (run_inputs with its input_files content).
+struct StoredInput {
+  InputFile file;      // role, the path as the run used it, the bytes
+  std::string sha256;  // of the bytes, lowercase hex
 };
 
 // A campaign and its runs, in campaign order (position, then id).
@@ -203,6 +212,9 @@ class ResultsReader {
   //
   // The run's row. Throws InputError naming the database when there is no such run.
   RunRecord run(std::int64_t run_id);
+  // The files the run read, by role then path; empty for a run from before
+  // schema version 7. A role this hilstand does not know is a StoreError.
+  std::vector<StoredInput> run_inputs(std::int64_t run_id);
   // The campaign and its run ids. Throws InputError naming the database when
   // there is no such campaign.
   CampaignRecord campaign(std::int64_t campaign_id);

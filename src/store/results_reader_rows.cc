@@ -20,7 +20,8 @@ RunRecord ResultsReader::run(std::int64_t run_id) {
   Statement s(*db_,
               "SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
               "r.experiment_text, r.experiment_sha256, r.hilstand_version, r.stand_identity, r.started_at_utc, "
-              "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name "
+              "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name, r.uuid, r.stand_host, "
+              "r.cycler_serial, r.channel "
               "FROM runs r LEFT JOIN campaigns c ON c.id = r.campaign_id WHERE r.id = ?",
               "reading the run");
   s.bind(1, run_id);
@@ -46,7 +47,29 @@ RunRecord ResultsReader::run(std::int64_t run_id) {
   r.settings_json = col_text(s, 13);
   r.seed = col_int(s, 14);
   r.campaign_name = col_text(s, 15);
+  r.uuid = col_text(s, 16);
+  r.stand_host = col_text(s, 17);
+  r.cycler_serial = col_text(s, 18);
+  r.channel = col_int(s, 19);
   return r;
+}
+
+std::vector<StoredInput> ResultsReader::run_inputs(std::int64_t run_id) {
+  Statement s(*db_,
+              "SELECT i.rowid, i.role, i.path, i.sha256, f.content FROM run_inputs i "
+              "JOIN input_files f ON f.sha256 = i.sha256 WHERE i.run_id = ? ORDER BY i.role, i.path",
+              "reading the run's input files");
+  s.bind(1, run_id);
+  std::vector<StoredInput> out;
+  while (s.step()) {
+    StoredInput in;
+    in.file.role = parse_column(s, 1, &parse_input_role, path(), "run_inputs", "role", s.column_int(0), kInputRoles);
+    in.file.path = col_text(s, 2);
+    in.sha256 = col_text(s, 3);
+    in.file.content = s.column_blob(4);
+    out.push_back(std::move(in));
+  }
+  return out;
 }
 
 CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {

@@ -392,7 +392,10 @@ std::int64_t ResultsStore::create_campaign(const CampaignHeader& c) {
 std::int64_t ResultsStore::begin_run(const RunHeader& h) {
   flush();  // the previous run's rows first
   try {
-    return buffer_->write_run(h);  // autocommit: durable when this returns
+    Transaction tx(*db_, "writing the run header");  // the run row and its inputs together
+    const std::int64_t id = buffer_->write_run(h);
+    tx.commit();  // durable when this returns
+    return id;
   } catch (const StoreError& e) {
     record_failure(e);
     throw;

@@ -42,5 +42,7 @@ constexpr std::string_view kOutcomes = "running, completed, aborted, failed, int
 constexpr std::string_view kEventKinds =
     "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info, step";
 constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
+constexpr std::string_view kInputRoles =
+    "experiment, profile, flight_plan, aircraft, recorded_demand, battery, rig, campaign";
 
 }  // namespace hilstand::store::row_columns

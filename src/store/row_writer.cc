@@ -6,6 +6,7 @@
 
 #include "store/results_store.h"
 #include "store/sha256.h"
+#include "store/uuid.h"
 
 namespace hilstand::store {
 
@@ -36,13 +37,14 @@ RowWriter::RowWriter(Database& db)
                   "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                   "inserting a procedure step"),
       insert_campaign(db,
-                      "INSERT INTO campaigns (name, file_path, file_text, file_sha256, created_at_utc, notes) "
-                      "VALUES (?, ?, ?, ?, ?, ?)",
+                      "INSERT INTO campaigns (name, file_path, file_text, file_sha256, created_at_utc, notes, uuid) "
+                      "VALUES (?, ?, ?, ?, ?, ?, ?)",
                       "creating a campaign"),
       insert_run(db,
                  "INSERT INTO runs (campaign_id, campaign_position, experiment_name, experiment_path, "
                  "experiment_text, experiment_sha256, hilstand_version, stand_identity, started_at_utc, "
-                 "settings_json, seed) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                 "settings_json, seed, uuid, stand_host, cycler_serial, channel) "
+                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                  "writing the run header"),
       end_run(db,
               "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ? WHERE id = ? AND ended_at_utc IS NULL",
@@ -52,6 +54,10 @@ RowWriter::RowWriter(Database& db)
                       "notes) VALUES (?, ?, 'reprocess', ?, ?, ?, ?)",
                       "creating an analysis"),
       find_live(db, "SELECT id FROM analyses WHERE run_id = ? AND kind = 'live'", "finding a run's live analysis"),
+      insert_input_file(db, "INSERT OR IGNORE INTO input_files (sha256, size_bytes, content) VALUES (?, ?, ?)",
+                        "storing a run's input file"),
+      insert_run_input(db, "INSERT INTO run_inputs (run_id, role, path, sha256) VALUES (?, ?, ?, ?)",
+                       "recording a run's input"),
       db_(db) {}
 
 void RowWriter::write_estimate(std::int64_t run, std::optional<std::int64_t> analysis, const EstimateRow& r) {
@@ -100,7 +106,7 @@ void RowWriter::write_sample(std::int64_t run, const SampleRow& r) {
 std::int64_t RowWriter::write_campaign(const CampaignHeader& c) {
   Statement& s = insert_campaign;
   s.bind(1, c.name).bind(2, c.file_path).bind(3, c.file_text).bind(4, sha256_hex(c.file_text));
-  s.bind(5, format_utc(c.created_at)).bind(6, c.notes);
+  s.bind(5, format_utc(c.created_at)).bind(6, c.notes).bind(7, c.uuid.empty() ? new_uuid_v4() : c.uuid);
   s.run();
   return db_.last_insert_rowid();
 }
@@ -110,8 +116,21 @@ std::int64_t RowWriter::write_run(const RunHeader& h) {
   s.bind(1, h.campaign_id).bind(2, h.campaign_position).bind(3, h.experiment_name).bind(4, h.experiment_path);
   s.bind(5, h.experiment_text).bind(6, sha256_hex(h.experiment_text)).bind(7, h.hilstand_version);
   s.bind(8, h.stand_identity).bind(9, format_utc(h.started_at)).bind(10, h.settings_json).bind(11, h.seed);
+  s.bind(12, h.uuid.empty() ? new_uuid_v4() : h.uuid).bind(13, h.stand_host).bind(14, h.cycler_serial);
+  s.bind(15, h.channel);
   s.run();
-  return db_.last_insert_rowid();
+  const std::int64_t id = db_.last_insert_rowid();
+  for (const InputFile& f : h.inputs) write_run_input(id, to_string(f.role), f.path, f.content);
+  return id;
+}
+
+void RowWriter::write_run_input(std::int64_t run, std::string_view role, const std::string& path,
+                                std::string_view content) {
+  const std::string sha = sha256_hex(content);
+  insert_input_file.bind(1, sha).bind(2, static_cast<std::int64_t>(content.size())).bind_blob(3, content);
+  insert_input_file.run();
+  insert_run_input.bind(1, run).bind(2, role).bind(3, path).bind(4, sha);
+  insert_run_input.run();
 }
 
 void RowWriter::write_end(std::int64_t run, RunOutcome outcome, const std::string& reason,

@@ -25,7 +25,12 @@ class RowWriter {
   void write_event(std::int64_t run, std::optional<std::int64_t> analysis, const EventRow& e);
   void write_step(std::int64_t run, const StepRow& r);
   std::int64_t write_campaign(const CampaignHeader& c);  // the new campaign's id
-  std::int64_t write_run(const RunHeader& h);             // the new run's id (outcome "running")
+  // The new run's id (outcome "running"), with its inputs (run_inputs, and
+  // input_files where the content is new). Several statements: the caller
+  // holds the transaction.
+  std::int64_t write_run(const RunHeader& h);
+  // One input of a run: the bytes once in input_files (INSERT OR IGNORE by SHA-256), the row in run_inputs.
+  void write_run_input(std::int64_t run, std::string_view role, const std::string& path, std::string_view content);
   // The run's end; throws StoreError when no open run has that id.
   void write_end(std::int64_t run, RunOutcome outcome, const std::string& reason,
                  std::chrono::system_clock::time_point ended_at);
@@ -34,6 +39,7 @@ class RowWriter {
 
   Statement insert_sample, insert_estimate, insert_prediction, insert_parasitic, insert_event, insert_step;
   Statement insert_campaign, insert_run, end_run, insert_analysis, find_live;
+  Statement insert_input_file, insert_run_input;
 
  private:
   Database& db_;

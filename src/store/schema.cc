@@ -433,7 +433,40 @@ CREATE TABLE steps (
 );
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6};
+// Version 7: every file a run read, stored once by content, so a run is
+// reported and re-analysed from the database alone; a UUID per run and
+// campaign (what `hilstand merge` keys on); where a run ran. The UUIDs of
+// existing rows are random version-4 ones made here; new ones come from C++.
+#define HILSTAND_UUID_V4_SQL                                                                     \
+  "lower(hex(randomblob(4))) || '-' || lower(hex(randomblob(2))) || '-4' || "                  \
+  "substr(lower(hex(randomblob(2))), 2) || '-' || substr('89ab', 1 + (abs(random()) % 4), 1) || " \
+  "substr(lower(hex(randomblob(2))), 2) || '-' || lower(hex(randomblob(6)))"
+constexpr const char* kMigration7 =
+    "CREATE TABLE input_files (\n"
+    "  sha256      TEXT PRIMARY KEY,\n"
+    "  size_bytes  INTEGER NOT NULL,\n"
+    "  content     BLOB NOT NULL\n"
+    ");\n"
+    "CREATE TABLE run_inputs (\n"
+    "  run_id  INTEGER NOT NULL REFERENCES runs(id),\n"
+    "  role    TEXT NOT NULL,\n"
+    "  path    TEXT NOT NULL,\n"
+    "  sha256  TEXT NOT NULL REFERENCES input_files(sha256),\n"
+    "  PRIMARY KEY (run_id, role, path)\n"
+    ");\n"
+    "ALTER TABLE runs ADD COLUMN uuid TEXT;\n"
+    "UPDATE runs SET uuid = " HILSTAND_UUID_V4_SQL ";\n"
+    "CREATE UNIQUE INDEX runs_by_uuid ON runs (uuid);\n"
+    "ALTER TABLE runs ADD COLUMN stand_host TEXT NOT NULL DEFAULT '';\n"
+    "ALTER TABLE runs ADD COLUMN cycler_serial TEXT NOT NULL DEFAULT '';\n"
+    "ALTER TABLE runs ADD COLUMN channel INTEGER;\n"
+    "ALTER TABLE campaigns ADD COLUMN uuid TEXT;\n"
+    "UPDATE campaigns SET uuid = " HILSTAND_UUID_V4_SQL ";\n"
+    "CREATE UNIQUE INDEX campaigns_by_uuid ON campaigns (uuid);\n";
+#undef HILSTAND_UUID_V4_SQL
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6,
+                                       kMigration7};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_voltage_v .. pack8_voltage_v");
 

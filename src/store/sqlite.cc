@@ -123,6 +123,16 @@ Statement& Statement::bind(int index, std::string_view v) {
   return *this;
 }
 
+Statement& Statement::bind_blob(int index, std::string_view bytes) {
+  // An empty file is a zero-length BLOB, not NULL (a null pointer would bind NULL).
+  if (bytes.empty()) {
+    check_bind(sqlite3_bind_zeroblob(stmt_, index, 0), index);
+  } else {
+    check_bind(sqlite3_bind_blob64(stmt_, index, bytes.data(), bytes.size(), SQLITE_TRANSIENT), index);
+  }
+  return *this;
+}
+
 Statement& Statement::bind(int index, std::optional<double> v) { return v ? bind(index, *v) : bind_null(index); }
 
 Statement& Statement::bind(int index, std::optional<std::int64_t> v) {
@@ -162,6 +172,11 @@ double Statement::column_double(int i) const { return sqlite3_column_double(stmt
 
 std::string Statement::column_text(int i) const {
   const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, i));
+  return p ? std::string(p, static_cast<std::size_t>(sqlite3_column_bytes(stmt_, i))) : std::string();
+}
+
+std::string Statement::column_blob(int i) const {
+  const auto* p = static_cast<const char*>(sqlite3_column_blob(stmt_, i));
   return p ? std::string(p, static_cast<std::size_t>(sqlite3_column_bytes(stmt_, i))) : std::string();
 }
 

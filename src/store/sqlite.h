@@ -91,6 +91,7 @@ class Statement {
   Statement& bind(int index, std::optional<double> v);
   Statement& bind(int index, std::optional<std::int64_t> v);
   Statement& bind_null(int index);
+  Statement& bind_blob(int index, std::string_view bytes);
 
   // Steps once: true when a row is ready, false when done.
   bool step();
@@ -105,6 +106,7 @@ class Statement {
   std::int64_t column_int(int i) const;
   double column_double(int i) const;
   std::string column_text(int i) const;
+  std::string column_blob(int i) const;  // the bytes of a BLOB (or TEXT) column
   std::optional<double> column_optional_double(int i) const;
   Value column_value(int i) const;
   bool read_only() const { return sqlite3_stmt_readonly(stmt_) != 0; }

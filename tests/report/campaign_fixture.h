@@ -61,7 +61,7 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
   store_options.batch_interval_s = 120;  // fewer fsyncs: a fixture need not survive a crash
   store::ResultsStore db(db_path, store_options);
   const auto now = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
-  out.campaign_id = db.create_campaign({"fixture campaign", "", "", now, "written by tests/report/campaign_fixture.h"});
+  out.campaign_id = db.create_campaign({"fixture campaign", "", "", now, "written by tests/report/campaign_fixture.h", ""});
 
   for (std::size_t r = 0; r < o.rp_ohm.size(); ++r) {
     const double rp = o.rp_ohm[r];

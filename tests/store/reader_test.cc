@@ -82,7 +82,7 @@ TEST_F(ReaderTest, RunSummaryAnswersTheCommonQuestions) {
   std::int64_t campaign = 0, run = 0;
   {
     ResultsStore store(db_path);
-    campaign = store.create_campaign({"paper", "paper-campaign.toml", "x", kStart, ""});
+    campaign = store.create_campaign({"paper", "paper-campaign.toml", "x", kStart, "", ""});
     run = write_run(store, campaign);
   }
   ResultsReader reader(db_path);

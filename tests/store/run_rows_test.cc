@@ -53,7 +53,7 @@ class RunRowsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     ResultsStore store(db_path);
-    campaign = store.create_campaign({"rows campaign", "c.toml", "text", kStart, ""});
+    campaign = store.create_campaign({"rows campaign", "c.toml", "text", kStart, "", ""});
     // Written out of campaign order: the reader gives them in position order.
     second = store.begin_run(header("second", campaign, 1));
     store.end_run(second, RunOutcome::kAborted, "operator", kStart + std::chrono::seconds(1));
