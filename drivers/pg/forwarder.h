@@ -139,6 +139,7 @@ class BackgroundForwarder {
   Forwarder forwarder_;
   std::chrono::milliseconds interval_, max_backoff_;
   mutable std::mutex mu_;
+  std::mutex forwarder_mu_;  // the Forwarder: the loop's during a pass, state()'s between
   std::condition_variable cv_;  // wakes the loop
   std::condition_variable done_cv_;  // a pass ended
   bool stop_ = false;

@@ -10,7 +10,7 @@
 namespace hilstand::pg {
 namespace {
 
-static_assert(kPgSchemaVersion >= store::kSchemaVersion,
+static_assert(kPgSchemaVersion == store::kSchemaVersion,
               "a new SQLite schema version needs its PostgreSQL migration here too (SCHEMA.md, PostgreSQL)");
 
 // Schema version 7 in PostgreSQL's dialect: SQLite's tables, columns and views
