@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "pg/pg_schema.h"
+#include "store/results_store.h"  // format_utc
 
 namespace hilstand::pg {
 namespace {
@@ -211,7 +212,22 @@ Forwarder::Run& Forwarder::run_for(std::int64_t journal_id, ForwardPass& pass) {
                           .int64(0, 0);
   Result ended = pg_->exec_params("SELECT outcome FROM runs WHERE id = $1", {param(run.server_id)}, "reading a run");
   run.end_forwarded = ended.text(0, 0) != "running";
+  record(run);
   return runs_.emplace(journal_id, std::move(run)).first->second;
+}
+
+void Forwarder::record(const Run& run) {
+  if (!journal_notes_) journal_notes_ = std::make_unique<store::Database>(journal_path_, store::OpenMode::kReadWrite);
+  store::Statement s(*journal_notes_,
+                     "INSERT INTO forwarding (run_id, target, end_forwarded, updated_at_utc) VALUES (?, ?, ?, ?) "
+                     "ON CONFLICT (run_id) DO UPDATE SET target = excluded.target, end_forwarded = excluded.end_forwarded, "
+                     "updated_at_utc = excluded.updated_at_utc",
+                     "noting in the journal how far a run was forwarded");
+  s.bind(1, run.journal_id)
+      .bind(2, display_url_)
+      .bind(3, std::int64_t{run.end_forwarded ? 1 : 0})
+      .bind(4, store::format_utc(std::chrono::system_clock::now()));
+  s.run();
 }
 
 void Forwarder::map_analyses(Run& run) {
@@ -365,6 +381,7 @@ ForwardPass Forwarder::pass() {
         if (ends) {
           run.end_forwarded = true;
           ++pass.runs_ended;
+          record(run);
         }
         if (drained) break;
       }
@@ -377,6 +394,7 @@ ForwardPass Forwarder::pass() {
     // A journal that failed is opened again next pass; the server's marks are
     // still good, but reading them again costs little and keeps one path.
     journal_.reset();
+    journal_notes_.reset();
     reset_server();
     throw;
   }

@@ -89,6 +89,9 @@ class Forwarder {
   void reset_server();
   Run& run_for(std::int64_t journal_id, ForwardPass& pass);
   void map_analyses(Run& run);
+  // Notes in the journal's `forwarding` table that the run is on the server,
+  // and whether its end is (what `hilstand runs` shows of a journal).
+  void record(const Run& run);
   // Forwards up to `budget` rows of one table of one run; returns rows sent.
   std::int64_t forward_table(Run& run, std::size_t table, std::int64_t budget, std::vector<std::int64_t>& marks);
 
@@ -96,7 +99,8 @@ class Forwarder {
   std::string url_;
   std::string display_url_;
   ForwardOptions options_;
-  std::unique_ptr<store::Database> journal_;
+  std::unique_ptr<store::Database> journal_;        // read-only, one snapshot per pass
+  std::unique_ptr<store::Database> journal_notes_;  // writes the forwarding table only
   std::unique_ptr<Connection> pg_;
   std::map<std::int64_t, Run> runs_;  // by journal run id; valid for one server connection
   std::map<std::int64_t, std::int64_t> campaigns_;  // journal campaign id -> server id

@@ -462,7 +462,15 @@ constexpr const char* kMigration7 =
     "ALTER TABLE runs ADD COLUMN channel INTEGER;\n"
     "ALTER TABLE campaigns ADD COLUMN uuid TEXT;\n"
     "UPDATE campaigns SET uuid = " HILSTAND_UUID_V4_SQL ";\n"
-    "CREATE UNIQUE INDEX campaigns_by_uuid ON campaigns (uuid);\n";
+    "CREATE UNIQUE INDEX campaigns_by_uuid ON campaigns (uuid);\n"
+    // A stand's journal of runs for the lab store: how far each run has been
+    // forwarded (drivers/pg/forwarder.h), written by the forwarder.
+    "CREATE TABLE forwarding (\n"
+    "  run_id          INTEGER PRIMARY KEY REFERENCES runs(id),\n"
+    "  target          TEXT NOT NULL,\n"
+    "  end_forwarded   INTEGER NOT NULL DEFAULT 0,\n"
+    "  updated_at_utc  TEXT NOT NULL\n"
+    ");\n";
 #undef HILSTAND_UUID_V4_SQL
 
 constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6,

@@ -148,6 +148,8 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
     EXPECT_EQ(runs.int64(0, 3), 2);
     EXPECT_EQ(runs.text(0, 4), "paper");
     EXPECT_EQ(runs.text(1, 1), "running");  // its end has not happened
+    EXPECT_EQ(journal_count("forwarding WHERE end_forwarded = 1"), 1);  // what `hilstand runs` shows of the journal
+    EXPECT_EQ(journal_count("forwarding WHERE end_forwarded = 0"), 1);
     // The inputs, byte for byte (the profile has a NUL in it).
     Result in = c.exec("SELECT f.content FROM run_inputs ri JOIN input_files f USING (sha256) WHERE ri.role = 'profile' "
                        "LIMIT 1",
@@ -175,6 +177,7 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
   EXPECT_EQ(p.runs_created, 0);
   expect_same_rows();
   for (const auto& r : again.state()) EXPECT_EQ(r.rows_behind, 0) << r.uuid;
+  EXPECT_EQ(journal_count("forwarding WHERE end_forwarded = 1"), 2);
 }
 
 TEST_F(ForwarderTest, ABacklogGoesInBoundedTransactionsAndStateSaysHowFarBehind) {
@@ -226,6 +229,18 @@ TEST_F(ForwarderTest, TwoRunsSharingAUuidWithDifferentContentAreRefused) {
   EXPECT_EQ(server_count("runs"), 1);
 }
 
+// Polls `done` every 20 ms for up to 20 s: the forwarder's view of a fault
+// arrives after a back-off, later on a loaded machine.
+template <typename Pred>
+bool eventually(Pred done) {
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(20ms);
+  }
+  return true;
+}
+
 // A writer keeps journaling at full speed while the server goes away and comes
 // back: the background forwarder catches up by itself, every row once.
 class ForwarderFaultTest : public ForwarderTest {
@@ -270,8 +285,7 @@ class ForwarderFaultTest : public ForwarderTest {
 TEST_F(ForwarderFaultTest, AServerCrashAndRestartLosesNothingAndDuplicatesNothing) {
   run_with_fault([&](BackgroundForwarder& bg) {
     server_->kill();
-    std::this_thread::sleep_for(800ms);
-    EXPECT_FALSE(bg.status().connected);
+    EXPECT_TRUE(eventually([&] { return !bg.status().connected; }));
     server_->start();
   });
 }
@@ -291,8 +305,8 @@ TEST_F(ForwarderFaultTest, AServerThatRefusesWritesThenAcceptsThemGetsEveryRow) 
     // Read-only for every new session, and the forwarder's own ended.
     server_->psql(fmt::format("ALTER DATABASE {} SET default_transaction_read_only = on", db));
     server_->psql("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name = 'hilstand'");
-    std::this_thread::sleep_for(800ms);
-    EXPECT_NE(bg.status().last_error.find("read-only"), std::string::npos) << bg.status().last_error;
+    EXPECT_TRUE(eventually([&] { return bg.status().last_error.find("read-only") != std::string::npos; }))
+        << bg.status().last_error;
     server_->psql(fmt::format("ALTER DATABASE {} SET default_transaction_read_only = off", db));
   });
 }
@@ -308,8 +322,8 @@ TEST_F(ForwarderFaultTest, AFullDiskOnTheServerIsRetriedUntilThereIsRoom) {
                   "device' USING ERRCODE = 'disk_full'; END IF; RETURN NEW; END $$;"
                   "CREATE TRIGGER disk_full BEFORE INSERT ON samples FOR EACH ROW EXECUTE FUNCTION disk_full()",
                   db);
-    std::this_thread::sleep_for(800ms);
-    EXPECT_NE(bg.status().last_error.find("53100"), std::string::npos) << bg.status().last_error;
+    EXPECT_TRUE(eventually([&] { return bg.status().last_error.find("53100") != std::string::npos; }))
+        << bg.status().last_error;
     server_->psql("UPDATE disk_full_flag SET is_full = false", db);
   });
 }
