@@ -47,3 +47,4 @@ hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_
 add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-line tests run build/bin/hilstand
 # The lab store on PostgreSQL: each test binary starts throwaway servers of its own (tests/support/pg_server.h).
 hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store hilstand_common fmt::fmt)
+add_dependencies(pg_tests hilstand hilstand-sim)  # run_into_lab_store_test runs build/bin/hilstand run and sync

@@ -42,6 +42,7 @@
 #include <thread>
 
 #include "commands.h"
+#include "db_args.h"
 #include "analysis/make_analysis.h"
 #include "analysis/prediction_pool.h"
 #include "campaign/campaign.h"
@@ -49,8 +50,10 @@
 #include "experiments/experiment.h"
 #include "stand/stand_provider.h"
 #include "stand/validate_stand.h"
+#include "pg/forwarder.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
+#include "store/sha256.h"
 #include "store/store_writer.h"
 #include "web/server.h"
 
@@ -63,7 +66,9 @@ constexpr int kExitUnsafe = 5;
 
 struct RunArgs {
   std::string path;
-  std::string db = "results.db";
+  std::string db;       // --db; else $HILSTAND_DB; else results.db
+  std::string journal;  // --journal: the local journal of a run into a lab store
+  double forward_wait_s = 30;
   bool real_time = false;
   int reconnects = 0;
   std::string sim;
@@ -73,6 +78,15 @@ struct RunArgs {
   bool parallel = false;
   LiveViewArgs live;  // --serve, --token-file
 };
+
+// Where hilstand keeps what outlives a run on this machine: the unsafe-stand
+// markers and the journals of runs into a lab store.
+std::filesystem::path state_dir() {
+  if (const char* d = std::getenv("HILSTAND_STATE_DIR"); d && *d) return d;
+  if (const char* d = std::getenv("XDG_STATE_HOME"); d && *d) return std::filesystem::path(d) / "hilstand";
+  if (const char* d = std::getenv("HOME"); d && *d) return std::filesystem::path(d) / ".local/state/hilstand";
+  return std::filesystem::current_path() / ".hilstand-state";
+}
 
 // "This stand was left unsafe": one file per stand in the state directory.
 class UnsafeMarkers {
@@ -118,12 +132,6 @@ class UnsafeMarkers {
   }
 
  private:
-  static std::filesystem::path state_dir() {
-    if (const char* d = std::getenv("HILSTAND_STATE_DIR"); d && *d) return d;
-    if (const char* d = std::getenv("XDG_STATE_HOME"); d && *d) return std::filesystem::path(d) / "hilstand";
-    if (const char* d = std::getenv("HOME"); d && *d) return std::filesystem::path(d) / ".local/state/hilstand";
-    return std::filesystem::current_path() / ".hilstand-state";
-  }
   std::filesystem::path dir_;
 };
 
@@ -354,6 +362,24 @@ std::string fmt_opt(const std::optional<double>& v, const char* spec) {
 }
 
 int run_run(const RunArgs& a) {
+  // Into a lab store (PostgreSQL), the runs are written to a local journal
+  // first, as to any results file, and forwarded from there: the stand never
+  // waits on the network, and a run's outcome is reported once its rows are
+  // durable in the journal, whatever the server does.
+  const std::string target = results_db(a.db);
+  const bool lab_store = pg::is_postgres_url(target);
+  std::string db = target;
+  if (lab_store) {
+    db = a.journal.empty() ? (state_dir() / fmt::format("journal-{}.db",
+                                                        store::sha256_hex(pg::url_without_password(target)).substr(0, 12)))
+                                 .string()
+                           : a.journal;
+    std::error_code ec;
+    std::filesystem::create_directories(std::filesystem::absolute(db).parent_path(), ec);
+  } else if (!a.journal.empty()) {
+    throw InputError("--journal is for a run into a lab store (--db postgresql://...); "
+                                  "a run into an SQLite file writes that file directly");
+  }
   // Validate everything before anything is opened or energised.
   const std::vector<int> channels =
       a.channels.empty() ? std::vector<int>{} : experiments::parse_channel_list(a.channels, "--channels");
@@ -427,19 +453,27 @@ int run_run(const RunArgs& a) {
   if (campaign.parallel) {
     store::WriterOptions wo;
     wo.store = run_store_options();
-    writer.emplace(a.db, wo);
+    writer.emplace(db, wo);
   } else {
-    store.emplace(a.db, run_store_options());
+    store.emplace(db, run_store_options());
   }
   const auto& report = writer ? writer->open_report() : store->open_report();
   for (auto id : report.interrupted_runs) {
     fmt::print(stderr, "hilstand: run {} was left open by a process that died: marked interrupted (quick_check: {})\n",
                id, report.quick_check);
   }
+  // The forwarder runs beside the stand from here on: it also forwards what
+  // an earlier run left in this journal.
+  std::optional<pg::BackgroundForwarder> forwarder;
+  if (lab_store) {
+    fmt::print(stderr, "hilstand: journal {}, forwarded to {}\n", std::filesystem::absolute(db).string(),
+               pg::url_without_password(target));
+    forwarder.emplace(db, target);
+  }
   // --serve: the live view, on its own thread and connection. Its Stop for
   // one run is `hilstand stop`'s for that run; for all, Ctrl-C's.
   const auto live = start_live_view(
-      a.live, a.db, [&run_stops](std::int64_t run) { return run_stops.stop(run); }, [&stop] { stop.store(true); });
+      a.live, db, [&run_stops](std::int64_t run) { return run_stops.stop(run); }, [&stop] { stop.store(true); });
 
   MacNetStandOptions stand_options;
   stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
@@ -524,7 +558,7 @@ int run_run(const RunArgs& a) {
   }
 
   // The summary comes from the database itself: what is reported is what was stored.
-  store::ResultsReader reader(a.db);
+  store::ResultsReader reader(db);
   const auto summaries = reader.list_runs();
   fmt::print("{:>4}  {:<14} {:<11} {:>9} {:>9} {:>13} {:>9}  {}\n", "run", "name", "outcome", "duration", "final SOC",
              "first unsafe", "R_p est", "reason");
@@ -551,7 +585,7 @@ int run_run(const RunArgs& a) {
         if (run.channel != 0) on.stand.channel = run.channel;  // where it ran
         const std::string key = UnsafeMarkers::stand_key(on);
         markers.write(key, fmt::format("run {} ({}) in {}: {}", run.run_id, run.name,
-                                       std::filesystem::absolute(a.db).string(), run.result.reason));
+                                       std::filesystem::absolute(db).string(), run.result.reason));
         fmt::print(stderr,
                    "hilstand: {}: {}\nThe next run on this stand refuses to start until it is checked and "
                    "acknowledged with --acknowledge-unsafe.\n",
@@ -561,8 +595,29 @@ int run_run(const RunArgs& a) {
     }
   }
   if (result.stopped && exit_code == kExitOk) exit_code = kExitAborted;
-  fmt::print("results: {}{}\n", std::filesystem::absolute(a.db).string(),
-             result.campaign_id ? fmt::format(" (campaign {})", result.campaign_id) : "");
+  if (!lab_store) {
+    fmt::print("results: {}{}\n", std::filesystem::absolute(db).string(),
+               result.campaign_id ? fmt::format(" (campaign {})", result.campaign_id) : "");
+    return exit_code;
+  }
+  // Every row is durable in the journal; the outcome above stands whatever
+  // the server does. Wait a while for the forwarder, then say where things are.
+  const std::string url = pg::url_without_password(target);
+  const bool forwarded = forwarder->drain(std::chrono::steady_clock::now() +
+                                          std::chrono::milliseconds(static_cast<long>(a.forward_wait_s * 1000)));
+  const pg::ForwarderStatus fs = forwarder->status();
+  forwarder.reset();
+  fmt::print("results: {}{} (journal {})\n", url,
+             result.campaign_id ? fmt::format(", campaign {} of the journal", result.campaign_id) : "",
+             std::filesystem::absolute(db).string());
+  if (!forwarded) {
+    fmt::print(stderr,
+               "hilstand: not every run is on {} yet ({}); every row is safe in the journal {}. They are forwarded "
+               "by the next `hilstand run` into this store, or now by `hilstand sync --from {} --to {}`; "
+               "`hilstand runs --db {}` shows which.\n",
+               url, fs.last_error.empty() ? "still forwarding" : fs.last_error, std::filesystem::absolute(db).string(),
+               std::filesystem::absolute(db).string(), url, std::filesystem::absolute(db).string());
+  }
   return exit_code;
 }
 
@@ -572,7 +627,15 @@ void add_run(CLI::App& app, int& exit_code) {
   auto args = std::make_shared<RunArgs>();
   CLI::App* cmd = app.add_subcommand("run", "Run an experiment or a campaign on a real or simulated stand");
   cmd->add_option("FILE", args->path, "Experiment or campaign file (TOML)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--db", args->db, "Results database (SQLite), created if missing");
+  cmd->add_option("--db", args->db,
+                  "Results database: an SQLite file, created if missing, or a lab store postgresql://user@host/dbname "
+                  "(then journaled locally and forwarded). Default: $HILSTAND_DB, else results.db");
+  cmd->add_option("--journal", args->journal,
+                  "With --db postgresql://...: the local journal (default: one per store in the state directory, "
+                  "$HILSTAND_STATE_DIR or ~/.local/state/hilstand)");
+  cmd->add_option("--forward-wait", args->forward_wait_s,
+                  "With a lab store: seconds to wait at the end for the journal to reach the server (default 30)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--real-time", args->real_time,
                 "Run a simulated rig on the wall clock instead of as fast as possible (virtual time)");
   cmd->add_option("--reconnect", args->reconnects, "Reconnect a lost link up to N times and resume (default 0: abort)")

@@ -1,0 +1,131 @@
+// `hilstand run --db postgresql://...` and `hilstand sync` with the real
+// binaries, the simulated stand and a throwaway server: the run journals
+// locally and forwards, its outcome never waits on the server, and a run made
+// while the server was down reaches it with `sync`, exactly once.
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "pg/pg_connection.h"
+#include "report/real_campaign.h"
+#include "store/sqlite.h"
+#include "support/pg_server.h"
+
+namespace hilstand::pg {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::hilstand_binary;
+using testing::run_command;
+using testing::TestPostgres;
+
+class RunIntoLabStore : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / fmt::format("hilstand-labrun-{}-{}", ::getpid(), ++n_);
+    // The experiment files of a short real run (and one run into an SQLite file, to compare with).
+    const auto local = testing::run_real_campaign(dir_, 60, {5.0}, 20);
+    ASSERT_EQ(local.exit_status, 0) << local.log;
+    experiment_ = (dir_ / "short-run.toml").string();
+    journal_ = (dir_ / "journal.db").string();
+    server_.create_database("lab");
+    url_ = server_.url("lab");
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+  int hilstand(const std::string& args, std::string* out) {
+    return run_command(fmt::format("'{}' {}", hilstand_binary(), args), out);
+  }
+  std::int64_t server_scalar(const std::string& sql) {
+    Connection c(url_);
+    return c.exec(sql, "reading").int64(0, 0);
+  }
+  std::int64_t journal_scalar(const std::string& sql) {
+    store::Database db(journal_, store::OpenMode::kReadOnly);
+    return db.scalar_int(sql, "reading");
+  }
+
+  static int n_;
+  TestPostgres server_;
+  fs::path dir_;
+  std::string experiment_, journal_, url_;
+};
+int RunIntoLabStore::n_ = 0;
+
+TEST_F(RunIntoLabStore, ARunIsJournaledAndForwardedWithEveryRow) {
+  std::string out;
+  ASSERT_EQ(hilstand(fmt::format("run '{}' --db '{}' --journal '{}' --quiet", experiment_, url_, journal_), &out), 0)
+      << out;
+  EXPECT_NE(out.find("results: " + url_), std::string::npos) << out;
+  EXPECT_EQ(out.find("not every run"), std::string::npos) << out;
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 1);
+  for (const std::string t : {"samples", "estimates", "predictions", "parasitic_estimates", "events"}) {
+    EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM " + t), journal_scalar("SELECT COUNT(*) FROM " + t)) << t;
+  }
+  EXPECT_GT(server_scalar("SELECT COUNT(*) FROM samples"), 500);
+  EXPECT_EQ(journal_scalar("SELECT COUNT(*) FROM forwarding WHERE end_forwarded = 1"), 1);
+}
+
+TEST_F(RunIntoLabStore, ARunWhileTheServerIsDownCompletesAndSyncForwardsItOnce) {
+  server_.stop();
+  std::string out;
+  ASSERT_EQ(hilstand(fmt::format("run '{}' --db '{}' --journal '{}' --quiet --forward-wait 1", experiment_, url_,
+                                 journal_),
+                     &out),
+            0)
+      << out;  // the run's outcome does not depend on the server
+  EXPECT_NE(out.find("not every run is on"), std::string::npos) << out;
+  EXPECT_NE(out.find("hilstand sync --from"), std::string::npos) << out;
+  const std::int64_t samples = journal_scalar("SELECT COUNT(*) FROM samples");
+  EXPECT_GT(samples, 500);
+  EXPECT_EQ(journal_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 1);
+
+  server_.start();
+  ASSERT_EQ(hilstand(fmt::format("sync --from '{}' --to '{}'", journal_, url_), &out), 0) << out;
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM samples"), samples);
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 1);
+  // Again: nothing new.
+  ASSERT_EQ(hilstand(fmt::format("sync --from '{}' --to '{}'", journal_, url_), &out), 0) << out;
+  EXPECT_NE(out.find("0 rows forwarded"), std::string::npos) << out;
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM samples"), samples);
+}
+
+TEST_F(RunIntoLabStore, TheNextRunForwardsWhatAnEarlierOneLeftBehind) {
+  server_.stop();
+  std::string out;
+  ASSERT_EQ(hilstand(fmt::format("run '{}' --db '{}' --journal '{}' --quiet --forward-wait 0", experiment_, url_,
+                                 journal_),
+                     &out),
+            0)
+      << out;
+  server_.start();
+  ASSERT_EQ(hilstand(fmt::format("run '{}' --db '{}' --journal '{}' --quiet", experiment_, url_, journal_), &out), 0)
+      << out;
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 2);
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM samples"), journal_scalar("SELECT COUNT(*) FROM samples"));
+}
+
+TEST_F(RunIntoLabStore, BadArgumentsAreClearErrors) {
+  std::string out;
+  EXPECT_EQ(hilstand(fmt::format("sync --from '{}' --to results.db", (dir_ / "results.db").string()), &out), 2) << out;
+  EXPECT_NE(out.find("expected a PostgreSQL URL"), std::string::npos) << out;
+  EXPECT_EQ(hilstand(fmt::format("run '{}' --journal '{}' --db '{}/x.db' --quiet", experiment_, journal_, dir_.string()),
+                     &out),
+            2)
+      << out;
+  EXPECT_NE(out.find("--journal is for a run into a lab store"), std::string::npos) << out;
+  // A server that refuses the login: the run still completes into its journal.
+  EXPECT_EQ(hilstand(fmt::format("sync --from '{}' --to 'postgresql://nobody:pw@127.0.0.1:{}/lab'",
+                                 (dir_ / "results.db").string(), server_.port()),
+                     &out),
+            1)
+      << out;
+  EXPECT_EQ(out.find(":pw@"), std::string::npos) << out;  // never the password
+  EXPECT_NE(out.find("nothing is lost"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace hilstand::pg
