@@ -22,3 +22,8 @@ target_compile_definitions(hilstand-bench-web PRIVATE HILSTAND_SOURCE_DIR="${PRO
                            HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
 hilstand_warnings(hilstand-bench-web)
 add_dependencies(hilstand-bench-web hilstand hilstand-sim)
+# Not a Google Benchmark: the lab store's ingest, forward lag and catch-up after an outage (drivers/pg/README.md).
+add_executable(hilstand-bench-forward forward_bench.cc)
+target_link_libraries(hilstand-bench-forward PRIVATE hilstand_pg hilstand_store fmt::fmt)
+target_include_directories(hilstand-bench-forward PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/support: the throwaway server
+hilstand_warnings(hilstand-bench-forward)
