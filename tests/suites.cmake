@@ -46,5 +46,7 @@ hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_
                     OpenSSL::Crypto SLOW LiveBrowser.*)
 add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-line tests run build/bin/hilstand
 # The lab store on PostgreSQL: each test binary starts throwaway servers of its own (tests/support/pg_server.h).
-hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store hilstand_common fmt::fmt)
+# SLOW: a minute of a real-time run while the server crashes and comes back.
+hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store hilstand_common fmt::fmt
+                    SLOW RunIntoLabStore.AServerCrashDuringARealTimeRunLosesNothing)
 add_dependencies(pg_tests hilstand hilstand-sim)  # run_into_lab_store_test runs build/bin/hilstand run and sync

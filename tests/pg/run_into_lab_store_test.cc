@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <thread>
 
 #include "pg/pg_connection.h"
 #include "report/real_campaign.h"
@@ -106,6 +107,38 @@ TEST_F(RunIntoLabStore, TheNextRunForwardsWhatAnEarlierOneLeftBehind) {
       << out;
   EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 2);
   EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM samples"), journal_scalar("SELECT COUNT(*) FROM samples"));
+}
+
+// SLOW (a minute of real time): the server crashes during a real-time run and
+// comes back; the run completes on time, and the server ends with every row once.
+TEST_F(RunIntoLabStore, AServerCrashDuringARealTimeRunLosesNothing) {
+  std::string out;
+  int status = -1;
+  std::thread run([&] {
+    status = hilstand(fmt::format("run '{}' --db '{}' --journal '{}' --quiet --real-time", experiment_, url_, journal_),
+                      &out);
+  });
+  // Until the server has some of the run's samples.
+  for (int i = 0; i < 300; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    try {
+      if (server_scalar("SELECT COUNT(*) FROM samples") > 50) break;
+    } catch (const std::exception&) {
+    }
+  }
+  const std::int64_t before = server_scalar("SELECT COUNT(*) FROM samples");
+  server_.kill();
+  std::this_thread::sleep_for(std::chrono::seconds(10));
+  server_.start();
+  run.join();
+  ASSERT_EQ(status, 0) << out;
+  EXPECT_GT(before, 50);
+  EXPECT_EQ(out.find("not every run"), std::string::npos) << out;
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 1);
+  for (const std::string t : {"samples", "estimates", "predictions", "parasitic_estimates", "events"}) {
+    EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM " + t), journal_scalar("SELECT COUNT(*) FROM " + t)) << t;
+    EXPECT_EQ(server_scalar(fmt::format("SELECT COUNT(*) - COUNT(DISTINCT source_rowid) FROM {}", t)), 0) << t;
+  }
 }
 
 TEST_F(RunIntoLabStore, BadArgumentsAreClearErrors) {
