@@ -321,39 +321,54 @@ ForwardPass Forwarder::pass() {
       std::string outcome, reason;
       store::Value ended_at;
     };
-    std::vector<JournalRun> journal_runs;
+    std::vector<JournalRun> pending;
     {
       store::Statement s(*journal_, "SELECT id, outcome, reason, ended_at_utc FROM runs ORDER BY id",
                          "listing the journal's runs");
-      while (s.step()) journal_runs.push_back({s.column_int(0), s.column_text(1), s.column_text(2), s.column_value(3)});
-    }
-    bool left = false;
-    int transactions = 0;
-    for (const JournalRun& jr : journal_runs) {
-      if (transactions >= options_.max_transactions_per_pass) {
-        left = true;
-        break;
+      while (s.step()) {
+        const std::int64_t id = s.column_int(0);
+        if (auto it = runs_.find(id); it != runs_.end() && it->second.end_forwarded) continue;
+        pending.push_back({id, s.column_text(1), s.column_text(2), s.column_value(3)});
       }
-      if (auto it = runs_.find(jr.id); it != runs_.end() && it->second.end_forwarded) continue;
+    }
+    // Round robin: a pass that stopped at its transaction limit is followed
+    // by one that starts where it stopped, so with many busy runs none waits
+    // behind the others.
+    std::rotate(pending.begin(),
+                std::find_if(pending.begin(), pending.end(), [&](const JournalRun& r) { return r.id >= resume_at_; }),
+                pending.end());
+    std::vector<Run*> runs;
+    for (const JournalRun& jr : pending) {
       Run& run = run_for(jr.id, pass);
-      if (run.end_forwarded) continue;
       map_analyses(run);
-      // The run's rows in transactions of at most the budget; its end with the last of them.
-      for (;;) {
-        if (transactions++ >= options_.max_transactions_per_pass) {
-          left = true;
-          break;
+      runs.push_back(&run);
+    }
+    // Transactions of up to the row budget each, many runs in one (a commit
+    // is an fsync on the server: one per run would not keep up with hundreds
+    // of channels); a run's end in the transaction that takes its last rows.
+    std::size_t next = 0;
+    int transactions = 0;
+    while (next < runs.size()) {
+      if (transactions++ >= options_.max_transactions_per_pass) break;
+      struct Done {
+        Run* run;
+        std::vector<std::int64_t> marks;
+        bool ends;
+      };
+      std::vector<Done> done;
+      PgTransaction tx(*pg_, "forwarding rows");
+      std::int64_t budget = static_cast<std::int64_t>(options_.max_rows_per_transaction);
+      while (next < runs.size() && budget > 0) {
+        Run& run = *runs[next];
+        if (run.end_forwarded) {
+          ++next;
+          continue;
         }
+        const JournalRun& jr = pending[next];
         std::vector<std::int64_t> marks = run.marks;
-        PgTransaction tx(*pg_, "forwarding rows");
-        std::int64_t budget = static_cast<std::int64_t>(options_.max_rows_per_transaction);
-        std::int64_t sent = 0;
-        for (std::size_t t = 0; t < tables().size() && budget > 0; ++t) {
-          const std::int64_t n = forward_table(run, t, budget, marks);
-          sent += n;
-          budget -= n;
-        }
+        for (std::size_t t = 0; t < tables().size() && budget > 0; ++t) budget -= forward_table(run, t, budget, marks);
         const bool drained = budget > 0;
+        bool ends = false;
         if (drained) {
           store::Statement st(*journal_,
                               "SELECT step_index, name, kind, started_s, ended_s, end_reason, charge_c FROM steps "
@@ -368,25 +383,30 @@ ForwardPass Forwarder::pass() {
                              p, "forwarding a step");
             marks[kSteps] = st.column_int(0);
           }
+          ends = jr.outcome != "running";
+          if (ends) {
+            pg_->exec_params("UPDATE runs SET outcome = $2, reason = $3, ended_at_utc = $4 WHERE id = $1",
+                             {param(run.server_id), param(jr.outcome), param(jr.reason), to_param(jr.ended_at)},
+                             "forwarding a run's end");
+          }
+          ++next;
         }
-        const bool ends = drained && jr.outcome != "running";
-        if (ends) {
-          pg_->exec_params("UPDATE runs SET outcome = $2, reason = $3, ended_at_utc = $4 WHERE id = $1",
-                           {param(run.server_id), param(jr.outcome), param(jr.reason), to_param(jr.ended_at)},
-                           "forwarding a run's end");
-        }
-        tx.commit();
-        run.marks = std::move(marks);  // only once the server has them
-        pass.rows += sent;
-        if (ends) {
-          run.end_forwarded = true;
-          ++pass.runs_ended;
-          record(run);
-        }
-        if (drained) break;
+        done.push_back({&run, std::move(marks), ends});
       }
+      tx.commit();
+      // Only now are the marks the server's.
+      for (Done& d : done) {
+        d.run->marks = std::move(d.marks);
+        if (d.ends) {
+          d.run->end_forwarded = true;
+          ++pass.runs_ended;
+          record(*d.run);
+        }
+      }
+      pass.rows += static_cast<std::int64_t>(options_.max_rows_per_transaction) - budget;
     }
-    pass.caught_up = !left;
+    pass.caught_up = next >= runs.size();
+    resume_at_ = pass.caught_up ? 0 : pending[next].id;
   } catch (const PgError&) {
     reset_server();
     throw;

@@ -34,8 +34,8 @@
 namespace hilstand::pg {
 
 struct ForwardOptions {
-  // Data rows per server transaction: bounds the memory of one COPY and how
-  // much one failed transaction sends again.
+  // Data rows per server transaction (many runs share one): bounds the
+  // memory of one COPY and how much one failed transaction sends again.
   std::size_t max_rows_per_transaction = 50000;
   // Server transactions per pass: bounds how long one journal snapshot is
   // held (it keeps SQLite from checkpointing); a backlog takes several passes.
@@ -104,6 +104,7 @@ class Forwarder {
   std::unique_ptr<Connection> pg_;
   std::map<std::int64_t, Run> runs_;  // by journal run id; valid for one server connection
   std::map<std::int64_t, std::int64_t> campaigns_;  // journal campaign id -> server id
+  std::int64_t resume_at_ = 0;  // the journal run the next pass starts with (round robin)
 };
 
 // Counters of a BackgroundForwarder, for progress lines and benchmarks.
@@ -124,7 +125,7 @@ class BackgroundForwarder {
  public:
   BackgroundForwarder(std::string journal_path, std::string url, ForwardOptions options = {},
                       std::chrono::milliseconds interval = std::chrono::milliseconds(200),
-                      std::chrono::milliseconds max_backoff = std::chrono::seconds(5));
+                      std::chrono::milliseconds max_backoff = std::chrono::seconds(2));
   ~BackgroundForwarder();  // stops the thread (without draining)
   BackgroundForwarder(const BackgroundForwarder&) = delete;
   BackgroundForwarder& operator=(const BackgroundForwarder&) = delete;

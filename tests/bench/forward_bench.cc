@@ -140,24 +140,35 @@ StandResult run_stand(const StandPlan& plan) {
   std::atomic<bool> sampling{true};
   std::atomic<bool> outage_over{false};
   std::atomic<double> restarted_at{-1};
+  // The forwarder goes through the runs in id order, so the last run is the
+  // last to catch up: the lag is the worse of the first and the last run's.
   std::thread sampler([&] {
     std::unique_ptr<pg::Connection> c;
-    std::string uuid;
+    std::vector<std::string> uuids;
     {
       store::Database j(plan.journal, store::OpenMode::kReadOnly);
-      store::Statement s(j, "SELECT uuid FROM runs ORDER BY id LIMIT 1", "bench");
-      if (s.step()) uuid = s.column_text(0);
+      store::Statement s(j, "SELECT uuid FROM runs WHERE id IN ((SELECT MIN(id) FROM runs), (SELECT MAX(id) FROM runs))",
+                         "bench");
+      while (s.step()) uuids.push_back(s.column_text(0));
     }
     while (sampling) {
       std::this_thread::sleep_for(500ms);
       try {
         if (!c) c = std::make_unique<pg::Connection>(plan.url, pg::ConnectOptions{.connect_timeout = 1s});
-        pg::Result m = c->exec_params(
-            "SELECT max(s.time_s) FROM samples s JOIN runs r ON r.id = s.run_id WHERE r.uuid = $1", {pg::param(uuid)},
-            "bench: lag");
-        if (m.is_null(0, 0)) continue;
+        double lag = 0;
+        bool all = true;
+        for (const auto& uuid : uuids) {
+          pg::Result m = c->exec_params(
+              "SELECT max(s.time_s) FROM samples s JOIN runs r ON r.id = s.run_id WHERE r.uuid = $1",
+              {pg::param(uuid)}, "bench: lag");
+          if (m.is_null(0, 0)) {
+            all = false;
+            continue;
+          }
+          lag = std::max(lag, wall_s() - plan.epoch_s - m.real(0, 0));
+        }
+        if (!all) continue;
         const double now = wall_s() - plan.epoch_s;
-        const double lag = now - m.real(0, 0);
         if (now > 5 && (plan.outage_at_s < 0 || now < plan.outage_at_s)) r.lag_s.push_back(lag);
         if (restarted_at >= 0 && r.catch_up_s < 0 && lag < 2.0) r.catch_up_s = now - restarted_at;
       } catch (const std::exception&) {
@@ -190,6 +201,7 @@ StandResult run_stand(const StandPlan& plan) {
     if (!plan.fast) std::this_thread::sleep_until(start + std::chrono::milliseconds(100 * t));
   }
   r.written_s = std::chrono::duration<double>(Clock::now() - start).count();
+  const double writing_ended_at = wall_s() - plan.epoch_s;
   if (outage.joinable()) outage.join();
   for (auto run : runs) writer.end_run(run, store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
   r.rows_written += 0;  // the run ends are rows of runs, not data rows
@@ -198,6 +210,8 @@ StandResult run_stand(const StandPlan& plan) {
   r.drain_s = std::chrono::duration<double>(Clock::now() - drain_start).count();
   sampling = false;
   sampler.join();
+  // Not caught up while the runs went on: it was by the end of the drain.
+  if (restarted_at >= 0 && r.catch_up_s < 0) r.catch_up_s = writing_ended_at - restarted_at + r.drain_s;
   if (!drained) fmt::print(stderr, "bench: stand {} did not drain: {}\n", plan.stand, forwarder.status().last_error);
 
   pg::Connection c(plan.url);
@@ -334,7 +348,9 @@ int main(int argc, char** argv) {
                lags.size(), quantile(lags, 0.5), quantile(lags, 0.99), *std::max_element(lags.begin(), lags.end()));
   }
   if (outage) {
-    fmt::print("  outage of {:.0f} s: caught up (lag under 2 s) {} after the restart\n", outage_s,
+    fmt::print("  outage of {:.0f} s: caught up (the first and the last run's lag under 2 s, or the drain done) {} "
+               "after the restart\n",
+               outage_s,
                results[0].catch_up_s >= 0 ? fmt::format("{:.1f} s", results[0].catch_up_s) : std::string("never"));
   }
   std::error_code ec;
