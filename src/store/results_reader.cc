@@ -15,6 +15,7 @@
 #include "common/error.h"
 #include "store/results_store.h"
 #include "store/schema.h"
+#include "store/sqlite_connection.h"
 
 namespace hilstand::store {
 namespace {
@@ -87,7 +88,7 @@ std::string text(const Value& v) {
   return std::holds_alternative<std::monostate>(v) ? std::string() : format_value(v);
 }
 
-QueryResult collect(Statement& s) {
+QueryResult collect(SqlQuery& s) {
   QueryResult r;
   for (int i = 0; i < s.column_count(); ++i) r.columns.push_back(s.column_name(i));
   while (s.step()) {
@@ -132,19 +133,18 @@ RunSummary summary_from(const std::vector<Value>& row, bool writer_alive) {
 }
 
 // The live analysis's parasitic episodes of one run (or of every run), by run.
-void fill_episodes(Database& db, const std::vector<RunSummary*>& runs, std::optional<std::int64_t> only_run) {
+void fill_episodes(SqlConnection& db, const std::vector<RunSummary*>& runs, std::optional<std::int64_t> only_run) {
   std::unordered_map<std::int64_t, RunSummary*> by_id;
   for (RunSummary* r : runs) by_id.emplace(r->id, r);
-  Statement s(db,
-              std::string("SELECT a.run_id, pe.episode, pe.first_time_s, pe.last_time_s, pe.R_p_ohm "
+  auto s = db.prepare(std::string("SELECT a.run_id, pe.episode, pe.first_time_s, pe.last_time_s, pe.R_p_ohm "
                           "FROM parasitic_episodes pe JOIN analyses a ON a.id = pe.analysis_id AND a.kind = 'live' ") +
                   (only_run ? "WHERE a.run_id = ? " : "") + "ORDER BY a.run_id, pe.episode",
               "reading parasitic episodes");
-  if (only_run) s.bind(1, *only_run);
-  while (s.step()) {
-    if (auto it = by_id.find(s.column_int(0)); it != by_id.end()) {
+  if (only_run) s->bind(1, *only_run);
+  while (s->step()) {
+    if (auto it = by_id.find(s->column_int(0)); it != by_id.end()) {
       it->second->rp_episodes.push_back(
-          {static_cast<int>(s.column_int(1)), s.column_double(2), s.column_double(3), s.column_optional_double(4)});
+          {static_cast<int>(s->column_int(1)), s->column_double(2), s->column_double(3), s->column_optional_double(4)});
     }
   }
 }
@@ -240,18 +240,17 @@ AnalysisSummary analysis_from(const std::vector<Value>& row) {
 
 }  // namespace
 
-std::vector<AnalysisSummary> list_analyses(Database& db, std::int64_t run_id) {
-  Statement s(db,
-              fmt::format("SELECT {} FROM analysis_summary WHERE run_id = ? ORDER BY kind = 'live' DESC, id",
+std::vector<AnalysisSummary> list_analyses(SqlConnection& db, std::int64_t run_id) {
+  auto s = db.prepare(fmt::format("SELECT {} FROM analysis_summary WHERE run_id = ? ORDER BY kind = 'live' DESC, id",
                           kAnalysisColumns),
               "listing a run's analyses");
-  s.bind(1, run_id);
+  s->bind(1, run_id);
   std::vector<AnalysisSummary> out;
-  for (const auto& row : collect(s).rows) out.push_back(analysis_from(row));
+  for (const auto& row : collect(*s).rows) out.push_back(analysis_from(row));
   return out;
 }
 
-AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_view id_or_name) {
+AnalysisSummary find_analysis(SqlConnection& db, std::int64_t run_id, std::string_view id_or_name) {
   const std::vector<AnalysisSummary> all = list_analyses(db, run_id);
   auto names = [&] {
     std::string list;
@@ -262,7 +261,7 @@ AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_vie
     for (const auto& a : all) {
       if (a.kind == "live") return a;
     }
-    throw InputError(db.path(), 0, fmt::format("run {} has no live analysis (is there such a run?)", run_id));
+    throw InputError(db.name(), 0, fmt::format("run {} has no live analysis (is there such a run?)", run_id));
   }
   const bool numeric = std::all_of(id_or_name.begin(), id_or_name.end(), [](char c) { return c >= '0' && c <= '9'; });
   for (const auto& a : all) {
@@ -270,88 +269,99 @@ AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_vie
   }
   std::string where;
   if (numeric) {
-    Statement s(db, "SELECT run_id, name FROM analyses WHERE id = ?", "finding an analysis");
-    s.bind(1, static_cast<std::int64_t>(std::stoll(std::string(id_or_name))));
-    if (s.step()) {
+    auto s = db.prepare("SELECT run_id, name FROM analyses WHERE id = ?", "finding an analysis");
+    s->bind(1, static_cast<std::int64_t>(std::stoll(std::string(id_or_name))));
+    if (s->step()) {
       where = fmt::format(": analysis {} ('{}') is run {}'s; for several runs name the analysis instead",
-                          id_or_name, s.column_text(1), s.column_int(0));
+                          id_or_name, s->column_text(1), s->column_int(0));
     }
   }
-  throw InputError(db.path(), 0,
+  throw InputError(db.name(), 0,
                    fmt::format("run {} has no analysis '{}'{} (its analyses: {}; `hilstand show {}` lists them)",
                                run_id, id_or_name, where, names(), run_id));
 }
 
-ResultsReader::ResultsReader(std::string path) {
-  db_ = open_for_reading(path);
-  sqlite3_set_authorizer(db_->handle(), authorize, nullptr);
+ResultsReader::ResultsReader(std::string path)
+    : ResultsReader(std::make_unique<SqliteConnection>(open_for_reading(path))) {}
+
+ResultsReader::ResultsReader(std::unique_ptr<SqlConnection> connection)
+    : conn_(std::move(connection)), db_(conn_->sqlite()) {
+  if (db_) sqlite3_set_authorizer(db_->handle(), authorize, nullptr);
 }
 
 std::vector<AnalysisSummary> ResultsReader::list_analyses(std::int64_t run_id) {
-  return store::list_analyses(*db_, run_id);
+  return store::list_analyses(*conn_, run_id);
 }
 
 AnalysisSummary ResultsReader::find_analysis(std::int64_t run_id, std::string_view id_or_name) {
-  return store::find_analysis(*db_, run_id, id_or_name);
+  return store::find_analysis(*conn_, run_id, id_or_name);
 }
 
 ResultsReader::~ResultsReader() = default;
 
-bool ResultsReader::writer_active() const { return store::writer_active(db_->path()); }
+bool ResultsReader::writer_active() const { return db_ && store::writer_active(db_->path()); }
+
+Database& ResultsReader::sqlite_only(std::string_view what) {
+  if (!db_) {
+    throw StoreError(path(), std::string(what), 0,
+                     "only an SQLite results database can be followed live (hilstand serve, run --serve); on "
+                     "PostgreSQL use runs, show, export, query, report and metrics");
+  }
+  return *db_;
+}
 
 std::vector<RunSummary> ResultsReader::list_runs() {
-  const bool alive = writer_active();
-  Statement s(*db_, fmt::format("SELECT {} FROM run_summary ORDER BY id", kSummaryColumns), "listing runs");
-  const QueryResult r = collect(s);
+  // On PostgreSQL no lock tells a live writer from a dead one: a run is shown as stored.
+  const bool alive = db_ ? writer_active() : true;
+  auto s = conn_->prepare(fmt::format("SELECT {} FROM run_summary ORDER BY id", kSummaryColumns), "listing runs");
+  const QueryResult r = collect(*s);
   std::vector<RunSummary> runs;
   for (const auto& row : r.rows) runs.push_back(summary_from(row, alive));
   std::vector<RunSummary*> targets;
   for (auto& run : runs) targets.push_back(&run);
-  fill_episodes(*db_, targets, std::nullopt);
+  fill_episodes(*conn_, targets, std::nullopt);
   return runs;
 }
 
 std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
-  const bool alive = writer_active();
+  const bool alive = db_ ? writer_active() : true;
   RunDetails d;
   {
-    Statement s(*db_, fmt::format("SELECT {} FROM run_summary WHERE id = ?", kSummaryColumns), "reading a run");
-    s.bind(1, run_id);
-    const QueryResult r = collect(s);
+    auto s = conn_->prepare(fmt::format("SELECT {} FROM run_summary WHERE id = ?", kSummaryColumns), "reading a run");
+    s->bind(1, run_id);
+    const QueryResult r = collect(*s);
     if (r.rows.empty()) return std::nullopt;
     d.summary = summary_from(r.rows[0], alive);
-    fill_episodes(*db_, {&d.summary}, run_id);
+    fill_episodes(*conn_, {&d.summary}, run_id);
   }
   {
-    Statement s(*db_,
-                "SELECT runs.experiment_path, runs.experiment_sha256, runs.hilstand_version, runs.stand_identity, "
+    auto s = conn_->prepare("SELECT runs.experiment_path, runs.experiment_sha256, runs.hilstand_version, runs.stand_identity, "
                 "runs.settings_json, a.estimate_count, a.prediction_count, a.parasitic_count, "
                 "(SELECT COUNT(*) FROM events v WHERE v.run_id = runs.id "
                 "   AND (v.analysis_id IS NULL OR v.analysis_id = a.id)) "
                 "FROM runs LEFT JOIN analysis_summary a ON a.run_id = runs.id AND a.kind = 'live' "
                 "WHERE runs.id = ?",
                 "reading a run");
-    s.bind(1, run_id);
-    if (!s.step()) return std::nullopt;
-    d.experiment_path = s.column_text(0);
-    d.experiment_sha256 = s.column_text(1);
-    d.hilstand_version = s.column_text(2);
-    d.stand_identity = s.column_text(3);
-    d.settings_json = s.column_text(4);
-    d.estimate_count = s.column_int(5);
-    d.prediction_count = s.column_int(6);
-    d.parasitic_count = s.column_int(7);
-    d.event_count = s.column_int(8);
+    s->bind(1, run_id);
+    if (!s->step()) return std::nullopt;
+    d.experiment_path = s->column_text(0);
+    d.experiment_sha256 = s->column_text(1);
+    d.hilstand_version = s->column_text(2);
+    d.stand_identity = s->column_text(3);
+    d.settings_json = s->column_text(4);
+    d.estimate_count = s->column_int(5);
+    d.prediction_count = s->column_int(6);
+    d.parasitic_count = s->column_int(7);
+    d.event_count = s->column_int(8);
   }
-  Statement e(*db_,
-              "SELECT time_s, kind, detail FROM events v WHERE run_id = ?1 AND (analysis_id IS NULL OR analysis_id = "
+  auto e = conn_->prepare("SELECT time_s, kind, detail FROM events v WHERE run_id = ?1 AND (analysis_id IS NULL OR analysis_id = "
               "(SELECT id FROM analyses WHERE run_id = ?1 AND kind = 'live')) ORDER BY time_s, rowid",
               "reading a run's events");
-  e.bind(1, run_id);
-  d.events = collect(e);
-  Statement st(*db_, kStepsSql, "reading a run's procedure steps");
-  st.bind(1, run_id);
-  d.steps = collect(st);
+  e->bind(1, run_id);
+  d.events = collect(*e);
+  auto st = conn_->prepare(kStepsSql, "reading a run's procedure steps");
+  st->bind(1, run_id);
+  d.steps = collect(*st);
   d.analyses = list_analyses(run_id);
   return d;
 }
@@ -372,10 +382,10 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
     case ExportTable::kSamples: {
       // pack1..packN, N the run's pack count (at least 2, the columns every
       // version has had), so a 2-pack run exports as it always did.
-      Statement count(*db_, "SELECT MAX(" + highest_pack_sql() + ") FROM samples WHERE run_id = ?",
+      auto count = conn_->prepare("SELECT MAX(" + highest_pack_sql() + ") FROM samples WHERE run_id = ?",
                       "counting a run's packs");
-      count.bind(1, run_id);
-      const std::int64_t packs = count.step() && !count.is_null(0) ? count.column_int(0) : 2;
+      count->bind(1, run_id);
+      const std::int64_t packs = count->step() && !count->is_null(0) ? count->column_int(0) : 2;
       samples_sql = "SELECT time_s, set_current_a, cycler_current_a, battery_current_a, string_voltage_v";
       for (std::int64_t k = 1; k <= packs; ++k) samples_sql += fmt::format(", pack{}_voltage_v", k);
       samples_sql += ", relay_closed, parasitic_resistance_ohm FROM samples WHERE run_id = ? ORDER BY time_s, rowid";
@@ -401,10 +411,10 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
       break;
     case ExportTable::kSteps: sql = kStepsSql; break;  // the run's own, as the samples
   }
-  Statement s(*db_, sql, "exporting a table");
-  s.bind(1, run_id);
-  if (table != ExportTable::kSamples && table != ExportTable::kSteps) s.bind(2, analysis);
-  return collect(s);
+  auto s = conn_->prepare(sql, "exporting a table");
+  s->bind(1, run_id);
+  if (table != ExportTable::kSamples && table != ExportTable::kSteps) s->bind(2, analysis);
+  return collect(*s);
 }
 
 QueryResult ResultsReader::query(std::string_view sql) {
@@ -414,7 +424,36 @@ QueryResult ResultsReader::query(std::string_view sql) {
   return r;
 }
 
-void ResultsReader::query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop) {
+namespace {
+
+// Hands every row of `s` to `sink`, as they are stepped.
+void stream(SqlQuery& s, RowSink& sink) {
+  std::vector<std::string> names;
+  for (int i = 0; i < s.column_count(); ++i) names.push_back(s.column_name(i));
+  sink.columns(names);
+  std::vector<Value> row(names.size());
+  while (s.step()) {
+    for (int i = 0; i < s.column_count(); ++i) row[i] = s.column_value(i);
+    sink.row(row);
+  }
+  s.reset();
+  sink.end();
+}
+
+// The statements `hilstand query` passes to PostgreSQL: those that read. The
+// read-only transaction refuses a write whatever the first word; this refuses
+// before the server is asked, and keeps a user's COMMIT or SET from ending
+// or loosening the transaction the query runs in.
+constexpr const char* kPostgresReadKeywords[] = {"SELECT", "WITH", "VALUES", "TABLE", "EXPLAIN", "SHOW"};
+
+}  // namespace
+
+void ResultsReader::query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop,
+                          std::chrono::milliseconds timeout) {
+  if (!db_) {
+    query_postgres(sql, sink, timeout);
+    return;
+  }
   if (first_keyword(sql) == "PRAGMA") {
     throw StoreError(db_->path(), "running the query", SQLITE_AUTH,
                      "pragmas are refused: `hilstand query` runs queries (for the schema, SELECT from sqlite_schema "
@@ -444,6 +483,43 @@ void ResultsReader::query(std::string_view sql, RowSink& sink, const std::functi
   }
   s.reset();
   sink.end();
+}
+
+void ResultsReader::query_postgres(std::string_view sql, RowSink& sink, std::chrono::milliseconds timeout) {
+  const std::string keyword = first_keyword(sql);
+  if (std::none_of(std::begin(kPostgresReadKeywords), std::end(kPostgresReadKeywords),
+                   [&](const char* k) { return keyword == k; })) {
+    throw StoreError(path(), "running the query", SQLITE_READONLY,
+                     fmt::format("`hilstand query` only reads: a statement beginning {} is refused (SELECT, WITH, "
+                                 "VALUES, TABLE, EXPLAIN or SHOW; nothing was changed)",
+                                 keyword.empty() ? std::string("with nothing") : keyword));
+  }
+  const std::chrono::milliseconds limit = timeout.count() > 0 ? timeout : kDefaultQueryTimeout;
+  conn_->prepare("BEGIN READ ONLY", "beginning the read-only transaction")->step();
+  struct Rollback {
+    SqlConnection& c;
+    bool done = false;
+    ~Rollback() {
+      if (done) return;
+      try {
+        c.prepare("ROLLBACK", "ending the read-only transaction")->step();
+      } catch (const StoreError&) {  // the connection is gone; so is the transaction
+      }
+    }
+  } rollback{*conn_};
+  conn_->prepare(fmt::format("SET LOCAL statement_timeout = {}", limit.count()), "setting the statement timeout")
+      ->step();
+  try {
+    auto s = conn_->prepare(sql, "running the query");
+    stream(*s, sink);
+  } catch (const StoreError& e) {
+    if (!conn_->cancelled(e)) throw;
+    throw StoreError(path(), "running the query", SQLITE_INTERRUPT,
+                     fmt::format("the server cancelled it after the statement timeout of {} ms ({})", limit.count(),
+                                 e.what()));
+  }
+  conn_->prepare("COMMIT", "ending the read-only transaction")->step();
+  rollback.done = true;
 }
 
 std::string format_value(const Value& v) {

@@ -1,10 +1,12 @@
 #pragma once
 // The reading side of the results database: `hilstand runs`, `show`, `export`
-// and `query`. Every connection here is SQLITE_OPEN_READONLY with PRAGMA
-// query_only, so nothing it runs can change the file; it works while a run is
+// and `query`, `report`, `metrics` and `reprocess`, through the engine-neutral
+// SqlConnection (SQLite here, PostgreSQL in drivers/pg). Every SQLite
+// connection here is SQLITE_OPEN_READONLY with PRAGMA query_only, so nothing it runs can change the file; it works while a run is
 // writing (WAL), and keeps each read transaction as short as one statement so
 // the writer's checkpoints are not held back.
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -16,6 +18,7 @@
 
 #include "common/verdict.h"
 #include "store/records.h"
+#include "store/sql_connection.h"
 #include "store/sqlite.h"
 
 namespace hilstand::store {
@@ -165,11 +168,17 @@ class ResultsReader {
   // older hilstand schema is first migrated on a short-lived writing
   // connection, then reopened read-only.
   explicit ResultsReader(std::string path);
+  // Reads through `connection`, already opened for reading (open_for_reading,
+  // or pg::open_for_reading for PostgreSQL). Every read but the follow reads
+  // works on either engine; those are SQLite-only (StoreError on PostgreSQL).
+  explicit ResultsReader(std::unique_ptr<SqlConnection> connection);
   ~ResultsReader();
   ResultsReader(const ResultsReader&) = delete;
   ResultsReader& operator=(const ResultsReader&) = delete;
 
-  const std::string& path() const { return db_->path(); }
+  // The database as messages name it: the file, or the URL without its password.
+  const std::string& path() const { return conn_->name(); }
+  SqlEngine engine() const { return conn_->engine(); }
 
   std::vector<RunSummary> list_runs();
   std::optional<RunDetails> show_run(std::int64_t run_id);  // nullopt when there is no such run
@@ -193,7 +202,14 @@ class ResultsReader {
   // The same, handing each row to `sink` as it is stepped (nothing is held).
   // `stop`, when given, is asked every few thousand steps of SQLite's virtual
   // machine; true interrupts the statement (StoreError with SQLITE_INTERRUPT).
-  void query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop = {});
+  //
+  // On PostgreSQL the statement runs inside BEGIN READ ONLY with SET LOCAL
+  // statement_timeout = `timeout` (kDefaultQueryTimeout when zero), so the
+  // server refuses a write and cancels a runaway query; a cancelled query is
+  // the same StoreError with SQLITE_INTERRUPT. `stop` is not asked there.
+  void query(std::string_view sql, RowSink& sink, const std::function<bool()>& stop = {},
+             std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
+  static constexpr std::chrono::milliseconds kDefaultQueryTimeout = std::chrono::minutes(10);
 
   // Typed reads of one run's rows (results_reader_rows.cc), for the report and
   // reprocess. A NULL number is kNoValue; stored text (outcome, event kind,
@@ -239,10 +255,16 @@ class ResultsReader {
   std::vector<RunStatus> run_statuses();
 
   // Whether a ResultsStore holds the writer lock now (a run may be in progress).
+  // SQLite only (a file lock): false on PostgreSQL, where a run's outcome is shown as stored.
   bool writer_active() const;
 
  private:
-  std::unique_ptr<Database> db_;
+  // The SQLite database of the follow reads and `query`'s guards; a StoreError on PostgreSQL.
+  Database& sqlite_only(std::string_view what);
+  void query_postgres(std::string_view sql, RowSink& sink, std::chrono::milliseconds timeout);
+
+  std::unique_ptr<SqlConnection> conn_;
+  Database* db_ = nullptr;  // conn_'s SQLite database; nullptr on PostgreSQL
 };
 
 // Opens an existing hilstand database for reading (read-write when the file
@@ -253,8 +275,8 @@ class ResultsReader {
 std::unique_ptr<Database> open_for_reading(const std::string& path);
 
 // As ResultsReader::list_analyses and find_analysis, on any read connection.
-std::vector<AnalysisSummary> list_analyses(Database& db, std::int64_t run_id);
-AnalysisSummary find_analysis(Database& db, std::int64_t run_id, std::string_view id_or_name);
+std::vector<AnalysisSummary> list_analyses(SqlConnection& db, std::int64_t run_id);
+AnalysisSummary find_analysis(SqlConnection& db, std::int64_t run_id, std::string_view id_or_name);
 
 // Sinks that write rows as they come: CSV and JSON exactly as write_csv and
 // write_json; a table aligned on its first `aligned_rows` rows (later rows

@@ -88,6 +88,7 @@ constexpr const char* kIsLive = "analysis_id IN (SELECT id FROM analyses WHERE k
 }  // namespace
 
 RowMarks ResultsReader::last_marks() {
+  sqlite_only("following runs");  // rowid order: SQLite only (SCHEMA.md, PostgreSQL)
   RowMarks m;
   m.samples = db_->scalar_int("SELECT coalesce(max(rowid), 0) FROM samples", "reading the last sample");
   m.estimates = db_->scalar_int("SELECT coalesce(max(rowid), 0) FROM estimates", "reading the last estimate");
@@ -99,6 +100,7 @@ RowMarks ResultsReader::last_marks() {
 }
 
 FollowedRows ResultsReader::rows_after(RowMarks& marks, std::size_t limit) {
+  sqlite_only("following runs");  // rowid order: SQLite only (SCHEMA.md, PostgreSQL)
   FollowedRows out;
   const auto n = static_cast<std::int64_t>(limit);
   std::size_t read = 0;
@@ -168,6 +170,7 @@ FollowedRows ResultsReader::rows_after(RowMarks& marks, std::size_t limit) {
 }
 
 FollowedRows ResultsReader::run_rows_upto(std::int64_t run_id, const RowMarks& upto) {
+  sqlite_only("reading a followed run");  // rowid order: SQLite only (SCHEMA.md, PostgreSQL)
   FollowedRows out;
   const std::int64_t live = db_->scalar_int(
       fmt::format("SELECT coalesce((SELECT id FROM analyses WHERE run_id = {} AND kind = 'live'), 0)", run_id),
@@ -219,6 +222,7 @@ FollowedRows ResultsReader::run_rows_upto(std::int64_t run_id, const RowMarks& u
 }
 
 std::vector<RunStatus> ResultsReader::run_statuses() {
+  sqlite_only("reading the runs to follow");  // rowid order: SQLite only (SCHEMA.md, PostgreSQL)
   Statement s(*db_,
               "SELECT id, campaign_id, campaign_position, experiment_name, outcome, reason, started_at_utc, "
               "ended_at_utc, CASE WHEN json_valid(settings_json) THEN json_extract(settings_json, '$.profile_end_s') END FROM runs ORDER BY id",

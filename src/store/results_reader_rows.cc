@@ -17,42 +17,41 @@ using namespace row_columns;
 }  // namespace
 
 RunRecord ResultsReader::run(std::int64_t run_id) {
-  Statement s(*db_,
-              "SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
+  auto s = conn_->prepare("SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
               "r.experiment_text, r.experiment_sha256, r.hilstand_version, r.stand_identity, r.started_at_utc, "
               "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name "
               "FROM runs r LEFT JOIN campaigns c ON c.id = r.campaign_id WHERE r.id = ?",
               "reading the run");
-  s.bind(1, run_id);
-  if (!s.step()) {
+  s->bind(1, run_id);
+  if (!s->step()) {
     throw InputError(path(), 0,
                      fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs", run_id,
                                  path()));
   }
   RunRecord r;
-  r.id = s.column_int(0);
-  r.campaign_id = col_int(s, 1);
-  r.campaign_position = col_int(s, 2);
-  r.experiment_name = col_text(s, 3);
-  r.experiment_path = col_text(s, 4);
-  r.experiment_text = col_text(s, 5);
-  r.experiment_sha256 = col_text(s, 6);
-  r.hilstand_version = col_text(s, 7);
-  r.stand_identity = col_text(s, 8);
-  r.started_at_utc = col_text(s, 9);
-  if (!s.is_null(10)) r.ended_at_utc = s.column_text(10);
-  r.outcome = parse_column(s, 11, &parse_outcome, path(), "runs", "outcome", r.id, kOutcomes);
-  r.reason = col_text(s, 12);
-  r.settings_json = col_text(s, 13);
-  r.seed = col_int(s, 14);
-  r.campaign_name = col_text(s, 15);
+  r.id = s->column_int(0);
+  r.campaign_id = col_int(*s, 1);
+  r.campaign_position = col_int(*s, 2);
+  r.experiment_name = col_text(*s, 3);
+  r.experiment_path = col_text(*s, 4);
+  r.experiment_text = col_text(*s, 5);
+  r.experiment_sha256 = col_text(*s, 6);
+  r.hilstand_version = col_text(*s, 7);
+  r.stand_identity = col_text(*s, 8);
+  r.started_at_utc = col_text(*s, 9);
+  if (!s->is_null(10)) r.ended_at_utc = s->column_text(10);
+  r.outcome = parse_column(*s, 11, &parse_outcome, path(), "runs", "outcome", r.id, kOutcomes);
+  r.reason = col_text(*s, 12);
+  r.settings_json = col_text(*s, 13);
+  r.seed = col_int(*s, 14);
+  r.campaign_name = col_text(*s, 15);
   return r;
 }
 
 CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {
-  Statement c(*db_, "SELECT name FROM campaigns WHERE id = ?", "reading the campaign");
-  c.bind(1, campaign_id);
-  if (!c.step()) {
+  auto c = conn_->prepare("SELECT name FROM campaigns WHERE id = ?", "reading the campaign");
+  c->bind(1, campaign_id);
+  if (!c->step()) {
     throw InputError(path(), 0,
                      fmt::format("there is no campaign {} in this database; "
                                  "`hilstand query \"SELECT id, name FROM campaigns\" --db {}` lists them",
@@ -60,11 +59,11 @@ CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {
   }
   CampaignRecord out;
   out.id = campaign_id;
-  out.name = col_text(c, 0);
-  Statement r(*db_, "SELECT id FROM runs WHERE campaign_id = ? ORDER BY campaign_position, id",
+  out.name = col_text(*c, 0);
+  auto r = conn_->prepare("SELECT id FROM runs WHERE campaign_id = ? ORDER BY campaign_position, id",
               "reading the campaign's runs");
-  r.bind(1, campaign_id);
-  while (r.step()) out.run_ids.push_back(r.column_int(0));
+  r->bind(1, campaign_id);
+  while (r->step()) out.run_ids.push_back(r->column_int(0));
   return out;
 }
 
@@ -77,22 +76,22 @@ void ResultsReader::for_each_sample(std::int64_t run_id, const std::function<voi
       "parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, " + highest_pack_sql();
   for (std::size_t k = 3; k <= kMaxPacksPerString; ++k) sql += fmt::format(", pack{}_voltage_v", k);
   sql += " FROM samples WHERE run_id = ? ORDER BY time_s, rowid";
-  Statement s(*db_, sql, "reading the samples");
-  s.bind(1, run_id);
+  auto s = conn_->prepare(sql, "reading the samples");
+  s->bind(1, run_id);
   SampleRow r;
-  while (s.step()) {
-    r.time_s = col(s, 0);
-    r.set_current_a = col(s, 1);
-    r.cycler_current_a = col(s, 2);
-    r.battery_current_a = col(s, 3);
-    r.string_voltage_v = col(s, 4);
-    r.relay_closed = s.column_int(5) != 0;
-    r.parasitic_resistance_ohm = col(s, 6);
-    r.pack_voltage_v[0] = col(s, 7);
-    r.pack_voltage_v[1] = col(s, 8);
-    const auto present = static_cast<std::size_t>(s.column_int(9));
+  while (s->step()) {
+    r.time_s = col(*s, 0);
+    r.set_current_a = col(*s, 1);
+    r.cycler_current_a = col(*s, 2);
+    r.battery_current_a = col(*s, 3);
+    r.string_voltage_v = col(*s, 4);
+    r.relay_closed = s->column_int(5) != 0;
+    r.parasitic_resistance_ohm = col(*s, 6);
+    r.pack_voltage_v[0] = col(*s, 7);
+    r.pack_voltage_v[1] = col(*s, 8);
+    const auto present = static_cast<std::size_t>(s->column_int(9));
     for (std::size_t k = 2; k < r.pack_voltage_v.size(); ++k) {
-      r.pack_voltage_v[k] = k < present ? col(s, 8 + static_cast<int>(k)) : kNoValue;
+      r.pack_voltage_v[k] = k < present ? col(*s, 8 + static_cast<int>(k)) : kNoValue;
     }
     each(r);
   }
@@ -107,81 +106,77 @@ std::vector<SampleRow> ResultsReader::samples(std::int64_t run_id) {
 void ResultsReader::for_each_estimate(std::int64_t analysis_id, const std::function<void(const EstimateRow&)>& each,
                                       EstimateColumns columns) {
   const bool all = columns == EstimateColumns::kAll;
-  Statement s(*db_,
-              all ? "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
+  auto s = conn_->prepare(all ? "SELECT time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis FROM estimates "
                     "WHERE analysis_id = ? ORDER BY time_s, pack, rowid"  // estimates_by_analysis: no sort
                   : "SELECT time_s, pack, soc, soc_std FROM estimates "
                     "WHERE analysis_id = ? ORDER BY time_s, pack, rowid",
               "reading the estimates");
-  s.bind(1, analysis_id);
+  s->bind(1, analysis_id);
   EstimateRow r;
-  while (s.step()) {
-    r.time_s = col(s, 0);
-    r.pack = static_cast<int>(s.column_int(1));
-    r.soc = col(s, 2);
-    r.soc_std = col(s, 3);
+  while (s->step()) {
+    r.time_s = col(*s, 0);
+    r.pack = static_cast<int>(s->column_int(1));
+    r.soc = col(*s, 2);
+    r.soc_std = col(*s, 3);
     if (all) {
-      r.voltage_est_v = col(s, 4);
-      r.innovation_v = col(s, 5);
-      r.nis = col(s, 6);
+      r.voltage_est_v = col(*s, 4);
+      r.innovation_v = col(*s, 5);
+      r.nis = col(*s, 6);
     }
     each(r);
   }
 }
 
 std::vector<PredictionRow> ResultsReader::predictions(std::int64_t analysis_id) {
-  Statement s(*db_,
-              "SELECT rowid, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, "
+  auto s = conn_->prepare("SELECT rowid, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, eod_time_min_s, "
               "eod_time_median_s, eod_time_max_s, verdict, probability_complete "
               "FROM predictions WHERE analysis_id = ? ORDER BY time_s, pack, rowid",
               "reading the predictions");
-  s.bind(1, analysis_id);
+  s->bind(1, analysis_id);
   std::vector<PredictionRow> out;
-  while (s.step()) {
+  while (s->step()) {
     PredictionRow r;
-    r.time_s = col(s, 1);
-    if (!s.is_null(2)) r.pack = static_cast<int>(s.column_int(2));
-    r.soc_eom_min = col(s, 3);
-    r.soc_eom_median = col(s, 4);
-    r.soc_eom_max = col(s, 5);
-    r.eod_time_min_s = col(s, 6);
-    r.eod_time_median_s = col(s, 7);
-    r.eod_time_max_s = col(s, 8);
-    r.verdict = parse_column(s, 9, &parse_verdict, path(), "predictions", "verdict", s.column_int(0), kVerdicts);
-    r.probability_complete = col(s, 10);
+    r.time_s = col(*s, 1);
+    if (!s->is_null(2)) r.pack = static_cast<int>(s->column_int(2));
+    r.soc_eom_min = col(*s, 3);
+    r.soc_eom_median = col(*s, 4);
+    r.soc_eom_max = col(*s, 5);
+    r.eod_time_min_s = col(*s, 6);
+    r.eod_time_median_s = col(*s, 7);
+    r.eod_time_max_s = col(*s, 8);
+    r.verdict = parse_column(*s, 9, &parse_verdict, path(), "predictions", "verdict", s->column_int(0), kVerdicts);
+    r.probability_complete = col(*s, 10);
     out.push_back(r);
   }
   return out;
 }
 
 void ResultsReader::for_each_parasitic(std::int64_t analysis_id, const std::function<void(const ParasiticRow&)>& each) {
-  Statement s(*db_,
-              "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm, episode FROM parasitic_estimates "
+  auto s = conn_->prepare("SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm, episode FROM parasitic_estimates "
               "WHERE analysis_id = ? ORDER BY time_s, rowid",
               "reading the parasitic estimates");
-  s.bind(1, analysis_id);
+  s->bind(1, analysis_id);
   ParasiticRow r;
-  while (s.step()) {
-    r.time_s = col(s, 0);
-    r.i_p_a = col(s, 1);
-    r.R_p_ohm = col(s, 2);
-    r.R_p_median_ohm = col(s, 3);
-    r.episode = s.is_null(4) ? 0 : static_cast<int>(s.column_int(4));
+  while (s->step()) {
+    r.time_s = col(*s, 0);
+    r.i_p_a = col(*s, 1);
+    r.R_p_ohm = col(*s, 2);
+    r.R_p_median_ohm = col(*s, 3);
+    r.episode = s->is_null(4) ? 0 : static_cast<int>(s->column_int(4));
     each(r);
   }
 }
 
 std::vector<EventRow> ResultsReader::events(std::int64_t run_id, std::int64_t analysis_id) {
-  Statement s(*db_,
-              "SELECT rowid, time_s, kind, detail FROM events WHERE run_id = ? "
+  auto s = conn_->prepare("SELECT rowid, time_s, kind, detail FROM events WHERE run_id = ? "
               "AND (analysis_id IS NULL OR analysis_id = ?) ORDER BY time_s, rowid",
               "reading the events");
-  s.bind(1, run_id).bind(2, analysis_id);
+  s->bind(1, run_id).bind(2, analysis_id);
   std::vector<EventRow> out;
-  while (s.step()) {
-    out.push_back({col(s, 1),
-                   parse_column(s, 2, &parse_event_kind, path(), "events", "kind", s.column_int(0), kEventKinds),
-                   col_text(s, 3)});
+  while (s->step()) {
+    out.push_back({col(*s, 1),
+                   parse_column(*s, 2, &parse_event_kind, path(), "events", "kind", s->column_int(0), kEventKinds),
+                   col_text(*s, 3)});
   }
   return out;
 }

@@ -16,19 +16,22 @@
 
 namespace hilstand::store::row_columns {
 
-inline double col(const Statement& s, int i) { return s.is_null(i) ? kNoValue : s.column_double(i); }
+template <typename Q>  // Statement or SqlQuery
+double col(const Q& s, int i) { return s.is_null(i) ? kNoValue : s.column_double(i); }
 
-inline std::optional<std::int64_t> col_int(const Statement& s, int i) {
+template <typename Q>
+std::optional<std::int64_t> col_int(const Q& s, int i) {
   if (s.is_null(i)) return std::nullopt;
   return s.column_int(i);
 }
 
-inline std::string col_text(const Statement& s, int i) { return s.is_null(i) ? std::string() : s.column_text(i); }
+template <typename Q>
+std::string col_text(const Q& s, int i) { return s.is_null(i) ? std::string() : s.column_text(i); }
 
 // The enum of a stored text column; text no value of E has is an error naming
 // where it was found, e.g. "predictions.verdict of row 12 is 'maybe'".
-template <typename E>
-E parse_column(const Statement& s, int i, std::optional<E> (*parse)(std::string_view), const std::string& db_path,
+template <typename E, typename Q>
+E parse_column(const Q& s, int i, std::optional<E> (*parse)(std::string_view), const std::string& db_path,
                std::string_view table, std::string_view column, std::int64_t rowid, std::string_view known) {
   const std::string text = col_text(s, i);
   if (auto v = parse(text)) return *v;
