@@ -34,6 +34,9 @@ hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common PRIVAT
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay hilstand_eload PRIVATE Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
 hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_eload hilstand_experiments PRIVATE hilstand_sim hilstand_process hilstand_demand)
 
+# PostgreSQL (libpq): the lab-wide results store; pg_query: the read path behind store::SqlConnection.
+hilstand_module(hilstand_pg DIR drivers/pg DEPS hilstand_store PostgreSQL::PostgreSQL PRIVATE fmt::fmt)
+
 # The live view (hilstand run --serve, hilstand serve): an HTTP server (Boost.Beast) over a read-only
 # connection to the results database, the report's flight-plan demand, uPlot from the report's assets.
 hilstand_module(hilstand_web DIR drivers/web DEPS hilstand_store PRIVATE hilstand_report hilstand_demand Boost::boost
@@ -49,4 +52,5 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_data)  # estimate, pr
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_fit)  # hilstand fit
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_pg)  # --db postgresql://...
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_web)  # hilstand run --serve, hilstand serve

@@ -45,3 +45,7 @@ add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin
 hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_process nlohmann_json::nlohmann_json fmt::fmt
                     OpenSSL::Crypto SLOW LiveBrowser.*)
 add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-line tests run build/bin/hilstand
+# PostgreSQL (issue 14): the read path and reprocess on a real server (tests/support/pg_server.h starts one
+# with the postgresql package's initdb), compared with SQLite through the real hilstand.
+hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store)
+add_dependencies(pg_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run, runs, show, report, ...

@@ -22,8 +22,11 @@ struct StoredRun {
   std::vector<store::SampleRow> samples;
 };
 
-StoredRun read_run(const std::string& db_path, std::int64_t run_id) {
-  store::ResultsReader reader(db_path);
+StoredRun read_run(const ReprocessRequest& request) {
+  const std::unique_ptr<store::ResultsReader> opened =
+      request.open_reader ? request.open_reader() : std::make_unique<store::ResultsReader>(request.db_path);
+  store::ResultsReader& reader = *opened;
+  const std::int64_t run_id = request.run_id;
   const store::RunRecord record = reader.run(run_id);
   return {record.settings_json, record.ended_at_utc.has_value(), reader.samples(run_id)};
 }
@@ -50,7 +53,7 @@ store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples
 
 ReprocessResult reprocess_run(const ReprocessRequest& request) {
   const std::string where = fmt::format("{} run {}", request.db_path, request.run_id);
-  const StoredRun run = read_run(request.db_path, request.run_id);
+  const StoredRun run = read_run(request);
   if (!run.ended) {
     throw InputError(where, 0, "the run has not ended (still running, or interrupted and not yet marked); "
                                "re-analyse it once it has ended");
@@ -68,7 +71,8 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   if (result.name == "live") {
     throw InputError(where, 0, "'live' names the analysis made during the run; choose another --name");
   }
-  const std::string db_dir = fs::path(request.db_path).parent_path().string();
+  // An SQLite file's directory; a PostgreSQL database has none (the current directory).
+  const std::string db_dir = request.open_reader ? std::string() : fs::path(request.db_path).parent_path().string();
   result.samples = run.samples.size();
   result.rows = analyse_samples(run.samples, result.settings, db_dir);
   for (const auto& e : result.rows.events) {
@@ -87,8 +91,12 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   header.hilstand_version = kVersion;
   header.created_at = request.created_at;
   header.notes = request.notes;
-  store::ResultsStore store(request.db_path);
-  result.analysis_id = store.write_analysis(header, result.rows);
+  if (request.write_analysis) {
+    result.analysis_id = request.write_analysis(header, result.rows);
+  } else {
+    store::ResultsStore store(request.db_path);
+    result.analysis_id = store.write_analysis(header, result.rows);
+  }
   return result;
 }
 

@@ -12,11 +12,17 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 
 #include "analysis/run_settings.h"
 #include "store/records.h"
+
+namespace hilstand::store {
+class ResultsReader;
+}
 
 namespace hilstand::analysis {
 
@@ -27,6 +33,11 @@ struct ReprocessRequest {
   std::string name;            // empty: the prognoser file's stem (or "reprocess")
   std::string notes;
   std::chrono::system_clock::time_point created_at;  // injected: core code reads no clock
+  // The database the run is read from and the analysis written to; both empty:
+  // the SQLite file db_path (store::ResultsReader, store::ResultsStore). The
+  // command line gives PostgreSQL's here (drivers/pg).
+  std::function<std::unique_ptr<store::ResultsReader>()> open_reader;
+  std::function<std::int64_t(const store::AnalysisHeader&, const store::AnalysisRows&)> write_analysis;
 };
 
 struct ReprocessResult {

@@ -24,7 +24,11 @@ ReportData load_report_data(const std::string& db_path, const RunSelection& sele
     throw InputError(db_path, 0, "no such results database; give the file a run wrote with --db");
   }
   store::ResultsReader reader(db_path);
+  return load_report_data(reader, selection, options);
+}
 
+ReportData load_report_data(store::ResultsReader& reader, const RunSelection& selection, const ReportOptions& options) {
+  const std::string& db_path = reader.path();
   ReportData data;
   data.db_path = db_path;
   data.metrics_options = options.metrics;

@@ -14,6 +14,10 @@
 #include "report/metrics.h"
 #include "store/records.h"
 
+namespace hilstand::store {
+class ResultsReader;
+}
+
 namespace hilstand::report {
 
 // Which runs: the given ids, in that order, or every run of a campaign in its order.
@@ -137,6 +141,9 @@ struct ReportData {
 // unknown run or campaign, an empty campaign, or a run with no samples, naming
 // the database and the run; store::StoreError when the file cannot be read.
 ReportData load_report_data(const std::string& db_path, const RunSelection& selection,
+                            const ReportOptions& options = {});
+// The same through an open reader (either engine); db_path is the reader's path().
+ReportData load_report_data(store::ResultsReader& reader, const RunSelection& selection,
                             const ReportOptions& options = {});
 
 // Min/max decimation of series sharing one time axis to about max_points

@@ -13,12 +13,13 @@
 #include "common/version.h"
 #include "report/html_report.h"
 #include "report/report_data.h"
+#include "db_args.h"
 
 namespace hilstand::cli {
 namespace {
 
 struct SelectionArgs {
-  std::string db_path = "results.db";
+  std::string db_path;  // results_db(): --db, else HILSTAND_DB, else results.db
   std::vector<std::int64_t> run_ids;
   std::optional<std::int64_t> campaign_id;
   std::string analysis;
@@ -26,7 +27,7 @@ struct SelectionArgs {
 };
 
 void add_selection(CLI::App* cmd, SelectionArgs& a) {
-  cmd->add_option("--db", a.db_path, "Results database (default: results.db)");
+  cmd->add_option("--db", a.db_path, kDbHelp);
   cmd->add_option("runs", a.run_ids, "Run ids (see `hilstand runs`)");
   cmd->add_option("--campaign", a.campaign_id, "Every run of this campaign, in its order");
   cmd->add_option("--analysis", a.analysis,
@@ -40,6 +41,16 @@ void add_selection(CLI::App* cmd, SelectionArgs& a) {
   cmd->add_option("--ph-alpha", a.metrics.ph_alpha,
                   "Prognostic-horizon bounds as a fraction of the true EOD time (default 0.2)")
       ->check(CLI::Range(0.0, 1.0));
+}
+
+report::RunSelection selection(const SelectionArgs& a);
+
+// The selected runs, from an SQLite file (which must exist) or PostgreSQL.
+report::ReportData load(const SelectionArgs& a, const report::ReportOptions& options) {
+  const std::string db = results_db(a.db_path);
+  if (!store::is_postgres_url(db)) return report::load_report_data(db, selection(a), options);
+  const std::unique_ptr<store::ResultsReader> reader = open_results_reader(db);
+  return report::load_report_data(*reader, selection(a), options);
 }
 
 report::RunSelection selection(const SelectionArgs& a) {
@@ -60,7 +71,7 @@ int run_report(const ReportArgs& a) {
   report::ReportOptions options;
   options.metrics = a.sel.metrics;
   options.flight_plan_path = a.flight_plan;
-  const report::ReportData data = report::load_report_data(a.sel.db_path, selection(a.sel), options);
+  const report::ReportData data = load(a.sel, options);
   const std::string tmp = a.out_path + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -90,7 +101,7 @@ struct MetricsArgs {
 int run_metrics(const MetricsArgs& a) {
   report::ReportOptions options;
   options.metrics = a.sel.metrics;
-  const report::ReportData data = report::load_report_data(a.sel.db_path, selection(a.sel), options);
+  const report::ReportData data = load(a.sel, options);
   if (a.format == "json") {
     std::cout << report::metrics_json(data).dump(2) << "\n";
     return kExitOk;

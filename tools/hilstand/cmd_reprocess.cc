@@ -8,13 +8,26 @@
 
 #include "commands.h"
 #include "analysis/reprocess.h"
+#include "db_args.h"
+#include "pg/pg_analysis_writer.h"
 
 namespace hilstand::cli {
 namespace {
 
 std::string seconds(const std::optional<double>& v) { return v ? fmt::format("{:.1f} s", *v) : std::string("never"); }
 
-int run_reprocess(const analysis::ReprocessRequest& request) {
+int run_reprocess(analysis::ReprocessRequest request) {
+  request.db_path = results_db(request.db_path);
+  std::unique_ptr<pg::Connection> pg_writer;
+  if (store::is_postgres_url(request.db_path)) {
+    const std::string url = request.db_path;
+    request.open_reader = [url] { return open_results_reader(url); };
+    request.write_analysis = [url, &pg_writer](const store::AnalysisHeader& h, const store::AnalysisRows& rows) {
+      pg_writer = std::make_unique<pg::Connection>(url);
+      return pg::write_analysis(*pg_writer, h, rows);
+    };
+    request.db_path = pg::url_without_password(url);
+  }
   const analysis::ReprocessResult r = analysis::reprocess_run(request);
   const auto& s = r.settings;
   fmt::print("run {}: analysis {} '{}' written to {}\n", request.run_id, r.analysis_id, r.name, request.db_path);
@@ -34,14 +47,14 @@ int run_reprocess(const analysis::ReprocessRequest& request) {
 
 void add_reprocess(CLI::App& app, int& exit_code) {
   auto request = std::make_shared<analysis::ReprocessRequest>();
-  request->db_path = "results.db";
+  request->db_path = "";  // results_db(): --db, else HILSTAND_DB, else results.db
   CLI::App* cmd = app.add_subcommand(
       "reprocess", "Run the prognoser again over a stored run's samples with other settings; store a new analysis");
   cmd->add_option("RUN", request->run_id, "Run id (see hilstand runs)")->required();
   cmd->add_option("--prognoser", request->prognoser_file,
                   "Prognoser settings to change (TOML; see src/analysis/README.md); the rest are the run's own")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--db", request->db_path, "Results database (default results.db)");
+  cmd->add_option("--db", request->db_path, kDbHelp);
   cmd->add_option("--name", request->name, "Name of the new analysis (default: the prognoser file's stem)");
   cmd->add_option("--notes", request->notes, "Free text stored with the analysis");
   cmd->callback([request, &exit_code] {

@@ -18,6 +18,7 @@
 #include "commands.h"
 #include "common/error.h"
 #include "data/bdf_writer.h"
+#include "db_args.h"
 #include "store/results_reader.h"
 
 namespace hilstand::cli {
@@ -28,7 +29,7 @@ using store::ResultsReader;
 using store::RunSummary;
 using store::Value;
 
-constexpr const char* kDefaultDb = "results.db";
+constexpr const char* kDefaultDb = "";  // results_db(): --db, else HILSTAND_DB, else results.db
 
 Value opt(const std::optional<double>& v) { return v ? Value(*v) : Value(); }
 Value opt(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value(); }
@@ -65,8 +66,8 @@ void write(const QueryResult& r, const std::string& format) {
 template <typename F>
 int reading(const std::string& db, F&& f) {
   try {
-    ResultsReader reader(db);
-    return f(reader);
+    const std::unique_ptr<ResultsReader> reader = open_results_reader(db);
+    return f(*reader);
   } catch (const store::StoreError& e) {
     fmt::print(stderr, "hilstand: {}\n", e.what());
     return kExitBadInput;
@@ -87,7 +88,7 @@ void add_runs(CLI::App& app, int& exit_code) {
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand("runs", "List the runs in a results database");
-  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->add_option("--db", a->db, kDbHelp);
   cmd->add_option("--format", a->format, "table or json");
   cmd->add_flag("--active", a->active,
                 "Only the runs still being written, one line each by channel: run time, pack voltages, relay, the "
@@ -113,7 +114,7 @@ void add_runs(CLI::App& app, int& exit_code) {
         if (a->format == "json") {
           store::write_json(r, std::cout);
         } else if (r.rows.empty()) {
-          fmt::print("no run is being written in {}\n", a->db);
+          fmt::print("no run is being written in {}\n", reader.path());
         } else {
           store::write_table(r, std::cout);
         }
@@ -123,7 +124,7 @@ void add_runs(CLI::App& app, int& exit_code) {
       if (a->format == "json") {
         store::write_json(runs_table(runs), std::cout);
       } else if (runs.empty()) {
-        fmt::print("no runs in {}\n", a->db);
+        fmt::print("no runs in {}\n", reader.path());
       } else {
         store::write_table(runs_table(runs), std::cout);
       }
@@ -140,12 +141,12 @@ void add_show(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand("show", "Show one run: header, summary, row counts and events");
   cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
-  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->add_option("--db", a->db, kDbHelp);
   cmd->callback([a, &exit_code] {
     exit_code = reading(a->db, [&](ResultsReader& reader) {
       const auto d = reader.show_run(a->run);
       if (!d) {
-        fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, a->db, a->db);
+        fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, reader.path(), reader.path());
         return kExitBadInput;
       }
       const RunSummary& s = d->summary;
@@ -280,7 +281,7 @@ void add_export(CLI::App& app, int& exit_code) {
   cmd->add_option("--out-dir", a->out_dir, "For --format bdf: the directory of the files (made if missing)");
   cmd->add_option("--analysis", a->analysis,
                   "For estimates, predictions, parasitic and events: which analysis (id or name; default the live one)");
-  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->add_option("--db", a->db, kDbHelp);
   cmd->callback([a, &exit_code] {
     require_format(a->format, {"csv", "json", "bdf"});
     if (a->format == "bdf" && a->table != "samples") {
@@ -292,7 +293,7 @@ void add_export(CLI::App& app, int& exit_code) {
     }
     exit_code = reading(a->db, [&](ResultsReader& reader) {
       if (!reader.show_run(a->run)) {
-        fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, a->db, a->db);
+        fmt::print(stderr, "hilstand: no run {} in {} (see hilstand runs --db {})\n", a->run, reader.path(), reader.path());
         return kExitBadInput;
       }
       if (a->format == "bdf") return export_bdf(reader, a->run, a->out_dir);
@@ -313,7 +314,7 @@ void add_query(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand(
       "query", "Run one read-only SQL statement on the results database (tables and views: src/store/SCHEMA.md)");
   cmd->add_option("SQL", a->sql, "One SQL statement, e.g. \"SELECT * FROM run_summary\"")->required();
-  cmd->add_option("--db", a->db, "Results database (default results.db)");
+  cmd->add_option("--db", a->db, kDbHelp);
   cmd->add_option("--format", a->format, "table, csv or json");
   cmd->add_option("--timeout", a->timeout_s,
                   "Stop the query after this many seconds (exit status 1; the rows printed so far stay printed)")
@@ -329,7 +330,8 @@ void add_query(CLI::App& app, int& exit_code) {
       const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(a->timeout_s);
       if (a->timeout_s > 0) stop = [deadline] { return std::chrono::steady_clock::now() >= deadline; };
       try {
-        reader.query(a->sql, *sink, stop);
+        reader.query(a->sql, *sink, stop,
+                     std::chrono::milliseconds(static_cast<std::int64_t>(std::ceil(a->timeout_s * 1000))));
       } catch (const store::StoreError& e) {
         if ((e.sqlite_code() & 0xff) != SQLITE_INTERRUPT) throw;
         std::cout.flush();

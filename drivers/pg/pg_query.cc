@@ -1,0 +1,183 @@
+#include "pg/pg_query.h"
+
+#include <fmt/format.h>
+
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <optional>
+#include <vector>
+
+#include "pg/pg_schema.h"
+
+namespace hilstand::pg {
+namespace {
+
+// Type OIDs (pg_type.dat).
+constexpr unsigned kBool = 16, kBytea = 17, kInt8 = 20, kInt2 = 21, kInt4 = 23, kOid = 26, kFloat4 = 700,
+                   kFloat8 = 701, kNumeric = 1700;
+
+bool is_integer(unsigned oid) { return oid == kInt8 || oid == kInt2 || oid == kInt4 || oid == kOid; }
+bool is_float(unsigned oid) { return oid == kFloat4 || oid == kFloat8 || oid == kNumeric; }
+
+std::string unhex_bytea(std::string_view t) {
+  if (t.substr(0, 2) != "\\x") return std::string(t);  // escape format: left as the server wrote it
+  std::string out;
+  out.reserve((t.size() - 2) / 2);
+  auto nibble = [](char c) { return std::isdigit(static_cast<unsigned char>(c)) ? c - '0' : (c | 0x20) - 'a' + 10; };
+  for (std::size_t i = 2; i + 1 < t.size(); i += 2) out += static_cast<char>(nibble(t[i]) * 16 + nibble(t[i + 1]));
+  return out;
+}
+
+double to_double(std::string_view t) {
+  if (t == "NaN") return std::nan("");
+  if (t == "Infinity") return HUGE_VAL;
+  if (t == "-Infinity") return -HUGE_VAL;
+  return std::strtod(std::string(t).c_str(), nullptr);
+}
+
+class PgQuery : public store::SqlQuery {
+ public:
+  PgQuery(Connection& db, std::string sql, std::string operation)
+      : db_(db), sql_(std::move(sql)), operation_(std::move(operation)) {}
+
+  bool step() override {
+    run();
+    return ++row_ < result_->rows();
+  }
+  void reset() override {
+    result_.reset();
+    params_.clear();
+    row_ = -1;
+  }
+  int column_count() const override { return run().columns(); }
+  std::string column_name(int i) const override { return run().column_name(i); }
+  bool is_null(int i) const override { return result_->is_null(row_, i); }
+  std::int64_t column_int(int i) const override {
+    if (is_null(i)) return 0;
+    const unsigned oid = result_->type_oid(i);
+    const std::string_view t = result_->text(row_, i);
+    if (oid == kBool) return t == "t" ? 1 : 0;
+    if (is_float(oid)) return static_cast<std::int64_t>(to_double(t));
+    std::int64_t v = 0;
+    std::from_chars(t.data(), t.data() + t.size(), v);
+    return v;
+  }
+  double column_double(int i) const override {
+    if (is_null(i)) return 0;
+    const unsigned oid = result_->type_oid(i);
+    if (oid == kBool || is_integer(oid)) return static_cast<double>(column_int(i));
+    return to_double(result_->text(row_, i));
+  }
+  std::string column_text(int i) const override {
+    if (is_null(i)) return {};
+    const std::string_view t = result_->text(row_, i);
+    const unsigned oid = result_->type_oid(i);
+    if (oid == kBytea) return unhex_bytea(t);
+    if (oid == kBool) return t == "t" ? "1" : "0";
+    return std::string(t);
+  }
+  store::Value column_value(int i) const override {
+    if (is_null(i)) return std::monostate{};
+    const unsigned oid = result_->type_oid(i);
+    if (oid == kBool || is_integer(oid)) return column_int(i);
+    if (is_float(oid)) return column_double(i);
+    return column_text(i);
+  }
+
+ private:
+  void set(int index, std::optional<std::string> v) {
+    if (index < 1) throw store::StoreError(db_.url_for_messages(), operation_, 0, fmt::format("parameter {}", index));
+    if (params_.size() < static_cast<std::size_t>(index)) params_.resize(static_cast<std::size_t>(index));
+    params_[static_cast<std::size_t>(index) - 1] = std::move(v);
+  }
+  void bind_int64(int index, std::int64_t v) override { set(index, std::to_string(v)); }
+  void bind_double(int index, double v) override {
+    if (std::isnan(v)) return set(index, std::nullopt);
+    if (std::isinf(v)) return set(index, v > 0 ? "Infinity" : "-Infinity");
+    set(index, fmt::format("{}", v));  // the shortest text that reads back as v
+  }
+  void bind_text(int index, std::string_view v) override { set(index, std::string(v)); }
+  void bind_null_value(int index) override { set(index, std::nullopt); }
+
+  // The result, the statement sent first when it has not been.
+  const Result& run() const {
+    if (!result_) result_.emplace(db_.exec_params(sql_, params_, operation_));
+    return *result_;
+  }
+
+  Connection& db_;
+  std::string sql_;
+  std::string operation_;
+  std::vector<std::optional<std::string>> params_;
+  mutable std::optional<Result> result_;
+  int row_ = -1;
+};
+
+}  // namespace
+
+std::string translate_placeholders(std::string_view sql) {
+  std::string out;
+  out.reserve(sql.size() + 8);
+  int highest = 0;
+  std::size_t i = 0;
+  auto copy_until = [&](std::string_view end) {  // copies through `end` (or to the end of the text)
+    const std::size_t e = sql.find(end, i);
+    const std::size_t stop = e == std::string_view::npos ? sql.size() : e + end.size();
+    out.append(sql.substr(i, stop - i));
+    i = stop;
+  };
+  while (i < sql.size()) {
+    const char c = sql[i];
+    if (c == '\'' || c == '"') {
+      // A quoted literal or identifier; a doubled quote inside is two quoted pieces back to back.
+      out += c;
+      ++i;
+      copy_until(std::string_view(&c, 1));
+    } else if (sql.compare(i, 2, "--") == 0) {
+      copy_until("\n");
+    } else if (sql.compare(i, 2, "/*") == 0) {
+      out += "/*";
+      i += 2;
+      copy_until("*/");
+    } else if (c == '?') {
+      ++i;
+      int n = 0;
+      const std::size_t digits = i;
+      while (i < sql.size() && std::isdigit(static_cast<unsigned char>(sql[i]))) n = n * 10 + (sql[i++] - '0');
+      if (i == digits) n = highest + 1;
+      highest = std::max(highest, n);
+      out += fmt::format("${}", n);
+    } else {
+      out += c;
+      ++i;
+    }
+  }
+  return out;
+}
+
+PgSqlConnection::PgSqlConnection(std::unique_ptr<Connection> db) : db_(std::move(db)) {}
+PgSqlConnection::~PgSqlConnection() = default;
+
+std::unique_ptr<store::SqlQuery> PgSqlConnection::prepare(std::string_view sql, std::string_view operation) {
+  return std::make_unique<PgQuery>(*db_, translate_placeholders(sql), std::string(operation));
+}
+
+bool PgSqlConnection::cancelled(const store::StoreError& e) const {
+  const auto* pg = dynamic_cast<const PgError*>(&e);
+  return pg && pg->sqlstate() == "57014";  // query_canceled: the statement timeout, or a cancel request
+}
+
+std::unique_ptr<PgSqlConnection> open_for_reading(const std::string& url) {
+  auto db = std::make_unique<Connection>(url);
+  check_and_migrate(*db, false);
+  return std::make_unique<PgSqlConnection>(std::move(db));
+}
+
+std::unique_ptr<store::ResultsReader> open_reader(const std::string& db) {
+  if (store::is_postgres_url(db)) return std::make_unique<store::ResultsReader>(open_for_reading(db));
+  return std::make_unique<store::ResultsReader>(db);
+}
+
+}  // namespace hilstand::pg
