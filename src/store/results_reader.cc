@@ -406,7 +406,9 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
             "ORDER BY time_s, pack, rowid";
       break;
     case ExportTable::kParasitic:
-      sql = "SELECT time_s, i_p_a, R_p_ohm, R_p_median_ohm FROM parasitic_estimates "
+      // Quoted aliases: PostgreSQL folds an unquoted name to lower case.
+      sql = "SELECT time_s, i_p_a, R_p_ohm AS \"R_p_ohm\", R_p_median_ohm AS \"R_p_median_ohm\" "
+            "FROM parasitic_estimates "
             "WHERE run_id = ?1 AND analysis_id = ?2 ORDER BY time_s, rowid";
       break;
     case ExportTable::kSteps: sql = kStepsSql; break;  // the run's own, as the samples

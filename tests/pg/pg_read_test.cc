@@ -53,6 +53,13 @@ TEST(PgPlaceholders, BecomeNumberedParametersOutsideQuotesAndComments) {
   EXPECT_EQ(translate_placeholders("a = ?2 AND b = ?"), "a = $2 AND b = $3");
 }
 
+std::string first_difference(const std::string& a, const std::string& b) {
+  std::size_t i = 0;
+  while (i < a.size() && i < b.size() && a[i] == b[i]) ++i;
+  const std::size_t from = a.rfind('\n', i) == std::string::npos ? 0 : a.rfind('\n', i) + 1;
+  return fmt::format("SQLite:     {}\nPostgreSQL: {}", a.substr(from, i - from + 80), b.substr(from, i - from + 80));
+}
+
 // One server, one recorded campaign, for the whole suite: the campaign takes a minute of rig time.
 class PgRead : public ::testing::Test {
  protected:
@@ -81,13 +88,20 @@ class PgRead : public ::testing::Test {
   static std::string db_sqlite() { return "--db " + *sqlite_; }
   static std::string db_pg() { return "--db " + *url_; }
   // Both engines' stdout of `hilstand args`, each succeeding.
-  static void expect_same(const std::string& args) {
-    const CommandResult a = out(args + " " + db_sqlite());
-    const CommandResult b = out(args + " " + db_pg());
+  // `mask`, when given, is replaced in both (what differs by right, e.g. when an analysis was made).
+  static void expect_same(const std::string& args, const std::string& mask = "") {
+    CommandResult a = out(args + " " + db_sqlite());
+    CommandResult b = out(args + " " + db_pg());
+    if (!mask.empty()) {
+      a.output = std::regex_replace(a.output, std::regex(mask), "MASKED");
+      b.output = std::regex_replace(b.output, std::regex(mask), "MASKED");
+    }
     ASSERT_EQ(a.status, 0) << args << ": " << a.output;
     ASSERT_EQ(b.status, 0) << args << ": " << b.output;
     EXPECT_FALSE(a.output.empty()) << args;
-    EXPECT_EQ(a.output, b.output) << args;
+    // Not EXPECT_EQ: gtest's line diff of two large outputs takes minutes.
+    EXPECT_TRUE(a.output == b.output) << args << ": the outputs differ (" << a.output.size() << " and "
+                                      << b.output.size() << " bytes)\n" << first_difference(a.output, b.output);
   }
 
   static fs::path* dir_;
@@ -172,8 +186,9 @@ TEST_F(PgRead, QueryReadsButAWriteIsRefusedAndARunawayQueryIsCancelled) {
   // Several statements in one are refused by the server (no COMMIT; DELETE ...).
   const CommandResult two = run("query \"SELECT 1; DELETE FROM events\" " + db_pg());
   EXPECT_EQ(two.status, 2) << two.output;
-  EXPECT_EQ(out("query \"SELECT COUNT(*) FROM events\" --format csv " + db_pg()).output,
-            out("query \"SELECT COUNT(*) FROM events\" --format csv " + db_sqlite()).output);
+  // (Named: an unnamed COUNT(*) is "count" on PostgreSQL, "COUNT(*)" on SQLite.)
+  EXPECT_EQ(out("query \"SELECT COUNT(*) AS n FROM events\" --format csv " + db_pg()).output,
+            out("query \"SELECT COUNT(*) AS n FROM events\" --format csv " + db_sqlite()).output);
 
   const auto started = std::chrono::steady_clock::now();
   const CommandResult slow = run("query \"SELECT pg_sleep(30)\" --timeout 0.5 " + db_pg());
@@ -215,7 +230,7 @@ TEST_F(PgRead, TheAnalystRoleCanQueryButNotWrite) {
 TEST_F(PgRead, ReprocessWritesItsAnalysisIntoPostgresAsIntoSqlite) {
   // The same re-analysis on both engines: the same rows, read back the same way.
   const std::string bounds = (*dir_ / "bound20.toml").string();
-  std::ofstream(bounds) << "load_bound_fraction = 0.2\n";
+  std::ofstream(bounds) << "[prognoser]\nload_bound_fraction = 0.2\n";
   for (const std::string& db : {db_sqlite(), db_pg()}) {
     const CommandResult r = run("reprocess 3 --prognoser " + bounds + " --name bound20 " + db);
     ASSERT_EQ(r.status, 0) << r.output;
@@ -229,7 +244,8 @@ TEST_F(PgRead, ReprocessWritesItsAnalysisIntoPostgresAsIntoSqlite) {
   const CommandResult again = run("reprocess 3 --prognoser " + bounds + " --name bound20 " + db_pg());
   EXPECT_NE(again.status, 0);
   EXPECT_THAT(again.output, HasSubstr("already has an analysis named 'bound20'"));
-  expect_same("show 3");
+  // The same but for when each re-analysis was made (its created_at_utc, to the millisecond).
+  expect_same("show 3", R"(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d+Z)");
 }
 
 TEST(PgErrors, NameTheUrlWithoutItsPassword) {
