@@ -57,7 +57,7 @@ class PgQuery : public store::SqlQuery {
   std::int64_t column_int(int i) const override {
     if (is_null(i)) return 0;
     const unsigned oid = result_->type_oid(i);
-    const std::string_view t = result_->text(row_, i);
+    const std::string t = result_->text(row_, i);
     if (oid == kBool) return t == "t" ? 1 : 0;
     if (is_float(oid)) return static_cast<std::int64_t>(to_double(t));
     std::int64_t v = 0;
@@ -72,12 +72,13 @@ class PgQuery : public store::SqlQuery {
   }
   std::string column_text(int i) const override {
     if (is_null(i)) return {};
-    const std::string_view t = result_->text(row_, i);
+    const std::string t = result_->text(row_, i);
     const unsigned oid = result_->type_oid(i);
     if (oid == kBytea) return unhex_bytea(t);
     if (oid == kBool) return t == "t" ? "1" : "0";
     return std::string(t);
   }
+  std::string column_blob(int i) const override { return column_text(i); }
   store::Value column_value(int i) const override {
     if (is_null(i)) return std::monostate{};
     const unsigned oid = result_->type_oid(i);
@@ -176,7 +177,7 @@ std::unique_ptr<PgSqlConnection> open_for_reading(const std::string& url) {
 }
 
 std::unique_ptr<store::ResultsReader> open_reader(const std::string& db) {
-  if (store::is_postgres_url(db)) return std::make_unique<store::ResultsReader>(open_for_reading(db));
+  if (is_postgres_url(db)) return std::make_unique<store::ResultsReader>(open_for_reading(db));
   return std::make_unique<store::ResultsReader>(db);
 }
 

@@ -49,6 +49,7 @@ class SqlQuery {
   virtual double column_double(int i) const = 0;
   virtual std::string column_text(int i) const = 0;
   virtual Value column_value(int i) const = 0;
+  virtual std::string column_blob(int i) const = 0;  // the bytes of a BLOB (bytea) or text column
   std::optional<double> column_optional_double(int i) const {
     if (is_null(i)) return std::nullopt;
     return column_double(i);
@@ -88,8 +89,5 @@ class SqlConnection {
  protected:
   SqlConnection() = default;
 };
-
-// Whether `db` names a PostgreSQL database (postgresql:// or postgres://) rather than an SQLite file.
-bool is_postgres_url(std::string_view db);
 
 }  // namespace hilstand::store

@@ -16,6 +16,7 @@ class SqliteQuery : public SqlQuery {
   double column_double(int i) const override { return s_.column_double(i); }
   std::string column_text(int i) const override { return s_.column_text(i); }
   Value column_value(int i) const override { return s_.column_value(i); }
+  std::string column_blob(int i) const override { return s_.column_blob(i); }
 
  private:
   void bind_int64(int index, std::int64_t v) override { s_.bind(index, v); }
@@ -30,10 +31,6 @@ class SqliteQuery : public SqlQuery {
 
 std::unique_ptr<SqlQuery> SqliteConnection::prepare(std::string_view sql, std::string_view operation) {
   return std::make_unique<SqliteQuery>(*db_, sql, operation);
-}
-
-bool is_postgres_url(std::string_view db) {
-  return db.substr(0, 13) == "postgresql://" || db.substr(0, 11) == "postgres://";
 }
 
 }  // namespace hilstand::store

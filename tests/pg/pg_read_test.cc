@@ -69,8 +69,8 @@ class PgRead : public ::testing::Test {
     sqlite_ = new std::string((*dir_ / "paper.db").string());
     const auto r = run("run --quiet " + source("experiments/paper-campaign.toml") + " --db " + *sqlite_);
     ASSERT_EQ(r.status, 0) << r.output;
-    server_ = new hilstand::test::TestPostgres();
-    server_->psql("postgres", "CREATE DATABASE results");
+    server_ = new hilstand::testing::TestPostgres();
+    server_->create_database("results");
     url_ = new std::string(server_->url("results"));
     hilstand::pg::Connection db(*url_);
     hilstand::pg::check_and_migrate(db, true);
@@ -107,13 +107,13 @@ class PgRead : public ::testing::Test {
   static fs::path* dir_;
   static std::string* sqlite_;
   static std::string* url_;
-  static hilstand::test::TestPostgres* server_;
+  static hilstand::testing::TestPostgres* server_;
 };
 
 fs::path* PgRead::dir_ = nullptr;
 std::string* PgRead::sqlite_ = nullptr;
 std::string* PgRead::url_ = nullptr;
-hilstand::test::TestPostgres* PgRead::server_ = nullptr;
+hilstand::testing::TestPostgres* PgRead::server_ = nullptr;
 
 TEST_F(PgRead, RunsAndShowGiveTheSameContentAsSqlite) {
   expect_same("runs");
@@ -207,7 +207,7 @@ TEST_F(PgRead, TheAnalystRoleCanQueryButNotWrite) {
   ASSERT_NE(begin, std::string::npos);
   std::string sql = doc.substr(begin + 7, end - begin - 7);
   sql = std::regex_replace(sql, std::regex("DATABASE hilstand"), "DATABASE results");
-  server_->psql("results", sql);
+  server_->psql(sql, "results");
 
   const std::string analyst = server_->url("results", "analyst");
   const CommandResult q = run("query \"SELECT COUNT(*) AS n FROM runs\" --format csv --db " + analyst);
@@ -249,9 +249,10 @@ TEST_F(PgRead, ReprocessWritesItsAnalysisIntoPostgresAsIntoSqlite) {
 }
 
 TEST(PgErrors, NameTheUrlWithoutItsPassword) {
-  hilstand::test::TestPostgres server;
-  server.psql("postgres", "CREATE DATABASE other; CREATE ROLE lab LOGIN PASSWORD 'sesame'");
-  server.psql("other", "CREATE TABLE inventory (item TEXT)");
+  hilstand::testing::TestPostgres server;
+  server.create_database("other");
+  server.psql("CREATE ROLE lab LOGIN PASSWORD 'sesame'");
+  server.psql("CREATE TABLE inventory (item TEXT)", "other");
 
   const CommandResult malformed = run("runs --db 'postgresql://lab:sesame@127.0.0.1:notaport/results'");
   EXPECT_EQ(malformed.status, 2) << malformed.output;

@@ -48,7 +48,7 @@ report::RunSelection selection(const SelectionArgs& a);
 // The selected runs, from an SQLite file (which must exist) or PostgreSQL.
 report::ReportData load(const SelectionArgs& a, const report::ReportOptions& options) {
   const std::string db = results_db(a.db_path);
-  if (!store::is_postgres_url(db)) return report::load_report_data(db, selection(a), options);
+  if (!pg::is_postgres_url(db)) return report::load_report_data(db, selection(a), options);
   const std::unique_ptr<store::ResultsReader> reader = open_results_reader(db);
   return report::load_report_data(*reader, selection(a), options);
 }

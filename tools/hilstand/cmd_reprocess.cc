@@ -19,7 +19,7 @@ std::string seconds(const std::optional<double>& v) { return v ? fmt::format("{:
 int run_reprocess(analysis::ReprocessRequest request) {
   request.db_path = results_db(request.db_path);
   std::unique_ptr<pg::Connection> pg_writer;
-  if (store::is_postgres_url(request.db_path)) {
+  if (pg::is_postgres_url(request.db_path)) {
     const std::string url = request.db_path;
     request.open_reader = [url] { return open_results_reader(url); };
     request.write_analysis = [url, &pg_writer](const store::AnalysisHeader& h, const store::AnalysisRows& rows) {

@@ -1,9 +1,8 @@
 #pragma once
-// The results database of the reading commands (runs, show, export, query,
-// report, metrics, reprocess): --db, else the HILSTAND_DB environment
-// variable, else results.db. A postgresql:// or postgres:// URL is the
-// lab-wide PostgreSQL store (drivers/pg), anything else an SQLite file; this
-// is the one place that decides.
+// The results database a command works on: --db, else the HILSTAND_DB
+// environment variable, else results.db. A postgresql:// or postgres:// URL is
+// the lab-wide PostgreSQL store (drivers/pg), anything else an SQLite file;
+// this is the one place that decides.
 
 #include <cstdlib>
 #include <memory>
@@ -23,6 +22,7 @@ inline std::string results_db(const std::string& given) {
   return "results.db";
 }
 
+// A reader of the reading commands (runs, show, export, query, report, metrics, reprocess).
 inline std::unique_ptr<store::ResultsReader> open_results_reader(const std::string& given) {
   return pg::open_reader(results_db(given));
 }
