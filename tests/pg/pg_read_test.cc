@@ -1,6 +1,6 @@
 // The read path on PostgreSQL (issue 14), on a real server (TestPostgres): the
-// paper campaign recorded by the real `hilstand run` into SQLite, copied row
-// for row into PostgreSQL, then read back with the real `hilstand` through
+// paper campaign recorded by the real `hilstand run` into SQLite, forwarded
+// into PostgreSQL by the real `hilstand sync`, then read back with the real `hilstand` through
 // both engines: runs, show, export, report and metrics give the same content.
 // Also `query` in a read-only transaction with a statement timeout, a
 // read-only analyst role, reprocess writing its analysis into PostgreSQL, and
@@ -18,8 +18,6 @@
 
 #include "pg/pg_connection.h"
 #include "pg/pg_query.h"
-#include "pg/pg_schema.h"
-#include "pg_copy.h"
 #include "support/pg_server.h"
 #include "support/shell_command.h"
 
@@ -72,9 +70,9 @@ class PgRead : public ::testing::Test {
     server_ = new hilstand::testing::TestPostgres();
     server_->create_database("results");
     url_ = new std::string(server_->url("results"));
-    hilstand::pg::Connection db(*url_);
-    hilstand::pg::check_and_migrate(db, true);
-    hilstand::test::copy_sqlite_to_postgres(*sqlite_, db);
+    // The lab store's own way in: the forwarder (hilstand sync) sends the file's runs, ids kept.
+    const auto sync = run("sync --quiet --from " + *sqlite_ + " --to " + *url_);
+    ASSERT_EQ(sync.status, 0) << sync.output;
   }
   static void TearDownTestSuite() {
     delete server_;
