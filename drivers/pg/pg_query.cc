@@ -37,7 +37,67 @@ double to_double(std::string_view t) {
   return std::strtod(std::string(t).c_str(), nullptr);
 }
 
-class PgQuery : public store::SqlQuery {
+// The column reads of both kinds of statement: row `row` of `result`, typed by its OIDs.
+class TypedColumns {
+ protected:
+  virtual ~TypedColumns() = default;
+  virtual const Result& current() const = 0;
+  virtual int current_row() const = 0;
+
+  bool null_at(int i) const { return current().is_null(current_row(), i); }
+  std::int64_t int_at(int i) const {
+    if (null_at(i)) return 0;
+    const unsigned oid = current().type_oid(i);
+    const std::string t = current().text(current_row(), i);
+    if (oid == kBool) return t == "t" ? 1 : 0;
+    if (is_float(oid)) return static_cast<std::int64_t>(to_double(t));
+    std::int64_t v = 0;
+    std::from_chars(t.data(), t.data() + t.size(), v);
+    return v;
+  }
+  double double_at(int i) const {
+    if (null_at(i)) return 0;
+    const unsigned oid = current().type_oid(i);
+    if (oid == kBool || is_integer(oid)) return static_cast<double>(int_at(i));
+    return to_double(current().text(current_row(), i));
+  }
+  std::string text_at(int i) const {
+    if (null_at(i)) return {};
+    const std::string t = current().text(current_row(), i);
+    const unsigned oid = current().type_oid(i);
+    if (oid == kBytea) return unhex_bytea(t);
+    if (oid == kBool) return t == "t" ? "1" : "0";
+    return t;
+  }
+  store::Value value_at(int i) const {
+    if (null_at(i)) return std::monostate{};
+    const unsigned oid = current().type_oid(i);
+    if (oid == kBool || is_integer(oid)) return int_at(i);
+    if (is_float(oid)) return double_at(i);
+    return text_at(i);
+  }
+};
+
+// Parameters in text form, as the statement's bind() calls set them.
+class TextParams {
+ protected:
+  void set(int index, std::optional<std::string> v) {
+    if (index < 1) index = 1;
+    if (params_.size() < static_cast<std::size_t>(index)) params_.resize(static_cast<std::size_t>(index));
+    params_[static_cast<std::size_t>(index) - 1] = std::move(v);
+  }
+  void set_double(int index, double v) {
+    if (std::isnan(v)) return set(index, std::nullopt);
+    if (std::isinf(v)) return set(index, v > 0 ? "Infinity" : "-Infinity");
+    set(index, fmt::format("{}", v));  // the shortest text that reads back as v
+  }
+  std::vector<Param> params_;
+};
+
+// A statement sent at its first step (or column description) with
+// PQexecParams, its whole result held: the readers' statements, each a run's
+// rows of one table at most.
+class PgQuery : public store::SqlQuery, TypedColumns, TextParams {
  public:
   PgQuery(Connection& db, std::string sql, std::string operation)
       : db_(db), sql_(std::move(sql)), operation_(std::move(operation)) {}
@@ -53,56 +113,21 @@ class PgQuery : public store::SqlQuery {
   }
   int column_count() const override { return run().columns(); }
   std::string column_name(int i) const override { return run().column_name(i); }
-  bool is_null(int i) const override { return result_->is_null(row_, i); }
-  std::int64_t column_int(int i) const override {
-    if (is_null(i)) return 0;
-    const unsigned oid = result_->type_oid(i);
-    const std::string t = result_->text(row_, i);
-    if (oid == kBool) return t == "t" ? 1 : 0;
-    if (is_float(oid)) return static_cast<std::int64_t>(to_double(t));
-    std::int64_t v = 0;
-    std::from_chars(t.data(), t.data() + t.size(), v);
-    return v;
-  }
-  double column_double(int i) const override {
-    if (is_null(i)) return 0;
-    const unsigned oid = result_->type_oid(i);
-    if (oid == kBool || is_integer(oid)) return static_cast<double>(column_int(i));
-    return to_double(result_->text(row_, i));
-  }
-  std::string column_text(int i) const override {
-    if (is_null(i)) return {};
-    const std::string t = result_->text(row_, i);
-    const unsigned oid = result_->type_oid(i);
-    if (oid == kBytea) return unhex_bytea(t);
-    if (oid == kBool) return t == "t" ? "1" : "0";
-    return std::string(t);
-  }
-  std::string column_blob(int i) const override { return column_text(i); }
-  store::Value column_value(int i) const override {
-    if (is_null(i)) return std::monostate{};
-    const unsigned oid = result_->type_oid(i);
-    if (oid == kBool || is_integer(oid)) return column_int(i);
-    if (is_float(oid)) return column_double(i);
-    return column_text(i);
-  }
+  bool is_null(int i) const override { return null_at(i); }
+  std::int64_t column_int(int i) const override { return int_at(i); }
+  double column_double(int i) const override { return double_at(i); }
+  std::string column_text(int i) const override { return text_at(i); }
+  std::string column_blob(int i) const override { return text_at(i); }
+  store::Value column_value(int i) const override { return value_at(i); }
 
  private:
-  void set(int index, std::optional<std::string> v) {
-    if (index < 1) throw store::StoreError(db_.url_for_messages(), operation_, 0, fmt::format("parameter {}", index));
-    if (params_.size() < static_cast<std::size_t>(index)) params_.resize(static_cast<std::size_t>(index));
-    params_[static_cast<std::size_t>(index) - 1] = std::move(v);
-  }
+  const Result& current() const override { return *result_; }
+  int current_row() const override { return row_; }
   void bind_int64(int index, std::int64_t v) override { set(index, std::to_string(v)); }
-  void bind_double(int index, double v) override {
-    if (std::isnan(v)) return set(index, std::nullopt);
-    if (std::isinf(v)) return set(index, v > 0 ? "Infinity" : "-Infinity");
-    set(index, fmt::format("{}", v));  // the shortest text that reads back as v
-  }
+  void bind_double(int index, double v) override { set_double(index, v); }
   void bind_text(int index, std::string_view v) override { set(index, std::string(v)); }
   void bind_null_value(int index) override { set(index, std::nullopt); }
 
-  // The result, the statement sent first when it has not been.
   const Result& run() const {
     if (!result_) result_.emplace(db_.exec_params(sql_, params_, operation_));
     return *result_;
@@ -111,9 +136,108 @@ class PgQuery : public store::SqlQuery {
   Connection& db_;
   std::string sql_;
   std::string operation_;
-  std::vector<std::optional<std::string>> params_;
   mutable std::optional<Result> result_;
   int row_ = -1;
+};
+
+// A statement whose rows come one at a time (libpq's single-row mode), so a
+// query over millions of rows holds one: `hilstand query`. Nothing else may
+// run on the connection until it is done or reset.
+class PgStreamingQuery : public store::SqlQuery, TypedColumns, TextParams {
+ public:
+  PgStreamingQuery(Connection& db, std::string sql, std::string operation)
+      : db_(db), sql_(std::move(sql)), operation_(std::move(operation)) {}
+  ~PgStreamingQuery() override { abandon(); }
+
+  bool step() override {
+    if (pending_) {
+      pending_ = false;
+    } else {
+      fetch();
+    }
+    return has_row_;
+  }
+  void reset() override {
+    abandon();
+    params_.clear();
+  }
+  int column_count() const override { return first().columns(); }
+  std::string column_name(int i) const override { return first().column_name(i); }
+  bool is_null(int i) const override { return null_at(i); }
+  std::int64_t column_int(int i) const override { return int_at(i); }
+  double column_double(int i) const override { return double_at(i); }
+  std::string column_text(int i) const override { return text_at(i); }
+  std::string column_blob(int i) const override { return text_at(i); }
+  store::Value column_value(int i) const override { return value_at(i); }
+
+ private:
+  const Result& current() const override { return current_; }
+  int current_row() const override { return 0; }
+  void bind_int64(int index, std::int64_t v) override { set(index, std::to_string(v)); }
+  void bind_double(int index, double v) override { set_double(index, v); }
+  void bind_text(int index, std::string_view v) override { set(index, std::string(v)); }
+  void bind_null_value(int index) override { set(index, std::nullopt); }
+
+  // The first result (a row, or the end with the columns), fetched once for the column descriptions.
+  const Result& first() const {
+    if (!sent_) {
+      auto* self = const_cast<PgStreamingQuery*>(this);
+      self->fetch();
+      self->pending_ = true;
+    }
+    return current_;
+  }
+  void send() {
+    std::vector<const char*> values;
+    for (const auto& p : params_) values.push_back(p ? p->c_str() : nullptr);
+    if (!PQsendQueryParams(db_.handle(), sql_.c_str(), static_cast<int>(values.size()), nullptr, values.data(),
+                           nullptr, nullptr, 0)) {
+      db_.fail(operation_);
+    }
+    PQsetSingleRowMode(db_.handle());
+    sent_ = true;
+  }
+  void fetch() {
+    if (!sent_) send();
+    has_row_ = false;
+    if (done_) return;
+    Result r(PQgetResult(db_.handle()));
+    const ExecStatusType st = r.handle() ? PQresultStatus(r.handle()) : PGRES_FATAL_ERROR;
+    if (st == PGRES_SINGLE_TUPLE) {
+      current_ = std::move(r);
+      has_row_ = true;
+      return;
+    }
+    done_ = true;
+    drain();
+    if (st == PGRES_TUPLES_OK || st == PGRES_COMMAND_OK) {
+      if (r.columns() > 0 || current_.handle() == nullptr) current_ = std::move(r);
+      return;
+    }
+    db_.fail(operation_, r.handle());
+  }
+  void drain() {
+    while (PGresult* rest = PQgetResult(db_.handle())) PQclear(rest);
+  }
+  // A statement left before its end: the server is asked to stop sending, the rest read and dropped.
+  void abandon() {
+    if (sent_ && !done_) {
+      if (PGcancel* c = PQgetCancel(db_.handle())) {
+        char err[256];
+        PQcancel(c, err, sizeof err);
+        PQfreeCancel(c);
+      }
+      drain();
+    }
+    sent_ = done_ = has_row_ = pending_ = false;
+    current_ = Result();
+  }
+
+  Connection& db_;
+  std::string sql_;
+  std::string operation_;
+  Result current_;
+  bool sent_ = false, done_ = false, has_row_ = false, pending_ = false;
 };
 
 }  // namespace
@@ -163,6 +287,10 @@ PgSqlConnection::~PgSqlConnection() = default;
 
 std::unique_ptr<store::SqlQuery> PgSqlConnection::prepare(std::string_view sql, std::string_view operation) {
   return std::make_unique<PgQuery>(*db_, translate_placeholders(sql), std::string(operation));
+}
+
+std::unique_ptr<store::SqlQuery> PgSqlConnection::prepare_streaming(std::string_view sql, std::string_view operation) {
+  return std::make_unique<PgStreamingQuery>(*db_, translate_placeholders(sql), std::string(operation));
 }
 
 bool PgSqlConnection::cancelled(const store::StoreError& e) const {

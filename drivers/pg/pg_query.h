@@ -2,7 +2,9 @@
 // The read path on PostgreSQL: store::SqlConnection over a pg::Connection, so
 // ResultsReader (src/store) reads a PostgreSQL results database with the same
 // SQL as an SQLite one. A statement is sent with PQexecParams at its first
-// step (parameters as text, their types inferred by the server); its values
+// step (parameters as text, their types inferred by the server), its result
+// held whole; prepare_streaming's rows come one at a time (single-row mode,
+// for `hilstand query`). Values
 // are typed by the result's type OIDs as SQLite types them (see SCHEMA.md,
 // "PostgreSQL").
 
@@ -29,6 +31,7 @@ class PgSqlConnection : public store::SqlConnection {
   store::SqlEngine engine() const override { return store::SqlEngine::kPostgres; }
   const std::string& name() const override { return db_->url_for_messages(); }
   std::unique_ptr<store::SqlQuery> prepare(std::string_view sql, std::string_view operation) override;
+  std::unique_ptr<store::SqlQuery> prepare_streaming(std::string_view sql, std::string_view operation) override;
   bool cancelled(const store::StoreError& e) const override;
 
   Connection& connection() { return *db_; }

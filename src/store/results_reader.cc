@@ -512,7 +512,7 @@ void ResultsReader::query_postgres(std::string_view sql, RowSink& sink, std::chr
   conn_->prepare(fmt::format("SET LOCAL statement_timeout = {}", limit.count()), "setting the statement timeout")
       ->step();
   try {
-    auto s = conn_->prepare(sql, "running the query");
+    auto s = conn_->prepare_streaming(sql, "running the query");
     stream(*s, sink);
   } catch (const StoreError& e) {
     if (!conn_->cancelled(e)) throw;

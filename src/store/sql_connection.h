@@ -78,6 +78,12 @@ class SqlConnection {
   // One statement (StoreError for a second one or a syntax error). On
   // PostgreSQL nothing reaches the server before the first step().
   virtual std::unique_ptr<SqlQuery> prepare(std::string_view sql, std::string_view operation) = 0;
+  // The same, for a statement whose rows are handed on as they come and may be
+  // many (`hilstand query`): no other statement may run on the connection
+  // until it is done or reset. SQLite steps every statement so.
+  virtual std::unique_ptr<SqlQuery> prepare_streaming(std::string_view sql, std::string_view operation) {
+    return prepare(sql, operation);
+  }
   // The SQLite database under this connection, for the SQLite-only reads (the
   // live view's follow reads, the authorizer and progress handler of `query`);
   // nullptr on PostgreSQL.

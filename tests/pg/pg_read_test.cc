@@ -7,11 +7,17 @@
 // the errors a user meets (a malformed URL, no server, a database that is not
 // a hilstand one).
 
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <regex>
 #include <string>
@@ -49,6 +55,26 @@ TEST(PgPlaceholders, BecomeNumberedParametersOutsideQuotesAndComments) {
   EXPECT_EQ(translate_placeholders("SELECT '?', 'it''s ?', \"odd?col\" -- what?\nFROM t /* ? */ WHERE a = ?"),
             "SELECT '?', 'it''s ?', \"odd?col\" -- what?\nFROM t /* ? */ WHERE a = $1");
   EXPECT_EQ(translate_placeholders("a = ?2 AND b = ?"), "a = $2 AND b = $3");
+}
+
+// Peak resident set (KiB) of `hilstand args...`, its stdout thrown away; -1 when it failed.
+long peak_rss_kib(const std::vector<std::string>& args) {
+  std::vector<std::string> argv = {hilstand()};
+  argv.insert(argv.end(), args.begin(), args.end());
+  std::vector<char*> c;
+  for (auto& a : argv) c.push_back(a.data());
+  c.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::execv(c[0], c.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  rusage usage{};
+  if (::wait4(pid, &status, 0, &usage) != pid || !WIFEXITED(status) || WEXITSTATUS(status) != 0) return -1;
+  return usage.ru_maxrss;
 }
 
 std::string first_difference(const std::string& a, const std::string& b) {
@@ -193,6 +219,20 @@ TEST_F(PgRead, QueryReadsButAWriteIsRefusedAndARunawayQueryIsCancelled) {
   EXPECT_LT(std::chrono::steady_clock::now() - started, std::chrono::seconds(10));
   EXPECT_EQ(slow.status, 1) << slow.output;
   EXPECT_THAT(slow.output, HasSubstr("--timeout 0.5"));
+}
+
+// `hilstand query` on PostgreSQL hands rows on as the server sends them (single-row mode), as on SQLite.
+TEST_F(PgRead, QueryPeakMemoryDoesNotGrowWithTheNumberOfRows) {
+  auto rows = [&](int n) {
+    return peak_rss_kib({"query", fmt::format("SELECT g, md5(g::text) AS h FROM generate_series(1, {}) g", n),
+                         "--format", "csv", "--db", *url_});
+  };
+  const long small = rows(10000), large = rows(1000000);
+  ASSERT_GT(small, 0);
+  ASSERT_GT(large, 0);
+  std::cout << "hilstand query on PostgreSQL, peak RSS: 10^4 rows " << small << " KiB, 10^6 rows " << large
+            << " KiB\n";
+  EXPECT_LT(large, small + 32 * 1024);  // the million rows' text alone is some 45 MB
 }
 
 // The role of src/store/SCHEMA.md ("PostgreSQL: a read-only role for analysts").
