@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <optional>
+#include <stdexcept>
 #include <vector>
 
 #include "pg/pg_schema.h"
@@ -82,7 +83,7 @@ class TypedColumns {
 class TextParams {
  protected:
   void set(int index, std::optional<std::string> v) {
-    if (index < 1) index = 1;
+    if (index < 1) throw std::invalid_argument(fmt::format("parameter {}: parameters are numbered from 1", index));
     if (params_.size() < static_cast<std::size_t>(index)) params_.resize(static_cast<std::size_t>(index));
     params_[static_cast<std::size_t>(index) - 1] = std::move(v);
   }

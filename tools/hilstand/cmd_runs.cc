@@ -1,5 +1,6 @@
-// hilstand runs / show / export / query: reading the results database. Every
-// connection is read-only, so these are safe while a run is writing.
+// hilstand runs / show / export / query: reading the results database, an
+// SQLite file or PostgreSQL (db_args.h decides). Every connection is
+// read-only, so these are safe while a run is writing.
 
 #include <fmt/format.h>
 
