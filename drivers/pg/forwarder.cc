@@ -101,6 +101,21 @@ void Forwarder::open() {
                                           version));
     }
   }
+  // Every run of the journal is noted as for this server before the server
+  // is tried, so the journal says what is not yet there even when it never
+  // could be reached. Written only when a run is new to the note.
+  if (journal_->scalar_int("SELECT COUNT(*) FROM runs WHERE id NOT IN (SELECT run_id FROM forwarding)",
+                           "reading the journal's forwarding notes") > 0) {
+    if (!journal_notes_) {
+      journal_notes_ = std::make_unique<store::Database>(journal_path_, store::OpenMode::kReadWrite);
+    }
+    store::Statement note(*journal_notes_,
+                          "INSERT OR IGNORE INTO forwarding (run_id, target, end_forwarded, updated_at_utc) "
+                          "SELECT id, ?, 0, ? FROM runs",
+                          "noting the journal's runs for the server");
+    note.bind(1, display_url_).bind(2, store::format_utc(std::chrono::system_clock::now()));
+    note.run();
+  }
   if (!pg_) {
     pg_ = std::make_unique<Connection>(url_, options_.connect);
     check_and_migrate(*pg_, true);

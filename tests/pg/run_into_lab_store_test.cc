@@ -84,9 +84,16 @@ TEST_F(RunIntoLabStore, ARunWhileTheServerIsDownCompletesAndSyncForwardsItOnce) 
   EXPECT_GT(samples, 500);
   EXPECT_EQ(journal_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 1);
 
+  // The journal says the run is not on the server, and how to put it there.
+  ASSERT_EQ(hilstand(fmt::format("runs --db '{}'", journal_), &out), 0) << out;
+  EXPECT_NE(out.find("forwarded"), std::string::npos) << out;
+  EXPECT_NE(out.find("1 run(s) not yet wholly on"), std::string::npos) << out;
+
   server_.start();
   ASSERT_EQ(hilstand(fmt::format("sync --from '{}' --to '{}'", journal_, url_), &out), 0) << out;
   EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM samples"), samples);
+  ASSERT_EQ(hilstand(fmt::format("runs --db '{}' --format json", journal_), &out), 0) << out;
+  EXPECT_NE(out.find(R"("forwarded": "yes")"), std::string::npos) << out;
   EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'"), 1);
   // Again: nothing new.
   ASSERT_EQ(hilstand(fmt::format("sync --from '{}' --to '{}'", journal_, url_), &out), 0) << out;

@@ -13,6 +13,7 @@
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -20,6 +21,7 @@
 #include "common/error.h"
 #include "data/bdf_writer.h"
 #include "db_args.h"
+#include "pg/pg_connection.h"
 #include "store/results_reader.h"
 
 namespace hilstand::cli {
@@ -35,13 +37,33 @@ constexpr const char* kDefaultDb = "";  // results_db(): --db, else HILSTAND_DB,
 Value opt(const std::optional<double>& v) { return v ? Value(*v) : Value(); }
 Value opt(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value(); }
 
-QueryResult runs_table(const std::vector<RunSummary>& runs) {
+// A stand's journal of runs into a lab store (drivers/pg/README.md) notes
+// which runs the server has: run id -> (server, whether its end is there).
+// Empty for any other file, and on PostgreSQL itself.
+std::map<std::int64_t, std::pair<std::string, bool>> forwarding(ResultsReader& reader, const std::string& db) {
+  std::map<std::int64_t, std::pair<std::string, bool>> f;
+  if (pg::is_postgres_url(results_db(db))) return f;
+  for (const auto& row : reader.query("SELECT run_id, target, end_forwarded FROM forwarding").rows) {
+    f[std::get<std::int64_t>(row[0])] = {std::get<std::string>(row[1]), std::get<std::int64_t>(row[2]) != 0};
+  }
+  return f;
+}
+
+QueryResult runs_table(const std::vector<RunSummary>& runs,
+                       const std::map<std::int64_t, std::pair<std::string, bool>>& forwarded) {
   QueryResult r;
   r.columns = {"id",         "campaign_id", "name",       "outcome",          "reason",
                "started_at_utc", "duration_s", "final_soc", "first_unsafe_time_s", "rp_estimate_ohm"};
+  if (!forwarded.empty()) r.columns.push_back("forwarded");
   for (const auto& s : runs) {
     r.rows.push_back({s.id, opt(s.campaign_id), s.name, s.outcome, s.reason, s.started_at_utc, opt(s.duration_s),
                       opt(s.final_soc), opt(s.first_unsafe_time_s), opt(s.rp_estimate_ohm)});
+    if (!forwarded.empty()) {
+      const auto it = forwarded.find(s.id);
+      // "yes": the server has the run, every row and its end; "not yet": it
+      // has not (or not all, or not its end: a run still going is "not yet").
+      r.rows.back().push_back(it != forwarded.end() && it->second.second ? "yes" : "not yet");
+    }
   }
   return r;
 }
@@ -122,12 +144,25 @@ void add_runs(CLI::App& app, int& exit_code) {
         return kExitOk;
       }
       const auto runs = reader.list_runs();
+      const auto forwarded = forwarding(reader, a->db);
       if (a->format == "json") {
-        store::write_json(runs_table(runs), std::cout);
+        store::write_json(runs_table(runs, forwarded), std::cout);
       } else if (runs.empty()) {
         fmt::print("no runs in {}\n", reader.path());
       } else {
-        store::write_table(runs_table(runs), std::cout);
+        store::write_table(runs_table(runs, forwarded), std::cout);
+        std::size_t behind = 0;
+        std::string target;
+        for (const auto& s : runs) {
+          const auto it = forwarded.find(s.id);
+          if (it == forwarded.end() || !it->second.second) ++behind;
+          if (it != forwarded.end()) target = it->second.first;
+        }
+        if (!forwarded.empty() && behind > 0) {
+          fmt::print("{} run(s) not yet wholly on {}: forwarded by the next `hilstand run` into that store, or by "
+                     "`hilstand sync --from {} --to {}`\n",
+                     behind, target, reader.path(), target);
+        }
       }
       return kExitOk;
     });
