@@ -26,10 +26,10 @@ struct AnalysisInputs {
   PowerDemand demand;                // the string's demand along the flight plan, with the load bounds
 };
 
-// A stored run's: the battery files and the flight plan named in `s`, read
-// now (a relative path is tried as given, then beside `fallback_dir`).
+// A stored run's: the battery files and the flight plan (or recorded demand)
+// named in `s`, from `files` (the copies stored with the run, else the disk).
 // Throws InputError for a file that is missing or does not load.
-AnalysisInputs inputs_from_files(const RunSettings& s, const std::string& fallback_dir);
+AnalysisInputs inputs_from_files(const RunSettings& s, const RunFiles& files);
 
 // A run about to start: the packs the experiment already loaded and checked
 // (the same files with the same q_max and R_s), and its flight plan's demand.

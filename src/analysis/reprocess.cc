@@ -20,12 +20,15 @@ struct StoredRun {
   std::string settings_json;
   bool ended = false;
   std::vector<store::SampleRow> samples;
+  std::vector<InputFile> inputs;  // as stored with the run (none before schema version 7)
 };
 
 StoredRun read_run(const std::string& db_path, std::int64_t run_id) {
   store::ResultsReader reader(db_path);
   const store::RunRecord record = reader.run(run_id);
-  return {record.settings_json, record.ended_at_utc.has_value(), reader.samples(run_id)};
+  std::vector<InputFile> inputs;
+  for (store::StoredInput& in : reader.run_inputs(run_id)) inputs.push_back(std::move(in.file));
+  return {record.settings_json, record.ended_at_utc.has_value(), reader.samples(run_id), std::move(inputs)};
 }
 
 void append(store::AnalysisRows& rows, const AnalysisOutput& out) {
@@ -38,9 +41,9 @@ void append(store::AnalysisRows& rows, const AnalysisOutput& out) {
 }  // namespace
 
 store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const RunSettings& settings,
-                                    const std::string& fallback_dir) {
+                                    const RunFiles& files) {
   // The live analysis's own code, inline: the same rows for the same settings.
-  const auto analysis = make_analysis(settings, inputs_from_files(settings, fallback_dir), Timing::kInline);
+  const auto analysis = make_analysis(settings, inputs_from_files(settings, files), Timing::kInline);
   store::AnalysisRows rows;
   rows.estimates.reserve(samples.size() * settings.packs.size());
   for (const auto& s : samples) append(rows, analysis->on_sample(s));
@@ -70,7 +73,7 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   }
   const std::string db_dir = fs::path(request.db_path).parent_path().string();
   result.samples = run.samples.size();
-  result.rows = analyse_samples(run.samples, result.settings, db_dir);
+  result.rows = analyse_samples(run.samples, result.settings, RunFiles(run.inputs, db_dir));
   for (const auto& e : result.rows.events) {
     if (e.kind == store::EventKind::kDetection && !result.detection_time_s) result.detection_time_s = e.time_s;
   }

@@ -40,9 +40,9 @@ struct ReprocessResult {
 };
 
 // The analysis of stored samples with `settings`, not written anywhere.
-// `fallback_dir` as for pack_params.
+// Its files from `files` (make_analysis.h, inputs_from_files).
 store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const RunSettings& settings,
-                                    const std::string& fallback_dir);
+                                    const RunFiles& files);
 
 // Reads the run (it must have ended and have samples), analyses it and writes
 // the analysis. Throws InputError for a bad run, name or prognoser file, and

@@ -194,10 +194,36 @@ std::string find_file(const std::string& path, const std::string& fallback_dir, 
                                what, fallback_dir.empty() ? "." : fallback_dir));
 }
 
-std::vector<BatteryParams> pack_params(const RunSettings& s, const std::string& fallback_dir) {
+RunFiles::RunFiles(std::vector<InputFile> stored, std::string fallback_dir)
+    : stored_(std::move(stored)), fallback_dir_(std::move(fallback_dir)) {}
+
+std::string RunFiles::read(InputRole role, const std::string& path, std::string_view what) const {
+  if (const InputFile* f = find_input(stored_, role, path)) return f->content;
+  std::string found;
+  try {
+    found = find_file(path, fallback_dir_, what);
+  } catch (const InputError& e) {
+    if (stored_.empty()) {
+      throw InputError(path, 0,
+                       fmt::format("{} (the run was recorded before schema version 7, so the database holds no copy "
+                                   "of its files)",
+                                   e.what()));
+    }
+    throw InputError(path, 0,
+                     fmt::format("the run's {} is not among the files stored with it (role {}), nor on this machine; "
+                                 "give it in the prognoser file",
+                                 what, to_string(role)));
+  }
+  return read_file_bytes(found);
+}
+
+std::vector<BatteryParams> pack_params(const RunSettings& s, const RunFiles& files) {
   std::vector<BatteryParams> packs;
   for (const PackSettings& p : s.packs) {
-    BatteryParams params = load_battery_file(find_file(p.battery_path, fallback_dir, "battery file")).params;
+    const BatteryFile file = parse_battery_file(
+        p.battery_path, files.read(InputRole::kBattery, p.battery_path, "battery file"),
+        [&](const std::string& cell) { return files.read(InputRole::kBattery, cell, "battery cell file"); });
+    BatteryParams params = file.params;
     params = apply_overrides(params, PackOverrides{p.q_max_c, p.R_s_ohm});
     packs.push_back(params);
   }

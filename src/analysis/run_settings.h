@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/input_file.h"
 #include "demand/flight_plan.h"
 #include "experiments/experiment.h"
 #include "demand/power_demand.h"
@@ -57,10 +58,27 @@ RunSettings settings_from_run(std::string_view settings_json, const std::string&
 void apply_prognoser_file(const std::string& path, RunSettings& s);
 void apply_prognoser_text(const std::string& path, std::string_view text, RunSettings& s);
 
+// Where a stored run's files are read from: the copies stored with the run
+// (schema version 7), by role and by the path as the run used it, so a run is
+// re-analysed from its database alone, from any directory. A file the run has
+// no copy of (a run from before version 7, or a file a prognoser file names)
+// is read from the disk: as given, then beside `fallback_dir` (e.g. the
+// database's directory).
+class RunFiles {
+ public:
+  RunFiles(std::vector<InputFile> stored, std::string fallback_dir);
+  // The bytes. Throws InputError naming the file and saying what would fix it.
+  std::string read(InputRole role, const std::string& path, std::string_view what) const;
+  bool has_stored() const { return !stored_.empty(); }
+
+ private:
+  std::vector<InputFile> stored_;
+  std::string fallback_dir_;
+};
+
 // The prognoser's inputs: one parameter set per pack (the file with q_max and
-// R_s applied), the prognoser settings. A relative path is tried as given and
-// then beside `fallback_dir` (e.g. the database's directory). Throws InputError.
-std::vector<BatteryParams> pack_params(const RunSettings& s, const std::string& fallback_dir);
+// R_s applied), the prognoser settings. Throws InputError.
+std::vector<BatteryParams> pack_params(const RunSettings& s, const RunFiles& files);
 // The one place a run's prognoser is configured: `hilstand run` builds its live
 // analysis with these, and `hilstand reprocess` its re-analyses.
 PrognoserSettings prognoser_settings(const RunSettings& s);

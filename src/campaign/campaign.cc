@@ -2,11 +2,16 @@
 
 #include <fmt/format.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <functional>
 #include <optional>
 
+#include "common/error.h"
+#include "common/input_file.h"
 #include "common/version.h"
 #include "runner/orchestrator.h"
 #include "runner/store_recorder.h"
@@ -14,8 +19,34 @@
 namespace hilstand {
 namespace {
 
-store::RunHeader run_header(const experiments::Experiment& e, const std::string& stand_identity,
-                            std::optional<std::int64_t> campaign_id, std::int64_t position) {
+std::string host_name() {
+  std::array<char, 256> name{};
+  if (gethostname(name.data(), name.size() - 1) != 0) return {};
+  return std::string(name.data());
+}
+
+// Every file the run read, as read when the plan was validated: the
+// experiment, the files it names, the campaign. A rig named by the campaign
+// (which replaces the experiment's stand) is read here, where it is not yet.
+std::vector<InputFile> run_inputs(const experiments::Experiment& e, const experiments::Campaign& campaign) {
+  std::vector<InputFile> inputs;
+  add_input(inputs, {InputRole::kExperiment, e.path, e.text});
+  for (const InputFile& f : e.inputs) add_input(inputs, f);
+  if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig && !e.stand.rig_path.empty() &&
+      find_input(inputs, InputRole::kRig, e.stand.rig_path) == nullptr) {
+    try {
+      add_input(inputs, {InputRole::kRig, e.stand.rig_path, read_file_bytes(e.stand.rig_path)});
+    } catch (const InputError&) {
+      // The stand does not open either; the run's row says why.
+    }
+  }
+  if (!campaign.single_experiment) add_input(inputs, {InputRole::kCampaign, campaign.path, campaign.text});
+  return inputs;
+}
+
+store::RunHeader run_header(const experiments::Experiment& e, const experiments::Campaign& campaign,
+                            const std::string& stand_identity, std::optional<std::int64_t> campaign_id,
+                            std::int64_t position) {
   store::RunHeader h;
   h.experiment_name = e.name;
   h.experiment_path = e.path;
@@ -27,6 +58,9 @@ store::RunHeader run_header(const experiments::Experiment& e, const std::string&
   h.campaign_position = position;
   h.settings_json = experiments::settings_json(e);
   h.seed = static_cast<std::int64_t>(e.seed);
+  h.stand_host = host_name();
+  h.channel = e.stand.channel;
+  h.inputs = run_inputs(e, campaign);
   return h;
 }
 
@@ -108,12 +142,13 @@ std::optional<std::int64_t> begin_campaign(const experiments::Campaign& campaign
 }
 
 // A stand that does not open still gets a run row saying why.
-CampaignRun unavailable(const experiments::Experiment& e, const std::exception& ex, RunSink& sink,
-                        std::optional<std::int64_t> campaign_id, std::size_t position) {
+CampaignRun unavailable(const experiments::Experiment& e, const experiments::Campaign& campaign,
+                        const std::exception& ex, RunSink& sink, std::optional<std::int64_t> campaign_id,
+                        std::size_t position) {
   CampaignRun run;
   run.name = e.name;
   run.channel = e.stand.channel;
-  run.run_id = sink.begin(run_header(e, named_stand(e), campaign_id, static_cast<std::int64_t>(position)));
+  run.run_id = sink.begin(run_header(e, campaign, named_stand(e), campaign_id, static_cast<std::int64_t>(position)));
   run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
   sink.end(run.run_id, RunOutcome::kFailed, run.result.reason);
   return run;
@@ -203,14 +238,14 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     try {
       stand = stands.open(e);
     } catch (const std::exception& ex) {
-      result.runs.push_back(unavailable(e, ex, sink, campaign_id, i));
+      result.runs.push_back(unavailable(e, campaign, ex, sink, campaign_id, i));
       log(fmt::format("{}: failed: {}", e.name, result.runs.back().result.reason));
       continue;
     }
     CampaignRun run;
     run.name = e.name;
     run.channel = e.stand.channel;
-    run.run_id = store.begin_run(run_header(e, stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
+    run.run_id = store.begin_run(run_header(e, campaign, stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
     log(run_intro(run, e, *stand));
 
     const auto started = std::chrono::steady_clock::now();
@@ -324,11 +359,11 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
     try {
       pr->stand = stands.open(e);
     } catch (const std::exception& ex) {
-      result.runs.push_back(unavailable(e, ex, sink, campaign_id, i));
+      result.runs.push_back(unavailable(e, campaign, ex, sink, campaign_id, i));
       log(fmt::format("{}: failed: {}", e.name, result.runs.back().result.reason));
       return false;
     }
-    pr->run.run_id = writer.begin_run(run_header(e, pr->stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
+    pr->run.run_id = writer.begin_run(run_header(e, campaign, pr->stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
     log(run_intro(pr->run, e, *pr->stand));
     pr->started = std::chrono::steady_clock::now();
     pr->recorder = std::make_unique<SharedStoreRecorder>(writer, pr->run.run_id, SharedStoreRecorder::Events::kPosted);

@@ -14,7 +14,7 @@
 namespace hilstand {
 namespace {
 
-constexpr std::array<std::pair<InputRole, std::string_view>, 8> kRoles{{
+constexpr std::array<std::pair<InputRole, std::string_view>, 9> kRoles{{
     {InputRole::kExperiment, "experiment"},
     {InputRole::kProfile, "profile"},
     {InputRole::kFlightPlan, "flight_plan"},
@@ -23,6 +23,7 @@ constexpr std::array<std::pair<InputRole, std::string_view>, 8> kRoles{{
     {InputRole::kBattery, "battery"},
     {InputRole::kRig, "rig"},
     {InputRole::kCampaign, "campaign"},
+    {InputRole::kResistanceProfile, "resistance_profile"},
 }};
 
 }  // namespace

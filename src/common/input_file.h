@@ -21,6 +21,7 @@ enum class InputRole {
   kBattery,         // a pack's parameter file
   kRig,             // the simulated rig file
   kCampaign,
+  kResistanceProfile,  // a [[parasitic]] resistance profile
 };
 std::string_view to_string(InputRole r);  // "experiment", "profile", "flight_plan", ...
 std::optional<InputRole> parse_input_role(std::string_view s);  // nullopt for any other text

@@ -159,6 +159,11 @@ AircraftParams load_aircraft_file(const std::string& path) {
 }
 
 FlightPlan parse_flight_plan(const std::string& path, std::string_view text) {
+  return parse_flight_plan(path, text, [](const std::string& p) { return read_text(p, "aircraft file"); });
+}
+
+FlightPlan parse_flight_plan(const std::string& path, std::string_view text,
+                             const std::function<std::string(const std::string& aircraft_path)>& read_aircraft_file) {
   TomlReader r(path, text);
   r.throw_if_errors();
   FlightPlan plan;
@@ -177,7 +182,8 @@ FlightPlan parse_flight_plan(const std::string& path, std::string_view text) {
     } else if (aircraft_file) {
       plan.aircraft_path = (std::filesystem::path(path).parent_path() / *aircraft_file).string();
       try {
-        plan.aircraft = load_aircraft_file(plan.aircraft_path);
+        plan.aircraft_text = read_aircraft_file(plan.aircraft_path);
+        plan.aircraft = parse_aircraft_file(plan.aircraft_path, plan.aircraft_text);
       } catch (const InputError& e) {
         r.error(r.node(*meta, "aircraft"),
                 fmt::format("aircraft file '{}' could not be loaded:\n{}", plan.aircraft_path, e.what()));

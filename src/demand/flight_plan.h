@@ -4,6 +4,7 @@
 // Section 4, Eqs. 5-12. See src/demand/README.md for the file format.
 
 #include <optional>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -45,6 +46,7 @@ struct FlightPlan {
   std::string name;
   std::string source;
   std::string aircraft_path;  // the referenced aircraft file, empty when inline
+  std::string aircraft_text;  // that file's bytes as read (stored with a run)
   AircraftParams aircraft;
   std::vector<FlightSegment> segments;
   // Section 4.1: bounds at (1 - lower) and (1 + upper) times the median demand.
@@ -62,6 +64,11 @@ FlightPlan load_flight_plan(const std::string& path);
 // The same from text in memory; `path` names it in messages and anchors the
 // aircraft file's relative path.
 FlightPlan parse_flight_plan(const std::string& path, std::string_view text);
+// As above, the aircraft file's bytes given by `read_aircraft` (its path as
+// the plan resolves it), e.g. from a run's stored inputs. It throws InputError
+// for a file it does not have.
+FlightPlan parse_flight_plan(const std::string& path, std::string_view text,
+                             const std::function<std::string(const std::string& aircraft_path)>& read_aircraft);
 
 AircraftParams load_aircraft_file(const std::string& path);
 AircraftParams parse_aircraft_file(const std::string& path, std::string_view text);

@@ -32,6 +32,18 @@ std::optional<std::string> read_text(const std::string& path) {
   return buffer.str();
 }
 
+// The file's bytes, or InputError(path, `cannot_open`) as the loaders say it
+// (and `not_a_file` for a directory or a device, when given).
+std::string read_bytes(const std::string& path, std::string_view cannot_open, std::string_view not_a_file = {}) {
+  std::error_code ec;
+  if (!not_a_file.empty() && fs::exists(path, ec) && !fs::is_regular_file(path, ec)) {
+    throw InputError(path, 0, std::string(not_a_file));
+  }
+  auto text = read_text(path);
+  if (!text) throw InputError(path, 0, std::string(cannot_open));
+  return std::move(*text);
+}
+
 std::string indent(const std::string& text) {
   std::string out = "  ";
   for (char c : text) {
@@ -239,6 +251,9 @@ void read_battery(Reader& rd, const toml::table& root, Experiment& e) {
       spec.battery_path = *file;
       try {
         const BatteryFile battery = load_battery_file(*file);
+        for (const auto& [read_path, bytes] : battery.files_read) {
+          add_input(e.inputs, {InputRole::kBattery, read_path, bytes});
+        }
         spec.params = apply_overrides(battery.params, spec.overrides);
         for (const std::string& problem : check_params(spec.params)) {
           r.error(p.source(), fmt::format("with this pack's overrides: {}", problem));
@@ -342,8 +357,10 @@ void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& prof
   e.profile_path = *path;
   NumericTable table;
   try {
-    table = read_numeric_table(*path);
+    const std::string bytes = read_bytes(*path, "cannot open file for reading");
+    table = parse_numeric_table(bytes, *path);
     e.profile = profile_from_table(table);
+    add_input(e.inputs, {InputRole::kProfile, *path, bytes});
   } catch (const InputError& err) {
     r.error(r.node(*t, "current"), fmt::format("current profile '{}' could not be loaded:\n{}", *path, indent(err.what())));
     return;
@@ -360,7 +377,9 @@ void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& prof
 void check_profile_limits(Reader& rd, const toml::table& root, const Experiment& e) {
   const SafetyLimits& s = e.safety;
   if (s.max_discharge_current_a <= 0) return;  // limits not read; already reported
-  const NumericTable table = read_numeric_table(e.profile_path);
+  const InputFile* stored = find_input(e.inputs, InputRole::kProfile, e.profile_path);
+  const NumericTable table =
+      stored ? parse_numeric_table(stored->content, e.profile_path) : read_numeric_table(e.profile_path);
   const std::size_t col = table.require_column("current_a");
   int over = 0, under = 0;
   for (std::size_t i = 0; i < table.rows.size(); ++i) {
@@ -396,7 +415,8 @@ void check_profile_limits(Reader& rd, const toml::table& root, const Experiment&
 // resistance held until the next row (the last until `until`, or the end of
 // the run); `open` disconnects. Problems are reported at file:line.
 std::vector<ParasiticEvent> read_resistance_profile(Reader& rd, const std::string& path, double at_s,
-                                                    std::optional<double> until_s, double end_s) {
+                                                    std::optional<double> until_s, double end_s,
+                                                    std::vector<InputFile>& inputs) {
   std::vector<ParasiticEvent> out;
   auto problem = [&](std::int64_t line, std::string message) { rd.extra().push_back({path, line, 0, std::move(message)}); };
   const auto text = read_text(path);
@@ -404,6 +424,7 @@ std::vector<ParasiticEvent> read_resistance_profile(Reader& rd, const std::strin
     problem(0, "cannot open the resistance profile for reading");
     return out;
   }
+  add_input(inputs, {InputRole::kResistanceProfile, path, *text});
   struct Row {
     double t_s;
     double r_ohm;  // kOpen: nothing connected
@@ -517,7 +538,7 @@ void read_parasitic(Reader& rd, const toml::table& root, Experiment& e, bool pro
       const auto file = rd.file(p, "profile", "resistance profile");
       if (!file) continue;
       const double end_s = profile_ok ? planned_duration_s(e) : std::numeric_limits<double>::infinity();
-      for (const ParasiticEvent& ev : read_resistance_profile(rd, *file, *at, until, end_s)) events.push_back({ev, &p});
+      for (const ParasiticEvent& ev : read_resistance_profile(rd, *file, *at, until, end_s, e.inputs)) events.push_back({ev, &p});
       continue;
     }
     if (profile_ok && *at >= planned_duration_s(e)) {
@@ -560,8 +581,10 @@ void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
     const auto recorded = rd.file(*t, "recorded", "recorded demand profile");
     if (!recorded) return;
     try {
-      e.recorded_demand = load_profile(*recorded);
+      const std::string bytes = read_bytes(*recorded, "cannot open file for reading");
+      e.recorded_demand = profile_from_table(parse_numeric_table(bytes, *recorded));
       e.recorded_demand_path = *recorded;
+      add_input(e.inputs, {InputRole::kRecordedDemand, *recorded, bytes});
     } catch (const InputError& err) {
       r.error(r.node(*t, "recorded"),
               fmt::format("recorded demand '{}' could not be loaded:\n{}", *recorded, indent(err.what())));
@@ -573,18 +596,24 @@ void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
   e.flight_plan_path = *path;
   // Read as the run's prognoser reads it, so a plan that validates is one the run can use.
   try {
-    (void)load_flight_plan(*path);
+    const std::string bytes = read_bytes(*path, "cannot open flight-plan file for reading",
+                                         "the flight-plan file path names a directory or a device, not a file");
+    const FlightPlan plan = parse_flight_plan(*path, bytes);
+    add_input(e.inputs, {InputRole::kFlightPlan, *path, bytes});
+    if (!plan.aircraft_path.empty()) add_input(e.inputs, {InputRole::kAircraft, plan.aircraft_path, plan.aircraft_text});
   } catch (const InputError& err) {
     r.error(r.node(*t, "file"), fmt::format("flight plan '{}' could not be loaded:\n{}", *path, indent(err.what())));
   }
 }
 
 // The rig must have the channel named and as many packs on it as the battery models.
-void check_rig(Reader& rd, const toml::table& root, const Experiment& e) {
+void check_rig(Reader& rd, const toml::table& root, Experiment& e) {
   if (e.stand.kind != StandSpec::Kind::kSimulatedRig || e.stand.rig_path.empty()) return;
   TomlReader& r = rd.toml();
   const toml::table& stand = *root.get_as<toml::table>("stand");
-  TomlReader rig(e.stand.rig_path);
+  const std::optional<std::string> rig_text = read_text(e.stand.rig_path);
+  TomlReader rig = rig_text ? TomlReader(e.stand.rig_path, *rig_text) : TomlReader(e.stand.rig_path);
+  if (rig_text) add_input(e.inputs, {InputRole::kRig, e.stand.rig_path, *rig_text});
   if (!rig.ok()) {
     r.error(r.node(stand, "rig"), fmt::format("rig file '{}' is not valid TOML:\n{}", e.stand.rig_path,
                                               indent(join_diagnostics(rig.diagnostics()))));

@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "common/input_file.h"
 #include "common/procedure.h"
 #include "common/safety_limits.h"
 #include "common/toml_reader.h"
@@ -117,6 +118,10 @@ struct Experiment {
   PrognoserSpec prognoser;
   Metadata metadata;
   std::string variation;  // set for a run a campaign derived from its base, e.g. "parasitic_resistance = 10 ohm"
+  // Every file read to validate it besides its own text (the profile, flight
+  // plan, aircraft, recorded demand, battery and cell files, resistance
+  // profiles, the rig), as read: what the run stores (store::RunHeader::inputs).
+  std::vector<InputFile> inputs;
 };
 
 // How long the run lasts at most: the profile's length, or the procedure's bound.

@@ -239,6 +239,7 @@ void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>&
     LoadProfile profile;
     try {
       profile = load_profile(*path);
+      add_input(c.e.inputs, {InputRole::kProfile, *path, read_file_bytes(*path)});
     } catch (const InputError& err) {
       fail(c, r.node(t, "file"), fmt::format("{} current profile '{}' could not be loaded:\n{}", what, *path, err.what()));
       return;

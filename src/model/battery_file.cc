@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <iterator>
 
@@ -330,8 +331,11 @@ namespace {
 // The canonical paths of the files being loaded, outermost first: a topology
 // cell that names a file already on it would recurse until the stack overflows.
 using IncludeChain = std::vector<std::string>;
+// Where an included cell file's bytes come from: the disk when null.
+using ReadCell = std::function<std::string(const std::string&)>;
 
-BatteryFile parse_battery_file_in(const std::string& path, std::string_view text, IncludeChain& chain);
+BatteryFile parse_battery_file_in(const std::string& path, std::string_view text, IncludeChain& chain,
+                                  const ReadCell* read);
 
 std::string canonical_text(const std::string& path) {
   std::error_code ec;
@@ -339,7 +343,7 @@ std::string canonical_text(const std::string& path) {
   return ec ? std::filesystem::path(path).lexically_normal().string() : c.string();
 }
 
-BatteryFile load_battery_file_in(const std::string& path, IncludeChain& chain) {
+BatteryFile load_battery_file_in(const std::string& path, IncludeChain& chain, const ReadCell* read) {
   const std::string canonical = canonical_text(path);
   if (std::find(chain.begin(), chain.end(), canonical) != chain.end()) {
     std::string cycle;
@@ -348,26 +352,33 @@ BatteryFile load_battery_file_in(const std::string& path, IncludeChain& chain) {
                                           "file with [parameters] or one further down the chain",
                                           cycle, canonical));
   }
-  // A directory opens, then throws std::ios_base::failure on the first read
-  // (cell = "" names the file's own directory); a FIFO would block.
-  std::error_code ec;
-  if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
-    throw InputError(path, 0, "is a directory or a device, not a battery file");
+  std::string text;
+  if (read != nullptr) {
+    text = (*read)(path);
+  } else {
+    // A directory opens, then throws std::ios_base::failure on the first read
+    // (cell = "" names the file's own directory); a FIFO would block.
+    std::error_code ec;
+    if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
+      throw InputError(path, 0, "is a directory or a device, not a battery file");
+    }
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw InputError(path, 0, "cannot open battery file for reading");
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, "cannot open battery file for reading");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   chain.push_back(canonical);
-  BatteryFile file = parse_battery_file_in(path, text, chain);
+  BatteryFile file = parse_battery_file_in(path, text, chain, read);
   chain.pop_back();
   return file;
 }
 
-BatteryFile parse_battery_file_in(const std::string& path, std::string_view text, IncludeChain& chain) {
+BatteryFile parse_battery_file_in(const std::string& path, std::string_view text, IncludeChain& chain,
+                                  const ReadCell* read) {
   TomlReader r(path, text);
   r.throw_if_errors();
   BatteryFile file;
   file.path = path;
+  file.files_read.emplace_back(path, std::string(text));
   const toml::table& root = r.root();
   r.check_keys(root, {"battery", "parameters", "topology", "overrides", "provenance"}, "the battery file");
   if (const auto* meta = r.table(root, "battery")) {
@@ -396,7 +407,8 @@ BatteryFile parse_battery_file_in(const std::string& path, std::string_view text
     if (cell && series && parallel && *series >= 1 && *parallel >= 1) {
       const auto cell_path = (std::filesystem::path(path).parent_path() / *cell).string();
       try {
-        const BatteryFile cell_file = load_battery_file_in(cell_path, chain);
+        const BatteryFile cell_file = load_battery_file_in(cell_path, chain, read);
+        file.files_read.insert(file.files_read.end(), cell_file.files_read.begin(), cell_file.files_read.end());
         file.params = scale_cell_to_pack(cell_file.params, static_cast<double>(*series),
                                          static_cast<double>(*parallel));
       } catch (const InputError& e) {
@@ -425,12 +437,18 @@ BatteryFile parse_battery_file_in(const std::string& path, std::string_view text
 
 BatteryFile parse_battery_file(const std::string& path, std::string_view text) {
   IncludeChain chain{canonical_text(path)};
-  return parse_battery_file_in(path, text, chain);
+  return parse_battery_file_in(path, text, chain, nullptr);
+}
+
+BatteryFile parse_battery_file(const std::string& path, std::string_view text,
+                               const std::function<std::string(const std::string& cell_path)>& read_cell) {
+  IncludeChain chain{canonical_text(path)};
+  return parse_battery_file_in(path, text, chain, &read_cell);
 }
 
 BatteryFile load_battery_file(const std::string& path) {
   IncludeChain chain;
-  return load_battery_file_in(path, chain);
+  return load_battery_file_in(path, chain, nullptr);
 }
 
 }  // namespace hilstand

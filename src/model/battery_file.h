@@ -3,9 +3,11 @@
 // a cell file times a series/parallel topology, with optional overrides.
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "model/battery_model.h"
@@ -44,6 +46,9 @@ struct BatteryFile {
   std::string kind;    // "cell", "pack" or empty
   BatteryParams params;
   std::optional<Provenance> provenance;
+  // The bytes of every file read for it, (path, bytes): this file first, then
+  // each [topology] cell file it includes, as the include resolved the path.
+  std::vector<std::pair<std::string, std::string>> files_read;
 };
 
 // Loads and checks a battery file. Every problem (syntax, missing or unknown key,
@@ -53,6 +58,10 @@ BatteryFile load_battery_file(const std::string& path);
 // The same from text in memory; `path` names it in messages and anchors a
 // topology's relative cell path.
 BatteryFile parse_battery_file(const std::string& path, std::string_view text);
+// As above, an included cell file's bytes given by `read_cell` (e.g. from a
+// run's stored inputs), which throws InputError for a file it does not have.
+BatteryFile parse_battery_file(const std::string& path, std::string_view text,
+                               const std::function<std::string(const std::string& cell_path)>& read_cell);
 
 // The text of a battery file with the full parameter set (no topology), the
 // [battery] table and the provenance when there is one: what

@@ -11,6 +11,8 @@
 
 #include "analysis/make_analysis.h"
 #include "analysis/run_settings.h"
+#include "common/error.h"
+#include "common/input_file.h"
 #include "demand/flight_plan.h"
 #include "report/run_power.h"
 
@@ -44,6 +46,40 @@ std::optional<std::string> find_flight_plan(const nlohmann::json& j) {
 }
 
 }  // namespace
+
+const PowerDemand* PlanCache::get(const RunInfo& info, const std::string& path, std::string& why_not) {
+  const InputFile* stored = find_input(info.inputs, InputRole::kFlightPlan, path);
+  if (stored == nullptr) {
+    const PowerDemand* demand = get(path, why_not);
+    if (demand == nullptr && info.inputs.empty()) {
+      why_not += "; the run was recorded before schema version 7, so the database holds no copy of its flight plan: "
+                 "run the report from the directory the run was made in, or give the plan with --flight-plan";
+    }
+    return demand;
+  }
+  // Keyed by the content too: two runs may have used different plans under one path.
+  const std::string key = fmt::format("stored {}\n{}", path, stored->content);
+  if (auto it = cache_.find(key); it != cache_.end()) {
+    why_not = it->second.second;
+    return it->second.first.get();
+  }
+  std::unique_ptr<PowerDemand> demand;
+  std::string error;
+  try {
+    const FlightPlan plan = parse_flight_plan(path, stored->content, [&](const std::string& aircraft) {
+      const InputFile* f = find_input(info.inputs, InputRole::kAircraft, aircraft);
+      if (f == nullptr) throw InputError(aircraft, 0, "the aircraft file is not among the files stored with the run");
+      return f->content;
+    });
+    demand = std::make_unique<PowerDemand>(sample_power_demand(plan, BatteryStringId::kB12));
+  } catch (const std::exception& e) {
+    error = e.what();
+  }
+  auto& slot = cache_[key];
+  slot = {std::move(demand), error};
+  why_not = error;
+  return slot.first.get();
+}
 
 const PowerDemand* PlanCache::get(const std::string& path, std::string& why_not) {
   if (auto it = cache_.find(path); it != cache_.end()) {
@@ -79,7 +115,7 @@ const PowerDemand* PlanCache::get_recorded(const RunInfo& info, std::string& why
     const std::string where = fmt::format("run {}", info.id);
     const analysis::RunSettings s = analysis::settings_from_run(info.settings_json, where);
     const std::string dir = std::filesystem::path(info.experiment_path).parent_path().string();
-    analysis::AnalysisInputs inputs = analysis::inputs_from_files(s, dir);
+    analysis::AnalysisInputs inputs = analysis::inputs_from_files(s, analysis::RunFiles(info.inputs, dir));
     auto& slot = recorded_[info.id];
     slot = std::make_unique<PowerDemand>(std::move(inputs.demand));
     return slot.get();
@@ -94,6 +130,7 @@ std::optional<std::string> run_flight_plan(const RunInfo& info) {
   if (settings.is_discarded()) return std::nullopt;
   auto plan = find_flight_plan(settings);
   if (!plan) return std::nullopt;
+  if (find_input(info.inputs, InputRole::kFlightPlan, *plan) != nullptr) return plan;  // as the run used it
   namespace fs = std::filesystem;
   fs::path p(*plan);
   if (p.is_relative() && !info.experiment_path.empty()) {
@@ -118,7 +155,9 @@ const PowerDemand* add_predicted_power(PowerSeries& p, const RunInfo& info, cons
     return nullptr;
   }
   std::string why_not;
-  const PowerDemand* demand = recorded ? plans.get_recorded(info, why_not) : plans.get(*plan_path, why_not);
+  const PowerDemand* demand = recorded                            ? plans.get_recorded(info, why_not)
+                              : options.flight_plan_path.empty() ? plans.get(info, *plan_path, why_not)
+                                                                 : plans.get(*plan_path, why_not);
   const std::string name = recorded ? fmt::format("recorded demand {}", *recorded) : *plan_path;
   if (demand == nullptr) {
     p.flight_plan = fmt::format("{} could not be read: {}", name, why_not);

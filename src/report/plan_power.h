@@ -20,8 +20,10 @@ namespace hilstand::report {
 // Each flight plan read once per report, or why it could not be.
 class PlanCache {
  public:
-  // The plan's demand, or nullptr with `why_not` set.
+  // The plan's demand, or nullptr with `why_not` set: the copy stored with the
+  // run when it has one (schema version 7), else the file at `path`.
   const PowerDemand* get(const std::string& path, std::string& why_not);
+  const PowerDemand* get(const RunInfo& info, const std::string& path, std::string& why_not);
   // A run that predicted against a recorded profile ([flight_plan] recorded):
   // the same demand, rebuilt from the run's settings (its packs and initial
   // SOC turn a current profile into power); nullptr with `why_not` set.
@@ -37,8 +39,9 @@ std::optional<std::string> run_recorded_demand(const RunInfo& info);
 
 // The run's flight plan: a "flight_plan" entry anywhere in its settings (a
 // path, or an object with "path" or "file"), or the runner's
-// "flight_plan_path"; a relative path is taken beside the experiment file
-// when it is there. nullopt when the settings name none.
+// "flight_plan_path". A run with the plan stored (schema version 7) gets the
+// path as it used it; an older run's relative path is taken beside the
+// experiment file when it is there. nullopt when the settings name none.
 std::optional<std::string> run_flight_plan(const RunInfo& info);
 
 // Fills p.predicted_w / predicted_wh and p.flight_plan (the plan used, or why

@@ -12,6 +12,7 @@
 
 #include "common/verdict.h"
 #include "report/metrics.h"
+#include "common/input_file.h"
 #include "store/records.h"
 
 namespace hilstand::report {
@@ -52,6 +53,10 @@ struct RunInfo {
   std::int64_t analysis_id = 0;
   std::string analysis_name, analysis_kind, analysis_created_at_utc, analysis_settings_json;
   std::size_t analysis_count = 1;  // how many analyses the run has
+  // Schema version 7: the run's identity and every file it read, as stored (none before version 7).
+  std::string uuid, stand_host, cycler_serial;
+  std::optional<std::int64_t> channel;
+  std::vector<InputFile> inputs;
 };
 
 // How the mission ended, for the metrics: completed (profile done, no cut-off),

@@ -26,6 +26,11 @@ RunInfo read_run_info(store::ResultsReader& reader, std::int64_t run_id) {
   r.reason = s.reason;
   r.settings_json = s.settings_json;
   r.seed = s.seed;
+  r.uuid = s.uuid;
+  r.stand_host = s.stand_host;
+  r.cycler_serial = s.cycler_serial;
+  r.channel = s.channel;
+  for (store::StoredInput& in : reader.run_inputs(run_id)) r.inputs.push_back(std::move(in.file));
   return r;
 }
 

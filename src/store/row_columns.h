@@ -43,6 +43,6 @@ constexpr std::string_view kEventKinds =
     "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info, step";
 constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
 constexpr std::string_view kInputRoles =
-    "experiment, profile, flight_plan, aircraft, recorded_demand, battery, rig, campaign";
+    "experiment, profile, flight_plan, aircraft, recorded_demand, battery, rig, campaign, resistance_profile";
 
 }  // namespace hilstand::store::row_columns

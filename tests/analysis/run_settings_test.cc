@@ -65,7 +65,15 @@ TEST(MakeAnalysis, TheExperimentsPacksAndTheFilesItNamesGiveTheSameInputs) {
   const experiments::Experiment e = paper_experiment("paper-nominal.toml");
   const RunSettings s = run_settings(e);
   const AnalysisInputs live = inputs_from_experiment(e, s);
-  const AnalysisInputs offline = inputs_from_files(s, "");
+  const AnalysisInputs offline = inputs_from_files(s, RunFiles({}, ""));
+  // From the files as read when the experiment was validated (what a run stores), none read again.
+  const AnalysisInputs stored = inputs_from_files(s, RunFiles(e.inputs, "/nonexistent"));
+  ASSERT_EQ(stored.packs.size(), live.packs.size());
+  ASSERT_EQ(stored.demand.size(), live.demand.size());
+  for (std::size_t k = 0; k < live.packs.size(); ++k) EXPECT_DOUBLE_EQ(stored.packs[k].C_b1_f, live.packs[k].C_b1_f);
+  for (std::size_t i = 0; i < live.demand.size(); i += 97) {
+    EXPECT_DOUBLE_EQ(live.demand.power_w(i), stored.demand.power_w(i));
+  }
   ASSERT_EQ(live.packs.size(), offline.packs.size());
   for (std::size_t k = 0; k < live.packs.size(); ++k) {
     EXPECT_DOUBLE_EQ(live.packs[k].q_max_c, offline.packs[k].q_max_c);

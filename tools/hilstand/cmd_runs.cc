@@ -155,6 +155,11 @@ void add_show(CLI::App& app, int& exit_code) {
       fmt::print("  started / ended   {} / {}\n", s.started_at_utc, s.ended_at_utc.empty() ? "-" : s.ended_at_utc);
       fmt::print("  experiment        {} (sha256 {})\n", d->experiment_path, d->experiment_sha256);
       fmt::print("  hilstand          {}\n  stand             {}\n", d->hilstand_version, d->stand_identity);
+      const store::RunRecord record = reader.run(a->run);
+      fmt::print("  uuid              {}\n", record.uuid.empty() ? "-" : record.uuid);
+      fmt::print("  host              {}\n", record.stand_host.empty() ? "-" : record.stand_host);
+      fmt::print("  cycler serial     {}\n", record.cycler_serial.empty() ? "-" : record.cycler_serial);
+      fmt::print("  channel           {}\n", record.channel ? fmt::format("{}", *record.channel) : "-");
       if (s.seed) fmt::print("  seed              {}\n", *s.seed);
       fmt::print("  duration          {}\n", or_dash(s.duration_s, " s"));
       fmt::print("  final SOC         {}\n", or_dash(s.final_soc));
@@ -168,6 +173,16 @@ void add_show(CLI::App& app, int& exit_code) {
       }
       fmt::print("  rows              {} samples, {} estimates, {} predictions, {} parasitic, {} events\n",
                  s.sample_count, d->estimate_count, d->prediction_count, d->parasitic_count, d->event_count);
+      const std::vector<store::StoredInput> inputs = reader.run_inputs(a->run);
+      if (inputs.empty()) {
+        fmt::print("inputs: none stored (the run was recorded before schema version 7)\n");
+      } else {
+        fmt::print("inputs (every file the run read, stored with it: role, sha256, bytes, path as the run used it):\n");
+        for (const auto& in : inputs) {
+          fmt::print("  {:<18} {}  {:>9}  {}\n", to_string(in.file.role), in.sha256, in.file.content.size(),
+                     in.file.path);
+        }
+      }
       if (!d->steps.rows.empty()) {
         fmt::print("procedure steps (when each began and ended, and why):\n");
         store::write_table(d->steps, std::cout);
