@@ -384,3 +384,33 @@ TEST_F(Cli, CommandLineErrorsExitTwoAndHelpExitsZero) {
 }
 
 }  // namespace
+
+namespace {
+
+class MergeCli : public Cli {};
+
+TEST_F(MergeCli, AMissingInputIsRefusedBeforeAnythingIsWritten) {
+  const auto r = run("merge '" + (dir_ / "nowhere.db").string() + "' -o '" + (dir_ / "lab.db").string() + "'");
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, ::testing::HasSubstr("nowhere.db"));
+  EXPECT_THAT(r.output, ::testing::HasSubstr("no such results database"));
+  EXPECT_FALSE(fs::exists(dir_ / "lab.db"));
+}
+
+TEST_F(MergeCli, TheOutputNamedAsAnInputIsRefusedEvenThroughAnotherName) {
+  const std::string db = write("lab.db", "");
+  fs::create_symlink(db, dir_ / "alias.db");
+  for (const std::string& out : {db, (dir_ / "alias.db").string()}) {
+    const auto r = run("merge '" + db + "' -o '" + out + "'");
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_THAT(r.output, ::testing::HasSubstr("is the output too"));
+  }
+  EXPECT_EQ(fs::file_size(db), 0u);
+}
+
+TEST_F(MergeCli, NoInputOrNoOutputIsAUsageError) {
+  EXPECT_EQ(run("merge -o '" + (dir_ / "lab.db").string() + "'").status, 2);
+  EXPECT_EQ(run("merge '" + write("a.db", "") + "'").status, 2);
+}
+
+}  // namespace

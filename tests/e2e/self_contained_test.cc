@@ -152,7 +152,7 @@ TEST(SelfContained, TheDatabaseMovedAloneIntoAnEmptyDirectoryGivesTheSameReportM
   fs::rename(stash, elsewhere / "results.db");
   const Outputs there = outputs_in(elsewhere);
   EXPECT_EQ(there.reprocess_rc, 0) << there.reprocess;
-  EXPECT_EQ(there.report_html, here.report_html);
+  EXPECT_TRUE(there.report_html == here.report_html);  // (not printed: megabytes)
   EXPECT_EQ(there.metrics, here.metrics);
   EXPECT_EQ(there.reprocess, here.reprocess);
   EXPECT_EQ(there.analysis, here.analysis);
@@ -164,6 +164,28 @@ TEST(SelfContained, TheDatabaseMovedAloneIntoAnEmptyDirectoryGivesTheSameReportM
   EXPECT_THAT(there.show, ::testing::ContainsRegex("uuid +[0-9a-f]{8}-[0-9a-f]{4}-4[0-9a-f]{3}-[89ab][0-9a-f]{3}-"
                                                    "[0-9a-f]{12}"));
   EXPECT_THAT(there.show, ::testing::ContainsRegex("channel +1"));
+
+  // Merged into a lab's database (twice: the second adds nothing), the run reports the same there too.
+  const fs::path lab = fs::path(tmp.file("lab"));
+  fs::create_directories(lab);
+  std::string log;
+  for (const char* added : {"1 run(s) added, 0 already", "0 run(s) added, 1 already"}) {
+    ASSERT_EQ(run_command(fmt::format("cd '{}' && '{}' merge '{}' -o results.db", lab.string(), binary("hilstand"),
+                                      (elsewhere / "results.db").string()),
+                          &log),
+              0)
+        << log;
+    EXPECT_THAT(log, HasSubstr(added));
+  }
+  // (Both now have the re-analysis: the report says how many analyses a run has.)
+  for (const fs::path& d : {elsewhere, lab}) {
+    ASSERT_EQ(run_command(fmt::format("cd '{}' && '{}' report 1 --db results.db -o after.html", d.string(),
+                                      binary("hilstand")),
+                          &log),
+              0)
+        << log;
+  }
+  EXPECT_TRUE(read_all(lab / "after.html") == read_all(elsewhere / "after.html"));
   for (const char* line : {"experiment +[0-9a-f]{64} +[0-9]+ +short.toml", "profile +[0-9a-f]{64} +14090 +profile.csv",
                            "flight_plan +[0-9a-f]{64} +[0-9]+ +plans/edge540-sample.toml",
                            "aircraft +[0-9a-f]{64} +[0-9]+ +plans/../aircraft/edge540t.toml",

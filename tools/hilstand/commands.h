@@ -42,6 +42,7 @@ void add_run(CLI::App& app, int& exit_code);
 void add_reprocess(CLI::App& app, int& exit_code);
 void add_fit(CLI::App& app, int& exit_code);  // parameter identification (src/fit)
 void add_stop(CLI::App& app, int& exit_code);  // one run of a hilstand run in progress
+void add_merge(CLI::App& app, int& exit_code);  // databases into one, keyed on run UUIDs (cmd_merge.cc)
 
 // The signal `hilstand stop` sends a `hilstand run` to stop one run: a
 // real-time signal whose value is the run id (sigqueue).

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   hilstand::cli::add_reprocess(app, exit_code);
   hilstand::cli::add_fit(app, exit_code);
   hilstand::cli::add_stop(app, exit_code);
+  hilstand::cli::add_merge(app, exit_code);
   hilstand::cli::add_serve(app, exit_code);
   try {
     app.parse(argc, argv);
