@@ -167,3 +167,31 @@ TEST(BatteryFile, OverridesReplaceOnlyQmaxAndRs) {
 
 }  // namespace
 }  // namespace hilstand
+
+namespace hilstand {
+namespace {
+
+// What a run stores of a pack file that includes a cell file: both files' bytes,
+// and from those alone (the disk not read) the same parameters.
+TEST(BatteryFileInputs, APackAndTheCellItIncludesAreReadBackFromTheirBytesAlone) {
+  const std::string path = profile_path("nasa-18650-5s2p.toml");
+  const BatteryFile from_disk = load_battery_file(path);
+  ASSERT_EQ(from_disk.files_read.size(), 2u);
+  EXPECT_EQ(from_disk.files_read[0].first, path);
+  std::vector<std::string> asked;
+  const BatteryFile from_bytes =
+      parse_battery_file(path, from_disk.files_read[0].second, [&](const std::string& cell) {
+        asked.push_back(cell);
+        for (const auto& [p, bytes] : from_disk.files_read) {
+          if (p == cell) return bytes;
+        }
+        throw InputError(cell, 0, "not stored");
+      });
+  EXPECT_EQ(asked, std::vector<std::string>{from_disk.files_read[1].first});
+  EXPECT_DOUBLE_EQ(from_bytes.params.q_max_c, from_disk.params.q_max_c);
+  EXPECT_DOUBLE_EQ(from_bytes.params.R_s_ohm, from_disk.params.R_s_ohm);
+  EXPECT_DOUBLE_EQ(from_bytes.params.C_b1_f, from_disk.params.C_b1_f);
+}
+
+}  // namespace
+}  // namespace hilstand
