@@ -11,6 +11,7 @@
 #include "store/merge.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
+#include "store/schema.h"
 #include "temp_dir.h"
 
 namespace hilstand::store {
@@ -225,6 +226,27 @@ TEST_F(MergeTest, ARunStillBeingWrittenIsRefusedAndOneWhoseWriterDiedArrivesInte
   ResultsStore lab(lab_);
   EXPECT_EQ(merge_into(lab, live).runs_added, 1);
   EXPECT_EQ(count(lab_, "SELECT COUNT(*) FROM runs WHERE outcome = 'interrupted' AND ended_at_utc IS NULL"), 1);
+}
+
+TEST_F(MergeTest, AnOlderSourceIsMigratedAsItIsReadAndItsRunsMerged) {
+  const std::string old = dir_.file("v6.db");
+  {
+    Database v6(old, OpenMode::kReadWriteCreate);
+    for (int v = 1; v <= 6; ++v) v6.exec(migration_sql(v), fmt::format("v{} schema", v));
+    v6.exec(fmt::format("PRAGMA application_id = {}; PRAGMA user_version = 6;", kApplicationId), "v6 identity");
+    v6.exec("INSERT INTO runs (id, experiment_name, experiment_path, experiment_text, experiment_sha256, "
+            "hilstand_version, stand_identity, started_at_utc, ended_at_utc, outcome) VALUES "
+            "(7, 'old', 'old.toml', 'x', 'abc', '0.6.0', 'sim', '2026-01-01T00:00:00.000Z', "
+            "'2026-01-01T00:10:00.000Z', 'completed');"
+            "INSERT INTO samples (run_id, time_s, string_voltage_v) VALUES (7, 0.0, 40.0), (7, 0.1, 39.9);",
+            "v6 data");
+  }
+  ResultsStore lab(lab_);
+  EXPECT_EQ(merge_into(lab, old).runs_added, 1);
+  EXPECT_EQ(count(old, "PRAGMA user_version"), kSchemaVersion);
+  EXPECT_EQ(count(lab_, "SELECT COUNT(*) FROM samples"), 2);
+  EXPECT_EQ(uuids(lab_), uuids(old));
+  EXPECT_EQ(merge_into(lab, old).runs_added, 0);
 }
 
 }  // namespace
