@@ -195,11 +195,56 @@ TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   EXPECT_GE(scalar_double(db_, "SELECT count(*) FROM predictions"), 1.0);
 }
 
-// A failure after the run row exists: the second experiment's flight plan is
-// gone when its analysis is built (it validated when the campaign started).
-// That run ends `failed` with the reason, and the exit is 4, not 2 (2 means
-// nothing was written).
+// A failure after the run row exists: the second experiment models three
+// packs, which the stand (three auxiliary inputs: two pack voltages and the
+// current) cannot measure; that is found when the runner prepares the stand,
+// after the run row was written. (Until schema version 7 this test removed the
+// flight plan mid-campaign; a run now predicts with the plan as validated and
+// stored, so that is no longer a failure: see the test below.) That run ends
+// `failed` with the reason, and the exit is 4, not 2 (2 means nothing was written).
 TEST_F(Recovery, AFailureAfterTheRunRowExistsMarksTheRunFailedAndExits4) {
+  ExperimentSpec one;
+  one.name = "one";
+  one.profile_path = constant_profile(dir_, 4, 10.0);
+  experiment(one, "one.toml");
+  ExperimentSpec two = one;
+  two.name = "two";
+  std::string text = experiment_toml([&] {
+    two.stand = hardware_stand(stand_.process());
+    two.watchdog_s = watchdog_s_;
+    return two;
+  }());
+  text += "\n[[battery.pack]]\nfile = \"";
+  text += source("profiles/batteries/edge540-pack.toml");
+  text += "\"\n";
+  dir_.write("two.toml", text);
+  const std::string campaign =
+      dir_.write("campaign.toml", "[campaign]\nname = \"gone\"\nexperiments = [\"one.toml\", \"two.toml\"]\n");
+
+  auto run = start_hilstand_run(dir_, campaign, db_, {"--quiet"});
+  ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat == 2 && c.test_time_s >= 1.0; }, 15s))
+      << run->output();
+  EXPECT_EQ(run->wait(40s), kExitFailed) << run->output();
+  const auto all = runs(db_);
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[1].name, "two");
+  EXPECT_EQ(all[1].outcome, "failed");
+  EXPECT_THAT(all[1].reason, HasSubstr("auxiliary inputs"));
+  EXPECT_THAT(run->output(), ::testing::Not(HasSubstr("marked interrupted")));
+  {
+    store::ResultsStore reopened(db_);
+    EXPECT_TRUE(reopened.open_report().interrupted_runs.empty());  // no run was left open
+  }
+  const auto ch = stand_.channel();
+  EXPECT_NE(ch.stat, 2);
+  EXPECT_THAT(stand_.relays_not_open(), ::testing::IsEmpty());
+}
+
+// A file the campaign validated is not read again: the second experiment's
+// flight plan removed while the first runs, the second predicts with the plan
+// as it was validated, which is what its run stores (schema version 7).
+TEST_F(Recovery, AFlightPlanRemovedAfterValidationIsNotReadAgainTheRunUsesTheCopyItStored) {
   const std::string plan_copy = dir_.file("flight-plan.toml");
   std::string plan_text = read_text(source("profiles/flightplans/edge540-sample.toml"));
   plan_text = std::regex_replace(plan_text, std::regex("\"\\.\\./aircraft/"), "\"" + source("profiles/aircraft/"));
@@ -226,21 +271,21 @@ TEST_F(Recovery, AFailureAfterTheRunRowExistsMarksTheRunFailedAndExits4) {
   ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat == 2 && c.test_time_s >= 1.0; }, 15s))
       << run->output();
   fs::remove(plan_copy);  // run one is under way: the campaign validated long ago
-  EXPECT_EQ(run->wait(40s), kExitFailed) << run->output();
+  EXPECT_EQ(run->wait(40s), kExitOk) << run->output();
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 2u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
   EXPECT_EQ(all[1].name, "two");
-  EXPECT_EQ(all[1].outcome, "failed");
-  EXPECT_THAT(all[1].reason, HasSubstr("flight-plan.toml"));
-  EXPECT_THAT(run->output(), ::testing::Not(HasSubstr("marked interrupted")));
-  {
-    store::ResultsStore reopened(db_);
-    EXPECT_TRUE(reopened.open_report().interrupted_runs.empty());  // no run was left open
+  EXPECT_EQ(all[1].outcome, "completed") << all[1].reason;
+  store::ResultsReader reader(db_);
+  bool stored = false;
+  for (const auto& in : reader.run_inputs(2)) {
+    if (in.file.role == InputRole::kFlightPlan) {
+      EXPECT_EQ(in.file.path, plan_copy);
+      EXPECT_EQ(in.file.content, plan_text);
+      stored = true;
+    }
   }
-  const auto ch = stand_.channel();
-  EXPECT_NE(ch.stat, 2);
-  EXPECT_THAT(stand_.relays_not_open(), ::testing::IsEmpty());
+  EXPECT_TRUE(stored);
 }
 
 // The children of `parent` (by the ppid field of /proc/PID/stat).
