@@ -4,6 +4,7 @@
 
 #include <map>
 #include <optional>
+#include <type_traits>
 #include <variant>
 
 #include "store/results_reader.h"
