@@ -127,7 +127,8 @@ struct RunSink {
   std::function<std::int64_t(const store::CampaignHeader&)> campaign;
   std::function<std::int64_t(const store::RunHeader&)> begin;
   std::function<void(std::int64_t, const EventRow&)> event;
-  std::function<void(std::int64_t, RunOutcome, const std::string&)> end;
+  // The run's end, with the cycler's serial when the stand was prepared (empty otherwise).
+  std::function<void(std::int64_t, RunOutcome, const std::string&, const std::string&)> end;
 };
 
 std::optional<std::int64_t> begin_campaign(const experiments::Campaign& campaign, RunSink& sink) {
@@ -150,7 +151,7 @@ CampaignRun unavailable(const experiments::Experiment& e, const experiments::Cam
   run.channel = e.stand.channel;
   run.run_id = sink.begin(run_header(e, campaign, named_stand(e), campaign_id, static_cast<std::int64_t>(position)));
   run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
-  sink.end(run.run_id, RunOutcome::kFailed, run.result.reason);
+  sink.end(run.run_id, RunOutcome::kFailed, run.result.reason, "");
   return run;
 }
 
@@ -181,7 +182,7 @@ void finish_run(CampaignRun& run, const experiments::Experiment& e, OpenStand& s
                     counters.foreign_id_replies_accepted));
   }
   try {
-    sink.end(run.run_id, run.result.outcome, run.result.reason);
+    sink.end(run.run_id, run.result.outcome, run.result.reason, run.result.cycler_serial);
   } catch (const std::exception& ex) {
     // The run stays open in the file (the next open marks it interrupted), or
     // it lost rows: either way its outcome is not reported as complete.
@@ -215,8 +216,8 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
   sink.campaign = [&](const store::CampaignHeader& h) { return store.create_campaign(h); };
   sink.begin = [&](const store::RunHeader& h) { return store.begin_run(h); };
   sink.event = [&](std::int64_t id, const EventRow& ev) { store.add_event(id, ev); };
-  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why) {
-    store.end_run(id, o, why, std::chrono::system_clock::now());
+  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why, const std::string& serial) {
+    store.end_run(id, o, why, std::chrono::system_clock::now(), serial);
   };
   CampaignResult result;
   const std::optional<std::int64_t> campaign_id = begin_campaign(campaign, sink);
@@ -310,8 +311,8 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
   sink.campaign = [&](const store::CampaignHeader& h) { return writer.create_campaign(h); };
   sink.begin = [&](const store::RunHeader& h) { return writer.begin_run(h); };
   sink.event = [&](std::int64_t id, const EventRow& ev) { writer.add_event(id, ev); };
-  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why) {
-    writer.end_run(id, o, why, std::chrono::system_clock::now());
+  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why, const std::string& serial) {
+    writer.end_run(id, o, why, std::chrono::system_clock::now(), serial);
   };
   CampaignResult result;
   const std::optional<std::int64_t> campaign_id = begin_campaign(campaign, sink);

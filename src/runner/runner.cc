@@ -197,7 +197,7 @@ double Runner::scheduled_resistance(const RunPlan& plan, double time_s) const {
   return r;
 }
 
-void Runner::prepare(const RunPlan& plan) {
+std::string Runner::prepare(const RunPlan& plan) {
   const StandInfo info = cycler_.identify();
   const int aux_needed = static_cast<int>(plan.packs) + 1;  // each pack's voltage and the battery current
   if (info.aux_channels < aux_needed) {
@@ -221,6 +221,7 @@ void Runner::prepare(const RunPlan& plan) {
                            "(VSafeMin {:.2f} V, VSafeMax {:.2f} V, ISafeDis {:.1f} A); {}",
                            info.system_id, info.test_channels, info.aux_channels, limits.v_min_v, limits.v_max_v,
                            limits.i_max_discharge_a, protection));
+  return info.system_id;
 }
 
 void Runner::record_steps() {
@@ -652,7 +653,7 @@ Task<RunResult> Runner::run_async(const RunPlan& plan, TickIo& io) {
   io_ = &io;
   machine_.transition(RunState::kPreparing);
   try {
-    prepare(plan);
+    result.cycler_serial = prepare(plan);
     machine_.transition(RunState::kRunning);
     Task<> body = loop(plan, result);
     co_await body;

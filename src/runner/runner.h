@@ -100,6 +100,7 @@ struct RunResult {
   int reconnects = 0;
   bool data_complete = false;  // every row reached the recorder and was flushed
   std::vector<double> tick_lateness_ms;  // real-time mode only
+  std::string cycler_serial;  // the system id the cycler gave when the stand was prepared; empty before
 };
 
 // Where the rows go (the SQLite store in production).
@@ -217,7 +218,8 @@ class Runner {
   RunState state() const { return machine_.state(); }
 
  private:
-  void prepare(const RunPlan& plan);
+  // Returns the cycler's system id (its identification).
+  std::string prepare(const RunPlan& plan);
   Task<> loop(const RunPlan& plan, RunResult& result);
   Task<> stop_safely(RunResult& result);
   // The per-tick device calls, through io_.

@@ -527,7 +527,7 @@ void ResultsStore::flush() {
 }
 
 void ResultsStore::end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-                           std::chrono::system_clock::time_point ended_at) {
+                           std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial) {
   if (outcome == RunOutcome::kRunning) {
     throw StoreError(path(), "writing the run's end", 0, "the outcome of an ended run cannot be 'running'");
   }
@@ -535,7 +535,7 @@ void ResultsStore::end_run(std::int64_t run_id, RunOutcome outcome, const std::s
   try {
     Transaction tx(*db_, fmt::format("ending run {}", run_id));
     write_buffer();
-    buffer_->write_end(run_id, outcome, reason, ended_at);
+    buffer_->write_end(run_id, outcome, reason, ended_at, cycler_serial);
     tx.commit();
   } catch (const StoreError& e) {
     record_failure(e);

@@ -109,7 +109,7 @@ class ResultsStore {
   // ResultsStore to open the file marks it interrupted. `outcome` must not be
   // kRunning.
   void end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-               std::chrono::system_clock::time_point ended_at);
+               std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {});
 
   WriteStatus write_status() const { return status_; }
 

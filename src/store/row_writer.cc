@@ -47,7 +47,9 @@ RowWriter::RowWriter(Database& db)
                  "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                  "writing the run header"),
       end_run(db,
-              "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ? WHERE id = ? AND ended_at_utc IS NULL",
+              "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ?, "
+              "cycler_serial = CASE WHEN ?5 = '' THEN cycler_serial ELSE ?5 END "
+              "WHERE id = ?4 AND ended_at_utc IS NULL",
               "writing the run's end"),
       insert_analysis(db,
                       "INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version, "
@@ -134,9 +136,9 @@ void RowWriter::write_run_input(std::int64_t run, std::string_view role, const s
 }
 
 void RowWriter::write_end(std::int64_t run, RunOutcome outcome, const std::string& reason,
-                          std::chrono::system_clock::time_point ended_at) {
+                          std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial) {
   Statement& s = end_run;
-  s.bind(1, format_utc(ended_at)).bind(2, to_string(outcome)).bind(3, reason).bind(4, run);
+  s.bind(1, format_utc(ended_at)).bind(2, to_string(outcome)).bind(3, reason).bind(4, run).bind(5, cycler_serial);
   s.run();
   if (db_.changes() != 1) throw StoreError(db_.path(), fmt::format("ending run {}", run), 0, "no open run with that id");
 }

@@ -32,8 +32,10 @@ class RowWriter {
   // One input of a run: the bytes once in input_files (INSERT OR IGNORE by SHA-256), the row in run_inputs.
   void write_run_input(std::int64_t run, std::string_view role, const std::string& path, std::string_view content);
   // The run's end; throws StoreError when no open run has that id.
+  // A non-empty `cycler_serial` (the cycler's own identification, known once
+  // the stand was prepared) is recorded with it.
   void write_end(std::int64_t run, RunOutcome outcome, const std::string& reason,
-                 std::chrono::system_clock::time_point ended_at);
+                 std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {});
   // The id of the run's live analysis (created with the run by the schema); nullopt when there is no such run.
   std::optional<std::int64_t> find_live_analysis(std::int64_t run);
 

@@ -107,7 +107,7 @@ class StoreWriter {
   // reason saying why) and then StoreError is thrown, so its outcome is never
   // reported as complete. Throws StoreError also when the end cannot be written.
   void end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-               std::chrono::system_clock::time_point ended_at);
+               std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {});
 
   WriterStats stats() const;
 
@@ -116,6 +116,7 @@ class StoreWriter {
     RunOutcome outcome;
     std::string reason;
     std::chrono::system_clock::time_point ended_at;
+    std::string cycler_serial;  // empty: not known
   };
   using Op = std::variant<SampleRow, EstimateRow, PredictionRow, ParasiticRow, EventRow, StepRow, End>;
   struct Run {

@@ -164,6 +164,8 @@ TEST(SelfContained, TheDatabaseMovedAloneIntoAnEmptyDirectoryGivesTheSameReportM
   EXPECT_THAT(there.show, ::testing::ContainsRegex("uuid +[0-9a-f]{8}-[0-9a-f]{4}-4[0-9a-f]{3}-[89ab][0-9a-f]{3}-"
                                                    "[0-9a-f]{12}"));
   EXPECT_THAT(there.show, ::testing::ContainsRegex("channel +1"));
+  // The cycler's serial, as it identified itself when the stand was prepared (the simulator's system id).
+  EXPECT_THAT(there.show, ::testing::ContainsRegex("cycler serial +HILSTAND-SIM-EDGE540"));
 
   // Merged into a lab's database (twice: the second adds nothing), the run reports the same there too.
   const fs::path lab = fs::path(tmp.file("lab"));
