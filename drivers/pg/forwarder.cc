@@ -335,15 +335,16 @@ ForwardPass Forwarder::pass() {
       std::int64_t id;
       std::string outcome, reason;
       store::Value ended_at;
+      std::string cycler_serial;  // known once the stand was prepared, written with the run's end
     };
     std::vector<JournalRun> pending;
     {
-      store::Statement s(*journal_, "SELECT id, outcome, reason, ended_at_utc FROM runs ORDER BY id",
+      store::Statement s(*journal_, "SELECT id, outcome, reason, ended_at_utc, cycler_serial FROM runs ORDER BY id",
                          "listing the journal's runs");
       while (s.step()) {
         const std::int64_t id = s.column_int(0);
         if (auto it = runs_.find(id); it != runs_.end() && it->second.end_forwarded) continue;
-        pending.push_back({id, s.column_text(1), s.column_text(2), s.column_value(3)});
+        pending.push_back({id, s.column_text(1), s.column_text(2), s.column_value(3), s.column_text(4)});
       }
     }
     // Round robin: a pass that stopped at its transaction limit is followed
@@ -400,8 +401,10 @@ ForwardPass Forwarder::pass() {
           }
           ends = jr.outcome != "running";
           if (ends) {
-            pg_->exec_params("UPDATE runs SET outcome = $2, reason = $3, ended_at_utc = $4 WHERE id = $1",
-                             {param(run.server_id), param(jr.outcome), param(jr.reason), to_param(jr.ended_at)},
+            pg_->exec_params("UPDATE runs SET outcome = $2, reason = $3, ended_at_utc = $4, cycler_serial = $5 "
+                             "WHERE id = $1",
+                             {param(run.server_id), param(jr.outcome), param(jr.reason), to_param(jr.ended_at),
+                              param(jr.cycler_serial)},
                              "forwarding a run's end");
           }
           ++next;

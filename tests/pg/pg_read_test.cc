@@ -97,7 +97,11 @@ class PgRead : public ::testing::Test {
     server_->create_database("results");
     url_ = new std::string(server_->url("results"));
     // The lab store's own way in: the forwarder (hilstand sync) sends the file's runs, ids kept.
-    const auto sync = run("sync --quiet --from " + *sqlite_ + " --to " + *url_);
+    // From a copy: a file synced notes what it forwarded, which `runs` then shows of it.
+    const std::string journal = (*dir_ / "journal.db").string();
+    fs::copy_file(*sqlite_, journal);
+    if (fs::exists(*sqlite_ + "-wal")) fs::copy_file(*sqlite_ + "-wal", journal + "-wal");
+    const auto sync = run("sync --quiet --from " + journal + " --to " + *url_);
     ASSERT_EQ(sync.status, 0) << sync.output;
   }
   static void TearDownTestSuite() {

@@ -68,6 +68,14 @@ TEST_F(RunIntoLabStore, ARunIsJournaledAndForwardedWithEveryRow) {
   }
   EXPECT_GT(server_scalar("SELECT COUNT(*) FROM samples"), 500);
   EXPECT_EQ(journal_scalar("SELECT COUNT(*) FROM forwarding WHERE end_forwarded = 1"), 1);
+  // Everything the run read, and the stand's identity, which is known only at its end.
+  EXPECT_EQ(server_scalar("SELECT COUNT(*) FROM run_inputs"), journal_scalar("SELECT COUNT(*) FROM run_inputs"));
+  EXPECT_GE(server_scalar("SELECT COUNT(*) FROM run_inputs"), 5);  // experiment, profile, flight plan, battery, rig
+  Connection c(url_);
+  store::Database j(journal_, store::OpenMode::kReadOnly);
+  EXPECT_EQ(c.exec("SELECT cycler_serial || '|' || stand_host || '|' || channel FROM runs", "identity").text(0, 0),
+            std::get<std::string>(j.scalar("SELECT cycler_serial || '|' || stand_host || '|' || channel FROM runs", "identity")));
+  EXPECT_NE(c.exec("SELECT cycler_serial FROM runs", "serial").text(0, 0), "");
 }
 
 TEST_F(RunIntoLabStore, ARunWhileTheServerIsDownCompletesAndSyncForwardsItOnce) {
