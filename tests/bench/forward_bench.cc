@@ -342,7 +342,7 @@ int main(int argc, char** argv) {
   fmt::print("  on the server after the drain: {} (lost: {}, duplicated: {}); the drain after the runs ended: {:.1f} s\n",
              on_server, written - on_server, dups, drain);
   fmt::print("  rows/s reaching the server, from the first row to the drain: {:.0f}\n", on_server / total_s);
-  if (!lags.empty()) {
+  if (!lags.empty() && !fast) {  // --fast stamps run time, not the wall clock: no lag to tell
     fmt::print("  forward lag (a sample's age when the server first has it; {} samples): p50 {:.2f} s, p99 {:.2f} s, "
                "max {:.2f} s\n",
                lags.size(), quantile(lags, 0.5), quantile(lags, 0.99), *std::max_element(lags.begin(), lags.end()));
