@@ -46,7 +46,9 @@ hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_
                     OpenSSL::Crypto SLOW LiveBrowser.*)
 add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-line tests run build/bin/hilstand
 # The lab store on PostgreSQL: each test binary starts throwaway servers of its own (tests/support/pg_server.h).
-# SLOW: a minute of a real-time run while the server crashes and comes back.
+# SLOW: a minute of a real-time run while the server crashes and comes back; the paper campaign
+# read from both engines (each test process runs the campaign first). The reads on PostgreSQL run
+# under the sanitizers in forwarder_test, the forwarder in every configuration.
 hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store hilstand_common fmt::fmt
-                    SLOW RunIntoLabStore.AServerCrashDuringARealTimeRunLosesNothing)
+                    SLOW RunIntoLabStore.AServerCrashDuringARealTimeRunLosesNothing PgRead.*)
 add_dependencies(pg_tests hilstand hilstand-sim)  # run_into_lab_store_test runs build/bin/hilstand run and sync

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "common/input_file.h"
+#include "pg/pg_query.h"
 #include "pg/pg_schema.h"
 #include "store/results_store.h"
 #include "store/sqlite.h"
@@ -177,6 +178,22 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
   EXPECT_EQ(p.runs_created, 0);
   expect_same_rows();
   for (const auto& r : again.state()) EXPECT_EQ(r.rows_behind, 0) << r.uuid;
+  // The reader reads the server as it reads the journal (pg_query under the
+  // sanitizers too; the paper campaign's comparison is pg_read_test's).
+  const auto local = pg::open_reader(journal_);
+  const auto remote = pg::open_reader(url_);
+  const auto a = local->list_runs(), b = remote->list_runs();
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].name, b[i].name);
+    EXPECT_EQ(a[i].outcome, b[i].outcome);
+    EXPECT_EQ(a[i].sample_count, b[i].sample_count);
+    EXPECT_EQ(a[i].duration_s, b[i].duration_s);
+    EXPECT_EQ(a[i].final_soc, b[i].final_soc);
+    EXPECT_EQ(a[i].rp_estimate_ohm, b[i].rp_estimate_ohm);
+  }
+  const std::string rows = "SELECT time_s, set_current_a, pack2_voltage_v, relay_closed FROM samples ORDER BY run_id, rowid";
+  EXPECT_EQ(local->query(rows).rows, remote->query(rows).rows);
   EXPECT_EQ(journal_count("forwarding WHERE end_forwarded = 1"), 2);
 }
 
