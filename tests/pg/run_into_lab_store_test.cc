@@ -173,6 +173,14 @@ TEST_F(RunIntoLabStore, BadArgumentsAreClearErrors) {
       << out;
   EXPECT_EQ(out.find(":pw@"), std::string::npos) << out;  // never the password
   EXPECT_NE(out.find("nothing is lost"), std::string::npos) << out;
+  // Stopping and watching a run into a lab store go through its journal.
+  const std::string url = fmt::format("postgresql://nobody:pw@127.0.0.1:{}/lab", server_.port());
+  EXPECT_EQ(hilstand(fmt::format("stop 1 --db '{}'", url), &out), 2) << out;
+  EXPECT_NE(out.find("hilstand stop RUN --db JOURNAL"), std::string::npos) << out;
+  EXPECT_EQ(out.find(":pw@"), std::string::npos) << out;
+  EXPECT_EQ(hilstand(fmt::format("serve --db '{}'", url), &out), 2) << out;
+  EXPECT_NE(out.find("serve its journal"), std::string::npos) << out;
+  EXPECT_EQ(out.find(":pw@"), std::string::npos) << out;
 }
 
 }  // namespace

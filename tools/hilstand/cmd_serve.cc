@@ -15,6 +15,7 @@
 #include "commands.h"
 #include "common/error.h"
 #include "experiments/experiment.h"
+#include "pg/pg_connection.h"
 #include "web/listen_address.h"
 #include "web/server.h"
 
@@ -150,7 +151,16 @@ void add_serve(CLI::App& app, int& exit_code) {
   auto args = std::make_shared<ServeArgs>();
   CLI::App* cmd = app.add_subcommand(
       "serve", "Serve the live view of a results database in the browser (read only; follows runs being written)");
-  cmd->add_option("--db", args->db, "Results database (default: results.db)")->check(CLI::ExistingFile);
+  cmd->add_option("--db", args->db, "Results database (default: results.db)")
+      ->check(CLI::Validator(
+          [](std::string& db) -> std::string {
+            if (pg::is_postgres_url(db))
+              return fmt::format("{}: the live view follows an SQLite file; for a run into a lab store, serve its "
+                                 "journal on the stand (hilstand run prints the journal's path)",
+                                 pg::url_without_password(db));
+            return CLI::ExistingFile(db);
+          },
+          "FILE"));
   cmd->add_option("--listen", args->listen,
                   "[HOST:]PORT to serve on (default 127.0.0.1:0, any free port; a non-loopback host needs "
                   "--token-file)");

@@ -25,6 +25,7 @@
 
 #include "commands.h"
 #include "common/error.h"
+#include "pg/pg_connection.h"
 #include "store/results_reader.h"
 
 namespace hilstand::cli {
@@ -68,6 +69,11 @@ std::vector<pid_t> controllers_of(const fs::path& db) {
 }
 
 int run_stop(const std::string& db_arg, std::int64_t run) {
+  if (pg::is_postgres_url(db_arg))
+    throw InputError(fmt::format(
+        "--db {}: a run into a lab store is stopped through its journal, on the stand that runs it: "
+        "hilstand stop RUN --db JOURNAL, RUN the journal's run id (hilstand run prints the journal's path)",
+        pg::url_without_password(db_arg)));
   std::error_code ec;
   const fs::path db = fs::canonical(db_arg, ec);
   if (ec) throw InputError(fmt::format("--db {}: {}", db_arg, ec.message()));
