@@ -38,16 +38,16 @@ double to_double(std::string_view t) {
   return std::strtod(std::string(t).c_str(), nullptr);
 }
 
-// The column reads of both kinds of statement: row `row` of `result`, typed by its OIDs.
-class TypedColumns {
- protected:
-  virtual ~TypedColumns() = default;
-  virtual const Result& current() const = 0;
-  virtual int current_row() const = 0;
-
-  bool null_at(int i) const { return current().is_null(current_row(), i); }
-  std::int64_t int_at(int i) const {
-    if (null_at(i)) return 0;
+// What both kinds of statement share: the columns of row current_row() of
+// current(), typed by its OIDs as SQLite types them, and the parameters in
+// text form as bind() sets them. described() is a result with the columns.
+class PgStatement : public store::SqlQuery {
+ public:
+  int column_count() const override { return described().columns(); }
+  std::string column_name(int i) const override { return described().column_name(i); }
+  bool is_null(int i) const override { return current().is_null(current_row(), i); }
+  std::int64_t column_int(int i) const override {
+    if (is_null(i)) return 0;
     const unsigned oid = current().type_oid(i);
     const std::string t = current().text(current_row(), i);
     if (oid == kBool) return t == "t" ? 1 : 0;
@@ -56,49 +56,57 @@ class TypedColumns {
     std::from_chars(t.data(), t.data() + t.size(), v);
     return v;
   }
-  double double_at(int i) const {
-    if (null_at(i)) return 0;
+  double column_double(int i) const override {
+    if (is_null(i)) return 0;
     const unsigned oid = current().type_oid(i);
-    if (oid == kBool || is_integer(oid)) return static_cast<double>(int_at(i));
+    if (oid == kBool || is_integer(oid)) return static_cast<double>(column_int(i));
     return to_double(current().text(current_row(), i));
   }
-  std::string text_at(int i) const {
-    if (null_at(i)) return {};
+  std::string column_text(int i) const override {
+    if (is_null(i)) return {};
     const std::string t = current().text(current_row(), i);
     const unsigned oid = current().type_oid(i);
     if (oid == kBytea) return unhex_bytea(t);
     if (oid == kBool) return t == "t" ? "1" : "0";
     return t;
   }
-  store::Value value_at(int i) const {
-    if (null_at(i)) return std::monostate{};
+  std::string column_blob(int i) const override { return column_text(i); }
+  store::Value column_value(int i) const override {
+    if (is_null(i)) return std::monostate{};
     const unsigned oid = current().type_oid(i);
-    if (oid == kBool || is_integer(oid)) return int_at(i);
-    if (is_float(oid)) return double_at(i);
-    return text_at(i);
+    if (oid == kBool || is_integer(oid)) return column_int(i);
+    if (is_float(oid)) return column_double(i);
+    return column_text(i);
   }
-};
 
-// Parameters in text form, as the statement's bind() calls set them.
-class TextParams {
  protected:
+  virtual const Result& described() const = 0;
+  virtual const Result& current() const = 0;
+  virtual int current_row() const = 0;
+
+  void bind_int64(int index, std::int64_t v) override { set(index, std::to_string(v)); }
+  void bind_double(int index, double v) override {
+    if (std::isnan(v)) return set(index, std::nullopt);
+    if (std::isinf(v)) return set(index, v > 0 ? "Infinity" : "-Infinity");
+    set(index, fmt::format("{}", v));  // the shortest text that reads back as v
+  }
+  void bind_text(int index, std::string_view v) override { set(index, std::string(v)); }
+  void bind_null_value(int index) override { set(index, std::nullopt); }
+
+  std::vector<Param> params_;
+
+ private:
   void set(int index, std::optional<std::string> v) {
     if (index < 1) throw std::invalid_argument(fmt::format("parameter {}: parameters are numbered from 1", index));
     if (params_.size() < static_cast<std::size_t>(index)) params_.resize(static_cast<std::size_t>(index));
     params_[static_cast<std::size_t>(index) - 1] = std::move(v);
   }
-  void set_double(int index, double v) {
-    if (std::isnan(v)) return set(index, std::nullopt);
-    if (std::isinf(v)) return set(index, v > 0 ? "Infinity" : "-Infinity");
-    set(index, fmt::format("{}", v));  // the shortest text that reads back as v
-  }
-  std::vector<Param> params_;
 };
 
 // A statement sent at its first step (or column description) with
 // PQexecParams, its whole result held: the readers' statements, each a run's
 // rows of one table at most.
-class PgQuery : public store::SqlQuery, TypedColumns, TextParams {
+class PgQuery : public PgStatement {
  public:
   PgQuery(Connection& db, std::string sql, std::string operation)
       : db_(db), sql_(std::move(sql)), operation_(std::move(operation)) {}
@@ -112,22 +120,11 @@ class PgQuery : public store::SqlQuery, TypedColumns, TextParams {
     params_.clear();
     row_ = -1;
   }
-  int column_count() const override { return run().columns(); }
-  std::string column_name(int i) const override { return run().column_name(i); }
-  bool is_null(int i) const override { return null_at(i); }
-  std::int64_t column_int(int i) const override { return int_at(i); }
-  double column_double(int i) const override { return double_at(i); }
-  std::string column_text(int i) const override { return text_at(i); }
-  std::string column_blob(int i) const override { return text_at(i); }
-  store::Value column_value(int i) const override { return value_at(i); }
 
  private:
+  const Result& described() const override { return run(); }
   const Result& current() const override { return *result_; }
   int current_row() const override { return row_; }
-  void bind_int64(int index, std::int64_t v) override { set(index, std::to_string(v)); }
-  void bind_double(int index, double v) override { set_double(index, v); }
-  void bind_text(int index, std::string_view v) override { set(index, std::string(v)); }
-  void bind_null_value(int index) override { set(index, std::nullopt); }
 
   const Result& run() const {
     if (!result_) result_.emplace(db_.exec_params(sql_, params_, operation_));
@@ -144,7 +141,7 @@ class PgQuery : public store::SqlQuery, TypedColumns, TextParams {
 // A statement whose rows come one at a time (libpq's single-row mode), so a
 // query over millions of rows holds one: `hilstand query`. Nothing else may
 // run on the connection until it is done or reset.
-class PgStreamingQuery : public store::SqlQuery, TypedColumns, TextParams {
+class PgStreamingQuery : public PgStatement {
  public:
   PgStreamingQuery(Connection& db, std::string sql, std::string operation)
       : db_(db), sql_(std::move(sql)), operation_(std::move(operation)) {}
@@ -162,22 +159,11 @@ class PgStreamingQuery : public store::SqlQuery, TypedColumns, TextParams {
     abandon();
     params_.clear();
   }
-  int column_count() const override { return first().columns(); }
-  std::string column_name(int i) const override { return first().column_name(i); }
-  bool is_null(int i) const override { return null_at(i); }
-  std::int64_t column_int(int i) const override { return int_at(i); }
-  double column_double(int i) const override { return double_at(i); }
-  std::string column_text(int i) const override { return text_at(i); }
-  std::string column_blob(int i) const override { return text_at(i); }
-  store::Value column_value(int i) const override { return value_at(i); }
 
  private:
+  const Result& described() const override { return first(); }
   const Result& current() const override { return current_; }
   int current_row() const override { return 0; }
-  void bind_int64(int index, std::int64_t v) override { set(index, std::to_string(v)); }
-  void bind_double(int index, double v) override { set_double(index, v); }
-  void bind_text(int index, std::string_view v) override { set(index, std::string(v)); }
-  void bind_null_value(int index) override { set(index, std::nullopt); }
 
   // The first result (a row, or the end with the columns), fetched once for the column descriptions.
   const Result& first() const {
