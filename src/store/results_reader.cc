@@ -428,8 +428,9 @@ QueryResult ResultsReader::query(std::string_view sql) {
 
 namespace {
 
-// Hands every row of `s` to `sink`, as they are stepped.
-void stream(SqlQuery& s, RowSink& sink) {
+// Hands every row of `s` (an SqlQuery, or SQLite's own Statement) to `sink`, as they are stepped.
+template <typename Query>
+void stream(Query& s, RowSink& sink) {
   std::vector<std::string> names;
   for (int i = 0; i < s.column_count(); ++i) names.push_back(s.column_name(i));
   sink.columns(names);
@@ -475,16 +476,7 @@ void ResultsReader::query(std::string_view sql, RowSink& sink, const std::functi
     sqlite3* db;
     ~ClearProgress() { sqlite3_progress_handler(db, 0, nullptr, nullptr); }
   } clear{db_->handle()};
-  std::vector<std::string> names;
-  for (int i = 0; i < s.column_count(); ++i) names.push_back(s.column_name(i));
-  sink.columns(names);
-  std::vector<Value> row(names.size());
-  while (s.step()) {
-    for (int i = 0; i < s.column_count(); ++i) row[i] = s.column_value(i);
-    sink.row(row);
-  }
-  s.reset();
-  sink.end();
+  stream(s, sink);
 }
 
 void ResultsReader::query_postgres(std::string_view sql, RowSink& sink, std::chrono::milliseconds timeout) {
