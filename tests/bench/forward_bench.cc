@@ -36,6 +36,7 @@
 #include "pg/forwarder.h"
 #include "pg/pg_schema.h"
 #include "pg/pg_connection.h"
+#include "run_row_mix.h"
 #include "store/store_writer.h"
 #include "support/pg_server.h"
 
@@ -55,38 +56,11 @@ double wall_s() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
-// One tick of one run: the rows a real run writes (tests/bench/store_writer_bench.cc's mix).
+// One tick of one run: the rows a real run writes (run_row_mix.h), its event posted.
 // time_s is wall-clock seconds since `epoch_s`, so the server's newest time_s tells the lag.
 std::int64_t tick(store::StoreWriter& w, std::int64_t run, int t, double time_s) {
-  std::int64_t rows = 3;
-  store::SampleRow s;
-  s.time_s = time_s;
-  s.set_current_a = 20;
-  s.cycler_current_a = 19.9;
-  s.battery_current_a = 19.9;
-  s.string_voltage_v = 40 - 0.001 * t;
-  s.pack_voltage_v[0] = s.pack_voltage_v[1] = 20 - 0.0005 * t;
-  w.add_sample(run, s);
-  for (int pack = 1; pack <= 2; ++pack) {
-    store::EstimateRow e;
-    e.time_s = time_s;
-    e.pack = pack;
-    e.soc = 1 - 0.0001 * t;
-    e.soc_std = 0.01;
-    w.add_estimate(run, e);
-  }
-  if (t % 20 == 19) {
-    for (int pack = 0; pack <= 2; ++pack) {
-      store::PredictionRow p;
-      p.time_s = time_s;
-      if (pack > 0) p.pack = pack;
-      p.soc_eom_median = 0.3;
-      p.verdict = Verdict::kSafe;
-      w.add_prediction(run, p);
-      ++rows;
-    }
-  }
-  if (t % 100 == 99) {
+  std::int64_t rows = bench::add_tick_rows(w, run, t, time_s);
+  if (bench::tick_has_event(t)) {
     w.post_event(run, {time_s, store::EventKind::kInfo, "checkpoint"});
     ++rows;
   }

@@ -17,6 +17,7 @@
 #include <mutex>
 #include <thread>
 
+#include "run_row_mix.h"
 #include "store/store_writer.h"
 
 namespace {
@@ -37,35 +38,11 @@ double quantile(std::vector<double> v, double q) {
   return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
 }
 
+// One tick of one run (run_row_mix.h), its event written and waited for until durable.
 void tick(StoreWriter& w, std::int64_t run, int t, std::vector<double>& event_ms) {
   const double time_s = t * 0.1;
-  SampleRow s;
-  s.time_s = time_s;
-  s.set_current_a = 20;
-  s.cycler_current_a = 19.9;
-  s.battery_current_a = 19.9;
-  s.string_voltage_v = 40 - 0.001 * t;
-  s.pack_voltage_v[0] = s.pack_voltage_v[1] = 20 - 0.0005 * t;
-  w.add_sample(run, s);
-  for (int pack = 1; pack <= 2; ++pack) {
-    EstimateRow e;
-    e.time_s = time_s;
-    e.pack = pack;
-    e.soc = 1 - 0.0001 * t;
-    e.soc_std = 0.01;
-    w.add_estimate(run, e);
-  }
-  if (t % 20 == 19) {
-    for (int pack = 0; pack <= 2; ++pack) {
-      PredictionRow p;
-      p.time_s = time_s;
-      if (pack > 0) p.pack = pack;
-      p.soc_eom_median = 0.3;
-      p.verdict = hilstand::Verdict::kSafe;
-      w.add_prediction(run, p);
-    }
-  }
-  if (t % 100 == 99) {
+  hilstand::bench::add_tick_rows(w, run, t, time_s);
+  if (hilstand::bench::tick_has_event(t)) {
     const auto started = Clock::now();
     w.add_event(run, {time_s, EventKind::kInfo, "checkpoint"});
     event_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - started).count());
