@@ -280,7 +280,10 @@ class ForwarderFaultTest : public ForwarderTest {
       }
       for (auto run : runs) s.end_run(run, store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
     });
-    std::this_thread::sleep_for(300ms);
+    // The fault comes only once the forwarder has made the schema and put rows
+    // on the server: a fault installed on a table that does not exist yet (a
+    // trigger on samples) would fail the test, not the forwarder.
+    EXPECT_TRUE(eventually([&] { return bg.status().rows_forwarded > 0; })) << bg.status().last_error;
     std::string fault_error;
     try {
       fault(bg);
