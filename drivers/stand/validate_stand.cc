@@ -16,6 +16,9 @@
 #include "relay/relay_bank.h"
 #include "runner/runner.h"
 #include "stand/macnet_stand.h"
+#include "stand/stand_sources.h"
+#include "sim/sim_channel.h"
+#include "common/table.h"
 #include "sim/rig_file.h"
 #include "transport/byte_stream.h"
 
@@ -42,140 +45,190 @@ std::string bank_text(const relay::RelayBankConfig& bank) {
 }  // namespace
 
 struct RigFileCache {
-  std::map<std::string, std::variant<sim::RigConfig, std::string>> rigs;  // the rig, or why it did not load
+  // The rig, or why it did not load (empty: its TOML does not parse, which the
+  // experiment reader reports at the 'rig' key).
+  std::map<std::string, std::variant<sim::RigConfig, std::string>> rigs;
 };
 
-std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file, RigFileCache* rigs) {
+namespace {
+
+// The stand one run drives, as far as the experiment names it.
+struct StandUnderTest {
+  relay::RelayBankConfig bank;  // the tolerance the run's RelayBank uses
+  std::string bank_where;
+  eload::ElectronicLoadConfig load;
+  std::string load_where;
+  const sim::RigConfig* rig = nullptr;  // a simulated rig
+  bool known = false;                   // the stand was read: check its load
+};
+
+// The simulated rig's channel: its bank or its electronic load.
+void rig_stand(const experiments::Experiment& e, RigFileCache& cache, StandSources& at, const std::string& run,
+               std::vector<Diagnostic>& out, StandUnderTest& s) {
+  using experiments::StandSpec;
+  auto [it, fresh] = cache.rigs.try_emplace(e.stand.rig_path);
+  if (fresh) {
+    try {
+      it->second = sim::load_rig_file(e.stand.rig_path);
+    } catch (const InputError& err) {
+      it->second = TomlReader(e.stand.rig_path).ok() ? std::string(err.what()) : std::string();
+    }
+  }
+  if (const auto* error = std::get_if<std::string>(&it->second)) {
+    if (!error->empty()) {
+      out.push_back(at.at("stand", "rig", fmt::format("{}: rig file '{}' could not be loaded:\n{}", run,
+                                                      e.stand.rig_path, indent(*error))));
+    }
+    return;
+  }
+  const sim::RigConfig& rig = std::get<sim::RigConfig>(it->second);
+  const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
+  if (channel >= rig.channels.size()) {
+    out.push_back(at.at("stand", "channel", fmt::format("{}: [stand] channel {}: the rig '{}' has {} channel(s)", run,
+                                                        e.stand.channel, e.stand.rig_path, rig.channels.size())));
+    return;
+  }
+  s.rig = &rig;
+  for (const auto& r : rig.channels[channel].relays) s.bank.channels.push_back({r.relay, r.resistance_ohm});
+  s.bank_where = fmt::format("channel {} of rig '{}'", e.stand.channel, e.stand.rig_path);
+  if (e.stand.load == StandSpec::Load::kElectronicLoad) {
+    const auto& el = rig.channels[channel].eload;
+    if (!el) {
+      out.push_back(at.at("stand", "load",
+                          fmt::format("{}: [stand] load = \"eload\", but channel {} of rig '{}' has no electronic "
+                                      "load; add a [channel.eload] to the rig file or use the relay bank",
+                                      run, e.stand.channel, e.stand.rig_path)));
+      return;
+    }
+    s.load.min_resistance_ohm = el->min_resistance_ohm;
+    s.load.max_resistance_ohm = el->max_resistance_ohm;
+    s.load.watchdog_s = el->watchdog.count();
+    s.load_where = fmt::format("the electronic load of channel {} of rig '{}'", e.stand.channel, e.stand.rig_path);
+  }
+  s.known = true;
+}
+
+// Hardware: the URIs as the run's make_stream parses them (default serial
+// settings), and the bank or the load as written.
+void hardware_stand(const experiments::Experiment& e, StandSources& at, const std::string& run,
+                    std::vector<Diagnostic>& out, StandUnderTest& s) {
+  using experiments::StandSpec;
+  const bool use_eload = e.stand.load == StandSpec::Load::kElectronicLoad;
+  for (auto [key, uri] : {std::pair{"cycler", &e.stand.cycler_uri},
+                          use_eload ? std::pair{"eload_uri", &e.stand.eload_uri} : std::pair{"relays", &e.stand.relay_uri}}) {
+    if (uri->empty()) continue;  // not read: reported where it was
+    try {
+      (void)transport::parse_link_uri(*uri);
+    } catch (const InputError& err) {
+      out.push_back(at.at("stand", key, fmt::format("{}: [stand] {}: {}", run, key, err.what())));
+    }
+  }
+  if (use_eload) {
+    s.load.min_resistance_ohm = e.stand.eload_min_resistance_ohm;
+    s.load.max_resistance_ohm = e.stand.eload_max_resistance_ohm;
+    s.load.watchdog_s = e.stand.eload_watchdog_s;
+    s.load_where = fmt::format("the electronic load {}", e.stand.eload_uri);
+    s.known = s.load.max_resistance_ohm > 0;  // 0: not read, reported where it was
+    return;
+  }
+  for (const auto& r : e.stand.relay_bank) s.bank.channels.push_back({r.relay, r.resistance_ohm});
+  s.bank_where = "the stand's relay bank ([[stand.relay]])";
+  s.known = !s.bank.channels.empty();  // none: reported where [[stand.relay]] was read
+}
+
+// Each scheduled resistance against the load that makes it.
+void check_load(const experiments::Experiment& e, StandSources& at, const std::string& run,
+                std::vector<Diagnostic>& out, const StandUnderTest& s) {
+  if (e.stand.load == experiments::StandSpec::Load::kElectronicLoad) {
+    try {
+      eload::validate(s.load, s.load_where);
+    } catch (const InputError& err) {
+      out.push_back(at.at("stand", "load", fmt::format("{}: {}", run, err.what())));
+      return;
+    }
+    for (const auto& p : e.parasitic) {
+      if (p.resistance_ohm >= s.load.min_resistance_ohm && p.resistance_ohm <= s.load.max_resistance_ohm) continue;
+      out.push_back(at.at_parasitic(
+          p, fmt::format("{}: the parasitic load of {} ohm at {} s is outside the range of {} ({}..{} ohm); schedule "
+                         "a resistance within it",
+                         run, p.resistance_ohm, p.at_s, s.load_where, s.load.min_resistance_ohm,
+                         s.load.max_resistance_ohm)));
+    }
+    return;
+  }
+  try {
+    relay::validate(s.bank, s.bank_where);
+  } catch (const InputError& err) {
+    out.push_back(at.at("stand", s.rig ? "rig" : "relay", fmt::format("{}: {}", run, err.what())));
+    return;
+  }
+  for (const auto& p : e.parasitic) {
+    if (relay::choose_channels(s.bank, p.resistance_ohm)) continue;
+    relay::RelayBankConfig any = s.bank;
+    any.tolerance_fraction = std::numeric_limits<double>::infinity();
+    const auto closest = relay::choose_channels(any, p.resistance_ohm);
+    out.push_back(at.at_parasitic(
+        p, fmt::format("{}: the parasitic load of {} ohm at {} s cannot be made by {} within {} % ({}){}; schedule a "
+                       "resistance the bank can make, or add the resistor to it",
+                       run, p.resistance_ohm, p.at_s, s.bank_where, s.bank.tolerance_fraction * 100,
+                       bank_text(s.bank),
+                       closest ? fmt::format("; the closest it makes is {:.4g} ohm", closest->resistance_ohm) : "")));
+  }
+}
+
+}  // namespace
+
+std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file, RigFileCache* rigs,
+                                    const experiments::Campaign* campaign) {
   using experiments::StandSpec;
   std::vector<Diagnostic> out;
   const std::string run = e.variation.empty() ? fmt::format("run '{}'", e.name)
                                               : fmt::format("run '{}' ({})", e.name, e.variation);
-  auto problem = [&](std::string message) { out.push_back({file, 0, 0, fmt::format("{}: {}", run, message)}); };
+  StandSources at(e, campaign, file);
 
-  if (e.replay_mode == experiments::ReplayMode::kWaveform && !e.procedure && !e.profile.time_s.empty()) {
+  const bool replayable = !e.procedure && !e.profile.time_s.empty() && e.profile.kind == LoadProfile::Kind::kCurrent &&
+                          !e.battery.packs.empty() && e.safety.pack_min_voltage_v > 0;
+  if (e.replay_mode == experiments::ReplayMode::kWaveform && replayable) {
     // The waveform the run will write, checked as the cycler would check it.
     macnet::WaveformLimits limits;
     limits.max_rows = e.stand.waveform_max_rows;
     const WaveformFiles files = waveform_files(waveform_play(make_run_plan(e, 0)), limits);
     for (const auto& p : files.problems) {
-      problem(fmt::format("[profile] mode = \"waveform\": {} (waveform {}, {} rows from '{}')", p, files.name,
-                          files.rows, e.profile_path));
+      out.push_back(at.at("profile", "mode",
+                          fmt::format("{}: [profile] mode = \"waveform\": {} (waveform {}, {} rows from '{}')", run, p,
+                                      files.name, files.rows, e.profile_path)));
     }
   }
 
-  relay::RelayBankConfig bank;  // the tolerance the run's RelayBank uses
-  std::string bank_where;
-  const bool use_eload = e.stand.load == StandSpec::Load::kElectronicLoad;
-  eload::ElectronicLoadConfig load;
-  std::string load_where;
+  StandUnderTest stand;
   if (e.stand.kind == StandSpec::Kind::kSimulatedRig) {
+    if (e.stand.rig_path.empty()) return out;  // not read: reported where it was
     RigFileCache own;
-    RigFileCache& cache = rigs ? *rigs : own;
-    auto [it, fresh] = cache.rigs.try_emplace(e.stand.rig_path);
-    if (fresh) {
-      try {
-        it->second = sim::load_rig_file(e.stand.rig_path);
-      } catch (const InputError& err) {
-        it->second = std::string(err.what());
-      }
-    }
-    if (const auto* error = std::get_if<std::string>(&it->second)) {
-      problem(fmt::format("rig file '{}' could not be loaded:\n{}", e.stand.rig_path, indent(*error)));
-      return out;
-    }
-    const sim::RigConfig& rig = std::get<sim::RigConfig>(it->second);
-    const auto channel = static_cast<std::size_t>(e.stand.channel - 1);
-    if (channel >= rig.channels.size()) {
-      problem(fmt::format("[stand] channel {}: the rig '{}' has {} channel(s)", e.stand.channel, e.stand.rig_path,
-                          rig.channels.size()));
-      return out;
-    }
-    for (const auto& r : rig.channels[channel].relays) bank.channels.push_back({r.relay, r.resistance_ohm});
-    bank_where = fmt::format("channel {} of rig '{}'", e.stand.channel, e.stand.rig_path);
-    if (use_eload) {
-      const auto& el = rig.channels[channel].eload;
-      if (!el) {
-        problem(fmt::format("[stand] load = \"eload\", but channel {} of rig '{}' has no electronic load; add a "
-                            "[channel.eload] to the rig file or use the relay bank",
-                            e.stand.channel, e.stand.rig_path));
-        return out;
-      }
-      load.min_resistance_ohm = el->min_resistance_ohm;
-      load.max_resistance_ohm = el->max_resistance_ohm;
-      load.watchdog_s = el->watchdog.count();
-      load_where = fmt::format("the electronic load of channel {} of rig '{}'", e.stand.channel, e.stand.rig_path);
-    }
-  } else if (use_eload) {
-    for (auto [key, uri] : {std::pair{"cycler", &e.stand.cycler_uri}, std::pair{"eload_uri", &e.stand.eload_uri}}) {
-      try {
-        (void)transport::parse_link_uri(*uri);
-      } catch (const InputError& err) {
-        problem(fmt::format("[stand] {}: {}", key, err.what()));
-      }
-    }
-    load.min_resistance_ohm = e.stand.eload_min_resistance_ohm;
-    load.max_resistance_ohm = e.stand.eload_max_resistance_ohm;
-    load.watchdog_s = e.stand.eload_watchdog_s;
-    load_where = fmt::format("the electronic load {}", e.stand.eload_uri);
+    rig_stand(e, rigs ? *rigs : own, at, run, out, stand);
+    if (stand.rig) check_channel_range(e, sim::SimChannel::kMaxCurrentA, stand.bank_where, at, run, out);
   } else {
-    // Parsed as the run's make_stream parses them (default serial settings).
-    for (auto [key, uri] : {std::pair{"cycler", &e.stand.cycler_uri}, std::pair{"relays", &e.stand.relay_uri}}) {
-      try {
-        (void)transport::parse_link_uri(*uri);
-      } catch (const InputError& err) {
-        problem(fmt::format("[stand] {}: {}", key, err.what()));
-      }
-    }
-    for (const auto& r : e.stand.relay_bank) bank.channels.push_back({r.relay, r.resistance_ohm});
-    bank_where = "the stand's relay bank ([[stand.relay]])";
+    hardware_stand(e, at, run, out, stand);
   }
-  if (use_eload) {
-    try {
-      eload::validate(load, load_where);
-    } catch (const InputError& err) {
-      problem(err.what());
-      return out;
-    }
-    for (const auto& p : e.parasitic) {
-      if (p.resistance_ohm >= load.min_resistance_ohm && p.resistance_ohm <= load.max_resistance_ohm) continue;
-      problem(fmt::format("the parasitic load of {} ohm at {} s is outside the range of {} ({}..{} ohm); schedule a "
-                          "resistance within it",
-                          p.resistance_ohm, p.at_s, load_where, load.min_resistance_ohm, load.max_resistance_ohm));
-    }
-    return out;
-  }
-  try {
-    relay::validate(bank, bank_where);
-  } catch (const InputError& err) {
-    problem(err.what());
-    return out;
-  }
-  for (const auto& p : e.parasitic) {
-    if (relay::choose_channels(bank, p.resistance_ohm)) continue;
-    relay::RelayBankConfig any = bank;
-    any.tolerance_fraction = std::numeric_limits<double>::infinity();
-    const auto closest = relay::choose_channels(any, p.resistance_ohm);
-    problem(fmt::format("the parasitic load of {} ohm at {} s cannot be made by {} within {} % ({}){}; schedule a "
-                        "resistance the bank can make, or add the resistor to it",
-                        p.resistance_ohm, p.at_s, bank_where, bank.tolerance_fraction * 100, bank_text(bank),
-                        closest ? fmt::format("; the closest it makes is {:.4g} ohm", closest->resistance_ohm) : ""));
-  }
+  if (stand.known) check_load(e, at, run, out, stand);
   return out;
 }
 
 experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& path, const std::vector<int>& channels) {
   auto loaded = experiments::read_plan(path);
-  if (!loaded.ok()) return loaded;
+  // The stand as far as the files name it, in the same pass as the files' own
+  // problems: a user fixes everything at once.
+  if (!loaded.partial) return loaded;
+  experiments::Campaign& c = *loaded.partial;
   if (!channels.empty()) {
     try {
-      experiments::schedule_on_channels(*loaded.value, channels);
+      experiments::schedule_on_channels(c, channels);
+      if (loaded.value) experiments::schedule_on_channels(*loaded.value, channels);
     } catch (const InputError& e) {
-      loaded.diagnostics.push_back({path, 0, 0, e.what()});
+      loaded.diagnostics.push_back({path, 0, 0, fmt::format("--channels: {}", e.what())});  // the command line: no file line
       loaded.value.reset();
       return loaded;
     }
   }
-  const experiments::Campaign& c = *loaded.value;
   RigFileCache rigs;
   for (const auto& e : c.experiments) {
     const std::string file = e.variation.empty() || !c.channels.empty() ? e.path : path;
@@ -184,7 +237,7 @@ experiments::Loaded<experiments::Campaign> read_checked_plan(const std::string& 
     for (int ch : on) {
       experiments::Experiment at = e;
       at.stand.channel = ch;
-      const auto ds = check_stand(at, file, &rigs);
+      const auto ds = check_stand(at, file, &rigs, &c);
       for (const auto& d : ds) {
         const bool seen = std::any_of(loaded.diagnostics.begin(), loaded.diagnostics.end(),
                                       [&](const Diagnostic& x) { return x.format() == d.format(); });

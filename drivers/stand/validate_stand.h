@@ -21,12 +21,19 @@ namespace hilstand {
 // runs on one rig (a channel list, --channels 1-256) loads it once.
 struct RigFileCache;
 
-// The stand problems of one run; `file` names the file the run comes from (the
-// campaign for a run its vary derived, else the experiment).
+// The stand problems of one run, each at the file, line and column of the key
+// it comes from (StandSources); `file` names the file the run comes from (the
+// campaign for a run its vary derived, else the experiment), for a problem
+// without a line. `e` may be one read with problems (Loaded::partial): what
+// was not read is not checked. `campaign`: the plan `e` is part of, whose
+// rig, channels or vary override the experiment's keys.
 std::vector<Diagnostic> check_stand(const experiments::Experiment& e, const std::string& file,
-                                    RigFileCache* rigs = nullptr);
+                                    RigFileCache* rigs = nullptr, const experiments::Campaign* campaign = nullptr);
 
-// read_plan, then check_stand on every run; `value` only when both found
+
+// read_plan, then check_stand on every run the plan makes, the runs read with
+// problems included (as far as they were read), so every problem of the files
+// and of the stands is reported in one pass; `value` only when both found
 // nothing. With `channels` (hilstand run --channels) the plan is first
 // scheduled on them (experiments::schedule_on_channels). A campaign with a
 // channels list is checked on every channel of it, since each experiment may

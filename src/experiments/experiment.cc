@@ -676,9 +676,11 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   check_rig(rd, root, e);
   // Whether the relay bank can make each scheduled resistance is the stand's
   // question (drivers/stand/validate_stand.h), answered with the bank's own code.
+  detail::check_physical(rd, root, e, profile_ok);
   out.diagnostics = r.diagnostics();
   out.diagnostics.insert(out.diagnostics.end(), rd.extra().begin(), rd.extra().end());
-  if (out.diagnostics.empty()) out.value = std::move(e);
+  if (out.diagnostics.empty()) out.value = e;
+  out.partial = std::move(e);
   return out;
 }
 
@@ -689,7 +691,7 @@ double planned_duration_s(const Experiment& e) {
 
 Loaded<Experiment> read_experiment(const std::string& path) {
   const auto text = read_text(path);
-  if (!text) return {std::nullopt, {{path, 0, 0, "cannot open the experiment file for reading"}}};
+  if (!text) return {std::nullopt, {{path, 0, 0, "cannot open the experiment file for reading"}}, std::nullopt};
   return parse_experiment(path, *text);
 }
 
@@ -897,16 +899,16 @@ Loaded<Campaign> read_plan(const std::string& path) {
     }
     auto e = parse_experiment(path, *text);
     out.diagnostics = std::move(e.diagnostics);
-    if (e.value) {
-      Campaign c;
-      c.path = path;
-      c.text = *text;
-      c.name = e.value->name;
-      c.description = e.value->description;
-      c.single_experiment = true;
-      c.experiments.push_back(std::move(*e.value));
-      out.value = std::move(c);
-    }
+    if (!e.partial) return out;
+    Campaign c;
+    c.path = path;
+    c.text = *text;
+    c.name = e.partial->name;
+    c.description = e.partial->description;
+    c.single_experiment = true;
+    c.experiments.push_back(std::move(*e.partial));
+    if (out.diagnostics.empty()) out.value = c;
+    out.partial = std::move(c);
     return out;
   }
   Reader rd(r, path);
@@ -946,7 +948,7 @@ Loaded<Campaign> read_plan(const std::string& path) {
           if (includes_campaign(r, &item, path, file)) continue;
           auto e = read_experiment(file);
           nested.insert(nested.end(), e.diagnostics.begin(), e.diagnostics.end());
-          if (e.value) c.experiments.push_back(std::move(*e.value));
+          if (e.partial) c.experiments.push_back(std::move(*e.partial));
         }
       }
     } else {
@@ -955,14 +957,19 @@ Loaded<Campaign> read_plan(const std::string& path) {
       if (base_path && !includes_campaign(r, r.node(*t, "base"), path, *base_path)) {
         auto base = read_experiment(*base_path);
         nested.insert(nested.end(), base.diagnostics.begin(), base.diagnostics.end());
-        if (base.value && vary) read_variations(r, *vary, *base.value, c);
+        if (base.value && vary) {
+          read_variations(r, *vary, *base.value, c);
+        } else if (base.partial) {
+          c.experiments.push_back(std::move(*base.partial));  // its stand is checked as far as it was read
+        }
       }
     }
   }
   if (const auto* t = r.table(root, "campaign")) read_scheduling(r, rd, *t, c);
   out.diagnostics = r.diagnostics();
   out.diagnostics.insert(out.diagnostics.end(), nested.begin(), nested.end());
-  if (out.diagnostics.empty()) out.value = std::move(c);
+  if (out.diagnostics.empty()) out.value = c;
+  out.partial = std::move(c);
   return out;
 }
 

@@ -152,6 +152,11 @@ template <typename T>
 struct Loaded {
   std::optional<T> value;  // set only when there are no diagnostics
   std::vector<Diagnostic> diagnostics;
+  // What was read, diagnostics or not (a campaign: every experiment it names,
+  // each as far as it was read), so the stand it names is checked in the same
+  // pass (drivers/stand/validate_stand.h). A field that did not read keeps its
+  // default: empty, or 0.
+  std::optional<T> partial;
   bool ok() const { return diagnostics.empty(); }
 };
 

@@ -81,4 +81,11 @@ class Reader {
 // without a problem.
 void read_procedure(Reader& rd, const toml::table& root, Experiment& e, bool& ok);
 
+// What the experiment asks of the packs and the cycler that no single key
+// shows (physical_check.cc): limits that are not physical for the packs named,
+// voltage limits the packs at their initial state already violate, a replayed
+// profile that starts before 0 s or steps faster than the cycler's tick.
+// Run after everything else is read; `profile_ok`: [profile] current loaded.
+void check_physical(Reader& rd, const toml::table& root, const Experiment& e, bool profile_ok);
+
 }  // namespace hilstand::experiments::detail

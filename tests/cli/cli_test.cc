@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -235,13 +236,16 @@ TEST_F(Cli, UnknownSubcommandOrOptionIsAUsageError) {
 
 // --- Trust nothing from outside: every file a run reads, checked before anything is energised ---
 
-// The bad-file corpus: one file per problem, its first line "# expect: <part of the message>".
+// The bad-file corpus: one file per problem, its first line "# expect: <part of the message>",
+// its last "# at: <file>:<line>", where the problem is reported (the file named
+// relative to tests/cli/data/bad), or "# at: none (why no line exists)".
 // Files under parts/ are what they name, not entries of their own.
 std::string bad(const std::string& name) { return source("tests/cli/data/bad/" + name); }
 
 struct BadFile {
   std::string path;
   std::string expected;
+  std::string at;  // "<file>:<line>", "none ...", or empty when the tag is missing
 };
 
 std::vector<BadFile> bad_corpus() {
@@ -249,10 +253,13 @@ std::vector<BadFile> bad_corpus() {
   for (const auto& entry : fs::directory_iterator(source("tests/cli/data/bad"))) {
     if (!entry.is_regular_file() || entry.path().extension() != ".toml") continue;
     std::ifstream in(entry.path());
-    std::string first;
+    std::string first, line, at;
     std::getline(in, first);
+    while (std::getline(in, line)) {
+      if (line.rfind("# at: ", 0) == 0) at = line.substr(6);
+    }
     const std::string tag = "# expect: ";
-    if (first.rfind(tag, 0) == 0) files.push_back({entry.path().string(), first.substr(tag.size())});
+    if (first.rfind(tag, 0) == 0) files.push_back({entry.path().string(), first.substr(tag.size()), at});
   }
   std::sort(files.begin(), files.end(), [](const BadFile& a, const BadFile& b) { return a.path < b.path; });
   return files;
@@ -269,20 +276,40 @@ bool printable(const std::string& s) {
 TEST_F(Cli, EveryFileOfTheBadCorpusIsRefusedWithItsMessage) {
   const auto files = bad_corpus();
   ASSERT_GE(files.size(), 15u);
-  int accepted = 0, crashed = 0, wrong_message = 0;
+  int accepted = 0, crashed = 0, wrong_message = 0, without_line = 0, not_at = 0;
+  // Each problem (a line not indented, the closing count aside) starts with file:line:column.
+  const std::regex located(R"(^[^ :]+:[0-9]+:[0-9]+: )");
+  auto every_problem_located = [&](const std::string& output) {
+    std::istringstream lines(output);
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.empty() || line[0] == ' ' || line.find(" problem(s); fix them") != std::string::npos) continue;
+      if (!std::regex_search(line, located)) return false;
+    }
+    return true;
+  };
   for (const auto& f : files) {
     SCOPED_TRACE(f.path);
     const auto r = run("validate " + f.path);
     if (r.status == 0) ++accepted;
     if (r.status != 0 && r.status != 2) ++crashed;  // a signal (-1) or an exit code nobody documented
     if (r.output.find(f.expected) == std::string::npos) ++wrong_message;
+    if (!every_problem_located(r.output)) ++without_line;
     EXPECT_EQ(r.status, 2) << r.output;
     EXPECT_THAT(r.output, HasSubstr(f.expected));
     EXPECT_TRUE(printable(r.output)) << r.output;
     EXPECT_LT(r.output.size(), 8192u);
+    // Where the problem is: its file and line, unless the file says none exists.
+    ASSERT_FALSE(f.at.empty()) << "the file has no '# at: <file>:<line>' (or '# at: none (why)') line";
+    if (f.at.rfind("none", 0) != 0) {
+      const bool found = r.output.find("/" + f.at + ":") != std::string::npos;
+      if (!found) ++not_at;
+      EXPECT_TRUE(found) << "expected the problem at " << f.at << ":\n" << r.output;
+    }
   }
   std::cout << "bad-file corpus: " << files.size() << " tried, " << accepted << " wrongly accepted, " << crashed
-            << " crashed, " << wrong_message << " without the expected message\n";
+            << " crashed, " << wrong_message << " without the expected message, " << without_line
+            << " with a problem without file:line:column, " << not_at << " not at their '# at:' line\n";
 }
 
 TEST_F(Cli, RunRefusesEveryFileOfTheBadCorpusBeforeOpeningAnything) {
@@ -323,6 +350,85 @@ TEST_F(Cli, ValidateLoadsTheStandAsTheRunWill) {
     const auto r = run("validate " + bad(name));
     EXPECT_EQ(r.status, 2) << r.output;
   }
+}
+
+// The line of the first line of `file` (in tests/cli/data/bad) that holds `needle`.
+int line_in(const std::string& file, const std::string& needle) {
+  std::ifstream in(bad(file));
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.find(needle) != std::string::npos) return n;
+  }
+  return -1;
+}
+
+std::string at(const std::string& file, const std::string& needle) {
+  return "/" + file + ":" + std::to_string(line_in(file, needle)) + ":";
+}
+
+TEST_F(Cli, ValidateReportsTheFilesProblemsAndTheStandsInOnePass) {
+  const std::string f = "one-pass-file-and-stand.toml";
+  const auto r = run("validate " + bad(f));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr(at(f, "seed = -1") + "8: 'seed' = -1 is out of range"));
+  EXPECT_THAT(r.output, HasSubstr(at(f, "resistance = { value = 7") + "14: run 'bad': the parasitic load of 7 ohm"));
+  EXPECT_THAT(r.output, HasSubstr("2 problem(s)"));
+}
+
+TEST_F(Cli, StandProblemsAreAtTheKeyThatNamesThem) {
+  struct Case {
+    std::string file, key, kind;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"cycler-uri-without-port.toml", "cycler = ", "run 'bad': [stand] cycler: device URI"},
+           {"relay-uri-bad-baud.toml", "relays = ", "run 'bad': [stand] relays: device URI"},
+           {"eload-uri-without-port.toml", "eload_uri = ", "run 'bad': [stand] eload_uri: device URI"},
+           {"rig-names-a-missing-battery.toml", "rig = ", "run 'bad': rig file"},
+           {"parasitic-not-on-the-hardware-bank.toml", "resistance = { value = 7", "cannot be made by the stand's relay bank"},
+           {"parasitic-outside-the-eload-range.toml", "resistance = { value = 5000", "is outside the range of the electronic load"},
+           {"waveform-too-many-rows.toml", "mode = \"waveform\"", "run 'bad': [profile] mode = \"waveform\""},
+           {"limit-beyond-channel-range.toml", "max_discharge_current", "is beyond the 100 A current range of channel 1"},
+           {"vary-resistance-not-on-the-bank.toml", "parasitic_resistance = [", "run 'paper-nominal-rp7'"}}) {
+    SCOPED_TRACE(c.file);
+    const auto r = run("validate " + bad(c.file));
+    EXPECT_EQ(r.status, 2) << r.output;
+    EXPECT_THAT(r.output, ::testing::ContainsRegex(at(c.file, c.key) + "[0-9]+: " + std::regex_replace(
+                                                       c.kind, std::regex(R"([\[\]\(\)\.'"])"), R"(\$&)")))
+        << r.output;
+  }
+}
+
+TEST_F(Cli, ARigFileErrorIsAtTheRigKeyWithTheRigFilesOwnLineBeneath) {
+  const auto r = run("validate " + bad("rig-channel-without-pack.toml"));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr(at("rig-channel-without-pack.toml", "rig = ") + "7: run 'bad': rig file"));
+  EXPECT_THAT(r.output, HasSubstr("parts/rig-no-pack.toml:3:1: a channel needs at least one [[channel.pack]]"));
+}
+
+TEST_F(Cli, AFlightBeyondTheChannelsRangeIsRefusedAtItsPeakAndItsLimit) {
+  // 116 A within the experiment's 130 A limit, on a simulated channel of 100 A:
+  // the run would fail when the cycler stopped following; validate says so.
+  const auto r = run("validate " + bad("flight-beyond-channel-range.toml"));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("parts/peak-116a.csv:54:2: run 'bad': current_a = 116 A (discharge) is beyond the "
+                                  "100 A current range of channel 1 of rig"));
+  EXPECT_THAT(r.output, HasSubstr(at("flight-beyond-channel-range.toml", "max_discharge_current") +
+                                  "25: run 'bad': 'max_discharge_current' = 130 A is beyond the 100 A current range"));
+}
+
+TEST_F(Cli, VoltageLimitsThePacksAlreadyBreakAreValidationErrorsNamingTheLimitAndThePack) {
+  const auto r = run("validate " + bad("pack-max-below-open-circuit.toml"));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr(at("pack-max-below-open-circuit.toml", "pack_max_voltage") +
+                                  "20: 'pack_max_voltage' = 20 V is at or below the open-circuit voltage of pack 1 "
+                                  "('"));
+  EXPECT_THAT(r.output, HasSubstr("edge540-pack.toml') at the initial SOC 1 (20.91 V"));
+  // And run refuses it the same way before opening anything, not at 0.1 s with a wiring message.
+  const auto db = (dir_ / "r.db").string();
+  const auto ran = run("run --quiet " + bad("pack-max-below-open-circuit.toml") + " --db " + db);
+  EXPECT_EQ(ran.status, 2) << ran.output;
+  EXPECT_THAT(ran.output, ::testing::Not(HasSubstr("sense wiring")));
+  EXPECT_FALSE(fs::exists(db));
 }
 
 TEST_F(Cli, ProfileTimeStepIsCheckedOnEveryRowNotItsMedian) {
