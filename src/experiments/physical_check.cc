@@ -52,7 +52,8 @@ void check_voltage_limits(Reader& rd, const toml::table& safety, const Experimen
     const PackVoltages v{k, model.open_circuit_voltage_v(e.battery.initial_soc), model.open_circuit_voltage_v(1.0)};
     if (std::isfinite(v.at_start_v) && std::isfinite(v.full_v)) packs.push_back(v);
   }
-  if (packs.empty()) return;
+  // Limits that contradict each other are reported where they were read; judged against the packs they say nothing.
+  if (packs.empty() || (s.pack_min_voltage_v > 0 && s.pack_min_voltage_v >= s.pack_max_voltage_v)) return;
   auto highest = [&](auto field) {
     return *std::max_element(packs.begin(), packs.end(),
                              [&](const PackVoltages& a, const PackVoltages& b) { return a.*field < b.*field; });

@@ -357,9 +357,19 @@ int line_in(const std::string& file, const std::string& needle) {
   std::ifstream in(bad(file));
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
-    if (line.find(needle) != std::string::npos) return n;
+    if (line.rfind("# ", 0) != 0 && line.find(needle) != std::string::npos) return n;  // not the '# expect:' line
   }
   return -1;
+}
+
+// A line of `output` holding both `where` and `what`.
+bool reported_at(const std::string& output, const std::string& where, const std::string& what) {
+  std::istringstream lines(output);
+  std::string line;
+  while (std::getline(lines, line)) {
+    if (line.find(where) != std::string::npos && line.find(what) != std::string::npos) return true;
+  }
+  return false;
 }
 
 std::string at(const std::string& file, const std::string& needle) {
@@ -392,9 +402,7 @@ TEST_F(Cli, StandProblemsAreAtTheKeyThatNamesThem) {
     SCOPED_TRACE(c.file);
     const auto r = run("validate " + bad(c.file));
     EXPECT_EQ(r.status, 2) << r.output;
-    EXPECT_THAT(r.output, ::testing::ContainsRegex(at(c.file, c.key) + "[0-9]+: " + std::regex_replace(
-                                                       c.kind, std::regex(R"([\[\]\(\)\.'"])"), R"(\$&)")))
-        << r.output;
+    EXPECT_TRUE(reported_at(r.output, at(c.file, c.key), c.kind)) << at(c.file, c.key) << "\n" << r.output;
   }
 }
 

@@ -36,6 +36,8 @@ file = "pack.toml"
 file = "pack.toml"
 [profile]
 current = "flight.csv"
+[flight_plan]
+recorded = "flight.csv"
 [safety]
 pack_min_voltage = { value = 17, unit = "V" }
 pack_max_voltage = { value = 21.25, unit = "V" }
@@ -128,7 +130,8 @@ TEST_F(PhysicalCheck, ACutOffAtOrAboveTheStartingVoltageIsRefusedAtTheKey) {
   ASSERT_EQ(ds.size(), 1u) << all(ds);
   EXPECT_EQ(ds[0].line, line_of("pack_min_voltage"));
   EXPECT_THAT(ds[0].message, HasSubstr("'pack_min_voltage' = 19.5 V is at or above the open-circuit voltage of pack 1 "
-                                       "at the initial SOC 0.5 (19.10 V)"));
+                                       "('"));
+  EXPECT_THAT(ds[0].message, HasSubstr("pack.toml') at the initial SOC 0.5 (19.10 V)"));
 }
 
 TEST_F(PhysicalCheck, LimitsNoPackCanReachAreNotPhysical) {
