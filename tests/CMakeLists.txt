@@ -1,9 +1,10 @@
 # One GoogleTest executable per test directory, each linked to the modules it tests.
-#   hilstand_test_suite(NAME DIR dir DEPS libs... [SLOW Suite.Test...])
+#   hilstand_test_suite(NAME DIR dir DEPS libs... [SLOW Suite.Test...] [LABELS label...])
 # SLOW names the tests (GoogleTest filter patterns) that take minutes; they get
 # the ctest label `slow`, which the sanitizer builds of tools/test --all skip.
+# LABELS are ctest labels for every test of the suite (`ctest -L interop`).
 function(hilstand_test_suite name)
-  cmake_parse_arguments(ARG "" "DIR" "DEPS;SLOW" ${ARGN})
+  cmake_parse_arguments(ARG "" "DIR" "DEPS;SLOW;LABELS" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*_test.cc)
   if(NOT sources)
     message(STATUS "test suite ${name}: no tests in tests/${ARG_DIR} yet")
@@ -20,14 +21,20 @@ function(hilstand_test_suite name)
   # A run the tests make never reads or leaves the user's unsafe-stand markers
   # (hilstand run --acknowledge-unsafe); tests of the markers set their own.
   set(state ENVIRONMENT "HILSTAND_STATE_DIR=${PROJECT_BINARY_DIR}/test-state")
+  set(labels)
+  if(ARG_LABELS)
+    list(JOIN ARG_LABELS ";" labels)
+    set(labels LABELS "${labels}")
+  endif()
   if(ARG_SLOW)
     list(JOIN ARG_SLOW ":" slow)
     gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow}"
-                         PROPERTIES ${state})
+                         PROPERTIES ${labels} ${state})
     gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "${slow}"
-                         PROPERTIES LABELS slow ${state})
+                         PROPERTIES LABELS "slow;${ARG_LABELS}" ${state})
   else()
-    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 PROPERTIES ${state})
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60
+                         PROPERTIES ${labels} ${state})
   endif()
 endfunction()
 

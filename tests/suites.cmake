@@ -52,3 +52,9 @@ add_dependencies(web_tests hilstand hilstand-sim)  # the browser and command-lin
 hilstand_test_suite(pg_tests DIR pg DEPS hilstand_pg hilstand_store hilstand_common fmt::fmt
                     SLOW RunIntoLabStore.AServerCrashDuringARealTimeRunLosesNothing PgRead.*)
 add_dependencies(pg_tests hilstand hilstand-sim)  # run_into_lab_store_test runs build/bin/hilstand run and sync
+# hilstand against a MacNet server written in Python from Maccor's description, not from our codec
+# (tests/interop/macnet_server.py, standard library only): pretty-printed replies, a fixed id, idle
+# connections closed; `hilstand probe` and a short real-time run. Skipped, saying so, without python3.
+hilstand_test_suite(interop_tests DIR interop DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
+                    hilstand_model fmt::fmt LABELS interop)
+add_dependencies(interop_tests hilstand)  # the tests run build/bin/hilstand probe and run

@@ -54,8 +54,9 @@ class FieldReader {
   std::int64_t integer(const char* key) {
     auto it = find(key);
     if (it == j_.end()) return 0;
-    if (!it->is_number_integer()) return bad(key, "an integer"), 0;
-    return it->get<std::int64_t>();
+    const auto v = integer_value(*it);  // 2 or 2.0, as servers write it
+    if (!v) return bad(key, "an integer"), 0;
+    return *v;
   }
   std::string text(const char* key) {
     auto it = find(key);
@@ -151,6 +152,7 @@ IoResult MacNetClient::connect() {
   if (r.ok()) {
     if (connected_once_) ++counters_.reconnects;
     connected_once_ = true;
+    last_traffic_ = std::chrono::steady_clock::now();
   }
   return r;
 }
@@ -170,9 +172,14 @@ bool accepts_foreign_id(const Reply& reply, const Json& params, std::size_t in_f
     const auto echoed = reply.result->find(key);
     const bool has_asked = asked != params.end(), has_echoed = echoed != reply.result->end();
     if (has_asked != has_echoed) return false;
-    if (has_asked && *asked != *echoed) return false;
+    if (has_asked && (!integer_value(*echoed) || integer_value(*asked) != integer_value(*echoed))) return false;
   }
   return true;
+}
+
+std::int64_t MacNetClient::take_id() {
+  while (std::find(server_ids_.begin(), server_ids_.end(), next_id_) != server_ids_.end()) ++next_id_;
+  return next_id_++;
 }
 
 void MacNetClient::close() {
@@ -207,6 +214,16 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
   };
   std::vector<std::size_t> all(requests.size());
   for (std::size_t k = 0; k < all.size(); ++k) all[k] = k;
+  const auto idle_ms = [&] {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - last_traffic_)
+        .count();
+  };
+  if (stream_->is_open() && stream_->peer_closed()) {
+    // A server that closes idle connections: reconnect before writing, rather
+    // than send a request into a closed link.
+    ++counters_.closed_by_peer;
+    close();
+  }
   if (IoResult c = connect(); !c.ok()) {
     fail_all(all, CallStatus::kLinkDown, c.message);
     return out;
@@ -216,12 +233,14 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
   std::vector<std::int64_t> ids(requests.size());
   std::string bytes_out;
   for (std::size_t k = 0; k < requests.size(); ++k) {
-    ids[k] = next_id_++;
+    ids[k] = take_id();
     if (recent_ids_.size() == kRecentIds) recent_ids_.erase(recent_ids_.begin());
     recent_ids_.push_back(ids[k]);
     bytes_out += encode_request({ids[k], requests[k].first, requests[k].second});
   }
+  const auto was_idle_ms = idle_ms();
   const IoResult w = stream_->write(bytes_out, options_.reply_timeout);
+  last_traffic_ = std::chrono::steady_clock::now();
   if (!w.ok()) {
     framer_.clear();
     if (w.status == IoStatus::kTimeout) ++counters_.timeouts;
@@ -264,6 +283,11 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
           continue;
         }
         ++counters_.foreign_id_replies_accepted;
+        if (const auto server_id = integer_value(reply.value->id);
+            server_id && std::find(server_ids_.begin(), server_ids_.end(), *server_id) == server_ids_.end()) {
+          if (server_ids_.size() == kServerIds) server_ids_.erase(server_ids_.begin());
+          server_ids_.push_back(*server_id);
+        }
         match = pending.begin();
       }
       const std::size_t k = *match;
@@ -288,6 +312,7 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
       bytes.clear();
       r = stream_->read_some(bytes, left);
       framer_.feed(bytes);
+      last_traffic_ = std::chrono::steady_clock::now();
     }
     if (!r.ok()) {
       framer_.clear();
@@ -297,6 +322,12 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
           out[k].status = CallStatus::kTimeout;
           out[k].message = fmt::format("{}: no reply to id {} within {} ms; link closed", what(k), ids[k],
                                        options_.reply_timeout.count());
+        } else if (r.status == IoStatus::kClosed) {
+          out[k].status = CallStatus::kLinkDown;
+          out[k].message = fmt::format(
+              "{}: {}: the cycler closed the connection before answering (the link had been idle {} ms before this "
+              "request; a server that closes idle connections is reconnected by the next call)",
+              what(k), r.message, was_idle_ms);
         } else {
           out[k].status = CallStatus::kLinkDown;
           out[k].message = fmt::format("{}: {}", what(k), r.message);
@@ -330,7 +361,7 @@ void MacNetClient::check_macnet_reply(CallResult<Json>& r, int fclass, int fnum,
     // another channel (or another function) must not be read as this one's.
     auto echoed_differs = [&](const char* key, int asked) {
       auto it = r.value.find(key);
-      return it != r.value.end() && (!it->is_number_integer() || it->get<std::int64_t>() != asked);
+      return it != r.value.end() && integer_value(*it) != std::optional<std::int64_t>(asked);
     };
     for (const auto& [key, asked] : {std::pair<const char*, int>{"FClass", fclass}, {"FNum", fnum}}) {
       if (echoed_differs(key, asked)) {
@@ -346,8 +377,8 @@ void MacNetClient::check_macnet_reply(CallResult<Json>& r, int fclass, int fnum,
                               *chan, r.value["Chan"].dump());
       return;
     }
-    if (auto it = r.value.find("Result"); it != r.value.end() && it->is_number_integer()) {
-      r.result_code = it->get<int>();
+    if (auto it = r.value.find("Result"); it != r.value.end() && integer_value(*it)) {
+      r.result_code = static_cast<int>(*integer_value(*it));
       if (r.result_code != 0) {
         r.status = CallStatus::kRejected;
         r.message = fmt::format("{} MacNet ({},{}) chan {}: Result {}", stream_->uri(), fclass, fnum,
@@ -448,12 +479,11 @@ CallResult<AuxReadings> MacNetClient::aux_from(const CallResult<Json>& r, int ch
   AuxReadings a;
   a.chan = chan;
   a.values = f.numbers("AuxValues");
-  if (f.problem().empty() && r.value.contains("Len") && r.value["Len"].is_number_integer() &&
-      r.value["Len"].get<std::size_t>() != a.values.size()) {
+  const auto len = r.value.contains("Len") ? integer_value(r.value["Len"]) : std::nullopt;
+  if (f.problem().empty() && len && *len != static_cast<std::int64_t>(a.values.size())) {
     CallResult<AuxReadings> out = fail_as<AuxReadings>(r);
     out.status = CallStatus::kBadReply;
-    out.message = fmt::format("{} MacNet (4,4) chan {}: Len {} but {} AuxValues", uri(), chan,
-                              r.value["Len"].get<std::size_t>(), a.values.size());
+    out.message = fmt::format("{} MacNet (4,4) chan {}: Len {} but {} AuxValues", uri(), chan, *len, a.values.size());
     return out;
   }
   return typed(r, a, f, fmt::format("{} MacNet (4,4) chan {}", uri(), chan));

@@ -80,6 +80,9 @@ struct ClientCounters {
   std::uint64_t rpc_errors = 0;
   std::uint64_t too_fast_rejections = 0;     // (6,8) Result 3
   std::uint64_t throttled_locally = 0;       // (6,8) refused before sending
+  // The cycler had closed the connection (a server that closes idle links):
+  // found before a request was written, and reconnected (counted in reconnects too).
+  std::uint64_t closed_by_peer = 0;
   std::uint64_t reconnects = 0;              // successful connects after the first
   std::uint64_t connect_failures = 0;        // failed attempts
 };
@@ -168,6 +171,15 @@ class MacNetClient {
   // them is never taken for the current request's (bounded: kRecentIds).
   static constexpr std::size_t kRecentIds = 64;
   std::vector<std::int64_t> recent_ids_;
+  // Integer ids the server answered with that were not ours (a server with a
+  // fixed id, such as the manual's 1987): never given to a request of ours, so
+  // the fixed id cannot come to look like an earlier request's (bounded).
+  static constexpr std::size_t kServerIds = 8;
+  std::vector<std::int64_t> server_ids_;
+  std::int64_t take_id();
+  // When the last request was written or reply read: how long the link had
+  // been idle when the cycler closed it.
+  std::chrono::steady_clock::time_point last_traffic_{};
   bool connected_once_ = false;
   std::vector<std::optional<TimePoint>> last_set_point_;  // per channel
   ClientCounters counters_;

@@ -21,6 +21,13 @@ std::string dump(const Json& j) { return j.dump(-1, ' ', false, Json::error_hand
 
 bool valid_id(const Json& id) { return id.is_null() || id.is_string() || id.is_number_integer() || id.is_number_unsigned(); }
 
+// A server that writes every number as a float may send id 7.0 for 7: taken as
+// the integer when it is one exactly (JSON-RPC asks for no fractional part).
+Json exact_integer(const Json& id) {
+  if (const auto v = integer_value(id); v && id.is_number_float()) return Json(*v);
+  return id;
+}
+
 Json error_json(const RpcError& e) {
   Json j = {{"code", e.code}, {"message", e.message}};
   if (!e.data.is_null()) j["data"] = e.data;
@@ -73,7 +80,17 @@ bool check_version(const Json& j, RpcError& error) {
 
 }  // namespace
 
-void RequestFramer::reset_scan() {
+std::optional<std::int64_t> integer_value(const Json& j) {
+  if (j.is_number_integer()) return j.get<std::int64_t>();
+  if (j.is_number_float()) {
+    const double v = j.get<double>();
+    // Exactly an integer, and within the doubles that hold every integer exactly.
+    if (std::isfinite(v) && v == std::floor(v) && std::abs(v) <= 9007199254740992.0) return static_cast<std::int64_t>(v);
+  }
+  return std::nullopt;
+}
+
+void JsonFramer::reset_scan() {
   scan_pos_ = 0;
   scanned_total_ = 0;
   brace_depth_ = 0;
@@ -84,7 +101,7 @@ void RequestFramer::reset_scan() {
   discarding_ = false;
 }
 
-Frame RequestFramer::next() {
+Frame JsonFramer::next() {
   for (;;) {
     if (!in_object_) {
       std::size_t start = 0;
@@ -97,7 +114,7 @@ Frame RequestFramer::next() {
         std::size_t brace = buffer_.find('{', start);
         std::size_t dropped = (brace == std::string::npos ? buffer_.size() : brace) - start;
         buffer_.erase(0, brace == std::string::npos ? buffer_.size() : brace);
-        return bad(fmt::format("garbage before a request: {} byte(s) not starting with '{{' dropped", dropped));
+        return bad(fmt::format("garbage before a {}: {} byte(s) not starting with '{{' dropped", noun_, dropped));
       }
       buffer_.erase(0, start);
       in_object_ = true;
@@ -121,7 +138,7 @@ Frame RequestFramer::next() {
           scanned_total_ += scan_pos_;
           buffer_.erase(0, scan_pos_);
           scan_pos_ = 0;
-          return bad(fmt::format("request nested deeper than {}: dropped", kMaxNesting));
+          return bad(fmt::format("{} nested deeper than {}: dropped", noun_, kMaxNesting));
         }
       } else if (c == '}' || c == ']') {
         if (nesting_ > 0) --nesting_;
@@ -132,7 +149,7 @@ Frame RequestFramer::next() {
           buffer_.erase(0, scan_pos_ + 1);
           reset_scan();
           if (!was_discarding && too_long) {
-            return bad(fmt::format("request longer than {} bytes: dropped", max_frame_bytes_));
+            return bad(fmt::format("{} longer than {} bytes: dropped", noun_, max_frame_bytes_));
           }
           if (!was_discarding) return good(std::move(text));
           break;  // the tail of a dropped object; look for the next one
@@ -152,46 +169,9 @@ Frame RequestFramer::next() {
       scanned_total_ += buffer_.size();
       buffer_.clear();
       scan_pos_ = 0;
-      return bad(fmt::format("request longer than {} bytes: dropped", max_frame_bytes_));
+      return bad(fmt::format("{} longer than {} bytes: dropped", noun_, max_frame_bytes_));
     }
     return need_more();
-  }
-}
-
-Frame ReplyFramer::next() {
-  for (;;) {
-    const std::size_t nl = buffer_.find('\n', scan_pos_);
-    if (nl == std::string::npos) {
-      scan_pos_ = buffer_.size();
-      if (discarding_) {
-        buffer_.clear();
-        scan_pos_ = 0;
-        return need_more();
-      }
-      if (buffer_.size() > max_frame_bytes_) {
-        discarding_ = true;
-        buffer_.clear();
-        scan_pos_ = 0;
-        return bad(fmt::format("reply longer than {} bytes without a line end: dropped", max_frame_bytes_));
-      }
-      return need_more();
-    }
-    std::size_t end = nl;
-    if (end > 0 && buffer_[end - 1] == '\r') --end;
-    std::string line = buffer_.substr(0, end);
-    buffer_.erase(0, nl + 1);
-    scan_pos_ = 0;
-    if (discarding_) {
-      discarding_ = false;
-      continue;
-    }
-    std::size_t first = 0;
-    while (first < line.size() && is_space(line[first])) ++first;
-    if (first == line.size()) continue;
-    if (line.size() > max_frame_bytes_) {
-      return bad(fmt::format("reply longer than {} bytes: dropped", max_frame_bytes_));
-    }
-    return good(std::move(line));
   }
 }
 
@@ -251,11 +231,11 @@ Parsed<Reply> parse_reply(std::string_view frame) {
   auto j = parse_object(frame, out.error);
   if (!j) return out;
   auto id = j->find("id");
-  if (id == j->end() || !valid_id(*id)) {
+  if (id == j->end() || !valid_id(exact_integer(*id))) {
     out.error = {rpc_code::kInvalidRequest, "reply has no valid \"id\"", {}};
     return out;
   }
-  out.id = *id;
+  out.id = exact_integer(*id);
   if (!check_version(*j, out.error)) return out;
   auto result = j->find("result");
   auto error = j->find("error");
@@ -270,14 +250,14 @@ Parsed<Reply> parse_reply(std::string_view frame) {
   } else {
     auto code = error->is_object() ? error->find("code") : error->end();
     auto message = error->is_object() ? error->find("message") : error->end();
-    if (!error->is_object() || code == error->end() || !code->is_number_integer() || message == error->end() ||
+    if (!error->is_object() || code == error->end() || !exact_integer(*code).is_number_integer() || message == error->end() ||
         !message->is_string()) {
       out.error = {rpc_code::kInvalidRequest, "reply \"error\" must be an object with integer code and string message",
                    {}};
       return out;
     }
     RpcError e;
-    e.code = code->get<int>();
+    e.code = exact_integer(*code).get<int>();
     e.message = message->get<std::string>();
     if (auto data = error->find("data"); data != error->end()) e.data = *data;
     r.error = std::move(e);

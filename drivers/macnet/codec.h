@@ -3,8 +3,9 @@
 // messages out, no I/O), shared by the cycler client and the simulated rig.
 //
 // Wire facts (drivers/macnet/PROTOCOL.md): requests arrive with no delimiter
-// (pymacnet even sends them pretty-printed), so a server finds the end of one
-// by matching braces outside strings; replies end with "\r\n".
+// (pymacnet even sends them pretty-printed) and replies end with "\r\n" but
+// may span lines, so both ends find where a message ends by matching braces
+// outside strings (JsonFramer).
 
 #include <cstddef>
 #include <cstdint>
@@ -35,24 +36,36 @@ struct Frame {
   std::string error;  // what was wrong, when kBad
 };
 
-// Server side: splits a byte stream into JSON objects by brace matching outside
-// strings. Whitespace between objects is skipped; bytes before a '{' are
-// garbage (reported once per run of garbage); an object longer than the limit
-// or nested too deeply is reported once and its remaining bytes dropped up to
-// its closing brace. Scanning is incremental: each byte is examined once.
-class RequestFramer {
+// Splits a byte stream into JSON objects by brace matching outside strings
+// (escapes honoured). One framer for both directions: requests arrive with no
+// delimiter (pymacnet even pretty-prints them), and replies, which end with
+// "\r\n", may span several lines too (a server that pretty-prints), so a line
+// end says nothing about where a message ends. Whitespace between objects
+// (the "\r\n" after a reply, a bare "\n" a serial line made of it, blank
+// lines) is skipped; bytes before a '{' are garbage (reported once per run of
+// garbage); an object longer than the limit or nested too deeply is reported
+// once and its remaining bytes dropped up to its closing brace, so the buffer
+// stays bounded. Scanning is incremental: each byte is examined once.
+class JsonFramer {
  public:
-  explicit RequestFramer(std::size_t max_frame_bytes = kDefaultMaxFrameBytes)
-      : max_frame_bytes_(max_frame_bytes) {}
+  // noun names the messages in errors: "request", "reply".
+  explicit JsonFramer(const char* noun, std::size_t max_frame_bytes = kDefaultMaxFrameBytes)
+      : noun_(noun), max_frame_bytes_(max_frame_bytes) {}
 
   void feed(std::string_view bytes) { buffer_.append(bytes); }
   // Call until kNeedMore after each feed.
   Frame next();
   std::size_t buffered_bytes() const { return buffer_.size(); }
+  // Forgets everything buffered (a link closed and reopened).
+  void clear() {
+    buffer_.clear();
+    reset_scan();
+  }
 
  private:
   void reset_scan();
 
+  const char* noun_;
   std::size_t max_frame_bytes_;
   std::string buffer_;
   std::size_t scan_pos_ = 0;  // next byte of buffer_ to examine
@@ -65,30 +78,16 @@ class RequestFramer {
   bool discarding_ = false;  // dropping the rest of an oversized/over-nested object
 };
 
-// Client side: splits a byte stream into replies terminated by "\n" (the
-// cycler sends "\r\n"; a lone "\n" is accepted because a serial line or a
-// pseudo-terminal may translate line endings). JSON strings cannot hold a raw
-// newline, so the split is exact. Blank lines are skipped; a line longer than
-// the limit is reported once and dropped up to its newline.
-class ReplyFramer {
+// Server side: requests.
+class RequestFramer : public JsonFramer {
  public:
-  explicit ReplyFramer(std::size_t max_frame_bytes = kDefaultMaxFrameBytes)
-      : max_frame_bytes_(max_frame_bytes) {}
+  explicit RequestFramer(std::size_t max_frame_bytes = kDefaultMaxFrameBytes) : JsonFramer("request", max_frame_bytes) {}
+};
 
-  void feed(std::string_view bytes) { buffer_.append(bytes); }
-  Frame next();
-  std::size_t buffered_bytes() const { return buffer_.size(); }
-  void clear() {
-    buffer_.clear();
-    scan_pos_ = 0;
-    discarding_ = false;
-  }
-
- private:
-  std::size_t max_frame_bytes_;
-  std::string buffer_;
-  std::size_t scan_pos_ = 0;
-  bool discarding_ = false;
+// Client side: replies, compact on one line or pretty-printed over several.
+class ReplyFramer : public JsonFramer {
+ public:
+  explicit ReplyFramer(std::size_t max_frame_bytes = kDefaultMaxFrameBytes) : JsonFramer("reply", max_frame_bytes) {}
 };
 
 // JSON-RPC 2.0 error codes (jsonrpc.org/specification, section 5.1).
@@ -149,6 +148,11 @@ Parsed<Reply> parse_reply(std::string_view frame);
 // strings.
 inline constexpr std::string_view kNonFiniteMarker = "\x01non-finite ";
 std::optional<std::string> mark_non_finite_numbers(std::string_view text);
+
+// An integer field as servers write it: an integer, or a float that is exactly
+// one (2.0 for Stat 2; some servers write every number as a float). nullopt
+// for anything else (2.5, a string, null).
+std::optional<std::int64_t> integer_value(const Json& j);
 
 // A MacNet function address: FClass, FNum and (when the function has one) the
 // 0-based channel.

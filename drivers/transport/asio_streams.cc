@@ -4,7 +4,10 @@
 // which cancels the pending operation, and the context is run once more to
 // collect the cancelled handler.
 
+#include <sys/socket.h>
+
 #include <array>
+#include <cerrno>
 #include <utility>  // before Asio: Boost 1.74 awaitable.hpp uses std::exchange without it
 
 #include <boost/asio.hpp>
@@ -126,6 +129,14 @@ class TcpStream final : public AsioStream<asio::ip::tcp::socket> {
     error_code ignored;
     handle_.set_option(asio::ip::tcp::no_delay(true), ignored);  // small request/reply messages
     return {};
+  }
+
+  bool peer_closed() override {
+    if (!is_open()) return false;
+    char c = 0;
+    // A peek that returns 0 bytes at once is the peer's FIN with nothing before it.
+    const ssize_t n = ::recv(handle_.native_handle(), &c, 1, MSG_PEEK | MSG_DONTWAIT);
+    return n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR);
   }
 
  private:

@@ -87,6 +87,11 @@ class ByteStream {
   virtual IoResult read_some(std::string& out, Timeout timeout) = 0;
   virtual void close() = 0;
   virtual bool is_open() const = 0;
+  // Whether the peer is known to have closed an open link (TCP: its FIN is
+  // waiting, nothing else is), without reading or waiting. A server that closes
+  // idle connections is found this way before a request is written into it.
+  // False when it cannot be told (a serial line).
+  virtual bool peer_closed() { return false; }
   virtual const std::string& uri() const = 0;
 };
 

@@ -52,7 +52,7 @@ void replies(std::string_view data, std::size_t chunk) {
     framer.feed(data.substr(at, chunk));
     for (Frame f = framer.next(); f.status != FrameStatus::kNeedMore; f = framer.next()) {
       if (f.status == FrameStatus::kBad) continue;
-      check(f.text.find('\n') == std::string::npos);
+      check(!f.text.empty() && f.text.front() == '{' && f.text.back() == '}' && f.text.size() <= kMax);
       Parsed<Reply> p = parse_reply(f.text);
       if (!p.ok()) continue;
       const std::string again = encode_reply(*p.value);

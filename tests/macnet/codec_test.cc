@@ -10,16 +10,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-std::vector<Frame> drain(RequestFramer& f) {
-  std::vector<Frame> out;
-  for (;;) {
-    Frame fr = f.next();
-    if (fr.status == FrameStatus::kNeedMore) return out;
-    out.push_back(std::move(fr));
-  }
-}
-
-std::vector<Frame> drain(ReplyFramer& f) {
+std::vector<Frame> drain(JsonFramer& f) {
   std::vector<Frame> out;
   for (;;) {
     Frame fr = f.next();
@@ -167,15 +158,106 @@ TEST(ReplyFramer, AcceptsBareLineFeedAndSkipsBlankLines) {
 
 TEST(ReplyFramer, OversizedReplyIsReportedOnceThenFramingRecovers) {
   ReplyFramer f(64);
-  f.feed(std::string(100, 'z'));
+  const std::string big = R"({"jsonrpc":"2.0","result":{"x":")" + std::string(100, 'z') + R"("},"id":1})" + "\r\n";
+  f.feed(big.substr(0, 80));
   auto first = drain(f);
   ASSERT_EQ(first.size(), 1u);
   EXPECT_EQ(first[0].status, FrameStatus::kBad);
-  f.feed(std::string(100, 'z') + "\r\n" + encode_result(9, Json::object()));
+  EXPECT_THAT(first[0].error, HasSubstr("reply longer than 64 bytes"));
+  EXPECT_LE(f.buffered_bytes(), 64u);
+  f.feed(big.substr(80) + encode_result(9, Json::object()));
   auto rest = drain(f);
   ASSERT_EQ(rest.size(), 1u);
   EXPECT_EQ(rest[0].status, FrameStatus::kGood);
   EXPECT_EQ(parse_reply(rest[0].text).value->id, 9);
+}
+
+// A server that pretty-prints: the reply spans lines, "\r\n" ends only the whole reply.
+const char* kPrettyReply =
+    "{\n  \"id\": 1987,\n  \"result\": {\n    \"Voltage\": 41,\n    \"Note\": \"a } and a { and \\\"}\\\" in a "
+    "string\",\n    \"Reserved\": [1, [2.5, {\"x\": null}]],\n    \"Chan\": 0,\n    \"FNum\": 7.0,\n    \"FClass\": "
+    "4.0\n  },\n  \"jsonrpc\": \"2.0\"\n}\r\n";
+
+TEST(ReplyFramer, TakesAReplyPrettyPrintedOverSeveralLinesWhole) {
+  ReplyFramer f;
+  f.feed(std::string(kPrettyReply) + kPrettyReply);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  for (const auto& fr : frames) {
+    ASSERT_EQ(fr.status, FrameStatus::kGood) << fr.error;
+    auto parsed = parse_reply(fr.text);
+    ASSERT_TRUE(parsed.ok()) << parsed.error.message;
+    EXPECT_EQ(parsed.value->id, 1987);
+    EXPECT_EQ((*parsed.value->result)["Voltage"], 41);
+    EXPECT_EQ((*parsed.value->result)["Note"], "a } and a { and \"}\" in a string");
+  }
+  EXPECT_EQ(f.buffered_bytes(), 0u);
+}
+
+TEST(ReplyFramer, JoinsAPrettyPrintedReplyArrivingOneByteAtATime) {
+  ReplyFramer f;
+  std::vector<Frame> frames;
+  for (char c : std::string(kPrettyReply)) {
+    f.feed(std::string_view(&c, 1));
+    for (auto& fr : drain(f)) frames.push_back(fr);
+  }
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kGood);
+  EXPECT_TRUE(parse_reply(frames[0].text).ok());
+}
+
+TEST(ReplyFramer, ALineEndInsideAReplyIsNotItsEnd) {
+  // Cut after its first line, the reply is incomplete, not a bad frame.
+  ReplyFramer f;
+  const std::string pretty(kPrettyReply);
+  f.feed(pretty.substr(0, pretty.find('\n') + 1));
+  EXPECT_TRUE(drain(f).empty());
+  f.feed(pretty.substr(pretty.find('\n') + 1));
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kGood);
+}
+
+TEST(ReplyFramer, GarbageLineBeforeAReplyIsReportedOnce) {
+  ReplyFramer f;
+  f.feed(std::string("\x01garbage\r\n") + kPrettyReply);
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_EQ(frames[0].status, FrameStatus::kBad);
+  EXPECT_THAT(frames[0].error, HasSubstr("garbage before a reply"));
+  EXPECT_EQ(frames[1].status, FrameStatus::kGood);
+}
+
+TEST(ReplyFramer, ClearForgetsAHalfReceivedReply) {
+  ReplyFramer f;
+  f.feed("{\"jsonrpc\":\"2.0\",\"result\":{\"a\":\"x}");  // cut inside a string
+  EXPECT_TRUE(drain(f).empty());
+  f.clear();  // the link was closed and reopened
+  f.feed(encode_result(3, Json::object()));
+  auto frames = drain(f);
+  ASSERT_EQ(frames.size(), 1u);
+  EXPECT_EQ(parse_reply(frames[0].text).value->id, 3);
+}
+
+TEST(Codec, IntegerValueTakesWholeFloatsAndRefusesTheRest) {
+  EXPECT_EQ(integer_value(Json(2)), 2);
+  EXPECT_EQ(integer_value(Json(2.0)), 2);
+  EXPECT_EQ(integer_value(Json(-3.0)), -3);
+  EXPECT_EQ(integer_value(Json(2.5)), std::nullopt);
+  EXPECT_EQ(integer_value(Json("2")), std::nullopt);
+  EXPECT_EQ(integer_value(Json(nullptr)), std::nullopt);
+  EXPECT_EQ(integer_value(Json(1e300)), std::nullopt);
+}
+
+TEST(Codec, AReplyIdWrittenAsAWholeFloatIsThatInteger) {
+  auto parsed = parse_reply(R"({"id":7.0,"result":{},"jsonrpc":"2.0"})");
+  ASSERT_TRUE(parsed.ok()) << parsed.error.message;
+  EXPECT_TRUE(parsed.value->id.is_number_integer());
+  EXPECT_EQ(parsed.value->id, 7);
+  EXPECT_FALSE(parse_reply(R"({"id":7.5,"result":{},"jsonrpc":"2.0"})").ok());
+  auto error = parse_reply(R"({"jsonrpc":"2.0","error":{"message":"Invalid FClass","code":-32602.0},"id":4})");
+  ASSERT_TRUE(error.ok()) << error.error.message;
+  EXPECT_EQ(error.value->error->code, rpc_code::kInvalidParams);
 }
 
 TEST(Codec, RequestRoundTrip) {

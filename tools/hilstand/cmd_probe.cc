@@ -35,9 +35,9 @@ struct ProbeArgs {
 
 std::string link_counters(const macnet::ClientCounters& c) {
   return fmt::format("cycler link: {} request(s), {} repl(ies) matched, {} with a foreign id accepted, {} stale "
-                     "dropped, {} bad frame(s), {} timeout(s)",
+                     "dropped, {} bad frame(s), {} timeout(s), {} reconnect(s) ({} after the cycler closed the link)",
                      c.requests_sent, c.replies_matched, c.foreign_id_replies_accepted, c.stale_replies_dropped,
-                     c.bad_frames_dropped, c.timeouts);
+                     c.bad_frames_dropped, c.timeouts, c.reconnects, c.closed_by_peer);
 }
 
 bool is_plan_file(const std::string& arg) {
@@ -80,7 +80,9 @@ int run_probe_plan(const ProbeArgs& a) {
                                          {"foreign_id_replies_accepted", k.foreign_id_replies_accepted},
                                          {"stale_replies_dropped", k.stale_replies_dropped},
                                          {"bad_frames_dropped", k.bad_frames_dropped},
-                                         {"timeouts", k.timeouts}}}});
+                                         {"timeouts", k.timeouts},
+                                         {"reconnects", k.reconnects},
+                                         {"closed_by_peer", k.closed_by_peer}}}});
       continue;
     }
     fmt::print("experiment {}\nstand {}\n", p.experiment, p.identity);
