@@ -85,7 +85,9 @@ std::optional<std::int64_t> integer_value(const Json& j) {
   if (j.is_number_float()) {
     const double v = j.get<double>();
     // Exactly an integer, and within the doubles that hold every integer exactly.
-    if (std::isfinite(v) && v == std::floor(v) && std::abs(v) <= 9007199254740992.0) return static_cast<std::int64_t>(v);
+    if (std::isfinite(v) && v == std::floor(v) && std::abs(v) <= 9007199254740992.0) {
+      return static_cast<std::int64_t>(v);
+    }
   }
   return std::nullopt;
 }
@@ -250,7 +252,8 @@ Parsed<Reply> parse_reply(std::string_view frame) {
   } else {
     auto code = error->is_object() ? error->find("code") : error->end();
     auto message = error->is_object() ? error->find("message") : error->end();
-    if (!error->is_object() || code == error->end() || !exact_integer(*code).is_number_integer() || message == error->end() ||
+    if (!error->is_object() || code == error->end() || !exact_integer(*code).is_number_integer() ||
+        message == error->end() ||
         !message->is_string()) {
       out.error = {rpc_code::kInvalidRequest, "reply \"error\" must be an object with integer code and string message",
                    {}};

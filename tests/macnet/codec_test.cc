@@ -133,19 +133,23 @@ TEST(RequestFramer, DeepNestingIsRefused) {
   EXPECT_EQ(frames[1].text, kReq);
 }
 
-TEST(ReplyFramer, SplitsRepliesOnCrLfAcrossSplitAndMergedReads) {
+TEST(ReplyFramer, SplitsRepliesAcrossSplitAndMergedReadsWhereverTheCrLfIsCut) {
   const std::string a = encode_result(1, {{"FClass", 1}, {"FNum", 2}});
   const std::string b = encode_result(2, {{"FClass", 4}, {"FNum", 7}});
   ASSERT_EQ(a.substr(a.size() - 2), "\r\n");
   ReplyFramer f;
   const std::string stream = a + b;
-  f.feed(stream.substr(0, a.size() - 1));  // cut between \r and \n
+  f.feed(stream.substr(0, a.size() - 3));  // the closing brace not yet here
   EXPECT_TRUE(drain(f).empty());
-  f.feed(stream.substr(a.size() - 1));
-  auto frames = drain(f);
-  ASSERT_EQ(frames.size(), 2u);
-  EXPECT_EQ(frames[0].text, a.substr(0, a.size() - 2));
-  EXPECT_EQ(parse_reply(frames[1].text).value->id, 2);
+  f.feed(stream.substr(a.size() - 3, 2));  // the brace and \r: the reply is whole
+  auto first = drain(f);
+  ASSERT_EQ(first.size(), 1u);
+  EXPECT_EQ(first[0].text, a.substr(0, a.size() - 2));
+  f.feed(stream.substr(a.size() - 1));  // \n, then the second reply
+  auto rest = drain(f);
+  ASSERT_EQ(rest.size(), 1u);
+  EXPECT_EQ(parse_reply(rest[0].text).value->id, 2);
+  EXPECT_EQ(f.buffered_bytes(), 0u);
 }
 
 TEST(ReplyFramer, AcceptsBareLineFeedAndSkipsBlankLines) {
