@@ -14,7 +14,9 @@ function(hilstand_test_suite name)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})  # tests/support/
   target_compile_definitions(${name} PRIVATE
     HILSTAND_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    # Public data beside the repository, read by tests only (each skips when it is absent).
+    HILSTAND_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   hilstand_warnings(${name})
   # A run the tests make never reads or leaves the user's unsafe-stand markers

@@ -30,6 +30,7 @@ struct UnitEntry {
   std::string_view name;
   Dimension dimension;
   double scale;
+  bool clock = false;  // a clock layout: the field is hh:mm:ss, read to seconds
 };
 
 constexpr std::array kUnits{
@@ -52,6 +53,11 @@ constexpr std::array kUnits{
     UnitEntry{"watts", Dimension::kPower, 1},      UnitEntry{"mw", Dimension::kPower, 1e-3},
     UnitEntry{"milliwatt", Dimension::kPower, 1e-3}, UnitEntry{"kw", Dimension::kPower, 1e3},
     UnitEntry{"kilowatt", Dimension::kPower, 1e3},
+    // Clock layouts named as units: PEC's "Total Time (Hours in hh:mm:ss.xxx)",
+    // Neware's "Time(h:min:s.ms)", and the clock Neware's unitless times hold.
+    UnitEntry{"hh:mm:ss", Dimension::kTime, 1, true}, UnitEntry{"hh:mm:ss.xxx", Dimension::kTime, 1, true},
+    UnitEntry{"hours in hh:mm:ss.xxx", Dimension::kTime, 1, true}, UnitEntry{"h:min:s.ms", Dimension::kTime, 1, true},
+    UnitEntry{"h:mm:ss", Dimension::kTime, 1, true},
 };
 
 const UnitEntry* find_unit(std::string_view unit) {
@@ -80,6 +86,23 @@ const std::vector<RoleNames>& role_names() {
   return names;
 }
 
+// A format's own names for a quantity, in place of the general ones: Neware's
+// "Time" is the step's clock (its test time is "Total Time" or "Cumulative
+// Time"); BioLogic names the current I, the voltage Ewe or Ecell, the power P.
+const std::vector<std::string_view>* format_bases(Format f, Role role) {
+  static const std::vector<std::string_view> neware_time{"totaltime", "cumulativetime"};
+  static const std::vector<std::string_view> biologic_time{"time"}, biologic_current{"i"},
+      biologic_voltage{"ewe", "ecell"}, biologic_power{"p"};
+  if (f == Format::kNeware && role == Role::kTime) return &neware_time;
+  if (f == Format::kBioLogic) {
+    if (role == Role::kTime) return &biologic_time;
+    if (role == Role::kCurrent) return &biologic_current;
+    if (role == Role::kVoltage) return &biologic_voltage;
+    if (role == Role::kPower) return &biologic_power;
+  }
+  return nullptr;
+}
+
 std::optional<std::string_view> implied_unit(std::string_view base) {
   if (base == "amps" || base == "amp") return "a";
   if (base == "volts" || base == "volt") return "v";
@@ -95,8 +118,28 @@ std::optional<int> pack_number(std::string_view base) {
   return digits[0] - '0';
 }
 
-// The unit a known format gives columns that name none.
+// Whose word a format's unit is, for the note: "Arbin's unit for Test_Time".
+std::string_view format_owner(Format f) {
+  switch (f) {
+    case Format::kArbin: return "Arbin's";
+    case Format::kMaccor: return "Maccor's";
+    case Format::kNeware: return "Neware's";
+    case Format::kNasaPlayback: return "the NASA playback layout's";
+    default: return "the format's";
+  }
+}
+
+// The unit a known format gives columns that name none (README.md cites where
+// each comes from); no other column gets one.
 std::optional<std::string_view> format_unit(Format f, Role role, std::string_view base) {
+  if (f == Format::kArbin) {  // Arbin's export without units: Test_Time in s, Current in A, Voltage in V
+    if (role == Role::kTime && base == "testtime") return "s";
+    if (role == Role::kCurrent && base == "current") return "a";
+    if (role == Role::kVoltage && base == "voltage") return "v";
+  }
+  if (f == Format::kNeware && role == Role::kTime && (base == "totaltime" || base == "cumulativetime")) {
+    return "hh:mm:ss";  // Neware writes its test time as a clock, hours past 24 included
+  }
   if (f == Format::kNasaPlayback) {
     if (role == Role::kTime && base == "timestamp") return "s";
     if (role == Role::kVoltage && base == "voltage") return "v";
@@ -129,7 +172,8 @@ std::vector<std::size_t> candidates(const std::vector<HeaderName>& names, Role r
                                     bool need_unit = false) {
   for (const auto& rn : role_names()) {
     if (rn.role != role) continue;
-    for (std::string_view base : rn.bases) {
+    const std::vector<std::string_view>* own = format_bases(format, role);
+    for (std::string_view base : own ? *own : rn.bases) {
       std::vector<std::size_t> found;
       for (std::size_t i = 0; i < names.size(); ++i) {
         if (names[i].base != base) continue;
@@ -141,6 +185,10 @@ std::vector<std::size_t> candidates(const std::vector<HeaderName>& names, Role r
         }
         if (needs_unit && (!unit || !unit_scale(*unit, dimension_of(role)))) continue;
         found.push_back(i);
+      }
+      // BioLogic writes the mean current "<I>/mA" beside "I/mA" in some techniques: I is the current.
+      if (format == Format::kBioLogic && found.size() > 1) {
+        std::erase_if(found, [&](std::size_t i) { return !names[i].raw.empty() && names[i].raw.front() == '<'; });
       }
       if (!found.empty()) return found;
     }
@@ -227,6 +275,14 @@ HeaderName parse_header_name(std::string_view field) {
       name = trim_blanks(name.substr(0, slash));
     }
   }
+  // "name/unit" (BioLogic's "time/s", "Ewe/V", "I/mA"), when the part after the slash is a unit
+  if (!h.unit) {
+    const std::size_t slash = name.rfind('/');
+    if (slash != std::string_view::npos && slash > 0 && find_unit(name.substr(slash + 1))) {
+      h.unit = lower(trim_blanks(name.substr(slash + 1)));
+      name = trim_blanks(name.substr(0, slash));
+    }
+  }
   // "name_unit": the last word after an underscore, when it is a unit
   if (!h.unit) {
     const std::size_t us = name.rfind('_');
@@ -244,28 +300,67 @@ std::string_view format_name(Format f) {
     case Format::kTable: return "table";
     case Format::kHilstand: return "hilstand";
     case Format::kBatteryDataFormat: return "Battery Data Format";
+    case Format::kBatteryArchive: return "Battery Archive";
     case Format::kArbin: return "Arbin export";
     case Format::kMaccor: return "Maccor text export";
+    case Format::kNeware: return "Neware BTS export";
+    case Format::kBioLogic: return "BioLogic EC-Lab text export";
+    case Format::kPec: return "PEC export";
     case Format::kNasaPlayback: return "NASA playback";
   }
   return "table";
 }
 
+char step_direction(std::string_view field) {
+  const std::string f = lower(trim_blanks(field));
+  if (f.find("dchg") != std::string::npos || f.find("dischrg") != std::string::npos ||
+      f.find("discharge") != std::string::npos) {
+    return 'D';
+  }
+  if (f.find("chg") != std::string::npos || f.find("charge") != std::string::npos) return 'C';
+  if (f == "c") return 'C';
+  if (f == "d") return 'D';
+  return 0;
+}
+
 Format detect_format(const std::vector<HeaderName>& names, bool had_preamble) {
   auto raw = [&](std::string_view r) { return find_raw(names, r).has_value(); };
   auto base = [&](std::string_view b) { return has_base(names, b); };
-  // The Battery Data Format's required columns, by machine name or label.
-  if ((raw("test_time_second") || raw("Test Time / s")) &&
-      (raw("current_ampere") || raw("voltage_volt") || raw("Current / A") || raw("Voltage / V"))) {
+  auto labelled = [&](std::string_view b) {  // "Name / unit", the Battery Data Format's labels
+    return std::any_of(names.begin(), names.end(),
+                       [&](const HeaderName& n) { return n.base == b && n.unit && n.raw.find(" / ") != std::string::npos; });
+  };
+  auto with_time_unit = [&](std::string_view b) {
+    return std::any_of(names.begin(), names.end(), [&](const HeaderName& n) {
+      return n.base == b && n.unit && unit_scale(*n.unit, Dimension::kTime);
+    });
+  };
+  // The Battery Data Format's required columns, by machine name or label (any unit of time: "Test Time / h").
+  if ((raw("test_time_second") && (raw("current_ampere") || raw("voltage_volt"))) ||
+      (labelled("testtime") && (labelled("current") || labelled("voltage")))) {
     return Format::kBatteryDataFormat;
   }
-  // Arbin: Test_Time(s) or "Test Time (s)" beside its bookkeeping columns.
-  const bool test_time_with_unit = std::any_of(names.begin(), names.end(), [](const HeaderName& n) {
-    return n.base == "testtime" && n.unit && unit_scale(*n.unit, Dimension::kTime);
-  });
-  if (test_time_with_unit && (base("datapoint") || base("stepindex") || base("cycleindex") || base("datetime"))) {
+  // BioLogic EC-Lab: "time/s" with "Ewe/V" or "Ecell/V", or its bookkeeping columns "mode", "ox/red".
+  if (base("time") && (base("ewe") || base("ecell") || (raw("mode") && raw("ox/red")))) return Format::kBioLogic;
+  // PEC: "Total Time (Hours in hh:mm:ss.xxx)" or "(Seconds)", beside "Cell ID" and "Instruction Name".
+  if (base("totaltime") && (base("cellid") || base("instructionname") || base("loadontime"))) return Format::kPec;
+  // Neware BTS: DataPoint and Step Type with the test time as "Total Time" or "Cumulative Time";
+  // its other layout numbers rows "Record ID" and steps "Step ID".
+  if ((base("datapoint") && base("steptype") && (base("totaltime") || base("cumulativetime"))) ||
+      (base("recordid") && (base("stepid") || base("realtime")))) {
+    return Format::kNeware;
+  }
+  // Battery Archive: Arbin-like names with units, no Data_Point or Step_Index, the cell's temperatures.
+  if (with_time_unit("testtime") && base("cycleindex") && !base("datapoint") && !base("stepindex") &&
+      (base("celltemperature") || base("environmenttemperature"))) {
+    return Format::kBatteryArchive;
+  }
+  // Arbin: Test_Time(s) or "Test Time (s)" beside its bookkeeping columns; or, in the export without
+  // units, Test_Time beside Data_Point and Step_Index or Cycle_Index.
+  if (with_time_unit("testtime") && (base("datapoint") || base("stepindex") || base("cycleindex") || base("datetime"))) {
     return Format::kArbin;
   }
+  if (base("testtime") && base("datapoint") && (base("stepindex") || base("cycleindex"))) return Format::kArbin;
   // Maccor: Rec# and Cyc# (text export) or Rec and "Cycle C" (CSV export).
   if (base("rec") || base("cyc") || base("cyclec") ||
       ((base("amps") || base("volts")) && (had_preamble || base("test") || base("testtime")))) {
@@ -274,6 +369,15 @@ Format detect_format(const std::vector<HeaderName>& names, bool had_preamble) {
   if (raw("Timestamp") && (raw("power") || raw("voltage")) && !base("time")) return Format::kNasaPlayback;
   if (raw("time_s")) return Format::kHilstand;
   return Format::kTable;
+}
+
+std::optional<std::string> header_lacks(const std::vector<HeaderName>& names) {
+  if (detect_format(names, false) == Format::kNeware && candidates(names, Role::kTime, Format::kNeware).empty()) {
+    return std::string("a Neware BTS export of this layout (Record ID, Step ID, Realtime) gives each step's clock "
+                       "and the date, but no test time (Total Time or Cumulative Time): export it with the test "
+                       "time, or name a column of seconds from the start with --columns time=NAME:s");
+  }
+  return std::nullopt;
 }
 
 bool looks_like_header(const std::vector<HeaderName>& names, const std::vector<ColumnChoice>& choices) {
@@ -311,7 +415,7 @@ Assignment assign_columns(const std::vector<HeaderName>& names, Format format, c
         unit_source = fmt::format("as '{}' says", n.raw);
       } else if (auto f = format_unit(format, role, n.base)) {
         unit = std::string(*f);
-        unit_source = fmt::format("the {} convention", format_name(format));
+        unit_source = fmt::format("{} unit for {}", format_owner(format), n.raw);
       }
     }
     const Dimension d = dimension_of(role);
@@ -337,6 +441,7 @@ Assignment assign_columns(const std::vector<HeaderName>& names, Format format, c
     a.pack = pack;
     a.index = index;
     a.scale = *scale;
+    a.clock = find_unit(*unit)->clock;
     a.note = fmt::format("{}: column '{}' ({}), in {} ({})", role_label(role, pack), n.raw,
                          by_hand ? "chosen with --columns" : "found by name", symbol(*unit), unit_source);
     return a;
@@ -426,6 +531,22 @@ Assignment assign_columns(const std::vector<HeaderName>& names, Format format, c
       a.discharge = DischargeSign::kNegative;
       a.discharge_why = "the Battery Data Format's convention";
       break;
+    case Format::kBatteryArchive:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "Battery Archive's convention, Arbin's";
+      break;
+    case Format::kNeware:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "Neware's convention";
+      break;
+    case Format::kBioLogic:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "BioLogic's convention: I > 0 oxidises the working electrode, the cell's positive";
+      break;
+    case Format::kPec:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "PEC's convention";
+      break;
     case Format::kMaccor:
       a.discharge = DischargeSign::kPositive;
       a.discharge_why = "taken as given: a Maccor export gives the current without sign, and this one has no State "
@@ -447,6 +568,14 @@ Assignment assign_columns(const std::vector<HeaderName>& names, Format format, c
       a.discharge_why = "hilstand's convention, the file's format being unknown; --discharge-negative if the file "
                         "counts discharge negative";
       break;
+  }
+  // A column naming each step charge or discharge gives the sign where the
+  // file has one (Maccor's State or MD; the Step Type of Neware and of the
+  // Battery Data Format files that carry it).
+  if (format == Format::kNeware || format == Format::kBatteryDataFormat) {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (names[i].base == "steptype") a.mode_column = i;
+    }
   }
   return a;
 }

@@ -34,9 +34,25 @@ struct HeaderName {
 };
 HeaderName parse_header_name(std::string_view field);
 
-enum class Format { kTable, kHilstand, kBatteryDataFormat, kArbin, kMaccor, kNasaPlayback };
+enum class Format {
+  kTable,
+  kHilstand,
+  kBatteryDataFormat,
+  kBatteryArchive,
+  kArbin,
+  kMaccor,
+  kNeware,
+  kBioLogic,
+  kPec,
+  kNasaPlayback
+};
 std::string_view format_name(Format f);
 Format detect_format(const std::vector<HeaderName>& names, bool had_preamble);
+
+// When a line is the header of a format hilstand recognises but cannot read,
+// the sentence saying what it lacks (a Neware export of the Record ID layout
+// has no test time); nullopt otherwise.
+std::optional<std::string> header_lacks(const std::vector<HeaderName>& names);
 
 // Whether a line's fields are the header: the columns chosen by hand are all
 // there, and a time column and a current, voltage or power column are found
@@ -48,7 +64,8 @@ struct Assigned {
   int pack = 0;
   std::size_t index = 0;
   double scale = 1;
-  std::string note;  // "current: column 'Current(A)', A"
+  bool clock = false;  // the unit is a clock layout (hh:mm:ss): a bare number is refused
+  std::string note;    // "current: column 'Current(A)', A"
 };
 
 struct Assignment {
@@ -57,8 +74,15 @@ struct Assignment {
   std::vector<Assigned> packs;  // pack 1, 2, ... with no gap
   DischargeSign discharge = DischargeSign::kPositive;
   std::string discharge_why;               // the convention's source, for the note
-  std::optional<std::size_t> mode_column;  // Maccor's C/D mode column, when the current is unsigned
+  // The column naming each row's step as charge or discharge (Maccor's State
+  // or MD letter, a Step Type word): when there, it gives the current's sign.
+  std::optional<std::size_t> mode_column;
 };
+
+// What a mode column's field says of the current: 'C' charge, 'D' discharge,
+// 0 neither (rest, other, or a word hilstand does not know). Letters C and D
+// (Maccor), words with "dchg", "dischrg" or "discharge", then "chg" or "charge".
+char step_direction(std::string_view field);
 
 // Throws InputError naming the file and header line when a quantity's column
 // is ambiguous, has no unit, or has a unit of another dimension, or when a

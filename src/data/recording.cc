@@ -9,6 +9,7 @@
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <utility>
 
 #include "common/error.h"
 #include "common/fields.h"
@@ -66,6 +67,20 @@ Separator choose_separator(std::string_view header, std::string_view next_row) {
   return h.size() == r.size() ? Separator::kBlanks : Separator::kTab;
 }
 
+// "EC-Lab ASCII FILE" then "Nb header lines : N": the header's line, N.
+std::optional<std::int64_t> biologic_header_line(std::string_view text) {
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
+  if (text.substr(0, 17) != "EC-Lab ASCII FILE") return std::nullopt;
+  const std::size_t at = text.find("Nb header lines");
+  if (at == std::string_view::npos || at > 200) return std::nullopt;
+  const std::size_t colon = text.find(':', at);
+  const std::size_t end = text.find('\n', at);
+  if (colon == std::string_view::npos || colon > end) return std::nullopt;
+  const auto n = parse_number(text.substr(colon + 1, end - colon - 1));
+  if (!n || *n < 1 || *n != std::floor(*n)) return std::nullopt;
+  return static_cast<std::int64_t>(*n);
+}
+
 struct Line {
   std::string_view text;  // trimmed
   std::int64_t number = 0;
@@ -104,6 +119,7 @@ struct Used {
   std::size_t index = 0;
   std::string name;
   double scale = 1;
+  bool clock = false;
   std::vector<double>* out = nullptr;
 };
 
@@ -185,9 +201,19 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   std::vector<Line> skipped;
   std::vector<HeaderName> names;
   Separator sep = Separator::kComma;
-  for (std::size_t n = 0; n < kHeaderSearchLines; ++n) {
+  // A BioLogic EC-Lab text export says on its second line where the header is
+  // ("Nb header lines : 54": the header is line 54), however long its preamble.
+  const std::optional<std::int64_t> stated_header = biologic_header_line(text);
+  std::optional<std::pair<std::int64_t, std::string>> lacking;  // a known format's header that cannot be read
+  const std::size_t search_lines =
+      std::max<std::size_t>(kHeaderSearchLines, static_cast<std::size_t>(stated_header.value_or(0)));
+  for (std::size_t n = 0; n < search_lines; ++n) {
     auto line = lines.next();
     if (!line) break;
+    if (stated_header && line->number < *stated_header) {
+      skipped.push_back(*line);
+      continue;
+    }
     // The separator is settled with the line after, when this one looks like the header.
     for (Separator s : {Separator::kTab, Separator::kComma, Separator::kBlanks}) {
       if (s == Separator::kTab && line->text.find('\t') == std::string_view::npos) continue;
@@ -198,6 +224,9 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
       if (looks_like_header(names, options.columns)) {
         header = line;
         break;
+      }
+      if (!lacking && options.columns.empty()) {
+        if (auto why = header_lacks(names)) lacking = std::make_pair(line->number, *why);
       }
     }
     if (header) break;
@@ -225,6 +254,7 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
                                    fmt::join(missing, ", ")));
     }
   }
+  if (!header && lacking) throw InputError(path, lacking->first, lacking->second);
   if (!header) {
     const std::string wanted =
         options.columns.empty()
@@ -255,7 +285,7 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   const Assignment a = assign_columns(names, format, options.columns, path, header->number);
   std::vector<Used> used;
   auto use = [&](const Assigned& col, std::vector<double>* out) {
-    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, out});
+    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, col.clock, out});
     rec.notes.push_back(col.note);
   };
   use(a.time, &rec.time_s);
@@ -275,10 +305,14 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   // (A plain index and flag: g++ 12 warns of an optional read in the row loop.)
   const bool use_mode = !options.discharge && a.mode_column.has_value();
   const std::size_t mode_col = a.mode_column.value_or(0);
+  // Where the file's current is signed by its format's convention, the rows
+  // whose sign the mode column contradicts are counted and said.
+  const bool signed_format = format != Format::kMaccor;
+  std::size_t sign_disagreements = 0;
   if (use_mode) {
-    rec.notes.push_back(fmt::format("the current's sign from column '{}': C charge, D discharge (the file gives the "
-                                    "current without sign)",
-                                    names[mode_col].raw));
+    rec.notes.push_back(fmt::format("the current's sign from column '{}': {} (each row's step)", names[mode_col].raw,
+                                    format == Format::kMaccor ? "C charge, D discharge"
+                                                              : "charge (Chg) or discharge (DChg, discharge)"));
   } else if (a.current || a.motor_current || a.power) {
     rec.notes.push_back(fmt::format("discharge is {} in the file ({}); hilstand counts it positive",
                                     discharge == DischargeSign::kNegative ? "negative" : "positive",
@@ -309,6 +343,12 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     bool ok = true;
     for (std::size_t u = 0; u < used.size() && ok; ++u) {
       const std::string_view f = fields[used[u].index];
+      if (used[u].clock && f.find(':') == std::string_view::npos) {
+        problem(line->number, fmt::format("column '{}': '{}' is not a clock (hh:mm:ss), as its unit says",
+                                          excerpt(used[u].name), excerpt(f)));
+        ok = false;
+        break;
+      }
       const auto v = used[u].role == Role::kTime ? parse_time(f) : parse_number(f);
       if (!v || !std::isfinite(*v)) {
         problem(line->number, f.empty() ? fmt::format("column '{}' is empty", excerpt(used[u].name))
@@ -323,19 +363,22 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
       if (signed_quantity) {
         values[u] *= current_sign;
         if (use_mode) {
-          const std::string_view mode = trim_blanks(fields[mode_col]);
-          const char m = mode.empty() ? ' ' : static_cast<char>(std::toupper(static_cast<unsigned char>(mode[0])));
+          const char m = step_direction(fields[mode_col]);
+          const double was = values[u];
           if (m == 'C') values[u] = -std::abs(values[u]);
           if (m == 'D') values[u] = std::abs(values[u]);
+          if (signed_format && was != values[u] && used[u].role == Role::kCurrent) ++sign_disagreements;
         }
       }
     }
     if (!ok) continue;
-    if (values[0] <= last_time) {
-      problem(line->number, fmt::format("time {} s is not after the previous row's {} s; rows must be in time order",
+    if (values[0] < last_time) {
+      problem(line->number, fmt::format("time {} s is before the previous row's {} s; rows must be in time order "
+                                        "(a row may repeat the previous row's time, not go back)",
                                         values[0], last_time));
       continue;
     }
+    if (values[0] == last_time) ++rec.repeated_times;
     last_time = values[0];
     for (std::size_t u = 0; u < used.size(); ++u) used[u].out->push_back(values[u]);
     rec.lines.push_back(line->number);
@@ -348,6 +391,17 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     throw InputError(message);
   }
   if (rec.time_s.empty()) throw InputError(path, header->number, "no data rows after the header");
+  if (rec.repeated_times > 0) {
+    rec.notes.push_back(fmt::format("{} row{} at the same time as the row before (a step change at the same test "
+                                    "time): kept in file order, each an instantaneous change",
+                                    rec.repeated_times, rec.repeated_times == 1 ? "" : "s"));
+  }
+  if (sign_disagreements > 0) {
+    rec.notes.push_back(fmt::format("{} row{} where column '{}' contradicts the sign {} gives the current: the step's "
+                                    "word taken",
+                                    sign_disagreements, sign_disagreements == 1 ? "" : "s", names[mode_col].raw,
+                                    a.discharge_why));
+  }
   return rec;
 }
 

@@ -53,6 +53,9 @@ struct Recording {
   std::vector<double> motor_current_a;
   std::vector<std::vector<double>> pack_voltage_v;  // pack 1, 2, ... as far as the file numbers them
   std::vector<std::int64_t> lines;                  // file line of each row, for messages
+  // Rows at the same time as the row before (a step change logged at the same
+  // test time, or a coarse clock): kept in file order, an instantaneous change.
+  std::size_t repeated_times = 0;
   std::vector<std::string> notes;                   // what was read from where, for the user
 
   std::size_t size() const { return time_s.size(); }
@@ -60,8 +63,9 @@ struct Recording {
 
 // Reads a file: finds the header (after any preamble, as a Maccor export has),
 // the separator (comma, tab or runs of blanks), the columns by name, and every
-// row. Rows must have finite values in every column used and strictly
-// increasing times; any other column may hold anything (dates, step names).
+// row. Rows must have finite values in every column used and times that do
+// not go back (a row may repeat the previous row's time: it is kept, and
+// counted in repeated_times); any other column may hold anything.
 // Throws InputError naming the file and line of each problem.
 Recording read_recording(const std::string& path, const ReadOptions& options = {});
 Recording parse_recording(std::string_view text, const std::string& path_for_messages, const ReadOptions& options = {});

@@ -71,7 +71,10 @@ INSTANTIATE_TEST_SUITE_P(
                       FormatCase{"maccor.txt", "Maccor text export"},
                       FormatCase{"maccor-seconds.txt", "Maccor text export"},
                       FormatCase{"nasa-playback-mixed.txt", "NASA playback"},
-                      FormatCase{"hilstand-run.csv", "hilstand"}, FormatCase{"table-milliamps.csv", "hilstand"}),
+                      FormatCase{"hilstand-run.csv", "hilstand"}, FormatCase{"table-milliamps.csv", "hilstand"},
+                      FormatCase{"biologic.mpt", "BioLogic EC-Lab text export"},
+                      FormatCase{"battery-archive.csv", "Battery Archive"}, FormatCase{"pec.csv", "PEC export"},
+                      FormatCase{"neware.csv", "Neware BTS export"}),
     [](const auto& info) {
       std::string n = info.param.file;
       for (char& ch : n) {
@@ -212,10 +215,55 @@ TEST(RecordingErrors, BadRowsAreListedWithTheirLines) {
   // A column that is not used may hold anything: "rest", "cc" above were no problem.
 }
 
-TEST(RecordingErrors, TimesMustIncrease) {
+TEST(RecordingErrors, TimesMustNotGoBack) {
   const std::string what =
-      testing::input_error_of([] { parse_recording("time_s,current_a\n0,1\n1,1\n1,1\n", "t.csv"); });
-  EXPECT_THAT(what, HasSubstr("t.csv:4: time 1 s is not after the previous row's 1 s"));
+      testing::input_error_of([] { parse_recording("time_s,current_a\n0,1\n1,1\n0.5,1\n", "t.csv"); });
+  EXPECT_THAT(what, HasSubstr("t.csv:4: time 0.5 s is before the previous row's 1 s"));
+}
+
+TEST(Recording, KeepsRowsThatRepeatATimeInFileOrder) {
+  // A step change logged at the same test time: both rows kept, the later one last.
+  const Recording r = parse_recording("time_s,current_a\n0,1\n1,1\n1,-2\n2,-2\n2,-2\n", "t.csv");
+  ASSERT_EQ(r.size(), 5u);
+  EXPECT_EQ(r.repeated_times, 2u);
+  EXPECT_DOUBLE_EQ(r.current_a[1], 1.0);
+  EXPECT_DOUBLE_EQ(r.current_a[2], -2.0);
+  EXPECT_EQ(r.lines[2], 4);
+  EXPECT_THAT(r.notes, ::testing::Contains(HasSubstr("2 rows at the same time")));
+}
+
+TEST(Recording, AUnitIsDefaultedOnlyOnTheFormatsWord) {
+  // Arbin's export without units: Test_Time in s, Current in A, Voltage in V, said so.
+  const Recording r = parse_recording("Data_Point,Test_Time,Step_Index,Current,Voltage\n0,0,1,-1,4\n1,1,1,-1,3.9\n",
+                                      "arbin.csv");
+  EXPECT_EQ(r.format, "Arbin export");
+  EXPECT_DOUBLE_EQ(r.current_a[0], 1.0);  // discharge negative in Arbin's convention
+  EXPECT_THAT(r.notes, ::testing::Contains(HasSubstr("(Arbin's unit for Test_Time)")));
+  // The same names in a table of no known format get no unit.
+  const std::string what =
+      testing::input_error_of([] { parse_recording("Test_Time,Current,Voltage\n0,1,4\n", "plain.csv"); });
+  EXPECT_THAT(what, HasSubstr("no header line found"));
+  const std::string what2 = testing::input_error_of(
+      [] { parse_recording("time_s,Current,Voltage\n0,1,4\n", "plain.csv"); });
+  EXPECT_THAT(what2, HasSubstr("column 'Current' (current) gives no unit"));
+}
+
+TEST(RecordingErrors, ANewareExportWithoutTestTimeIsRefusedSayingWhatItLacks) {
+  const std::string what = testing::input_error_of([] {
+    parse_recording("Record ID,Realtime,Time(h:min:s.ms),Step ID,Cycle ID,Current(mA),Voltage(V)\n"
+                    "1,2026-12-10 09:00:00,0:00:00.000,1,1,0,4.1\n",
+                    "nw.csv");
+  });
+  EXPECT_THAT(what, HasSubstr("nw.csv:1: a Neware BTS export of this layout"));
+  EXPECT_THAT(what, HasSubstr("no test time"));
+}
+
+TEST(Recording, AClockUnitWantsAClock) {
+  const std::string what = testing::input_error_of([] {
+    parse_recording("Cell ID,Total Time (Hours in hh:mm:ss.xxx),Voltage (V),Current (A)\nA,0:00:01,4,1\nA,2,4,1\n",
+                    "pec.csv");
+  });
+  EXPECT_THAT(what, HasSubstr("pec.csv:3: column 'Total Time (Hours in hh:mm:ss.xxx)': '2' is not a clock"));
 }
 
 TEST(RecordingErrors, AColumnThatCouldBeTwoThingsIsNotGuessed) {
