@@ -123,6 +123,47 @@ struct Used {
   std::vector<double>* out = nullptr;
 };
 
+// How a row's current, motor current and power get hilstand's sign.
+struct RowSign {
+  double current_sign = 1;     // -1 where the file counts discharge negative
+  bool use_mode = false;       // each row's step (mode column) gives the sign
+  std::size_t mode_col = 0;
+  bool signed_format = false;  // the file's own sign is its format's: count the rows the step contradicts
+};
+
+// The used columns of one row, in hilstand's units and sign, into `values`;
+// false, with `what` is wrong, for a bad field.
+bool row_values(const std::vector<std::string_view>& fields, const std::vector<Used>& used, const RowSign& sign,
+                std::vector<double>& values, std::size_t& sign_disagreements, std::string& what) {
+  for (std::size_t u = 0; u < used.size(); ++u) {
+    const std::string_view f = fields[used[u].index];
+    if (used[u].clock && f.find(':') == std::string_view::npos) {
+      what = fmt::format("column '{}': '{}' is not a clock (hh:mm:ss), as its unit says", excerpt(used[u].name),
+                         excerpt(f));
+      return false;
+    }
+    const auto v = used[u].role == Role::kTime ? parse_time(f) : parse_number(f);
+    if (!v || !std::isfinite(*v)) {
+      what = f.empty() ? fmt::format("column '{}' is empty", excerpt(used[u].name))
+                       : fmt::format("column '{}': '{}' is not a finite number", excerpt(used[u].name), excerpt(f));
+      return false;
+    }
+    values[u] = *v * used[u].scale;
+    const bool signed_quantity =
+        used[u].role == Role::kCurrent || used[u].role == Role::kMotorCurrent || used[u].role == Role::kPower;
+    if (!signed_quantity) continue;
+    values[u] *= sign.current_sign;
+    if (sign.use_mode) {
+      const char m = step_direction(fields[sign.mode_col]);
+      const double was = values[u];
+      if (m == 'C') values[u] = -std::abs(values[u]);
+      if (m == 'D') values[u] = std::abs(values[u]);
+      if (sign.signed_format && was != values[u] && used[u].role == Role::kCurrent) ++sign_disagreements;
+    }
+  }
+  return true;
+}
+
 bool same_name(std::string_view a, std::string_view b) {  // as header.cc's find_raw: case aside
   return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
            return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
@@ -189,18 +230,17 @@ std::vector<ColumnChoice> parse_column_choices(std::string_view spec, std::strin
   return out;
 }
 
-Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
-  Recording rec;
-  rec.path = path;
-  Lines lines(text);
+namespace {
 
-  // The header: the first line that names the columns asked for, or one that
-  // has a time and a current, voltage or power column.
+// The header: the first line that names the columns asked for, or one that
+// has a time and a current, voltage or power column; `lines` is left after it.
+// Throws InputError saying what was looked for, or what a recognised
+// format's header lacks. Returns the header and how many lines came before.
+std::pair<Line, std::size_t> find_header(std::string_view text, Lines& lines, const std::string& path,
+                                         const ReadOptions& options) {
   std::vector<std::string_view> fields;
-  std::optional<Line> header;
-  std::vector<Line> skipped;
   std::vector<HeaderName> names;
-  Separator sep = Separator::kComma;
+  std::size_t skipped = 0;
   // A BioLogic EC-Lab text export says on its second line where the header is
   // ("Nb header lines : 54": the header is line 54), however long its preamble.
   const std::optional<std::int64_t> stated_header = biologic_header_line(text);
@@ -211,7 +251,7 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     auto line = lines.next();
     if (!line) break;
     if (stated_header && line->number < *stated_header) {
-      skipped.push_back(*line);
+      ++skipped;
       continue;
     }
     // The separator is settled with the line after, when this one looks like the header.
@@ -221,18 +261,14 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
       split_fields(line->text, s, fields);
       names.clear();
       for (auto f : fields) names.push_back(parse_header_name(f));
-      if (looks_like_header(names, options.columns)) {
-        header = line;
-        break;
-      }
+      if (looks_like_header(names, options.columns)) return {*line, skipped};
       if (!lacking && options.columns.empty()) {
         if (auto why = header_lacks(names)) lacking = std::make_pair(line->number, *why);
       }
     }
-    if (header) break;
-    skipped.push_back(*line);
+    ++skipped;
   }
-  if (!header && !options.columns.empty()) {
+  if (!options.columns.empty()) {
     // Name the columns asked for that no line has.
     std::vector<std::string> missing;
     for (const auto& c : options.columns) {
@@ -254,31 +290,41 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
                                    fmt::join(missing, ", ")));
     }
   }
-  if (!header && lacking) throw InputError(path, lacking->first, lacking->second);
-  if (!header) {
-    const std::string wanted =
-        options.columns.empty()
-            ? "a time column with its unit (time_s, Test_Time(s), test_time_second, ...) and a current, voltage or "
-              "power column"
-            : "every column given with --columns";
-    throw InputError(path, 0,
-                     fmt::format("no header line found in the first {} lines: expected {}; README.md in "
-                                 "src/data lists the names hilstand knows, and --columns names others",
-                                 kHeaderSearchLines, wanted));
-  }
+  if (lacking) throw InputError(path, lacking->first, lacking->second);
+  const std::string wanted =
+      options.columns.empty()
+          ? "a time column with its unit (time_s, Test_Time(s), test_time_second, ...) and a current, voltage or "
+            "power column"
+          : "every column given with --columns";
+  throw InputError(path, 0,
+                   fmt::format("no header line found in the first {} lines: expected {}; README.md in "
+                               "src/data lists the names hilstand knows, and --columns names others",
+                               kHeaderSearchLines, wanted));
+}
+
+}  // namespace
+
+Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
+  Recording rec;
+  rec.path = path;
+  Lines lines(text);
+  const auto [header_line, skipped] = find_header(text, lines, path, options);
+  const std::optional<Line> header = header_line;
+  std::vector<std::string_view> fields;
+  std::vector<HeaderName> names;
   std::optional<Line> first_row = lines.next();
-  sep = choose_separator(header->text, first_row ? first_row->text : std::string_view());
+  const Separator sep = choose_separator(header->text, first_row ? first_row->text : std::string_view());
   split_fields(header->text, sep, fields);
   names.clear();
   for (auto f : fields) names.push_back(parse_header_name(f));
   std::vector<std::string> raw_names;
   for (const auto& n : names) raw_names.push_back(n.raw);
 
-  const Format format = detect_format(names, !skipped.empty());
+  const Format format = detect_format(names, skipped > 0);
   rec.format = std::string(format_name(format));
-  if (!skipped.empty()) {
+  if (skipped > 0) {
     rec.notes.push_back(fmt::format("header on line {} after {} line{} of preamble; {}-separated", header->number,
-                                    skipped.size(), skipped.size() == 1 ? "" : "s", separator_name(sep)));
+                                    skipped, skipped == 1 ? "" : "s", separator_name(sep)));
   }
 
   // Which column fills each quantity, and its unit.
@@ -298,7 +344,6 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
 
   // The sign of a discharge current: the user's word, else the format's.
   const DischargeSign discharge = options.discharge.value_or(a.discharge);
-  const double current_sign = discharge == DischargeSign::kNegative ? -1.0 : 1.0;
   // A Maccor export gives the current without its sign, and the step's mode
   // (C, D, R, ...) in a column of its own: the mode gives the sign, unless the
   // user gave the convention.
@@ -307,7 +352,8 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   const std::size_t mode_col = a.mode_column.value_or(0);
   // Where the file's current is signed by its format's convention, the rows
   // whose sign the mode column contradicts are counted and said.
-  const bool signed_format = format != Format::kMaccor;
+  const RowSign sign{discharge == DischargeSign::kNegative ? -1.0 : 1.0, use_mode, mode_col,
+                     format != Format::kMaccor};
   std::size_t sign_disagreements = 0;
   if (use_mode) {
     rec.notes.push_back(fmt::format("the current's sign from column '{}': {} (each row's step)", names[mode_col].raw,
@@ -340,38 +386,11 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
       problem(line->number, fmt::format("{} fields where the header has {}", fields.size(), width));
       continue;
     }
-    bool ok = true;
-    for (std::size_t u = 0; u < used.size() && ok; ++u) {
-      const std::string_view f = fields[used[u].index];
-      if (used[u].clock && f.find(':') == std::string_view::npos) {
-        problem(line->number, fmt::format("column '{}': '{}' is not a clock (hh:mm:ss), as its unit says",
-                                          excerpt(used[u].name), excerpt(f)));
-        ok = false;
-        break;
-      }
-      const auto v = used[u].role == Role::kTime ? parse_time(f) : parse_number(f);
-      if (!v || !std::isfinite(*v)) {
-        problem(line->number, f.empty() ? fmt::format("column '{}' is empty", excerpt(used[u].name))
-                                        : fmt::format("column '{}': '{}' is not a finite number", excerpt(used[u].name),
-                                                      excerpt(f)));
-        ok = false;
-        break;
-      }
-      values[u] = *v * used[u].scale;
-      const bool signed_quantity =
-          used[u].role == Role::kCurrent || used[u].role == Role::kMotorCurrent || used[u].role == Role::kPower;
-      if (signed_quantity) {
-        values[u] *= current_sign;
-        if (use_mode) {
-          const char m = step_direction(fields[mode_col]);
-          const double was = values[u];
-          if (m == 'C') values[u] = -std::abs(values[u]);
-          if (m == 'D') values[u] = std::abs(values[u]);
-          if (signed_format && was != values[u] && used[u].role == Role::kCurrent) ++sign_disagreements;
-        }
-      }
+    std::string what;
+    if (!row_values(fields, used, sign, values, sign_disagreements, what)) {
+      problem(line->number, std::move(what));
+      continue;
     }
-    if (!ok) continue;
     if (values[0] < last_time) {
       problem(line->number, fmt::format("time {} s is before the previous row's {} s; rows must be in time order "
                                         "(a row may repeat the previous row's time, not go back)",
