@@ -210,8 +210,9 @@ void check_set(const DataSet& d) {
     if (!std::isfinite(d.time_s[k]) || !std::isfinite(d.current_a[k]) || !std::isfinite(d.voltage_v[k])) {
       throw InputError(where, 0, fmt::format("data set '{}' row {}: time, current and voltage must be finite", d.name, k + 1));
     }
-    if (k > 0 && !(d.time_s[k] > d.time_s[k - 1])) {
-      throw InputError(where, 0, fmt::format("data set '{}' row {}: time {} s does not follow {} s", d.name, k + 1,
+    // A repeated time is kept: a zero step, the model holds its state and the row's voltage is a residual.
+    if (k > 0 && !(d.time_s[k] >= d.time_s[k - 1])) {
+      throw InputError(where, 0, fmt::format("data set '{}' row {}: time {} s is before {} s", d.name, k + 1,
                                              d.time_s[k], d.time_s[k - 1]));
     }
   }

@@ -108,7 +108,7 @@ struct FitResult {
 };
 
 // Fits `start`'s free parameters to every data set at once. Throws InputError
-// for unusable input (no rows, mismatched lengths, times not increasing, an
+// for unusable input (no rows, mismatched lengths, a time going back, an
 // initial SOC outside 0..1, a start that fails check_params).
 FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options);
 

@@ -12,7 +12,10 @@ namespace hilstand {
 double LoadProfile::nominal_step_s() const {
   std::vector<double> steps;
   steps.reserve(time_s.size());
-  for (std::size_t i = 1; i < time_s.size(); ++i) steps.push_back(time_s[i] - time_s[i - 1]);
+  // A repeated time (an instantaneous change) is no step.
+  for (std::size_t i = 1; i < time_s.size(); ++i) {
+    if (time_s[i] > time_s[i - 1]) steps.push_back(time_s[i] - time_s[i - 1]);
+  }
   if (steps.empty()) return 0.0;
   std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
   return steps[steps.size() / 2];
@@ -60,19 +63,27 @@ LoadProfile profile_from_series(const std::string& path, LoadProfile::Kind kind,
     const double v = value[i];
     if (!std::isfinite(t) || !std::isfinite(v)) {
       problems.push_back(fmt::format("{}:{}: non-finite value", path, line_of(i)));
-    } else if (i > 0 && !(t > time_s[i - 1])) {
-      problems.push_back(fmt::format("{}:{}: time_s {} does not increase (previous {})", path, line_of(i), t,
-                                     time_s[i - 1]));
+    } else if (i > 0 && t < time_s[i - 1]) {
+      problems.push_back(fmt::format("{}:{}: time_s {} goes back (previous {}); a row may repeat the previous "
+                                     "time (an instantaneous change), not go back",
+                                     path, line_of(i), t, time_s[i - 1]));
     }
   }
   p.time_s = std::move(time_s);
   p.value = std::move(value);
+  if (problems.empty() && !(p.time_s.back() > p.time_s.front())) {
+    problems.push_back(fmt::format("{}:{}: every sample is at time_s {}: a profile needs a duration", path,
+                                   line_of(p.time_s.size() - 1), p.time_s.front()));
+  }
   if (problems.empty()) {
     // Every row against the smallest step, not the median: with few rows the
-    // median is itself a gap (0, 0.1, 1e9 has median step 1e9).
-    std::size_t finest = 1;
-    for (std::size_t i = 2; i < p.time_s.size(); ++i) {
-      if (p.time_s[i] - p.time_s[i - 1] < p.time_s[finest] - p.time_s[finest - 1]) finest = i;
+    // median is itself a gap (0, 0.1, 1e9 has median step 1e9). A repeated
+    // time is an instantaneous change (the later row holds from that time on,
+    // see value_at), not a step: the smallest step is the smallest that is not 0.
+    std::size_t finest = 0;
+    for (std::size_t i = 1; i < p.time_s.size(); ++i) {
+      const double gap = p.time_s[i] - p.time_s[i - 1];
+      if (gap > 0 && (finest == 0 || gap < p.time_s[finest] - p.time_s[finest - 1])) finest = i;
     }
     const double step = p.time_s[finest] - p.time_s[finest - 1];
     for (std::size_t i = 1; i < p.time_s.size(); ++i) {

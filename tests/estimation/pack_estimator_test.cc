@@ -294,5 +294,22 @@ TEST(PackEstimator, NaNCurrentAndTimeGoingBackAreFlaggedNotFatal) {
   EXPECT_TRUE(std::isfinite(e.soc));
 }
 
+TEST(PackEstimator, ARepeatedTimeFusesTheLaterReadingWithoutAPrediction) {
+  // A recorded file's step change at the same time: the second row at 0.1 s is
+  // a zero step (no prediction, no division by it) and its voltage is still fused.
+  const BatteryParams bp = edge();
+  PackEstimator est(bp, 0.8, default_pack_settings(bp));
+  est.step({0.0, 20.0, 19.5});
+  const PackEstimate first = est.step({0.1, 20.0, 19.5});
+  // A reading 20 mV off the model's (well inside the gate, which 1 V off would not be).
+  const PackEstimate again = est.step({0.1, 5.0, first.voltage_est_v + 0.02});
+  EXPECT_FALSE(again.status & pack_status::kTimeNotIncreasing);
+  EXPECT_TRUE(again.fused);
+  EXPECT_DOUBLE_EQ(again.time_s, 0.1);
+  EXPECT_TRUE(std::isfinite(again.soc));
+  EXPECT_NE(again.soc, first.soc);               // the later reading moved the estimate
+  EXPECT_LE(again.soc_std, first.soc_std);       // an update without a prediction only narrows
+}
+
 }  // namespace
 }  // namespace hilstand

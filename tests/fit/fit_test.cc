@@ -163,15 +163,37 @@ TEST(Identifiability, FlagsCoefficientsThatStartAtZeroAndStayInvisible) {
   EXPECT_NE(result_of(r, Param::kCcp2).why.find("rank-deficient"), std::string::npos);
 }
 
+TEST(FitInput, ARepeatedTimeIsAZeroStepAndItsRowStillCounts) {
+  // Rows at 0, 1, 1, 2 s (a step change logged at 1 s): the zero step leaves the
+  // state as it was, and the last row's voltage is the one the 0, 1, 2 s series gives.
+  const BatteryParams p = edge_pack();
+  DataSet d;
+  d.name = "repeated";
+  d.time_s = {0, 1, 1, 2};
+  d.current_a = {10, 10, 30, 30};
+  const BatteryState x0 = initial_state(p, d);
+  const std::vector<double> v = simulate_voltage(p, d.time_s, d.current_a, x0);
+  const std::vector<double> plain = simulate_voltage(p, {0, 1, 2}, {10, 10, 30}, x0);
+  ASSERT_EQ(v.size(), 4u);
+  EXPECT_DOUBLE_EQ(v[2], v[1]);
+  EXPECT_DOUBLE_EQ(v[3], plain[2]);
+  // And the fit takes the set: the repeated row's voltage is a residual like any other.
+  d.voltage_v = v;
+  FitOptions o;
+  o.free = {Param::kQMax};
+  const FitResult r = fit({d}, p, o);
+  EXPECT_TRUE(std::isfinite(r.rmse_v));
+}
+
 TEST(FitInput, RejectsWhatCannotBeFitted) {
   const BatteryParams p = edge_pack();
   DataSet d;
   d.name = "empty";
   EXPECT_THROW(fit({d}, p, FitOptions{}), InputError);
-  d.time_s = {0, 1, 1};
+  d.time_s = {0, 1, 0.5};
   d.current_a = {1, 1, 1};
   d.voltage_v = {20, 20, 20};
-  EXPECT_THROW(fit({d}, p, FitOptions{}), InputError);  // time does not increase
+  EXPECT_THROW(fit({d}, p, FitOptions{}), InputError);  // time goes back
   d.time_s = {0, 1, 2};
   d.initial_soc = 1.5;
   EXPECT_THROW(fit({d}, p, FitOptions{}), InputError);

@@ -29,8 +29,19 @@ TEST(LoadProfile, ReadsPower) {
   EXPECT_EQ(p.kind, LoadProfile::Kind::kPower);
 }
 
-TEST(LoadProfile, RejectsTimeNotIncreasing) {
-  EXPECT_THAT(error_of("time_s,current_a\n0,1\n0.1,2\n0.1,3\n"), HasSubstr("p.csv:4: time_s 0.1 does not increase"));
+TEST(LoadProfile, RejectsTimeGoingBack) {
+  EXPECT_THAT(error_of("time_s,current_a\n0,1\n0.1,2\n0.05,3\n"), HasSubstr("p.csv:4: time_s 0.05 goes back"));
+  EXPECT_THAT(error_of("time_s,current_a\n1,1\n1,2\n"), HasSubstr("a profile needs a duration"));
+}
+
+TEST(LoadProfile, KeepsARepeatedTimeAsAnInstantaneousChange) {
+  // A cycler logs the step change at the same time: 2 A until 0.1 s, then 3 A (the later row) from 0.1 s on.
+  const auto p = profile_from_table(parse_numeric_table("time_s,current_a\n0,1\n0.1,2\n0.1,3\n0.2,4\n", "p.csv"));
+  ASSERT_EQ(p.time_s.size(), 4u);
+  EXPECT_DOUBLE_EQ(p.value_at(0.05), 1.0);
+  EXPECT_DOUBLE_EQ(p.value_at(0.1), 3.0);
+  EXPECT_DOUBLE_EQ(p.value_at(0.15), 3.0);
+  EXPECT_NEAR(p.nominal_step_s(), 0.1, 1e-12);  // the zero step is no step
 }
 
 TEST(LoadProfile, RejectsGaps) {

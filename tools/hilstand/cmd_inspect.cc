@@ -32,7 +32,9 @@ int run_inspect(const InspectArgs& a) {
   fmt::print("{}: {}, {} rows from line {} to {}\n", a.path, r.format, r.size(), r.lines.front(), r.lines.back());
   for (const auto& n : r.notes) fmt::print("  {}\n", n);
   std::vector<double> steps;
-  for (std::size_t k = 1; k < r.size(); ++k) steps.push_back(r.time_s[k] - r.time_s[k - 1]);
+  for (std::size_t k = 1; k < r.size(); ++k) {
+    if (r.time_s[k] > r.time_s[k - 1]) steps.push_back(r.time_s[k] - r.time_s[k - 1]);  // a repeated time is no step
+  }
   std::string step = "one row";
   if (!steps.empty()) {
     std::nth_element(steps.begin(), steps.begin() + static_cast<long>(steps.size() / 2), steps.end());
@@ -40,6 +42,8 @@ int run_inspect(const InspectArgs& a) {
   }
   fmt::print("  time            {:>12.6g} .. {:<12.6g} s ({:.6g} s, {})\n", r.time_s.front(), r.time_s.back(),
              r.time_s.back() - r.time_s.front(), step);
+  fmt::print("  repeated times  {} (rows at the time of the row before, kept as instantaneous changes)\n",
+             r.repeated_times);
   range("current", r.current_a, "A (discharge positive)");
   range("motor current", r.motor_current_a, "A");
   range("voltage", r.voltage_v, "V");
@@ -56,7 +60,8 @@ void add_inspect(CLI::App& app, int& exit_code) {
   auto args = std::make_shared<InspectArgs>();
   CLI::App* cmd = app.add_subcommand(
       "inspect", "Show what hilstand reads from a recorded-data file (format, columns, units, sign, ranges)");
-  cmd->add_option("FILE", args->path, "Recorded data: hilstand's, or a Maccor, Arbin, Battery Data Format or NASA export")
+  cmd->add_option("FILE", args->path, "Recorded data: hilstand's, or a Maccor, Arbin, Neware, BioLogic (.mpt), PEC, Battery Archive, Battery "
+                  "Data Format or NASA playback export")
       ->required()
       ->check(CLI::ExistingFile);
   add_data_options(cmd, args->data);
