@@ -398,6 +398,71 @@ bool looks_like_header(const std::vector<HeaderName>& names, const std::vector<C
   return time && other;
 }
 
+namespace {
+
+// The sign of a discharge current in each format (README.md gives the sources),
+// and the column that gives each row's sign where the file has one.
+void sign_convention(Assignment& a, const std::vector<HeaderName>& names, Format format) {
+  // The sign of a discharge current in each format (README.md gives the sources).
+  switch (format) {
+    case Format::kArbin:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "Arbin's convention";
+      break;
+    case Format::kBatteryDataFormat:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "the Battery Data Format's convention";
+      break;
+    case Format::kBatteryArchive:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "Battery Archive's convention, Arbin's";
+      break;
+    case Format::kNeware:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "Neware's convention";
+      break;
+    case Format::kBioLogic:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "BioLogic's convention: I > 0 oxidises the working electrode, the cell's positive";
+      break;
+    case Format::kPec:
+      a.discharge = DischargeSign::kNegative;
+      a.discharge_why = "PEC's convention";
+      break;
+    case Format::kMaccor:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "taken as given: a Maccor export gives the current without sign, and this one has no State "
+                        "or MD column to give it; --discharge-negative if the file counts discharge negative";
+      for (std::size_t i = 0; i < names.size(); ++i) {
+        if (names[i].base == "md" || names[i].base == "state") a.mode_column = i;
+      }
+      break;
+    case Format::kNasaPlayback:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "the NASA playback files' convention";
+      break;
+    case Format::kHilstand:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "hilstand's convention";
+      break;
+    case Format::kTable:
+      a.discharge = DischargeSign::kPositive;
+      a.discharge_why = "hilstand's convention, the file's format being unknown; --discharge-negative if the file "
+                        "counts discharge negative";
+      break;
+  }
+  // A column naming each step charge or discharge gives the sign where the
+  // file has one (Maccor's State or MD; the Step Type of Neware and of the
+  // Battery Data Format files that carry it).
+  if (format == Format::kNeware || format == Format::kBatteryDataFormat) {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (names[i].base == "steptype") a.mode_column = i;
+    }
+  }
+}
+
+}  // namespace
+
 Assignment assign_columns(const std::vector<HeaderName>& names, Format format, const std::vector<ColumnChoice>& choices,
                           const std::string& path, std::int64_t header_line) {
   std::vector<std::string> raw;
@@ -521,62 +586,7 @@ Assignment assign_columns(const std::vector<HeaderName>& names, Format format, c
     a.packs.push_back(make(Role::kPackVoltage, pack, *index, unit, by_hand));
   }
 
-  // The sign of a discharge current in each format (README.md gives the sources).
-  switch (format) {
-    case Format::kArbin:
-      a.discharge = DischargeSign::kNegative;
-      a.discharge_why = "Arbin's convention";
-      break;
-    case Format::kBatteryDataFormat:
-      a.discharge = DischargeSign::kNegative;
-      a.discharge_why = "the Battery Data Format's convention";
-      break;
-    case Format::kBatteryArchive:
-      a.discharge = DischargeSign::kNegative;
-      a.discharge_why = "Battery Archive's convention, Arbin's";
-      break;
-    case Format::kNeware:
-      a.discharge = DischargeSign::kNegative;
-      a.discharge_why = "Neware's convention";
-      break;
-    case Format::kBioLogic:
-      a.discharge = DischargeSign::kNegative;
-      a.discharge_why = "BioLogic's convention: I > 0 oxidises the working electrode, the cell's positive";
-      break;
-    case Format::kPec:
-      a.discharge = DischargeSign::kNegative;
-      a.discharge_why = "PEC's convention";
-      break;
-    case Format::kMaccor:
-      a.discharge = DischargeSign::kPositive;
-      a.discharge_why = "taken as given: a Maccor export gives the current without sign, and this one has no State "
-                        "or MD column to give it; --discharge-negative if the file counts discharge negative";
-      for (std::size_t i = 0; i < names.size(); ++i) {
-        if (names[i].base == "md" || names[i].base == "state") a.mode_column = i;
-      }
-      break;
-    case Format::kNasaPlayback:
-      a.discharge = DischargeSign::kPositive;
-      a.discharge_why = "the NASA playback files' convention";
-      break;
-    case Format::kHilstand:
-      a.discharge = DischargeSign::kPositive;
-      a.discharge_why = "hilstand's convention";
-      break;
-    case Format::kTable:
-      a.discharge = DischargeSign::kPositive;
-      a.discharge_why = "hilstand's convention, the file's format being unknown; --discharge-negative if the file "
-                        "counts discharge negative";
-      break;
-  }
-  // A column naming each step charge or discharge gives the sign where the
-  // file has one (Maccor's State or MD; the Step Type of Neware and of the
-  // Battery Data Format files that carry it).
-  if (format == Format::kNeware || format == Format::kBatteryDataFormat) {
-    for (std::size_t i = 0; i < names.size(); ++i) {
-      if (names[i].base == "steptype") a.mode_column = i;
-    }
-  }
+  sign_convention(a, names, format);
   return a;
 }
 
