@@ -9,6 +9,7 @@
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <utility>
 
 #include "common/error.h"
 #include "common/fields.h"
@@ -66,6 +67,20 @@ Separator choose_separator(std::string_view header, std::string_view next_row) {
   return h.size() == r.size() ? Separator::kBlanks : Separator::kTab;
 }
 
+// "EC-Lab ASCII FILE" then "Nb header lines : N": the header's line, N.
+std::optional<std::int64_t> biologic_header_line(std::string_view text) {
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
+  if (text.substr(0, 17) != "EC-Lab ASCII FILE") return std::nullopt;
+  const std::size_t at = text.find("Nb header lines");
+  if (at == std::string_view::npos || at > 200) return std::nullopt;
+  const std::size_t colon = text.find(':', at);
+  const std::size_t end = text.find('\n', at);
+  if (colon == std::string_view::npos || colon > end) return std::nullopt;
+  const auto n = parse_number(text.substr(colon + 1, end - colon - 1));
+  if (!n || *n < 1 || *n != std::floor(*n)) return std::nullopt;
+  return static_cast<std::int64_t>(*n);
+}
+
 struct Line {
   std::string_view text;  // trimmed
   std::int64_t number = 0;
@@ -104,8 +119,50 @@ struct Used {
   std::size_t index = 0;
   std::string name;
   double scale = 1;
+  bool clock = false;
   std::vector<double>* out = nullptr;
 };
+
+// How a row's current, motor current and power get hilstand's sign.
+struct RowSign {
+  double current_sign = 1;     // -1 where the file counts discharge negative
+  bool use_mode = false;       // each row's step (mode column) gives the sign
+  std::size_t mode_col = 0;
+  bool signed_format = false;  // the file's own sign is its format's: count the rows the step contradicts
+};
+
+// The used columns of one row, in hilstand's units and sign, into `values`;
+// false, with `what` is wrong, for a bad field.
+bool row_values(const std::vector<std::string_view>& fields, const std::vector<Used>& used, const RowSign& sign,
+                std::vector<double>& values, std::size_t& sign_disagreements, std::string& what) {
+  for (std::size_t u = 0; u < used.size(); ++u) {
+    const std::string_view f = fields[used[u].index];
+    if (used[u].clock && f.find(':') == std::string_view::npos) {
+      what = fmt::format("column '{}': '{}' is not a clock (hh:mm:ss), as its unit says", excerpt(used[u].name),
+                         excerpt(f));
+      return false;
+    }
+    const auto v = used[u].role == Role::kTime ? parse_time(f) : parse_number(f);
+    if (!v || !std::isfinite(*v)) {
+      what = f.empty() ? fmt::format("column '{}' is empty", excerpt(used[u].name))
+                       : fmt::format("column '{}': '{}' is not a finite number", excerpt(used[u].name), excerpt(f));
+      return false;
+    }
+    values[u] = *v * used[u].scale;
+    const bool signed_quantity =
+        used[u].role == Role::kCurrent || used[u].role == Role::kMotorCurrent || used[u].role == Role::kPower;
+    if (!signed_quantity) continue;
+    values[u] *= sign.current_sign;
+    if (sign.use_mode) {
+      const char m = step_direction(fields[sign.mode_col]);
+      const double was = values[u];
+      if (m == 'C') values[u] = -std::abs(values[u]);
+      if (m == 'D') values[u] = std::abs(values[u]);
+      if (sign.signed_format && was != values[u] && used[u].role == Role::kCurrent) ++sign_disagreements;
+    }
+  }
+  return true;
+}
 
 bool same_name(std::string_view a, std::string_view b) {  // as header.cc's find_raw: case aside
   return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
@@ -173,21 +230,30 @@ std::vector<ColumnChoice> parse_column_choices(std::string_view spec, std::strin
   return out;
 }
 
-Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
-  Recording rec;
-  rec.path = path;
-  Lines lines(text);
+namespace {
 
-  // The header: the first line that names the columns asked for, or one that
-  // has a time and a current, voltage or power column.
+// The header: the first line that names the columns asked for, or one that
+// has a time and a current, voltage or power column; `lines` is left after it.
+// Throws InputError saying what was looked for, or what a recognised
+// format's header lacks. Returns the header and how many lines came before.
+std::pair<Line, std::size_t> find_header(std::string_view text, Lines& lines, const std::string& path,
+                                         const ReadOptions& options) {
   std::vector<std::string_view> fields;
-  std::optional<Line> header;
-  std::vector<Line> skipped;
   std::vector<HeaderName> names;
-  Separator sep = Separator::kComma;
-  for (std::size_t n = 0; n < kHeaderSearchLines; ++n) {
+  std::size_t skipped = 0;
+  // A BioLogic EC-Lab text export says on its second line where the header is
+  // ("Nb header lines : 54": the header is line 54), however long its preamble.
+  const std::optional<std::int64_t> stated_header = biologic_header_line(text);
+  std::optional<std::pair<std::int64_t, std::string>> lacking;  // a known format's header that cannot be read
+  const std::size_t search_lines =
+      std::max<std::size_t>(kHeaderSearchLines, static_cast<std::size_t>(stated_header.value_or(0)));
+  for (std::size_t n = 0; n < search_lines; ++n) {
     auto line = lines.next();
     if (!line) break;
+    if (stated_header && line->number < *stated_header) {
+      ++skipped;
+      continue;
+    }
     // The separator is settled with the line after, when this one looks like the header.
     for (Separator s : {Separator::kTab, Separator::kComma, Separator::kBlanks}) {
       if (s == Separator::kTab && line->text.find('\t') == std::string_view::npos) continue;
@@ -195,15 +261,14 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
       split_fields(line->text, s, fields);
       names.clear();
       for (auto f : fields) names.push_back(parse_header_name(f));
-      if (looks_like_header(names, options.columns)) {
-        header = line;
-        break;
+      if (looks_like_header(names, options.columns)) return {*line, skipped};
+      if (!lacking && options.columns.empty()) {
+        if (auto why = header_lacks(names)) lacking = std::make_pair(line->number, *why);
       }
     }
-    if (header) break;
-    skipped.push_back(*line);
+    ++skipped;
   }
-  if (!header && !options.columns.empty()) {
+  if (!options.columns.empty()) {
     // Name the columns asked for that no line has.
     std::vector<std::string> missing;
     for (const auto& c : options.columns) {
@@ -225,37 +290,48 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
                                    fmt::join(missing, ", ")));
     }
   }
-  if (!header) {
-    const std::string wanted =
-        options.columns.empty()
-            ? "a time column with its unit (time_s, Test_Time(s), test_time_second, ...) and a current, voltage or "
-              "power column"
-            : "every column given with --columns";
-    throw InputError(path, 0,
-                     fmt::format("no header line found in the first {} lines: expected {}; README.md in "
-                                 "src/data lists the names hilstand knows, and --columns names others",
-                                 kHeaderSearchLines, wanted));
-  }
+  if (lacking) throw InputError(path, lacking->first, lacking->second);
+  const std::string wanted =
+      options.columns.empty()
+          ? "a time column with its unit (time_s, Test_Time(s), test_time_second, ...) and a current, voltage or "
+            "power column"
+          : "every column given with --columns";
+  throw InputError(path, 0,
+                   fmt::format("no header line found in the first {} lines: expected {}; README.md in "
+                               "src/data lists the names hilstand knows, and --columns names others",
+                               kHeaderSearchLines, wanted));
+}
+
+}  // namespace
+
+Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
+  Recording rec;
+  rec.path = path;
+  Lines lines(text);
+  const auto [header_line, skipped] = find_header(text, lines, path, options);
+  const std::optional<Line> header = header_line;
+  std::vector<std::string_view> fields;
+  std::vector<HeaderName> names;
   std::optional<Line> first_row = lines.next();
-  sep = choose_separator(header->text, first_row ? first_row->text : std::string_view());
+  const Separator sep = choose_separator(header->text, first_row ? first_row->text : std::string_view());
   split_fields(header->text, sep, fields);
   names.clear();
   for (auto f : fields) names.push_back(parse_header_name(f));
   std::vector<std::string> raw_names;
   for (const auto& n : names) raw_names.push_back(n.raw);
 
-  const Format format = detect_format(names, !skipped.empty());
+  const Format format = detect_format(names, skipped > 0);
   rec.format = std::string(format_name(format));
-  if (!skipped.empty()) {
+  if (skipped > 0) {
     rec.notes.push_back(fmt::format("header on line {} after {} line{} of preamble; {}-separated", header->number,
-                                    skipped.size(), skipped.size() == 1 ? "" : "s", separator_name(sep)));
+                                    skipped, skipped == 1 ? "" : "s", separator_name(sep)));
   }
 
   // Which column fills each quantity, and its unit.
   const Assignment a = assign_columns(names, format, options.columns, path, header->number);
   std::vector<Used> used;
   auto use = [&](const Assigned& col, std::vector<double>* out) {
-    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, out});
+    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, col.clock, out});
     rec.notes.push_back(col.note);
   };
   use(a.time, &rec.time_s);
@@ -268,17 +344,21 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
 
   // The sign of a discharge current: the user's word, else the format's.
   const DischargeSign discharge = options.discharge.value_or(a.discharge);
-  const double current_sign = discharge == DischargeSign::kNegative ? -1.0 : 1.0;
   // A Maccor export gives the current without its sign, and the step's mode
   // (C, D, R, ...) in a column of its own: the mode gives the sign, unless the
   // user gave the convention.
   // (A plain index and flag: g++ 12 warns of an optional read in the row loop.)
   const bool use_mode = !options.discharge && a.mode_column.has_value();
   const std::size_t mode_col = a.mode_column.value_or(0);
+  // Where the file's current is signed by its format's convention, the rows
+  // whose sign the mode column contradicts are counted and said.
+  const RowSign sign{discharge == DischargeSign::kNegative ? -1.0 : 1.0, use_mode, mode_col,
+                     format != Format::kMaccor};
+  std::size_t sign_disagreements = 0;
   if (use_mode) {
-    rec.notes.push_back(fmt::format("the current's sign from column '{}': C charge, D discharge (the file gives the "
-                                    "current without sign)",
-                                    names[mode_col].raw));
+    rec.notes.push_back(fmt::format("the current's sign from column '{}': {} (each row's step)", names[mode_col].raw,
+                                    format == Format::kMaccor ? "C charge, D discharge"
+                                                              : "charge (Chg) or discharge (DChg, discharge)"));
   } else if (a.current || a.motor_current || a.power) {
     rec.notes.push_back(fmt::format("discharge is {} in the file ({}); hilstand counts it positive",
                                     discharge == DischargeSign::kNegative ? "negative" : "positive",
@@ -306,36 +386,18 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
       problem(line->number, fmt::format("{} fields where the header has {}", fields.size(), width));
       continue;
     }
-    bool ok = true;
-    for (std::size_t u = 0; u < used.size() && ok; ++u) {
-      const std::string_view f = fields[used[u].index];
-      const auto v = used[u].role == Role::kTime ? parse_time(f) : parse_number(f);
-      if (!v || !std::isfinite(*v)) {
-        problem(line->number, f.empty() ? fmt::format("column '{}' is empty", excerpt(used[u].name))
-                                        : fmt::format("column '{}': '{}' is not a finite number", excerpt(used[u].name),
-                                                      excerpt(f)));
-        ok = false;
-        break;
-      }
-      values[u] = *v * used[u].scale;
-      const bool signed_quantity =
-          used[u].role == Role::kCurrent || used[u].role == Role::kMotorCurrent || used[u].role == Role::kPower;
-      if (signed_quantity) {
-        values[u] *= current_sign;
-        if (use_mode) {
-          const std::string_view mode = trim_blanks(fields[mode_col]);
-          const char m = mode.empty() ? ' ' : static_cast<char>(std::toupper(static_cast<unsigned char>(mode[0])));
-          if (m == 'C') values[u] = -std::abs(values[u]);
-          if (m == 'D') values[u] = std::abs(values[u]);
-        }
-      }
+    std::string what;
+    if (!row_values(fields, used, sign, values, sign_disagreements, what)) {
+      problem(line->number, std::move(what));
+      continue;
     }
-    if (!ok) continue;
-    if (values[0] <= last_time) {
-      problem(line->number, fmt::format("time {} s is not after the previous row's {} s; rows must be in time order",
+    if (values[0] < last_time) {
+      problem(line->number, fmt::format("time {} s is before the previous row's {} s; rows must be in time order "
+                                        "(a row may repeat the previous row's time, not go back)",
                                         values[0], last_time));
       continue;
     }
+    if (values[0] == last_time) ++rec.repeated_times;
     last_time = values[0];
     for (std::size_t u = 0; u < used.size(); ++u) used[u].out->push_back(values[u]);
     rec.lines.push_back(line->number);
@@ -348,6 +410,17 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     throw InputError(message);
   }
   if (rec.time_s.empty()) throw InputError(path, header->number, "no data rows after the header");
+  if (rec.repeated_times > 0) {
+    rec.notes.push_back(fmt::format("{} row{} at the same time as the row before (a step change at the same test "
+                                    "time): kept in file order, each an instantaneous change",
+                                    rec.repeated_times, rec.repeated_times == 1 ? "" : "s"));
+  }
+  if (sign_disagreements > 0) {
+    rec.notes.push_back(fmt::format("{} row{} where column '{}' contradicts the sign {} gives the current: the step's "
+                                    "word taken",
+                                    sign_disagreements, sign_disagreements == 1 ? "" : "s", names[mode_col].raw,
+                                    a.discharge_why));
+  }
   return rec;
 }
 
