@@ -9,6 +9,8 @@ hilstand_module(hilstand_model DIR src/model DEPS hilstand_common Eigen3::Eigen)
 # Recorded lab data (Maccor, Arbin, Battery Data Format, NASA, hilstand files) read by column name and unit.
 hilstand_module(hilstand_data DIR src/data DEPS hilstand_common PRIVATE fmt::fmt)
 hilstand_module(hilstand_estimation DIR src/estimation DEPS hilstand_model)
+# Recorded data checked against the pack it is used with (units, sign, charge balance).
+hilstand_module(hilstand_datacheck DIR src/datacheck DEPS hilstand_data hilstand_model PRIVATE hilstand_common fmt::fmt)
 hilstand_module(hilstand_demand DIR src/demand DEPS hilstand_model PRIVATE fmt::fmt)
 # Parameter identification (hilstand fit): the model fitted to recorded voltage with Ceres Solver.
 hilstand_module(hilstand_fit DIR src/fit DEPS hilstand_model PRIVATE hilstand_common Ceres::ceres fmt::fmt)
@@ -49,6 +51,7 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_campaign hilstand_sta
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_macnet)  # hilstand probe
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_store hilstand_experiments hilstand_model hilstand_estimation hilstand_report hilstand_demand)
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_data)  # estimate, prognose, simulate --profile
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_datacheck)  # the data checked against the battery
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstand prognose
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_fit)  # hilstand fit

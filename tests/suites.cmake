@@ -11,6 +11,7 @@ hilstand_test_suite(sim_tests DIR sim DEPS hilstand_sim hilstand_process hilstan
 add_dependencies(sim_tests hilstand-sim)  # the tests start build/bin/hilstand-sim
 hilstand_test_suite(store_tests DIR store DEPS hilstand_store)
 hilstand_test_suite(experiments_tests DIR experiments DEPS hilstand_experiments)
+hilstand_test_suite(datacheck_tests DIR datacheck DEPS hilstand_datacheck hilstand_data hilstand_model hilstand_common)
 hilstand_test_suite(estimation_tests DIR estimation DEPS hilstand_estimation)
 # SLOW (ctest label `slow`, Release only in tools/test --all): the prognoser over whole simulated runs and
 # 17 500 Monte Carlo trajectories, minutes under the sanitizers; the rest of the suite drives the same code.

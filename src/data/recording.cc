@@ -256,6 +256,7 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   std::vector<Used> used;
   auto use = [&](const Assigned& col, std::vector<double>* out) {
     used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, out});
+    rec.columns.push_back({col.role, col.pack, names[col.index].raw, col.scale});
     rec.notes.push_back(col.note);
   };
   use(a.time, &rec.time_s);
@@ -269,6 +270,7 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   // The sign of a discharge current: the user's word, else the format's.
   const DischargeSign discharge = options.discharge.value_or(a.discharge);
   const double current_sign = discharge == DischargeSign::kNegative ? -1.0 : 1.0;
+  rec.discharge = discharge;
   // A Maccor export gives the current without its sign, and the step's mode
   // (C, D, R, ...) in a column of its own: the mode gives the sign, unless the
   // user gave the convention.

@@ -41,6 +41,15 @@ struct ReadOptions {
   std::optional<DischargeSign> discharge;     // overrides the format's convention
 };
 
+// A column the reader took: its role, its name in the header and the factor
+// from its unit to hilstand's (what a check names when it proposes another unit).
+struct ColumnRead {
+  Role role = Role::kTime;
+  int pack = 0;  // 1-based, for kPackVoltage
+  std::string column;
+  double scale = 1;
+};
+
 struct Recording {
   std::string path;
   std::string format;  // e.g. "Arbin CSV export"; "table" when no known format
@@ -54,6 +63,8 @@ struct Recording {
   std::vector<std::vector<double>> pack_voltage_v;  // pack 1, 2, ... as far as the file numbers them
   std::vector<std::int64_t> lines;                  // file line of each row, for messages
   std::vector<std::string> notes;                   // what was read from where, for the user
+  std::vector<ColumnRead> columns;                  // each column used, in the order read
+  DischargeSign discharge = DischargeSign::kPositive;  // the file's convention, as read (given or the format's)
 
   std::size_t size() const { return time_s.size(); }
 };

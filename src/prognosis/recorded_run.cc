@@ -66,7 +66,8 @@ void write_recorded_run_csv(std::ostream& out, const RecordedRun& run) {
 }
 
 std::vector<PrognosisReport> prognose_run(const RecordedRun& run, const std::vector<BatteryParams>& packs,
-                                          const PowerDemand& demand, const PrognoserSettings& settings) {
+                                          const PowerDemand& demand, const PrognoserSettings& settings,
+                                          const PrognoserObserver& each) {
   if (run.pack_count() != packs.size()) {
     throw InputError(run.path, 0,
                      fmt::format("the run has {} pack voltage columns but {} packs were given", run.pack_count(),
@@ -76,9 +77,11 @@ std::vector<PrognosisReport> prognose_run(const RecordedRun& run, const std::vec
   s.predict_inline = true;
   Prognoser prognoser(packs, demand, s);
   std::vector<PrognosisReport> reports;
-  for (const auto& sample : run.samples) {
+  for (std::size_t k = 0; k < run.samples.size(); ++k) {
+    const RecordedSample& sample = run.samples[k];
     const PrognoserOutput& out =
         prognoser.update({sample.time_s, sample.battery_current_a, sample.motor_current_a, sample.pack_voltage_v});
+    if (each) each(k, out);
     if (out.prediction) reports.push_back(*out.prediction);
   }
   return reports;

@@ -9,6 +9,7 @@
 // there. The prognose output has one row per prediction time.
 
 #include <cstdint>
+#include <functional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -49,8 +50,12 @@ RecordedRun read_recorded_run(const std::string& path);
 void write_recorded_run_csv(std::ostream& out, const RecordedRun& run);
 
 // Runs the online prognoser over every sample; returns its predictions in order.
+// `each`, when given, sees every sample's output (its index in run.samples);
+// an exception it throws stops the run.
+using PrognoserObserver = std::function<void(std::size_t sample, const PrognoserOutput& out)>;
 std::vector<PrognosisReport> prognose_run(const RecordedRun& run, const std::vector<BatteryParams>& packs,
-                                          const PowerDemand& demand, const PrognoserSettings& settings);
+                                          const PowerDemand& demand, const PrognoserSettings& settings,
+                                          const PrognoserObserver& each = {});
 
 // The prognose output: time_s, soc_eom_min, soc_eom_median, soc_eom_max,
 // eod_min_s, eod_median_s, eod_max_s, verdict (safe / uncertain / unsafe),

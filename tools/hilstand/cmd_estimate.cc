@@ -10,6 +10,7 @@
 #include "common/error.h"
 #include "common/table.h"
 #include "data_args.h"
+#include "data_check.h"
 #include "estimation/pack_estimator.h"
 #include "model/battery_file.h"
 #include "output.h"
@@ -35,8 +36,9 @@ struct Recording {
   std::vector<std::int64_t> lines;
 };
 
-Recording read_recording(const std::string& path, const DataArgs& args) {
+Recording read_recording(const std::string& path, const DataArgs& args, const BatteryFile& battery) {
   data::Recording d = read_data(path, args);
+  check_data(d, battery, datacheck::Use::kVoltage, args);
   const std::vector<double> current = data::current_or_from_power(d);
   const std::vector<double>* voltage = &d.voltage_v;
   if (voltage->empty()) {
@@ -59,7 +61,7 @@ Recording read_recording(const std::string& path, const DataArgs& args) {
 
 int run_estimate(const EstimateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
-  Recording rec = read_recording(a.data_path, a.data);
+  Recording rec = read_recording(a.data_path, a.data, battery);
   // A profile written by `hilstand simulate` holds each row's current until the
   // next row; the estimator wants the current over the interval ending at the row.
   if (a.current_applies_forward) {
@@ -69,14 +71,20 @@ int run_estimate(const EstimateArgs& a) {
   if (a.voltage_noise_v) settings.voltage_noise_v = *a.voltage_noise_v;
   if (a.initial_soc_std) settings.initial_soc_std = *a.initial_soc_std;
   PackEstimator est(battery.params, a.soc0, settings);
+  std::vector<PackEstimate> estimates;  // all first: an SOC the pack cannot have stops the command
+  for (std::size_t k = 0; k < rec.samples.size(); ++k) {
+    estimates.push_back(est.step(rec.samples[k]));
+    check_soc(estimates.back().soc, estimates.back().time_s, rec.lines[k], a.data_path, battery, a.data);
+  }
   Output out(a.out_path);
   CsvWriter csv(out.stream(), {"time_s", "current_a", "voltage_v", "voltage_est_v", "soc", "soc_std",
                                "innovation_v", "nis", "skipped"});
   double sum_sq = 0;
   std::size_t fused = 0;
   PackEstimate e;
-  for (const auto& s : rec.samples) {
-    e = est.step(s);
+  for (std::size_t k = 0; k < rec.samples.size(); ++k) {
+    const PackSample& s = rec.samples[k];
+    e = estimates[k];
     csv.row({e.time_s, s.current_a, s.voltage_v, e.voltage_est_v, e.soc, e.soc_std, e.innovation_v, e.nis,
              e.fused ? 0.0 : 1.0});
     if (e.fused) {

@@ -17,6 +17,7 @@
 #include "common/error.h"
 #include "common/version.h"
 #include "data_args.h"
+#include "data_check.h"
 #include "fit/fit.h"
 #include "model/battery_file.h"
 #include "report/fit_report.h"
@@ -48,8 +49,9 @@ std::string file_bytes(const std::string& path) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-fit::DataSet from_file(const std::string& path, const FitArgs& a) {
+fit::DataSet from_file(const std::string& path, const FitArgs& a, const BatteryFile& start) {
   data::Recording d = read_data(path, a.data_args);
+  check_data(d, start, datacheck::Use::kVoltage, a.data_args);
   fit::DataSet s;
   s.name = std::filesystem::path(path).stem().string();
   s.source = path;
@@ -188,7 +190,7 @@ int run_fit(const FitArgs& a) {
       throw InputError(a.db, 0, e.what());
     }
   } else {
-    for (const auto& path : a.data) sets.push_back(from_file(path, a));
+    for (const auto& path : a.data) sets.push_back(from_file(path, a, start));
   }
   std::size_t rows = 0;
   for (const auto& s : sets) rows += s.time_s.size();

@@ -10,6 +10,8 @@
 
 #include "commands.h"
 #include "data_args.h"
+#include "data_check.h"
+#include "model/battery_file.h"
 
 namespace hilstand::cli {
 namespace {
@@ -17,6 +19,7 @@ namespace {
 struct InspectArgs {
   std::string path;
   DataArgs data;
+  std::string battery_path;  // --battery: the data checked against it (data_check.h)
 };
 
 void range(const char* what, const std::vector<double>& v, const char* unit) {
@@ -47,6 +50,10 @@ int run_inspect(const InspectArgs& a) {
   for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
     range(fmt::format("pack {} voltage", k + 1).c_str(), r.pack_voltage_v[k], "V");
   }
+  if (!a.battery_path.empty()) {
+    check_data(r, load_battery_file(a.battery_path), datacheck::Use::kPackVoltages, a.data);
+    if (!a.data.unchecked) fmt::print("  fits the pack of {}\n", a.battery_path);
+  }
   return kExitOk;
 }
 
@@ -60,6 +67,10 @@ void add_inspect(CLI::App& app, int& exit_code) {
       ->required()
       ->check(CLI::ExistingFile);
   add_data_options(cmd, args->data);
+  cmd->add_option("--battery", args->battery_path,
+                  "Check the data against this battery file as estimate, prognose, fit and simulate do (exit 2 when "
+                  "they do not fit)")
+      ->check(CLI::ExistingFile);
   cmd->callback([args, &exit_code] { exit_code = run_inspect(*args); });
 }
 

@@ -9,6 +9,7 @@
 
 #include "commands.h"
 #include "data_args.h"
+#include "data_check.h"
 #include "common/error.h"
 #include "demand/flight_plan.h"
 #include "demand/power_demand.h"
@@ -39,7 +40,9 @@ int run_prognose(const PrognoseArgs& a) {
   const FlightPlan plan = load_flight_plan(a.plan_path);
   const auto id = parse_battery_string_id(a.string_name);
   if (!id) throw InputError(fmt::format("--string {}: expected b12 or b34", a.string_name));
-  const RecordedRun run = recorded_run_from(read_data(a.data_path, a.data));
+  data::Recording data = read_data(a.data_path, a.data);
+  check_data(data, battery, datacheck::Use::kPackVoltages, a.data);
+  const RecordedRun run = recorded_run_from(std::move(data));
   for (const auto& n : run.notes) fmt::print(stderr, "  {}\n", n);
 
   PrognoserSettings s;
@@ -51,7 +54,10 @@ int run_prognose(const PrognoseArgs& a) {
   s.completion.samples = a.samples;
   // One parameter set for every pack: the file says what the packs share.
   const std::vector<BatteryParams> packs(run.pack_count(), battery.params);
-  const std::vector<PrognosisReport> reports = prognose_run(run, packs, sample_power_demand(plan, *id), s);
+  const std::vector<PrognosisReport> reports =
+      prognose_run(run, packs, sample_power_demand(plan, *id), s, [&](std::size_t k, const PrognoserOutput& out) {
+        for (const auto& e : out.packs) check_soc(e.soc, out.time_s, run.lines[k], a.data_path, battery, a.data);
+      });
 
   Output out(a.out_path);
   write_prognosis_csv(out.stream(), reports);

@@ -6,6 +6,7 @@
 
 #include "commands.h"
 #include "data_args.h"
+#include "data_check.h"
 #include "common/table.h"
 #include "model/battery_file.h"
 #include "model/simulate.h"
@@ -26,8 +27,9 @@ struct SimulateArgs {
 };
 
 // The profile's current, or its power where it gives no current (src/data reads the file).
-LoadProfile read_profile(const std::string& path, const DataArgs& args) {
+LoadProfile read_profile(const std::string& path, const DataArgs& args, const BatteryFile& battery) {
   data::Recording d = read_data(path, args);
+  check_data(d, battery, datacheck::Use::kProfile, args);
   if (!d.current_a.empty()) {
     return profile_from_series(path, LoadProfile::Kind::kCurrent, d.time_s, d.current_a, d.lines);
   }
@@ -37,7 +39,7 @@ LoadProfile read_profile(const std::string& path, const DataArgs& args) {
 
 int run_simulate(const SimulateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
-  const LoadProfile profile = read_profile(a.profile_path, a.data);
+  const LoadProfile profile = read_profile(a.profile_path, a.data, battery);
   SimulationOptions options;
   options.dt_s = a.dt_s > 0 ? a.dt_s : profile.nominal_step_s();
   options.soc0 = a.soc0;

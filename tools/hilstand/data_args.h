@@ -15,6 +15,8 @@ namespace hilstand::cli {
 struct DataArgs {
   std::string columns;
   bool discharge_negative = false;
+  bool discharge_positive = false;
+  bool unchecked = false;  // --unchecked-data: not checked against the battery (data_check.h)
   bool quiet = false;
 };
 
@@ -24,6 +26,11 @@ inline void add_data_options(CLI::App* cmd, DataArgs& a) {
                   "motor_current, pack1..pack8 (e.g. \"time=Elapsed,current=I_meas:mA\"); the rest are found by name");
   cmd->add_flag("--discharge-negative", a.discharge_negative,
                 "The file counts discharge current negative (overrides its format's convention)");
+  cmd->add_flag("--discharge-positive", a.discharge_positive,
+                "The file counts discharge current positive (overrides its format's convention)")
+      ->excludes("--discharge-negative");
+  cmd->add_flag("--unchecked-data", a.unchecked,
+                "Use the data even where they do not fit the battery (voltage range, 20 C, charge balance, sign)");
   cmd->add_flag("--quiet-data", a.quiet, "Do not say which columns and units were read");
 }
 
@@ -31,6 +38,7 @@ inline data::Recording read_data(const std::string& path, const DataArgs& a) {
   data::ReadOptions o;
   if (!a.columns.empty()) o.columns = data::parse_column_choices(a.columns);
   if (a.discharge_negative) o.discharge = data::DischargeSign::kNegative;
+  if (a.discharge_positive) o.discharge = data::DischargeSign::kPositive;
   data::Recording r = data::read_recording(path, o);
   if (!a.quiet) {
     fmt::print(stderr, "{}: {} rows, {}\n", path, r.size(), r.format);

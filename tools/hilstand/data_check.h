@@ -1,0 +1,35 @@
+#pragma once
+// Recorded data checked against the battery a command uses them with
+// (src/datacheck): a file that cannot come from that pack is refused, exit 2,
+// with the likely cause and the option that would read it right.
+
+#include <fmt/format.h>
+
+#include <cstdint>
+#include <string>
+
+#include "data/recording.h"
+#include "data_args.h"
+#include "datacheck/data_check.h"
+#include "model/battery_file.h"
+
+namespace hilstand::cli {
+
+inline void check_data(const data::Recording& r, const BatteryFile& battery, datacheck::Use use, const DataArgs& a) {
+  if (a.unchecked) {
+    if (!a.quiet) fmt::print(stderr, "  not checked against {} (--unchecked-data)\n", battery.path);
+    return;
+  }
+  datacheck::refuse_if_any(datacheck::check_recording(r, battery.params, use), r.path, battery.path);
+}
+
+// Stops the command when an SOC estimate leaves the range a pack can have.
+inline void check_soc(double soc, double time_s, std::int64_t line, const std::string& data_path,
+                      const BatteryFile& battery, const DataArgs& a) {
+  if (a.unchecked) return;
+  if (auto f = datacheck::check_soc_estimate(soc, time_s, line)) {
+    datacheck::refuse_if_any({*f}, data_path, battery.path);
+  }
+}
+
+}  // namespace hilstand::cli
