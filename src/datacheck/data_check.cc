@@ -378,9 +378,9 @@ std::optional<Finding> check_balance(const data::Recording& r, const CurrentSeri
                        (closes && std::abs(dv) < 0.1 && steps_say_flipped && b.steps >= 3))) {
     f.kind = FindingKind::kCurrentSign;
     f.detail = balance_figures(r, b, k) +
-               fmt::format(", and the voltage {} at {} of {} current steps: is discharge counted {} in the file?",
-                           b.step_corr > 0 ? "rises with the discharge current" : "falls with the discharge current",
-                           b.step_corr > 0 ? "most" : "few", b.steps,
+               fmt::format(", and at its {} current steps the voltage {} with the discharge current (correlation "
+                           "{:+.2f}): is discharge counted {} in the file?",
+                           b.steps, b.step_corr > 0 ? "rises" : "falls", b.step_corr,
                            r.discharge == data::DischargeSign::kPositive ? "negative" : "positive");
     f.fix = sign_fix(r);
     return f;
