@@ -370,7 +370,10 @@ std::optional<Finding> check_balance(const data::Recording& r, const CurrentSeri
                                      const Pack& k, bool have_voltage) {
   const double dq = b.moved_c / k.capacity_c;
   const double dv = b.soc_v_start - b.soc_v_end;
-  const bool closes = !have_voltage || std::abs(dq - dv) <= std::max(0.15, 0.4 * std::max(std::abs(dq), std::abs(dv)));
+  // Within 0.15 of SOC, or of one sign and within a factor of 3 (a flight that ends under load reads its
+  // last SOC from an unsettled voltage); a wrong unit is a factor of 10 or more.
+  const double big = std::max(std::abs(dq), std::abs(dv)), small = std::min(std::abs(dq), std::abs(dv));
+  const bool closes = !have_voltage || std::abs(dq - dv) <= 0.15 || (dq * dv > 0 && big <= 3 * small);
   const bool steps_say_flipped = b.steps >= 1 && b.step_corr > 0.3;
   const bool steps_say_right = b.steps >= 1 && b.step_corr < -0.3;
   Finding f;
