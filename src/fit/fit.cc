@@ -12,12 +12,17 @@
 
 #include "common/error.h"
 #include "model/battery_file.h"
+#include "fit/region.h"
+#include "fit/uncertainty.h"
 #include "model/equations.h"
 
 namespace hilstand::fit {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using detail::ConstraintPenalty;
+using detail::FitParams;
+using detail::kFitFields;
 
 struct ParamInfo {
   std::string_view name;
@@ -44,21 +49,6 @@ constexpr std::array<ParamInfo, kParamCount> kParams = {{
 }};
 
 std::size_t index(Param p) { return static_cast<std::size_t>(p); }
-
-// The parameters on the fit's scalar type, with BatteryParams' names so that
-// model/equations.h runs on them.
-template <typename T>
-struct FitParams {
-  T q_max_c, C_max_c, C_b0_f, C_b1_f, C_b2_f, C_b3_f, R_s_ohm, C_s_f, R_cp0_ohm, R_cp1_ohm, R_cp2, C_cp0_f, C_cp1_f,
-      C_cp2, R_self_ohm;
-};
-
-template <typename T>
-constexpr std::array<T FitParams<T>::*, kParamCount> kFitFields = {
-    &FitParams<T>::q_max_c,   &FitParams<T>::C_max_c, &FitParams<T>::C_b0_f,  &FitParams<T>::C_b1_f,
-    &FitParams<T>::C_b2_f,    &FitParams<T>::C_b3_f,  &FitParams<T>::R_s_ohm, &FitParams<T>::C_s_f,
-    &FitParams<T>::R_cp0_ohm, &FitParams<T>::R_cp1_ohm, &FitParams<T>::R_cp2, &FitParams<T>::C_cp0_f,
-    &FitParams<T>::C_cp1_f,   &FitParams<T>::C_cp2,   &FitParams<T>::R_self_ohm};
 
 bool is_finite(double x) { return std::isfinite(x); }
 template <int N>
@@ -125,66 +115,6 @@ class SimulationResidual {
   const DataSet& set_;
   std::array<double, kParamCount> scales_;
   Integrator integrator_;
-};
-
-// Physical constraints that couple parameters, as one-sided penalties (zero
-// when satisfied): C_b > 0, C_cp > 0 and R_cp > 0 over SOC 0..1, C_max <= q_max,
-// and the RC time constants in the order the start has them.
-class ConstraintPenalty {
- public:
-  static constexpr int kGrid = 11;  // SOC 0, 0.1, ..., 1
-  static constexpr int kResiduals = 5 * kGrid + 2;
-
-  // max_dt_s: the longest time step of the data. A time constant shorter than
-  // that makes the forward-Euler step overshoot and oscillate (1 - dt/tau < 0),
-  // so both are kept at or above it.
-  ConstraintPenalty(const BatteryParams& start, const std::array<double, kParamCount>& scales, double weight,
-                    double max_dt_s)
-      : scales_(scales), weight_(weight), max_dt_s_(max_dt_s) {
-    const BatteryModel m(start);
-    for (int j = 0; j < kGrid; ++j) {
-      const double soc = j / double(kGrid - 1);
-      const double tau_cp = m.R_cp(soc) * m.C_cp(soc);
-      const double tau_s = start.R_s_ohm * start.C_s_f;
-      tau_s_first_[j] = tau_s >= tau_cp;
-      tau_ref_s_ = std::max(tau_ref_s_, std::max(tau_s, tau_cp));
-      C_b_ref_f_ = std::max(C_b_ref_f_, std::abs(m.C_b(soc)));
-      C_cp_ref_f_ = std::max(C_cp_ref_f_, std::abs(m.C_cp(soc)));
-      R_cp_ref_ohm_ = std::max(R_cp_ref_ohm_, std::abs(m.R_cp(soc)));
-    }
-  }
-
-  template <typename T>
-  bool operator()(T const* const* x, T* r) const {
-    FitParams<T> p;
-    for (std::size_t k = 0; k < kParamCount; ++k) p.*(kFitFields<T>[k]) = x[k][0] * scales_[k];
-    // max(0, margin - value / reference): the margin keeps the quantity off zero.
-    auto below = [&](const T& v, double ref) {
-      const T d = 1e-3 - v / ref;
-      return d > T(0.0) ? T(weight_) * d : T(0.0);
-    };
-    int i = 0;
-    for (int j = 0; j < kGrid; ++j) {
-      const double soc = j / double(kGrid - 1);
-      const T s(soc);
-      r[i++] = below(equations::C_b(p, s), C_b_ref_f_);
-      r[i++] = below(equations::C_cp(p, s), C_cp_ref_f_);
-      r[i++] = below(equations::R_cp(p, s), R_cp_ref_ohm_);
-      const T gap = p.R_s_ohm * p.C_s_f - equations::R_cp(p, s) * equations::C_cp(p, s);
-      r[i++] = below(tau_s_first_[j] ? gap : -gap, tau_ref_s_);
-      r[i++] = below(equations::R_cp(p, s) * equations::C_cp(p, s) - max_dt_s_, max_dt_s_);
-    }
-    r[i++] = below(p.R_s_ohm * p.C_s_f - max_dt_s_, max_dt_s_);
-    r[i++] = below(p.q_max_c - p.C_max_c, scales_[index(Param::kQMax)]);
-    return true;
-  }
-
- private:
-  std::array<double, kParamCount> scales_;
-  double weight_;
-  double max_dt_s_;
-  std::array<bool, kGrid> tau_s_first_{};
-  double tau_ref_s_ = 0, C_b_ref_f_ = 0, C_cp_ref_f_ = 0, R_cp_ref_ohm_ = 0;
 };
 
 class ProgressCallback : public ceres::IterationCallback {
@@ -322,6 +252,82 @@ DataSet synthetic_data_set(std::string name, const BatteryParams& truth, const s
   return d;
 }
 
+namespace {
+
+// The sandwich covariance of the free blocks with the Newey-West correction
+// (uncertainty.h), in each block's own unit; NaN where it cannot be had.
+Eigen::MatrixXd hac_scaled(ceres::Problem& problem, const std::vector<ceres::ResidualBlockId>& set_blocks,
+                           const std::vector<const double*>& free_blocks, const std::vector<DataSet>& sets,
+                           const std::vector<double>& block_scales, FitResult& result) {
+  const auto m = static_cast<Eigen::Index>(free_blocks.size());
+  Eigen::MatrixXd nan = Eigen::MatrixXd::Constant(m, m, kNaN);
+  if (m == 0) return nan;
+  std::vector<Eigen::MatrixXd> jacobians;
+  std::vector<Eigen::VectorXd> residuals;
+  std::vector<std::vector<bool>> counted;
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    ceres::Problem::EvaluateOptions eo;
+    for (const double* b : free_blocks) eo.parameter_blocks.push_back(const_cast<double*>(b));
+    eo.residual_blocks = {set_blocks[d]};
+    double cost = 0;
+    std::vector<double> r;
+    ceres::CRSMatrix jac;
+    if (!problem.Evaluate(eo, &cost, &r, nullptr, &jac)) return nan;
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(jac.num_rows, m);
+    for (int row = 0; row < jac.num_rows; ++row) {
+      for (int a = jac.rows[row]; a < jac.rows[row + 1]; ++a) J(row, jac.cols[a]) = jac.values[a];
+    }
+    jacobians.push_back(std::move(J));
+    residuals.push_back(Eigen::Map<Eigen::VectorXd>(r.data(), Eigen::Index(r.size())));
+    std::vector<bool> c(r.size());
+    for (std::size_t k = 0; k < r.size(); ++k) c[k] = !sets[d].is_held_out(k);
+    counted.push_back(std::move(c));
+  }
+  const detail::HacCovariance hac = detail::hac_covariance(jacobians, residuals, counted);
+  result.hac_lag = hac.lag;
+  result.residual_lag1_autocorrelation = hac.rho;
+  Eigen::MatrixXd out = hac.cov;
+  for (Eigen::Index i = 0; i < m; ++i) {
+    for (Eigen::Index j = 0; j < m; ++j) out(i, j) *= block_scales[std::size_t(i)] * block_scales[std::size_t(j)];
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<std::string> region_problems(const BatteryParams& p) {
+  std::vector<std::string> problems;
+  if (!(p.q_max_c >= p.C_max_c)) {
+    problems.push_back(fmt::format("q_max {} C is below C_max {} C: the charge would go negative before SOC 0",
+                                   p.q_max_c, p.C_max_c));
+  }
+  if (!(p.R_s_ohm * p.C_s_f > 0)) problems.push_back(fmt::format("R_s C_s = {} s: must be positive", p.R_s_ohm * p.C_s_f));
+  const BatteryModel m(p);
+  bool cb = false, ccp = false, rcp = false, ocv = false;
+  for (int j = 0; j < detail::kFineGrid; ++j) {
+    const double soc = j / double(detail::kFineGrid - 1);
+    if (!cb && !(m.C_b(soc) > 0)) {
+      problems.push_back(fmt::format("C_b at SOC {:.3f} is {:.6g} F: must be positive", soc, m.C_b(soc)));
+      cb = true;
+    }
+    if (!ccp && !(m.C_cp(soc) > 0)) {
+      problems.push_back(fmt::format("C_cp at SOC {:.3f} is {:.6g} F: must be positive", soc, m.C_cp(soc)));
+      ccp = true;
+    }
+    if (!rcp && !(m.R_cp(soc) > 0)) {
+      problems.push_back(fmt::format("R_cp at SOC {:.3f} is {:.6g} ohm: must be positive", soc, m.R_cp(soc)));
+      rcp = true;
+    }
+    if (!cb && !ocv && !(detail::ocv_slope_times_cb2(p, soc) > 0)) {
+      problems.push_back(fmt::format("the open-circuit voltage does not rise with SOC at SOC {:.3f} (q_max {:.6g} C, "
+                                     "C_max {:.6g} C, C_b {:.6g} F there)",
+                                     soc, p.q_max_c, p.C_max_c, m.C_b(soc)));
+      ocv = true;
+    }
+  }
+  return problems;
+}
+
 FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options) {
   if (sets.empty()) throw InputError("the fit needs at least one data set");
   for (const auto& d : sets) check_set(d);
@@ -337,7 +343,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   std::vector<std::array<double, kSetBlocks>> set_x(sets.size());
   std::size_t rows = 0;
   for (std::size_t d = 0; d < sets.size(); ++d) {
-    set_x[d] = {sets[d].initial_soc.value_or(1.0), 0.0, 0.0};
+    set_x[d] = {sets[d].initial_soc.value_or(sets[d].initial_soc_start.value_or(1.0)), 0.0, 0.0};
     for (std::size_t k = 0; k < sets[d].time_s.size(); ++k) rows += sets[d].is_held_out(k) ? 0 : 1;
   }
   if (rows == 0) throw InputError("every row of every data set is held out: the fit has nothing to fit");
@@ -353,6 +359,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   for (auto& sx : set_x) {
     for (auto& v : sx) problem.AddParameterBlock(&v, 1);
   }
+  std::vector<ceres::ResidualBlockId> set_blocks;
   constexpr int kStride = 8;  // Jet width: the per-pack fit's two parameters in one pass, a full fit in two
   for (std::size_t d = 0; d < sets.size(); ++d) {
     auto* cost = new ceres::DynamicAutoDiffCostFunction<SimulationResidual, kStride>(
@@ -367,7 +374,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
       blocks.push_back(&v);
     }
     cost->SetNumResiduals(static_cast<int>(sets[d].time_s.size()));
-    problem.AddResidualBlock(cost, nullptr, blocks);
+    set_blocks.push_back(problem.AddResidualBlock(cost, nullptr, blocks));
   }
   {
     // Strong enough that a 1 % violation outweighs a 10 mV misfit on every row.
@@ -501,6 +508,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   result.fitted = params_from();
   result.rmse_v = overall_rmse(result.fitted, &result.sets);
   result.problems = check_params(result.fitted);
+  for (auto& p : region_problems(result.fitted)) result.problems.push_back(std::move(p));
 
   // Uncertainty: the covariance of the free blocks at the optimum, (J^T J)^-1
   // in the scaled variables, times the residual variance.
@@ -534,6 +542,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   const auto n = static_cast<Eigen::Index>(m);
   Eigen::MatrixXd cov = Eigen::MatrixXd::Constant(n, n, kNaN);
   std::vector<bool> in_null_space(m, false);
+  std::vector<double> null_component(m, 0.0);
   if (m > 0) {
     // Rank: the eigenvalues of J^T J in the scaled variables. A direction whose
     // eigenvalue is below 1e-12 of the largest changes the residuals by less
@@ -557,7 +566,9 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
         if (!(eig.eigenvalues()(i) > 1e-12 * lambda_max)) {
           result.covariance_rank_deficient = true;
           for (long j = 0; j < long(m); ++j) {
-            if (std::abs(eig.eigenvectors()(j, i)) > 0.1) in_null_space[std::size_t(j)] = true;
+            const double c = std::abs(eig.eigenvectors()(j, i));
+            null_component[std::size_t(j)] = std::max(null_component[std::size_t(j)], c);
+            if (c > 0.1) in_null_space[std::size_t(j)] = true;
           }
         }
       }
@@ -580,8 +591,12 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     }
   }
 
+  const Eigen::MatrixXd cov_hac = hac_scaled(problem, set_blocks, free_blocks, sets, block_scales, result);
   auto sigma_of = [&](std::size_t i) {
     return in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, cov(long(i), long(i))));
+  };
+  auto sigma_hac_of = [&](std::size_t i) {
+    return in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, cov_hac(long(i), long(i))));
   };
   for (std::size_t i = 0; i < options.free.size(); ++i) {
     const Param p = options.free[i];
@@ -590,6 +605,9 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     r.start = get(start, p);
     r.fitted = get(result.fitted, p);
     r.sigma = sigma_of(i);
+    r.sigma_hac = sigma_hac_of(i);
+    r.null_component = null_component[i];
+    r.relative_sigma = r.sigma / std::abs(r.fitted);
     std::vector<std::string> why;
     if (in_null_space[i]) why.emplace_back("the covariance is rank-deficient in its direction");
     if (!in_null_space[i] && !std::isfinite(r.sigma)) why.emplace_back("no covariance at the optimum");
@@ -614,7 +632,10 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
   }
   std::size_t i = options.free.size();
   for (std::size_t d = 0; d < sets.size(); ++d) {
-    if (soc_free[d]) result.sets[d].initial_soc_sigma = sigma_of(i++);
+    if (soc_free[d]) {
+      result.sets[d].initial_soc_sigma = sigma_of(i);
+      result.sets[d].initial_soc_sigma_hac = sigma_hac_of(i++);
+    }
     if (rc_free[d]) i += 2;
   }
   return result;

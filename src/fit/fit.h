@@ -44,6 +44,7 @@ struct DataSet {
   std::vector<double> current_a;  // discharge positive
   std::vector<double> voltage_v;  // measured terminal voltage
   std::optional<double> initial_soc;  // known; nullopt: an extra parameter of this set
+  std::optional<double> initial_soc_start;  // where a free initial SOC starts (default 1)
   bool rest_at_start = true;  // RC pairs discharged at the first row; false: q_cp, q_cs free too
   // Rows the fit must not see (empty: none): the model is simulated through
   // them, so the state carries on, but their residuals do not count. The
@@ -68,7 +69,17 @@ struct ParamResult {
   Param param{};
   double start = 0;
   double fitted = 0;
-  double sigma = 0;  // 1-sigma; NaN when the data cannot determine it at all
+  // 1-sigma from white residuals, s^2 (J^T J)^-1: a lower bound when the
+  // residuals are correlated (model error, drift). NaN when the data cannot
+  // determine it at all.
+  double sigma = 0;
+  // 1-sigma that does not assume white residuals: the sandwich estimate with
+  // the Newey-West (Bartlett) correction for residual autocorrelation
+  // (README.md, "Uncertainty"). NaN where `sigma` is.
+  double sigma_hac = 0;
+  // The identifiability analysis' figures, for choosing what to hold:
+  double null_component = 0;   // largest |component| in a null-space eigenvector (0: none)
+  double relative_sigma = 0;   // sigma / |fitted| (NaN without a sigma)
   bool identifiable = true;
   std::string why;   // when not identifiable: the reason
 };
@@ -78,6 +89,7 @@ struct SetResult {
   double initial_soc = 1;
   bool initial_soc_free = false;
   double initial_soc_sigma = 0;
+  double initial_soc_sigma_hac = 0;
   double rmse_v = 0;           // over the rows the fit saw
   double held_out_rmse_v = 0;  // over the held-out rows (NaN when there are none)
   std::size_t fitted_rows = 0, held_out_rows = 0;
@@ -103,6 +115,8 @@ struct FitResult {
   double rmse_v = 0;        // the fit's
   double residual_sigma_v = 0;  // sqrt(sum of squares / (rows - free parameters))
   bool covariance_rank_deficient = false;
+  int hac_lag = 0;             // the Bartlett window of sigma_hac, in rows
+  double residual_lag1_autocorrelation = 0;  // of the fitted rows' residuals, pooled over the sets
   SolverSummary solver;
   std::vector<std::string> problems;  // check_params on the fitted set; empty when it is physical
 };
@@ -111,6 +125,12 @@ struct FitResult {
 // for unusable input (no rows, mismatched lengths, times not increasing, an
 // initial SOC outside 0..1, a start that fails check_params).
 FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options);
+
+// Problems of a parameter set with the region the fit keeps to, sampled on a
+// fine SOC grid (0..1 in steps of 0.005): C_b, C_cp, R_cp positive, the
+// open-circuit voltage positive and strictly increasing with SOC (q_max >=
+// C_max), both time constants positive. Empty when the set is inside.
+std::vector<std::string> region_problems(const BatteryParams& p);
 
 // The model's voltage at each row of `time_s`/`current_a` from state `x0`
 // (same conventions as the fit); the state at the last row in `final_state`.

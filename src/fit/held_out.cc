@@ -68,6 +68,35 @@ HeldOutCase hold_out_sets(const std::vector<DataSet>& train, const std::vector<D
   return c;
 }
 
+std::vector<Validation> validate_on(const std::vector<DataSet>& sets, const BatteryParams& start,
+                                    const BatteryParams& fitted, const FitOptions& options) {
+  std::vector<Validation> out;
+  FitOptions soc_only = options;
+  soc_only.free.clear();
+  soc_only.progress = nullptr;
+  for (const auto& s : sets) {
+    Validation v;
+    v.name = s.name;
+    v.source = s.source;
+    v.rows = s.time_s.size();
+    v.initial_soc_fitted = !s.initial_soc.has_value();
+    auto predict = [&](const BatteryParams& p, double& rmse, double& soc) {
+      if (s.initial_soc) {
+        soc = *s.initial_soc;
+        rmse = rmse_v(simulate_voltage(p, s.time_s, s.current_a, initial_state(p, s), options.integrator), s.voltage_v);
+        return;
+      }
+      const FitResult r = fit({s}, p, soc_only);
+      soc = r.sets.front().initial_soc;
+      rmse = r.sets.front().rmse_v;
+    };
+    predict(start, v.start_rmse_v, v.start_initial_soc);
+    predict(fitted, v.fitted_rmse_v, v.fitted_initial_soc);
+    out.push_back(std::move(v));
+  }
+  return out;
+}
+
 DataSet simulated_discharge(std::string name, const BatteryParams& truth, const std::function<double(double)>& current_a,
                             double dt_s, double cutoff_v, double max_s, double initial_soc, double voltage_noise_v,
                             double current_noise_a, unsigned seed) {

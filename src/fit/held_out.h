@@ -33,6 +33,21 @@ HeldOutCase hold_out_alternate_blocks(DataSet set, const BatteryParams& start, c
 HeldOutCase hold_out_sets(const std::vector<DataSet>& train, const std::vector<DataSet>& test,
                           const BatteryParams& start, const FitOptions& options);
 
+// One held-out file predicted by the start parameters and by the fitted ones.
+struct Validation {
+  std::string name, source;
+  std::size_t rows = 0;
+  double start_rmse_v = 0, fitted_rmse_v = 0;
+  double start_initial_soc = 1, fitted_initial_soc = 1;
+  bool initial_soc_fitted = false;  // unknown in the file: fitted alone, for each parameter set
+};
+
+// Runs `start` and `fitted` along each set (rows the fit never saw). A set
+// whose initial SOC is unknown has it fitted alone for each parameter set
+// (every model parameter held), so the comparison is of the parameters.
+std::vector<Validation> validate_on(const std::vector<DataSet>& sets, const BatteryParams& start,
+                                    const BatteryParams& fitted, const FitOptions& options);
+
 // A discharge of `truth` from rest at `initial_soc`, a row every dt_s with
 // `current_a(t)` flowing, until the model's voltage reaches `cutoff_v` or
 // `max_s`; recorded with noise as synthetic_data_set does.

@@ -18,6 +18,8 @@
 #include "common/version.h"
 #include "data_args.h"
 #include "fit/fit.h"
+#include "fit/held_out.h"
+#include "fit/identify.h"
 #include "model/battery_file.h"
 #include "report/fit_report.h"
 #include "store/results_reader.h"
@@ -31,6 +33,8 @@ struct FitArgs {
   std::string db = "results.db";
   int pack = 1;
   std::vector<std::string> data;
+  std::vector<std::string> validate;  // held-out files the fitted model is run on
+  bool free_unidentifiable = false;
   DataArgs data_args;
   std::string battery;
   std::string free = "q_max,R_s";
@@ -84,7 +88,9 @@ fit::DataSet from_run(const FitArgs& a, std::int64_t id) {
   }
   fit::DataSet s;
   s.name = fmt::format("run {} pack {}", id, a.pack);
-  s.source = fmt::format("run {} pack {} in {}", id, a.pack, a.db);
+  // The run's UUID names it wherever the database goes; the id is only this database's.
+  s.source = run.uuid.empty() ? fmt::format("run {} pack {} in {}", id, a.pack, a.db)
+                              : fmt::format("run {} pack {} in {} (id {} there)", run.uuid, a.pack, a.db, id);
   std::size_t skipped = 0;
   reader.for_each_sample(id, [&](const store::SampleRow& row) {
     const double v = row.pack_voltage_v[static_cast<std::size_t>(a.pack - 1)];
@@ -121,20 +127,52 @@ std::string number(double v, std::string_view unit) {
 }
 
 void print_result(const fit::FitResult& r, const std::vector<fit::DataSet>& sets) {
-  fmt::print("{:<8} {:>16} {:>16} {:>14}  {}\n", "param", "start", "fitted", "+-1 sigma", "identifiable");
+  fmt::print("{:<8} {:>16} {:>16} {:>14} {:>14}  {}\n", "param", "start", "fitted", "+-1 sigma*", "+-1 sigma HAC",
+             "identifiable");
   for (const auto& p : r.params) {
     const std::string_view unit = fit::param_unit(p.param);
-    fmt::print("{:<8} {:>16} {:>16} {:>14}  {}\n", fit::param_name(p.param), number(p.start, unit),
-               number(p.fitted, unit), number(p.sigma, unit), p.identifiable ? "yes" : "no: " + p.why);
+    fmt::print("{:<8} {:>16} {:>16} {:>14} {:>14}  {}\n", fit::param_name(p.param), number(p.start, unit),
+               number(p.fitted, unit), number(p.sigma, unit), number(p.sigma_hac, unit),
+               p.identifiable ? "yes" : "no: " + p.why);
+  }
+  if (!r.params.empty()) {
+    fmt::print("* sigma assumes white residuals: a lower bound when they are correlated (model error, drift). "
+               "HAC: sandwich estimate with the Newey-West correction (Bartlett window {} rows; residual lag-1 "
+               "autocorrelation {:.3f})\n",
+               r.hac_lag, r.residual_lag1_autocorrelation);
   }
   for (std::size_t d = 0; d < r.sets.size(); ++d) {
     const auto& s = r.sets[d];
     fmt::print("{}: {} rows, RMSE {:.2f} mV, initial SOC {:.4f}{}\n", s.name, sets[d].time_s.size(), 1e3 * s.rmse_v,
                s.initial_soc,
-               s.initial_soc_free ? fmt::format(" +- {:.4f} (fitted)", s.initial_soc_sigma) : std::string(" (given)"));
+               s.initial_soc_free ? fmt::format(" +- {:.4f} (HAC {:.4f}) (fitted)", s.initial_soc_sigma,
+                                                s.initial_soc_sigma_hac)
+                                  : std::string(" (given)"));
   }
   fmt::print("RMSE {:.2f} mV (start {:.2f} mV); {} iterations, {}\n", 1e3 * r.rmse_v, 1e3 * r.start_rmse_v,
              r.solver.iterations, r.solver.termination);
+}
+
+void print_held(const std::vector<fit::HeldParam>& held) {
+  if (held.empty()) return;
+  std::string list;
+  for (const auto& h : held) {
+    list += fmt::format("\n  {} = {} ({})", fit::param_name(h.param), number(h.value, fit::param_unit(h.param)), h.why);
+  }
+  fmt::print("held: not identifiable from these data (kept at the start's value; --free-unidentifiable fits them "
+             "anyway):{}\n",
+             list);
+}
+
+void print_validation(const std::vector<fit::Validation>& rows, const std::string& start_path) {
+  fmt::print("held-out files (the fitted model against the start {}):\n", start_path);
+  fmt::print("{:<32} {:>7} {:>12} {:>12} {:>10} {:>10}\n", "file", "rows", "start RMSE", "fitted RMSE",
+             "start SOC0", "fit SOC0");
+  for (const auto& v : rows) {
+    fmt::print("{:<32} {:>7} {:>9.2f} mV {:>9.2f} mV {:>10.4f} {:>10.4f}{}\n", v.name, v.rows, 1e3 * v.start_rmse_v,
+               1e3 * v.fitted_rmse_v, v.start_initial_soc, v.fitted_initial_soc,
+               v.initial_soc_fitted ? "  (initial SOC fitted alone for each)" : "");
+  }
 }
 
 report::FitReportData report_data(const fit::FitResult& r, const std::vector<fit::DataSet>& sets,
@@ -176,7 +214,12 @@ int run_fit(const FitArgs& a) {
     throw InputError(a.out, 0, "exists; pass --force to overwrite it");
   }
   fit::FitOptions options;
-  options.free = fit::parse_free_list(a.free);
+  const bool auto_free = a.free == "auto";
+  options.free = fit::parse_free_list(auto_free ? std::string("all") : a.free);
+  if (auto_free && a.free_unidentifiable) {
+    throw InputError("--free auto frees what the data identify; --free-unidentifiable asks for the opposite: pass "
+                     "one of them");
+  }
   options.max_iterations = a.max_iterations;
   const BatteryFile start = load_battery_file(a.battery);
 
@@ -199,8 +242,19 @@ int run_fit(const FitArgs& a) {
       fmt::print(stderr, "  iteration {:>3}: RMSE {:.2f} mV\n", iteration, 1e3 * std::sqrt(2 * cost / double(rows)));
     };
   }
-  const fit::FitResult r = fit::fit(sets, start.params, options);
+  std::vector<fit::DataSet> held_out;
+  for (const auto& path : a.validate) held_out.push_back(from_file(path, a));
+  fit::IdentifiedFit identified;
+  if (a.free_unidentifiable) {
+    identified.result = fit::fit(sets, start.params, options);
+    identified.free = options.free;
+  } else {
+    identified = fit::fit_identifiable(sets, start.params, options);
+  }
+  const fit::FitResult& r = identified.result;
   print_result(r, sets);
+  print_held(identified.held);
+  if (!held_out.empty()) print_validation(fit::validate_on(held_out, start.params, r.fitted, options), a.battery);
   if (!r.solver.usable) {
     fmt::print(stderr, "hilstand: the solver found no usable solution ({}); {} not written\n", r.solver.brief, a.out);
     return kExitFailure;
@@ -210,7 +264,7 @@ int run_fit(const FitArgs& a) {
     for (const auto& p : r.problems) all += "\n  " + p;
     fmt::print(stderr, "hilstand: the fitted parameters are not physical:{}\n{} not written; hold some parameters "
                        "(--free) or fit more data\n", all, a.out);
-    return kExitFailure;
+    return kExitBadInput;
   }
 
   BatteryFile out;
@@ -222,7 +276,7 @@ int run_fit(const FitArgs& a) {
   p.hilstand_version = kVersion;
   p.date_utc = utc_now();
   p.start = a.battery;
-  for (const auto& f : options.free) p.free.emplace_back(fit::param_name(f));
+  for (const auto& f : identified.free) p.free.emplace_back(fit::param_name(f));
   p.rmse_v = r.rmse_v;
   p.solver = r.solver.name;
   p.iterations = r.solver.iterations;
@@ -233,7 +287,9 @@ int run_fit(const FitArgs& a) {
                          r.sets[d].rmse_v, r.sets[d].initial_soc});
     sources += (d ? ", " : "") + sets[d].source;
   }
-  out.source = fmt::format("hilstand fit of {} from {}", a.free, sources);
+  std::string freed;
+  for (const auto& f : identified.free) freed += (freed.empty() ? "" : ",") + std::string(fit::param_name(f));
+  out.source = fmt::format("hilstand fit of {} from {}", freed.empty() ? std::string("no parameter") : freed, sources);
   out.provenance = p;
   const std::string text = format_battery_file(out);
   {
@@ -272,8 +328,15 @@ void add_fit(CLI::App& app, int& exit_code) {
   add_data_options(cmd, a->data_args);
   cmd->add_option("--battery", a->battery, "Start parameters (a battery file)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--free", a->free,
-                  "Parameters to fit: a comma-separated list of battery-file keys, or all (default q_max,R_s; the "
-                  "rest are held at the start's values)");
+                  "Parameters to fit: a comma-separated list of battery-file keys, all, or auto (all that the data "
+                  "identify); default q_max,R_s; the rest are held at the start's values. A parameter the data do "
+                  "not identify is held too and reported, unless --free-unidentifiable");
+  cmd->add_flag("--free-unidentifiable", a->free_unidentifiable,
+                "Fit every --free parameter even when the data do not identify it (flagged, written anyway)");
+  cmd->add_option("--validate", a->validate,
+                  "Held-out recorded files: run the start and the fitted model on each and print both RMSEs "
+                  "(initial SOC fitted alone for each unless --initial-soc)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--initial-soc", a->initial_soc,
                   "Initial SOC of every data set (default: the run's setting; for --data, fitted per file)");
   cmd->add_option("-o,--out", a->out, "The fitted battery file to write (TOML)")->required();
