@@ -36,9 +36,11 @@ add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bi
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
                     hilstand_model SLOW PaperCampaign.* Characterization.* ParallelCampaign.*)
 add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
-# SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges.
+# SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges; the
+# sandwich sigma's coverage over 2 x 50 seeded fits (a 10-seed variant runs in every build).
 hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store
-                    SLOW Generalization.* FitCli.RecoversEachPacksQmaxAndRsFromAStoredRun)
+                    SLOW Generalization.* FitCli.RecoversEachPacksQmaxAndRsFromAStoredRun
+                    Uncertainty.TheSandwichSigmaCoversTheTruthInFiftySeededFitsWithCorrelatedNoise)
 add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin/hilstand fit and hilstand run
 # The live view (drivers/web): its server over loopback sockets on a real SQLite file, and (SLOW: a real-time
 # run and headless Chromium, not instrumented) the page against `hilstand run --serve`.

@@ -318,8 +318,9 @@ std::vector<std::string> region_problems(const BatteryParams& p) {
       problems.push_back(fmt::format("R_cp at SOC {:.3f} is {:.6g} ohm: must be positive", soc, m.R_cp(soc)));
       rcp = true;
     }
-    if (!cb && !ocv && !(detail::ocv_slope_times_cb2(p, soc) > 0)) {
-      problems.push_back(fmt::format("the open-circuit voltage does not rise with SOC at SOC {:.3f} (q_max {:.6g} C, "
+    if (!cb && !ocv && !(detail::ocv_slope_times_cb2(p, soc) > detail::kSlopeMargin * p.C_max_c * m.C_b(soc))) {
+      problems.push_back(fmt::format("the open-circuit voltage does not rise with SOC (by 0.1 %) at SOC {:.3f} "
+                                     "(q_max {:.6g} C, "
                                      "C_max {:.6g} C, C_b {:.6g} F there)",
                                      soc, p.q_max_c, p.C_max_c, m.C_b(soc)));
       ocv = true;
@@ -328,7 +329,11 @@ std::vector<std::string> region_problems(const BatteryParams& p) {
   return problems;
 }
 
-FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options) {
+namespace {
+
+// One solve; `walls`: trial steps outside the region are rejected (region.h).
+FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options,
+                   bool walls) {
   if (sets.empty()) throw InputError("the fit needs at least one data set");
   for (const auto& d : sets) check_set(d);
   if (const auto problems = check_params(start); !problems.empty()) {
@@ -380,7 +385,7 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     // Strong enough that a 1 % violation outweighs a 10 mV misfit on every row.
     const double weight = 1.0 * std::sqrt(double(rows));
     auto* cost = new ceres::DynamicAutoDiffCostFunction<ConstraintPenalty, kStride>(
-        new ConstraintPenalty(start, scales, weight, max_dt_s));
+        new ConstraintPenalty(start, scales, weight, max_dt_s, walls));
     std::vector<double*> blocks;
     for (std::size_t k = 0; k < kParamCount; ++k) {
       cost->AddParameterBlock(1);
@@ -639,6 +644,18 @@ FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, cons
     if (rc_free[d]) i += 2;
   }
   return result;
+}
+
+}  // namespace
+
+// The penalties alone first: they let Levenberg-Marquardt cut corners
+// through a narrow region (q_max - C_max is a sliver of q_max) and usually end
+// inside. When the result is outside and the start inside, solve again from
+// the start with the walls, which cannot end outside.
+FitResult fit(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options) {
+  FitResult r = fit_with(sets, start, options, false);
+  if (r.problems.empty() || options.max_iterations == 0 || !detail::inside_region(start)) return r;
+  return fit_with(sets, start, options, true);
 }
 
 }  // namespace hilstand::fit

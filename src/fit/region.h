@@ -42,16 +42,21 @@ T ocv_slope_times_cb2(const P& p, const T& soc) {
 // The SOC grid of the walls and of region_problems: 0..1 in steps of 0.005.
 inline constexpr int kFineGrid = 201;
 
+// The open-circuit slope the walls keep: C_max C_b - q_b dC_b/dSOC at least
+// this fraction of C_max C_b, so that a fit stopped at the wall is still
+// strictly increasing for the model's validity check.
+inline constexpr double kSlopeMargin = 1e-3;
+
 // True when `p` is inside the region: on the fine grid C_b, C_cp and R_cp
 // positive, the open-circuit voltage non-negative at SOC 0 (q_max >= C_max)
-// and strictly increasing, both time constants positive.
+// and strictly increasing (by kSlopeMargin), both time constants positive.
 template <typename P>
 bool inside_region(const P& p) {
   if (!(p.q_max_c - p.C_max_c >= 0.0) || !(p.R_s_ohm * p.C_s_f > 0.0)) return false;
   for (int j = 0; j < kFineGrid; ++j) {
     const auto s = decltype(p.q_max_c)(j / double(kFineGrid - 1));
     if (!(equations::C_b(p, s) > 0.0) || !(equations::C_cp(p, s) > 0.0) || !(equations::R_cp(p, s) > 0.0) ||
-        !(ocv_slope_times_cb2(p, s) > 0.0)) {
+        !(ocv_slope_times_cb2(p, s) > kSlopeMargin * p.C_max_c * equations::C_b(p, s))) {
       return false;
     }
   }
@@ -71,9 +76,10 @@ class ConstraintPenalty {
   static constexpr int kOcvGrid = 101;  // SOC 0, 0.01, ..., 1, for C_b and the open-circuit slope
   static constexpr int kResiduals = 4 * kGrid + 2 * kOcvGrid + 2;
 
+  // walls: reject trial steps outside the region (only when the start is inside).
   ConstraintPenalty(const BatteryParams& start, const std::array<double, kParamCount>& scales, double weight,
-                    double max_dt_s)
-      : scales_(scales), weight_(weight), max_dt_s_(max_dt_s), walls_(inside_region(start)) {
+                    double max_dt_s, bool walls)
+      : scales_(scales), weight_(weight), max_dt_s_(max_dt_s), walls_(walls && inside_region(start)) {
     const BatteryModel m(start);
     for (int j = 0; j < kGrid; ++j) {
       const double soc = j / double(kGrid - 1);
@@ -112,7 +118,7 @@ class ConstraintPenalty {
     for (int j = 0; j < kOcvGrid; ++j) {
       const T s(j / double(kOcvGrid - 1));
       r[i++] = below(equations::C_b(p, s), C_b_ref_f_);
-      r[i++] = below(ocv_slope_times_cb2(p, s), slope_ref_);
+      r[i++] = below(ocv_slope_times_cb2(p, s) - kSlopeMargin * p.C_max_c * equations::C_b(p, s), slope_ref_);
     }
     r[i++] = below(p.R_s_ohm * p.C_s_f - max_dt_s_, max_dt_s_);
     r[i++] = below(p.q_max_c - p.C_max_c, scales_[static_cast<std::size_t>(Param::kQMax)]);

@@ -31,12 +31,14 @@ HacCovariance hac_covariance(const std::vector<Eigen::MatrixXd>& jacobians,
   }
   if (n <= std::size_t(m) || !(c0 > 0)) return out;
   out.rho = c1 / c0;
-  // Andrews (1991), Bartlett kernel, AR(1) plug-in: L = 1.1447 (alpha n)^(1/3),
-  // alpha = 4 rho^2 / ((1 - rho)^2 (1 + rho)^2). rho is capped at 0.99 (a
-  // random walk has no finite window) and the window at a quarter of the rows.
+  // Andrews (1991), Parzen kernel, AR(1) plug-in: L = 2.6614 (alpha n)^(1/5),
+  // alpha = 4 rho^2 / (1 - rho)^4. rho is capped at 0.99 (a random walk has no
+  // finite window) and the window at a quarter of the rows. Parzen's bias
+  // falls as 1/L^2, Bartlett's only as 1/L: under strong correlation the
+  // Bartlett window undercovers (README.md, "Uncertainty").
   const double rho = std::clamp(out.rho, -0.99, 0.99);
-  const double alpha = 4 * rho * rho / ((1 - rho) * (1 - rho) * (1 + rho) * (1 + rho));
-  const double lag = std::ceil(1.1447 * std::cbrt(alpha * double(n)));
+  const double alpha = 4 * rho * rho / std::pow(1 - rho, 4);
+  const double lag = std::ceil(2.6614 * std::pow(alpha * double(n), 0.2));
   out.lag = static_cast<int>(std::clamp(lag, 0.0, double(n) / 4));
 
   // Bread: (J^T J)^+, the pseudo-inverse over the directions the data see.
@@ -50,19 +52,24 @@ HacCovariance hac_covariance(const std::vector<Eigen::MatrixXd>& jacobians,
   }
   const Eigen::MatrixXd bread = eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
 
-  // Meat: sum over lags l <= L of w_l (G_l + G_l^T), G_l = sum_k g_k g_{k-l}^T,
-  // g_k = J_k^T r_k the score of row k, w_l = 1 - l / (L + 1).
+  // Meat: sum over lags l < L of w(l / L) (G_l + G_l^T), G_l = sum_k g_k
+  // g_{k-l}^T, g_k = J_k^T r_k the score of row k, w the Parzen kernel.
+  auto parzen = [](double x) { return x <= 0.5 ? 1 - 6 * x * x + 6 * x * x * x : 2 * (1 - x) * (1 - x) * (1 - x); };
   Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(m, m);
   for (std::size_t d = 0; d < jacobians.size(); ++d) {
     const auto& J = jacobians[d];
     const auto& r = residuals[d];
     Eigen::MatrixXd g(J.rows(), m);  // row k: the score of row k (zero when not fitted)
     for (Eigen::Index k = 0; k < J.rows(); ++k) {
-      g.row(k) = counted[d][std::size_t(k)] ? Eigen::RowVectorXd(J.row(k) * r(k)) : Eigen::RowVectorXd::Zero(m);
+      if (counted[d][std::size_t(k)]) {
+        g.row(k) = J.row(k) * r(k);
+      } else {
+        g.row(k).setZero();
+      }
     }
     meat.noalias() += g.transpose() * g;
-    for (int l = 1; l <= out.lag && l < J.rows(); ++l) {
-      const double w = 1.0 - double(l) / double(out.lag + 1);
+    for (int l = 1; l < out.lag && l < J.rows(); ++l) {
+      const double w = parzen(double(l) / double(out.lag));
       const Eigen::Index len = J.rows() - l;
       const Eigen::MatrixXd G = g.bottomRows(len).transpose() * g.topRows(len);
       meat.noalias() += w * (G + G.transpose());

@@ -1,8 +1,8 @@
 #pragma once
 // The uncertainty of a fit that does not assume white residuals: the
-// sandwich (heteroskedasticity and autocorrelation consistent) covariance
-// with the Newey-West Bartlett window, its width chosen from the residuals'
-// lag-1 autocorrelation (Andrews' AR(1) plug-in). README.md, "Uncertainty".
+// sandwich (heteroskedasticity and autocorrelation consistent, Newey-West
+// type) covariance with the Parzen window, its width chosen from the
+// residuals' lag-1 autocorrelation (Andrews' AR(1) plug-in). README.md, "Uncertainty".
 // Internal to src/fit.
 
 #include <Eigen/Dense>
@@ -12,7 +12,7 @@ namespace hilstand::fit::detail {
 
 struct HacCovariance {
   Eigen::MatrixXd cov;   // in the variables of the Jacobians
-  int lag = 0;           // the Bartlett window, in rows
+  int lag = 0;           // the Parzen window, in rows (weights vanish at this lag)
   double rho = 0;        // the residuals' lag-1 autocorrelation, pooled over the sets
 };
 

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -57,7 +58,7 @@ class FitCli : public ::testing::Test {
 
 TEST_F(FitCli, FitsRecordedFilesAndWritesABatteryFileWithItsProvenance) {
   BatteryParams truth = testing::edge_pack();
-  truth.q_max_c *= 1.02;
+  truth.q_max_c *= 1.002;  // (more, and the open-circuit voltage would rise below some SOC)
   truth.R_s_ohm *= 0.9;
   const std::string a = recording("first", truth, 400, 1);
   const std::string b = recording("second", truth, 300, 2);
@@ -116,6 +117,83 @@ TEST_F(FitCli, FitsRecordedFilesAndWritesABatteryFileWithItsProvenance) {
   EXPECT_EQ(html.find("<script src"), std::string::npos);
   EXPECT_EQ(html.find("<link"), std::string::npos);
   EXPECT_THAT(html, HasSubstr("default-src 'none'"));
+}
+
+// --free all on one short discharge: what the data do not identify is held
+// at the start's value and said so; --free-unidentifiable fits it anyway and
+// flags it; --free auto is the first.
+TEST_F(FitCli, HoldsWhatTheDataDoNotIdentifyUnlessAskedAndSaysSo) {
+  const BatteryParams truth = testing::edge_pack();
+  const std::string a = recording("short", truth, 300, 4);
+  const std::string start = source("profiles/batteries/edge540-pack.toml");
+  std::string log;
+  const std::string held = dir_.file("held.toml");
+  ASSERT_EQ(fit_cmd(fmt::format("--data '{}' --battery '{}' --initial-soc 1 --free all -o '{}' --quiet", a, start,
+                                held),
+                    &log),
+            0)
+      << log;
+  EXPECT_THAT(log, HasSubstr("held: not identifiable from these data"));
+  EXPECT_THAT(log, HasSubstr("R_self"));
+  EXPECT_THAT(log, HasSubstr("sigma HAC"));
+  EXPECT_THAT(log, HasSubstr("lower bound"));
+  const BatteryFile f = load_battery_file(held);
+  ASSERT_TRUE(f.provenance.has_value());
+  EXPECT_LT(f.provenance->free.size(), kParamCount);
+  EXPECT_GT(f.provenance->free.size(), 0u);
+  for (const auto& name : f.provenance->free) EXPECT_NE(name, "R_self");
+  EXPECT_EQ(f.params.R_self_ohm, truth.R_self_ohm);  // held at the start's value
+  EXPECT_EQ(log.find(" no: "), std::string::npos) << log;  // what is left free is identified
+
+  const std::string automatic = dir_.file("auto.toml");
+  ASSERT_EQ(fit_cmd(fmt::format("--data '{}' --battery '{}' --initial-soc 1 --free auto -o '{}' --quiet", a, start,
+                                automatic),
+                    &log),
+            0)
+      << log;
+  EXPECT_EQ(load_battery_file(automatic).provenance->free, f.provenance->free);
+
+  const std::string all = dir_.file("all.toml");
+  const int status = fit_cmd(fmt::format("--data '{}' --battery '{}' --initial-soc 1 --free all "
+                                         "--free-unidentifiable -o '{}' --quiet",
+                                         a, start, all),
+                             &log);
+  EXPECT_THAT(log, HasSubstr(" no: "));
+  EXPECT_EQ(log.find("held:"), std::string::npos);
+  if (status == 0) {
+    EXPECT_EQ(load_battery_file(all).provenance->free.size(), kParamCount);
+  } else {  // or refused as not physical, never written
+    EXPECT_EQ(status, 2) << log;
+    EXPECT_FALSE(fs::exists(all));
+  }
+  EXPECT_EQ(fit_cmd(fmt::format("--data '{}' --battery '{}' --free auto --free-unidentifiable -o '{}'", a, start,
+                                dir_.file("x.toml")),
+                    &log),
+            2);
+}
+
+// --validate: the fitted model and the start run on files the fit never saw.
+TEST_F(FitCli, ValidatePrintsTheHeldOutRmseOfTheFitAndOfTheStart) {
+  BatteryParams truth = testing::edge_pack();
+  truth.R_s_ohm *= 1.3;
+  const std::string a = recording("seen", truth, 400, 5);
+  const std::string b = recording("unseen", truth, 300, 6);
+  std::string log;
+  ASSERT_EQ(fit_cmd(fmt::format("--data '{}' --validate '{}' --battery '{}' --initial-soc 1 -o '{}' --quiet", a, b,
+                                source("profiles/batteries/edge540-pack.toml"), dir_.file("v.toml")),
+                    &log),
+            0)
+      << log;
+  EXPECT_THAT(log, HasSubstr("held-out files"));
+  const auto at = log.find("\nunseen ");
+  ASSERT_NE(at, std::string::npos) << log;
+  // "unseen  rows  START mV  FITTED mV ...": the fit predicts the unseen file better than the start.
+  double start_mv = 0, fitted_mv = 0;
+  std::size_t rows = 0;
+  ASSERT_EQ(std::sscanf(log.c_str() + at, "\nunseen %zu %lf mV %lf mV", &rows, &start_mv, &fitted_mv), 3) << log;
+  EXPECT_EQ(rows, 3001u);
+  EXPECT_LT(fitted_mv, 0.7 * start_mv) << log;
+  EXPECT_LT(fitted_mv, 7.0) << log;  // the noise is 5 mV
 }
 
 TEST_F(FitCli, RefusesToOverwriteWithoutForce) {
@@ -225,7 +303,10 @@ TEST_F(FitCli, RecoversEachPacksQmaxAndRsFromAStoredRun) {
     });
     ASSERT_TRUE(f.provenance.has_value());
     EXPECT_EQ(f.provenance->sources.at(0).sha256, store::sha256_hex(series_text(d)));
-    EXPECT_THAT(f.provenance->sources.at(0).source, HasSubstr(fmt::format("run 1 pack {}", pack)));
+    // The run is named by its UUID, which stays its name in any database.
+    const std::string uuid = reader.run(1).uuid;
+    ASSERT_FALSE(uuid.empty());
+    EXPECT_THAT(f.provenance->sources.at(0).source, HasSubstr(fmt::format("run {} pack {}", uuid, pack)));
   }
   std::string log;
   EXPECT_EQ(fit_cmd(fmt::format("--run 1 --db '{}' --pack 3 --battery '{}' -o '{}'", run.db_path,

@@ -27,10 +27,12 @@ const ParamResult& result_of(const FitResult& r, Param p) {
 
 // The paper's per-pack case on an 810 s run at 10 Hz: the pack's true q_max
 // and R_s differ from the file's; everything else is the file's. (q_max cannot
-// be much below the file's: C_max <= q_max, and the file has 1 % to spare.)
+// be much below the file's: C_max <= q_max, and the file has 1 % to spare; nor
+// much above it: the open-circuit voltage must rise with SOC, which caps q_max
+// about 0.3 % above the file's for this C_b.)
 TEST(PerPackFit, RecoversQmaxWithinHalfAPercentAndRsWithinThreePercent) {
   const BatteryParams nominal = edge_pack();
-  for (const auto& [q_factor, r_factor] : {std::pair{1.03, 1.2}, std::pair{0.995, 0.85}}) {
+  for (const auto& [q_factor, r_factor] : {std::pair{1.002, 1.2}, std::pair{0.995, 0.85}}) {
     BatteryParams truth = nominal;
     truth.q_max_c *= q_factor;
     truth.R_s_ohm *= r_factor;

@@ -21,6 +21,7 @@
 #include "fit/held_out.h"
 #include "fit/identify.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 #include "report/fit_report.h"
 #include "store/results_reader.h"
 #include "store/sha256.h"
@@ -264,6 +265,21 @@ int run_fit(const FitArgs& a) {
     for (const auto& p : r.problems) all += "\n  " + p;
     fmt::print(stderr, "hilstand: the fitted parameters are not physical:{}\n{} not written; hold some parameters "
                        "(--free) or fit more data\n", all, a.out);
+    return kExitBadInput;
+  }
+
+  // What is about to be written must be a physical battery at the data's largest current.
+  ValidityOptions vo;
+  for (const auto* group : {&sets, &held_out}) {
+    for (const auto& s : *group) {
+      const auto i = largest_discharge_current_a(s.current_a);
+      if (i && (!vo.discharge_current_a || *i > *vo.discharge_current_a)) vo.discharge_current_a = i;
+    }
+  }
+  if (const ValidityReport validity = check_validity(r.fitted, vo); !validity.ok()) {
+    fmt::print(stderr, "hilstand: the fitted parameters are not a physical battery:\n{}\n{} not written; hold some "
+                       "parameters (--free) or fit more data\n",
+               validity.message(a.out, "the fitted parameters"), a.out);
     return kExitBadInput;
   }
 
