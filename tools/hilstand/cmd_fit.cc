@@ -202,6 +202,25 @@ report::FitReportData report_data(const fit::FitResult& r, const std::vector<fit
   return data;
 }
 
+// What is about to be written must be a physical battery at the data's
+// largest current (model/validity.h); false, with the reason printed, if not.
+bool physical_at_data_current(const BatteryParams& fitted, const std::vector<fit::DataSet>& sets,
+                              const std::vector<fit::DataSet>& held_out, const std::string& out) {
+  ValidityOptions vo;
+  for (const auto* group : {&sets, &held_out}) {
+    for (const auto& s : *group) {
+      const auto i = largest_discharge_current_a(s.current_a);
+      if (i && (!vo.discharge_current_a || *i > *vo.discharge_current_a)) vo.discharge_current_a = i;
+    }
+  }
+  const ValidityReport validity = check_validity(fitted, vo);
+  if (validity.ok()) return true;
+  fmt::print(stderr, "hilstand: the fitted parameters are not a physical battery:\n{}\n{} not written; hold some "
+                     "parameters (--free) or fit more data\n",
+             validity.message(out, "the fitted parameters"), out);
+  return false;
+}
+
 int run_fit(const FitArgs& a) {
   if (a.runs.empty() == a.data.empty()) {
     throw InputError("name the data to fit: stored runs (--run ID [--run ID...] [--db FILE] [--pack N]) or recorded "
@@ -268,20 +287,7 @@ int run_fit(const FitArgs& a) {
     return kExitBadInput;
   }
 
-  // What is about to be written must be a physical battery at the data's largest current.
-  ValidityOptions vo;
-  for (const auto* group : {&sets, &held_out}) {
-    for (const auto& s : *group) {
-      const auto i = largest_discharge_current_a(s.current_a);
-      if (i && (!vo.discharge_current_a || *i > *vo.discharge_current_a)) vo.discharge_current_a = i;
-    }
-  }
-  if (const ValidityReport validity = check_validity(r.fitted, vo); !validity.ok()) {
-    fmt::print(stderr, "hilstand: the fitted parameters are not a physical battery:\n{}\n{} not written; hold some "
-                       "parameters (--free) or fit more data\n",
-               validity.message(a.out, "the fitted parameters"), a.out);
-    return kExitBadInput;
-  }
+  if (!physical_at_data_current(r.fitted, sets, held_out, a.out)) return kExitBadInput;
 
   BatteryFile out;
   out.name = start.name.empty() ? "fitted" : start.name + " (fitted)";
