@@ -138,7 +138,7 @@ void print_result(const fit::FitResult& r, const std::vector<fit::DataSet>& sets
   }
   if (!r.params.empty()) {
     fmt::print("* sigma assumes white residuals: a lower bound when they are correlated (model error, drift). "
-               "HAC: sandwich estimate with the Newey-West correction (Bartlett window {} rows; residual lag-1 "
+               "HAC: sandwich estimate with a Newey-West-type correction (Parzen window {} rows; residual lag-1 "
                "autocorrelation {:.3f})\n",
                r.hac_lag, r.residual_lag1_autocorrelation);
   }
