@@ -31,8 +31,10 @@ hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstan
 # A programmable electronic load (SCPI, constant-resistance mode): the second parasitic-load device.
 hilstand_module(hilstand_eload DIR drivers/eload DEPS hilstand_transport hilstand_common PRIVATE fmt::fmt)
 hilstand_module(hilstand_process DIR drivers/process DEPS hilstand_common PRIVATE fmt::fmt Threads::Threads)
+# The guardian of a run (hilstand-guard) and the controller's side of it: relays opened when the controller dies.
+hilstand_module(hilstand_guard DIR drivers/guard DEPS hilstand_common PRIVATE hilstand_relay hilstand_eload hilstand_macnet hilstand_transport fmt::fmt)
 hilstand_module(hilstand_sim DIR drivers/sim DEPS hilstand_model hilstand_macnet hilstand_relay hilstand_eload PRIVATE Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
-hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_eload hilstand_experiments PRIVATE hilstand_sim hilstand_process hilstand_demand)
+hilstand_module(hilstand_stand DIR drivers/stand DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_eload hilstand_experiments PRIVATE hilstand_guard hilstand_sim hilstand_process hilstand_demand)
 
 # The lab store on PostgreSQL (libpq): its schema, the read path, the forwarder from a stand's SQLite journal.
 hilstand_module(hilstand_pg DIR drivers/pg DEPS hilstand_store PostgreSQL::PostgreSQL PRIVATE hilstand_common fmt::fmt)
@@ -53,4 +55,5 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstan
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_fit)  # hilstand fit
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_web)  # hilstand run --serve, hilstand serve
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_guard)  # hilstand runs: the guardians' records
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_pg)  # --db postgresql://, hilstand sync

@@ -6,6 +6,8 @@ hilstand_test_suite(campaign_tests DIR campaign DEPS hilstand_campaign hilstand_
 hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport hilstand_common)
 hilstand_test_suite(macnet_tests DIR macnet DEPS hilstand_macnet hilstand_stand)  # macnet_stand_test: the cycler role on MacNet
 hilstand_test_suite(relay_tests DIR relay DEPS hilstand_relay)
+hilstand_test_suite(guard_tests DIR guard DEPS hilstand_guard hilstand_relay)  # build/bin/hilstand-guard against a board on loopback
+add_dependencies(guard_tests hilstand-guard)
 hilstand_test_suite(eload_tests DIR eload DEPS hilstand_eload hilstand_sim hilstand_stand hilstand_transport)  # the driver against SimServer's SCPI load on loopback, and a scripted load on a pseudo-terminal
 hilstand_test_suite(sim_tests DIR sim DEPS hilstand_sim hilstand_process hilstand_macnet hilstand_relay hilstand_transport)  # server_test: SimServer in-process
 add_dependencies(sim_tests hilstand-sim)  # the tests start build/bin/hilstand-sim
@@ -35,7 +37,7 @@ add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bi
 # tests drive the same processes under the sanitizers.
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
                     hilstand_model SLOW PaperCampaign.* Characterization.* ParallelCampaign.*)
-add_dependencies(e2e_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand and build/bin/hilstand-sim
+add_dependencies(e2e_tests hilstand hilstand-sim hilstand-guard)  # the tests run build/bin/hilstand (which starts hilstand-guard) and build/bin/hilstand-sim
 # SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges.
 hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store
                     SLOW Generalization.* FitCli.RecoversEachPacksQmaxAndRsFromAStoredRun)

@@ -13,6 +13,7 @@
 #include "macnet/client.h"
 #include "process/sim_process.h"
 #include "eload/electronic_load.h"
+#include "guard/guardian_process.h"
 #include "relay/relay_bank.h"
 #include "sim/rig_file.h"
 #include "stand/eload_parasitic_load.h"
@@ -35,9 +36,12 @@ macnet::ClientOptions client_options() {
 // off), the relay bank (which opens its relays) and the client before the simulator.
 class MacNetOpenStand : public OpenStand {
  public:
-  MacNetOpenStand(const experiments::Experiment& e, StandLinks links, std::string sim_executable)
-      : links_(std::move(links)),
+  MacNetOpenStand(const experiments::Experiment& e, StandLinks links, std::string sim_executable,
+                  GuardianOptions guardian)
+      : experiment_(e),
+        links_(std::move(links)),
         sim_executable_(std::move(sim_executable)),
+        guardian_options_(std::move(guardian)),
         client_(transport::make_stream(links_.cycler_uri), now_fn(), client_options()),
         cycler_(client_, e.stand.channel - 1, e.battery.packs.size(), !links_.virtual_time),
         virtual_pacer_(client_, virtual_clock_, std::chrono::milliseconds(100)) {
@@ -61,7 +65,19 @@ class MacNetOpenStand : public OpenStand {
   // One decision: the stand is real time unless it is a simulated rig run in virtual time.
   bool real_time() const override { return !links_.virtual_time; }
 
+  void run_begun(std::int64_t run_id) override { run_id_ = run_id; }
+
   std::optional<std::string> connect() override {
+    // The guardian first: it holds its own links before the controller
+    // energises anything, and opens every relay if the controller dies.
+    if (wants_guardian(links_, guardian_options_)) {
+      try {
+        guardian_ = start_guardian(experiment_, links_, guardian_options_, run_id_);
+      } catch (const std::exception& ex) {
+        return fmt::format("guardian: {}", ex.what());
+      }
+      guarded_load_.emplace(eload_load_ ? static_cast<ParasiticLoad&>(*eload_load_) : *relay_load_, *guardian_);
+    }
     if (bank_) {
       const auto bank_connect = bank_->connect();
       if (!bank_connect.ok()) return fmt::format("relay bank {}: {}", links_.relay_uri, bank_connect.message);
@@ -76,6 +92,7 @@ class MacNetOpenStand : public OpenStand {
   }
   Cycler& cycler() override { return cycler_; }
   ParasiticLoad& load() override {
+    if (guarded_load_) return *guarded_load_;
     if (eload_load_) return *eload_load_;
     return *relay_load_;
   }
@@ -99,6 +116,10 @@ class MacNetOpenStand : public OpenStand {
     cycler_.on_note({});
     if (eload_) eload_->close();
     if (bank_) bank_->close();
+    // The runner's stop has made the stand safe: the guardian exits.
+    guarded_load_.reset();
+    if (guardian_) guardian_->done();
+    guardian_.reset();
     client_.close();
     if (links_.sim) links_.sim->stop();
   }
@@ -109,8 +130,11 @@ class MacNetOpenStand : public OpenStand {
     return [] { return std::chrono::steady_clock::now(); };
   }
 
+  experiments::Experiment experiment_;
   StandLinks links_;
   std::string sim_executable_;
+  GuardianOptions guardian_options_;
+  std::int64_t run_id_ = 0;
   VirtualClock virtual_clock_;
   macnet::MacNetClient client_;
   MacNetCycler cycler_;
@@ -118,6 +142,8 @@ class MacNetOpenStand : public OpenStand {
   std::optional<eload::ElectronicLoad> eload_;
   std::optional<RelayParasiticLoad> relay_load_;
   std::optional<ElectronicParasiticLoad> eload_load_;
+  std::unique_ptr<guard::GuardianProcess> guardian_;
+  std::optional<GuardedLoad> guarded_load_;
   SimVirtualPacer virtual_pacer_;
   std::optional<SteadyPacer> steady_pacer_;
 };
@@ -126,7 +152,7 @@ class MacNetOpenStand : public OpenStand {
 
 std::unique_ptr<OpenStand> MacNetStandProvider::open(const experiments::Experiment& e) {
   return std::make_unique<MacNetOpenStand>(e, open_stand_links(e, options_.sim_executable, options_.real_time),
-                                           options_.sim_executable);
+                                           options_.sim_executable, options_.guardian);
 }
 
 }  // namespace hilstand
@@ -165,13 +191,16 @@ namespace {
 class ParallelOpenStand : public OpenStand {
  public:
   ParallelOpenStand(MacNetParallelStands::Group& g, const experiments::Experiment& e, relay::RelayBankConfig bank,
-                    std::string relay_uri, Pacer& pacer)
-      : group_(g),
-        experiment_(e.name),
+                    std::string relay_uri, Pacer& pacer, GuardianOptions guardian)
+      : experiment_(e),
+        guardian_options_(std::move(guardian)),
+        group_(g),
+        experiment_name_(e.name),
         channel_(e.stand.channel),
         relay_uri_(std::move(relay_uri)),
         identity_(fmt::format("{}, channel {}", g.links.identity, e.stand.channel)),
         cycler_(g.client, e.stand.channel - 1, e.battery.packs.size(), !g.links.virtual_time),
+        bank_config_(bank),
         bank_(transport::make_stream(relay_uri_, transport::SerialSettings{}), std::move(bank)),
         load_(bank_),
         pacer_(pacer) {
@@ -182,13 +211,29 @@ class ParallelOpenStand : public OpenStand {
 
   const std::string& identity() const override { return identity_; }
   bool real_time() const override { return !group_.links.virtual_time; }
+  void run_begun(std::int64_t run_id) override { run_id_ = run_id; }
   std::optional<std::string> connect() override {
+    StandLinks mine;  // this run's share of the group's links, as its guardian guards them
+    mine.cycler_uri = group_.links.cycler_uri;
+    mine.relay_uri = relay_uri_;
+    mine.bank = bank_config_;
+    if (!group_.links.sim && wants_guardian(mine, guardian_options_)) {
+      try {
+        guardian_ = start_guardian(experiment_, mine, guardian_options_, run_id_);
+      } catch (const std::exception& ex) {
+        return fmt::format("guardian: {}", ex.what());
+      }
+      guarded_.emplace(load_, *guardian_);
+    }
     const auto r = bank_.connect();
     if (!r.ok()) return fmt::format("relay bank {}: {}", relay_uri_, r.message);
     return std::nullopt;
   }
   Cycler& cycler() override { return cycler_; }
-  ParasiticLoad& load() override { return load_; }
+  ParasiticLoad& load() override {
+    if (guarded_) return *guarded_;
+    return load_;
+  }
   Pacer& pacer() override { return pacer_; }
   void on_note(std::function<void(const std::string&)> note) override { cycler_.on_note(std::move(note)); }
   StandLinkCounters counters() const override {
@@ -206,26 +251,35 @@ class ParallelOpenStand : public OpenStand {
   void close() override {
     cycler_.on_note({});
     bank_.close();
+    guarded_.reset();
+    if (guardian_) guardian_->done();
+    guardian_.reset();
     release();
   }
 
  private:
   void release() {
     auto it = group_.channels.find(channel_);
-    if (it != group_.channels.end() && it->second == experiment_) group_.channels.erase(it);
+    if (it != group_.channels.end() && it->second == experiment_name_) group_.channels.erase(it);
     auto r = group_.relay_links.find(relay_uri_);
-    if (r != group_.relay_links.end() && r->second == experiment_) group_.relay_links.erase(r);
+    if (r != group_.relay_links.end() && r->second == experiment_name_) group_.relay_links.erase(r);
   }
 
+  experiments::Experiment experiment_;
+  GuardianOptions guardian_options_;
+  std::int64_t run_id_ = 0;
   MacNetParallelStands::Group& group_;
-  std::string experiment_;
+  std::string experiment_name_;
   int channel_;
   std::string relay_uri_;
   std::string identity_;
   MacNetCycler cycler_;
+  relay::RelayBankConfig bank_config_;
   relay::RelayBank bank_;
   RelayParasiticLoad load_;
   Pacer& pacer_;
+  std::unique_ptr<guard::GuardianProcess> guardian_;
+  std::optional<GuardedLoad> guarded_;
 };
 
 std::string group_key(const experiments::Experiment& e) {
@@ -330,7 +384,7 @@ std::unique_ptr<OpenStand> MacNetParallelStands::open(const experiments::Experim
                                            relay_uri, busy->second));
     }
   }
-  auto stand = std::make_unique<ParallelOpenStand>(*group, e, std::move(bank), relay_uri, *pacer_);
+  auto stand = std::make_unique<ParallelOpenStand>(*group, e, std::move(bank), relay_uri, *pacer_, options_.guardian);
   group->channels[e.stand.channel] = e.name;
   if (!group->rig && relay_uri.rfind("serial:", 0) == 0) group->relay_links[relay_uri] = e.name;
   return stand;

@@ -12,12 +12,16 @@
 
 #include "campaign/stand_provider.h"
 #include "experiments/experiment.h"
+#include "stand/guarded_load.h"
 
 namespace hilstand {
 
 struct MacNetStandOptions {
   std::string sim_executable;  // hilstand-sim, for experiments on a simulated rig
   bool real_time = false;      // a simulated rig runs in virtual time unless this is set
+  // A guardian per stand whose parasitic load would outlive the controller
+  // (drivers/guard): started at connect, told "done" at close.
+  GuardianOptions guardian;
 };
 
 class MacNetStandProvider : public StandProvider {

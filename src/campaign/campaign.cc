@@ -247,6 +247,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     run.name = e.name;
     run.channel = e.stand.channel;
     run.run_id = store.begin_run(run_header(e, campaign, stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
+    stand->run_begun(run.run_id);
     log(run_intro(run, e, *stand));
 
     const auto started = std::chrono::steady_clock::now();
@@ -365,6 +366,7 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
       return false;
     }
     pr->run.run_id = writer.begin_run(run_header(e, campaign, pr->stand->identity(), campaign_id, static_cast<std::int64_t>(i)));
+    pr->stand->run_begun(pr->run.run_id);
     log(run_intro(pr->run, e, *pr->stand));
     pr->started = std::chrono::steady_clock::now();
     pr->recorder = std::make_unique<SharedStoreRecorder>(writer, pr->run.run_id, SharedStoreRecorder::Events::kPosted);

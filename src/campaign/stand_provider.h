@@ -46,6 +46,9 @@ class OpenStand {
   // the channel in. Set before the runner starts.
   virtual void on_note(std::function<void(const std::string&)> note) = 0;
   virtual StandLinkCounters counters() const = 0;
+  // The run's row exists (its id), before connect(): e.g. for the guardian's
+  // record of a run whose controller died.
+  virtual void run_begun(std::int64_t /*run_id*/) {}
   // After a run that did not complete: the cause behind the symptoms, when the
   // stand knows one (e.g. "hilstand-sim had exited (status 1)").
   virtual std::optional<std::string> post_mortem() = 0;

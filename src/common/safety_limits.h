@@ -16,6 +16,13 @@ struct SafetyLimits {
   double max_discharge_current_a = 100.0;
   double max_charge_current_a = 0.0;  // 0: no charging
   std::chrono::milliseconds watchdog{2000};  // the cycler's direct-mode watchdog
+  // [safety] on_controller_loss: what the run's guardian does to the cycler
+  // channel when the controller dies. "stop" (the default, false here): it
+  // suspends the channel over its own link, so a waveform stops at once (in
+  // direct mode the watchdog would stop it anyway, later). "play_on" (true):
+  // the channel is left alone and a waveform plays to its end or its cut-off.
+  // Either way the guardian opens every relay.
+  bool play_on_controller_loss = false;
 };
 
 }  // namespace hilstand

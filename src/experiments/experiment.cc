@@ -270,8 +270,19 @@ void read_safety(Reader& rd, const toml::table& root, Experiment& e) {
   TomlReader& r = rd.toml();
   const auto* t = r.table(root, "safety");
   if (!t) return;
-  r.check_keys(*t, {"pack_min_voltage", "pack_max_voltage", "max_discharge_current", "max_charge_current", "watchdog"},
+  r.check_keys(*t, {"pack_min_voltage", "pack_max_voltage", "max_discharge_current", "max_charge_current", "watchdog",
+                    "on_controller_loss"},
                "[safety]");
+  if (auto loss = r.string(*t, "on_controller_loss", false)) {
+    if (*loss == "play_on") {
+      e.safety.play_on_controller_loss = true;
+    } else if (*loss != "stop") {
+      r.error(r.node(*t, "on_controller_loss"),
+              fmt::format("'on_controller_loss' = \"{}\": expected \"stop\" (the guardian suspends the cycler channel "
+                          "when the controller dies; the default) or \"play_on\" (a waveform plays on to its end)",
+                          excerpt(*loss)));
+    }
+  }
   auto positive = [](double v) { return v > 0; };
   const auto vmin = rd.quantity(*t, "pack_min_voltage", Dimension::kVoltage, true, positive, "a positive voltage", "V");
   const auto vmax = rd.quantity(*t, "pack_max_voltage", Dimension::kVoltage, true, positive, "a positive voltage", "V");
@@ -1087,7 +1098,8 @@ std::string settings_json(const Experiment& e) {
                  {"pack_max_voltage_v", e.safety.pack_max_voltage_v},
                  {"max_discharge_current_a", e.safety.max_discharge_current_a},
                  {"max_charge_current_a", e.safety.max_charge_current_a},
-                 {"watchdog_s", e.safety.watchdog.count() / 1000.0}};
+                 {"watchdog_s", e.safety.watchdog.count() / 1000.0},
+                 {"on_controller_loss", e.safety.play_on_controller_loss ? "play_on" : "stop"}};
   j["prognoser"] = {{"prediction_interval_s", e.prognoser.prediction_interval.count() / 1000.0},
                     {"load_bound_fraction", e.prognoser.load_bound_fraction},
                     {"detection_threshold_a", e.prognoser.detection_threshold_a}};

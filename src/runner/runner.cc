@@ -25,8 +25,6 @@ CyclerLimits cycler_limits(const RunPlan& plan) { return cycler_limits_for(plan.
 constexpr double kWaveformEndGraceS = 5.0;
 // The cycler's test time may stand still this long while it reports the test running.
 constexpr double kTestClockStallS = 2.0;
-// At the stop, ticks to wait for a prediction still being made (a minute at 10 Hz).
-constexpr int kFinishWaitTicks = 600;
 
 // Awaits one TickCall on a TickIo: suspends only when the TickIo queued it.
 struct TickAwaiter {
@@ -515,133 +513,6 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
   result.reason = fmt::format("profile done ({:.1f} s)", total_s);
 }
 
-Task<> Runner::stop_safely(RunResult& result) {
-  machine_.transition(RunState::kStopping);
-  // Each step runs even when an earlier one fails; the drivers bound each in time.
-  std::vector<std::string> problems;
-  try {
-    cycler_.output_off();
-  } catch (const std::exception& e) {
-    problems.push_back(fmt::format("output off failed ({}); the cycler's watchdog stops it", e.what()));
-  }
-  bool relays_opened = true;
-  try {
-    load_.open_all();
-  } catch (const std::exception& e) {
-    relays_opened = false;
-    problems.push_back(fmt::format("opening the relays failed ({})", e.what()));
-  }
-  // Believe the stand only as far as it can be measured: the board answers
-  // nothing, so the battery current says whether a resistor is still across.
-  std::string unsafe_note;
-  if (plan_ && (energised_ || !relays_opened)) {
-    Task<StopCheck> verify = verify_safe(*plan_, relays_opened);
-    const StopCheck check = co_await verify;
-    if (check.unsafe) {
-      result.left_unsafe = true;
-      result.outcome = RunOutcome::kUnsafeStop;
-      unsafe_note = check.note;
-    } else if (!check.note.empty()) {
-      problems.push_back(check.note);
-    }
-    if (!recorder_failed_) {
-      try {
-        recorder_.event({now_s_, check.unsafe ? EventKind::kError : EventKind::kInfo,
-                         check.note.empty() ? std::string("stop verified: no current through the string") : check.note});
-      } catch (const std::exception& e) {
-        recorder_failed_ = true;
-        recorder_error_ = e.what();
-      }
-    }
-  }
-  if (!recorder_failed_ && program_) {
-    // The step in progress when the run ended, ended for the run's reason.
-    try {
-      if (auto row = program_->close(last_sample_s_, result.reason)) recorder_.step(*row);
-    } catch (const std::exception& e) {
-      recorder_failed_ = true;
-      recorder_error_ = e.what();
-    }
-  }
-  // A prediction still being made (on a worker, in real time): waited for a
-  // tick at a time, the stand already safe, so that runs sharing the loop are
-  // not held (at most kFinishWaitTicks; finish() then waits for the rest).
-  for (int waited = 0; waited < kFinishWaitTicks && analysis_.predicting(); ++waited) {
-    Task<std::chrono::nanoseconds> tick = wait_for_tick(next_tick_++);
-    try {
-      co_await tick;
-    } catch (const std::exception&) {
-      break;  // the pacer failed (a simulator gone): finish() waits on its own
-    }
-  }
-  if (!recorder_failed_) {
-    try {
-      apply(analysis_.finish());
-      recorder_.event({now_s_, EventKind::kStateChange, fmt::format("stopping: {}", result.reason)});
-      recorder_.flush();
-    } catch (const std::exception& e) {
-      recorder_failed_ = true;
-      recorder_error_ = e.what();
-    }
-  }
-  result.data_complete = !recorder_failed_;
-  if (recorder_failed_) {
-    if (result.outcome == RunOutcome::kCompleted) result.outcome = RunOutcome::kFailed;
-    result.reason += fmt::format("; the store failed, data did not all reach it: {}", recorder_error_);
-  }
-  for (const auto& p : problems) result.reason += "; " + p;
-  if (result.left_unsafe) result.reason = fmt::format("UNSAFE STOP: {}; the run had ended: {}", unsafe_note, result.reason);
-  switch (result.outcome) {
-    case RunOutcome::kCompleted: machine_.transition(RunState::kFinished); break;
-    case RunOutcome::kAborted: machine_.transition(RunState::kAborted); break;
-    // kUnsafeStop, like kFailed, ends in the failed state.
-    default: machine_.transition(RunState::kFailed); break;
-  }
-  result.state = machine_.state();
-}
-
-Task<Runner::StopCheck> Runner::verify_safe(const RunPlan& plan, bool relays_opened) {
-  const PlausibilitySettings& ps = plan.plausibility;
-  double residual_sum_a = 0, cycler_sum_a = 0, voltage_v = 0;
-  int n = 0;
-  try {
-    for (int i = 0; i <= ps.stop_verify_samples; ++i) {
-      Task<std::chrono::nanoseconds> tick = wait_for_tick(next_tick_++);
-      co_await tick;
-      Task<StandReading> next = read();
-      const StandReading r = co_await next;
-      if (i == 0) continue;  // the first reading may predate the switch
-      residual_sum_a += r.battery_current_a - r.cycler_current_a;
-      cycler_sum_a += r.cycler_current_a;
-      voltage_v = r.string_voltage_v;
-      ++n;
-    }
-  } catch (const std::exception& e) {
-    co_return StopCheck{!relays_opened,
-            fmt::format("the stand could not be read after the stop ({}), so no current was shown to have stopped{}",
-                        e.what(), relays_opened ? "" : " and the relays were not opened: check the resistor bank")};
-  }
-  if (n == 0) co_return StopCheck{};
-  const double residual_a = residual_sum_a / n, cycler_a = cycler_sum_a / n;
-  if (!std::isfinite(residual_a) || std::abs(residual_a) > ps.balance_tolerance_a) {
-    co_return StopCheck{true, fmt::format("after output off and all relays open the battery current still exceeds the cycler's by "
-                              "{:.2f} A (mean of {} readings at {:.2f} V: about {:.2f} ohm across the string); a relay "
-                              "is stuck closed or the relay board ignores commands. Disconnect the resistor bank's "
-                              "supply before touching the stand",
-                              residual_a, n, voltage_v, std::abs(residual_a) > 0 ? voltage_v / std::abs(residual_a) : 0.0)};
-  }
-  if (!std::isfinite(cycler_a) || std::abs(cycler_a) > ps.balance_tolerance_a) {
-    co_return StopCheck{true, fmt::format("after output off the cycler still carries {:.2f} A (mean of {} readings): its output "
-                              "did not go off; stop the channel on the tester",
-                              cycler_a, n)};
-  }
-  if (!relays_opened) {
-    co_return StopCheck{false, fmt::format("the relays did not answer, but no current flows through the string (residual {:.3f} A)",
-                               residual_a)};
-  }
-  co_return StopCheck{};
-}
-
 RunResult Runner::run(const RunPlan& plan) {
   DirectTickIo io(pacer_);
   return run_to_end(run_async(plan, io));
@@ -655,6 +526,7 @@ Task<RunResult> Runner::run_async(const RunPlan& plan, TickIo& io) {
   try {
     result.cycler_serial = prepare(plan);
     machine_.transition(RunState::kRunning);
+    started_ = true;
     Task<> body = loop(plan, result);
     co_await body;
   } catch (const RecorderFailure& e) {

@@ -229,11 +229,17 @@ class Runner {
   // Every reading against physics and the experiment; the reason it is not believed, or empty.
   std::string implausible(const RunPlan& plan, const StandReading& reading, double time_s);
   // Reads the stand after the stop: whether it was shown safe, and what was seen.
+  // `judge`: the current balance decides (the stand was energised, or the
+  // relays did not answer); else the stand is only read, for the final sample.
   struct StopCheck {
     bool unsafe = false;
     std::string note;
+    std::optional<SampleRow> final_sample;  // the last reading, after output off and relays open
   };
-  Task<StopCheck> verify_safe(const RunPlan& plan, bool relays_opened);
+  Task<StopCheck> verify_safe(const RunPlan& plan, bool relays_opened, bool judge);
+  // The record's last rows: the final sample and the state event saying
+  // whether the stop left the stand safe.
+  void record_final_state(const StopCheck& check, bool output_off, bool relays_opened);
   // Counts one event at time_s in a window of the last `window` seconds; true
   // when there are more than `max` in it. O(1) amortised, bounded memory.
   static bool over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max);
@@ -266,6 +272,8 @@ class Runner {
   TickIo* io_ = nullptr;           // during run()
   std::optional<ProcedureProgram> program_;  // a procedure run, during run()
   bool energised_ = false;          // direct mode was started or a relay connected
+  bool started_ = false;            // the loop began (the stand was prepared)
+  StopCheck final_check_;           // what the stop's readings showed
   bool recorder_failed_ = false;
   std::string recorder_error_;
 };

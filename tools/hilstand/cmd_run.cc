@@ -48,6 +48,7 @@
 #include "campaign/campaign.h"
 #include "common/error.h"
 #include "experiments/experiment.h"
+#include "guard/guard_record.h"
 #include "stand/stand_provider.h"
 #include "stand/validate_stand.h"
 #include "pg/forwarder.h"
@@ -475,9 +476,11 @@ int run_run(const RunArgs& a) {
   const auto live = start_live_view(
       a.live, db, [&run_stops](std::int64_t run) { return run_stops.stop(run); }, [&stop] { stop.store(true); });
 
+  report_new_guardian_records(db);
   MacNetStandOptions stand_options;
   stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
   stand_options.real_time = a.real_time;
+  stand_options.guardian = {default_guard_path(), guard::records_dir_for(db).string()};
   MacNetStandProvider stands(stand_options);
 
   CampaignOptions options;

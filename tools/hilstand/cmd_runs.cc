@@ -164,6 +164,7 @@ void add_runs(CLI::App& app, int& exit_code) {
                      behind, target, reader.path(), target);
         }
       }
+      print_guardian_records(reader.path(), 0);
       return kExitOk;
     });
   });
@@ -208,6 +209,7 @@ void add_show(CLI::App& app, int& exit_code) {
         fmt::print("  R_p episode {}     {} from {:.1f} s to {:.1f} s\n", e.episode, or_dash(e.R_p_ohm, " ohm"),
                    e.first_time_s, e.last_time_s);
       }
+      print_guardian_records(reader.path(), s.id);
       fmt::print("  rows              {} samples, {} estimates, {} predictions, {} parasitic, {} events\n",
                  s.sample_count, d->estimate_count, d->prediction_count, d->parasitic_count, d->event_count);
       const std::vector<store::StoredInput> inputs = reader.run_inputs(a->run);

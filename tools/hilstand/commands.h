@@ -25,6 +25,14 @@ inline constexpr int kExitBadInput = 2;   // bad file, argument or data; nothing
 
 // hilstand-sim beside this executable (run and probe start it for a simulated rig).
 std::string default_sim_path();
+// hilstand-guard beside this executable (run starts one per stand it guards).
+std::string default_guard_path();
+// What the guardians of runs into `db` did when their controller was lost
+// (drivers/guard), one line each: of run `run_id`, or of every run (0).
+void print_guardian_records(const std::string& db, std::int64_t run_id);
+// Said once, at the start of the next `hilstand run` into `db`: the records
+// not yet reported by a run, on stderr; then marked reported.
+void report_new_guardian_records(const std::string& db);
 
 void add_simulate(CLI::App& app, int& exit_code);
 void add_report(CLI::App& app, int& exit_code);  // report and metrics

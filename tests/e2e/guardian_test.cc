@@ -1,0 +1,167 @@
+// The guardian (drivers/guard) end to end: `hilstand run` on a simulator the
+// test started in real time (it outlives the controller, as a stand does), a
+// resistor across the string, and the simulator's own view of its relays.
+// SIGKILL the controller: the guardian opens every relay within 0.5 s and the
+// next `hilstand runs` shows what it did. Kill the guardian: the controller
+// stops the run safely. And every stop's record ends with the safe state.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "support/proc_stat.h"
+#include "support/shell_command.h"
+
+#include "e2e_fixture.h"
+
+namespace hilstand::e2e {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::IsEmpty;
+using ::testing::StartsWith;
+using testing_support::children_named;
+
+constexpr int kExitOk = 0, kExitAborted = 3, kExitFailed = 4;
+
+class Guardian : public ::testing::Test {
+ protected:
+  Guardian() : stand_(rig_with_watchdog(dir_, 2.0)) {}
+
+  std::string experiment(ExperimentSpec spec) {
+    spec.stand = hardware_stand(stand_.process());
+    spec.watchdog_s = 2.0;
+    return dir_.write("experiment.toml", experiment_toml(spec));
+  }
+  // The run has current flowing, `run_time_s` of test time, and relay 2 (5 ohm) closed.
+  void wait_until_loaded(double run_time_s) {
+    macnet::ChannelReadings ch;
+    ASSERT_TRUE(stand_.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= run_time_s; }, 15s, &ch))
+        << "Stat " << ch.stat << ", TestTime " << ch.test_time_s;
+    ASSERT_TRUE(stand_.relay_commanded(2));
+    ASSERT_GT(stand_.load_current_a(), 1.0);  // about 4 A through 5 ohm
+  }
+  pid_t guardian_of(const Child& run) {
+    std::vector<pid_t> g;
+    for (const auto deadline = Clock::now() + 5s; g.empty() && Clock::now() < deadline;) {
+      g = children_named(run.pid(), "hilstand-guard");
+      if (g.empty()) std::this_thread::sleep_for(10ms);
+    }
+    return g.size() == 1 ? g[0] : -1;
+  }
+  // The last sample and the last event of run `id`.
+  void expect_record_ends_safe(std::int64_t id) {
+    const std::string run = std::to_string(id);
+    const auto last = store::ResultsReader(db_).query(
+        "SELECT relay_closed, battery_current_a, cycler_current_a, set_current_a FROM samples WHERE run_id = " + run +
+        " ORDER BY time_s DESC LIMIT 1");
+    ASSERT_EQ(last.rows.size(), 1u);
+    EXPECT_EQ(std::get<std::int64_t>(last.rows[0][0]), 0) << "the last sample shows a relay closed";
+    EXPECT_NEAR(std::get<double>(last.rows[0][1]), 0.0, 0.2) << "current through the string in the last sample";
+    EXPECT_NEAR(std::get<double>(last.rows[0][2]), 0.0, 0.2);
+    EXPECT_EQ(std::get<double>(last.rows[0][3]), 0.0);
+    const auto ev = store::ResultsReader(db_).query("SELECT kind, detail FROM events WHERE run_id = " + run +
+                                                    " ORDER BY time_s DESC, rowid DESC LIMIT 1");
+    ASSERT_EQ(ev.rows.size(), 1u);
+    EXPECT_EQ(std::get<std::string>(ev.rows[0][0]), "state_change");
+    EXPECT_THAT(std::get<std::string>(ev.rows[0][1]), StartsWith("safe: output off, relays open"));
+    // The final sample comes after the last event of the stop, not before it.
+    const double last_sample_s = scalar_double(db_, "SELECT max(time_s) FROM samples WHERE run_id = " + run);
+    const double stopping_s =
+        scalar_double(db_, "SELECT max(time_s) FROM events WHERE detail LIKE 'stopping:%' AND run_id = " + run);
+    EXPECT_GE(last_sample_s, stopping_s);
+  }
+
+  TempDir dir_;
+  SimStand stand_;
+  std::string db_ = dir_.file("results.db");
+};
+
+TEST_F(Guardian, ControllerKilledWithAResistorConnectedTheGuardianOpensTheRelaysWithinHalfASecond) {
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 30, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
+  wait_until_loaded(2.0);
+  ASSERT_GT(guardian_of(*run), 0) << run->output();
+  run->signal(SIGKILL);
+  const auto killed_at = Clock::now();
+  std::vector<int> closed = {2};
+  while (!closed.empty() && Clock::now() - killed_at < 3s) closed = stand_.relays_not_open();
+  const double open_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
+  EXPECT_THAT(closed, IsEmpty());
+  EXPECT_LE(open_after_s, 0.5);
+  RecordProperty("relays_open_after_kill_s", std::to_string(open_after_s));
+  ASSERT_EQ(run->wait(5s), -SIGKILL);
+  // The pack's parasitic current stops with them (and the cycler's, with
+  // on_controller_loss = "stop" by default, at once rather than at the watchdog).
+  macnet::ChannelReadings ch;
+  EXPECT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat != 2; }, 2s, &ch));
+  EXPECT_EQ(stand_.load_current_a(), 0.0);
+
+  // What it did is where `hilstand runs` and the next run see it.
+  const auto records = dir_.file("results.db.guardian");
+  ASSERT_TRUE(fs::exists(records));
+  const auto listed = testing::run_shell(binary("hilstand") + " runs --db " + db_);
+  EXPECT_EQ(listed.status, 0) << listed.output;
+  EXPECT_THAT(listed.output, HasSubstr("guardian: run 1 on cycler " + stand_.cycler_uri() + " channel 1"));
+  EXPECT_THAT(listed.output, HasSubstr("commanded relays 1,2,3 open"));
+  EXPECT_THAT(listed.output, HasSubstr("suspended cycler channel 1"));
+  EXPECT_THAT(listed.output, ::testing::Not(HasSubstr("NOT every command")));
+}
+
+// The guardian killed: the controller sees it within a tick or so and stops
+// the run itself, safely, saying why.
+TEST_F(Guardian, GuardianKilledTheControllerStopsTheRunSafely) {
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 30, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
+  wait_until_loaded(2.0);
+  const pid_t guardian = guardian_of(*run);
+  ASSERT_GT(guardian, 0) << run->output();
+  ::kill(guardian, SIGKILL);
+  EXPECT_EQ(run->wait(15s), kExitFailed) << run->output();
+  const auto all = runs(db_);
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_THAT(all[0].reason, HasSubstr("guardian"));
+  EXPECT_THAT(stand_.relays_not_open(), IsEmpty());
+  EXPECT_EQ(stand_.load_current_a(), 0.0);
+  EXPECT_NE(stand_.channel().stat, 2);
+  expect_record_ends_safe(all[0].id);
+}
+
+// Ctrl-C with a resistor connected: the last sample shows the output off and
+// the relays open, and the last event says the stand is safe.
+TEST_F(Guardian, AnOperatorStopEndsTheRecordWithTheSafeState) {
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 30, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
+  wait_until_loaded(2.0);
+  run->signal(SIGINT);
+  EXPECT_EQ(run->wait(15s), kExitAborted) << run->output();
+  const auto all = runs(db_);
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].outcome, "aborted");
+  expect_record_ends_safe(all[0].id);
+  // The guardian was told the stop was safe: it recorded nothing.
+  EXPECT_FALSE(fs::exists(dir_.file("results.db.guardian")));
+}
+
+// The end of the profile, the resistor still scheduled: the same last rows.
+TEST_F(Guardian, TheEndOfTheProfileEndsTheRecordWithTheSafeState) {
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 3, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
+  EXPECT_EQ(run->wait(30s), kExitOk) << run->output();
+  const auto all = runs(db_);
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].outcome, "completed");
+  expect_record_ends_safe(all[0].id);
+  EXPECT_FALSE(fs::exists(dir_.file("results.db.guardian")));
+}
+
+}  // namespace
+}  // namespace hilstand::e2e
