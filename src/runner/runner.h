@@ -114,6 +114,9 @@ class RunRecorder {
   virtual void event(const EventRow& e) = 0;  // committed at once
   virtual void step(const StepRow& s) = 0;    // a procedure step that ended; committed at once
   virtual void flush() = 0;                   // commits what is buffered
+  // The reading taken after the stop (output off, relays open): the record's
+  // last sample, stored as any other.
+  virtual void final_sample(const SampleRow& s) { sample(s); }
 };
 
 // The live prognoser as the runner sees it: fed every sample, it returns what

@@ -60,7 +60,7 @@ Task<> Runner::stop_safely(RunResult& result) {
         if (check.final_sample) {
           // Stored and analysed like every sample, so that a re-analysis of
           // the stored samples reproduces the live one row for row.
-          recorder_.sample(*check.final_sample);
+          recorder_.final_sample(*check.final_sample);
           apply(analysis_.on_sample(*check.final_sample));
         }
       } catch (const std::exception& e) {

@@ -285,14 +285,14 @@ TEST_F(Query, AProcedureRunStoresItsStepsAndReprocessesWithoutAPlan) {
   EXPECT_THAT(steps.output, HasSubstr("2,draw,current,2,5,charge 0.0166667 Ah,"));
   EXPECT_THAT(steps.output, HasSubstr("3,blips,pulses,5,11,3 pulses done,"));
   const auto samples = run("query --format csv \"SELECT COUNT(*) AS n, MAX(set_current_a) AS peak FROM samples\" --db " + db_);
-  EXPECT_THAT(samples.output, HasSubstr("110,20"));
+  EXPECT_THAT(samples.output, HasSubstr("111,20"));  // 110 during the procedure, one after its stop
   const auto predictions = run("query --format csv \"SELECT COUNT(*) AS n FROM predictions\" --db " + db_);
   EXPECT_THAT(predictions.output, HasSubstr("\n0"));
   const auto re = run("reprocess 1 --name again --db " + db_);
   ASSERT_EQ(re.status, 0) << re.output;
   const auto estimates = run("query --format csv \"SELECT COUNT(*) FROM estimates e JOIN analyses a ON a.id = e.analysis_id "
                              "WHERE a.name = 'again'\" --db " + db_);
-  EXPECT_THAT(estimates.output, HasSubstr("\n220"));
+  EXPECT_THAT(estimates.output, HasSubstr("\n222"));  // two packs, every sample
 }
 
 // A flight log as the prognoser's demand, end to end: the replayed current is

@@ -209,6 +209,7 @@ struct ExperimentSpec {
   double watchdog_s = 1.0;
   std::string extra;  // appended as written
   std::string profile_mode;  // [profile] mode, when set ("direct" or "waveform")
+  std::string safety_extra;  // appended to [safety], e.g. on_controller_loss
 };
 
 // A hardware-style [stand] for a simulator the test started: its URIs and the
@@ -235,7 +236,7 @@ inline std::string experiment_toml(const ExperimentSpec& s) {
   }
   t += "[safety]\npack_min_voltage = { value = 17, unit = \"V\" }\npack_max_voltage = { value = 21.25, unit = \"V\" }\n"
        "max_discharge_current = { value = 100, unit = \"A\" }\nmax_charge_current = { value = 0, unit = \"A\" }\n"
-       "watchdog = { value = " + std::to_string(s.watchdog_s) + ", unit = \"s\" }\n"
+       "watchdog = { value = " + std::to_string(s.watchdog_s) + ", unit = \"s\" }\n" + s.safety_extra +
        "[prognoser]\nprediction_interval = { value = 30, unit = \"s\" }\nload_bound_fraction = 0.3\n"
        "detection_threshold = { value = 0.5, unit = \"A\" }\n" + s.extra;
   return t;
@@ -245,8 +246,9 @@ inline std::string experiment_toml(const ExperimentSpec& s) {
 // connection that watches what the controller left on it.
 class SimStand {
  public:
-  explicit SimStand(const std::string& rig)
-      : sim_(binary("hilstand-sim"), {"--rig", rig, "--listen", "127.0.0.1:0", "--relay-listen", "127.0.0.1:0"}) {
+  // `extra`: more hilstand-sim options (e.g. --maccor-dir DIR).
+  explicit SimStand(const std::string& rig, const std::vector<std::string>& extra = {})
+      : sim_(binary("hilstand-sim"), with(extra, {"--rig", rig, "--listen", "127.0.0.1:0", "--relay-listen", "127.0.0.1:0"})) {
     macnet::ClientOptions o;
     o.reply_timeout = 1000ms;
     o.reconnect.max_attempts = 8;  // a dropped link (fault injection) drops this one too
@@ -310,6 +312,10 @@ class SimStand {
   }
 
  private:
+  static std::vector<std::string> with(const std::vector<std::string>& extra, std::vector<std::string> args) {
+    args.insert(args.end(), extra.begin(), extra.end());
+    return args;
+  }
   SimProcess sim_;
   std::unique_ptr<macnet::MacNetClient> client_;
 };

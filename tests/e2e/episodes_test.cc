@@ -46,7 +46,7 @@ TEST(Episodes, TwoLoadsThatComeAndGoAreTwoEpisodesInTheDatabase) {
   ASSERT_EQ(all.size(), 1u);
   const store::RunSummary& r = all[0];
   EXPECT_EQ(r.outcome, "completed") << r.reason;
-  EXPECT_EQ(r.sample_count, 8100);
+  EXPECT_EQ(r.sample_count, 8101);  // 8100, and the final sample after the stop
 
   // The two loads, each its own episode and estimate (RunSummary and the view).
   const std::vector<Truth> truth = {{200, 400, 5.0}, {550, 650, 10.0}};

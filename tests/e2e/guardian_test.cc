@@ -163,5 +163,70 @@ TEST_F(Guardian, TheEndOfTheProfileEndsTheRecordWithTheSafeState) {
   EXPECT_FALSE(fs::exists(dir_.file("results.db.guardian")));
 }
 
+// Waveform mode: the cycler plays on without its controller by design. What
+// the guardian does to it is the experiment's choice; the relays open either way.
+class GuardianWaveform : public ::testing::Test {
+ protected:
+  GuardianWaveform() : stand_(rig_with_watchdog(dir_, 2.0), {"--maccor-dir", maccor()}) {}
+  std::string maccor() {
+    fs::create_directories(dir_.file("maccor"));
+    return dir_.file("maccor");
+  }
+  // Killed at 2 s of a 20 s waveform with 5 ohm across from 1 s.
+  void kill_during_waveform(const std::string& safety_extra) {
+    ExperimentSpec spec;
+    spec.stand = "waveform_dir = \"maccor\"\n" + hardware_stand(stand_.process());
+    spec.profile_path = constant_profile(dir_, 20, 15.0);
+    spec.parasitic = {{1.0, 5.0}};
+    spec.watchdog_s = 2.0;
+    spec.profile_mode = "waveform";
+    spec.safety_extra = safety_extra;
+    auto run = start_hilstand_run(dir_, dir_.write("waveform.toml", experiment_toml(spec)), db_, {"--quiet"});
+    ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat == 2 && c.test_time_s >= 2.0; }, 15s))
+        << run->output();
+    ASSERT_TRUE(stand_.relay_commanded(2)) << run->output();
+    run->signal(SIGKILL);
+    killed_at_ = Clock::now();
+    ASSERT_EQ(run->wait(5s), -SIGKILL);
+    std::vector<int> closed = {2};
+    while (!closed.empty() && Clock::now() - killed_at_ < 3s) closed = stand_.relays_not_open();
+    EXPECT_THAT(closed, IsEmpty());
+    EXPECT_LE(std::chrono::duration<double>(Clock::now() - killed_at_).count(), 0.5);
+  }
+
+  TempDir dir_;
+  SimStand stand_;
+  std::string db_ = dir_.file("results.db");
+  Clock::time_point killed_at_;
+};
+
+TEST_F(GuardianWaveform, ByDefaultTheGuardianStopsTheChannel) {
+  kill_during_waveform("");
+  macnet::ChannelReadings ch;
+  EXPECT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat != 2; }, 1s, &ch)) << "Stat " << ch.stat;
+  EXPECT_EQ(ch.current_a, 0.0);
+  const auto settings = store::ResultsReader(db_).query(
+      "SELECT json_extract(settings_json, '$.safety.on_controller_loss') FROM runs WHERE id = 1");
+  ASSERT_EQ(settings.rows.size(), 1u);
+  EXPECT_EQ(std::get<std::string>(settings.rows[0][0]), "stop");
+}
+
+TEST_F(GuardianWaveform, WithPlayOnTheWaveformPlaysOn) {
+  kill_during_waveform("on_controller_loss = \"play_on\"\n");
+  // Still playing past the 2 s watchdog (which a waveform ignores), its test
+  // time moving, no resistor across.
+  macnet::ChannelReadings ch;
+  ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat != 2 || c.test_time_s >= 5.0; }, 10s, &ch));
+  EXPECT_EQ(ch.stat, 2);
+  EXPECT_NEAR(ch.current_a, -15.0, 0.2);
+  EXPECT_EQ(stand_.load_current_a(), 0.0);
+  const auto settings = store::ResultsReader(db_).query(
+      "SELECT json_extract(settings_json, '$.safety.on_controller_loss') FROM runs WHERE id = 1");
+  ASSERT_EQ(settings.rows.size(), 1u);
+  EXPECT_EQ(std::get<std::string>(settings.rows[0][0]), "play_on");
+  const auto listed = testing::run_shell(binary("hilstand") + " runs --db " + db_);
+  EXPECT_THAT(listed.output, HasSubstr("left the cycler channel playing"));
+}
+
 }  // namespace
 }  // namespace hilstand::e2e

@@ -52,8 +52,9 @@ TEST(PaperCampaign, EndsAsThePaperSaysAndReplaysIdentically) {
     }
     if (name == "paper-rp1") continue;
     // The whole 810 s profile, every 100 ms sample of it, and no cut-off.
-    EXPECT_NEAR(*r->duration_s, kProfileEndS, 0.05);
-    EXPECT_EQ(r->sample_count, 8100);
+    // Then the stop: its last reading is the final sample, 0.9 s later.
+    EXPECT_NEAR(*r->duration_s, kProfileEndS + 0.9, 0.05);
+    EXPECT_EQ(r->sample_count, 8101);
     EXPECT_FALSE(r->cutoff_time_s.has_value());
     EXPECT_THAT(r->reason, HasSubstr("profile done"));
   }
@@ -65,7 +66,7 @@ TEST(PaperCampaign, EndsAsThePaperSaysAndReplaysIdentically) {
   const store::RunSummary* rp1 = find_run(all, "paper-rp1");
   ASSERT_TRUE(rp1->cutoff_time_s.has_value());
   EXPECT_LT(*rp1->duration_s, kProfileEndS - 100);
-  EXPECT_NEAR(*rp1->cutoff_time_s, *rp1->duration_s, 0.15);
+  EXPECT_NEAR(*rp1->cutoff_time_s + 0.9, *rp1->duration_s, 0.15);  // the stop's final sample after the cut-off
   EXPECT_THAT(rp1->reason, HasSubstr("cut-off"));
   ASSERT_TRUE(rp1->first_unsafe_time_s.has_value());
   EXPECT_GT(*rp1->first_unsafe_time_s, 200.0);  // not before the load is switched in

@@ -116,7 +116,7 @@ TEST_F(Parallel, ARunAtItsLimitsEndsAloneAndTheOthersComplete) {
       EXPECT_LT(r.duration_s.value_or(99), 21.0);
     } else {
       EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
-      EXPECT_NEAR(r.duration_s.value_or(0), 40.0, 0.2) << r.name;
+      EXPECT_NEAR(r.duration_s.value_or(0), 40.9, 0.2) << r.name;  // the profile, then the stop's final sample
     }
   }
 }
@@ -172,7 +172,7 @@ TEST_F(Parallel, RunsOnTwoSimulatedStandsAtOnceShareOneClock) {
     EXPECT_THAT(std::get<std::string>(r.rows[k][0]), HasSubstr(k < 2 ? "edge540-4ch.toml" : "edge540-stand.toml"));
     EXPECT_EQ(std::get<std::string>(r.rows[k][1]), "completed");
   }
-  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM samples"), 4 * 300.0);
+  EXPECT_EQ(scalar_double(db, "SELECT COUNT(*) FROM samples"), 4 * 301.0);  // each: 300, and the final sample
 }
 
 TEST_F(Parallel, TwoExperimentsOnOneChannelAreRefusedBeforeAnythingRuns) {

@@ -93,6 +93,7 @@ class Recovery : public ::testing::Test {
 // 3, RF2 194), which (6,7) refuses with Result 2. Preparation resets it.
 TEST_F(Recovery, TheRunAfterASigkillStartsOnTheSuspendedChannelAndCompletes) {
   ExperimentSpec spec;
+  spec.safety_extra = "on_controller_loss = \"play_on\"\n";  // the channel left to the watchdog
   spec.profile_path = constant_profile(dir_, 30, 15.0);
   auto first = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"}, {}, "first.log");
   ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat == 2 && c.test_time_s >= 2.0; }, 15s));
@@ -109,7 +110,7 @@ TEST_F(Recovery, TheRunAfterASigkillStartsOnTheSuspendedChannelAndCompletes) {
   ASSERT_EQ(all.size(), 2u);
   EXPECT_EQ(all[0].outcome, "interrupted");
   expect_completed_after_finding("found channel 1 suspended (Stat 3, RF1 30, RF2 194");
-  EXPECT_EQ(scalar_double(db_, "SELECT count(*) FROM samples WHERE run_id = 2"), 30.0);
+  EXPECT_EQ(scalar_double(db_, "SELECT count(*) FROM samples WHERE run_id = 2"), 31.0);  // and the final one
 }
 
 // A test another connection started and left running: suspended, reset, and
@@ -183,7 +184,7 @@ TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
-  EXPECT_EQ(scalar_double(db_, "SELECT count(*) FROM samples"), 80.0);
+  EXPECT_EQ(scalar_double(db_, "SELECT count(*) FROM samples"), 81.0);  // and the final one
   // Completed means every (6,8) was taken: a watchdog suspension would have
   // ended the run at the next set point (Result 4, direct mode not active).
   // The lateness summary is recorded for real-time runs; its worst tick stayed

@@ -64,6 +64,9 @@ class ShortWatchdog : public Reliability {
 // all but about the last second of its samples.
 TEST_F(ShortWatchdog, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInterrupted) {
   ExperimentSpec spec;
+  // The guardian leaves the channel to the watchdog (its default, "stop",
+  // would suspend it at once: guardian_test.cc).
+  spec.safety_extra = "on_controller_loss = \"play_on\"\n";
   spec.profile_path = constant_profile(dir_, 30, 15.0);
   auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
   wait_until_running(3.0);
@@ -154,7 +157,8 @@ void expect_reconnect_resumes(const TempDir& dir, SimStand& stand, const std::st
   EXPECT_THAT(std::get<std::string>(events.rows[0][1]), HasSubstr("resumed at 15.000 A"));
   EXPECT_GT(reconnect_s, 2.5);
   // Current flowed again after the reconnect, through the load switched back in, to the end.
-  EXPECT_NEAR(*all[0].duration_s, 8.0, 0.05);
+  // To the end (8 s), then the stop's readings (0.9 s: the final sample).
+  EXPECT_NEAR(*all[0].duration_s, 8.9, 0.05);
   const std::string after = "FROM samples WHERE time_s > " + std::to_string(reconnect_s + 0.5);
   EXPECT_GT(scalar_double(db, "SELECT min(cycler_current_a) " + after), 14.5);
   EXPECT_EQ(scalar_double(db, "SELECT min(relay_closed) " + after), 1.0);

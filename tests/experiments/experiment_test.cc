@@ -370,6 +370,29 @@ TEST_F(ExperimentTest, SettingsJsonHoldsTheResolvedExperiment) {
   EXPECT_DOUBLE_EQ(j["battery"]["packs"][1]["R_s_ohm"].get<double>(), 0.025);
 }
 
+// What the guardian does to the cycler channel when the controller dies:
+// "stop" unless the file says "play_on", recorded with the run's settings;
+// anything else is refused at its line.
+TEST_F(ExperimentTest, OnControllerLossIsStopUnlessPlayOnAndIsRecordedWithTheRun) {
+  const auto plain = read_experiment(write("experiments/e.toml", kExperiment));
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE(plain.value->safety.play_on_controller_loss);
+  EXPECT_EQ(nlohmann::json::parse(settings_json(*plain.value))["safety"]["on_controller_loss"], "stop");
+
+  const std::string wd = "watchdog = { value = 2, unit = \"s\" }\n";
+  const auto play = read_experiment(variant(wd, wd + "on_controller_loss = \"play_on\"\n", "play.toml"));
+  ASSERT_TRUE(play.ok());
+  EXPECT_TRUE(play.value->safety.play_on_controller_loss);
+  EXPECT_EQ(nlohmann::json::parse(settings_json(*play.value))["safety"]["on_controller_loss"], "play_on");
+
+  const std::string bad = variant(wd, wd + "on_controller_loss = \"pause\"\n", "bad.toml");
+  const auto ds = problems(bad);
+  ASSERT_EQ(ds.size(), 1u) << all(ds);
+  EXPECT_EQ(ds[0].file, bad);
+  EXPECT_EQ(ds[0].line, line_of(kExperiment, "watchdog = {") + 1);
+  EXPECT_THAT(ds[0].message, HasSubstr("'on_controller_loss' = \"pause\": expected \"stop\""));
+}
+
 TEST_F(ExperimentTest, CampaignListsExperimentsInOrder) {
   write("experiments/a.toml", kExperiment);
   std::string b = kExperiment;

@@ -152,6 +152,7 @@ struct VirtualPacer : Pacer {
 
 struct MemoryRecorder : RunRecorder {
   std::vector<SampleRow> samples;
+  std::vector<SampleRow> final_samples;  // the one after the stop
   std::vector<EventRow> events;
   int flushes = 0;
   int fail_after_samples = -1;
@@ -161,6 +162,8 @@ struct MemoryRecorder : RunRecorder {
     }
     samples.push_back(s);
   }
+  // Kept apart, so that the counts of the run's own samples stay what they are.
+  void final_sample(const SampleRow& s) override { final_samples.push_back(s); }
   void estimate(const EstimateRow&) override {}
   void parasitic(const ParasiticRow&) override {}
   void prediction(const PredictionRow&) override {}

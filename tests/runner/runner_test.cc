@@ -41,7 +41,8 @@ TEST_F(RunnerTest, ReplaysTheWholeProfileAndFinishes) {
   EXPECT_EQ(r.state, RunState::kFinished);
   EXPECT_TRUE(r.data_complete);
   EXPECT_EQ(recorder.samples.size(), 600u);
-  EXPECT_EQ(analysis.samples, 600);
+  EXPECT_EQ(recorder.final_samples.size(), 1u);  // after the stop
+  EXPECT_EQ(analysis.samples, 601);              // every sample, the final one too
   EXPECT_NEAR(recorder.samples.back().time_s, 60.0, 1e-9);
   EXPECT_GE(recorder.flushes, 1);
   // Relays opened and limits programmed before current flowed.
@@ -526,6 +527,73 @@ TEST_F(RunnerTest, ChargeAndVoltageConditionsEndAStepOnTheirSample) {
   EXPECT_NEAR(recorder.steps[0].ended_s, 10.0, 1e-6);
   EXPECT_EQ(recorder.steps[0].end_reason, "charge 0.0277778 Ah");
   EXPECT_EQ(recorder.steps[1].end_reason, "string voltage <= 39 V");
+}
+
+}  // namespace
+}  // namespace hilstand
+
+namespace hilstand {
+namespace {
+
+using namespace fakes;
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+// --- The record ends with the proof ----------------------------------------------
+
+struct FinalState : RunnerTest {
+  // The last state event, and that it is the last event of all.
+  const EventRow& last_event() const { return recorder.events.back(); }
+};
+
+// An operator stop with a resistor across: a sample after output off and
+// relays open (set point 0, relay open, no current), after the run's last
+// sample, then "stopping: ..." and, last, "safe: ...".
+TEST_F(FinalState, AnOperatorStopEndsWithASampleAndAStateEventShowingTheStandSafe) {
+  pacer.stop_at_tick_flag = &stop;
+  pacer.stop_tick = 50;
+  RunPlan plan = constant_plan(20, 60);
+  plan.parasitic = {{1.0, 5.0, std::nullopt}};
+  const RunResult r = runner.run(plan);
+  EXPECT_EQ(r.outcome, RunOutcome::kAborted);
+  ASSERT_FALSE(recorder.samples.empty());
+  EXPECT_TRUE(recorder.samples.back().relay_closed);  // the run's last sample: 5 ohm across
+  ASSERT_EQ(recorder.final_samples.size(), 1u);
+  const SampleRow& f = recorder.final_samples[0];
+  EXPECT_GT(f.time_s, recorder.samples.back().time_s);
+  EXPECT_FALSE(f.relay_closed);
+  EXPECT_EQ(f.set_current_a, 0.0);
+  EXPECT_NEAR(f.battery_current_a, 0.0, 0.5);
+  EXPECT_NEAR(f.cycler_current_a, 0.0, 0.5);
+  EXPECT_EQ(last_event().kind, EventKind::kStateChange);
+  EXPECT_THAT(last_event().detail, StartsWith("safe: output off, relays open; final sample at"));
+  EXPECT_NEAR(last_event().time_s, f.time_s, 1e-9);
+  const auto& before = recorder.events[recorder.events.size() - 2];
+  EXPECT_THAT(before.detail, StartsWith("stopping: operator stop"));
+  EXPECT_EQ(analysis.samples, static_cast<int>(recorder.samples.size()) + 1);  // analysed like every sample
+}
+
+TEST_F(FinalState, TheEndOfTheProfileEndsTheSameWay) {
+  RunPlan plan = constant_plan(20, 10);
+  plan.parasitic = {{2.0, 5.0, std::nullopt}};
+  const RunResult r = runner.run(plan);
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
+  ASSERT_EQ(recorder.final_samples.size(), 1u);
+  EXPECT_FALSE(recorder.final_samples[0].relay_closed);
+  EXPECT_NEAR(recorder.final_samples[0].battery_current_a, 0.0, 0.5);
+  EXPECT_THAT(last_event().detail, StartsWith("safe: output off, relays open"));
+}
+
+// A stop the current balance shows unsafe ends with that said, last.
+TEST_F(FinalState, AnUnsafeStopEndsWithTheUnsafeState) {
+  stand.R_p_ohm = 10.0;
+  stand.relay_stuck = true;
+  const RunResult r = runner.run(constant_plan(20, 10));
+  EXPECT_EQ(r.outcome, RunOutcome::kUnsafeStop);
+  ASSERT_EQ(recorder.final_samples.size(), 1u);
+  EXPECT_GT(recorder.final_samples[0].battery_current_a, 1.0);  // the stuck resistor's current, as measured
+  EXPECT_EQ(last_event().kind, EventKind::kStateChange);
+  EXPECT_THAT(last_event().detail, StartsWith("unsafe: after output off and all relays open"));
 }
 
 }  // namespace
