@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <pthread.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -93,9 +94,21 @@ GuardianProcess::~GuardianProcess() {
 void GuardianProcess::send(const std::string& line) {
   if (!control_) return;
   const std::string text = line + "\n";
-  // SIGPIPE: the controller ignores it or takes it from sigwait; a guardian
-  // gone is seen by lost().
-  (void)!::write(control_.get(), text.data(), text.size());
+  // A guardian gone makes the write fail with EPIPE and raise SIGPIPE, whose
+  // default action would kill the controller: SIGPIPE is blocked in this
+  // thread for the write and a pending one taken back. (A guardian gone is
+  // seen by lost().)
+  sigset_t pipe_set, old;
+  sigemptyset(&pipe_set);
+  sigaddset(&pipe_set, SIGPIPE);
+  pthread_sigmask(SIG_BLOCK, &pipe_set, &old);
+  const ssize_t n = ::write(control_.get(), text.data(), text.size());
+  if (n < 0 && errno == EPIPE) {
+    const timespec zero{0, 0};
+    while (sigtimedwait(&pipe_set, nullptr, &zero) == SIGPIPE) {
+    }
+  }
+  pthread_sigmask(SIG_SETMASK, &old, nullptr);
 }
 
 void GuardianProcess::run_started(std::int64_t run_id) { send(fmt::format("run {}", run_id)); }

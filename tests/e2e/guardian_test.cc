@@ -107,6 +107,17 @@ TEST_F(Guardian, ControllerKilledWithAResistorConnectedTheGuardianOpensTheRelays
   EXPECT_THAT(listed.output, HasSubstr("commanded relays 1,2,3 open"));
   EXPECT_THAT(listed.output, HasSubstr("suspended cycler channel 1"));
   EXPECT_THAT(listed.output, ::testing::Not(HasSubstr("NOT every command")));
+
+  // The next run into the database says it once, and marks it reported.
+  ExperimentSpec next;
+  next.profile_path = constant_profile(dir_, 1, 5.0);
+  auto again = start_hilstand_run(dir_, experiment(next), db_, {"--quiet"}, {}, "again.log");
+  EXPECT_EQ(again->wait(30s), kExitOk) << again->output();
+  EXPECT_THAT(again->output(), HasSubstr("hilstand: guardian: run 1 on cycler"));
+  EXPECT_THAT(again->output(), HasSubstr("marked interrupted"));
+  std::size_t seen = 0;
+  for (const auto& f : fs::directory_iterator(records)) seen += f.path().string().ends_with(".seen.txt");
+  EXPECT_EQ(seen, 1u);
 }
 
 // The guardian killed: the controller sees it within a tick or so and stops

@@ -236,6 +236,17 @@ TEST(Guardian, OneThatDiesIsSeenLost) {
   EXPECT_THAT(*why, HasSubstr("signal 9"));
 }
 
+// Telling a guardian that has gone "done" must not kill the controller (SIGPIPE).
+TEST(Guardian, DoneToAGuardianThatHasGoneIsHarmless) {
+  TempDir dir;
+  FakeBoard board;
+  GuardianProcess g(guard_binary(), guardian_args(config_for(board, dir.path / "guardian-e.txt")));
+  ::kill(g.pid(), SIGKILL);
+  ASSERT_TRUE(wait_for([&] { return g.lost().has_value(); }, 2000ms));
+  g.run_started(3);  // the pipe has no reader
+  EXPECT_EQ(g.done(), -SIGKILL);
+}
+
 // A board it cannot reach: it says so, and the controller's start throws with it.
 TEST(Guardian, ABoardItCannotReachFailsTheStart) {
   TempDir dir;

@@ -661,10 +661,4 @@ void add_run(CLI::App& app, int& exit_code) {
   cmd->callback([args, &exit_code] { exit_code = run_run(*args); });
 }
 
-std::string default_sim_path() {
-  std::error_code ec;
-  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string("hilstand-sim") : (self.parent_path() / "hilstand-sim").string();
-}
-
 }  // namespace hilstand::cli

@@ -11,12 +11,6 @@
 
 namespace hilstand::cli {
 
-std::string default_guard_path() {
-  std::error_code ec;
-  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string("hilstand-guard") : (self.parent_path() / "hilstand-guard").string();
-}
-
 void print_guardian_records(const std::string& db, std::int64_t run_id) {
   for (const auto& r : guard::read_records(guard::records_dir_for(db))) {
     if (run_id == 0 || r.run_id == run_id) fmt::print("guardian: {}\n", guard::describe(r));
