@@ -269,8 +269,19 @@ void read_safety(Reader& rd, const toml::table& root, Experiment& e) {
   TomlReader& r = rd.toml();
   const auto* t = r.table(root, "safety");
   if (!t) return;
-  r.check_keys(*t, {"pack_min_voltage", "pack_max_voltage", "max_discharge_current", "max_charge_current", "watchdog"},
+  r.check_keys(*t, {"pack_min_voltage", "pack_max_voltage", "max_discharge_current", "max_charge_current", "watchdog",
+                    "on_controller_loss"},
                "[safety]");
+  if (auto loss = r.string(*t, "on_controller_loss", false)) {
+    if (*loss == "play_on") {
+      e.safety.play_on_controller_loss = true;
+    } else if (*loss != "stop") {
+      r.error(r.node(*t, "on_controller_loss"),
+              fmt::format("'on_controller_loss' = \"{}\": expected \"stop\" (the guardian suspends the cycler channel "
+                          "when the controller dies; the default) or \"play_on\" (a waveform plays on to its end)",
+                          excerpt(*loss)));
+    }
+  }
   auto positive = [](double v) { return v > 0; };
   const auto vmin = rd.quantity(*t, "pack_min_voltage", Dimension::kVoltage, true, positive, "a positive voltage", "V");
   const auto vmax = rd.quantity(*t, "pack_max_voltage", Dimension::kVoltage, true, positive, "a positive voltage", "V");

@@ -61,7 +61,8 @@ std::string settings_json(const Experiment& e) {
                  {"pack_max_voltage_v", e.safety.pack_max_voltage_v},
                  {"max_discharge_current_a", e.safety.max_discharge_current_a},
                  {"max_charge_current_a", e.safety.max_charge_current_a},
-                 {"watchdog_s", e.safety.watchdog.count() / 1000.0}};
+                 {"watchdog_s", e.safety.watchdog.count() / 1000.0},
+                 {"on_controller_loss", e.safety.play_on_controller_loss ? "play_on" : "stop"}};
   j["prognoser"] = {{"prediction_interval_s", e.prognoser.prediction_interval.count() / 1000.0},
                     {"load_bound_fraction", e.prognoser.load_bound_fraction},
                     {"detection_threshold_a", e.prognoser.detection_threshold_a}};

@@ -114,6 +114,9 @@ class RunRecorder {
   virtual void event(const EventRow& e) = 0;  // committed at once
   virtual void step(const StepRow& s) = 0;    // a procedure step that ended; committed at once
   virtual void flush() = 0;                   // commits what is buffered
+  // The reading taken after the stop (output off, relays open): the record's
+  // last sample, stored as any other.
+  virtual void final_sample(const SampleRow& s) { sample(s); }
 };
 
 // The live prognoser as the runner sees it: fed every sample, it returns what
@@ -229,11 +232,17 @@ class Runner {
   // Every reading against physics and the experiment; the reason it is not believed, or empty.
   std::string implausible(const RunPlan& plan, const StandReading& reading, double time_s);
   // Reads the stand after the stop: whether it was shown safe, and what was seen.
+  // `judge`: the current balance decides (the stand was energised, or the
+  // relays did not answer); else the stand is only read, for the final sample.
   struct StopCheck {
     bool unsafe = false;
     std::string note;
+    std::optional<SampleRow> final_sample;  // the last reading, after output off and relays open
   };
-  Task<StopCheck> verify_safe(const RunPlan& plan, bool relays_opened);
+  Task<StopCheck> verify_safe(const RunPlan& plan, bool relays_opened, bool judge);
+  // The record's last rows: the final sample and the state event saying
+  // whether the stop left the stand safe.
+  void record_final_state(const StopCheck& check, bool output_off, bool relays_opened);
   // Counts one event at time_s in a window of the last `window` seconds; true
   // when there are more than `max` in it. O(1) amortised, bounded memory.
   static bool over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max);
@@ -266,6 +275,8 @@ class Runner {
   TickIo* io_ = nullptr;           // during run()
   std::optional<ProcedureProgram> program_;  // a procedure run, during run()
   bool energised_ = false;          // direct mode was started or a relay connected
+  bool started_ = false;            // the loop began (the stand was prepared)
+  StopCheck final_check_;           // what the stop's readings showed
   bool recorder_failed_ = false;
   std::string recorder_error_;
 };

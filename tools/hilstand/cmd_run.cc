@@ -48,6 +48,7 @@
 #include "campaign/campaign.h"
 #include "common/error.h"
 #include "experiments/experiment.h"
+#include "guard/guard_record.h"
 #include "stand/stand_provider.h"
 #include "stand/validate_stand.h"
 #include "pg/forwarder.h"
@@ -475,9 +476,11 @@ int run_run(const RunArgs& a) {
   const auto live = start_live_view(
       a.live, db, [&run_stops](std::int64_t run) { return run_stops.stop(run); }, [&stop] { stop.store(true); });
 
+  report_new_guardian_records(db);
   MacNetStandOptions stand_options;
   stand_options.sim_executable = a.sim.empty() ? default_sim_path() : a.sim;
   stand_options.real_time = a.real_time;
+  stand_options.guardian = {default_guard_path(), guard::records_dir_for(db).string()};
   MacNetStandProvider stands(stand_options);
 
   CampaignOptions options;
@@ -656,12 +659,6 @@ void add_run(CLI::App& app, int& exit_code) {
       "5 a stop could not make the stand safe (unsafe_stop), or an earlier one did and was not acknowledged; 1 "
       "anything else.");
   cmd->callback([args, &exit_code] { exit_code = run_run(*args); });
-}
-
-std::string default_sim_path() {
-  std::error_code ec;
-  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string("hilstand-sim") : (self.parent_path() / "hilstand-sim").string();
 }
 
 }  // namespace hilstand::cli
