@@ -26,7 +26,7 @@ hilstand_module(hilstand_campaign DIR src/campaign DEPS hilstand_runner hilstand
 
 # Drivers (drivers/): byte streams, device protocols.
 hilstand_module(hilstand_transport DIR drivers/transport PRIVATE Boost::boost Threads::Threads hilstand_common fmt::fmt)
-hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport nlohmann_json::nlohmann_json PRIVATE hilstand_common fmt::fmt)
+hilstand_module(hilstand_macnet DIR drivers/macnet DEPS hilstand_transport hilstand_model nlohmann_json::nlohmann_json PRIVATE hilstand_common fmt::fmt)
 hilstand_module(hilstand_relay DIR drivers/relay DEPS hilstand_transport hilstand_common PRIVATE fmt::fmt)
 # A programmable electronic load (SCPI, constant-resistance mode): the second parasitic-load device.
 hilstand_module(hilstand_eload DIR drivers/eload DEPS hilstand_transport hilstand_common PRIVATE fmt::fmt)

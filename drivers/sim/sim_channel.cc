@@ -36,7 +36,9 @@ SimChannel::SimChannel(const ChannelConfig& config, const NoiseConfig& noise, st
 
 double SimChannel::load_current_a() const {
   if (readings_.stat != stat::kActive) return 0.0;
-  if (!wave_.empty()) return wave_row_ < wave_.size() ? wave_[wave_row_].current_a() : 0.0;
+  // A waveform row at its current, or at constant power against the string's
+  // voltage, within the row's limit (mwf::WaveformRow::current_a).
+  if (!wave_.empty()) return wave_row_ < wave_.size() ? wave_[wave_row_].current_a(battery_.voltage_v()) : 0.0;
   if (setpoint_.mode == 'R') return 0.0;
   // Set points are mutually limiting: the smallest current any active one allows.
   const double v = battery_.voltage_v();

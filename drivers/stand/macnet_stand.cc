@@ -312,7 +312,8 @@ WaveformFiles waveform_files(const WaveformPlay& play, const macnet::WaveformLim
   ends.discharge_limit_v = play.string_limit_min_v;
   ends.charge_limit_v = play.string_limit_max_v;
   ends.report_s = play.tick_s;
-  const auto rows = macnet::waveform_rows(play.current_a, play.tick_s, ends);
+  // A profile read from a waveform file goes as it is; any other is written from its currents.
+  const auto rows = play.rows.empty() ? macnet::waveform_rows(play.current_a, play.tick_s, ends) : play.rows;
   WaveformFiles f;
   f.mwf = macnet::format_waveform(rows);
   f.name = macnet::waveform_name(f.mwf);

@@ -17,6 +17,7 @@
 #include "common/table.h"
 #include "demand/flight_plan.h"
 #include "experiments/reader.h"
+#include "model/mwf_profile.h"
 
 namespace hilstand::experiments {
 namespace fs = std::filesystem;
@@ -358,6 +359,16 @@ void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& prof
   NumericTable table;
   try {
     const std::string bytes = read_bytes(*path, "cannot open file for reading");
+    if (mwf::is_waveform_path(*path)) {
+      // A Maccor waveform: its rows as currents along the experiment's packs.
+      if (e.battery.packs.empty()) return;  // the battery's problems are reported already
+      std::vector<BatteryParams> packs;
+      for (const auto& pack : e.battery.packs) packs.push_back(pack.params);
+      e.profile = load_waveform_profile(*path, bytes, packs, e.battery.initial_soc).profile;
+      add_input(e.inputs, {InputRole::kProfile, *path, bytes});
+      profile_ok = true;
+      return;
+    }
     table = parse_numeric_table(bytes, *path);
     e.profile = profile_from_table(table);
     add_input(e.inputs, {InputRole::kProfile, *path, bytes});
@@ -374,9 +385,35 @@ void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& prof
   profile_ok = true;
 }
 
+// A waveform profile's currents (converted along the modelled string) against
+// the current limits: the first tick over each, at the row it plays.
+void check_waveform_limits(Reader& rd, const Experiment& e) {
+  const SafetyLimits& s = e.safety;
+  const LoadProfile& p = e.profile;
+  for (const bool discharge : {true, false}) {
+    for (std::size_t k = 0; k < p.value.size(); ++k) {
+      const double i_a = p.value[k];
+      if (discharge ? i_a <= s.max_discharge_current_a : i_a >= -s.max_charge_current_a) continue;
+      std::size_t row = 0;
+      for (double end_s = p.waveform[0].duration_s; row + 1 < p.waveform.size() && p.time_s[k] + 1e-9 >= end_s;) {
+        end_s += p.waveform[++row].duration_s;
+      }
+      rd.extra().push_back(
+          {e.profile_path, 0, 0,
+           fmt::format("row {} ({} {} {}) asks {:.3f} A at {:.1f} s, beyond the experiment's {} of {} A ([safety] in "
+                       "{}); scale the waveform or raise the limit if the packs allow it",
+                       row + 1, p.waveform[row].state, p.waveform[row].control, p.waveform[row].value, i_a,
+                       p.time_s[k], discharge ? "max_discharge_current" : "max_charge_current",
+                       discharge ? s.max_discharge_current_a : s.max_charge_current_a, e.path)});
+      break;
+    }
+  }
+}
+
 void check_profile_limits(Reader& rd, const toml::table& root, const Experiment& e) {
   const SafetyLimits& s = e.safety;
   if (s.max_discharge_current_a <= 0) return;  // limits not read; already reported
+  if (!e.profile.waveform.empty()) return check_waveform_limits(rd, e);
   const InputFile* stored = find_input(e.inputs, InputRole::kProfile, e.profile_path);
   const NumericTable table =
       stored ? parse_numeric_table(stored->content, e.profile_path) : read_numeric_table(e.profile_path);

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "common/table.h"
+#include "model/mwf.h"
 
 namespace hilstand {
 
@@ -18,6 +19,10 @@ struct LoadProfile {
   Kind kind = Kind::kCurrent;
   std::vector<double> time_s;
   std::vector<double> value;  // A for kCurrent, W for kPower
+  // A profile read from a Maccor waveform (model/mwf_profile.h): the file's
+  // rows, which a waveform replay hands to the cycler as they are; empty otherwise.
+  std::vector<mwf::WaveformRow> waveform;
+  std::string waveform_conversion;  // how those rows became the currents above (direct mode)
 
   double start_s() const { return time_s.front(); }
   double end_s() const { return time_s.back(); }

@@ -112,6 +112,7 @@ WaveformPlay waveform_play(const RunPlan& plan) {
   w.string_end_max_v = limits.v_max_v;
   w.string_limit_min_v = limits.v_min_v;
   w.string_limit_max_v = limits.v_max_v;
+  w.rows = plan.profile.waveform;
   return w;
 }
 
@@ -277,6 +278,12 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
   } else {
     cycler_.start_direct(setpoint_a);
     record_event(0, EventKind::kStateChange, fmt::format("running: direct mode at {:.3f} A", setpoint_a));
+  }
+  if (!procedure && !plan.profile.waveform.empty()) {
+    record_event(0, EventKind::kInfo,
+                 waveform ? fmt::format("profile {}: its {} rows played by the cycler as written", plan.profile.path,
+                                        plan.profile.waveform.size())
+                          : fmt::format("profile {}: {}", plan.profile.path, plan.profile.waveform_conversion));
   }
   accepted_setpoint_a_ = setpoint_a;
   record_steps();

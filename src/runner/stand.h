@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "common/safety_limits.h"
+#include "model/mwf.h"
 
 namespace hilstand {
 
@@ -106,6 +107,10 @@ struct WaveformPlay {
   // The clamps within a row, outside the ends (the cycler's safety limits).
   double string_limit_min_v = 0;
   double string_limit_max_v = 0;
+  // A profile read from a Maccor waveform: its rows, played as they are
+  // (power rows at constant power, the file's own limits and ends) instead
+  // of rows written from current_a.
+  std::vector<mwf::WaveformRow> rows;
 };
 
 // What start_waveform did: where the files went and what is playing.

@@ -128,7 +128,7 @@ TEST_F(Waveform, OnHardwareTheFilesGoToTheTestersMaccorFolderAndPlayFromThere) {
   EXPECT_EQ(mwf[0].stem(), procedures[0].stem());
   EXPECT_LE(mwf[0].stem().string().size(), 24u);
   const std::string text = read_text(mwf[0].string());
-  EXPECT_THAT(text.substr(0, text.find('\n') + 1), ::testing::MatchesRegex("R\tI\t0\\.0000\t.*\r\n"));
+  EXPECT_THAT(text.substr(0, text.find('\n') + 1), ::testing::MatchesRegex("R\tI\t0\t.*\r\n"));
   EXPECT_THAT(read_text(procedures[0].string()), HasSubstr("<StepType>FastWave</StepType>"));
 }
 

@@ -135,7 +135,7 @@ endfunction()
 set(_readers src/experiments src/demand src/model src/common)  # in link order
 hilstand_fuzzer(NAME macnet_codec CORPUS macnet SOURCES drivers/macnet/codec.cc ARGS -max_len=4096)
 hilstand_fuzzer(NAME relay_codec CORPUS relay SOURCES drivers/relay/relay_codec.cc ARGS -max_len=256)
-hilstand_fuzzer(NAME waveform CORPUS waveform SOURCES drivers/macnet/waveform.cc ARGS -max_len=4096)
+hilstand_fuzzer(NAME waveform CORPUS waveform SOURCES src/model/mwf.cc ARGS -max_len=4096)
 hilstand_fuzzer(NAME scpi_codec CORPUS scpi SOURCES drivers/eload/scpi_codec.cc ARGS -max_len=2048)
 hilstand_fuzzer(NAME profile CORPUS profile MODULES src/model src/common ARGS -max_len=8192)
 hilstand_fuzzer(NAME recording CORPUS recording MODULES src/data src/common ARGS -max_len=8192)

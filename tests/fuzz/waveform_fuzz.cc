@@ -1,8 +1,9 @@
-// libFuzzer target for the Maccor waveform reader (macnet/waveform.h), what
-// hilstand-sim parses from an upload or a tester's folder: any text either
-// parses or is refused by line, every row it takes is one a cycler could play
-// (a state C/D/R, a value >= 0, a positive duration), and what it takes
-// writes out to text that reads back to the same text.
+// libFuzzer target for the Maccor waveform reader (model/mwf.h), what a
+// profile, `hilstand inspect` and hilstand-sim parse: any text either parses
+// or is refused by line and field, every row it takes is one hilstand can
+// play (a state C/D/R, a control I/P, a value >= 0, a positive duration, a
+// voltage end or none), and what it takes writes out to text that reads back
+// to the same rows, which write out to the same text.
 
 #include <cstddef>
 #include <cstdint>
@@ -10,10 +11,10 @@
 #include <string_view>
 
 #include "fuzz_support.h"
-#include "macnet/waveform.h"
+#include "model/mwf.h"
 
 using namespace hilstand;
-using namespace hilstand::macnet;
+using namespace hilstand::mwf;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(bytes), size);
@@ -23,13 +24,21 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
   fuzz::check(!w.rows.empty());
   for (const WaveformRow& r : w.rows) {
     fuzz::check(r.state == 'C' || r.state == 'D' || r.state == 'R');
+    fuzz::check(r.control == 'I' || r.control == 'P');
     fuzz::check(r.value >= 0 && r.duration_s > 0);
-    fuzz::check(r.end_operation == "<=" || r.end_operation == ">=");
+    fuzz::check(r.end_mode == kEmpty ? r.end_operation.empty() : r.end_operation == "<=" || r.end_operation == ">=");
+    for (double v : {0.0, 3.7, 40.0}) {
+      const double i = r.current_a(v);
+      fuzz::check(i == i);  // never NaN
+      fuzz::check(r.state == 'D' ? i >= 0 : r.state == 'C' ? i <= 0 : i == 0);
+    }
   }
   (void)check_waveform(w.rows, waveform_name(text), WaveformLimits{});
-  // Written and read again, the text is a fixed point (formatting rounds once).
+  // Written and read again: the same rows, and the text a fixed point.
   const std::string once = format_waveform(w.rows);
   const ParsedWaveform again = parse_waveform(once);
-  if (again.ok()) fuzz::check(format_waveform(again.rows) == once);
+  fuzz::check(again.ok());
+  fuzz::check(again.rows == w.rows);
+  fuzz::check(format_waveform(again.rows) == once);
   return 0;
 }

@@ -33,7 +33,7 @@ TEST(WaveformRows, ConstantStretchesAreOneRowAndTheStateGivesTheDirection) {
   EXPECT_DOUBLE_EQ(rows[1].end_value, 34.0);
   EXPECT_EQ(rows[2].state, 'C');
   EXPECT_DOUBLE_EQ(rows[2].value, 5);  // always positive on the wire
-  EXPECT_DOUBLE_EQ(rows[2].current_a(), -5);
+  EXPECT_DOUBLE_EQ(rows[2].current_a(30.0), -5);
   EXPECT_EQ(rows[2].end_operation, ">=");
   EXPECT_DOUBLE_EQ(rows[2].end_value, 42.5);
   // A rest row still ends at the cut-off.
@@ -44,7 +44,7 @@ TEST(WaveformRows, ConstantStretchesAreOneRowAndTheStateGivesTheDirection) {
 TEST(WaveformFile, IsTabSeparatedWithCrlfAndReadsBackRowForRow) {
   const auto rows = waveform_rows({0, 12.5, 12.5, 3.25}, 0.1, ends());
   const std::string text = format_waveform(rows);
-  EXPECT_EQ(text.substr(0, text.find('\n') + 1), "R\tI\t0.0000\tV\t33.000\t0.10\tV\t<=\t34.000\tT\t0.10\tA\r\n");
+  EXPECT_EQ(text.substr(0, text.find('\n') + 1), "R\tI\t0\tV\t33\t0.1\tV\t<=\t34\tT\t0.1\tA\r\n");
   EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 3);
   EXPECT_EQ(std::count(text.begin(), text.end(), '\r'), 3);
   const ParsedWaveform back = parse_waveform(text);
@@ -64,8 +64,8 @@ TEST(WaveformFile, ABadRowIsNamedByItsLine) {
                                           "X\tI\t1.0\tV\t33\t0.10\tV\t<=\t34\tT\t0.1\tA\r\n"
                                           "D\tI\t1.0\tV\t33\r\n");
   ASSERT_EQ(w.errors.size(), 3u);
-  EXPECT_THAT(w.errors[0], HasSubstr("line 2: value \"lots\" is not a number"));
-  EXPECT_THAT(w.errors[1], HasSubstr("line 3: state \"X\""));
+  EXPECT_THAT(w.errors[0], HasSubstr("line 2, field 3 (value): \"lots\" is not a number"));
+  EXPECT_THAT(w.errors[1], HasSubstr("line 3, field 1 (state): \"X\""));
   EXPECT_THAT(w.errors[2], HasSubstr("line 4: 5 tab-separated fields, 12 expected"));
 }
 

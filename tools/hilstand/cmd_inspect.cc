@@ -10,6 +10,8 @@
 
 #include "commands.h"
 #include "data_args.h"
+#include "inspect_waveform.h"
+#include "model/mwf.h"
 
 namespace hilstand::cli {
 namespace {
@@ -26,6 +28,7 @@ void range(const char* what, const std::vector<double>& v, const char* unit) {
 }
 
 int run_inspect(const InspectArgs& a) {
+  if (mwf::is_waveform_path(a.path)) return inspect_waveform(a.path);
   DataArgs quiet = a.data;
   quiet.quiet = true;
   const data::Recording r = read_data(a.path, quiet);
@@ -56,7 +59,7 @@ void add_inspect(CLI::App& app, int& exit_code) {
   auto args = std::make_shared<InspectArgs>();
   CLI::App* cmd = app.add_subcommand(
       "inspect", "Show what hilstand reads from a recorded-data file (format, columns, units, sign, ranges)");
-  cmd->add_option("FILE", args->path, "Recorded data: hilstand's, or a Maccor, Arbin, Battery Data Format or NASA export")
+  cmd->add_option("FILE", args->path, "Recorded data: hilstand's, or a Maccor, Arbin, Battery Data Format or NASA export; or a Maccor waveform (.mwf)")
       ->required()
       ->check(CLI::ExistingFile);
   add_data_options(cmd, args->data);

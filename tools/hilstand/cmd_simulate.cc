@@ -7,7 +7,9 @@
 #include "commands.h"
 #include "data_args.h"
 #include "common/table.h"
+#include "common/input_file.h"
 #include "model/battery_file.h"
+#include "model/mwf_profile.h"
 #include "model/simulate.h"
 #include "output.h"
 
@@ -37,7 +39,15 @@ LoadProfile read_profile(const std::string& path, const DataArgs& args) {
 
 int run_simulate(const SimulateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
-  const LoadProfile profile = read_profile(a.profile_path, a.data);
+  LoadProfile profile;
+  if (mwf::is_waveform_path(a.profile_path)) {
+    // A Maccor waveform: its rows as currents along this battery (power rows at P / V).
+    profile = load_waveform_profile(a.profile_path, read_file_bytes(a.profile_path), {battery.params}, a.soc0,
+                                    a.dt_s > 0 ? a.dt_s : 0.1).profile;
+    fmt::print(stderr, "{}: {}\n", a.profile_path, profile.waveform_conversion);
+  } else {
+    profile = read_profile(a.profile_path, a.data);
+  }
   SimulationOptions options;
   options.dt_s = a.dt_s > 0 ? a.dt_s : profile.nominal_step_s();
   options.soc0 = a.soc0;
