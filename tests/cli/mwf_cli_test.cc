@@ -49,7 +49,7 @@ TEST_F(MwfCli, InspectShowsTheUs06WaveformsRowsDurationRangeLimitsAndEnds) {
   EXPECT_THAT(r.output, HasSubstr("424 discharge, 136 charge, 0 rest; 560 current (I), 0 power (P)"));
   EXPECT_THAT(r.output, HasSubstr("    -0.65307 .. 1            A"));
   EXPECT_THAT(r.output, HasSubstr("424 discharge rows: power at most 3 W (P)"));
-  EXPECT_THAT(r.output, HasSubstr("136 charge rows: the waveform step ends at V >= 4.2 V"));
+  EXPECT_THAT(r.output, HasSubstr("136 charge rows: the waveform step ends at V >= 4.199999 V"));
   EXPECT_THAT(r.output, Not(HasSubstr("refused")));
 }
 

@@ -18,7 +18,7 @@ const char* state_name(char s) { return s == 'C' ? "charge" : s == 'D' ? "discha
 std::string limit_text(char mode, double value) {
   switch (mode) {
     case 'I': return fmt::format("current at most {:g} A (I)", value);
-    case 'P': return fmt::format("power at most {:g} W (P)", value);
+    case 'P': return fmt::format("power at most {} W (P)", value);
     case 'R': return fmt::format("resistance at least {:g} ohm (R: current at most V / {:g})", value, value);
     case 'V': return fmt::format("voltage limit {:g} V (V, after the end condition)", value);
     default: return "none";
@@ -41,7 +41,7 @@ void print_groups(const std::vector<mwf::WaveformRow>& rows) {
   for (const auto& [k, n] : ends) {
     const auto& [state, op, value] = k;
     fmt::print("  end             {} {} row{}: {}\n", n, state_name(state), n == 1 ? "" : "s",
-               op.empty() ? std::string("none") : fmt::format("the waveform step ends at V {} {:g} V", op, value));
+               op.empty() ? std::string("none") : fmt::format("the waveform step ends at V {} {} V", op, value));
   }
   for (const auto& [k, n] : reports) {
     fmt::print("  report          {} row{}: {}\n", n, n == 1 ? "" : "s",
