@@ -9,6 +9,12 @@
 #include <thread>
 
 namespace hilstand {
+
+// MacNet takes a direct-mode current as a magnitude and a direction; hilstand's
+// sign is discharge positive, so a negative set point is a charge.
+inline macnet::ChannelMode direction(double current_a) {
+  return current_a < 0 ? macnet::ChannelMode::kCharge : macnet::ChannelMode::kDischarge;
+}
 namespace {
 
 bool link_problem(macnet::CallStatus s) {
@@ -151,8 +157,8 @@ DirectStart MacNetCycler::start_direct(double current_a) {
   }
   macnet::DirectModeStart start;
   start.test_name = "hilstand";
-  start.current_a = current_a;
-  start.mode = macnet::ChannelMode::kDischarge;
+  start.current_a = std::abs(current_a);
+  start.mode = direction(current_a);
   start.data_time_s = 0;
   const auto r = client_.start_direct_mode(channel_, start);
   if (!r.ok()) fail("start direct mode (6,7)", r.status, r.message);
@@ -162,15 +168,15 @@ DirectStart MacNetCycler::start_direct(double current_a) {
 
 SetPointResult MacNetCycler::set_current(double current_a) {
   macnet::SetPoint sp;
-  sp.current_a = current_a;
-  sp.mode = macnet::ChannelMode::kDischarge;
+  sp.current_a = std::abs(current_a);
+  sp.mode = direction(current_a);
   return set_point_taken(client_.set_direct_output(channel_, sp), current_a);
 }
 
 SetPointResult MacNetCycler::set_point_taken(macnet::CallResult<int> r, double current_a, bool retry) {
   macnet::SetPoint sp;
-  sp.current_a = current_a;
-  sp.mode = macnet::ChannelMode::kDischarge;
+  sp.current_a = std::abs(current_a);
+  sp.mode = direction(current_a);
   if (r.status == macnet::CallStatus::kThrottled && real_time_ && retry) {
     // A tick that started a little early after a late one: wait the few
     // milliseconds the cycler's 100 ms rule asks rather than drop the set point.
@@ -234,8 +240,8 @@ void MacNetTickLink::carry(const std::vector<TickCall*>& calls) {
     }
     if (c->kind == TickCall::Kind::kSetCurrent) {
       macnet::SetPoint sp;
-      sp.current_a = c->current_a;
-      sp.mode = macnet::ChannelMode::kDischarge;
+      sp.current_a = std::abs(c->current_a);
+      sp.mode = direction(c->current_a);
       set_points.emplace_back(cycler->channel(), sp);
       sets.emplace_back(c, cycler);
     } else if (c->kind == TickCall::Kind::kRead) {
