@@ -11,7 +11,9 @@
 #include "commands.h"
 #include "data_args.h"
 #include "data_check.h"
+#include "inspect_waveform.h"
 #include "model/battery_file.h"
+#include "model/mwf.h"
 
 namespace hilstand::cli {
 namespace {
@@ -29,6 +31,7 @@ void range(const char* what, const std::vector<double>& v, const char* unit) {
 }
 
 int run_inspect(const InspectArgs& a) {
+  if (mwf::is_waveform_path(a.path)) return inspect_waveform(a.path);
   DataArgs quiet = a.data;
   quiet.quiet = true;
   const data::Recording r = read_data(a.path, quiet);
@@ -68,7 +71,7 @@ void add_inspect(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand(
       "inspect", "Show what hilstand reads from a recorded-data file (format, columns, units, sign, ranges)");
   cmd->add_option("FILE", args->path, "Recorded data: hilstand's, or a Maccor, Arbin, Neware, BioLogic (.mpt), PEC, Battery Archive, Battery "
-                  "Data Format or NASA playback export")
+                  "Data Format or NASA playback export; or a Maccor waveform (.mwf)")
       ->required()
       ->check(CLI::ExistingFile);
   add_data_options(cmd, args->data);
