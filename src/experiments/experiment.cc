@@ -17,6 +17,7 @@
 #include "common/table.h"
 #include "demand/flight_plan.h"
 #include "experiments/reader.h"
+#include "model/validity.h"
 
 namespace hilstand::experiments {
 namespace fs = std::filesystem;
@@ -263,6 +264,27 @@ void read_battery(Reader& rd, const toml::table& root, Experiment& e) {
       }
     }
     e.battery.packs.push_back(std::move(spec));
+  }
+}
+
+// Each pack's parameters, with its overrides, must be a physical battery
+// (model/validity.h) at the largest current the run may draw.
+void check_battery_validity(Reader& rd, const toml::table& root, const Experiment& e) {
+  TomlReader& r = rd.toml();
+  const auto* list = root.get_as<toml::table>("battery") ? root["battery"]["pack"].as_array() : nullptr;
+  if (!list || list->size() != e.battery.packs.size()) return;
+  ValidityOptions options;
+  options.discharge_current_a = e.safety.max_discharge_current_a > 0 ? std::optional(e.safety.max_discharge_current_a)
+                                                                       : largest_discharge_current_a(e.profile.value);
+  for (std::size_t k = 0; k < list->size(); ++k) {
+    const PackSpec& pack = e.battery.packs[k];
+    if (pack.battery_path.empty() || !(pack.params.C_max_c > 0)) continue;  // not loaded: already reported
+    const ValidityReport report = check_validity(pack.params, options);
+    if (report.ok()) continue;
+    const bool overridden = pack.overrides.q_max_c || pack.overrides.R_s_ohm;
+    r.error(&(*list)[k], fmt::format("pack {} ('{}'{}, up to {:.4g} A): {}", k + 1, pack.battery_path,
+                                     overridden ? " with this pack's overrides" : "", report.discharge_current_a,
+                                     report.message({})));
   }
 }
 
@@ -673,6 +695,7 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   read_parasitic(rd, root, e, profile_ok);
   read_metadata(rd, root, e);
   if (profile_ok && !e.procedure) check_profile_limits(rd, root, e);
+  check_battery_validity(rd, root, e);
   check_rig(rd, root, e);
   // Whether the relay bank can make each scheduled resistance is the stand's
   // question (drivers/stand/validate_stand.h), answered with the bank's own code.

@@ -12,6 +12,7 @@
 #include "data_args.h"
 #include "estimation/pack_estimator.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 #include "output.h"
 
 namespace hilstand::cli {
@@ -60,6 +61,11 @@ Recording read_recording(const std::string& path, const DataArgs& args) {
 int run_estimate(const EstimateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
   Recording rec = read_recording(a.data_path, a.data);
+  {
+    std::vector<double> current_a;
+    for (const auto& s : rec.samples) current_a.push_back(s.current_a);
+    require_valid(battery.params, a.battery_path, {largest_discharge_current_a(current_a)});
+  }
   // A profile written by `hilstand simulate` holds each row's current until the
   // next row; the estimator wants the current over the interval ending at the row.
   if (a.current_applies_forward) {

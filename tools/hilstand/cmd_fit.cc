@@ -19,6 +19,7 @@
 #include "data_args.h"
 #include "fit/fit.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 #include "report/fit_report.h"
 #include "store/results_reader.h"
 #include "store/sha256.h"
@@ -192,6 +193,11 @@ int run_fit(const FitArgs& a) {
   }
   std::size_t rows = 0;
   for (const auto& s : sets) rows += s.time_s.size();
+  {
+    std::vector<double> current_a;
+    for (const auto& s : sets) current_a.insert(current_a.end(), s.current_a.begin(), s.current_a.end());
+    require_valid(start.params, a.battery, {largest_discharge_current_a(current_a)}, "the start parameters");
+  }
   if (!a.quiet) {
     fmt::print(stderr, "fitting {} of {} ({} data set{}, {} rows)\n", a.free, a.battery, sets.size(),
                sets.size() == 1 ? "" : "s", rows);

@@ -13,6 +13,7 @@
 #include "demand/flight_plan.h"
 #include "demand/power_demand.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 #include "output.h"
 #include "prognosis/recorded_run.h"
 
@@ -41,6 +42,11 @@ int run_prognose(const PrognoseArgs& a) {
   if (!id) throw InputError(fmt::format("--string {}: expected b12 or b34", a.string_name));
   const RecordedRun run = recorded_run_from(read_data(a.data_path, a.data));
   for (const auto& n : run.notes) fmt::print(stderr, "  {}\n", n);
+  {
+    std::vector<double> current_a;
+    for (const auto& s : run.samples) current_a.push_back(s.battery_current_a);
+    require_valid(battery.params, a.battery_path, {largest_discharge_current_a(current_a)});
+  }
 
   PrognoserSettings s;
   s.prediction_interval_s = a.interval_s;

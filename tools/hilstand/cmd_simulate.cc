@@ -9,6 +9,7 @@
 #include "common/table.h"
 #include "model/battery_file.h"
 #include "model/simulate.h"
+#include "model/validity.h"
 #include "output.h"
 
 namespace hilstand::cli {
@@ -38,6 +39,7 @@ LoadProfile read_profile(const std::string& path, const DataArgs& args) {
 int run_simulate(const SimulateArgs& a) {
   const BatteryFile battery = load_battery_file(a.battery_path);
   const LoadProfile profile = read_profile(a.profile_path, a.data);
+  require_valid(battery.params, a.battery_path, {largest_discharge_current_a(profile, battery.params)});
   SimulationOptions options;
   options.dt_s = a.dt_s > 0 ? a.dt_s : profile.nominal_step_s();
   options.soc0 = a.soc0;
