@@ -24,7 +24,7 @@ using ::testing::HasSubstr;
 struct TruePack {
   double q_max_deviation, R_s_deviation;
 };
-constexpr TruePack kTrue[] = {{0.010, 0.15}, {-0.010, -0.12}};
+constexpr TruePack kTrue[] = {{0.002, 0.15}, {-0.010, -0.12}};
 
 std::string run_tool(const TempDir& dir, const std::vector<std::string>& args, const std::string& log) {
   std::vector<std::string> argv = {binary("hilstand")};
