@@ -282,9 +282,11 @@ void check_battery_validity(Reader& rd, const toml::table& root, const Experimen
     const ValidityReport report = check_validity(pack.params, options);
     if (report.ok()) continue;
     const bool overridden = pack.overrides.q_max_c || pack.overrides.R_s_ohm;
-    r.error(&(*list)[k], fmt::format("pack {} ('{}'{}, up to {:.4g} A): {}", k + 1, pack.battery_path,
-                                     overridden ? " with this pack's overrides" : "", report.discharge_current_a,
-                                     report.message({})));
+    for (const ValidityProblem& problem : report.problems) {
+      r.error(&(*list)[k], fmt::format("pack {} ('{}'{}, up to {:.4g} A): {}", k + 1, pack.battery_path,
+                                       overridden ? " with this pack's overrides" : "", report.discharge_current_a,
+                                       problem.text()));
+    }
   }
 }
 

@@ -263,10 +263,12 @@ std::string ValidityReport::message(const std::string& file, std::string_view wh
     if (!out.empty()) out += "\n";
     if (!file.empty()) out += file + ": ";
     if (!what.empty()) out += fmt::format("{}: ", what);
-    out += fmt::format("not a physical battery ({}): {}", p.parameter, p.detail);
+    out += p.text();
   }
   return out;
 }
+
+std::string ValidityProblem::text() const { return fmt::format("not a physical battery ({}): {}", parameter, detail); }
 
 ValidityReport check_validity(const BatteryParams& p, const ValidityOptions& options) {
   return Checker(p, options).run();

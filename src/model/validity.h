@@ -36,6 +36,9 @@ struct ValidityProblem {
   std::string parameter;      // the file's key to change: "q_max", "C_b0..C_b3", "R_s", ...
   std::optional<double> soc;  // where it fails, when it depends on SOC
   std::string detail;         // one sentence, without the file name
+
+  // "not a physical battery (PARAMETER): DETAIL".
+  std::string text() const;
 };
 
 struct ValidityOptions {
