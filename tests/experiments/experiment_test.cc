@@ -38,7 +38,7 @@ initial_soc = 0.95
 
 [[battery.pack]]
 file = "../batteries/pack.toml"
-q_max = { value = 24000, unit = "C" }
+q_max = { value = 23650, unit = "C" }
 
 [[battery.pack]]
 file = "../batteries/pack.toml"
@@ -151,7 +151,7 @@ TEST_F(ExperimentTest, ValidFileBecomesPlainStructsInSiUnits) {
   EXPECT_EQ(e.stand.rig_path, (dir_ / "rigs/stand.toml").string());  // relative to the experiment's directory
   ASSERT_EQ(e.battery.packs.size(), 2u);
   EXPECT_DOUBLE_EQ(e.battery.initial_soc, 0.95);
-  EXPECT_DOUBLE_EQ(e.battery.packs[0].params.q_max_c, 24000);
+  EXPECT_DOUBLE_EQ(e.battery.packs[0].params.q_max_c, 23650);
   EXPECT_DOUBLE_EQ(e.battery.packs[1].params.R_s_ohm, 0.025);
   EXPECT_DOUBLE_EQ(e.battery.packs[1].params.q_max_c, 23638.68);  // the file's, not overridden
   EXPECT_DOUBLE_EQ(e.profile.end_s(), 10.0);
