@@ -13,6 +13,7 @@
 #include "data_check.h"
 #include "estimation/pack_estimator.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 #include "output.h"
 
 namespace hilstand::cli {

@@ -257,6 +257,11 @@ int run_fit(const FitArgs& a) {
   }
   std::size_t rows = 0;
   for (const auto& s : sets) rows += s.time_s.size();
+  {
+    std::vector<double> current_a;
+    for (const auto& s : sets) current_a.insert(current_a.end(), s.current_a.begin(), s.current_a.end());
+    require_valid(start.params, a.battery, {largest_discharge_current_a(current_a)}, "the start parameters");
+  }
   if (!a.quiet) {
     fmt::print(stderr, "fitting {} of {} ({} data set{}, {} rows)\n", a.free, a.battery, sets.size(),
                sets.size() == 1 ? "" : "s", rows);

@@ -14,6 +14,7 @@
 #include "demand/flight_plan.h"
 #include "demand/power_demand.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 #include "output.h"
 #include "prognosis/recorded_run.h"
 

@@ -12,6 +12,7 @@
 #include "model/battery_file.h"
 #include "model/mwf_profile.h"
 #include "model/simulate.h"
+#include "model/validity.h"
 #include "output.h"
 
 namespace hilstand::cli {
@@ -50,6 +51,7 @@ int run_simulate(const SimulateArgs& a) {
   } else {
     profile = read_profile(a.profile_path, a.data, battery);
   }
+  require_valid(battery.params, a.battery_path, {largest_discharge_current_a(profile, battery.params)});
   SimulationOptions options;
   options.dt_s = a.dt_s > 0 ? a.dt_s : profile.nominal_step_s();
   options.soc0 = a.soc0;

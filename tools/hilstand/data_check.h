@@ -12,10 +12,14 @@
 #include "data_args.h"
 #include "datacheck/data_check.h"
 #include "model/battery_file.h"
+#include "model/validity.h"
 
 namespace hilstand::cli {
 
+// The battery first: a file is judged against a physical battery only, at the
+// largest discharge current the file holds.
 inline void check_data(const data::Recording& r, const BatteryFile& battery, datacheck::Use use, const DataArgs& a) {
+  require_valid(battery.params, battery.path, {largest_discharge_current_a(r.current_a)});
   if (a.unchecked) {
     if (!a.quiet) fmt::print(stderr, "  not checked against {} (--unchecked-data)\n", battery.path);
     return;
