@@ -1,5 +1,5 @@
 #pragma once
-// Many runs at once on one thread (issue 13): each run is its own Runner, with
+// Many runs at once on one thread: each run is its own Runner, with
 // its own state machine, limits, cross-checks and safe stop, and the
 // orchestrator is the one loop that carries their per-tick device calls.
 //

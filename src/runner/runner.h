@@ -32,7 +32,7 @@ struct ParasiticStep {
   std::optional<double> until_s;
 };
 
-// How far a reading may stray before the stand is disbelieved (issue 10: the
+// How far a reading may stray before the stand is disbelieved (the
 // stand is cross-checked, not believed). One place for every threshold; the
 // defaults and why they are what they are: src/runner/README.md.
 struct PlausibilitySettings {

@@ -153,7 +153,7 @@ TEST_F(ReprocessTest, TheRunsOwnSettingsReproduceTheLiveAnalysisRowForRow) {
   }
 }
 
-// Loads that come and go (issue 10): 5 ohm from 20 to 50 s, then 10 ohm from
+// Loads that come and go: 5 ohm from 20 to 50 s, then 10 ohm from
 // 70 to 100 s. A re-analysis with the run's own settings finds the same two
 // episodes as the live one, row for row, and a stricter debounce still two.
 TEST_F(ReprocessTest, ARunWithTwoLoadsIsReanalysedIntoTheSameTwoEpisodes) {

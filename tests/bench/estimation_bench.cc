@@ -1,4 +1,4 @@
-// Estimation speed (issue 2, "Performance"): one battery-model step, one pack
+// Estimation speed ("Performance"): one battery-model step, one pack
 // UKF predict+update, and a 10 Hz hour of estimation for two packs. Targets on
 // the 2-core machine: model step < 50 ns, pack UKF step < 2 us, no allocation.
 // Run: build/bin/hilstand-bench-estimation --benchmark_min_time=0.2

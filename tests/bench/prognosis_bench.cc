@@ -1,4 +1,4 @@
-// Prognosis speed (issue 3, "Performance"): one full sigma-point prediction at
+// Prognosis speed ("Performance"): one full sigma-point prediction at
 // t = 0, the completion-probability estimate, and the cost against the horizon.
 // Run: build/bin/hilstand-bench-prognosis (or tools/bench --benchmark_filter=Predict).
 

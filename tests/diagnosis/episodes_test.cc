@@ -1,4 +1,4 @@
-// Loads that come and go (issue 10): on the sample flight, 5 ohm across the
+// Loads that come and go: on the sample flight, 5 ohm across the
 // string from 200 to 400 s, then 10 ohm from 550 to 650 s. Each load's start
 // and its end are detected within the delays of a single load's start (3 s at
 // the low and 0.5 A noise levels, 5 s at 1 A), each has its own R_p estimate

@@ -1,4 +1,4 @@
-// The stand is cross-checked, not believed (issue 10): each way a cycler, a
+// The stand is cross-checked, not believed: each way a cycler, a
 // relay board or a second client can lie, on the real hilstand and
 // hilstand-sim processes. Misbehaviours the simulator scripts (a relay stuck,
 // set points ignored, a wrong aux voltage, a throttle storm) run in virtual

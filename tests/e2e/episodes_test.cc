@@ -1,4 +1,4 @@
-// Loads that come and go, end to end (issue 10): `hilstand run` on the
+// Loads that come and go, end to end: `hilstand run` on the
 // simulated rig with the paper's 5 ohm experiment changed to 5 ohm from 200 to
 // 400 s and then 10 ohm from 550 to 650 s (`until` on each parasitic step),
 // checked in the database it wrote: two episodes, each R_p within 5 %, no

@@ -1,4 +1,4 @@
-// Runs in parallel (issue 13): a campaign's experiments at once on the
+// Runs in parallel: a campaign's experiments at once on the
 // channels of one simulated stand, through one `hilstand run` process. What
 // they record must be what running them one by one records (the same seeds,
 // the same channels), and one run's end must not disturb the others.

@@ -1,4 +1,4 @@
-// The read path on PostgreSQL (issue 14), on a real server (TestPostgres): the
+// The read path on PostgreSQL, on a real server (TestPostgres): the
 // paper campaign recorded by the real `hilstand run` into SQLite, forwarded
 // into PostgreSQL by the real `hilstand sync`, then read back with the real `hilstand` through
 // both engines: runs, show, export, report and metrics give the same content.

@@ -1,4 +1,4 @@
-// The predictor under a load that comes and goes (issue 10): 5 ohm from 200
+// The predictor under a load that comes and goes: 5 ohm from 200
 // to 400 s, then 10 ohm from 550 to 650 s, on the sample plan. Each
 // prediction assumes only the load present at its time: 5 ohm during the
 // first, none between and after, 10 ohm during the second.

@@ -1,4 +1,4 @@
-// Golden regression of the online prognoser (issue 3): a checked-in simulated
+// Golden regression of the online prognoser: a checked-in simulated
 // run of the sample plan with 5 ohm switched in at 200 s, and its checked-in
 // `hilstand prognose` output. The test reruns the prognoser on the checked-in
 // run and fails when any number moves beyond the tolerances below, so a change

@@ -1,4 +1,4 @@
-// Issue 3, "What it must show": the paper's qualitative results (its Figs.
+// What the prognoser must show: the paper's qualitative results (its Figs.
 // 10-11) on simulated bench runs of the sample plan (bench_runs.h: the shipped
 // B1,2 current replayed on two default packs, low noise, R_p switched in at
 // 200 s), the prognoser with its defaults (predictions every 30 s, ±30 % load

@@ -283,7 +283,7 @@ TEST(ReportSamples, EachPackHasASeriesAsLongAsTheRunNaNWhereItDidNotRead) {
   fs::remove_all(dir);
 }
 
-// A load that comes and goes (issue 10): the live analysis records each
+// A load that comes and goes: the live analysis records each
 // episode's rows with its number; the report shows every episode's estimate
 // and span, in the runs table and the run's header, and one median line each.
 TEST(ReportEpisodes, EachEpisodeOfAParasiticLoadIsShownWithItsOwnEstimate) {
