@@ -270,7 +270,7 @@ int run_fit(const FitArgs& a) {
     };
   }
   std::vector<fit::DataSet> held_out;
-  for (const auto& path : a.validate) held_out.push_back(from_file(path, a));
+  for (const auto& path : a.validate) held_out.push_back(from_file(path, a, start));
   fit::IdentifiedFit identified;
   if (a.free_unidentifiable) {
     identified.result = fit::fit(sets, start.params, options);
