@@ -56,7 +56,7 @@ std::string file_bytes(const std::string& path) {
 
 fit::DataSet from_file(const std::string& path, const FitArgs& a, const BatteryFile& start) {
   data::Recording d = read_data(path, a.data_args);
-  check_data(d, start, datacheck::Use::kVoltage, a.data_args);
+  check_data(d, start, datacheck::Use::kVoltage, a.data_args, "the start parameters");
   fit::DataSet s;
   s.name = std::filesystem::path(path).stem().string();
   s.source = path;

@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 
 #include "data/recording.h"
 #include "data_args.h"
@@ -18,8 +19,10 @@ namespace hilstand::cli {
 
 // The battery first: a file is judged against a physical battery only, at the
 // largest discharge current the file holds.
-inline void check_data(const data::Recording& r, const BatteryFile& battery, datacheck::Use use, const DataArgs& a) {
-  require_valid(battery.params, battery.path, {largest_discharge_current_a(r.current_a)});
+// `what` names the battery's role in the refusal ("the start parameters").
+inline void check_data(const data::Recording& r, const BatteryFile& battery, datacheck::Use use, const DataArgs& a,
+                       std::string_view what = {}) {
+  require_valid(battery.params, battery.path, {largest_discharge_current_a(r.current_a)}, what);
   if (a.unchecked) {
     if (!a.quiet) fmt::print(stderr, "  not checked against {} (--unchecked-data)\n", battery.path);
     return;
