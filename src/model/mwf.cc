@@ -57,7 +57,8 @@ class RowReader {
       : f_(f), line_no_(line_no), errors_(errors) {}
 
   bool read(WaveformRow& r) {
-    letter(0, "CDR", r.state, false);
+    // A state not read leaves the default 'R': the checks that depend on it wait for a state that was.
+    const bool state_read = letter(0, "CDR", r.state, false);
     if (f_[1] == "V" || f_[1] == "R" || f_[1] == "W") {
       error(1, fmt::format("\"{}\" control is not played here: hilstand plays current (I) and power (P) rows", f_[1]));
     } else {
@@ -65,7 +66,9 @@ class RowReader {
     }
     number(2, r.value, false);
     if (r.value < 0) error(2, fmt::format("{} is negative (the state, C or D, gives the direction)", f_[2]));
-    if (r.state == 'R' && r.value != 0) error(2, fmt::format("a rest row (R) carries no current or power, not {}", f_[2]));
+    if (state_read && r.state == 'R' && r.value != 0) {
+      error(2, fmt::format("a rest row (R) carries no current or power, not {}", f_[2]));
+    }
     read_limit(r);
     number(5, r.duration_s, false);
     if (!(r.duration_s > 0)) error(5, fmt::format("a duration of {} s is not positive", f_[5]));
