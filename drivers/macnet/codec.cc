@@ -11,6 +11,14 @@ namespace {
 
 bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
 
+// A byte that may stand outside a string in a message: JSON's structure,
+// numbers and literals, and the NaN and infinities some servers write (read
+// by mark_non_finite_numbers). Anything else is garbage inside an object.
+bool json_byte_outside_string(char c) {
+  static constexpr std::string_view kAllowed = "{}[]:,\"+-.0123456789aefilnrstuyAEFILNRSTUY";
+  return is_space(c) || kAllowed.find(c) != std::string_view::npos;
+}
+
 Frame good(std::string text) { return {FrameStatus::kGood, std::move(text), {}}; }
 Frame bad(std::string error) { return {FrameStatus::kBad, {}, std::move(error)}; }
 Frame need_more() { return {}; }
@@ -116,6 +124,8 @@ Frame JsonFramer::next() {
         std::size_t brace = buffer_.find('{', start);
         std::size_t dropped = (brace == std::string::npos ? buffer_.size() : brace) - start;
         buffer_.erase(0, brace == std::string::npos ? buffer_.size() : brace);
+        if (in_garbage_) continue;  // the same run of garbage, already reported
+        in_garbage_ = true;
         return bad(fmt::format("garbage before a {}: {} byte(s) not starting with '{{' dropped", noun_, dropped));
       }
       buffer_.erase(0, start);
@@ -124,6 +134,21 @@ Frame JsonFramer::next() {
     }
     for (; scan_pos_ < buffer_.size(); ++scan_pos_) {
       const char c = buffer_[scan_pos_];
+      // A control byte in a string (a line end in an unclosed one) or a byte no
+      // JSON has outside one: not a message but garbage that began with '{'.
+      // Dropped through that byte, so the message after it is still framed.
+      if (in_string_ ? static_cast<unsigned char>(c) < 0x20 : !json_byte_outside_string(c)) {
+        const bool was_discarding = discarding_;
+        const bool was_in_string = in_string_;
+        const std::size_t dropped = scanned_total_ + scan_pos_ + 1;
+        buffer_.erase(0, scan_pos_ + 1);
+        reset_scan();
+        if (was_discarding || in_garbage_) break;  // already reported
+        in_garbage_ = true;
+        return bad(fmt::format("garbage before a {}: {} byte(s) from a '{{' up to byte 0x{:02x}, which no {} has {} "
+                               "a string, dropped",
+                               noun_, dropped, static_cast<unsigned char>(c), noun_, was_in_string ? "in" : "outside"));
+      }
       if (in_string_) {
         if (escape_) escape_ = false;
         else if (c == '\\') escape_ = true;
@@ -153,7 +178,10 @@ Frame JsonFramer::next() {
           if (!was_discarding && too_long) {
             return bad(fmt::format("{} longer than {} bytes: dropped", noun_, max_frame_bytes_));
           }
-          if (!was_discarding) return good(std::move(text));
+          if (!was_discarding) {
+            in_garbage_ = false;
+            return good(std::move(text));
+          }
           break;  // the tail of a dropped object; look for the next one
         }
       }

@@ -42,8 +42,10 @@ struct Frame {
 // "\r\n", may span several lines too (a server that pretty-prints), so a line
 // end says nothing about where a message ends. Whitespace between objects
 // (the "\r\n" after a reply, a bare "\n" a serial line made of it, blank
-// lines) is skipped; bytes before a '{' are garbage (reported once per run of
-// garbage); an object longer than the limit or nested too deeply is reported
+// lines) is skipped; bytes before a '{' are garbage, and so is an "object"
+// holding a control byte in a string (a line end in an unclosed string) or a
+// byte no JSON has outside one, dropped through that byte (a run of garbage up
+// to the next message is reported once); an object longer than the limit or nested too deeply is reported
 // once and its remaining bytes dropped up to its closing brace, so the buffer
 // stays bounded. Scanning is incremental: each byte is examined once.
 class JsonFramer {
@@ -60,6 +62,7 @@ class JsonFramer {
   void clear() {
     buffer_.clear();
     reset_scan();
+    in_garbage_ = false;
   }
 
  private:
@@ -76,6 +79,7 @@ class JsonFramer {
   bool in_string_ = false;
   bool escape_ = false;
   bool discarding_ = false;  // dropping the rest of an oversized/over-nested object
+  bool in_garbage_ = false;  // garbage reported and no message framed since: the same run
 };
 
 // Server side: requests.

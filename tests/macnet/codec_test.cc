@@ -232,6 +232,21 @@ TEST(ReplyFramer, GarbageLineBeforeAReplyIsReportedOnce) {
   EXPECT_EQ(frames[1].status, FrameStatus::kGood);
 }
 
+TEST(ReplyFramer, GarbageWithABraceAndAnUnclosedStringDoesNotSwallowTheReply) {
+  // A '{' in the garbage opens no message: the line end inside its unclosed
+  // string, or a letter no JSON has, is where the garbage is known.
+  for (const std::string& garbage : {std::string("\x01\xfe}{garbage\"\xff\r\n"), std::string("{garbage\r\n")}) {
+    ReplyFramer f;
+    f.feed(garbage + kPrettyReply);
+    auto frames = drain(f);
+    ASSERT_EQ(frames.size(), 2u) << garbage;
+    EXPECT_EQ(frames[0].status, FrameStatus::kBad);
+    EXPECT_THAT(frames[0].error, HasSubstr("garbage before a reply"));
+    ASSERT_EQ(frames[1].status, FrameStatus::kGood);
+    EXPECT_EQ(parse_reply(frames[1].text).value->id, 1987);
+  }
+}
+
 TEST(ReplyFramer, ClearForgetsAHalfReceivedReply) {
   ReplyFramer f;
   f.feed("{\"jsonrpc\":\"2.0\",\"result\":{\"a\":\"x}");  // cut inside a string
