@@ -32,8 +32,8 @@ struct LoadProfile {
 };
 
 // Reads `time_s` and `current_a` or `power_w` from a CSV table and checks it:
-// at least two rows, times strictly increasing, no gaps (a spacing over 1.5x the
-// median), every value finite. Each problem names the file and the line.
+// at least two rows, times never going back (a repeated one is an instant change, the later row holding), no
+// gaps (a spacing over 1.5x the smallest non-zero one), every value finite. Each problem names the file and line.
 LoadProfile load_profile(const std::string& path);
 LoadProfile profile_from_table(const NumericTable& table);
 // The same checks on series already read (lines: the file line of each sample, for messages).

@@ -23,8 +23,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
     fuzz::check(p.time_s.size() >= 2 && p.time_s.size() == p.value.size());
     for (std::size_t i = 0; i < p.time_s.size(); ++i) {
       fuzz::check(std::isfinite(p.time_s[i]) && std::isfinite(p.value[i]));
-      if (i > 0) fuzz::check(p.time_s[i] > p.time_s[i - 1]);
+      // A time may repeat (an instantaneous change), never go back; the last row at a time holds from it on.
+      if (i > 0) fuzz::check(p.time_s[i] >= p.time_s[i - 1]);
+      if (i + 1 == p.time_s.size() || p.time_s[i + 1] > p.time_s[i]) fuzz::check(p.value_at(p.time_s[i]) == p.value[i]);
     }
+    fuzz::check(p.end_s() > p.start_s());
     fuzz::check(p.nominal_step_s() > 0);
     fuzz::check(p.value_at(p.start_s() - 1) == p.value.front() && p.value_at(p.end_s() + 1) == p.value.back());
     (void)p.value_at(0.5 * (p.start_s() + p.end_s()));

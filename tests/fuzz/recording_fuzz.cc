@@ -17,10 +17,14 @@ namespace {
 
 void check(const data::Recording& r) {
   fuzz::check(!r.time_s.empty() && r.lines.size() == r.time_s.size());
+  std::size_t repeated = 0;
   for (std::size_t k = 0; k < r.size(); ++k) {
     fuzz::check(std::isfinite(r.time_s[k]));
-    if (k > 0) fuzz::check(r.time_s[k] > r.time_s[k - 1] && r.lines[k] > r.lines[k - 1]);
+    // A time may repeat the row before (kept, counted), never go back.
+    if (k > 0) fuzz::check(r.time_s[k] >= r.time_s[k - 1] && r.lines[k] > r.lines[k - 1]);
+    if (k > 0 && r.time_s[k] == r.time_s[k - 1]) ++repeated;
   }
+  fuzz::check(repeated == r.repeated_times);
   for (const auto* q : {&r.current_a, &r.voltage_v, &r.power_w, &r.motor_current_a}) {
     fuzz::check(q->empty() || q->size() == r.size());
     for (double v : *q) fuzz::check(std::isfinite(v));
