@@ -173,7 +173,9 @@ TEST_F(Query, ExportWritesBatteryDataFormatFilesThatReadBack) {
       EXPECT_NEAR(bdf.voltage_v[k], own.pack_voltage_v[pack - 1][k], 1e-8) << k;
       EXPECT_NEAR(bdf.current_a[k], own.current_a[k], 1e-8) << k;
     }
-    EXPECT_GT(bdf.current_a.back(), 5.0);  // the 10 A discharge, positive again once read
+    // The 10 A discharge, positive again once read; the run ends with one sample after the output went off.
+    EXPECT_GT(bdf.current_a[bdf.size() - 2], 5.0);
+    EXPECT_LT(std::abs(bdf.current_a.back()), 0.5);
   }
   std::ifstream first(out + "/run1-pack1.bdf.csv");
   std::string header;
