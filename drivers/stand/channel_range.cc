@@ -30,7 +30,8 @@ void check_channel_range(const experiments::Experiment& e, double range_a, const
   const double peak_a = e.profile.value[worst];
   if (!(std::abs(peak_a) > range_a)) return;
   std::int64_t line = 0, column = 0;
-  if (const InputFile* stored = find_input(e.inputs, InputRole::kProfile, e.profile_path)) {
+  const InputFile* stored = find_input(e.inputs, InputRole::kProfile, e.profile_path);
+  if (stored && e.profile.waveform.empty()) {  // a CSV table; a waveform's rows are no table
     const NumericTable table = parse_numeric_table(stored->content, e.profile_path);
     const auto col = table.find_column("current_a");
     if (col && worst < table.row_lines.size()) {

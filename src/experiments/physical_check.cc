@@ -119,6 +119,8 @@ void check_current_limits(Reader& rd, const toml::table& safety, const Experimen
 
 // The replayed profile's clock: the run starts at 0 s and the cycler steps in ticks.
 void check_profile_clock(Reader& rd, const Experiment& e) {
+  // A waveform's clock is its rows' durations, checked when it was read (model/mwf.h).
+  if (!e.profile.waveform.empty()) return;
   const InputFile* stored = find_input(e.inputs, InputRole::kProfile, e.profile_path);
   if (!stored || e.profile.time_s.size() < 2) return;
   const NumericTable table = parse_numeric_table(stored->content, e.profile_path);

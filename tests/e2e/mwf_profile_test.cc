@@ -102,7 +102,7 @@ TEST_F(MwfProfile, TheUs06WaveformRunsDirectAndAsAWaveformWithTheSameSamples) {
   EXPECT_EQ(scalar_double(wave_db, "SELECT COUNT(*) FROM events WHERE kind = 'throttle_rejection'"), 0.0);
 
   const auto d = samples(direct_db), w = samples(wave_db);
-  ASSERT_EQ(d.size(), 6000u);
+  ASSERT_EQ(d.size(), 6001u);  // 600 s at 10 Hz, and the sample after the output went off
   ASSERT_EQ(w.size(), d.size());
   double worst_v = 0, worst_i = 0, worst_cycler_i = 0, peak_a = 0;
   std::size_t at_v = 0, at_i = 0;
