@@ -94,4 +94,35 @@ TEST_F(MwfCli, SimulateRunsAWaveformWithPowerRowsConvertedAlongTheBattery) {
   EXPECT_NEAR(p_max, 4.0, 0.01);
 }
 
+// An experiment whose [profile] current is a waveform loads: the checks that
+// read a CSV profile's table (its clock, the channel's range) leave the rows alone.
+TEST_F(MwfCli, AnExperimentWithAWaveformProfileValidates) {
+  const std::string cell = source("profiles/batteries/nasa-18650-cell.toml");
+  const auto rig = write("rig.toml",
+                         "[rig]\nname = \"one cell\"\nseed = 6\nsystem_id = \"HILSTAND-SIM-CELL\"\n"
+                         "physics_step = { value = 0.1, unit = \"s\" }\nwatchdog = { value = 2, unit = \"s\" }\n"
+                         "[[channel]]\ninitial_soc = 0.8\n  [[channel.pack]]\n  battery = \"" + cell + "\"\n"
+                         "  min_voltage = { value = 2.9, unit = \"V\" }\n");
+  const auto wave = write("drive.mwf",
+                          "R\tI\t0\t_\t_\t2\tV\t<=\t3\tT\t0.1\tA\r\n"
+                          "D\tI\t0.5\t_\t_\t10\tV\t<=\t3\tT\t0.1\tA\r\n"
+                          "C\tI\t0.2\t_\t_\t5\tV\t>=\t4.2\tT\t0.1\tA\r\n");
+  std::string demand = "time_s,current_a\n";
+  for (int k = 0; k <= 170; ++k) demand += std::to_string(k * 0.1) + ",0.5\n";
+  const auto recorded = write("demand.csv", demand);
+  const auto e = write(
+      "e.toml",
+      "[experiment]\nname = \"wave\"\nseed = 1\n[stand]\nrig = \"" + rig + "\"\nchannel = 1\n"
+      "[battery]\ninitial_soc = 0.8\n[[battery.pack]]\nfile = \"" + cell + "\"\n"
+      "[profile]\ncurrent = \"" + wave + "\"\n[flight_plan]\nrecorded = \"" + recorded + "\"\n"
+      "[safety]\npack_min_voltage = { value = 3.0, unit = \"V\" }\npack_max_voltage = { value = 4.25, unit = \"V\" }\n"
+      "max_discharge_current = { value = 2, unit = \"A\" }\nmax_charge_current = { value = 1, unit = \"A\" }\n"
+      "watchdog = { value = 2, unit = \"s\" }\n"
+      "[prognoser]\nprediction_interval = { value = 60, unit = \"s\" }\nload_bound_fraction = 0.3\n"
+      "detection_threshold = { value = 0.5, unit = \"A\" }\n");
+  const auto r = run("validate " + e);
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, Not(HasSubstr("bad row")));
+}
+
 }  // namespace
