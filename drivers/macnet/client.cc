@@ -220,9 +220,17 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
   };
   if (stream_->is_open() && stream_->peer_closed()) {
     // A server that closes idle connections: reconnect before writing, rather
-    // than send a request into a closed link.
+    // than send a request into a closed link. A link in use that closed was lost.
     ++counters_.closed_by_peer;
+    const auto was_idle_ms = idle_ms();
     close();
+    if (was_idle_ms < options_.closed_in_use_within.count()) {
+      fail_all(all, CallStatus::kLinkDown,
+               fmt::format("{}: link down: the cycler closed the connection {} ms after the last traffic (a link in "
+                           "use, not an idle one); the next call reconnects",
+                           stream_->uri(), was_idle_ms));
+      return out;
+    }
   }
   if (IoResult c = connect(); !c.ok()) {
     fail_all(all, CallStatus::kLinkDown, c.message);

@@ -42,6 +42,13 @@ struct ClientOptions {
   transport::BackoffPolicy reconnect;
   transport::Sleeper sleep = transport::real_sleeper();
   std::function<void(const transport::ConnectAttempt&)> on_connect_attempt;
+  // A connection the cycler has closed is found before a request is written.
+  // Closed after the link had been idle at least this long, it is a server
+  // that closes idle links: reconnected, and the request sent on the new link.
+  // Closed sooner (a link in use, as a run's at 10 Hz), it is a lost link: the
+  // call fails kLinkDown, so that its user sees the loss (a run opens its
+  // relays and ends or resumes), and the next call reconnects. 0: always the first.
+  std::chrono::milliseconds closed_in_use_within{0};
 };
 
 enum class CallStatus {

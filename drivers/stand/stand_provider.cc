@@ -28,6 +28,11 @@ namespace {
 macnet::ClientOptions client_options() {
   macnet::ClientOptions o;
   o.reconnect.max_attempts = 5;
+  // A run talks to the cycler every 100 ms: a connection closed within half a
+  // second of the last traffic was dropped, and the run must know (its relays
+  // fail open; it ends, or with --reconnect resumes and records it). A server
+  // closing links idle longer (between runs, say) is reconnected quietly.
+  o.closed_in_use_within = std::chrono::milliseconds(500);
   return o;
 }
 

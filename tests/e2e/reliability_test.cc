@@ -159,7 +159,9 @@ void expect_reconnect_resumes(const TempDir& dir, SimStand& stand, const std::st
   // Current flowed again after the reconnect, through the load switched back in, to the end.
   // To the end (8 s), then the stop's readings (0.9 s: the final sample).
   EXPECT_NEAR(*all[0].duration_s, 8.9, 0.05);
-  const std::string after = "FROM samples WHERE time_s > " + std::to_string(reconnect_s + 0.5);
+  // (Up to the profile's end: the stop's final sample after it has the output off, the relays open.)
+  const std::string after =
+      "FROM samples WHERE time_s > " + std::to_string(reconnect_s + 0.5) + " AND time_s <= 8.0 + 1e-6";
   EXPECT_GT(scalar_double(db, "SELECT min(cycler_current_a) " + after), 14.5);
   EXPECT_EQ(scalar_double(db, "SELECT min(relay_closed) " + after), 1.0);
   EXPECT_GE(scalar_double(db, "SELECT count(*) FROM samples"), 75.0);
@@ -241,7 +243,13 @@ TEST_F(Reliability, CtrlCDuringARelaySwitchLeavesTheStandSafe) {
   ASSERT_GE(switches.rows.size(), 1u);
   EXPECT_NEAR(std::get<double>(switches.rows[0][0]), 2.0, 1e-9);
   EXPECT_THAT(std::get<std::string>(switches.rows[0][1]), HasSubstr("1 ohm"));
-  EXPECT_LT(*all[0].duration_s, 3.0);  // stopped within about a tick of the switch
+  // Stopped within about a tick of the switch: the run's last tick is before
+  // 3 s, and the stop's final sample 0.9 s after it (its 8 readings and one to settle).
+  const auto last_two = store::ResultsReader(db_).query("SELECT time_s FROM samples ORDER BY time_s DESC LIMIT 2");
+  ASSERT_EQ(last_two.rows.size(), 2u);
+  const double last_tick_s = std::get<double>(last_two.rows[1][0]);
+  EXPECT_LT(last_tick_s, 3.0);
+  EXPECT_NEAR(*all[0].duration_s, last_tick_s + 0.9, 1e-6);
 }
 
 // An invalid file: exit 2 with every problem named, no database, and the

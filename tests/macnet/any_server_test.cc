@@ -220,6 +220,25 @@ TEST(AnyMacNetServer, ReconnectsWhenTheServerHasClosedAnIdleConnection) {
   EXPECT_EQ(client.counters().timeouts, 0u);
 }
 
+// A link in use that the cycler closes was lost, not idle: with
+// closed_in_use_within the call says so (kLinkDown) instead of hiding it
+// behind a reconnect, and the next call reconnects.
+TEST(AnyMacNetServer, AConnectionClosedWhileInUseIsALostLinkWhenAskedFor) {
+  ClosingServer server(/*answered=*/1, /*answer_last=*/true);
+  ClientOptions o = fast_options();
+  o.closed_in_use_within = 60s;
+  MacNetClient client(transport::make_stream(server.uri()), steady(), o);
+  ASSERT_TRUE(client.channel_readings(0).ok());
+  ASSERT_TRUE(server.wait_closed(1, 5s));
+  const auto lost = client.channel_readings(0);
+  EXPECT_EQ(lost.status, CallStatus::kLinkDown);
+  EXPECT_THAT(lost.message, ::testing::HasSubstr("closed the connection"));
+  EXPECT_EQ(client.counters().closed_by_peer, 1u);
+  EXPECT_EQ(client.counters().reconnects, 0u);
+  EXPECT_TRUE(client.channel_readings(0).ok());  // the next call reconnects
+  EXPECT_EQ(client.counters().reconnects, 1u);
+}
+
 TEST(AnyMacNetServer, AServerThatClosesBeforeAnsweringIsSaidToHaveClosedIt) {
   ClosingServer server(/*answered=*/1, /*answer_last=*/false);  // reads a request and closes without answering
   MacNetClient client(transport::make_stream(server.uri()), steady(), fast_options());
