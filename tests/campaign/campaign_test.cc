@@ -229,6 +229,19 @@ struct CampaignTest : ::testing::Test {
   }
   std::vector<store::RunSummary> stored_runs() { return store::ResultsReader(db).list_runs(); }
   std::string stored_stand(std::int64_t run_id) { return store::ResultsReader(db).show_run(run_id)->stand_identity; }
+  // A 2 s run at 10 Hz stores its 20 ticks and then the stop's final sample:
+  // after the run's last, with the output off and every relay open.
+  void expect_ticks_then_final_sample(const store::RunSummary& run) {
+    EXPECT_EQ(run.sample_count, 21);
+    const auto last = store::ResultsReader(db).query(
+        "SELECT time_s, set_current_a, relay_closed FROM samples WHERE run_id = " + std::to_string(run.id) +
+        " ORDER BY time_s DESC LIMIT 2");
+    ASSERT_EQ(last.rows.size(), 2u);
+    EXPECT_NEAR(std::get<double>(last.rows[1][0]), 2.0, 1e-9);  // the run's last tick
+    EXPECT_GT(std::get<double>(last.rows[0][0]), 2.0);
+    EXPECT_EQ(std::get<double>(last.rows[0][1]), 0.0);
+    EXPECT_EQ(std::get<std::int64_t>(last.rows[0][2]), 0);
+  }
 };
 
 TEST_F(CampaignTest, RunsEveryExperimentInOrderIntoOneCampaign) {
@@ -248,7 +261,7 @@ TEST_F(CampaignTest, RunsEveryExperimentInOrderIntoOneCampaign) {
     EXPECT_EQ(runs[i].outcome, "completed");
     EXPECT_EQ(runs[i].campaign_id, r.campaign_id);
     EXPECT_EQ(runs[i].campaign_position, static_cast<std::int64_t>(i));
-    EXPECT_EQ(runs[i].sample_count, 20);
+    expect_ticks_then_final_sample(runs[i]);
   }
   EXPECT_EQ(stored_stand(r.runs[1].run_id), "fake stand for b");
   EXPECT_THAT(log, Contains(fmt::format("run {} (a): 2 s at 20 A on fake stand for a", r.runs[0].run_id)));
@@ -390,7 +403,7 @@ TEST_F(ParallelCampaignTest, EveryExperimentRunsAtOnceIntoItsOwnRowThroughOneWri
   ASSERT_EQ(runs.size(), 3u);
   for (std::size_t i = 0; i < runs.size(); ++i) {
     EXPECT_EQ(runs[i].outcome, "completed");
-    EXPECT_EQ(runs[i].sample_count, 20);
+    expect_ticks_then_final_sample(runs[i]);
     EXPECT_EQ(runs[i].campaign_position, static_cast<std::int64_t>(i));
   }
 }
@@ -408,7 +421,7 @@ TEST_F(ParallelCampaignTest, AStandThatFailsFailsItsRunAloneAndTheOthersComplete
   EXPECT_EQ(runs[1].outcome, "failed");
   EXPECT_EQ(runs[1].reason, "relay bank: connection refused");
   EXPECT_EQ(runs[2].outcome, "completed");
-  EXPECT_EQ(runs[2].sample_count, 20);
+  expect_ticks_then_final_sample(runs[2]);
 }
 
 TEST_F(ParallelCampaignTest, ExperimentsWaitForAChannelAndTakeItWhenItFrees) {

@@ -38,7 +38,9 @@ class Guardian : public ::testing::Test {
     ASSERT_TRUE(stand_.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= run_time_s; }, 15s, &ch))
         << "Stat " << ch.stat << ", TestTime " << ch.test_time_s;
     ASSERT_TRUE(stand_.relay_commanded(2));
-    ASSERT_GT(stand_.load_current_a(), 1.0);  // about 4 A through 5 ohm
+    const auto across_ohm = stand_.state()["Channels"][0]["ParasiticResistance_ohm"];
+    ASSERT_TRUE(across_ohm.is_number()) << "no resistor across the string";
+    ASSERT_NEAR(across_ohm.get<double>(), 5.0, 0.05);
   }
   pid_t guardian_of(const Child& run) {
     std::vector<pid_t> g;
@@ -230,7 +232,8 @@ TEST_F(GuardianWaveform, WithPlayOnTheWaveformPlaysOn) {
   ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat != 2 || c.test_time_s >= 5.0; }, 10s, &ch));
   EXPECT_EQ(ch.stat, 2);
   EXPECT_NEAR(ch.current_a, -15.0, 0.2);
-  EXPECT_EQ(stand_.load_current_a(), 0.0);
+  EXPECT_NEAR(stand_.load_current_a(), 15.0, 0.2);  // the cycler's load: the waveform's 15 A
+  EXPECT_TRUE(stand_.state()["Channels"][0]["ParasiticResistance_ohm"].is_null()) << "a resistor is still across";
   const auto settings = store::ResultsReader(db_).query(
       "SELECT json_extract(settings_json, '$.safety.on_controller_loss') FROM runs WHERE id = 1");
   ASSERT_EQ(settings.rows.size(), 1u);

@@ -113,7 +113,9 @@ TEST_F(Parallel, ARunAtItsLimitsEndsAloneAndTheOthersComplete) {
     if (r.name == "rp1") {
       EXPECT_EQ(r.outcome, "failed");
       EXPECT_THAT(r.reason, HasSubstr("above the 30.0 A limit"));
-      EXPECT_LT(r.duration_s.value_or(99), 21.0);
+      // Ended within a second of its load going on at 20 s; then the stop's
+      // readings, 0.9 s, the last of them the final sample.
+      EXPECT_LT(r.duration_s.value_or(99), 21.0 + 0.9);
     } else {
       EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
       EXPECT_NEAR(r.duration_s.value_or(0), 40.9, 0.2) << r.name;  // the profile, then the stop's final sample

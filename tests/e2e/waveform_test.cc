@@ -74,7 +74,7 @@ TEST_F(Waveform, AgreesWithDirectModeSampleForSampleAndHasNoThrottleRejections) 
             1.0);
 
   const auto d = samples(direct_db), w = samples(wave_db);
-  ASSERT_EQ(d.size(), 600u);
+  ASSERT_EQ(d.size(), 601u);  // 60 s at 10 Hz, then the stop's final sample (output off, relays open)
   ASSERT_EQ(w.size(), d.size());
   double worst_v = 0, worst_i = 0;
   for (std::size_t k = 0; k < d.size(); ++k) {
@@ -86,8 +86,12 @@ TEST_F(Waveform, AgreesWithDirectModeSampleForSampleAndHasNoThrottleRejections) 
   }
   EXPECT_LE(worst_v, 3 * kPackVoltageNoiseV);
   EXPECT_LE(worst_i, 0.05);
-  // And the waveform run was not a direct one in disguise: the parasitic current showed.
-  EXPECT_GT(w.back().battery_current_a - w.back().cycler_current_a, 3.0);
+  // And the waveform run was not a direct one in disguise: the parasitic current showed
+  // at its last tick, and was gone in the final sample after the stop.
+  const auto& last_tick = w[w.size() - 2];
+  EXPECT_GT(last_tick.battery_current_a - last_tick.cycler_current_a, 3.0);
+  EXPECT_FALSE(w.back().relay_closed);
+  EXPECT_NEAR(w.back().battery_current_a - w.back().cycler_current_a, 0.0, 0.1);
 }
 
 // A waveform the cycler would refuse (more rows than it takes) is refused by

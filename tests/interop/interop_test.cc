@@ -178,7 +178,8 @@ TEST_F(Interop, AShortRealTimeRunCompletesWithTheServersReadings) {
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
-  EXPECT_EQ(all[0].sample_count, 40);  // 4 s at 10 Hz
+  EXPECT_EQ(all[0].sample_count, 41);  // 4 s at 10 Hz, then the stop's final sample (output off)
+  EXPECT_EQ(scalar_double(db, "SELECT cycler_current_a FROM samples ORDER BY time_s DESC LIMIT 1"), 0.0);
   // The server's string: 2 packs of 20.5 V and 0.025 ohm, nothing across it.
   EXPECT_LT(scalar_double(db, "SELECT MAX(ABS(string_voltage_v - (41.0 - 0.05 * cycler_current_a))) FROM samples"),
             1e-3);
@@ -187,7 +188,8 @@ TEST_F(Interop, AShortRealTimeRunCompletesWithTheServersReadings) {
   EXPECT_LT(scalar_double(db, "SELECT MAX(ABS(battery_current_a - cycler_current_a)) FROM samples"), 1e-6);
   // The cycler carried the profile's steps.
   EXPECT_NEAR(scalar_double(db, "SELECT MAX(cycler_current_a) FROM samples"), 30.0, 1e-6);
-  EXPECT_NEAR(scalar_double(db, "SELECT MIN(cycler_current_a) FROM samples WHERE time_s > 0.5"), 5.0, 1e-6);
+  EXPECT_NEAR(scalar_double(db, "SELECT MIN(cycler_current_a) FROM samples WHERE time_s > 0.5 AND time_s <= 4.0"), 5.0,
+              1e-6);
   // What the server counted: its replies all went out with its one id.
   EXPECT_THAT(server.output(), Not(HasSubstr("Traceback")));
 }
