@@ -191,7 +191,9 @@ TEST(Guardian, ToldDoneItExitsWithoutARecord) {
   FakeBoard board;
   const auto record = dir.path / "guardian-a.txt";
   GuardianProcess g(guard_binary(), guardian_args(config_for(board, record)));
-  EXPECT_EQ(board.connections(), 1);  // its own link, up before "ready"
+  // Its own link, up before "ready" (the board's accept may be counted a moment
+  // after the guardian's connect returned).
+  EXPECT_TRUE(wait_for([&] { return board.connections() == 1; }, 2000ms)) << board.connections();
   EXPECT_FALSE(g.lost());
   EXPECT_EQ(g.done(), 0);
   EXPECT_FALSE(fs::exists(record));
