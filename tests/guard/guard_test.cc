@@ -65,6 +65,10 @@ class FakeBoard {
         const int c = ::accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC);
         if (c < 0) return;
         ++connections_;
+        {
+          const std::lock_guard lock(mutex_);
+          clients_.push_back(c);
+        }
         readers_.emplace_back([this, c] {
           relay::RelayDecoder d;
           char buf[64];
@@ -76,7 +80,6 @@ class FakeBoard {
               ++commands_;
             }
           }
-          ::close(c);
         });
       }
     });
@@ -85,7 +88,14 @@ class FakeBoard {
     ::shutdown(fd_, SHUT_RDWR);
     ::close(fd_);
     accept_.join();
-    for (auto& t : readers_) t.detach();  // each ends when its peer closes
+    // A peer may still be connected (a guardian that outlives the test): its reader would
+    // touch this board after it is gone, so each connection is shut down and its reader joined.
+    {
+      const std::lock_guard lock(mutex_);
+      for (const int c : clients_) ::shutdown(c, SHUT_RDWR);
+    }
+    for (auto& t : readers_) t.join();
+    for (const int c : clients_) ::close(c);
   }
   std::string uri() const { return "tcp://127.0.0.1:" + std::to_string(port_); }
   int connections() const { return connections_; }
@@ -108,6 +118,7 @@ class FakeBoard {
   int port_ = 0;
   std::thread accept_;
   std::vector<std::thread> readers_;
+  std::vector<int> clients_;  // guarded by mutex_
   std::atomic<int> connections_{0};
   std::mutex mutex_;
   std::map<int, bool> closed_;
