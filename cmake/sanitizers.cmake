@@ -16,9 +16,11 @@ if(HILSTAND_SANITIZE)
   if("thread" IN_LIST _sanitizers AND "address" IN_LIST _sanitizers)
     message(FATAL_ERROR "HILSTAND_SANITIZE=${HILSTAND_SANITIZE}: thread and address cannot be combined; build them in two trees")
   endif()
-  # -O1 -g: readable stacks at a bearable speed; it comes after the build
-  # type's -O3 on the command line, so it wins.
-  add_compile_options(-fsanitize=${HILSTAND_SANITIZE} -fno-omit-frame-pointer -O1 -g)
+  # -O1 -g1: stacks with file and line at a bearable speed; -g1 keeps the line
+  # tables a report needs and drops the variable and type information that
+  # made a fifth of the compile time and most of the link time. It comes
+  # after the build type's -O3 on the command line, so it wins.
+  add_compile_options(-fsanitize=${HILSTAND_SANITIZE} -fno-omit-frame-pointer -O1 -g1)
   add_link_options(-fsanitize=${HILSTAND_SANITIZE})
   # The instrumentation defeats g++'s flow analysis: -Wmaybe-uninitialized then
   # fires inside libstdc++ (std::regex's std::function states) under -Werror.

@@ -4,12 +4,20 @@
 # the ctest label `slow`, which the sanitizer builds of tools/test --all skip.
 # LABELS are ctest labels for every test of the suite (`ctest -L interop`).
 function(hilstand_test_suite name)
-  cmake_parse_arguments(ARG "" "DIR" "DEPS;SLOW;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "SKIP_UNDER_TSAN" "DIR" "DEPS;SLOW;LABELS" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*_test.cc)
   if(NOT sources)
     message(STATUS "test suite ${name}: no tests in tests/${ARG_DIR} yet")
     return()
   endif()
+  if(ARG_SKIP_UNDER_TSAN AND HILSTAND_SANITIZE MATCHES "thread")
+    # The code the suite checks runs on one thread (tests/suites.cmake says why for each):
+    # ThreadSanitizer has nothing to find there, and the ASan + UBSan build runs the suite.
+    message(STATUS "test suite ${name}: single-threaded code, not built under ThreadSanitizer")
+    return()
+  endif()
+  # Every test carries its suite's directory as a label (ctest -L pg), besides any it names.
+  list(PREPEND ARG_LABELS ${ARG_DIR})
   add_executable(${name} ${sources})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})  # tests/support/
@@ -23,11 +31,8 @@ function(hilstand_test_suite name)
   # A run the tests make never reads or leaves the user's unsafe-stand markers
   # (hilstand run --acknowledge-unsafe); tests of the markers set their own.
   set(state ENVIRONMENT "HILSTAND_STATE_DIR=${PROJECT_BINARY_DIR}/test-state")
-  set(labels)
-  if(ARG_LABELS)
-    list(JOIN ARG_LABELS ";" labels)
-    set(labels LABELS "${labels}")
-  endif()
+  list(JOIN ARG_LABELS ";" labels)
+  set(labels LABELS "${labels}")
   if(ARG_SLOW)
     list(JOIN ARG_SLOW ":" slow)
     gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow}"

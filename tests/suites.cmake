@@ -1,5 +1,7 @@
-hilstand_test_suite(common_tests DIR common DEPS hilstand_common)
-hilstand_test_suite(model_tests DIR model DEPS hilstand_model)
+# SKIP_UNDER_TSAN: the suite's code runs on one thread (parsers, models, estimators, the fit),
+# so the ThreadSanitizer build does not build it; the Release and ASan + UBSan builds run it.
+hilstand_test_suite(common_tests DIR common SKIP_UNDER_TSAN DEPS hilstand_common)
+hilstand_test_suite(model_tests DIR model SKIP_UNDER_TSAN DEPS hilstand_model)
 hilstand_test_suite(data_tests DIR data DEPS hilstand_data hilstand_store)  # tests/data/samples: one small file per format
 hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
 hilstand_test_suite(campaign_tests DIR campaign DEPS hilstand_campaign hilstand_store)  # fake stands, a real SQLite file
@@ -12,15 +14,15 @@ hilstand_test_suite(eload_tests DIR eload DEPS hilstand_eload hilstand_sim hilst
 hilstand_test_suite(sim_tests DIR sim DEPS hilstand_sim hilstand_process hilstand_macnet hilstand_relay hilstand_transport)  # server_test: SimServer in-process
 add_dependencies(sim_tests hilstand-sim)  # the tests start build/bin/hilstand-sim
 hilstand_test_suite(store_tests DIR store DEPS hilstand_store)
-hilstand_test_suite(experiments_tests DIR experiments DEPS hilstand_experiments)
-hilstand_test_suite(datacheck_tests DIR datacheck DEPS hilstand_datacheck hilstand_data hilstand_model hilstand_common)
-hilstand_test_suite(estimation_tests DIR estimation DEPS hilstand_estimation)
+hilstand_test_suite(experiments_tests DIR experiments SKIP_UNDER_TSAN DEPS hilstand_experiments)
+hilstand_test_suite(datacheck_tests DIR datacheck SKIP_UNDER_TSAN DEPS hilstand_datacheck hilstand_data hilstand_model hilstand_common)
+hilstand_test_suite(estimation_tests DIR estimation SKIP_UNDER_TSAN DEPS hilstand_estimation)
 # SLOW (ctest label `slow`, Release only in tools/test --all): the prognoser over whole simulated runs and
 # 17 500 Monte Carlo trajectories, minutes under the sanitizers; the rest of the suite drives the same code.
 hilstand_test_suite(prognosis_tests DIR prognosis DEPS hilstand_prognosis
                     SLOW MustShow.* CompletionProbability.IsStableToAboutOnePercentAcrossSeeds)
-hilstand_test_suite(demand_tests DIR demand DEPS hilstand_demand)
-hilstand_test_suite(diagnosis_tests DIR diagnosis DEPS hilstand_diagnosis hilstand_demand)
+hilstand_test_suite(demand_tests DIR demand SKIP_UNDER_TSAN DEPS hilstand_demand)
+hilstand_test_suite(diagnosis_tests DIR diagnosis SKIP_UNDER_TSAN DEPS hilstand_diagnosis hilstand_demand)
 if(HILSTAND_FUZZ_TARGETS OR HILSTAND_FUZZ)
   include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz.cmake)
 endif()
@@ -41,10 +43,14 @@ hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilst
 add_dependencies(e2e_tests hilstand hilstand-sim hilstand-guard)  # the tests run build/bin/hilstand (which starts hilstand-guard) and build/bin/hilstand-sim
 # SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges; the
 # sandwich sigma's coverage over 2 x 50 seeded fits (a 10-seed variant runs in every build).
-hilstand_test_suite(fit_tests DIR fit DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store
+# Not under TSan: Ceres runs on one thread (src/fit sets num_threads = 1); the `hilstand run`
+# processes its command-line tests record data with are the ones e2e and cli check under TSan.
+hilstand_test_suite(fit_tests DIR fit SKIP_UNDER_TSAN DEPS hilstand_fit hilstand_model hilstand_common hilstand_data hilstand_store
                     SLOW Generalization.* FitCli.RecoversEachPacksQmaxAndRsFromAStoredRun
                     Uncertainty.TheSandwichSigmaCoversTheTruthInFiftySeededFitsWithCorrelatedNoise)
-add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin/hilstand fit and hilstand run
+if(TARGET fit_tests)  # not built under TSan
+  add_dependencies(fit_tests hilstand hilstand-sim)  # cli_fit_test runs build/bin/hilstand fit and hilstand run
+endif()
 # The live view (drivers/web): its server over loopback sockets on a real SQLite file, and (SLOW: a real-time
 # run and headless Chromium, not instrumented) the page against `hilstand run --serve`.
 hilstand_test_suite(web_tests DIR web DEPS hilstand_web hilstand_store hilstand_process nlohmann_json::nlohmann_json fmt::fmt
