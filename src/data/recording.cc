@@ -8,7 +8,8 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
-#include <iterator>
+#include <functional>
+#include <istream>
 #include <utility>
 
 #include "common/error.h"
@@ -82,19 +83,29 @@ std::optional<std::int64_t> biologic_header_line(std::string_view text) {
 }
 
 struct Line {
-  std::string_view text;  // trimmed
+  std::string_view text;  // trimmed; valid until the next call to Lines::next or Lines::head
   std::int64_t number = 0;
 };
 
+// The lines of a text in memory, or of a stream read a block at a time: a
+// stream's memory is a block and the line being read, whatever its length,
+// except that everything from the start is kept until release_head() (the
+// header search reads the first lines again to name what they lack).
 class Lines {
  public:
-  explicit Lines(std::string_view text) : text_(text) {
-    if (text_.substr(0, 3) == "\xEF\xBB\xBF") text_.remove_prefix(3);  // a UTF-8 byte-order mark
+  explicit Lines(std::string_view text) : text_(text) { skip_byte_order_mark(); }
+  Lines(std::istream& in, std::string path) : in_(&in), path_(std::move(path)) {
+    fill();
+    skip_byte_order_mark();
   }
   // The next line that is neither blank nor a '#' comment.
   std::optional<Line> next() {
     while (pos_ <= text_.size()) {
       const std::size_t end = text_.find('\n', pos_);
+      if (end == std::string_view::npos && in_ != nullptr && !at_end_) {
+        fill();
+        continue;
+      }
       const std::string_view line =
           text_.substr(pos_, end == std::string_view::npos ? std::string_view::npos : end - pos_);
       pos_ = end == std::string_view::npos ? text_.size() + 1 : end + 1;
@@ -105,10 +116,42 @@ class Lines {
     }
     return std::nullopt;
   }
+  // The text from the start, at least `bytes` of it where the text is that long.
+  std::string_view head(std::size_t bytes) {
+    while (in_ != nullptr && !at_end_ && buffer_.size() < bytes) fill();
+    return in_ != nullptr ? std::string_view(buffer_) : text_;
+  }
+  void release_head() { keep_head_ = false; }
 
  private:
+  static constexpr std::size_t kBlock = std::size_t{1} << 20;
+
+  void skip_byte_order_mark() {
+    if (text_.substr(0, 3) == "\xEF\xBB\xBF") pos_ = 3;
+  }
+  // Another block of the stream after what is unread (and the head, while it is kept).
+  void fill() {
+    if (!keep_head_ && pos_ > 0) {
+      buffer_.erase(0, std::min(pos_, buffer_.size()));
+      pos_ = 0;
+    }
+    const std::size_t had = buffer_.size();
+    buffer_.resize(had + kBlock);
+    in_->read(buffer_.data() + had, static_cast<std::streamsize>(kBlock));
+    const auto got = static_cast<std::size_t>(in_->gcount());
+    buffer_.resize(had + got);
+    if (in_->bad()) throw InputError(path_, 0, "read error");
+    if (got < kBlock) at_end_ = true;
+    text_ = buffer_;
+  }
+
+  std::istream* in_ = nullptr;
+  std::string path_;  // for a read error
+  std::string buffer_;
   std::string_view text_;
   std::size_t pos_ = 0;
+  bool keep_head_ = true;
+  bool at_end_ = false;
   std::int64_t number_ = 0;
 };
 
@@ -235,15 +278,16 @@ namespace {
 // The header: the first line that names the columns asked for, or one that
 // has a time and a current, voltage or power column; `lines` is left after it.
 // Throws InputError saying what was looked for, or what a recognised
-// format's header lacks. Returns the header and how many lines came before.
-std::pair<Line, std::size_t> find_header(std::string_view text, Lines& lines, const std::string& path,
-                                         const ReadOptions& options) {
+// format's header lacks. Returns the header's text and line, and how many
+// lines came before it in `skipped_out`.
+std::pair<std::string, std::int64_t> find_header(Lines& lines, const std::string& path, const ReadOptions& options,
+                                                 std::size_t& skipped_out) {
   std::vector<std::string_view> fields;
   std::vector<HeaderName> names;
   std::size_t skipped = 0;
   // A BioLogic EC-Lab text export says on its second line where the header is
   // ("Nb header lines : 54": the header is line 54), however long its preamble.
-  const std::optional<std::int64_t> stated_header = biologic_header_line(text);
+  const std::optional<std::int64_t> stated_header = biologic_header_line(lines.head(4096));
   std::optional<std::pair<std::int64_t, std::string>> lacking;  // a known format's header that cannot be read
   const std::size_t search_lines =
       std::max<std::size_t>(kHeaderSearchLines, static_cast<std::size_t>(stated_header.value_or(0)));
@@ -261,7 +305,10 @@ std::pair<Line, std::size_t> find_header(std::string_view text, Lines& lines, co
       split_fields(line->text, s, fields);
       names.clear();
       for (auto f : fields) names.push_back(parse_header_name(f));
-      if (looks_like_header(names, options.columns)) return {*line, skipped};
+      if (looks_like_header(names, options.columns)) {
+        skipped_out = skipped;
+        return {std::string(line->text), line->number};
+      }
       if (!lacking && options.columns.empty()) {
         if (auto why = header_lacks(names)) lacking = std::make_pair(line->number, *why);
       }
@@ -272,7 +319,7 @@ std::pair<Line, std::size_t> find_header(std::string_view text, Lines& lines, co
     // Name the columns asked for that no line has.
     std::vector<std::string> missing;
     for (const auto& c : options.columns) {
-      Lines again(text);
+      Lines again(lines.head(0));
       bool seen = false;
       for (std::size_t n = 0; n < kHeaderSearchLines && !seen; ++n) {
         auto line = again.next();
@@ -304,15 +351,22 @@ std::pair<Line, std::size_t> find_header(std::string_view text, Lines& lines, co
 
 }  // namespace
 
-Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
+namespace {
+
+// The rows of `lines` into a Recording; with `on_block`, handed on
+// `block_rows` at a time and the returned Recording left without rows.
+Recording read_lines(Lines& lines, const std::string& path, const ReadOptions& options, std::size_t block_rows,
+                     const std::function<void(const Recording&)>* on_block) {
   Recording rec;
   rec.path = path;
-  Lines lines(text);
-  const auto [header_line, skipped] = find_header(text, lines, path, options);
-  const std::optional<Line> header = header_line;
+  std::size_t skipped = 0;
+  const auto [header_text, header_number] = find_header(lines, path, options, skipped);
+  const Line header_line{header_text, header_number};
+  const Line* header = &header_line;
   std::vector<std::string_view> fields;
   std::vector<HeaderName> names;
   std::optional<Line> first_row = lines.next();
+  lines.release_head();
   const Separator sep = choose_separator(header->text, first_row ? first_row->text : std::string_view());
   split_fields(header->text, sep, fields);
   names.clear();
@@ -378,6 +432,12 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   std::vector<double> values(used.size());
   std::optional<Line> line = first_row;
   double last_time = -std::numeric_limits<double>::infinity();
+  std::size_t rows = 0;
+  auto hand_on = [&] {
+    (*on_block)(rec);
+    for (auto& u : used) u.out->clear();
+    rec.lines.clear();
+  };
   for (; line; line = lines.next()) {
     split_fields(line->text, sep, fields);
     // A trailing separator (an empty last field) is tolerated in a row, and
@@ -403,7 +463,10 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     last_time = values[0];
     for (std::size_t u = 0; u < used.size(); ++u) used[u].out->push_back(values[u]);
     rec.lines.push_back(line->number);
+    ++rows;
+    if (on_block != nullptr && rec.size() >= block_rows) hand_on();
   }
+  if (on_block != nullptr && rec.size() > 0) hand_on();
   if (problem_count > 0) {
     std::string message = fmt::format("{} bad row{} (columns: {}):", problem_count, problem_count == 1 ? "" : "s",
                                       names_list(raw_names));
@@ -411,7 +474,7 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
     if (problem_count > kMaxProblems) message += fmt::format("\n  ... and {} more", problem_count - kMaxProblems);
     throw InputError(message);
   }
-  if (rec.time_s.empty()) throw InputError(path, header->number, "no data rows after the header");
+  if (rows == 0) throw InputError(path, header->number, "no data rows after the header");
   if (rec.repeated_times > 0) {
     rec.notes.push_back(fmt::format("{} row{} at the same time as the row before (a step change at the same test "
                                     "time): kept in file order, each an instantaneous change",
@@ -426,23 +489,32 @@ Recording parse_recording(std::string_view text, const std::string& path, const 
   return rec;
 }
 
-Recording read_recording(const std::string& path, const ReadOptions& options) {
+std::ifstream open_for_reading(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, "cannot open file for reading");
-  // One read into a buffer of the file's size: no copies as a stream grows.
-  in.seekg(0, std::ios::end);
-  const std::streamoff size = in ? static_cast<std::streamoff>(in.tellg()) : -1;
-  std::string text;
-  if (size >= 0) {
-    text.resize(static_cast<std::size_t>(size));
-    in.seekg(0);
-    if (!in.read(text.data(), size)) throw InputError(path, 0, "read error");
-  } else {  // a pipe (e.g. <(zcat run.csv.gz)): no size to ask for
-    in.clear();
-    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-    if (in.bad()) throw InputError(path, 0, "read error");
-  }
-  return parse_recording(text, path, options);
+  return in;
+}
+
+}  // namespace
+
+Recording parse_recording(std::string_view text, const std::string& path, const ReadOptions& options) {
+  Lines lines(text);
+  return read_lines(lines, path, options, 0, nullptr);
+}
+
+// A file (or a pipe, e.g. <(zcat run.csv.gz)) is read a block at a time: only
+// the rows it holds take memory, never the text.
+Recording read_recording(const std::string& path, const ReadOptions& options) {
+  std::ifstream in = open_for_reading(path);
+  Lines lines(in, path);
+  return read_lines(lines, path, options, 0, nullptr);
+}
+
+Recording stream_recording(const std::string& path, const ReadOptions& options, std::size_t block_rows,
+                           const std::function<void(const Recording& block)>& on_block) {
+  std::ifstream in = open_for_reading(path);
+  Lines lines(in, path);
+  return read_lines(lines, path, options, std::max<std::size_t>(block_rows, 1), &on_block);
 }
 
 std::vector<double> current_or_from_power(Recording& r) {

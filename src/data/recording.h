@@ -10,6 +10,7 @@
 // what the reader chose (column, unit, sign convention) is in Recording::notes.
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -78,7 +79,17 @@ struct Recording {
 // not go back (a row may repeat the previous row's time: it is kept, and
 // counted in repeated_times); any other column may hold anything.
 // Throws InputError naming the file and line of each problem.
+// The file is read a block at a time (a pipe too, e.g. <(zcat run.csv.gz)):
+// the rows take memory, the text does not.
 Recording read_recording(const std::string& path, const ReadOptions& options = {});
+// The same read for files larger than memory: `on_block` gets the rows
+// `block_rows` at a time, each block a Recording with every header field set
+// and this block's rows only; the Recording returned has every field and note
+// and no rows. Memory is a block of rows and a 1 MiB buffer, whatever the
+// file's size. A bad row still throws, at the end, after the good rows were
+// handed on.
+Recording stream_recording(const std::string& path, const ReadOptions& options, std::size_t block_rows,
+                           const std::function<void(const Recording& block)>& on_block);
 Recording parse_recording(std::string_view text, const std::string& path_for_messages, const ReadOptions& options = {});
 
 // The current of each row: the file's, or power / voltage where it gave power

@@ -27,3 +27,10 @@ add_executable(hilstand-bench-forward forward_bench.cc)
 target_link_libraries(hilstand-bench-forward PRIVATE hilstand_pg hilstand_store fmt::fmt)
 target_include_directories(hilstand-bench-forward PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/support: the throwaway server
 hilstand_warnings(hilstand-bench-forward)
+# Not a Google Benchmark: `hilstand inspect` on a Maccor text export of 100 MB and 1 GB against
+# pandas.read_csv on the same file, time and peak memory of each (src/data/README.md, "Speed").
+add_executable(hilstand-bench-export-read export_read_bench.cc)
+target_link_libraries(hilstand-bench-export-read PRIVATE fmt::fmt)
+target_compile_definitions(hilstand-bench-export-read PRIVATE HILSTAND_BINARY_DIR="${PROJECT_BINARY_DIR}")
+hilstand_warnings(hilstand-bench-export-read)
+add_dependencies(hilstand-bench-export-read hilstand)

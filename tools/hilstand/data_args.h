@@ -34,12 +34,16 @@ inline void add_data_options(CLI::App* cmd, DataArgs& a) {
   cmd->add_flag("--quiet-data", a.quiet, "Do not say which columns and units were read");
 }
 
-inline data::Recording read_data(const std::string& path, const DataArgs& a) {
+inline data::ReadOptions read_options(const DataArgs& a) {
   data::ReadOptions o;
   if (!a.columns.empty()) o.columns = data::parse_column_choices(a.columns);
   if (a.discharge_negative) o.discharge = data::DischargeSign::kNegative;
   if (a.discharge_positive) o.discharge = data::DischargeSign::kPositive;
-  data::Recording r = data::read_recording(path, o);
+  return o;
+}
+
+inline data::Recording read_data(const std::string& path, const DataArgs& a) {
+  data::Recording r = data::read_recording(path, read_options(a));
   if (!a.quiet) {
     fmt::print(stderr, "{}: {} rows, {}\n", path, r.size(), r.format);
     for (const auto& n : r.notes) fmt::print(stderr, "  {}\n", n);
