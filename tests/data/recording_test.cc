@@ -21,6 +21,7 @@
 #include "store/results_reader.h"
 #include "store/results_store.h"
 #include "support/input_error.h"
+#include "support/shared_data.h"
 
 namespace hilstand::data {
 namespace {
@@ -83,9 +84,10 @@ INSTANTIATE_TEST_SUITE_P(
       return n;
     });
 
-TEST(Recording, TheNasaPlaybackFileInTheRepositoryReadsWithItsUnits) {
-  Recording r = read_recording(std::string(HILSTAND_SOURCE_DIR) +
-                               "/profiles/measurements/nasa-playback/PlaybackScn2Constant.txt");
+TEST(Recording, TheNasaPlaybackFileReadsWithItsUnits) {
+  const auto path = test::shared_data(test::kNasaPlayback);
+  if (!path) GTEST_SKIP() << test::absent(test::kNasaPlayback);
+  Recording r = read_recording(*path);
   EXPECT_EQ(r.format, "NASA playback");
   ASSERT_GT(r.size(), 2000u);
   EXPECT_DOUBLE_EQ(r.power_w[1], 8.0);

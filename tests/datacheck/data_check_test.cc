@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include <functional>
+#include <iostream>
 #include <string>
 
 #include "common/error.h"
@@ -16,6 +17,7 @@
 #include "datacheck/data_check.h"
 #include "model/battery_file.h"
 #include "model/simulate.h"
+#include "support/shared_data.h"
 
 namespace hilstand::datacheck {
 namespace {
@@ -74,8 +76,16 @@ TEST(DataCheck, TheSimulatedFlightFitsItsPackForEveryUse) {
 }
 
 TEST(DataCheck, NasaPlaybackAndTheReaderSamplesFitTheNasaCell) {
-  for (const std::string file : {"profiles/measurements/nasa-playback/PlaybackScn2Constant.txt",
-                                 "tests/data/samples/arbin.csv", "tests/data/samples/arbin-mits.csv",
+  if (const auto nasa = test::shared_data(test::kNasaPlayback)) {
+    const data::Recording r = data::read_recording(*nasa);
+    for (Use use : {Use::kVoltage, Use::kPackVoltages, Use::kProfile}) {
+      const auto f = check_recording(r, cell(), use);
+      EXPECT_TRUE(f.empty()) << *nasa << ": " << describe(f, "cell");
+    }
+  } else {
+    std::cout << "[ note ] " << test::absent(test::kNasaPlayback) << ": the samples only\n";
+  }
+  for (const std::string file : {"tests/data/samples/arbin.csv", "tests/data/samples/arbin-mits.csv",
                                  "tests/data/samples/bdf-labels.bdf.csv", "tests/data/samples/hilstand-run.csv",
                                  "tests/data/samples/table-milliamps.csv", "tests/data/samples/maccor.txt",
                                  "tests/data/samples/maccor-seconds.txt", "tests/data/samples/nasa-playback-mixed.txt"}) {

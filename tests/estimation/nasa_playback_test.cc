@@ -1,5 +1,6 @@
 // The estimator on real data: NASA's playback of an 18650 cell discharged at a
-// constant 8 W (profiles/measurements/nasa-playback/PlaybackScn2Constant.txt, 1 Hz), with
+// constant 8 W (nasa/GSAP example/data/PlaybackScn2Constant.txt, 1 Hz; public
+// data beside the repository, the test skips when it is absent), with
 // NASA's BatteryCircuit parameters for that cell. Asserted: bounds a physical
 // argument supports; the rest is printed.
 
@@ -12,6 +13,7 @@
 #include "common/table.h"
 #include "estimation/pack_estimator.h"
 #include "model/battery_file.h"
+#include "support/shared_data.h"
 
 namespace hilstand {
 namespace {
@@ -27,7 +29,9 @@ double soc_at_open_circuit_v(const BatteryModel& m, double v) {
 }
 
 TEST(NasaPlayback, TracksTheMeasuredVoltageAndEndsNearEmpty) {
-  const NumericTable data = read_numeric_table(std::string(HILSTAND_SOURCE_DIR) + "/profiles/measurements/nasa-playback/PlaybackScn2Constant.txt");
+  const auto path = test::shared_data(test::kNasaPlayback);
+  if (!path) GTEST_SKIP() << test::absent(test::kNasaPlayback);
+  const NumericTable data = read_numeric_table(*path);
   const BatteryParams cell =
       load_battery_file(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/nasa-18650-cell.toml").params;
   const BatteryModel model(cell);

@@ -58,7 +58,14 @@ int main(int argc, char** argv) {
   // generalizes better on this file (src/fit/README.md).
   std::vector<std::string> free_sets = {"all", "C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1"};
   bool skip_simulated = false;
+  // NASA's playback discharge is public data kept out of the repository: nasa/GSAP,
+  // example/data/PlaybackScn2Constant.txt (NASA Open Source Agreement 1.3).
+  std::string data_path;
   app.add_option("--source-dir", root, "The hilstand source tree (default: the one this was built from)");
+  app.add_option("--data", data_path, "NASA's playback discharge PlaybackScn2Constant.txt (nasa/GSAP, "
+                                      "example/data/; not in this repository)")
+      ->required()
+      ->check(CLI::ExistingFile);
   app.add_option("--free", free_sets, "Parameter sets to fit, each all or a comma-separated list (default: all, and "
                                       "C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1)");
   app.add_flag("--real-only", skip_simulated, "Only the NASA cell");
@@ -66,7 +73,6 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   const std::string cell_path = root + "/profiles/batteries/nasa-18650-cell.toml";
-  const std::string data_path = root + "/profiles/measurements/nasa-playback/PlaybackScn2Constant.txt";
   const BatteryParams start = load_battery_file(cell_path).params;
   data::Recording rec = data::read_recording(data_path);
   fit::DataSet real;
