@@ -8,7 +8,7 @@ hilstand_test_suite(campaign_tests DIR campaign DEPS hilstand_campaign hilstand_
 hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport hilstand_common)
 hilstand_test_suite(macnet_tests DIR macnet DEPS hilstand_macnet hilstand_stand)  # macnet_stand_test: the cycler role on MacNet
 hilstand_test_suite(relay_tests DIR relay DEPS hilstand_relay)
-hilstand_test_suite(guard_tests DIR guard DEPS hilstand_guard hilstand_relay)  # build/bin/hilstand-guard against a board on loopback
+hilstand_test_suite(guard_tests DIR guard DEPS hilstand_guard hilstand_relay hilstand_transport)  # build/bin/hilstand-guard against a board on loopback
 add_dependencies(guard_tests hilstand-guard)
 hilstand_test_suite(eload_tests DIR eload DEPS hilstand_eload hilstand_sim hilstand_stand hilstand_transport)  # the driver against SimServer's SCPI load on loopback, and a scripted load on a pseudo-terminal
 hilstand_test_suite(sim_tests DIR sim DEPS hilstand_sim hilstand_process hilstand_macnet hilstand_relay hilstand_transport)  # server_test: SimServer in-process

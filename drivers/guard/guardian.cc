@@ -15,7 +15,9 @@
 #include "eload/electronic_load.h"
 #include "macnet/client.h"
 #include "relay/relay_bank.h"
+#include "relay/relay_codec.h"
 #include "transport/byte_stream.h"
+#include "transport/pty.h"
 
 namespace hilstand::guard {
 namespace {
@@ -38,10 +40,14 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// The devices the guardian holds, each on its own link.
+// The devices the guardian holds, each on its own link, and in proxy mode
+// the line it offers the controller in place of the board's.
 struct Devices {
   std::optional<relay::RelayBank> bank;
   std::optional<eload::ElectronicLoad> load;
+  std::optional<transport::Pty> proxy;
+  relay::RelayDecoder from_controller;
+  std::size_t dropped_commands = 0;  // for relays not in the bank
 };
 
 std::optional<std::string> open_devices(const GuardianConfig& c, Devices& d) {
@@ -55,6 +61,7 @@ std::optional<std::string> open_devices(const GuardianConfig& c, Devices& d) {
     o.reconnect.connect_timeout = c.connect_timeout;
     d.bank.emplace(transport::make_stream(c.relay_uri, transport::SerialSettings{}), bank, o);
     if (const auto r = d.bank->connect(); !r.ok()) return fmt::format("relay board {}: {}", c.relay_uri, r.message);
+    if (c.relay_proxy) d.proxy.emplace(transport::open_pty());
   }
   if (!c.eload_uri.empty()) {
     eload::ElectronicLoadConfig lc;
@@ -124,6 +131,26 @@ GuardRecord act(const GuardianConfig& c, Devices& d) {
   return rec;
 }
 
+// What the controller wrote on the proxy line, passed on to the board; false
+// when the board did not take a command (`why` says which and why).
+bool pass_on(Devices& d, std::string& why) {
+  char buf[256];
+  const ssize_t n = ::read(d.proxy->master.get(), buf, sizeof buf);
+  if (n <= 0) return true;  // EAGAIN or EINTR: nothing yet
+  d.from_controller.feed(std::string_view(buf, static_cast<std::size_t>(n)));
+  while (const auto cmd = d.from_controller.next()) {
+    const auto r = d.bank->set_relay(cmd->channel, cmd->closed);
+    if (r.status == relay::LoadStatus::kNoCombination) {
+      ++d.dropped_commands;
+      fmt::print(stderr, "hilstand-guard: dropped a command for relay {}: {}\n", cmd->channel, r.message);
+    } else if (!r.ok()) {
+      why = fmt::format("relay {} {}: {}", cmd->channel, cmd->closed ? "close" : "open", r.message);
+      return false;
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 void check(const GuardianConfig& c) {
@@ -133,6 +160,7 @@ void check(const GuardianConfig& c) {
     throw std::invalid_argument("each --channel needs its --ohm (the same number of each)");
   }
   if (c.stop_cycler && c.cycler_uri.empty()) throw std::invalid_argument("--stop-cycler needs --cycler");
+  if (c.relay_proxy && c.relay_uri.empty()) throw std::invalid_argument("--relay-proxy needs --relay");
   if (c.record_path.empty()) throw std::invalid_argument("--record is required");
 }
 
@@ -154,13 +182,20 @@ int run_guardian(GuardianConfig config, int control_fd, int status_fd) {
     say(status_fd, std::string("error ") + e.what());
     return 1;
   }
-  say(status_fd, "ready");
+  say(status_fd, devices.proxy ? "ready relay-proxy serial://" + devices.proxy->path : std::string("ready"));
 
   std::string pending;
+  std::string board_lost;  // proxy mode: why the board did not take a command
   for (;;) {
-    pollfd p{control_fd, POLLIN, 0};
-    const int n = ::poll(&p, 1, -1);
+    pollfd p[2] = {{control_fd, POLLIN, 0}, {devices.proxy ? devices.proxy->master.get() : -1, POLLIN, 0}};
+    const int n = ::poll(p, 2, -1);
     if (n < 0 && errno == EINTR) continue;
+    if (n > 0 && (p[1].revents & POLLIN) != 0 && !pass_on(devices, board_lost)) break;
+    if (n > 0 && (p[1].revents & (POLLHUP | POLLERR | POLLNVAL)) != 0) {  // its own slave end is held: not expected
+      board_lost = "the proxy line hung up";
+      break;
+    }
+    if (n > 0 && (p[0].revents & (POLLIN | POLLHUP | POLLERR)) == 0) continue;
     char buf[256];
     const ssize_t got = n > 0 ? ::read(control_fd, buf, sizeof buf) : -1;
     if (got < 0 && errno == EINTR) continue;
@@ -179,6 +214,12 @@ int run_guardian(GuardianConfig config, int control_fd, int status_fd) {
     }
   }
   GuardRecord rec = act(config, devices);
+  if (!board_lost.empty()) {
+    rec.ok = false;
+    rec.action = fmt::format("the relay board did not take the controller's command ({}), so the guardian ended the "
+                             "run: {}",
+                             board_lost, rec.action);
+  }
   if (!write_record(config.record_path, rec)) {
     fmt::print(stderr, "hilstand-guard: could not write {}: {}\n", config.record_path, std::strerror(errno));
   }
@@ -194,6 +235,7 @@ std::vector<std::string> guardian_args(const GuardianConfig& c) {
   std::vector<std::string> a;
   if (!c.relay_uri.empty()) {
     a.insert(a.end(), {"--relay", c.relay_uri});
+    if (c.relay_proxy) a.push_back("--relay-proxy");
     for (std::size_t i = 0; i < c.relay_channels.size(); ++i) {
       a.insert(a.end(), {"--channel", std::to_string(c.relay_channels[i]), "--ohm", fmt::format("{:.17g}", c.relay_ohms[i])});
     }

@@ -12,7 +12,8 @@
 //   done       the run ended and its stop made the stand safe: exit, no record
 //              (closing its links commands its relays open once more, as the
 //              drivers always do; the stop has done it already)
-// guardian to controller (its stdout): "ready" once every link is up, or
+// guardian to controller (its stdout): "ready" once every link is up (in
+// proxy mode "ready relay-proxy URI", the line the controller is to open), or
 // "error MESSAGE" and exit 1. End of file on it tells the controller that the
 // guardian is gone (GuardianProcess::lost), and the controller stops the run.
 //
@@ -21,6 +22,14 @@
 // the cycler channel suspended over a link of its own (MacNet), so a waveform
 // that would play on without its controller stops. What it did goes to the
 // record file (guard_record.h).
+//
+// Proxy mode (relay_proxy), for a board that takes one client, as a serial
+// line does: the guardian is that client. It offers the controller a
+// pseudo-terminal of its own (transport/pty.h) and passes on each relay
+// command that arrives there for a relay of the bank; anything else is dropped
+// and counted. A command the board does not take (its link lost) ends the
+// guardian after it has opened every relay as on a lost controller: the
+// controller sees its guardian gone and stops the run.
 
 #include <chrono>
 #include <cstdint>
@@ -33,6 +42,7 @@ namespace hilstand::guard {
 
 struct GuardianConfig {
   std::string relay_uri;              // the relay board; empty: none
+  bool relay_proxy = false;           // the board takes one client: the controller goes through the guardian
   std::vector<int> relay_channels;    // every relay of the bank
   std::vector<double> relay_ohms;     // their resistors (the driver's configuration)
   std::string eload_uri;              // the electronic load; empty: none

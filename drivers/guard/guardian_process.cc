@@ -13,6 +13,7 @@
 #include <cerrno>
 #include <cstring>
 #include <stdexcept>
+#include <string_view>
 #include <thread>
 
 extern char** environ;
@@ -77,6 +78,11 @@ GuardianProcess::GuardianProcess(const std::string& executable, const std::vecto
     if (said.find('\n') != std::string::npos) break;
   }
   if (said.rfind("ready\n", 0) == 0) return;
+  constexpr std::string_view kProxy = "ready relay-proxy ";
+  if (said.rfind(kProxy, 0) == 0) {
+    relay_proxy_uri_ = said.substr(kProxy.size(), said.find('\n') - kProxy.size());
+    return;
+  }
   std::string why = said.substr(0, said.find('\n'));
   if (why.rfind("error ", 0) == 0) why = why.substr(6);
   control_.reset();

@@ -32,6 +32,9 @@ class GuardianProcess {
   GuardianProcess& operator=(const GuardianProcess&) = delete;
 
   pid_t pid() const { return pid_; }
+  // In proxy mode (guardian.h), the relay board's line as the guardian offers
+  // it to the controller (serial:///dev/pts/N); empty otherwise.
+  const std::string& relay_proxy_uri() const { return relay_proxy_uri_; }
   void run_started(std::int64_t run_id);
   // The stop made the stand safe: the guardian exits touching nothing.
   // Waits up to `wait` for it to exit; returns its exit status (or -signal).
@@ -45,6 +48,7 @@ class GuardianProcess {
   int reap(std::chrono::milliseconds wait);
 
   std::string executable_;
+  std::string relay_proxy_uri_;
   pid_t pid_ = -1;
   UniqueFd control_;  // the guardian's stdin: ours to write
   UniqueFd status_;   // its stdout: end of file when it is gone

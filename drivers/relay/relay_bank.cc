@@ -137,6 +137,29 @@ LoadResult RelayBank::open_all() {
   return {};
 }
 
+LoadResult RelayBank::set_relay(int channel, bool closed) {
+  const auto in_bank = std::find_if(config_.channels.begin(), config_.channels.end(),
+                                    [&](const RelayChannelConfig& c) { return c.channel == channel; });
+  if (in_bank == config_.channels.end()) {
+    return {LoadStatus::kNoCombination, commanded_.resistance_ohm,
+            fmt::format("{}: relay {} is not in the bank", stream_->uri(), channel)};
+  }
+  if (!stream_->is_open()) {
+    if (LoadResult c = connect(); !c.ok()) return c;
+  }
+  std::string error;
+  if (!send(channel, closed, error)) return lost_link(error);
+  auto& now = commanded_.channels;
+  now.erase(std::remove(now.begin(), now.end(), channel), now.end());
+  if (closed) now.insert(std::upper_bound(now.begin(), now.end(), channel), channel);
+  double conductance = 0;
+  for (const auto& c : config_.channels) {
+    if (std::binary_search(now.begin(), now.end(), c.channel)) conductance += 1.0 / c.resistance_ohm;
+  }
+  commanded_.resistance_ohm = conductance > 0 ? 1.0 / conductance : kOpenCircuitOhm;
+  return {LoadStatus::kOk, commanded_.resistance_ohm, {}};
+}
+
 LoadResult RelayBank::set_resistance(double resistance_ohm) {
   const auto choice = choose_channels(config_, resistance_ohm);
   if (!choice) {

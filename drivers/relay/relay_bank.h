@@ -82,6 +82,9 @@ class RelayBank final {
   LoadResult set_resistance(double resistance_ohm);
   // Disconnects every resistor. Safe to call at any time, also after a failure.
   LoadResult open_all();
+  // One relay of the bank, closed or opened, as a proxy passes on its client's
+  // command (drivers/guard); kNoCombination for a relay not in the bank.
+  LoadResult set_relay(int channel, bool closed);
   // The resistance as last commanded successfully (kOpenCircuitOhm when open
   // or unknown-and-reopened).
   double resistance_ohm() const { return commanded_.resistance_ohm; }

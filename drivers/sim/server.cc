@@ -3,9 +3,6 @@
 
 #include "sim/server.h"
 
-#include <fcntl.h>
-#include <stdlib.h>
-#include <termios.h>
 #include <unistd.h>
 
 #include <utility>  // before Asio: Boost 1.74 awaitable.hpp uses std::exchange without it
@@ -30,6 +27,7 @@
 #include "sim/macnet_service.h"
 #include "sim/relay_service.h"
 #include "sim/rig.h"
+#include "transport/pty.h"
 
 namespace hilstand::sim {
 
@@ -55,30 +53,8 @@ std::string tcp_uri(const tcp::endpoint& ep) {
   return fmt::format("tcp://{}:{}", ep.address().to_string(), ep.port());
 }
 
-// A pseudo-terminal whose slave end a client opens like a serial port. The
-// simulator keeps a slave descriptor open itself, so a client closing and
-// reopening the device does not hang the master up.
-struct Pty {
-  UniqueFd master;
-  UniqueFd slave_keepalive;
-  std::string path;
-};
-
-Pty open_pty() {
-  Pty p;
-  p.master.reset(posix_openpt(O_RDWR | O_NOCTTY));
-  if (!p.master || grantpt(p.master.get()) != 0 || unlockpt(p.master.get()) != 0) {
-    throw std::runtime_error("cannot create a pseudo-terminal (posix_openpt)");
-  }
-  p.path = ptsname(p.master.get());
-  p.slave_keepalive.reset(::open(p.path.c_str(), O_RDWR | O_NOCTTY));
-  if (!p.slave_keepalive) throw std::runtime_error(fmt::format("cannot open {}", p.path));
-  termios t{};
-  tcgetattr(p.slave_keepalive.get(), &t);
-  cfmakeraw(&t);  // bytes pass unchanged: no echo, no CR/LF translation
-  tcsetattr(p.slave_keepalive.get(), TCSANOW, &t);
-  return p;
-}
+using transport::open_pty;
+using transport::Pty;
 
 class ServerImpl;
 

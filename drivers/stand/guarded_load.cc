@@ -8,6 +8,7 @@
 
 #include "guard/guardian.h"
 #include "guard/guardian_process.h"
+#include "transport/byte_stream.h"
 
 namespace hilstand {
 
@@ -20,6 +21,8 @@ std::unique_ptr<guard::GuardianProcess> start_guardian(const experiments::Experi
   guard::GuardianConfig c;
   if (!links.relay_uri.empty()) {
     c.relay_uri = links.relay_uri;
+    // A serial line takes one client: the guardian is it, and offers the controller a line of its own.
+    c.relay_proxy = transport::parse_link_uri(links.relay_uri).kind == transport::LinkUri::Kind::kSerial;
     for (const auto& ch : links.bank.channels) {
       c.relay_channels.push_back(ch.channel);
       c.relay_ohms.push_back(ch.resistance_ohm);

@@ -81,6 +81,13 @@ class MacNetOpenStand : public OpenStand {
       } catch (const std::exception& ex) {
         return fmt::format("guardian: {}", ex.what());
       }
+      // A board that takes one client (a serial line) has the guardian as that
+      // client: the controller's relay commands go through the line it offers.
+      if (bank_ && !guardian_->relay_proxy_uri().empty()) {
+        relay_load_.reset();
+        bank_.emplace(transport::make_stream(guardian_->relay_proxy_uri(), transport::SerialSettings{}), links_.bank);
+        if (!eload_load_) relay_load_.emplace(*bank_);
+      }
       guarded_load_.emplace(eload_load_ ? static_cast<ParasiticLoad&>(*eload_load_) : *relay_load_, *guardian_);
     }
     if (bank_) {
@@ -205,9 +212,7 @@ class ParallelOpenStand : public OpenStand {
         relay_uri_(std::move(relay_uri)),
         identity_(fmt::format("{}, channel {}", g.links.identity, e.stand.channel)),
         cycler_(g.client, e.stand.channel - 1, e.battery.packs.size(), !g.links.virtual_time),
-        bank_config_(bank),
-        bank_(transport::make_stream(relay_uri_, transport::SerialSettings{}), std::move(bank)),
-        load_(bank_),
+        bank_config_(std::move(bank)),
         pacer_(pacer) {
     cycler_.set_tick_link(&g.link);
     cycler_.set_waveform_delivery(g.links.waveforms);
@@ -228,16 +233,21 @@ class ParallelOpenStand : public OpenStand {
       } catch (const std::exception& ex) {
         return fmt::format("guardian: {}", ex.what());
       }
-      guarded_.emplace(load_, *guardian_);
     }
-    const auto r = bank_.connect();
+    // The board's own line, or the guardian's in its place (a board that takes one client).
+    const std::string& via = guardian_ && !guardian_->relay_proxy_uri().empty() ? guardian_->relay_proxy_uri() : relay_uri_;
+    bank_.emplace(transport::make_stream(via, transport::SerialSettings{}), bank_config_);
+    load_.emplace(*bank_);
+    if (guardian_) guarded_.emplace(*load_, *guardian_);
+    const auto r = bank_->connect();
     if (!r.ok()) return fmt::format("relay bank {}: {}", relay_uri_, r.message);
     return std::nullopt;
   }
   Cycler& cycler() override { return cycler_; }
   ParasiticLoad& load() override {
     if (guarded_) return *guarded_;
-    return load_;
+    if (!load_) throw std::logic_error("the stand's load was asked for before connect()");
+    return *load_;
   }
   Pacer& pacer() override { return pacer_; }
   void on_note(std::function<void(const std::string&)> note) override { cycler_.on_note(std::move(note)); }
@@ -255,7 +265,7 @@ class ParallelOpenStand : public OpenStand {
   }
   void close() override {
     cycler_.on_note({});
-    bank_.close();
+    if (bank_) bank_->close();
     guarded_.reset();
     if (guardian_) guardian_->done();
     guardian_.reset();
@@ -280,8 +290,8 @@ class ParallelOpenStand : public OpenStand {
   std::string identity_;
   MacNetCycler cycler_;
   relay::RelayBankConfig bank_config_;
-  relay::RelayBank bank_;
-  RelayParasiticLoad load_;
+  std::optional<relay::RelayBank> bank_;  // made at connect(): its line may be the guardian's
+  std::optional<RelayParasiticLoad> load_;
   Pacer& pacer_;
   std::unique_ptr<guard::GuardianProcess> guardian_;
   std::optional<GuardedLoad> guarded_;

@@ -28,13 +28,8 @@ using ::testing::Not;
 constexpr int kExitOk = 0, kExitAborted = 3, kExitFailed = 4, kExitUnsafe = 5;
 
 // The shipped Edge-540 stand with absolute battery paths and a 2 s watchdog.
-// (Built with append rather than `"\"" + std::string`, which g++ 12 at -O3
-// wrongly flags under -Werror=restrict.)
 std::string shipped_rig(const TempDir& dir, const std::string& name = "rig.toml", const std::string& extra = "") {
-  std::string batteries("\"");
-  batteries.append(source("profiles/batteries/"));
-  std::string text = read_text(source("profiles/rigs/edge540-stand.toml"));
-  text = std::regex_replace(text, std::regex("\"\\.\\./batteries/"), batteries);
+  std::string text = shipped_rig_text("edge540-stand.toml");
   text = std::regex_replace(text, std::regex("watchdog = \\{ value = [0-9.]+"), std::string("watchdog = { value = 2"));
   text.append("\n").append(extra);
   return dir.write(name, text);

@@ -169,12 +169,17 @@ inline std::unique_ptr<Child> start_hilstand_run(const TempDir& dir, const std::
   return std::make_unique<Child>(argv, dir.file(log_name), options);
 }
 
-// The shipped Edge-540 stand with its battery paths made absolute and the
-// given watchdog, for a simulator started by the test.
-inline std::string rig_with_watchdog(const TempDir& dir, double watchdog_s) {
-  std::string text = read_text(source("profiles/rigs/edge540-stand.toml"));
-  text = std::regex_replace(text, std::regex("\"\\.\\./batteries/"),
+// The text of a shipped rig file (profiles/rigs/NAME) with its battery paths
+// made absolute, to be written elsewhere.
+inline std::string shipped_rig_text(const std::string& name) {
+  const std::string text = read_text(source("profiles/rigs/" + name));
+  return std::regex_replace(text, std::regex("\"\\.\\./batteries/"),
                             std::string("\"") + source("profiles/batteries/"));  // not "" + string&&: GCC 12 -Wrestrict at -O3
+}
+
+// The shipped Edge-540 stand with the given watchdog, for a simulator started by the test.
+inline std::string rig_with_watchdog(const TempDir& dir, double watchdog_s) {
+  std::string text = shipped_rig_text("edge540-stand.toml");
   text = std::regex_replace(text, std::regex("watchdog = \\{ value = [0-9.]+"),
                             "watchdog = { value = " + std::to_string(watchdog_s));
   return dir.write("rig.toml", text);
@@ -246,9 +251,14 @@ inline std::string experiment_toml(const ExperimentSpec& s) {
 // connection that watches what the controller left on it.
 class SimStand {
  public:
-  // `extra`: more hilstand-sim options (e.g. --maccor-dir DIR).
-  explicit SimStand(const std::string& rig, const std::vector<std::string>& extra = {})
-      : sim_(binary("hilstand-sim"), with(extra, {"--rig", rig, "--listen", "127.0.0.1:0", "--relay-listen", "127.0.0.1:0"})) {
+  // `extra`: more hilstand-sim options (e.g. --maccor-dir DIR). The relay
+  // board is on TCP loopback, or with `relay_on_serial` on a pseudo-terminal
+  // (a serial line, which takes one client).
+  explicit SimStand(const std::string& rig, const std::vector<std::string>& extra = {}, bool relay_on_serial = false)
+      : sim_(binary("hilstand-sim"),
+             with(extra, relay_on_serial ? std::vector<std::string>{"--rig", rig, "--listen", "127.0.0.1:0"}
+                                         : std::vector<std::string>{"--rig", rig, "--listen", "127.0.0.1:0",
+                                                                    "--relay-listen", "127.0.0.1:0"})) {
     macnet::ClientOptions o;
     o.reply_timeout = 1000ms;
     o.reconnect.max_attempts = 8;  // a dropped link (fault injection) drops this one too

@@ -12,7 +12,6 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
-#include <regex>
 
 #include "e2e_fixture.h"
 
@@ -29,10 +28,7 @@ class EloadRun : public ::testing::Test {
 
   // The shipped eload rig with absolute battery paths, plus `faults`.
   std::string rig(const std::string& faults = "") {
-    std::string batteries("\"");
-    batteries.append(source("profiles/batteries/"));
-    std::string text = read_text(source("profiles/rigs/edge540-eload-stand.toml"));
-    text = std::regex_replace(text, std::regex("\"\\.\\./batteries/"), batteries);
+    std::string text = shipped_rig_text("edge540-eload-stand.toml");
     text.append("\n").append(faults);
     return dir_.write("rig.toml", text);
   }

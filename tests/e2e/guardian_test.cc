@@ -8,6 +8,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <optional>
+
 #include "support/proc_stat.h"
 #include "support/shell_command.h"
 
@@ -22,6 +24,16 @@ using ::testing::StartsWith;
 using testing_support::children_named;
 
 constexpr int kExitOk = 0, kExitAborted = 3, kExitFailed = 4;
+
+// The one guardian `run` started (-1 when there is none or more than one).
+pid_t guardian_of(const Child& run) {
+  std::vector<pid_t> g;
+  for (const auto deadline = Clock::now() + 5s; g.empty() && Clock::now() < deadline;) {
+    g = children_named(run.pid(), "hilstand-guard");
+    if (g.empty()) std::this_thread::sleep_for(10ms);
+  }
+  return g.size() == 1 ? g[0] : -1;
+}
 
 class Guardian : public ::testing::Test {
  protected:
@@ -41,14 +53,6 @@ class Guardian : public ::testing::Test {
     const auto across_ohm = stand_.state()["Channels"][0]["ParasiticResistance_ohm"];
     ASSERT_TRUE(across_ohm.is_number()) << "no resistor across the string";
     ASSERT_NEAR(across_ohm.get<double>(), 5.0, 0.05);
-  }
-  pid_t guardian_of(const Child& run) {
-    std::vector<pid_t> g;
-    for (const auto deadline = Clock::now() + 5s; g.empty() && Clock::now() < deadline;) {
-      g = children_named(run.pid(), "hilstand-guard");
-      if (g.empty()) std::this_thread::sleep_for(10ms);
-    }
-    return g.size() == 1 ? g[0] : -1;
   }
   // The last sample and the last event of run `id`.
   void expect_record_ends_safe(std::int64_t id) {
@@ -240,6 +244,114 @@ TEST_F(GuardianWaveform, WithPlayOnTheWaveformPlaysOn) {
   EXPECT_EQ(std::get<std::string>(settings.rows[0][0]), "play_on");
   const auto listed = testing::run_shell(binary("hilstand") + " runs --db " + db_);
   EXPECT_THAT(listed.output, HasSubstr("left the cycler channel playing"));
+}
+
+// The electronic load as the parasitic load: the guardian holds its own SCPI
+// link to the load and switches its input off when the controller dies, well
+// before the load's own 3 s host-loss watchdog would.
+class GuardianEload : public ::testing::Test {
+ protected:
+  GuardianEload() : stand_(eload_rig(), {"--eload-listen", "127.0.0.1:0"}) {}
+  std::string eload_rig() { return dir_.write("rig.toml", shipped_rig_text("edge540-eload-stand.toml")); }
+  std::string eload_uri() const {
+    for (const auto& [channel, uri] : stand_.process().addresses().eload) {
+      if (channel == 1) return uri;
+    }
+    return {};
+  }
+  std::optional<double> across_ohm() {
+    const auto r = stand_.state()["Channels"][0]["ParasiticResistance_ohm"];
+    return r.is_number() ? std::optional<double>(r.get<double>()) : std::nullopt;
+  }
+
+  TempDir dir_;
+  SimStand stand_;
+  std::string db_ = dir_.file("results.db");
+};
+
+TEST_F(GuardianEload, ControllerKilledWithTheLoadDrawingTheGuardianSwitchesItsInputOffWithinHalfASecond) {
+  ASSERT_FALSE(eload_uri().empty()) << "hilstand-sim announced no electronic load";
+  ExperimentSpec spec;
+  spec.stand = "cycler = \"" + stand_.cycler_uri() + "\"\nchannel = 1\nload = \"eload\"\neload_uri = \"" + eload_uri() +
+               "\"\neload_min_resistance = { value = 0.5, unit = \"ohm\" }\n"
+               "eload_max_resistance = { value = 1000, unit = \"ohm\" }\n"
+               "eload_watchdog = { value = 3, unit = \"s\" }\n";
+  spec.watchdog_s = 2.0;
+  spec.profile_path = constant_profile(dir_, 30, 15.0);
+  spec.parasitic = {{1.0, 7.5}};  // no relay combination of the bank makes 7.5 ohm: the load does
+  auto run = start_hilstand_run(dir_, dir_.write("experiment.toml", experiment_toml(spec)), db_, {"--quiet"});
+  macnet::ChannelReadings ch;
+  ASSERT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat == 2 && c.test_time_s >= 2.0; }, 15s, &ch))
+      << "Stat " << ch.stat << "\n" << run->output();
+  const auto before = across_ohm();
+  ASSERT_TRUE(before.has_value()) << "the load is not drawing";
+  ASSERT_NEAR(*before, 7.5, 0.05);
+  run->signal(SIGKILL);
+  const auto killed_at = Clock::now();
+  std::optional<double> across = before;
+  while (across && Clock::now() - killed_at < 3s) across = across_ohm();
+  const double off_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
+  EXPECT_FALSE(across.has_value()) << "the load still draws, at " << *across << " ohm";
+  EXPECT_LE(off_after_s, 0.5);
+  RecordProperty("load_off_after_kill_s", std::to_string(off_after_s));
+  ASSERT_EQ(run->wait(5s), -SIGKILL);
+  const auto listed = testing::run_shell(binary("hilstand") + " runs --db " + db_);
+  EXPECT_EQ(listed.status, 0) << listed.output;
+  EXPECT_THAT(listed.output, HasSubstr("switched the electronic load's input off (read back)"));
+}
+
+// Whether process `pid` holds `path` open (its /proc/PID/fd links).
+bool holds_open(pid_t pid, const std::string& path) {
+  std::error_code ec;
+  for (const auto& fd : fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec)) {
+    if (fs::read_symlink(fd.path(), ec) == path) return true;
+  }
+  return false;
+}
+
+// A relay board on a serial line takes one client: the guardian is it, and the
+// controller switches the relays through the line the guardian offers. Killed,
+// the controller leaves the guardian to open them, as on any other board.
+class GuardianSerialBoard : public ::testing::Test {
+ protected:
+  GuardianSerialBoard() : stand_(rig_with_watchdog(dir_, 2.0), {}, true) {}
+  std::string experiment(ExperimentSpec spec) {
+    spec.stand = hardware_stand(stand_.process());
+    spec.watchdog_s = 2.0;
+    return dir_.write("experiment.toml", experiment_toml(spec));
+  }
+
+  TempDir dir_;
+  SimStand stand_;
+  std::string db_ = dir_.file("results.db");
+};
+
+TEST_F(GuardianSerialBoard, TheControllerSwitchesThroughTheGuardianAndItsDeathLeavesTheRelaysOpen) {
+  SimStand& stand = stand_;
+  const std::string board = stand.process().addresses().relay.front();
+  ASSERT_THAT(board, StartsWith("serial://"));
+  const std::string board_path = board.substr(std::string("serial://").size());
+  ExperimentSpec spec;
+  spec.profile_path = constant_profile(dir_, 30, 15.0);
+  spec.parasitic = {{1.0, 5.0}};
+  auto run = start_hilstand_run(dir_, experiment(spec), db_, {"--quiet"});
+  macnet::ChannelReadings ch;
+  ASSERT_TRUE(stand.wait_channel([](const auto& c) { return c.stat == 2 && c.test_time_s >= 2.0; }, 15s, &ch))
+      << "Stat " << ch.stat << "\n" << run->output();
+  ASSERT_TRUE(stand.relay_commanded(2)) << "the controller's command did not reach the board";
+  const pid_t guardian = guardian_of(*run);
+  ASSERT_GT(guardian, 0) << run->output();
+  EXPECT_TRUE(holds_open(guardian, board_path)) << "the guardian is not the board's client";
+  EXPECT_FALSE(holds_open(run->pid(), board_path)) << "the controller opened the board's line itself";
+  run->signal(SIGKILL);
+  const auto killed_at = Clock::now();
+  std::vector<int> closed = {2};
+  while (!closed.empty() && Clock::now() - killed_at < 3s) closed = stand.relays_not_open();
+  const double open_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
+  EXPECT_THAT(closed, IsEmpty());
+  EXPECT_LE(open_after_s, 0.5);
+  RecordProperty("relays_open_after_kill_s", std::to_string(open_after_s));
+  ASSERT_EQ(run->wait(5s), -SIGKILL);
 }
 
 }  // namespace

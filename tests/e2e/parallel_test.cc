@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <regex>
+#include <thread>
 
 #include "e2e_fixture.h"
 
@@ -311,6 +312,39 @@ TEST_F(Parallel, OneRunIsStoppedAloneByASignalForIt) {
   ASSERT_EQ(all.size(), 4u);
   EXPECT_THAT(all[1].reason, HasSubstr("operator stop"));
   EXPECT_TRUE(stand.relays_not_open().empty());
+}
+
+// The controller of four parallel runs killed, a resistor across each string:
+// each run's guardian opens its own relays within 0.5 s, and each says so
+// where `hilstand runs` shows it.
+TEST_F(Parallel, ControllerKilledEachRunsGuardianOpensItsRelays) {
+  SimStand stand(kFourChannelRig);
+  const std::string db = dir_.file("killed.db");
+  auto child = start_hilstand_run(dir_, four_channel_campaign(dir_, stand, "killed"), db);
+  ASSERT_TRUE(all_under_way(stand)) << child->output();
+  child->signal(SIGKILL);
+  const auto killed_at = Clock::now();
+  std::vector<int> closed = stand.relays_not_open();
+  while (!closed.empty() && Clock::now() - killed_at < 3s) closed = stand.relays_not_open();
+  const double open_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
+  EXPECT_THAT(closed, ::testing::IsEmpty());
+  EXPECT_LE(open_after_s, 0.5);
+  RecordProperty("relays_open_after_kill_s", std::to_string(open_after_s));
+  ASSERT_EQ(child->wait(5s), -SIGKILL);
+  const std::string out = dir_.file("runs.out");
+  // The guardians write their records as they act: wait for the four.
+  std::string listed;
+  for (const auto deadline = Clock::now() + 5s; Clock::now() < deadline; std::this_thread::sleep_for(50ms)) {
+    ASSERT_EQ(std::system(fmt::format("{} runs --db {} > {} 2>&1", binary("hilstand"), db, out).c_str()), 0);
+    listed = read_text(out);
+    std::size_t n = 0;
+    for (auto at = listed.find("guardian: run "); at != std::string::npos; at = listed.find("guardian: run ", at + 1)) ++n;
+    if (n == 4) break;
+  }
+  for (int ch = 1; ch <= 4; ++ch) {
+    EXPECT_THAT(listed, HasSubstr(fmt::format("on cycler {} channel {}", stand.cycler_uri(), ch))) << listed;
+    EXPECT_THAT(listed, HasSubstr(fmt::format("commanded relays {},{},{} open", 3 * ch - 2, 3 * ch - 1, 3 * ch)));
+  }
 }
 
 // The shipped campaign, whole: under 5 s here in virtual time (quoted in the

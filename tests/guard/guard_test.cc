@@ -5,6 +5,7 @@
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -23,7 +24,10 @@
 #include "guard/guard_record.h"
 #include "guard/guardian.h"
 #include "guard/guardian_process.h"
+#include "relay/relay_bank.h"
 #include "relay/relay_codec.h"
+#include "transport/byte_stream.h"
+#include "transport/pty.h"
 
 namespace hilstand::guard {
 namespace {
@@ -275,6 +279,93 @@ TEST(Guardian, ABoardItCannotReachFailsTheStart) {
   } catch (const std::runtime_error& e) {
     EXPECT_THAT(e.what(), HasSubstr("relay board tcp://127.0.0.1:1"));
   }
+}
+
+// A board on a serial line (a pseudo-terminal here): the board's side, reading
+// what its one client sends, as a powered LCUS board would obey it.
+class SerialBoard {
+ public:
+  SerialBoard() : pty_(transport::open_pty()) {}
+  std::string uri() const { return "serial://" + pty_.path; }
+  // Decodes what arrived within `wait`; the state of each relay as the frames left it.
+  std::map<int, bool> read(std::chrono::milliseconds wait) {
+    const auto deadline = std::chrono::steady_clock::now() + wait;
+    for (;;) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+      if (left.count() <= 0) break;
+      pollfd p{pty_.master.get(), POLLIN, 0};
+      if (::poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
+      char buf[64];
+      const ssize_t n = ::read(pty_.master.get(), buf, sizeof buf);
+      if (n <= 0) break;
+      decoder_.feed(std::string_view(buf, static_cast<std::size_t>(n)));
+      while (auto cmd = decoder_.next()) {
+        state_[cmd->channel] = cmd->closed;
+        ++commands_;
+      }
+    }
+    return state_;
+  }
+  int commands() const { return commands_; }
+
+ private:
+  transport::Pty pty_;
+  relay::RelayDecoder decoder_;
+  std::map<int, bool> state_;
+  int commands_ = 0;
+};
+
+// Proxy mode: the guardian is the serial board's one client. The controller's
+// commands reach the board through the line the guardian offers; one for a
+// relay not in the bank does not; and when the controller goes, every relay
+// is opened.
+TEST(Guardian, AsTheSerialBoardsOneClientItPassesOnTheControllersCommandsAndOpensEveryRelayWhenItGoes) {
+  TempDir dir;
+  SerialBoard board;
+  GuardianConfig c;
+  c.relay_uri = board.uri();
+  c.relay_proxy = true;
+  c.relay_channels = {1, 2};
+  c.relay_ohms = {10, 5};
+  c.record_path = (dir.path / "guardian-p.txt").string();
+  c.stand = "cycler tcp://x:1 channel 1";
+  c.run_id = 9;
+  auto g = std::make_unique<GuardianProcess>(guard_binary(), guardian_args(c));
+  ASSERT_THAT(g->relay_proxy_uri(), ::testing::StartsWith("serial:///dev/pts/"));
+  ASSERT_NE(g->relay_proxy_uri(), board.uri());
+  // The guardian opened every relay on connecting.
+  EXPECT_EQ(board.read(300ms), (std::map<int, bool>{{1, false}, {2, false}}));
+  const int at_start = board.commands();
+  {
+    relay::RelayBankConfig bank;
+    bank.channels = {{1, 10}, {2, 5}};
+    relay::RelayBank controller(transport::make_stream(g->relay_proxy_uri(), transport::SerialSettings{}), bank);
+    ASSERT_TRUE(controller.connect().ok());
+    ASSERT_TRUE(controller.set_resistance(5).ok());
+    EXPECT_EQ(board.read(300ms), (std::map<int, bool>{{1, false}, {2, true}}));
+    // A frame for relay 6, not in the bank: dropped, never reaches the board.
+    auto raw = transport::make_stream(g->relay_proxy_uri(), transport::SerialSettings{});
+    ASSERT_TRUE(raw->connect(500ms).ok());
+    const int before = board.commands();
+    ASSERT_TRUE(raw->write(relay::encode_relay_command({6, true}), 500ms).ok());
+    board.read(200ms);
+    EXPECT_EQ(board.commands(), before);
+    raw->close();
+    EXPECT_GT(board.commands(), at_start);
+    ASSERT_TRUE(board.read(0ms)[2]) << "relay 2 is not closed";
+    // The controller is lost with relay 2 closed: its pipe to the guardian
+    // closes without "done" (as when it is killed). The guardian has exited
+    // when reset() returns, so what the board sees next is the guardian's
+    // doing; the controller's own bank, destroyed after, writes into a line
+    // that is gone.
+    g.reset();
+  }
+  EXPECT_EQ(board.read(500ms), (std::map<int, bool>{{1, false}, {2, false}}));
+  const auto all = read_records(dir.path);
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].run_id, 9);
+  EXPECT_THAT(all[0].action, HasSubstr("commanded relays 1,2 open"));
+  EXPECT_TRUE(all[0].ok);
 }
 
 }  // namespace

@@ -5,7 +5,10 @@
 // start-up), and watches the simulator's own relays until every one is open.
 // Prints: kills, kills with a relay closed at the kill, relays found closed
 // 0.5 s after the kill (the target is 0), and the times to open.
-//   build/bin/hilstand-bench-guardian [--kills N] [--seed S] [--build DIR]
+//   build/bin/hilstand-bench-guardian [--kills N] [--seed S] [--build DIR] [--serial-board]
+// --serial-board: the simulator's relay board on a pseudo-terminal (a serial
+// line), so the guardian is its one client and the controller switches it
+// through the guardian (drivers/guard/README.md).
 // Not a test: a kill takes seconds of real time (about 3 s each).
 
 #include <signal.h>
@@ -20,7 +23,9 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "macnet/client.h"
 #include "process/sim_process.h"
@@ -77,14 +82,19 @@ int main(int argc, char** argv) {
   app.add_option("--kills", kills, "How many times to kill the controller (default 100)");
   app.add_option("--seed", seed, "Seed of the kill moments");
   app.add_option("--build", build, "The build directory (its bin/hilstand, hilstand-sim, hilstand-guard)");
+  bool serial_board = false;
+  app.add_flag("--serial-board", serial_board,
+               "The relay board on a serial line (a pseudo-terminal): the guardian its one client");
   CLI11_PARSE(app, argc, argv);
 
   const fs::path work = fs::temp_directory_path() / fmt::format("hilstand-bench-guardian-{}", ::getpid());
   fs::create_directories(work);
   ::setenv("HILSTAND_STATE_DIR", (work / "state").c_str(), 1);  // never the user's unsafe-stand markers
   // The shipped rig; its battery paths are relative to it.
-  hilstand::SimProcess sim(build + "/bin/hilstand-sim", {"--rig", src + "/profiles/rigs/edge540-stand.toml", "--listen",
-                                                         "127.0.0.1:0", "--relay-listen", "127.0.0.1:0"});
+  std::vector<std::string> sim_args = {"--rig", src + "/profiles/rigs/edge540-stand.toml", "--listen", "127.0.0.1:0"};
+  if (!serial_board) sim_args.insert(sim_args.end(), {"--relay-listen", "127.0.0.1:0"});  // else a pseudo-terminal
+  hilstand::SimProcess sim(build + "/bin/hilstand-sim", sim_args);
+  fmt::print("relay board: {}\n", sim.addresses().relay.front());
   hilstand::macnet::ClientOptions co;
   co.reply_timeout = 1000ms;
   hilstand::macnet::MacNetClient client(hilstand::transport::make_stream(sim.addresses().cycler.front()),

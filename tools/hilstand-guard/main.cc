@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
   CLI::App app("The guardian of a hilstand run: opens every relay (switches the electronic load's input off) when "
                "the controller that started it dies without saying the run ended safely");
   app.add_option("--relay", c.relay_uri, "The relay board's URI");
+  app.add_flag("--relay-proxy", c.relay_proxy,
+               "The board takes one client: be it, and offer the controller a pseudo-terminal in its place");
   app.add_option("--channel", c.relay_channels, "A relay of the bank (repeat)");
   app.add_option("--ohm", c.relay_ohms, "Its resistor in ohm (repeat, in the order of --channel)");
   app.add_option("--eload", c.eload_uri, "The electronic load's URI");
