@@ -109,6 +109,31 @@ TEST(RelayBank, OpensEveryRelayOnConnectSwitchesBreakBeforeMakeAndOpensOnDestruc
   EXPECT_EQ(device.discarded_bytes(), 0u);
 }
 
+// One relay at a time, as the guardian passes on its controller's commands:
+// each sent as asked, the resistance across the string followed; a relay not
+// in the bank refused and nothing sent.
+TEST(RelayBank, SetsOneRelayAtATimeAndRefusesOneNotInTheBank) {
+  PtyPair pty;
+  RelayDecoder device;
+  RelayBank relays(transport::make_stream(pty.uri()), bank(), fast());
+  ASSERT_TRUE(relays.connect().ok());
+  ASSERT_EQ(receive(pty.master(), device, 3).size(), 3u);
+  ASSERT_TRUE(relays.set_relay(2, true).ok());
+  EXPECT_DOUBLE_EQ(relays.resistance_ohm(), 10.0);
+  ASSERT_TRUE(relays.set_relay(3, true).ok());
+  EXPECT_NEAR(relays.resistance_ohm(), 1.0 / (1.0 / 10 + 1.0 / 47), 1e-12);
+  EXPECT_THAT(relays.closed_channels(), ElementsAre(2, 3));
+  ASSERT_TRUE(relays.set_relay(2, false).ok());
+  EXPECT_DOUBLE_EQ(relays.resistance_ohm(), 47.0);
+  EXPECT_THAT(receive(pty.master(), device, 3),
+              ElementsAre(RelayCommand{2, true}, RelayCommand{3, true}, RelayCommand{2, false}));
+  const auto refused = relays.set_relay(6, true);
+  EXPECT_EQ(refused.status, LoadStatus::kNoCombination);
+  EXPECT_THAT(refused.message, HasSubstr("relay 6 is not in the bank"));
+  EXPECT_TRUE(receive(pty.master(), device, 1).empty());
+  EXPECT_DOUBLE_EQ(relays.resistance_ohm(), 47.0);
+}
+
 TEST(RelayBank, ConnectsOnDemandAndReportsOpenAsAnOpenCircuit) {
   PtyPair pty;
   RelayDecoder device;
