@@ -4,7 +4,8 @@
 # (bin/hilstand, bin/hilstand-sim) are checked too. tools/test --all builds both
 # configurations and sets the runtime options (halt on the first report, logs
 # kept in the build tree). The libFuzzer targets build with their own
-# sanitizers and the benchmarks measure speed: neither is built here by default.
+# sanitizers, and the benchmarks and figure tools measure speed and print
+# figures: none of them is built here by default.
 set(HILSTAND_SANITIZE "" CACHE STRING "Sanitizers for every target: address,undefined | address | undefined | thread (empty: none)")
 if(HILSTAND_SANITIZE)
   string(REPLACE "," ";" _sanitizers "${HILSTAND_SANITIZE}")
@@ -49,4 +50,5 @@ else()
   set(_hilstand_extras_default ON)
 endif()
 option(HILSTAND_BENCHMARKS "Build the Google Benchmark executables (tests/bench)" ${_hilstand_extras_default})
+option(HILSTAND_FIGURE_TOOLS "Build the tools that print the READMEs' figures (tools/executables.cmake)" ${_hilstand_extras_default})
 option(HILSTAND_FUZZ_TARGETS "Build the libFuzzer targets when clang++ is found (tests/fuzz)" ${_hilstand_extras_default})

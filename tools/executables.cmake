@@ -10,6 +10,12 @@ add_executable(hilstand-guard ${CMAKE_CURRENT_SOURCE_DIR}/hilstand-guard/main.cc
 target_link_libraries(hilstand-guard PRIVATE hilstand_guard CLI11::CLI11)
 hilstand_warnings(hilstand-guard)
 
+# The tools that print the figures the READMEs quote: not built in the
+# sanitizer trees, which build what the tests run (HILSTAND_FIGURE_TOOLS).
+if(NOT HILSTAND_FIGURE_TOOLS)
+  return()
+endif()
+
 # build/bin/hilstand-diagnosis-figures: the detector figures of src/diagnosis/README.md.
 add_executable(hilstand-diagnosis-figures ${CMAKE_CURRENT_SOURCE_DIR}/diagnosis-figures/main.cc)
 target_link_libraries(hilstand-diagnosis-figures PRIVATE hilstand_diagnosis CLI11::CLI11)
