@@ -20,6 +20,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -57,6 +58,7 @@ std::string experiment(const std::string& src, const hilstand::SimProcess& sim, 
 }
 
 pid_t spawn(const std::vector<std::string>& args, const std::string& log) {
+  std::fflush(stdout);  // else the child's freopen would write what is buffered a second time
   const pid_t pid = fork();
   if (pid == 0) {
     std::vector<char*> argv;
