@@ -49,8 +49,14 @@ class Guardian : public ::testing::Test {
     macnet::ChannelReadings ch;
     ASSERT_TRUE(stand_.wait_channel([&](const auto& c) { return c.stat == 2 && c.test_time_s >= run_time_s; }, 15s, &ch))
         << "Stat " << ch.stat << ", TestTime " << ch.test_time_s;
+    // The relay was commanded at 1 s of run time; under a loaded sanitizer build the
+    // simulator may take a tick longer to show it across the string: waited for.
+    macnet::Json across_ohm;
+    for (const auto deadline = Clock::now() + 5s; Clock::now() < deadline; std::this_thread::sleep_for(10ms)) {
+      across_ohm = stand_.state()["Channels"][0]["ParasiticResistance_ohm"];
+      if (stand_.relay_commanded(2) && across_ohm.is_number()) break;
+    }
     ASSERT_TRUE(stand_.relay_commanded(2));
-    const auto across_ohm = stand_.state()["Channels"][0]["ParasiticResistance_ohm"];
     ASSERT_TRUE(across_ohm.is_number()) << "no resistor across the string";
     ASSERT_NEAR(across_ohm.get<double>(), 5.0, 0.05);
   }
