@@ -25,6 +25,17 @@ using testing_support::children_named;
 
 constexpr int kExitOk = 0, kExitAborted = 3, kExitFailed = 4;
 
+// After a kill at `killed_at`: polls the simulator until it holds every relay
+// open (3 s at most), expects that within 0.5 s, and returns the seconds it took.
+double expect_relays_open_soon(SimStand& stand, Clock::time_point killed_at) {
+  std::vector<int> closed = {0};
+  while (!closed.empty() && Clock::now() - killed_at < 3s) closed = stand.relays_not_open();
+  const double open_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
+  EXPECT_THAT(closed, IsEmpty());
+  EXPECT_LE(open_after_s, 0.5);
+  return open_after_s;
+}
+
 // The one guardian `run` started (-1 when there is none or more than one).
 pid_t guardian_of(const Child& run) {
   std::vector<pid_t> g;
@@ -97,11 +108,7 @@ TEST_F(Guardian, ControllerKilledWithAResistorConnectedTheGuardianOpensTheRelays
   ASSERT_GT(guardian_of(*run), 0) << run->output();
   run->signal(SIGKILL);
   const auto killed_at = Clock::now();
-  std::vector<int> closed = {2};
-  while (!closed.empty() && Clock::now() - killed_at < 3s) closed = stand_.relays_not_open();
-  const double open_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
-  EXPECT_THAT(closed, IsEmpty());
-  EXPECT_LE(open_after_s, 0.5);
+  const double open_after_s = expect_relays_open_soon(stand_, killed_at);
   RecordProperty("relays_open_after_kill_s", std::to_string(open_after_s));
   ASSERT_EQ(run->wait(5s), -SIGKILL);
   // The pack's parasitic current stops with them (and the cycler's, with
@@ -211,10 +218,7 @@ class GuardianWaveform : public ::testing::Test {
     run->signal(SIGKILL);
     killed_at_ = Clock::now();
     ASSERT_EQ(run->wait(5s), -SIGKILL);
-    std::vector<int> closed = {2};
-    while (!closed.empty() && Clock::now() - killed_at_ < 3s) closed = stand_.relays_not_open();
-    EXPECT_THAT(closed, IsEmpty());
-    EXPECT_LE(std::chrono::duration<double>(Clock::now() - killed_at_).count(), 0.5);
+    expect_relays_open_soon(stand_, killed_at_);
   }
 
   TempDir dir_;
@@ -351,11 +355,7 @@ TEST_F(GuardianSerialBoard, TheControllerSwitchesThroughTheGuardianAndItsDeathLe
   EXPECT_FALSE(holds_open(run->pid(), board_path)) << "the controller opened the board's line itself";
   run->signal(SIGKILL);
   const auto killed_at = Clock::now();
-  std::vector<int> closed = {2};
-  while (!closed.empty() && Clock::now() - killed_at < 3s) closed = stand.relays_not_open();
-  const double open_after_s = std::chrono::duration<double>(Clock::now() - killed_at).count();
-  EXPECT_THAT(closed, IsEmpty());
-  EXPECT_LE(open_after_s, 0.5);
+  const double open_after_s = expect_relays_open_soon(stand, killed_at);
   RecordProperty("relays_open_after_kill_s", std::to_string(open_after_s));
   ASSERT_EQ(run->wait(5s), -SIGKILL);
 }
