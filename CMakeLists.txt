@@ -41,16 +41,19 @@ endfunction()
 
 # One static library per module directory, so that a module and its tests build
 # without the rest of the tree.
-#   hilstand_module(NAME DIR dir [DEPS targets...] [PRIVATE targets...])
+#   hilstand_module(NAME DIR dir LAYER n [DEPS targets...] [PRIVATE targets...])
 # The build enforces the layers: a module's headers are found only through its
 # own include root, build/modules/<name>/<dir> (a link to the source
 # directory), which only the modules that link it inherit. DEPS are the
 # modules and libraries its headers include, passed on to whoever links it;
 # PRIVATE are those only its sources include, linked but not passed on. A
 # module or test that includes a header of one it does not link itself fails
-# to compile, even when something it links uses that module inside.
+# to compile, even when something it links uses that module inside. LAYER is
+# the module's layer: it links only lower ones (cmake/layers.cmake checks it).
+include(cmake/layers.cmake)
 function(hilstand_module name)
-  cmake_parse_arguments(ARG "" "DIR" "DEPS;PRIVATE" ${ARGN})
+  cmake_parse_arguments(ARG "" "DIR;LAYER" "DEPS;PRIVATE" ${ARGN})
+  hilstand_declare_layer(${name} LAYER "${ARG_LAYER}" DIR ${ARG_DIR} LINKS ${ARG_DEPS} ${ARG_PRIVATE})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ARG_DIR}/*.cc)
   get_filename_component(leaf ${ARG_DIR} NAME)
   set(root ${CMAKE_CURRENT_BINARY_DIR}/modules/${name})

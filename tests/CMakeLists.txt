@@ -46,6 +46,15 @@ function(hilstand_test_suite name)
 endfunction()
 
 include(${CMAKE_CURRENT_SOURCE_DIR}/suites.cmake)
+
+# The layer check (cmake/layers.cmake) on a project of its own: it accepts edges that go down
+# and refuses an upward, a same-layer and a core-to-driver edge, and a module with no layer.
+foreach(case downward upward same_layer driver no_layer)
+  add_test(NAME Layers.${case}
+           COMMAND ${CMAKE_COMMAND} -DCASE=${case} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/layers/${case} -P ${CMAKE_CURRENT_SOURCE_DIR}/layers/check.cmake)
+  set_tests_properties(Layers.${case} PROPERTIES LABELS layers)
+endforeach()
 if(HILSTAND_BENCHMARKS)
   add_subdirectory(bench)
 endif()
