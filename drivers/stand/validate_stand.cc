@@ -45,8 +45,7 @@ std::string bank_text(const relay::RelayBankConfig& bank) {
 }  // namespace
 
 struct RigFileCache {
-  // The rig, or why it did not load (empty: its TOML does not parse, which the
-  // experiment reader reports at the 'rig' key).
+  // The rig, or why it did not load.
   std::map<std::string, std::variant<sim::RigConfig, std::string>> rigs;
 };
 
@@ -71,14 +70,12 @@ void rig_stand(const experiments::Experiment& e, RigFileCache& cache, StandSourc
     try {
       it->second = sim::load_rig_file(e.stand.rig_path);
     } catch (const InputError& err) {
-      it->second = TomlReader(e.stand.rig_path).ok() ? std::string(err.what()) : std::string();
+      it->second = std::string(err.what());
     }
   }
   if (const auto* error = std::get_if<std::string>(&it->second)) {
-    if (!error->empty()) {
-      out.push_back(at.at("stand", "rig", fmt::format("{}: rig file '{}' could not be loaded:\n{}", run,
-                                                      e.stand.rig_path, indent(*error))));
-    }
+    out.push_back(at.at("stand", "rig", fmt::format("{}: rig file '{}' could not be loaded:\n{}", run,
+                                                    e.stand.rig_path, indent(*error))));
     return;
   }
   const sim::RigConfig& rig = std::get<sim::RigConfig>(it->second);
@@ -87,6 +84,13 @@ void rig_stand(const experiments::Experiment& e, RigFileCache& cache, StandSourc
     out.push_back(at.at("stand", "channel", fmt::format("{}: [stand] channel {}: the rig '{}' has {} channel(s)", run,
                                                         e.stand.channel, e.stand.rig_path, rig.channels.size())));
     return;
+  }
+  const std::size_t rig_packs = rig.channels[channel].packs.size();
+  if (!e.battery.packs.empty() && rig_packs != e.battery.packs.size()) {
+    out.push_back(at.at("battery", "", fmt::format("{}: the experiment models {} pack(s), but channel {} of rig '{}' "
+                                                   "has {}; model each pack of the channel's string",
+                                                   run, e.battery.packs.size(), e.stand.channel, e.stand.rig_path,
+                                                   rig_packs)));
   }
   s.rig = &rig;
   for (const auto& r : rig.channels[channel].relays) s.bank.channels.push_back({r.relay, r.resistance_ohm});

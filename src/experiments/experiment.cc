@@ -677,36 +677,6 @@ void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e) {
   }
 }
 
-// The rig must have the channel named and as many packs on it as the battery models.
-void check_rig(Reader& rd, const toml::table& root, Experiment& e) {
-  if (e.stand.kind != StandSpec::Kind::kSimulatedRig || e.stand.rig_path.empty()) return;
-  TomlReader& r = rd.toml();
-  const toml::table& stand = *root.get_as<toml::table>("stand");
-  const std::optional<std::string> rig_text = read_text(e.stand.rig_path);
-  TomlReader rig = rig_text ? TomlReader(e.stand.rig_path, *rig_text) : TomlReader(e.stand.rig_path);
-  if (rig_text) add_input(e.inputs, {InputRole::kRig, e.stand.rig_path, *rig_text});
-  if (!rig.ok()) {
-    r.error(r.node(stand, "rig"), fmt::format("rig file '{}' is not valid TOML:\n{}", e.stand.rig_path,
-                                              indent(join_diagnostics(rig.diagnostics()))));
-    return;
-  }
-  const toml::array* channels = rig.root().get_as<toml::array>("channel");
-  if (!channels) return;  // a rig format without [[channel]]: the simulator checks it
-  if (static_cast<std::size_t>(e.stand.channel) > channels->size()) {
-    r.error(r.node(stand, "channel"), fmt::format("'channel' = {}, but rig '{}' has {} channel(s)", e.stand.channel,
-                                                  e.stand.rig_path, channels->size()));
-    return;
-  }
-  const toml::table* channel = (*channels)[static_cast<std::size_t>(e.stand.channel - 1)].as_table();
-  const toml::array* packs = channel ? channel->get_as<toml::array>("pack") : nullptr;
-  if (packs && !e.battery.packs.empty() && packs->size() != e.battery.packs.size()) {
-    const toml::table* battery = root.get_as<toml::table>("battery");
-    r.error(battery ? battery->source() : stand.source(),
-            fmt::format("the experiment models {} pack(s), but channel {} of rig '{}' has {}", e.battery.packs.size(),
-                        e.stand.channel, e.stand.rig_path, packs->size()));
-  }
-}
-
 }  // namespace
 
 Loaded<Experiment> parse_experiment(const std::string& path, std::string_view text) {
@@ -745,9 +715,9 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   read_metadata(rd, root, e);
   if (profile_ok && !e.procedure) check_profile_limits(rd, root, e);
   check_battery_validity(rd, root, e);
-  check_rig(rd, root, e);
-  // Whether the relay bank can make each scheduled resistance is the stand's
-  // question (drivers/stand/validate_stand.h), answered with the bank's own code.
+  // The stand's questions (drivers/stand/validate_stand.h) are answered with the
+  // stand's own code: the rig file's reader (its channel, its packs) and the
+  // relay bank's (whether it can make each scheduled resistance).
   detail::check_physical(rd, root, e, profile_ok);
   out.diagnostics = r.diagnostics();
   out.diagnostics.insert(out.diagnostics.end(), rd.extra().begin(), rd.extra().end());

@@ -301,18 +301,10 @@ TEST_F(ExperimentTest, EveryProblemIsReportedAtOnce) {
   }
 }
 
-TEST_F(ExperimentTest, RigMustHaveTheChannelAndThePacks) {
-  write("rigs/stand.toml", "[rig]\nname = \"one-pack rig\"\n[[channel]]\n[[channel.pack]]\n");
-  auto ds = problems(write("experiments/e.toml", kExperiment));
-  ASSERT_EQ(ds.size(), 1u) << all(ds);
-  EXPECT_THAT(ds[0].message, HasSubstr("models 2 pack(s), but channel 1 of rig"));
-  ds = problems(variant("channel = 1", "channel = 3"));
-  ASSERT_EQ(ds.size(), 1u) << all(ds);
-  EXPECT_THAT(ds[0].message, HasSubstr("has 1 channel(s)"));
-}
-
-// Whether the relay bank can make a scheduled resistance is checked with the
-// bank's own code (drivers/stand/validate_stand.h; tests/cli), not here.
+// Whether the rig has the channel and as many packs on it as the experiment
+// models, and whether the relay bank can make a scheduled resistance, are
+// checked with the rig file's and the bank's own code
+// (drivers/stand/validate_stand.h; the bad corpus of tests/cli), not here.
 
 TEST_F(ExperimentTest, FlightPlanIsLoadedAsAPlanNotOnlyAsToml) {
   write("plans/plan.toml", "[plan]\nname = \"test plan\"\n");
