@@ -77,7 +77,7 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
                                      ParallelStandProvider& stands, const CampaignOptions& options,
                                      const std::atomic<bool>& stop_requested);
 
-// The store settings of a run. The README promises that a controller killed
+// The store settings of a run. docs/running.md ("Reliability") promises that a controller killed
 // mid-run loses under 1 s of samples; see the derivation in campaign.cc.
 store::StoreOptions run_store_options();
 

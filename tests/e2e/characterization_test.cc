@@ -1,4 +1,4 @@
-// Bring your own packs, end to end, as README.md ("Characterizing your packs")
+// Bring your own packs, end to end, as src/fit/README.md ("Characterizing your packs")
 // says to: the characterization campaign on the lab stand's simulated packs
 // (which are not the nominal file), `hilstand fit` of each pack's q_max and
 // R_s from the two stored runs, and the paper's four flights on those packs

@@ -96,7 +96,7 @@ TEST_F(ShortWatchdog, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInter
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].outcome, "interrupted");
-  // Under 1 s of samples is lost (the README's promise; run_store_options
+  // Under 1 s of samples is lost (docs/running.md, "Reliability"; run_store_options
   // commits every 0.5 s of run time for it), counted from the last set point
   // the cycler took, and none is missing before that.
   const double last_s = scalar_double(db_, "SELECT max(time_s) FROM samples");
