@@ -46,6 +46,19 @@ pid_t guardian_of(const Child& run) {
   return g.size() == 1 ? g[0] : -1;
 }
 
+// Whether a guardian's record (guardian-<run>.txt, written whole and renamed
+// into place) appears in `dir` within `timeout`.
+bool guardian_record_appears(const std::string& dir, std::chrono::milliseconds timeout) {
+  for (const auto deadline = Clock::now() + timeout; Clock::now() < deadline; std::this_thread::sleep_for(10ms)) {
+    std::error_code ec;
+    for (const auto& f : fs::directory_iterator(dir, ec)) {
+      const std::string name = f.path().filename().string();
+      if (name.starts_with("guardian-") && name.ends_with(".txt")) return true;
+    }
+  }
+  return false;
+}
+
 class Guardian : public ::testing::Test {
  protected:
   Guardian() : stand_(rig_with_watchdog(dir_, 2.0)) {}
@@ -117,9 +130,11 @@ TEST_F(Guardian, ControllerKilledWithAResistorConnectedTheGuardianOpensTheRelays
   EXPECT_TRUE(stand_.wait_channel([](const auto& c) { return c.stat != 2; }, 2s, &ch));
   EXPECT_EQ(stand_.load_current_a(), 0.0);
 
-  // What it did is where `hilstand runs` and the next run see it.
+  // What it did is where `hilstand runs` and the next run see it. The guardian
+  // writes its record after it has opened the relays and suspended the channel
+  // (a loaded sanitizer build takes a while over that): waited for, with a deadline.
   const auto records = dir_.file("results.db.guardian");
-  ASSERT_TRUE(fs::exists(records));
+  ASSERT_TRUE(guardian_record_appears(records, 5s)) << "no guardian-<run>.txt in " << records;
   const auto listed = testing::run_shell(binary("hilstand") + " runs --db " + db_);
   EXPECT_EQ(listed.status, 0) << listed.output;
   EXPECT_THAT(listed.output, HasSubstr("guardian: run 1 on cycler " + stand_.cycler_uri() + " channel 1"));
