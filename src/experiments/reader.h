@@ -1,13 +1,15 @@
 #pragma once
-// The experiment reader's shared helper (internal to src/experiments): the
-// TOML reader that collects problems, the directory paths are relative to,
-// and problems found in other files.
+// The experiment reader's internals (src/experiments only): the Reader every
+// section reader shares, the file helpers, and the section readers, each
+// declared with the file that defines it.
 
 #include <fmt/format.h>
 
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -17,6 +19,38 @@
 #include "experiments/experiment.h"
 
 namespace hilstand::experiments::detail {
+
+// The file's text, or nothing when it cannot be opened.
+inline std::optional<std::string> read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  std::ostringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+// The file's bytes, or InputError(path, `cannot_open`) as the loaders say it
+// (and `not_a_file` for a directory or a device, when given).
+inline std::string read_bytes(const std::string& path, std::string_view cannot_open,
+                              std::string_view not_a_file = {}) {
+  std::error_code ec;
+  if (!not_a_file.empty() && std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
+    throw InputError(path, 0, std::string(not_a_file));
+  }
+  auto text = read_text(path);
+  if (!text) throw InputError(path, 0, std::string(cannot_open));
+  return std::move(*text);
+}
+
+// A loader's message indented under the key that named the file.
+inline std::string indent(const std::string& text) {
+  std::string out = "  ";
+  for (char c : text) {
+    out += c;
+    if (c == '\n') out += "  ";
+  }
+  return out;
+}
 
 // What every section reader shares: the TOML reader that collects problems,
 // the directory paths are relative to, and problems found in other files.
@@ -75,6 +109,28 @@ class Reader {
   std::filesystem::path dir_;
   std::vector<Diagnostic> extra_;
 };
+
+// The experiment file's sections (experiment_sections.cc), each read into e
+// with its problems reported; parse_experiment calls them in the order that
+// fixes the order of the diagnostics.
+void read_header(Reader& rd, const toml::table& root, Experiment& e);
+void read_stand(Reader& rd, const toml::table& root, Experiment& e);
+void read_battery(Reader& rd, const toml::table& root, Experiment& e);
+void read_flight_plan(Reader& rd, const toml::table& root, Experiment& e);
+void read_safety(Reader& rd, const toml::table& root, Experiment& e);
+void read_prognoser(Reader& rd, const toml::table& root, Experiment& e);
+void read_metadata(Reader& rd, const toml::table& root, Experiment& e);
+// Each pack's parameters, with its overrides, a physical battery at the
+// largest current the run may draw (run after [safety] and the profile).
+void check_battery_validity(Reader& rd, const toml::table& root, const Experiment& e);
+
+// The [profile] and [[parasitic]] sections (profile_reader.cc). `profile_ok`:
+// the profile (or the procedure) was read without a problem, so the run's
+// length is known and the parasitic schedule is checked against it.
+void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& profile_ok);
+void read_parasitic(Reader& rd, const toml::table& root, Experiment& e, bool profile_ok);
+// The profile's samples against the [safety] current limits; only when profile_ok.
+void check_profile_limits(Reader& rd, const toml::table& root, const Experiment& e);
 
 // The [procedure] table (procedure_reader.cc): its steps unrolled into
 // e.procedure, each checked against e.safety (read first). `ok`: it was read
