@@ -28,6 +28,14 @@ function(hilstand_test_suite name)
     HILSTAND_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   hilstand_warnings(${name})
+  # The code under test is the libraries', built as they ship; a test's own code is
+  # mostly calls and comparisons, and with less optimisation it compiles in a fifth
+  # (Release, -O1) to a third (sanitizers, -O0) less time.
+  if(HILSTAND_SANITIZE)
+    target_compile_options(${name} PRIVATE -O0)
+  else()
+    target_compile_options(${name} PRIVATE -O1)
+  endif()
   # A run the tests make never reads or leaves the user's unsafe-stand markers
   # (hilstand run --acknowledge-unsafe); tests of the markers set their own.
   set(state ENVIRONMENT "HILSTAND_STATE_DIR=${PROJECT_BINARY_DIR}/test-state")

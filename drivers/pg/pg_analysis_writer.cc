@@ -59,7 +59,7 @@ class MultiInsert {
 
 }  // namespace
 
-std::int64_t write_analysis(Connection& db, const store::AnalysisHeader& h, const store::AnalysisRows& rows) {
+std::int64_t write_analysis(Connection& db, const AnalysisHeader& h, const AnalysisRows& rows) {
   const std::string operation = fmt::format("writing analysis '{}' of run {}", h.name, h.run_id);
   const std::string run = std::to_string(h.run_id);
   db.exec("BEGIN", operation);
@@ -132,7 +132,7 @@ std::int64_t write_analysis(Connection& db, const store::AnalysisHeader& h, cons
   parasitic.flush();
   MultiInsert events(db, "INSERT INTO events (run_id, time_s, kind, detail, analysis_id)", 5, operation);
   for (const auto& e : rows.events) {
-    events.add({run, num(e.time_s), std::string(store::to_string(e.kind)), e.detail, id});
+    events.add({run, num(e.time_s), std::string(to_string(e.kind)), e.detail, id});
   }
   events.flush();
   db.exec("COMMIT", operation);

@@ -6,12 +6,12 @@
 #include <cstdint>
 
 #include "pg/pg_connection.h"
-#include "store/records.h"
+#include "records/records.h"
 
 namespace hilstand::pg {
 
 // Returns the new analysis's id. Throws StoreError (nothing written) for an
 // unknown run, a run that has not ended, or a name the run already has.
-std::int64_t write_analysis(Connection& db, const store::AnalysisHeader& header, const store::AnalysisRows& rows);
+std::int64_t write_analysis(Connection& db, const AnalysisHeader& header, const AnalysisRows& rows);
 
 }  // namespace hilstand::pg

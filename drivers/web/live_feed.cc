@@ -26,14 +26,13 @@ json rounded(double x, int decimals) {
 }
 
 // Kinds the overview lists as alarms.
-bool is_alarm(store::EventKind k) {
-  using store::EventKind;
+bool is_alarm(EventKind k) {
   return k == EventKind::kError || k == EventKind::kCutoff || k == EventKind::kThrottleRejection ||
          k == EventKind::kReconnect;
 }
 
-json event_json(const store::EventRow& e) {
-  return {{"t", rounded(e.time_s, 3)}, {"kind", std::string(store::to_string(e.kind))}, {"detail", e.detail}};
+json event_json(const EventRow& e) {
+  return {{"t", rounded(e.time_s, 3)}, {"kind", std::string(to_string(e.kind))}, {"detail", e.detail}};
 }
 
 }  // namespace
@@ -42,12 +41,12 @@ json event_json(const store::EventRow& e) {
 struct LiveFeed::Model {
   store::RunStatus status;
   std::size_t packs = 2;  // voltage series shown: the highest pack any sample has, at least 2
-  std::vector<store::SampleRow> samples;
+  std::vector<SampleRow> samples;
   std::vector<double> plan_w;  // the flight plan's median power at each sample time (NaN without a plan)
-  std::vector<store::EstimateRow> estimates;
-  std::vector<store::PredictionRow> predictions;  // the string's (pack NULL), which the live analysis writes
-  std::vector<store::ParasiticRow> parasitic;
-  std::vector<store::EventRow> events;
+  std::vector<EstimateRow> estimates;
+  std::vector<PredictionRow> predictions;  // the string's (pack NULL), which the live analysis writes
+  std::vector<ParasiticRow> parasitic;
+  std::vector<EventRow> events;
   const PowerDemand* demand = nullptr;  // owned by Plans
   std::string plan;                     // the plan used, or why there is none
   double lower_fraction = 0.3, upper_fraction = 0.3;
@@ -59,7 +58,7 @@ struct LiveFeed::Model {
 
   Sizes sizes() const { return {samples.size(), estimates.size(), predictions.size(), parasitic.size(), events.size()}; }
 
-  void add(const store::SampleRow& s) {
+  void add(const SampleRow& s) {
     samples.push_back(s);
     for (std::size_t k = packs; k < s.pack_voltage_v.size(); ++k) {
       if (std::isfinite(s.pack_voltage_v[k])) packs = k + 1;
@@ -67,7 +66,7 @@ struct LiveFeed::Model {
     plan_w.push_back(demand && s.time_s <= demand->end_s() + 1e-9 ? demand->power_at_w(s.time_s)
                                                                    : std::numeric_limits<double>::quiet_NaN());
   }
-  void add(const store::PredictionRow& p) {
+  void add(const PredictionRow& p) {
     if (!p.pack) predictions.push_back(p);
   }
 
@@ -170,7 +169,7 @@ struct LiveFeed::Model {
     json alarms = json::array();
     int alarm_count = 0;
     for (const auto& e : events) {
-      if (e.kind == store::EventKind::kDetection && !j.contains("detection_t")) j["detection_t"] = rounded(e.time_s, 1);
+      if (e.kind == EventKind::kDetection && !j.contains("detection_t")) j["detection_t"] = rounded(e.time_s, 1);
       if (is_alarm(e.kind)) ++alarm_count;
     }
     for (auto it = events.rbegin(); it != events.rend() && alarms.size() < 3; ++it) {
@@ -203,11 +202,11 @@ LiveFeed::~LiveFeed() = default;
 void LiveFeed::refresh_runs() {
   runs_ = reader_->run_statuses();
   const bool any_running = std::any_of(runs_.begin(), runs_.end(), [](const store::RunStatus& r) {
-    return r.outcome == store::RunOutcome::kRunning;
+    return r.outcome == RunOutcome::kRunning;
   });
   writer_active_ = any_running && store::writer_active(db_path_);
   const auto ended = static_cast<std::size_t>(std::count_if(runs_.begin(), runs_.end(), [](const store::RunStatus& r) {
-    return r.outcome != store::RunOutcome::kRunning;
+    return r.outcome != RunOutcome::kRunning;
   }));
   if (ended != summarised_ended_) {
     summaries_.clear();
@@ -218,7 +217,7 @@ void LiveFeed::refresh_runs() {
     auto it = models_.find(r.id);
     if (it != models_.end()) {
       it->second->status = r;
-    } else if (r.outcome == store::RunOutcome::kRunning && writer_active_) {
+    } else if (r.outcome == RunOutcome::kRunning && writer_active_) {
       load(r);
     }
   }
@@ -301,8 +300,8 @@ FeedUpdate LiveFeed::poll(const std::function<bool(std::int64_t)>& wanted) {
 std::optional<std::string> LiveFeed::state(std::int64_t run_id) const {
   for (const auto& r : runs_) {
     if (r.id != run_id) continue;
-    if (r.outcome == store::RunOutcome::kRunning && !writer_active_) return std::string("interrupted");
-    return std::string(store::to_string(r.outcome));
+    if (r.outcome == RunOutcome::kRunning && !writer_active_) return std::string("interrupted");
+    return std::string(to_string(r.outcome));
   }
   return std::nullopt;
 }
@@ -310,11 +309,11 @@ std::optional<std::string> LiveFeed::state(std::int64_t run_id) const {
 std::string LiveFeed::overview_json() const {
   json runs = json::array();
   std::size_t ended = 0;
-  for (const auto& r : runs_) ended += r.outcome != store::RunOutcome::kRunning;
+  for (const auto& r : runs_) ended += r.outcome != RunOutcome::kRunning;
   std::size_t skip = ended > options_.max_finished_runs ? ended - options_.max_finished_runs : 0;
   for (const auto& r : runs_) {
     const std::string state = *this->state(r.id);
-    if (r.outcome != store::RunOutcome::kRunning && skip > 0) {
+    if (r.outcome != RunOutcome::kRunning && skip > 0) {
       --skip;
       continue;
     }

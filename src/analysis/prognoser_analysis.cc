@@ -9,7 +9,7 @@
 namespace hilstand::analysis {
 namespace {
 
-double or_no_value(double v) { return std::isfinite(v) ? v : store::kNoValue; }
+double or_no_value(double v) { return std::isfinite(v) ? v : kNoValue; }
 
 }  // namespace
 
@@ -112,8 +112,8 @@ AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
     row.soc = e.soc;
     row.soc_std = e.soc_std;
     row.voltage_est_v = e.voltage_est_v;
-    row.innovation_v = e.fused ? e.innovation_v : store::kNoValue;
-    row.nis = e.fused ? e.nis : store::kNoValue;
+    row.innovation_v = e.fused ? e.innovation_v : kNoValue;
+    row.nis = e.fused ? e.nis : kNoValue;
     out.estimates.push_back(row);
   }
   const DiagnosisSample& d = r.diagnosis;

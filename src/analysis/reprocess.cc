@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 struct StoredRun {
   std::string settings_json;
   bool ended = false;
-  std::vector<store::SampleRow> samples;
+  std::vector<SampleRow> samples;
   std::vector<InputFile> inputs;  // as stored with the run (none before schema version 7)
 };
 
@@ -34,7 +34,7 @@ StoredRun read_run(const ReprocessRequest& request) {
   return {record.settings_json, record.ended_at_utc.has_value(), reader.samples(run_id), std::move(inputs)};
 }
 
-void append(store::AnalysisRows& rows, const AnalysisOutput& out) {
+void append(AnalysisRows& rows, const AnalysisOutput& out) {
   rows.estimates.insert(rows.estimates.end(), out.estimates.begin(), out.estimates.end());
   if (out.parasitic) rows.parasitic.push_back(*out.parasitic);
   rows.predictions.insert(rows.predictions.end(), out.predictions.begin(), out.predictions.end());
@@ -43,11 +43,11 @@ void append(store::AnalysisRows& rows, const AnalysisOutput& out) {
 
 }  // namespace
 
-store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const RunSettings& settings,
+AnalysisRows analyse_samples(const std::vector<SampleRow>& samples, const RunSettings& settings,
                                     const RunFiles& files) {
   // The live analysis's own code, inline: the same rows for the same settings.
   const auto analysis = make_analysis(settings, inputs_from_files(settings, files), Timing::kInline);
-  store::AnalysisRows rows;
+  AnalysisRows rows;
   rows.estimates.reserve(samples.size() * settings.packs.size());
   for (const auto& s : samples) append(rows, analysis->on_sample(s));
   append(rows, analysis->finish());
@@ -79,13 +79,13 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   result.samples = run.samples.size();
   result.rows = analyse_samples(run.samples, result.settings, RunFiles(run.inputs, db_dir));
   for (const auto& e : result.rows.events) {
-    if (e.kind == store::EventKind::kDetection && !result.detection_time_s) result.detection_time_s = e.time_s;
+    if (e.kind == EventKind::kDetection && !result.detection_time_s) result.detection_time_s = e.time_s;
   }
   for (const auto& p : result.rows.predictions) {
     if (p.verdict == Verdict::kUnsafe && !result.first_unsafe_time_s) result.first_unsafe_time_s = p.time_s;
   }
 
-  store::AnalysisHeader header;
+  AnalysisHeader header;
   header.run_id = request.run_id;
   header.name = result.name;
   nlohmann::ordered_json settings = nlohmann::ordered_json::parse(to_json(result.settings));

@@ -18,7 +18,7 @@
 #include <string>
 
 #include "analysis/run_settings.h"
-#include "store/records.h"
+#include "records/records.h"
 
 namespace hilstand::store {
 class ResultsReader;
@@ -37,7 +37,7 @@ struct ReprocessRequest {
   // the SQLite file db_path (store::ResultsReader, store::ResultsStore). The
   // command line gives PostgreSQL's here (drivers/pg).
   std::function<std::unique_ptr<store::ResultsReader>()> open_reader;
-  std::function<std::int64_t(const store::AnalysisHeader&, const store::AnalysisRows&)> write_analysis;
+  std::function<std::int64_t(const AnalysisHeader&, const AnalysisRows&)> write_analysis;
 };
 
 struct ReprocessResult {
@@ -45,14 +45,14 @@ struct ReprocessResult {
   std::string name;
   RunSettings settings;
   std::size_t samples = 0;
-  store::AnalysisRows rows;
+  AnalysisRows rows;
   std::optional<double> detection_time_s;
   std::optional<double> first_unsafe_time_s;
 };
 
 // The analysis of stored samples with `settings`, not written anywhere.
 // Its files from `files` (make_analysis.h, inputs_from_files).
-store::AnalysisRows analyse_samples(const std::vector<store::SampleRow>& samples, const RunSettings& settings,
+AnalysisRows analyse_samples(const std::vector<SampleRow>& samples, const RunSettings& settings,
                                     const RunFiles& files);
 
 // Reads the run (it must have ended and have samples), analyses it and writes

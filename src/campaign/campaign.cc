@@ -14,7 +14,7 @@
 #include "common/input_file.h"
 #include "common/version.h"
 #include "runner/orchestrator.h"
-#include "runner/store_recorder.h"
+#include "campaign/store_recorder.h"
 
 namespace hilstand {
 namespace {
@@ -44,10 +44,10 @@ std::vector<InputFile> run_inputs(const experiments::Experiment& e, const experi
   return inputs;
 }
 
-store::RunHeader run_header(const experiments::Experiment& e, const experiments::Campaign& campaign,
+RunHeader run_header(const experiments::Experiment& e, const experiments::Campaign& campaign,
                             const std::string& stand_identity, std::optional<std::int64_t> campaign_id,
                             std::int64_t position) {
-  store::RunHeader h;
+  RunHeader h;
   h.experiment_name = e.name;
   h.experiment_path = e.path;
   h.experiment_text = e.text;
@@ -124,8 +124,8 @@ namespace {
 // Where a campaign's records go: the single-run store (one after another) or
 // the one writer of runs in parallel.
 struct RunSink {
-  std::function<std::int64_t(const store::CampaignHeader&)> campaign;
-  std::function<std::int64_t(const store::RunHeader&)> begin;
+  std::function<std::int64_t(const CampaignHeader&)> campaign;
+  std::function<std::int64_t(const RunHeader&)> begin;
   std::function<void(std::int64_t, const EventRow&)> event;
   // The run's end, with the cycler's serial when the stand was prepared (empty otherwise).
   std::function<void(std::int64_t, RunOutcome, const std::string&, const std::string&)> end;
@@ -133,7 +133,7 @@ struct RunSink {
 
 std::optional<std::int64_t> begin_campaign(const experiments::Campaign& campaign, RunSink& sink) {
   if (campaign.single_experiment) return std::nullopt;
-  store::CampaignHeader header;
+  CampaignHeader header;
   header.name = campaign.name;
   header.file_path = campaign.path;
   header.file_text = campaign.text;
@@ -191,7 +191,7 @@ void finish_run(CampaignRun& run, const experiments::Experiment& e, OpenStand& s
     run.result.reason += fmt::format("; the store could not record the end of the run: {}", ex.what());
   }
   stand.close();
-  log(fmt::format("run {} ({}): {}: {}", run.run_id, e.name, store::to_string(run.result.outcome), run.result.reason));
+  log(fmt::format("run {} ({}): {}: {}", run.run_id, e.name, to_string(run.result.outcome), run.result.reason));
 }
 
 bool left_unsafe(const std::vector<CampaignRun>& runs) {
@@ -213,8 +213,8 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     if (options.log) options.log(line);
   };
   RunSink sink;
-  sink.campaign = [&](const store::CampaignHeader& h) { return store.create_campaign(h); };
-  sink.begin = [&](const store::RunHeader& h) { return store.begin_run(h); };
+  sink.campaign = [&](const CampaignHeader& h) { return store.create_campaign(h); };
+  sink.begin = [&](const RunHeader& h) { return store.begin_run(h); };
   sink.event = [&](std::int64_t id, const EventRow& ev) { store.add_event(id, ev); };
   sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why, const std::string& serial) {
     store.end_run(id, o, why, std::chrono::system_clock::now(), serial);
@@ -309,8 +309,8 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
     if (options.log) options.log(line);
   };
   RunSink sink;
-  sink.campaign = [&](const store::CampaignHeader& h) { return writer.create_campaign(h); };
-  sink.begin = [&](const store::RunHeader& h) { return writer.begin_run(h); };
+  sink.campaign = [&](const CampaignHeader& h) { return writer.create_campaign(h); };
+  sink.begin = [&](const RunHeader& h) { return writer.begin_run(h); };
   sink.event = [&](std::int64_t id, const EventRow& ev) { writer.add_event(id, ev); };
   sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why, const std::string& serial) {
     writer.end_run(id, o, why, std::chrono::system_clock::now(), serial);

@@ -9,12 +9,13 @@
 #include <sstream>
 #include <utility>
 
+#include "common/enum_text.h"
 #include "common/error.h"
 
 namespace hilstand {
 namespace {
 
-constexpr std::array<std::pair<InputRole, std::string_view>, 9> kRoles{{
+constexpr EnumText<InputRole> kRoles[] = {
     {InputRole::kExperiment, "experiment"},
     {InputRole::kProfile, "profile"},
     {InputRole::kFlightPlan, "flight_plan"},
@@ -24,23 +25,16 @@ constexpr std::array<std::pair<InputRole, std::string_view>, 9> kRoles{{
     {InputRole::kRig, "rig"},
     {InputRole::kCampaign, "campaign"},
     {InputRole::kResistanceProfile, "resistance_profile"},
-}};
+};
 
 }  // namespace
 
 std::string_view to_string(InputRole r) {
-  for (const auto& [role, text] : kRoles) {
-    if (role == r) return text;
-  }
-  return "unknown";
+  const std::string_view text = text_of(kRoles, r);
+  return text.empty() ? "unknown" : text;
 }
 
-std::optional<InputRole> parse_input_role(std::string_view s) {
-  for (const auto& [role, text] : kRoles) {
-    if (text == s) return role;
-  }
-  return std::nullopt;
-}
+std::optional<InputRole> parse_input_role(std::string_view s) { return value_of(kRoles, s); }
 
 std::string read_file_bytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);

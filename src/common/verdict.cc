@@ -1,21 +1,19 @@
 #include "common/verdict.h"
 
+#include "common/enum_text.h"
+
 namespace hilstand {
+namespace {
 
-std::string_view to_string(Verdict v) {
-  switch (v) {
-    case Verdict::kSafe: return "safe";
-    case Verdict::kUncertain: return "uncertain";
-    case Verdict::kUnsafe: return "unsafe";
-  }
-  return "?";
-}
+constexpr EnumText<Verdict> kVerdicts[] = {
+    {Verdict::kSafe, "safe"},
+    {Verdict::kUncertain, "uncertain"},
+    {Verdict::kUnsafe, "unsafe"},
+};
 
-std::optional<Verdict> parse_verdict(std::string_view text) {
-  for (Verdict v : {Verdict::kSafe, Verdict::kUncertain, Verdict::kUnsafe}) {
-    if (to_string(v) == text) return v;
-  }
-  return std::nullopt;
-}
+}  // namespace
+
+std::string_view to_string(Verdict v) { return text_of(kVerdicts, v); }
+std::optional<Verdict> parse_verdict(std::string_view text) { return value_of(kVerdicts, text); }
 
 }  // namespace hilstand

@@ -120,7 +120,7 @@ struct Experiment {
   std::string variation;  // set for a run a campaign derived from its base, e.g. "parasitic_resistance = 10 ohm"
   // Every file read to validate it besides its own text (the profile, flight
   // plan, aircraft, recorded demand, battery and cell files, resistance
-  // profiles, the rig), as read: what the run stores (store::RunHeader::inputs).
+  // profiles, the rig), as read: what the run stores (RunHeader::inputs).
   std::vector<InputFile> inputs;
 };
 

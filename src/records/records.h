@@ -1,7 +1,10 @@
 #pragma once
-// The rows the runner hands to the results store: plain value structs, SI
-// units in every name. Times are run time in seconds from the start of the run
-// (the cycler's clock), except the wall-clock start and end of a run.
+// The record of a run: the rows the runner produces and the results store
+// keeps, as plain value structs with SI units in every name, and the text of
+// each enum value as the store writes it. The bottom layer that the runner and
+// the store share, so that the 10 Hz core builds without a database. Times are
+// run time in seconds from the start of the run (the cycler's clock), except
+// the wall-clock start and end of a run.
 
 #include <array>
 #include <chrono>
@@ -9,6 +12,7 @@
 #include <cstdint>
 #include <limits>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -17,7 +21,7 @@
 #include "common/packs.h"
 #include "common/verdict.h"
 
-namespace hilstand::store {
+namespace hilstand {
 
 inline constexpr double kNoValue = std::numeric_limits<double>::quiet_NaN();  // stored as NULL
 
@@ -116,6 +120,7 @@ enum class EventKind {
 };
 std::string_view to_string(EventKind k);  // "state_change", "relay_switch", ...
 std::optional<EventKind> parse_event_kind(std::string_view s);  // nullopt for any other text
+std::span<const EventKind> all_event_kinds();
 
 struct EventRow {
   double time_s = 0;
@@ -158,6 +163,7 @@ struct AnalysisRows {
 // schema version 4) is a stop that could not make the stand safe.
 enum class RunOutcome { kRunning, kCompleted, kAborted, kFailed, kInterrupted, kUnsafeStop };
 std::string_view to_string(RunOutcome o);
-std::optional<RunOutcome> parse_outcome(std::string_view s);
+std::optional<RunOutcome> parse_outcome(std::string_view s);  // nullopt for any other text
+std::span<const RunOutcome> all_outcomes();
 
-}  // namespace hilstand::store
+}  // namespace hilstand

@@ -77,7 +77,7 @@ json run_metrics_json(const RunData& r) {
             {"name", r.info.name},
             {"analysis_id", r.info.analysis_id},
             {"analysis", r.info.analysis_name},
-            {"outcome", std::string(store::to_string(r.info.outcome))},
+            {"outcome", std::string(to_string(r.info.outcome))},
             {"result", to_string(m.result)},
             {"cutoff_time_s", optional_or_null(r.cutoff_time_s)},
             {"first_unsafe_s", optional_or_null(m.first_unsafe_s)},
@@ -113,7 +113,7 @@ json run_json(const RunData& r) {
                {"stand_identity", i.stand_identity},
                {"started_at_utc", i.started_at_utc},
                {"ended_at_utc", i.ended_at_utc},
-               {"outcome", std::string(store::to_string(i.outcome))},
+               {"outcome", std::string(to_string(i.outcome))},
                {"reason", i.reason},
                {"seed", optional_or_null(i.seed)}};
   json settings = json::parse(i.settings_json, nullptr, false);
@@ -171,7 +171,7 @@ json run_json(const RunData& r) {
                 {"flight_plan", w.flight_plan}};
   json events = json::array();
   for (const auto& e : r.events) {
-    events.push_back({{"t", e.time_s}, {"kind", std::string(store::to_string(e.kind))}, {"detail", e.detail}});
+    events.push_back({{"t", e.time_s}, {"kind", std::string(to_string(e.kind))}, {"detail", e.detail}});
   }
   return {{"info", info},
           {"samples", samples},

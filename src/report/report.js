@@ -155,6 +155,18 @@
           }
           container.setAttribute('data-points-drawn', points);
           container.setAttribute('data-series-drawn', series);
+          // Where the first series' line is broken: a null between two drawn points, on a chart that does not span gaps.
+          let breaks = 0;
+          if (u.series.length > 1 && !u.series[1].spanGaps) {
+            let drawn = false, gap = false;
+            for (let i = i0; i < i1; i++) {
+              if (u.data[1][i] === null || u.data[1][i] === undefined) { gap = drawn; continue; }
+              if (gap) breaks++;
+              gap = false;
+              drawn = true;
+            }
+          }
+          container.setAttribute('data-line-breaks', breaks);
           if (selftest) {
             // Ink: pixels of the plot area that are not background (proves the canvas has lines on it).
             const b = u.bbox, img = u.ctx.getImageData(b.left, b.top, b.width, b.height).data;
@@ -217,7 +229,7 @@
         width: s.width === undefined ? 1.5 : s.width,
         dash: s.dash,
         fill: s.fill,
-        spanGaps: true,
+        spanGaps: !spec.gaps,  // gaps: a null breaks the line (the data has a gap there)
         points: s.points ? { show: true, size: s.points, fill: s.color } : { show: false },
         paths: s.points && s.noLine ? () => null : undefined,
         value: (u, v) => (v === null || v === undefined ? '–' : num(v, s.digits === undefined ? 3 : s.digits)),
@@ -264,6 +276,22 @@
   function join(tables) {
     if (tables.length === 1) return tables[0];
     return uPlot.join(tables);
+  }
+
+  // The parasitic estimates exist only while a load is detected: a null point
+  // between two episodes (or across any silence longer than gapS) breaks each
+  // line there, so no line is drawn where no load was connected.
+  function withBreaks(t, episode, columns, gapS) {
+    const out = { t: [], columns: columns.map(() => []) };
+    for (let j = 0; j < t.length; j++) {
+      if (j > 0 && (episode[j] !== episode[j - 1] || t[j] - t[j - 1] > gapS)) {
+        out.t.push((t[j - 1] + t[j]) / 2);
+        out.columns.forEach((c) => c.push(null));
+      }
+      out.t.push(t[j]);
+      columns.forEach((c, n) => out.columns[n].push(c[j]));
+    }
+    return out;
   }
 
   // ---------- sections ----------
@@ -502,18 +530,20 @@
     }
     const Q = r.parasitic;
     if (Q.t.length) {
-      chart(sec, { id: id('parasitic-current'), title: 'Parasitic current estimate (Fig. 7a)', yLabel: 'i_p (A)', x: Q.t, syncKey: sync, events: marks,
-        series: [{ label: 'i_p (A)', data: Q.i_p, color: PALETTE[4], width: 1, digits: 4 }] });
+      const B = withBreaks(Q.t, Q.episode, [Q.i_p, Q.r_p, Q.r_p_med, Q.episode], 1.0);
+      const [iP, rP, rPMed, episodeAt] = B.columns;
+      chart(sec, { id: id('parasitic-current'), title: 'Parasitic current estimate (Fig. 7a)', yLabel: 'i_p (A)', x: B.t, syncKey: sync, events: marks,
+        gaps: true, series: [{ label: 'i_p (A)', data: iP, color: PALETTE[4], width: 1, digits: 4 }] });
       if (Q.r_p.some((v) => v !== null)) {
         const med = Q.r_p_med.filter((v) => v !== null);
         const top = med.length ? 3 * Math.max(...med) : null;  // the instantaneous ratio spikes right after detection
         chart(sec, { id: id('parasitic-resistance'), title: 'Parasitic resistance estimate from detection on (Figs. 7b, 8)', yLabel: 'R_p (Ω)',
-          x: Q.t, syncKey: sync, events: marks, yRange: top ? [0, top] : undefined,
-          series: [{ label: 'R_p sample (Ω)', data: Q.r_p, color: rgba(PALETTE[2], 0.5), width: 0.8, digits: 3 }].concat(
+          x: B.t, syncKey: sync, events: marks, yRange: top ? [0, top] : undefined, gaps: true,
+          series: [{ label: 'R_p sample (Ω)', data: rP, color: rgba(PALETTE[2], 0.5), width: 0.8, digits: 3 }].concat(
             // One median per episode of the load, so a load that comes and goes is not drawn as one line.
             (r.episodes.length > 1 ? r.episodes : [null]).map((e, n) => ({
               label: e ? `R_p running median, episode ${e.episode} (Ω)` : 'R_p running median (Ω)',
-              data: e ? Q.r_p_med.map((v, j) => (Q.episode[j] === e.episode ? v : null)) : Q.r_p_med,
+              data: e ? rPMed.map((v, j) => (episodeAt[j] === e.episode ? v : null)) : rPMed,
               color: PALETTE[(2 + 3 * n) % PALETTE.length], width: 2, digits: 3 }))) });
       }
     }

@@ -54,7 +54,7 @@ ReportData load_report_data(store::ResultsReader& reader, const RunSelection& se
     if (run.samples.time_s.empty()) {
       throw InputError(db_path, 0,
                        fmt::format("run {} ({}, {}) has no samples: there is nothing to report", id, run.info.name,
-                                   store::to_string(run.info.outcome)));
+                                   to_string(run.info.outcome)));
     }
     const store::AnalysisSummary analysis = reader.find_analysis(id, selection.analysis);
     run.info.analysis_id = analysis.id;
@@ -69,8 +69,8 @@ ReportData load_report_data(store::ResultsReader& reader, const RunSelection& se
     run.episodes = parasitic_episodes(run.parasitic);
     run.events = reader.events(id, analysis.id);
     for (const auto& e : run.events) {
-      if (e.kind == store::EventKind::kCutoff && !run.cutoff_time_s) run.cutoff_time_s = e.time_s;
-      if (e.kind == store::EventKind::kDetection && !run.detection_time_s) run.detection_time_s = e.time_s;
+      if (e.kind == EventKind::kCutoff && !run.cutoff_time_s) run.cutoff_time_s = e.time_s;
+      if (e.kind == EventKind::kDetection && !run.detection_time_s) run.detection_time_s = e.time_s;
     }
     if (run.detection_time_s) {
       // Figs. 7-8 show R_p from detection on; before it the ratio V / i_p of a near-zero current is noise.
@@ -83,7 +83,7 @@ ReportData load_report_data(store::ResultsReader& reader, const RunSelection& se
     }
     run.power = measured_power(run.samples);
     const PowerDemand* demand = add_predicted_power(run.power, run.info, options, plans, data.warnings);
-    if (demand != nullptr && run.info.outcome == store::RunOutcome::kCompleted && !run.cutoff_time_s) {
+    if (demand != nullptr && run.info.outcome == RunOutcome::kCompleted && !run.cutoff_time_s) {
       // A run that replayed its whole profile (no cut-off ended it), set against
       // the plan it was predicted with; the length within the spacing of its predictions.
       double interval_s = 30;

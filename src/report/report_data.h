@@ -13,7 +13,7 @@
 #include "common/verdict.h"
 #include "report/metrics.h"
 #include "common/input_file.h"
-#include "store/records.h"
+#include "records/records.h"
 
 namespace hilstand::store {
 class ResultsReader;
@@ -49,7 +49,7 @@ struct RunInfo {
   std::string name, experiment_path, experiment_text, experiment_sha256;
   std::string hilstand_version, stand_identity;
   std::string started_at_utc, ended_at_utc;
-  store::RunOutcome outcome = store::RunOutcome::kRunning;  // as stored
+  RunOutcome outcome = RunOutcome::kRunning;  // as stored
   std::string reason;
   std::string settings_json;
   std::optional<std::int64_t> seed;
@@ -124,7 +124,7 @@ struct RunData {
   PredictionSeries predictions;
   ParasiticSeries parasitic;
   std::vector<ParasiticEpisodeSpan> episodes;  // from the parasitic rows, in order
-  std::vector<store::EventRow> events;  // the run's and the shown analysis's, in time order
+  std::vector<EventRow> events;  // the run's and the shown analysis's, in time order
   PowerSeries power;
   std::optional<double> cutoff_time_s, detection_time_s;
   RunMetrics metrics;

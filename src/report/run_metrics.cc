@@ -19,7 +19,7 @@ RunMetrics run_metrics(const RunData& run, const MetricsOptions& options) {
   RunMetrics m;
   if (run.cutoff_time_s) {
     m.result = MissionResult::kCutoff;
-  } else if (run.info.outcome == store::RunOutcome::kCompleted) {
+  } else if (run.info.outcome == RunOutcome::kCompleted) {
     m.result = MissionResult::kCompleted;
   }
   const auto& p = run.predictions;

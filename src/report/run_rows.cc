@@ -39,7 +39,7 @@ SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id) {
   // row that has it on, NaN in the rows before.
   SampleSeries out;
   out.pack_voltage_v.resize(2);
-  reader.for_each_sample(run_id, [&](const store::SampleRow& r) {
+  reader.for_each_sample(run_id, [&](const SampleRow& r) {
     std::size_t present = 2;
     for (std::size_t k = r.pack_voltage_v.size(); k > 2; --k) {
       if (!std::isnan(r.pack_voltage_v[k - 1])) {
@@ -48,7 +48,7 @@ SampleSeries read_samples(store::ResultsReader& reader, std::int64_t run_id) {
       }
     }
     if (present > out.pack_voltage_v.size()) {
-      out.pack_voltage_v.resize(present, std::vector<double>(out.time_s.size(), store::kNoValue));
+      out.pack_voltage_v.resize(present, std::vector<double>(out.time_s.size(), kNoValue));
     }
     out.time_s.push_back(r.time_s);
     for (std::size_t k = 0; k < out.pack_voltage_v.size(); ++k) out.pack_voltage_v[k].push_back(r.pack_voltage_v[k]);
@@ -64,7 +64,7 @@ std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int
   // The rows come in time order, the packs of one time together: each goes to
   // its pack's series (a string has few packs), which end up in pack order.
   std::vector<PackEstimates> out;
-  reader.for_each_estimate(analysis_id, [&](const store::EstimateRow& r) {
+  reader.for_each_estimate(analysis_id, [&](const EstimateRow& r) {
     auto it = std::find_if(out.begin(), out.end(), [&](const PackEstimates& p) { return p.pack == r.pack; });
     if (it == out.end()) it = out.insert(out.end(), PackEstimates{r.pack, {}, {}, {}});
     it->time_s.push_back(r.time_s);
@@ -76,11 +76,11 @@ std::vector<PackEstimates> read_estimates(store::ResultsReader& reader, std::int
 }
 
 PredictionSeries read_predictions(store::ResultsReader& reader, std::int64_t analysis_id) {
-  const std::vector<store::PredictionRow> rows = reader.predictions(analysis_id);
+  const std::vector<PredictionRow> rows = reader.predictions(analysis_id);
   bool any_string_level = false;
   for (const auto& r : rows) any_string_level = any_string_level || !r.pack;
   PredictionSeries out;
-  auto push = [&](const store::PredictionRow& r) {
+  auto push = [&](const PredictionRow& r) {
     out.time_s.push_back(r.time_s);
     out.soc_eom_min.push_back(r.soc_eom_min);
     out.soc_eom_median.push_back(r.soc_eom_median);
@@ -93,9 +93,9 @@ PredictionSeries read_predictions(store::ResultsReader& reader, std::int64_t ana
   };
   for (std::size_t i = 0; i < rows.size();) {
     std::size_t j = i;
-    const store::PredictionRow* pick = nullptr;
+    const PredictionRow* pick = nullptr;
     for (; j < rows.size() && rows[j].time_s == rows[i].time_s; ++j) {
-      const store::PredictionRow& r = rows[j];
+      const PredictionRow& r = rows[j];
       if (any_string_level) {
         if (!r.pack) pick = &r;
       } else if (pick == nullptr || r.soc_eom_median < pick->soc_eom_median) {
@@ -110,7 +110,7 @@ PredictionSeries read_predictions(store::ResultsReader& reader, std::int64_t ana
 
 ParasiticSeries read_parasitic(store::ResultsReader& reader, std::int64_t analysis_id) {
   ParasiticSeries out;
-  reader.for_each_parasitic(analysis_id, [&](const store::ParasiticRow& r) {
+  reader.for_each_parasitic(analysis_id, [&](const ParasiticRow& r) {
     out.time_s.push_back(r.time_s);
     out.i_p_a.push_back(r.i_p_a);
     out.R_p_ohm.push_back(r.R_p_ohm);

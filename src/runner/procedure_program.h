@@ -11,11 +11,9 @@
 #include <vector>
 
 #include "common/procedure.h"
-#include "runner/records.h"
+#include "records/records.h"
 
 namespace hilstand {
-
-using store::StepRow;
 
 class ProcedureProgram {
  public:

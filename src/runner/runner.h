@@ -19,7 +19,7 @@
 #include "common/safety_limits.h"
 #include "model/load_profile.h"
 #include "runner/procedure_program.h"
-#include "runner/records.h"
+#include "records/records.h"
 #include "runner/run_state.h"
 #include "runner/stand.h"
 #include "runner/task.h"

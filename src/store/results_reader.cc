@@ -366,6 +366,34 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
   return d;
 }
 
+std::map<std::int64_t, ResultsReader::Forwarded> ResultsReader::forwarding() {
+  std::map<std::int64_t, Forwarded> out;
+  if (engine() != SqlEngine::kSqlite) return out;
+  auto exists = conn_->prepare("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'forwarding'",
+                               "looking for the forwarding table");
+  if (!exists->step()) return out;
+  auto s = conn_->prepare("SELECT run_id, target, end_forwarded FROM forwarding", "reading what was forwarded");
+  while (s->step()) out[s->column_int(0)] = {s->column_text(1), s->column_int(2) != 0};
+  return out;
+}
+
+QueryResult ResultsReader::active_runs() {
+  auto s = conn_->prepare(R"(
+      SELECT r.id AS run, r.channel AS channel, r.experiment_name AS name,
+             s.time_s AS run_time_s, s.pack1_voltage_v AS pack1_v, s.pack2_voltage_v AS pack2_v,
+             CASE WHEN s.relay_closed <> 0 THEN s.parasitic_resistance_ohm END AS relay_ohm,
+             p.verdict, p.probability_complete
+      FROM runs r
+      LEFT JOIN samples s ON s.run_id = r.id
+           AND s.time_s = (SELECT max(time_s) FROM samples WHERE run_id = r.id)
+      LEFT JOIN predictions p ON p.run_id = r.id
+           AND p.rowid = (SELECT rowid FROM predictions WHERE run_id = r.id ORDER BY time_s DESC, pack LIMIT 1)
+      WHERE r.outcome = 'running'
+      ORDER BY channel, r.id)",
+                          "reading the runs being written");
+  return collect(*s);
+}
+
 QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
                                         std::optional<std::int64_t> analysis_id) {
   std::int64_t analysis = -1;  // no rows for a run with no live analysis (no such run)
@@ -407,7 +435,7 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
       break;
     case ExportTable::kParasitic:
       // Quoted aliases: PostgreSQL folds an unquoted name to lower case.
-      sql = "SELECT time_s, i_p_a, R_p_ohm AS \"R_p_ohm\", R_p_median_ohm AS \"R_p_median_ohm\" "
+      sql = "SELECT time_s, i_p_a, R_p_ohm AS \"R_p_ohm\", R_p_median_ohm AS \"R_p_median_ohm\", episode "
             "FROM parasitic_estimates "
             "WHERE run_id = ?1 AND analysis_id = ?2 ORDER BY time_s, rowid";
       break;
@@ -622,16 +650,25 @@ class TableSink : public RowSink {
   }
   void end() override {
     release();
+    if (cut_ > 0) {
+      out_ << fmt::format("({} value(s) cut at {} characters, ending \"...\": --format csv or --format json shows them "
+                          "whole)\n",
+                          cut_, kMaxWidth);
+    }
     out_.flush();
   }
 
  private:
-  static std::string cell(const Value& v) {
-    constexpr std::size_t kMaxWidth = 60;  // long text (experiment files) would swamp a terminal
+  static constexpr std::size_t kMaxWidth = 60;  // long text (experiment files) would swamp a terminal
+
+  std::string cell(const Value& v) {
     // Ten significant digits: 2.9 s, not 2.9000000000000004 (csv and json keep every digit).
     std::string s = std::holds_alternative<double>(v) ? fmt::format("{:.10g}", std::get<double>(v)) : format_value(v);
     std::replace(s.begin(), s.end(), '\n', ' ');
-    if (s.size() > kMaxWidth) s = s.substr(0, kMaxWidth - 3) + "...";
+    if (s.size() > kMaxWidth) {
+      s = s.substr(0, kMaxWidth - 3) + "...";
+      ++cut_;
+    }
     return s;
   }
   void release() {
@@ -656,6 +693,7 @@ class TableSink : public RowSink {
   std::vector<std::size_t> width_;
   std::vector<std::pair<std::vector<std::string>, std::vector<Value>>> held_;
   bool printed_header_ = false;
+  std::size_t cut_ = 0;  // cells shortened to kMaxWidth
 };
 
 }  // namespace

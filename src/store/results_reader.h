@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <ostream>
@@ -17,7 +18,7 @@
 #include <vector>
 
 #include "common/verdict.h"
-#include "store/records.h"
+#include "records/records.h"
 #include "store/sql_connection.h"
 #include "store/sqlite.h"
 
@@ -191,6 +192,19 @@ class ResultsReader {
 
   std::vector<RunSummary> list_runs();
   std::optional<RunDetails> show_run(std::int64_t run_id);  // nullopt when there is no such run
+  // A stand's journal of runs into a lab store notes which runs the server
+  // has: run id -> where, and whether the run's end is there too. Empty for
+  // any other SQLite file, and on PostgreSQL itself.
+  struct Forwarded {
+    std::string target;
+    bool end_forwarded = false;
+  };
+  std::map<std::int64_t, Forwarded> forwarding();
+  // The runs still being written (outcome running), by channel then id: the
+  // latest committed sample and prediction of each (at most half a second
+  // behind the run: the store's batch). Columns run, channel, name,
+  // run_time_s, pack1_v, pack2_v, relay_ohm, verdict, probability_complete.
+  QueryResult active_runs();
   // Every row of one table for one run, ordered by time, without the run_id
   // and analysis_id columns. Estimates, predictions and parasitic estimates
   // are the analysis `analysis_id`'s (nullopt: the live one); events are the

@@ -23,49 +23,6 @@
 
 namespace hilstand::store {
 
-std::string_view to_string(EventKind k) {
-  switch (k) {
-    case EventKind::kStateChange: return "state_change";
-    case EventKind::kRelaySwitch: return "relay_switch";
-    case EventKind::kDetection: return "detection";
-    case EventKind::kCutoff: return "cutoff";
-    case EventKind::kThrottleRejection: return "throttle_rejection";
-    case EventKind::kReconnect: return "reconnect";
-    case EventKind::kError: return "error";
-    case EventKind::kInfo: return "info";
-    case EventKind::kStep: return "step";
-  }
-  return "info";
-}
-
-std::optional<EventKind> parse_event_kind(std::string_view s) {
-  for (EventKind k : {EventKind::kStateChange, EventKind::kRelaySwitch, EventKind::kDetection, EventKind::kCutoff,
-                      EventKind::kThrottleRejection, EventKind::kReconnect, EventKind::kError, EventKind::kInfo, EventKind::kStep}) {
-    if (to_string(k) == s) return k;
-  }
-  return std::nullopt;
-}
-
-std::string_view to_string(RunOutcome o) {
-  switch (o) {
-    case RunOutcome::kRunning: return "running";
-    case RunOutcome::kCompleted: return "completed";
-    case RunOutcome::kAborted: return "aborted";
-    case RunOutcome::kFailed: return "failed";
-    case RunOutcome::kInterrupted: return "interrupted";
-    case RunOutcome::kUnsafeStop: return "unsafe_stop";
-  }
-  return "failed";
-}
-
-std::optional<RunOutcome> parse_outcome(std::string_view s) {
-  for (RunOutcome o : {RunOutcome::kRunning, RunOutcome::kCompleted, RunOutcome::kAborted, RunOutcome::kFailed,
-                       RunOutcome::kInterrupted, RunOutcome::kUnsafeStop}) {
-    if (to_string(o) == s) return o;
-  }
-  return std::nullopt;
-}
-
 std::string format_utc(std::chrono::system_clock::time_point t) {
   using namespace std::chrono;
   const auto ms = duration_cast<milliseconds>(t.time_since_epoch()).count();

@@ -23,7 +23,7 @@
 #include <vector>
 
 #include "common/unique_fd.h"
-#include "store/records.h"
+#include "records/records.h"
 #include "store/sqlite.h"
 
 namespace hilstand::store {

@@ -9,7 +9,7 @@
 #include <optional>
 #include <string>
 
-#include "store/records.h"
+#include "records/records.h"
 #include "store/sqlite.h"
 
 namespace hilstand::store {

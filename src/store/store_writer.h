@@ -41,7 +41,7 @@
 #include <variant>
 #include <vector>
 
-#include "store/records.h"
+#include "records/records.h"
 #include "store/results_store.h"
 #include "store/sqlite.h"
 

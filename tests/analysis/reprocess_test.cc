@@ -14,7 +14,7 @@
 #include <regex>
 
 #include "../report/real_campaign.h"
-#include "../store/temp_dir.h"
+#include "support/temp_dir.h"
 #include "analysis/run_settings.h"
 #include "common/error.h"
 #include "store/results_reader.h"
@@ -80,7 +80,7 @@ class ReprocessTest : public ::testing::Test {
     return run_command(fmt::format("'{}' reprocess 1 --db '{}' {}", hilstand_binary(), db_, args), out);
   }
 
-  store::testing::TempDir dir_;
+  hilstand::testing::TempDir dir_;
   testing::RealCampaign run_;
   std::string db_;
 };

@@ -61,7 +61,7 @@ double wall_s() {
 std::int64_t tick(store::StoreWriter& w, std::int64_t run, int t, double time_s) {
   std::int64_t rows = bench::add_tick_rows(w, run, t, time_s);
   if (bench::tick_has_event(t)) {
-    w.post_event(run, {time_s, store::EventKind::kInfo, "checkpoint"});
+    w.post_event(run, {time_s, EventKind::kInfo, "checkpoint"});
     ++rows;
   }
   return rows;
@@ -97,7 +97,7 @@ StandResult run_stand(const StandPlan& plan) {
   store::StoreWriter writer(plan.journal, wo);
   std::vector<std::int64_t> runs;
   for (int c = 0; c < plan.channels; ++c) {
-    store::RunHeader h;
+    RunHeader h;
     h.experiment_name = fmt::format("stand{}-ch{}", plan.stand, c + 1);
     h.experiment_path = "bench.toml";
     h.experiment_text = "[experiment]\n";
@@ -177,7 +177,7 @@ StandResult run_stand(const StandPlan& plan) {
   r.written_s = std::chrono::duration<double>(Clock::now() - start).count();
   const double writing_ended_at = wall_s() - plan.epoch_s;
   if (outage.joinable()) outage.join();
-  for (auto run : runs) writer.end_run(run, store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+  for (auto run : runs) writer.end_run(run, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
   r.rows_written += 0;  // the run ends are rows of runs, not data rows
   const auto drain_start = Clock::now();
   const bool drained = forwarder.drain(Clock::now() + 1200s);

@@ -17,7 +17,7 @@ inline bool tick_has_event(int t) { return t % 100 == 99; }
 // Tick `t`'s sample, estimates and predictions at `time_s`; returns how many rows it handed over.
 inline std::int64_t add_tick_rows(store::StoreWriter& w, std::int64_t run, int t, double time_s) {
   std::int64_t rows = 3;
-  store::SampleRow s;
+  SampleRow s;
   s.time_s = time_s;
   s.set_current_a = 20;
   s.cycler_current_a = 19.9;
@@ -26,7 +26,7 @@ inline std::int64_t add_tick_rows(store::StoreWriter& w, std::int64_t run, int t
   s.pack_voltage_v[0] = s.pack_voltage_v[1] = 20 - 0.0005 * t;
   w.add_sample(run, s);
   for (int pack = 1; pack <= 2; ++pack) {
-    store::EstimateRow e;
+    EstimateRow e;
     e.time_s = time_s;
     e.pack = pack;
     e.soc = 1 - 0.0001 * t;
@@ -35,7 +35,7 @@ inline std::int64_t add_tick_rows(store::StoreWriter& w, std::int64_t run, int t
   }
   if (t % 20 == 19) {
     for (int pack = 0; pack <= 2; ++pack) {
-      store::PredictionRow p;
+      PredictionRow p;
       p.time_s = time_s;
       if (pack > 0) p.pack = pack;
       p.soc_eom_median = 0.3;

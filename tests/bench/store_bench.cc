@@ -13,6 +13,7 @@
 
 namespace {
 
+using namespace hilstand;
 using namespace hilstand::store;
 
 std::string fresh_db() {

@@ -22,6 +22,7 @@
 
 namespace {
 
+using namespace hilstand;
 using namespace hilstand::store;
 using Clock = std::chrono::steady_clock;
 

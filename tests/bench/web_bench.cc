@@ -48,7 +48,8 @@ double quantile(std::vector<double> v, double q) {
 // `runs` runs written at 10 Hz through one StoreWriter (as hilstand run's
 // store commits them: every 0.5 s of run time), one SSE client per run.
 void latency(int runs, double seconds) {
-  const std::string dir = wt::make_temp_dir("bench-web");
+  const hilstand::testing::TempDir tmp("hilstand-bench-web");
+  const std::string dir = tmp.path().string();
   const std::string db = dir + "/results.db";
   const long ticks = std::lround(seconds * 10);
   std::vector<std::int64_t> ids;
@@ -61,7 +62,7 @@ void latency(int runs, double seconds) {
     wo.store.batch_interval_s = 0.5;  // hilstand run's (campaign::run_store_options)
     hilstand::store::StoreWriter writer(db, wo);
     for (int r = 0; r < runs; ++r) {
-      hilstand::store::RunHeader h;
+      hilstand::RunHeader h;
       h.experiment_name = fmt::format("bench-{}", r);
       h.experiment_path = "bench.toml";
       h.hilstand_version = "bench";
@@ -101,7 +102,7 @@ void latency(int runs, double seconds) {
       next += 100ms;
       std::this_thread::sleep_until(next);
       for (int r = 0; r < runs; ++r) {
-        hilstand::store::SampleRow s;
+        hilstand::SampleRow s;
         s.time_s = static_cast<double>(k) * 0.1;
         s.battery_current_a = 20;
         s.string_voltage_v = 40;
@@ -117,7 +118,7 @@ void latency(int runs, double seconds) {
     for (auto& c : clients) c.join();
     const auto stats = server->stats();
     server.reset();
-    for (auto id : ids) writer.end_run(id, hilstand::store::RunOutcome::kCompleted, "bench", std::chrono::system_clock::now());
+    for (auto id : ids) writer.end_run(id, hilstand::RunOutcome::kCompleted, "bench", std::chrono::system_clock::now());
     fmt::print("  (server: {} polls, {} clients dropped)\n", stats.polls, stats.clients_dropped);
   }
   std::vector<double> all;
@@ -142,7 +143,8 @@ void draw_latency(int runs, double seconds) {
     fmt::print("draw: Chromium is not installed (Debian package chromium, or HILSTAND_CHROMIUM)\n");
     return;
   }
-  const std::string dir = wt::make_temp_dir("bench-draw");
+  const hilstand::testing::TempDir tmp("hilstand-bench-draw");
+  const std::string dir = tmp.path().string();
   const std::string db = dir + "/results.db";
   const long ticks = std::lround(seconds * 10);
   std::vector<double> taken_ms(static_cast<std::size_t>(ticks + 1), -1);  // run 1's, wall clock
@@ -156,7 +158,7 @@ void draw_latency(int runs, double seconds) {
     hilstand::store::StoreWriter writer(db, wo);
     std::vector<std::int64_t> ids;
     for (int r = 0; r < runs; ++r) {
-      hilstand::store::RunHeader h;
+      hilstand::RunHeader h;
       h.experiment_name = fmt::format("bench-{}", r);
       h.experiment_path = "bench.toml";
       h.hilstand_version = "bench";
@@ -179,7 +181,7 @@ void draw_latency(int runs, double seconds) {
       next += 100ms;
       std::this_thread::sleep_until(next);
       for (int r = 0; r < runs; ++r) {
-        hilstand::store::SampleRow s;
+        hilstand::SampleRow s;
         s.time_s = static_cast<double>(k) * 0.1;
         s.battery_current_a = 20;
         s.string_voltage_v = 40;
@@ -198,7 +200,7 @@ void draw_latency(int runs, double seconds) {
       }
     }
     server.reset();
-    for (auto id : ids) writer.end_run(id, hilstand::store::RunOutcome::kCompleted, "bench", std::chrono::system_clock::now());
+    for (auto id : ids) writer.end_run(id, hilstand::RunOutcome::kCompleted, "bench", std::chrono::system_clock::now());
   }
   fmt::print("draw latency, page watching 1 of {} run(s) at 10 Hz for {:.0f} s: {} of {} samples drawn; p50 {:.0f} ms, "
              "p99 {:.0f} ms, max {:.0f} ms\n",
@@ -269,7 +271,8 @@ struct Lateness {
 };
 
 Lateness one_run(double seconds, bool serve, int viewers) {
-  const std::string dir = wt::make_temp_dir("bench-ticks");
+  const hilstand::testing::TempDir tmp("hilstand-bench-ticks");
+  const std::string dir = tmp.path().string();
   ::setenv("HILSTAND_STATE_DIR", (dir + "/state").c_str(), 1);
   const std::string experiment = wt::short_experiment(dir, seconds, seconds / 3);
   const std::string db = dir + "/results.db";
@@ -282,7 +285,7 @@ Lateness one_run(double seconds, bool serve, int viewers) {
   std::atomic<bool> done{false};
   std::vector<std::thread> clients;
   if (serve) {
-    const std::string url = run.wait_for_url(30s);
+    const std::string url = wt::wait_for_url(run, 30s);
     const auto port = wt::url_port(url);
     // Viewers of run 1: wait for its row, then each follows it as a page would.
     for (int i = 0; i < 200; ++i) {

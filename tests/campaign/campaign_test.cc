@@ -11,7 +11,7 @@
 #include <map>
 #include <stdexcept>
 
-#include "../store/temp_dir.h"
+#include "support/temp_dir.h"
 #include "store/results_reader.h"
 
 namespace hilstand {
@@ -213,7 +213,7 @@ experiments::Campaign campaign_of(const std::vector<std::string>& names) {
 }
 
 struct CampaignTest : ::testing::Test {
-  store::testing::TempDir dir;
+  hilstand::testing::TempDir dir;
   std::string db = dir.file("results.db");
   std::atomic<bool> stop{false};
   StandLog stands;

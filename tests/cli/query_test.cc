@@ -206,6 +206,26 @@ TEST_F(Query, LeavesTheDirectoryOfAClosedDatabaseAsItFoundIt) {
   EXPECT_EQ(bytes_of(db_), content);
 }
 
+// One spelling of a run in every command that takes one: RUN, or --run RUN as
+// `fit` has it; both at once, or neither, is a usage error (exit 2).
+TEST_F(Query, EveryCommandTakesARunAsRunOrDashDashRun) {
+  record_a_run();
+  for (const std::string command : {"show", "export", "report"}) {
+    SCOPED_TRACE(command);
+    const std::string out = command == "report" ? " -o " + (dir_ / "report.html").string() : "";
+    const auto positional = run(command + " 1 --db " + db_ + out);
+    const auto named = run(command + " --run 1 --db " + db_ + out);
+    EXPECT_EQ(positional.status, 0) << positional.output;
+    EXPECT_EQ(named.status, 0) << named.output;
+    if (command == "report") continue;  // several runs: RUN... and --run together are one list
+    EXPECT_EQ(named.output, positional.output);
+    EXPECT_EQ(run(command + " 1 --run 1 --db " + db_).status, 2);
+    const auto neither = run(command + " --db " + db_);
+    EXPECT_EQ(neither.status, 2) << neither.output;
+    EXPECT_THAT(neither.output, HasSubstr("[RUN,--run]"));
+  }
+}
+
 TEST_F(Query, RefusesPragmasWhateverTheirCase) {
   record_a_run();
   for (const char* sql : {"PRAGMA query_only = 0", "pRaGmA user_version", "/* x */ PRAGMA journal_mode=DELETE",

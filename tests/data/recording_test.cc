@@ -85,8 +85,8 @@ INSTANTIATE_TEST_SUITE_P(
     });
 
 TEST(Recording, TheNasaPlaybackFileReadsWithItsUnits) {
-  const auto path = test::shared_data(test::kNasaPlayback);
-  if (!path) GTEST_SKIP() << test::absent(test::kNasaPlayback);
+  const auto path = testing::shared_data(testing::kNasaPlayback);
+  if (!path) GTEST_SKIP() << testing::absent(testing::kNasaPlayback);
   Recording r = read_recording(*path);
   EXPECT_EQ(r.format, "NASA playback");
   ASSERT_GT(r.size(), 2000u);
@@ -150,14 +150,14 @@ TEST(Recording, HilstandsOwnExportOfARealResultsFileReadsBack) {
   std::int64_t run = 0;
   {
     store::ResultsStore s(db);
-    store::RunHeader h;
+    RunHeader h;
     h.experiment_name = "export";
     h.hilstand_version = "test";
     h.stand_identity = "test";
     h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'796'000'000));
     run = s.begin_run(h);
     for (int k = 0; k < 5; ++k) {
-      store::SampleRow row;
+      SampleRow row;
       row.time_s = 0.1 * k;
       row.set_current_a = 10;
       row.cycler_current_a = 10.0 + 0.01 * k;
@@ -167,7 +167,7 @@ TEST(Recording, HilstandsOwnExportOfARealResultsFileReadsBack) {
       row.string_voltage_v = row.pack_voltage_v[0] + row.pack_voltage_v[1];
       s.add_sample(run, row);
     }
-    s.end_run(run, store::RunOutcome::kCompleted, "done", h.started_at + std::chrono::seconds(1));
+    s.end_run(run, RunOutcome::kCompleted, "done", h.started_at + std::chrono::seconds(1));
   }
   std::ostringstream csv;
   {

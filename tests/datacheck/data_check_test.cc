@@ -76,14 +76,14 @@ TEST(DataCheck, TheSimulatedFlightFitsItsPackForEveryUse) {
 }
 
 TEST(DataCheck, NasaPlaybackAndTheReaderSamplesFitTheNasaCell) {
-  if (const auto nasa = test::shared_data(test::kNasaPlayback)) {
+  if (const auto nasa = testing::shared_data(testing::kNasaPlayback)) {
     const data::Recording r = data::read_recording(*nasa);
     for (Use use : {Use::kVoltage, Use::kPackVoltages, Use::kProfile}) {
       const auto f = check_recording(r, cell(), use);
       EXPECT_TRUE(f.empty()) << *nasa << ": " << describe(f, "cell");
     }
   } else {
-    std::cout << "[ note ] " << test::absent(test::kNasaPlayback) << ": the samples only\n";
+    std::cout << "[ note ] " << testing::absent(testing::kNasaPlayback) << ": the samples only\n";
   }
   for (const std::string file : {"tests/data/samples/arbin.csv", "tests/data/samples/arbin-mits.csv",
                                  "tests/data/samples/bdf-labels.bdf.csv", "tests/data/samples/hilstand-run.csv",

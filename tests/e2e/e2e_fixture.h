@@ -24,6 +24,10 @@
 #include <thread>
 #include <vector>
 
+#include "support/child.h"
+#include "support/paths.h"
+#include "support/temp_dir.h"
+
 #include "macnet/client.h"
 #include "process/sim_process.h"
 #include "store/results_reader.h"
@@ -35,130 +39,12 @@ using namespace std::chrono_literals;
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-inline std::string binary(const std::string& name) { return std::string(HILSTAND_BINARY_DIR) + "/bin/" + name; }
-inline std::string source(const std::string& rel) { return std::string(HILSTAND_SOURCE_DIR) + "/" + rel; }
-
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "hilstand-e2e-XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() {
-    std::error_code ec;
-    if (!std::getenv("HILSTAND_KEEP_E2E")) fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-  std::string write(const std::string& name, const std::string& text) const {
-    std::ofstream(file(name)) << text;
-    return file(name);
-  }
-
- private:
-  fs::path path_;
-};
-
-inline std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// How to start a Child. Outside the class: a nested struct with default
-// member initializers cannot be the default argument of its class's constructor.
-struct ChildOptions {
-  std::optional<rlim_t> file_size_limit_bytes;  // RLIMIT_FSIZE, as `ulimit -f` would set
-  bool own_process_group = false;               // as a shell's foreground job: signal_group() reaches its children too
-};
-
-// A child process with stdout and stderr in one log file.
-class Child {
- public:
-  using Options = ChildOptions;
-
-
-  Child(const std::vector<std::string>& argv, std::string log_path, Options options = {}) : log_(std::move(log_path)) {
-    std::vector<char*> args;
-    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      FILE* out = std::fopen(log_.c_str(), "w");
-      if (out) {
-        ::dup2(fileno(out), STDOUT_FILENO);
-        ::dup2(fileno(out), STDERR_FILENO);
-      }
-      sigset_t none;
-      sigemptyset(&none);
-      ::sigprocmask(SIG_SETMASK, &none, nullptr);
-      for (int sig : {SIGINT, SIGTERM, SIGXFSZ, SIGPIPE}) ::signal(sig, SIG_DFL);
-      if (options.own_process_group) ::setpgid(0, 0);
-      if (options.file_size_limit_bytes) {
-        rlimit limit{*options.file_size_limit_bytes, *options.file_size_limit_bytes};
-        ::setrlimit(RLIMIT_FSIZE, &limit);
-      }
-      ::execv(args[0], args.data());
-      ::_exit(127);
-    }
-  }
-  ~Child() {
-    if (pid_ > 0 && !reaped_) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-  }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  pid_t pid() const { return pid_; }
-  void signal(int sig) const { ::kill(pid_, sig); }
-  // To the child's whole process group, as a terminal sends Ctrl-C (needs own_process_group).
-  void signal_group(int sig) const { ::kill(-pid_, sig); }
-
-  // The exit status, -signal when killed by one; -1000 when it did not end in
-  // time (it is then killed).
-  int wait(std::chrono::milliseconds timeout) {
-    if (reaped_) return status_;
-    const auto deadline = Clock::now() + timeout;
-    for (;;) {
-      int w = 0;
-      if (::waitpid(pid_, &w, WNOHANG) == pid_) {
-        reaped_ = true;
-        status_ = WIFEXITED(w) ? WEXITSTATUS(w) : -WTERMSIG(w);
-        return status_;
-      }
-      if (Clock::now() > deadline) {
-        ::kill(pid_, SIGKILL);
-        ::waitpid(pid_, nullptr, 0);
-        reaped_ = true;
-        status_ = -1000;
-        return status_;
-      }
-      std::this_thread::sleep_for(10ms);
-    }
-  }
-  bool running() {
-    if (reaped_) return false;
-    int w = 0;
-    if (::waitpid(pid_, &w, WNOHANG) == pid_) {
-      reaped_ = true;
-      status_ = WIFEXITED(w) ? WEXITSTATUS(w) : -WTERMSIG(w);
-      return false;
-    }
-    return true;
-  }
-  std::string output() const { return read_text(log_); }
-
- private:
-  std::string log_;
-  pid_t pid_ = -1;
-  bool reaped_ = false;
-  int status_ = 0;
-};
+using testing::binary;
+using testing::Child;
+using testing::ChildOptions;
+using testing::read_text;
+using testing::source;
+using testing::TempDir;
 
 // `hilstand run FILE --db DB extra...`
 inline std::unique_ptr<Child> start_hilstand_run(const TempDir& dir, const std::string& file, const std::string& db,

@@ -21,7 +21,7 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::IsEmpty;
 using ::testing::StartsWith;
-using testing_support::children_named;
+using testing::children_named;
 
 constexpr int kExitOk = 0, kExitAborted = 3, kExitFailed = 4;
 

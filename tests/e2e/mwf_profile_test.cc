@@ -71,9 +71,9 @@ class MwfProfile : public ::testing::Test {
     output_ = child->output();
     return status;
   }
-  std::vector<store::SampleRow> samples(const std::string& db) {
-    std::vector<store::SampleRow> rows;
-    store::ResultsReader(db).for_each_sample(1, [&](const store::SampleRow& s) { rows.push_back(s); });
+  std::vector<SampleRow> samples(const std::string& db) {
+    std::vector<SampleRow> rows;
+    store::ResultsReader(db).for_each_sample(1, [&](const SampleRow& s) { rows.push_back(s); });
     return rows;
   }
 

@@ -16,8 +16,8 @@ namespace {
 
 using ::testing::HasSubstr;
 
-using testing_support::children_named;
-using testing_support::wait_for_exit;
+using testing::children_named;
+using testing::wait_for_exit;
 
 TEST(TerminalSignal, CtrlCToTheWholeForegroundGroupAbortsASimulatedRunSafely) {
   TempDir dir;

@@ -29,8 +29,8 @@ double soc_at_open_circuit_v(const BatteryModel& m, double v) {
 }
 
 TEST(NasaPlayback, TracksTheMeasuredVoltageAndEndsNearEmpty) {
-  const auto path = test::shared_data(test::kNasaPlayback);
-  if (!path) GTEST_SKIP() << test::absent(test::kNasaPlayback);
+  const auto path = testing::shared_data(testing::kNasaPlayback);
+  if (!path) GTEST_SKIP() << testing::absent(testing::kNasaPlayback);
   const NumericTable data = read_numeric_table(*path);
   const BatteryParams cell =
       load_battery_file(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/nasa-18650-cell.toml").params;

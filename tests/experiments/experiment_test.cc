@@ -17,6 +17,8 @@
 
 #include "common/error.h"
 
+#include "support/temp_dir.h"
+
 namespace hilstand::experiments {
 namespace {
 
@@ -81,8 +83,6 @@ humidity = "40 %"
 class ExperimentTest : public ::testing::Test {
  protected:
   ExperimentTest() {
-    std::string pattern = (fs::temp_directory_path() / "hilstand-exp-XXXXXX").string();
-    dir_ = ::mkdtemp(pattern.data());
     for (const char* sub : {"experiments", "rigs", "batteries", "currents", "plans"}) fs::create_directory(dir_ / sub);
     std::ifstream pack(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/edge540-pack.toml");
     std::ostringstream text;
@@ -106,10 +106,6 @@ class ExperimentTest : public ::testing::Test {
           "[[channel.relay]]\nrelay = 1\nresistance = { value = 10, unit = \"ohm\" }\n"
           "[[channel.relay]]\nrelay = 2\nresistance = { value = 5000, unit = \"mohm\" }\n");
   }
-  ~ExperimentTest() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
 
   std::string write(const std::string& rel, const std::string& text) {
     const fs::path p = dir_ / rel;
@@ -130,7 +126,8 @@ class ExperimentTest : public ::testing::Test {
   }
   std::vector<Diagnostic> problems(const std::string& path) { return read_experiment(path).diagnostics; }
 
-  fs::path dir_;
+  hilstand::testing::TempDir tmp_{"hilstand-experiments"};
+  fs::path dir_ = tmp_.path();
 };
 
 std::string all(const std::vector<Diagnostic>& ds) {

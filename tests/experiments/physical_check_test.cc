@@ -15,6 +15,8 @@
 
 #include "experiments/experiment.h"
 
+#include "support/temp_dir.h"
+
 namespace hilstand::experiments {
 namespace {
 
@@ -53,8 +55,6 @@ detection_threshold = { value = 500, unit = "mA" }
 class PhysicalCheck : public ::testing::Test {
  protected:
   PhysicalCheck() {
-    std::string pattern = (fs::temp_directory_path() / "hilstand-phys-XXXXXX").string();
-    dir_ = ::mkdtemp(pattern.data());
     std::ifstream pack(std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/edge540-pack.toml");
     std::ostringstream text;
     text << pack.rdbuf();
@@ -63,10 +63,6 @@ class PhysicalCheck : public ::testing::Test {
     for (int i = 0; i <= 100; ++i) csv += fmt::format("{:.1f},20\n", i * 0.1);
     write("flight.csv", csv);
     write("stand.toml", "[rig]\nname = \"r\"\n[[channel]]\n[[channel.pack]]\n[[channel.pack]]\n");
-  }
-  ~PhysicalCheck() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
   }
   std::string write(const std::string& rel, const std::string& text) {
     std::ofstream(dir_ / rel) << text;
@@ -92,7 +88,8 @@ class PhysicalCheck : public ::testing::Test {
     return s;
   }
 
-  fs::path dir_;
+  hilstand::testing::TempDir tmp_{"hilstand-physical-check"};
+  fs::path dir_ = tmp_.path();
   std::string text_;
 };
 

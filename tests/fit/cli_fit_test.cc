@@ -12,7 +12,7 @@
 #include <iterator>
 
 #include "../report/real_campaign.h"
-#include "../store/temp_dir.h"
+#include "support/temp_dir.h"
 #include "common/error.h"
 #include "data/recording.h"
 #include "fit/fit.h"
@@ -53,7 +53,7 @@ class FitCli : public ::testing::Test {
     std::ofstream(path) << text;
     return path;
   }
-  store::testing::TempDir dir_;
+  hilstand::testing::TempDir dir_;
 };
 
 TEST_F(FitCli, FitsRecordedFilesAndWritesABatteryFileWithItsProvenance) {
@@ -294,7 +294,7 @@ TEST_F(FitCli, RecoversEachPacksQmaxAndRsFromAStoredRun) {
     // The source's hash is that of the samples the fit read.
     store::ResultsReader reader(run.db_path);
     DataSet d;
-    reader.for_each_sample(1, [&](const store::SampleRow& r) {
+    reader.for_each_sample(1, [&](const SampleRow& r) {
       const double v = r.pack_voltage_v[std::size_t(pack - 1)];
       if (!std::isfinite(v) || !std::isfinite(r.battery_current_a)) return;
       d.time_s.push_back(r.time_s);

@@ -20,7 +20,7 @@ namespace {
 const std::string kCell = std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/nasa-18650-cell.toml";
 
 DataSet nasa_playback() {
-  data::Recording r = data::read_recording(test::shared_data_path(test::kNasaPlayback));
+  data::Recording r = data::read_recording(testing::shared_data_path(testing::kNasaPlayback));
   DataSet d;
   d.name = "PlaybackScn2Constant";
   d.time_s = r.time_s;
@@ -30,7 +30,7 @@ DataSet nasa_playback() {
 }
 
 TEST(Generalization, NasaCellFittedOnTheFirstSixtyPercentPredictsTheRest) {
-  if (!test::shared_data(test::kNasaPlayback)) GTEST_SKIP() << test::absent(test::kNasaPlayback);
+  if (!testing::shared_data(testing::kNasaPlayback)) GTEST_SKIP() << testing::absent(testing::kNasaPlayback);
   const BatteryParams start = load_battery_file(kCell).params;
   FitOptions o;
   o.free = all_params();
@@ -49,7 +49,7 @@ TEST(Generalization, NasaCellFittedOnTheFirstSixtyPercentPredictsTheRest) {
 // constants and R_self held): with every parameter free the fit follows the
 // blocks it sees and misses the others by far more (src/fit/README.md).
 TEST(Generalization, NasaCellFittedOnAlternateBlocksPredictsTheOthersWithinThirtyMillivolts) {
-  if (!test::shared_data(test::kNasaPlayback)) GTEST_SKIP() << test::absent(test::kNasaPlayback);
+  if (!testing::shared_data(testing::kNasaPlayback)) GTEST_SKIP() << testing::absent(testing::kNasaPlayback);
   const BatteryParams start = load_battery_file(kCell).params;
   FitOptions o;
   o.free = parse_free_list("C_b0,C_b1,C_b2,C_b3,R_s,R_cp0,R_cp1");

@@ -29,26 +29,18 @@
 #include "transport/byte_stream.h"
 #include "transport/pty.h"
 
+#include "support/paths.h"
+#include "support/temp_dir.h"
+
 namespace hilstand::guard {
 namespace {
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 using ::testing::HasSubstr;
+using hilstand::testing::TempDir;
 
-std::string guard_binary() { return std::string(HILSTAND_BINARY_DIR) + "/bin/hilstand-guard"; }
-
-struct TempDir {
-  TempDir() {
-    char tmpl[] = "/tmp/hilstand-guard-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  fs::path path;
-};
+std::string guard_binary() { return hilstand::testing::binary("hilstand-guard"); }
 
 // A relay board on 127.0.0.1: the state of each relay as the frames of every
 // connection left it, and how many connections it took.
@@ -159,9 +151,9 @@ TEST(GuardRecord, RoundTripsThroughItsFile) {
   r.action = "commanded relays 1,2 open";
   r.open_ms = 1.25;
   r.ok = true;
-  ASSERT_TRUE(write_record(dir.path / "guardian-1.txt", r));
-  EXPECT_FALSE(fs::exists(dir.path / "guardian-1.txt.tmp"));
-  auto all = read_records(dir.path);
+  ASSERT_TRUE(write_record(dir.path() / "guardian-1.txt", r));
+  EXPECT_FALSE(fs::exists(dir.path() / "guardian-1.txt.tmp"));
+  auto all = read_records(dir.path());
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].run_id, 12);
   EXPECT_EQ(all[0].stand, r.stand);
@@ -169,12 +161,12 @@ TEST(GuardRecord, RoundTripsThroughItsFile) {
   EXPECT_DOUBLE_EQ(all[0].open_ms, 1.25);
   EXPECT_TRUE(all[0].ok);
   EXPECT_FALSE(all[0].seen);
-  mark_seen(dir.path / all[0].file);
-  all = read_records(dir.path);
+  mark_seen(dir.path() / all[0].file);
+  all = read_records(dir.path());
   ASSERT_EQ(all.size(), 1u);
   EXPECT_TRUE(all[0].seen);
   EXPECT_EQ(all[0].file, "guardian-1.seen.txt");
-  EXPECT_TRUE(read_records(dir.path / "absent").empty());
+  EXPECT_TRUE(read_records(dir.path() / "absent").empty());
 }
 
 TEST(GuardRecord, ATextWithoutARunIsNoRecord) {
@@ -204,7 +196,7 @@ TEST(GuardianConfig, MissingPiecesAreNamed) {
 TEST(Guardian, ToldDoneItExitsWithoutARecord) {
   TempDir dir;
   FakeBoard board;
-  const auto record = dir.path / "guardian-a.txt";
+  const auto record = dir.path() / "guardian-a.txt";
   GuardianProcess g(guard_binary(), guardian_args(config_for(board, record)));
   // Its own link, up before "ready" (the board's accept may be counted a moment
   // after the guardian's connect returned).
@@ -212,7 +204,7 @@ TEST(Guardian, ToldDoneItExitsWithoutARecord) {
   EXPECT_FALSE(g.lost());
   EXPECT_EQ(g.done(), 0);
   EXPECT_FALSE(fs::exists(record));
-  EXPECT_TRUE(read_records(dir.path).empty());
+  EXPECT_TRUE(read_records(dir.path()).empty());
   EXPECT_FALSE(board.closed(1));
   EXPECT_FALSE(board.closed(2));
 }
@@ -222,7 +214,7 @@ TEST(Guardian, ToldDoneItExitsWithoutARecord) {
 TEST(Guardian, WithoutDoneItOpensEveryRelayAndRecordsIt) {
   TempDir dir;
   FakeBoard board;
-  const auto record = dir.path / "guardian-b.txt";
+  const auto record = dir.path() / "guardian-b.txt";
   std::chrono::steady_clock::time_point closed_at;
   {
     GuardianProcess g(guard_binary(), guardian_args(config_for(board, record)));
@@ -232,7 +224,7 @@ TEST(Guardian, WithoutDoneItOpensEveryRelayAndRecordsIt) {
     closed_at = std::chrono::steady_clock::now();
   }  // the pipe closes here
   ASSERT_TRUE(wait_for([&] { return !board.closed(1) && !board.closed(2); }, 500ms));
-  const auto all = read_records(dir.path);
+  const auto all = read_records(dir.path());
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].run_id, 41);  // the id the controller sent over the pipe
   EXPECT_TRUE(all[0].ok);
@@ -245,7 +237,7 @@ TEST(Guardian, WithoutDoneItOpensEveryRelayAndRecordsIt) {
 TEST(Guardian, OneThatDiesIsSeenLost) {
   TempDir dir;
   FakeBoard board;
-  GuardianProcess g(guard_binary(), guardian_args(config_for(board, dir.path / "guardian-c.txt")));
+  GuardianProcess g(guard_binary(), guardian_args(config_for(board, dir.path() / "guardian-c.txt")));
   EXPECT_FALSE(g.lost());
   ::kill(g.pid(), SIGKILL);
   std::optional<std::string> why;
@@ -257,7 +249,7 @@ TEST(Guardian, OneThatDiesIsSeenLost) {
 TEST(Guardian, DoneToAGuardianThatHasGoneIsHarmless) {
   TempDir dir;
   FakeBoard board;
-  GuardianProcess g(guard_binary(), guardian_args(config_for(board, dir.path / "guardian-e.txt")));
+  GuardianProcess g(guard_binary(), guardian_args(config_for(board, dir.path() / "guardian-e.txt")));
   ::kill(g.pid(), SIGKILL);
   ASSERT_TRUE(wait_for([&] { return g.lost().has_value(); }, 2000ms));
   g.run_started(3);  // the pipe has no reader
@@ -271,7 +263,7 @@ TEST(Guardian, ABoardItCannotReachFailsTheStart) {
   c.relay_uri = "tcp://127.0.0.1:1";  // nothing listens on port 1
   c.relay_channels = {1};
   c.relay_ohms = {10};
-  c.record_path = (dir.path / "guardian-d.txt").string();
+  c.record_path = (dir.path() / "guardian-d.txt").string();
   c.connect_timeout = 200ms;
   try {
     GuardianProcess g(guard_binary(), guardian_args(c));
@@ -327,7 +319,7 @@ TEST(Guardian, AsTheSerialBoardsOneClientItPassesOnTheControllersCommandsAndOpen
   c.relay_proxy = true;
   c.relay_channels = {1, 2};
   c.relay_ohms = {10, 5};
-  c.record_path = (dir.path / "guardian-p.txt").string();
+  c.record_path = (dir.path() / "guardian-p.txt").string();
   c.stand = "cycler tcp://x:1 channel 1";
   c.run_id = 9;
   auto g = std::make_unique<GuardianProcess>(guard_binary(), guardian_args(c));
@@ -361,7 +353,7 @@ TEST(Guardian, AsTheSerialBoardsOneClientItPassesOnTheControllersCommandsAndOpen
     g.reset();
   }
   EXPECT_EQ(board.read(500ms), (std::map<int, bool>{{1, false}, {2, false}}));
-  const auto all = read_records(dir.path);
+  const auto all = read_records(dir.path());
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].run_id, 9);
   EXPECT_THAT(all[0].action, HasSubstr("commanded relays 1,2 open"));

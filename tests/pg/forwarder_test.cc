@@ -43,8 +43,8 @@ class ForwarderTest : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
 
-  static store::RunHeader header(const std::string& name) {
-    store::RunHeader h;
+  static RunHeader header(const std::string& name) {
+    RunHeader h;
     h.experiment_name = name;
     h.experiment_path = "experiments/" + name + ".toml";
     h.experiment_text = "[experiment]\nname = \"" + name + "\"\n";
@@ -62,7 +62,7 @@ class ForwarderTest : public ::testing::Test {
   static void add_ticks(store::ResultsStore& s, std::int64_t run, int from, int ticks) {
     for (int k = from; k < from + ticks; ++k) {
       const double t = 0.1 * k;
-      store::SampleRow row;
+      SampleRow row;
       row.time_s = t;
       row.set_current_a = 10 + k;
       row.string_voltage_v = 24.0 - 1e-3 * k;
@@ -75,7 +75,7 @@ class ForwarderTest : public ::testing::Test {
         s.add_prediction(run, {.time_s = t, .pack = std::nullopt, .soc_eom_median = 0.3, .verdict = Verdict::kSafe});
         s.add_parasitic(run, {.time_s = t, .i_p_a = 0.5, .R_p_ohm = 10.0, .R_p_median_ohm = 10.1, .episode = 1});
       }
-      if (k % 25 == 0) s.add_event(run, {.time_s = t, .kind = store::EventKind::kInfo, .detail = "tick\t" + std::to_string(k)});
+      if (k % 25 == 0) s.add_event(run, {.time_s = t, .kind = EventKind::kInfo, .detail = "tick\t" + std::to_string(k)});
     }
   }
 
@@ -117,7 +117,7 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
   std::int64_t open_run = 0;
   {
     store::ResultsStore s(journal_);
-    store::CampaignHeader ch;
+    CampaignHeader ch;
     ch.name = "paper";
     ch.file_path = "c.toml";
     ch.file_text = "[campaign]";
@@ -128,7 +128,7 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
     const auto done = s.begin_run(h);
     add_ticks(s, done, 0, 300);
     s.add_step(done, {.index = 1, .name = "rest", .kind = "rest", .started_s = 0, .ended_s = 30, .end_reason = "duration"});
-    s.end_run(done, store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+    s.end_run(done, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
     open_run = s.begin_run(header("open"));
     add_ticks(s, open_run, 0, 120);
     s.flush();
@@ -165,7 +165,7 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
               journal_count("estimates"));
 
     add_ticks(s, open_run, 120, 50);
-    s.end_run(open_run, store::RunOutcome::kAborted, "stopped", std::chrono::system_clock::now());
+    s.end_run(open_run, RunOutcome::kAborted, "stopped", std::chrono::system_clock::now());
     const ForwardPass second = f.pass();
     EXPECT_EQ(second.runs_created, 0);
     EXPECT_EQ(second.runs_ended, 1);
@@ -201,7 +201,7 @@ TEST_F(ForwarderTest, ABacklogGoesInBoundedTransactionsAndStateSaysHowFarBehind)
   store::ResultsStore s(journal_);
   const auto run = s.begin_run(header("long"));
   add_ticks(s, run, 0, 2000);
-  s.end_run(run, store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+  s.end_run(run, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
   ForwardOptions o;
   o.max_rows_per_transaction = 500;
   o.max_transactions_per_pass = 2;
@@ -226,7 +226,7 @@ TEST_F(ForwarderTest, TwoRunsSharingAUuidWithDifferentContentAreRefused) {
     store::ResultsStore s(journal_);
     auto h = header("first");
     h.uuid = "00000000-0000-4000-8000-000000000001";
-    s.end_run(s.begin_run(h), store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+    s.end_run(s.begin_run(h), RunOutcome::kCompleted, "", std::chrono::system_clock::now());
   }
   Forwarder(journal_, url_).pass();
   const std::string other = (dir_ / "other.db").string();
@@ -234,7 +234,7 @@ TEST_F(ForwarderTest, TwoRunsSharingAUuidWithDifferentContentAreRefused) {
     store::ResultsStore s(other);
     auto h = header("second");
     h.uuid = "00000000-0000-4000-8000-000000000001";
-    s.end_run(s.begin_run(h), store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+    s.end_run(s.begin_run(h), RunOutcome::kCompleted, "", std::chrono::system_clock::now());
   }
   Forwarder f(other, url_);
   try {
@@ -278,7 +278,7 @@ class ForwarderFaultTest : public ForwarderTest {
         k += 5;
         std::this_thread::sleep_for(2ms);
       }
-      for (auto run : runs) s.end_run(run, store::RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+      for (auto run : runs) s.end_run(run, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
     });
     // The fault comes only once the forwarder has made the schema and put rows
     // on the server: a fault installed on a table that does not exist yet (a

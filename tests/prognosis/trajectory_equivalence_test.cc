@@ -105,23 +105,20 @@ TEST(TrajectoryBatchEquivalence, EveryShippedPackAndAVaryingCcpPackMatchTheModel
     const BatteryString start(packs);
     TrajectoryBatch batch;
     const std::vector<BatteryModel> models{start.model(0), start.model(1)};
-    batch.reset(models, trajectories.size());
-    for (std::size_t i = 0; i < trajectories.size(); ++i) {
-      const BatteryString s(packs, trajectories[i].soc0);
-      batch.set_state(i, 0, s.state(0));
-      batch.set_state(i, 1, s.state(1));
-      batch.set_load_factor(i, trajectories[i].factor);
-    }
+    auto fill = [&] {
+      batch.reset(models, trajectories.size());
+      for (std::size_t i = 0; i < trajectories.size(); ++i) {
+        const BatteryString s(packs, trajectories[i].soc0);
+        batch.set_state(i, 0, s.state(0));
+        batch.set_state(i, 1, s.state(1));
+        batch.set_load_factor(i, trajectories[i].factor);
+      }
+    };
     // One resistance per batch: the two trajectories with a resistor in a second run.
+    fill();
     const auto& open = batch.run(0.0, d, kNoParasitic, BatchOptions{kDt, cutoff_v, 1});
     std::vector<TrajectoryOutcome> got(open.begin(), open.begin() + 2);
-    batch.reset(models, trajectories.size());
-    for (std::size_t i = 0; i < trajectories.size(); ++i) {
-      const BatteryString s(packs, trajectories[i].soc0);
-      batch.set_state(i, 0, s.state(0));
-      batch.set_state(i, 1, s.state(1));
-      batch.set_load_factor(i, trajectories[i].factor);
-    }
+    fill();
     const auto& loaded = batch.run(0.0, d, R_p_ohm, BatchOptions{kDt, cutoff_v, 1});
     got.insert(got.end(), loaded.begin() + 2, loaded.end());
 

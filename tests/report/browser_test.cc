@@ -13,6 +13,7 @@
 #include <regex>
 #include <sstream>
 
+#include "campaign_fixture.h"
 #include "real_campaign.h"
 #include "report/fit_report.h"
 #include "report/html_report.h"
@@ -69,7 +70,7 @@ bool selftest_dom(const std::string& chromium, const fs::path& profile, const fs
 }
 
 struct Chart {
-  long points = -1, series = -1, ink = -1;
+  long points = -1, series = -1, ink = -1, breaks = -1;
 };
 
 std::map<std::string, Chart> charts_in(const std::string& dom) {
@@ -84,6 +85,7 @@ std::map<std::string, Chart> charts_in(const std::string& dom) {
     const std::string tag = it->str();
     Chart c;
     const auto p = attr(tag, "data-points-drawn"), s = attr(tag, "data-series-drawn"), k = attr(tag, "data-ink-pixels");
+    if (const auto b = attr(tag, "data-line-breaks"); !b.empty()) c.breaks = std::stol(b);
     if (!p.empty()) c.points = std::stol(p);
     if (!s.empty()) c.series = std::stol(s);
     if (!k.empty()) c.ink = std::stol(k);
@@ -121,7 +123,7 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
   // A real campaign of `hilstand run` on the simulated stand: the first 360 s
   // of the sample flight, nominal and with 1 ohm from 120 s (which reaches the
   // 17 V cut-off), with the live prognoser's estimates and predictions.
-  const auto real = testing::run_real_campaign(tmp / "campaign", 360, {std::nullopt, 1.0}, 120);
+  const auto real = hilstand::testing::run_real_campaign(tmp / "campaign", 360, {std::nullopt, 1.0}, 120);
   ASSERT_EQ(real.exit_status, 0) << real.log;
   const std::string db = real.db_path;
   const ReportData data = load_report_data(db, {{}, 1});
@@ -181,6 +183,34 @@ TEST(BrowserTest, EveryChartDrawsItsDataInHeadlessChromium) {
   ASSERT_TRUE(fs::exists(png)) << read_file(artefacts / "report.screenshot.log.stderr");
   EXPECT_GT(fs::file_size(png), 30000u) << "the screenshot is nearly empty";
   fs::remove_all(tmp);
+}
+
+// A load that comes and goes (two episodes, nothing between): the parasitic
+// charts break their lines between the episodes instead of drawing a ramp
+// across the 20 s when no load was connected; the voltage chart has no gap.
+TEST(BrowserTest, TheParasiticChartsBreakTheirLinesBetweenTwoEpisodes) {
+  const BrowserSetup b = browser_setup("browser-episodes");
+  ASSERT_FALSE(b.chromium.empty()) << kNoChromium;
+  const std::string db = (b.tmp / "results.db").string();
+  const std::int64_t id = testing::write_two_load_run(db);
+  const fs::path html = b.artefacts / "episodes.html";
+  {
+    std::ofstream out(html, std::ios::binary | std::ios::trunc);
+    write_html_report(load_report_data(db, {{id}, std::nullopt}), {"hilstand browser test", "hilstand test"}, out);
+  }
+  std::string dom, why;
+  ASSERT_TRUE(selftest_dom(b.chromium, b.tmp / "profile-dom", html, b.artefacts / "episodes.dom.html", dom, why)) << why;
+  const auto charts = charts_in(dom);
+  for (const char* c : {"parasitic-current", "parasitic-resistance"}) {
+    const auto it = charts.find(fmt::format("run{}-{}", id, c));
+    ASSERT_NE(it, charts.end()) << c;
+    EXPECT_EQ(it->second.breaks, 1) << c;
+    EXPECT_EQ(it->second.points > 0, true) << c;
+  }
+  // Every estimate is drawn: 201 rows in the first episode, 101 in the second.
+  EXPECT_EQ(charts.at(fmt::format("run{}-parasitic-current", id)).points, 302);
+  EXPECT_EQ(charts.at(fmt::format("run{}-voltage", id)).breaks, 0);
+  fs::remove_all(b.tmp);
 }
 
 // The fit report (hilstand fit --report): both figures of every data set draw

@@ -46,6 +46,39 @@ struct FixtureCampaign {
   std::string flight_plan_path;
 };
 
+// The header of a run the tests write by hand, started at a fixed instant.
+inline RunHeader test_run(const std::string& name) {
+  RunHeader h;
+  h.experiment_name = name;
+  h.hilstand_version = "test";
+  h.stand_identity = "test";
+  h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
+  return h;
+}
+
+// A load that comes and goes: one run of 100 s whose live analysis saw a
+// parasitic load from 20 to 40 s (episode 1, R_p median rising from 5.2 to
+// 5.4 ohm) and from 60 to 70 s (episode 2, 10 ohm), and nothing between.
+inline std::int64_t write_two_load_run(const std::string& db_path) {
+  store::ResultsStore db(db_path);
+  const RunHeader h = test_run("two-loads");
+  const std::int64_t id = db.begin_run(h);
+  for (int k = 0; k <= 1000; ++k) {
+    const double t = 0.1 * k;
+    SampleRow row;
+    row.time_s = t;
+    row.string_voltage_v = row.pack_voltage_v[0] + row.pack_voltage_v[1];
+    db.add_sample(id, row);
+    const bool first = t >= 20 && t <= 40, second = t >= 60 && t <= 70;
+    if (!first && !second) continue;
+    ParasiticRow q{t, first ? 8.0 : 4.0, first ? 5.0 : 10.0, first ? 5.0 + 1e-3 * k : 10.0};
+    q.episode = first ? 1 : 2;
+    db.add_parasitic(id, q);
+  }
+  db.end_run(id, RunOutcome::kCompleted, "profile done", h.started_at + std::chrono::seconds(100));
+  return id;
+}
+
 inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const std::string& source_dir,
                                               const FixtureOptions& o = {}) {
   const std::string battery_path = source_dir + "/profiles/batteries/edge540-pack.toml";
@@ -66,7 +99,7 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
   for (std::size_t r = 0; r < o.rp_ohm.size(); ++r) {
     const double rp = o.rp_ohm[r];
     const std::string name = rp == kNoResistor ? "fixture-nominal" : fmt::format("fixture-rp{:g}", rp);
-    store::RunHeader h;
+    RunHeader h;
     h.experiment_name = name;
     h.experiment_path = "experiments/" + name + ".toml";
     h.experiment_text = fmt::format("# fixture\n[parasitic]\nresistance_ohm = {}\nat_s = {}\n", rp, o.rp_at_s);
@@ -79,7 +112,7 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
     h.seed = static_cast<std::int64_t>(r);
     const std::int64_t id = db.begin_run(h);
     out.run_ids.push_back(id);
-    db.add_event(id, {0, store::EventKind::kStateChange, "preparing -> running"});
+    db.add_event(id, {0, EventKind::kStateChange, "preparing -> running"});
 
     // First pass: the physics, so the predictions below know the run's end.
     BatteryString string({pack, pack}, o.soc0);
@@ -114,10 +147,10 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
       const double v = s.v1 + s.v2;
       const double i_p = s.closed ? v / rp : 0.0;
       if (s.closed && !relay_logged) {
-        db.add_event(id, {s.t, store::EventKind::kRelaySwitch, fmt::format("closed {:g} ohm", rp)});
+        db.add_event(id, {s.t, EventKind::kRelaySwitch, fmt::format("closed {:g} ohm", rp)});
         relay_logged = true;
       }
-      store::SampleRow row;
+      SampleRow row;
       row.time_s = s.t;
       row.set_current_a = row.cycler_current_a = s.i_load;
       row.battery_current_a = s.i_load + i_p;
@@ -125,11 +158,11 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
       row.pack_voltage_v[0] = s.v1;
       row.pack_voltage_v[1] = s.v2;
       row.relay_closed = s.closed;
-      row.parasitic_resistance_ohm = s.closed ? rp : store::kNoValue;
+      row.parasitic_resistance_ohm = s.closed ? rp : kNoValue;
       db.add_sample(id, row);
       const double wobble = std::exp(-s.t / 120.0);
       for (int p = 1; p <= 2; ++p) {
-        store::EstimateRow e;
+        EstimateRow e;
         e.time_s = s.t;
         e.pack = p;
         e.soc = (p == 1 ? s.soc1 : s.soc2) + 0.02 * wobble * std::sin(s.t / 9.0 + p);
@@ -141,7 +174,7 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
       }
       if (s.closed && s.t >= o.rp_at_s + 3) {
         if (!detected) {
-          db.add_event(id, {s.t, store::EventKind::kDetection, fmt::format("parasitic load, i_p {:.3f} A", i_p)});
+          db.add_event(id, {s.t, EventKind::kDetection, fmt::format("parasitic load, i_p {:.3f} A", i_p)});
           detected = true;
         }
         const double noisy_i_p = i_p * (1 + 0.05 * std::sin(s.t * 3.1));
@@ -151,13 +184,13 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
         rp_median = *mid;
         db.add_parasitic(id, {s.t, noisy_i_p, v / noisy_i_p, rp_median});
       } else if (s.t >= 1) {
-        db.add_parasitic(id, {s.t, 0.002 * std::sin(s.t), store::kNoValue, store::kNoValue});
+        db.add_parasitic(id, {s.t, 0.002 * std::sin(s.t), kNoValue, kNoValue});
       }
       if (s.t + 1e-9 >= next_prediction_s && s.t < end_s) {
         next_prediction_s += o.prediction_interval_s;
         const double spread = std::max(5.0, 0.25 * (end_s - s.t));  // narrows towards the end
         const double bias = 0.1 * (end_s - s.t) * std::cos(s.t / 50.0);
-        store::PredictionRow p;
+        PredictionRow p;
         p.time_s = s.t;
         p.eod_time_median_s = std::min(plan_end_s, end_s + bias);
         p.eod_time_min_s = std::min(plan_end_s, p.eod_time_median_s - spread);
@@ -176,9 +209,9 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
       }
     }
     if (!std::isnan(cutoff_s)) {
-      db.add_event(id, {cutoff_s, store::EventKind::kCutoff, fmt::format("pack below {:g} V", o.cutoff_v)});
+      db.add_event(id, {cutoff_s, EventKind::kCutoff, fmt::format("pack below {:g} V", o.cutoff_v)});
     }
-    db.end_run(id, store::RunOutcome::kCompleted, std::isnan(cutoff_s) ? "profile done" : "cut-off reached",
+    db.end_run(id, RunOutcome::kCompleted, std::isnan(cutoff_s) ? "profile done" : "cut-off reached",
                h.started_at + std::chrono::seconds(static_cast<int>(end_s)));
   }
   return out;

@@ -26,15 +26,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// The header of a run the tests write by hand, started at a fixed instant.
-store::RunHeader test_run(const std::string& name) {
-  store::RunHeader h;
-  h.experiment_name = name;
-  h.hilstand_version = "test";
-  h.stand_identity = "test";
-  h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
-  return h;
-}
+using testing::test_run;
 
 class ReportTest : public ::testing::Test {
  protected:
@@ -145,14 +137,14 @@ TEST_F(ReportTest, UnknownOrEmptySelectionsFailWithAClearMessage) {
   std::int64_t id = 0;
   {
     store::ResultsStore s(empty_db);
-    store::RunHeader h;
+    RunHeader h;
     h.experiment_name = "never-started";
     h.experiment_path = "x.toml";
     h.hilstand_version = "test";
     h.stand_identity = "none";
     h.started_at = std::chrono::system_clock::now();
     id = s.begin_run(h);
-    s.end_run(id, store::RunOutcome::kFailed, "stand did not answer", h.started_at);
+    s.end_run(id, RunOutcome::kFailed, "stand did not answer", h.started_at);
   }
   const std::string m = message({{id}, std::nullopt}, empty_db);
   EXPECT_NE(m.find("has no samples"), std::string::npos) << m;
@@ -212,11 +204,11 @@ TEST(ReportReplay, AProfileThatIsNotThePlansFlightIsAWarning) {
     // (length s, string W at 20 A, ended by a cut-off)
     for (const auto& [length_s, string_w, cutoff] :
          {std::tuple{600.0, 800.0, false}, std::tuple{810.0, 732.0, false}, std::tuple{300.0, 800.0, true}}) {
-      store::RunHeader h = test_run(fmt::format("run-{:.0f}s", length_s));
+      RunHeader h = test_run(fmt::format("run-{:.0f}s", length_s));
       h.settings_json = nlohmann::json{{"flight_plan_path", plan}}.dump();
       const std::int64_t id = db.begin_run(h);
       for (int k = 0; k <= static_cast<int>(length_s * 10); ++k) {
-        store::SampleRow row;
+        SampleRow row;
         row.time_s = 0.1 * k;
         row.set_current_a = 20;
         row.battery_current_a = 20;
@@ -224,8 +216,8 @@ TEST(ReportReplay, AProfileThatIsNotThePlansFlightIsAWarning) {
         row.pack_voltage_v[0] = row.pack_voltage_v[1] = row.string_voltage_v / 2;
         db.add_sample(id, row);
       }
-      if (cutoff) db.add_event(id, {length_s, store::EventKind::kCutoff, "pack 1 at 17 V"});
-      db.end_run(id, store::RunOutcome::kCompleted, "done", h.started_at + std::chrono::seconds(900));
+      if (cutoff) db.add_event(id, {length_s, EventKind::kCutoff, "pack 1 at 17 V"});
+      db.end_run(id, RunOutcome::kCompleted, "done", h.started_at + std::chrono::seconds(900));
       ids.push_back(id);
     }
   }
@@ -252,11 +244,11 @@ TEST(ReportSamples, EachPackHasASeriesAsLongAsTheRunNaNWhereItDidNotRead) {
   std::int64_t three = 0, one = 0;
   {
     store::ResultsStore db(db_path);
-    const store::RunHeader h = test_run("late-pack");
+    const RunHeader h = test_run("late-pack");
     three = db.begin_run(h);
     one = db.begin_run(h);
     for (int k = 0; k < 5; ++k) {
-      store::SampleRow row;
+      SampleRow row;
       row.time_s = 0.1 * k;
       row.pack_voltage_v[0] = 20.0 + k;
       db.add_sample(one, row);
@@ -291,25 +283,7 @@ TEST(ReportEpisodes, EachEpisodeOfAParasiticLoadIsShownWithItsOwnEstimate) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string db_path = (dir / "results.db").string();
-  std::int64_t id = 0;
-  {
-    store::ResultsStore db(db_path);
-    const store::RunHeader h = test_run("two-loads");
-    id = db.begin_run(h);
-    for (int k = 0; k <= 1000; ++k) {
-      const double t = 0.1 * k;
-      store::SampleRow row;
-      row.time_s = t;
-      row.string_voltage_v = row.pack_voltage_v[0] + row.pack_voltage_v[1];
-      db.add_sample(id, row);
-      const bool first = t >= 20 && t <= 40, second = t >= 60 && t <= 70;
-      if (!first && !second) continue;
-      store::ParasiticRow q{t, first ? 8.0 : 4.0, first ? 5.0 : 10.0, first ? 5.0 + 1e-3 * k : 10.0};
-      q.episode = first ? 1 : 2;
-      db.add_parasitic(id, q);
-    }
-    db.end_run(id, store::RunOutcome::kCompleted, "profile done", h.started_at + std::chrono::seconds(100));
-  }
+  const std::int64_t id = testing::write_two_load_run(db_path);
   const ReportData d = load_report_data(db_path, {{id}, std::nullopt});
   ASSERT_EQ(d.runs.size(), 1u);
   const auto& e = d.runs[0].episodes;

@@ -8,7 +8,7 @@
 #include <memory>
 
 #include "runner/fake_stand.h"
-#include "store/records.h"
+#include "records/records.h"
 
 namespace hilstand {
 namespace {
@@ -247,10 +247,10 @@ TEST_F(OrchestratorTest, ARunEndingCanHandItsChannelToTheNext) {
     OrchestratedRun r = run_on(ch, std::move(plan));
     r.name = fmt::format("experiment {}", index);
     r.on_end = [&order, index, ch, &o, this](const RunResult& res) {
-      order.push_back(fmt::format("{} ended on {}: {}", index, ch, store::to_string(res.outcome)));
+      order.push_back(fmt::format("{} ended on {}: {}", index, ch, to_string(res.outcome)));
       if (index == 1) {
         OrchestratedRun next = run_on(4 + ch, constant_plan(10, 3));  // a fresh string on the freed channel
-        next.on_end = [&order](const RunResult& r2) { order.push_back(fmt::format("2 ended: {}", store::to_string(r2.outcome))); };
+        next.on_end = [&order](const RunResult& r2) { order.push_back(fmt::format("2 ended: {}", to_string(r2.outcome))); };
         o.add(std::move(next));
       }
     };

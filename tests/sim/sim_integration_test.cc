@@ -398,7 +398,7 @@ TEST(SimRig, ExitsWhenTheProcessThatStartedItIsKilled) {
   ASSERT_GT(sim_pid, 0) << "the starter could not start hilstand-sim";
   ::kill(starter, SIGKILL);
   ::waitpid(starter, nullptr, 0);
-  const bool gone = testing_support::wait_for_exit(sim_pid, 20s);
+  const bool gone = testing::wait_for_exit(sim_pid, 20s);
   EXPECT_TRUE(gone) << "hilstand-sim " << sim_pid << " outlived the process that started it";
   if (!gone) ::kill(sim_pid, SIGKILL);
 }

@@ -15,7 +15,7 @@
 
 #include "store/results_store.h"
 #include "store/schema.h"
-#include "temp_dir.h"
+#include "support/temp_dir.h"
 
 namespace hilstand::store {
 namespace {
@@ -146,6 +146,42 @@ TEST_F(ReaderTest, ExportWritesCsvAndJsonInTimeOrder) {
   EXPECT_EQ(parsed[3]["verdict"], "unsafe");
   EXPECT_TRUE(parsed[0]["pack"].is_null());
   EXPECT_TRUE(reader.export_table(run + 5, ExportTable::kEvents).rows.empty());
+}
+
+// Each estimate's episode (a load that comes and goes is two), as the table stores it.
+TEST_F(ReaderTest, ParasiticExportCarriesTheEpisodeOfEachEstimate) {
+  std::int64_t run = 0;
+  {
+    ResultsStore store(db_path);
+    run = store.begin_run(header("two-loads"));
+    store.add_parasitic(run, {1.0, 2.0, 10.0, 10.0, 1});
+    store.add_parasitic(run, {1.1, 2.0, 10.2, 10.1, 1});
+    store.add_parasitic(run, {5.0, 4.0, 5.0, 5.0, 2});
+    store.end_run(run, RunOutcome::kCompleted, "profile done", kStart + std::chrono::seconds(6));
+  }
+  ResultsReader reader(db_path);
+  std::ostringstream csv;
+  write_csv(reader.export_table(run, ExportTable::kParasitic), csv);
+  EXPECT_EQ(csv.str(), "time_s,i_p_a,R_p_ohm,R_p_median_ohm,episode\n1,2,10,10,1\n1.1,2,10.2,10.1,1\n5,4,5,5,2\n");
+}
+
+// A table cuts long text to keep a terminal readable, and says so and how to see it whole.
+TEST(TableOutput, ACutValueIsMarkedAndTheTableSaysHowToSeeItWhole) {
+  const std::string reason(80, 'r');
+  QueryResult r;
+  r.columns = {"kind", "detail"};
+  r.rows = {{std::string("error"), reason}, {std::string("info"), std::string("short")}};
+  std::ostringstream out;
+  write_table(r, out);
+  EXPECT_THAT(out.str(), HasSubstr(std::string(57, 'r') + "...\n"));
+  EXPECT_THAT(out.str(), ::testing::EndsWith(
+                             "(1 value(s) cut at 60 characters, ending \"...\": --format csv or --format json shows "
+                             "them whole)\n"));
+  r.rows.pop_back();
+  r.rows[0][1] = std::string("fits");
+  std::ostringstream whole;
+  write_table(r, whole);
+  EXPECT_THAT(whole.str(), ::testing::Not(HasSubstr("cut at")));
 }
 
 TEST_F(ReaderTest, QueryRefusesEveryKindOfWriteAndChangesNothing) {

@@ -10,7 +10,7 @@
 #include "store/results_reader.h"
 #include "store/results_store.h"
 #include "store/schema.h"
-#include "temp_dir.h"
+#include "support/temp_dir.h"
 
 namespace hilstand::store {
 namespace {

@@ -14,7 +14,7 @@
 #include "store/schema.h"
 #include "store/sha256.h"
 #include "store/uuid.h"
-#include "temp_dir.h"
+#include "support/temp_dir.h"
 
 namespace hilstand::store {
 namespace {

@@ -19,7 +19,7 @@
 #include "store/results_reader.h"
 #include "store/schema.h"
 #include "store/sha256.h"
-#include "temp_dir.h"
+#include "support/temp_dir.h"
 
 namespace hilstand::store {
 namespace {

@@ -19,7 +19,7 @@
 #include <thread>
 
 #include "store/results_reader.h"
-#include "temp_dir.h"
+#include "support/temp_dir.h"
 
 namespace hilstand::store {
 namespace {

@@ -19,7 +19,7 @@
 #include <string>
 #include <vector>
 
-namespace hilstand::testing_support {
+namespace hilstand::testing {
 
 // /proc/PID/stat: "pid (comm) state ppid ...".
 struct ProcStat {
@@ -78,4 +78,4 @@ inline bool wait_for_exit(pid_t pid, std::chrono::milliseconds timeout) {
   return n > 0;
 }
 
-}  // namespace hilstand::testing_support
+}  // namespace hilstand::testing

@@ -10,7 +10,7 @@
 #include <optional>
 #include <string>
 
-namespace hilstand::test {
+namespace hilstand::testing {
 
 inline std::string shared_data_path(const std::string& relative) {
   return std::string(HILSTAND_SHARED_DATA_DIR) + "/" + relative;
@@ -31,4 +31,4 @@ inline std::string absent(const std::string& relative) {
 // example/data/PlaybackScn2Constant.txt, NASA Open Source Agreement 1.3).
 inline constexpr const char* kNasaPlayback = "nasa-playback/PlaybackScn2Constant.txt";
 
-}  // namespace hilstand::test
+}  // namespace hilstand::testing

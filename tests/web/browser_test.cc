@@ -62,7 +62,8 @@ TEST(LiveBrowser, TheChartsGrowTheVerdictIsTheDatabasesAndStopNeedsTheToken) {
                                     "HILSTAND_CHROMIUM to its path";
   const fs::path artefacts = fs::path(HILSTAND_BINARY_DIR) / "test-artefacts" / "web";
   fs::create_directories(artefacts);
-  const std::string dir = testing::make_temp_dir("live-browser");
+  const hilstand::testing::TempDir tmp("hilstand-live-browser");
+  const std::string dir = tmp.path().string();
   const std::string db = fmt::format("{}/results.db", dir);
   ::setenv("HILSTAND_STATE_DIR", fmt::format("{}/state", dir).c_str(), 1);
 
@@ -71,7 +72,7 @@ TEST(LiveBrowser, TheChartsGrowTheVerdictIsTheDatabasesAndStopNeedsTheToken) {
   testing::Child run({testing::binary("hilstand"), "run", experiment, "--db", db, "--real-time", "--quiet", "--serve",
                       "127.0.0.1:0"},
                      fmt::format("{}/hilstand.log", dir));
-  const std::string url = run.wait_for_url(30s);
+  const std::string url = testing::wait_for_url(run, 30s);
   ASSERT_FALSE(url.empty()) << run.output();
   const unsigned short port = testing::url_port(url);
   const std::string token = testing::url_token(url);

@@ -1,109 +1,29 @@
 #pragma once
-// build/bin/hilstand as a child process for the live view's tests and
-// benchmarks: its output in a log file, the address it prints read back.
-
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
+// The live view's tests and benchmarks: build/bin/hilstand as a child
+// (tests/support/child.h), the address it prints read back, a short experiment.
 
 #include <fmt/format.h>
 
 #include <chrono>
-#include <filesystem>
 #include <fstream>
 #include <regex>
-#include <sstream>
 #include <string>
-#include <thread>
-#include <vector>
+
+#include "support/child.h"
+#include "support/paths.h"
 
 namespace hilstand::web::testing {
 
-inline std::string binary(const std::string& name) { return fmt::format("{}/bin/{}", HILSTAND_BINARY_DIR, name); }
-inline std::string source(const std::string& rel) { return fmt::format("{}/{}", HILSTAND_SOURCE_DIR, rel); }
+using hilstand::testing::binary;
+using hilstand::testing::Child;
+using hilstand::testing::read_text;
+using hilstand::testing::source;
 
-inline std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
+// The live view's address, once `child` has printed it ("http://127.0.0.1:PORT/?token=...");
+// empty after `timeout` or when it ends first.
+inline std::string wait_for_url(Child& child, std::chrono::milliseconds timeout) {
+  return child.wait_for_output(std::regex(R"(http://127\.0\.0\.1:[0-9]+/\?token=[0-9a-f]+)"), timeout);
 }
-
-class Child {
- public:
-  Child(const std::vector<std::string>& argv, std::string log) : log_(std::move(log)) {
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      FILE* out = std::fopen(log_.c_str(), "w");
-      if (out) {
-        ::dup2(fileno(out), STDOUT_FILENO);
-        ::dup2(fileno(out), STDERR_FILENO);
-      }
-      sigset_t none;
-      sigemptyset(&none);
-      ::sigprocmask(SIG_SETMASK, &none, nullptr);
-      std::vector<char*> args;
-      for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-      args.push_back(nullptr);
-      ::execv(args[0], args.data());
-      ::_exit(127);
-    }
-  }
-  ~Child() {
-    if (pid_ > 0 && !reaped_) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-  }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  pid_t pid() const { return pid_; }
-  void signal(int sig) const { ::kill(pid_, sig); }
-  std::string output() const { return read_text(log_); }
-  bool running() {
-    if (reaped_) return false;
-    int w = 0;
-    if (::waitpid(pid_, &w, WNOHANG) == pid_) {
-      reaped_ = true;
-      status_ = WIFEXITED(w) ? WEXITSTATUS(w) : -WTERMSIG(w);
-    }
-    return !reaped_;
-  }
-  // The exit status (-signal when killed by one); -1000 when it did not end in time (then killed).
-  int wait(std::chrono::milliseconds timeout) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (running()) {
-      if (std::chrono::steady_clock::now() > deadline) {
-        ::kill(pid_, SIGKILL);
-        ::waitpid(pid_, nullptr, 0);
-        reaped_ = true;
-        status_ = -1000;
-        break;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return status_;
-  }
-  // The live view's address, once printed ("http://127.0.0.1:PORT/?token=..."); empty after `timeout`.
-  std::string wait_for_url(std::chrono::milliseconds timeout) {
-    const std::regex url(R"(http://127\.0\.0\.1:[0-9]+/\?token=[0-9a-f]+)");
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < deadline && running()) {
-      std::smatch m;
-      const std::string text = output();
-      if (std::regex_search(text, m, url)) return m.str();
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return {};
-  }
-
- private:
-  std::string log_;
-  pid_t pid_ = -1;
-  bool reaped_ = false;
-  int status_ = 0;
-};
 
 // "http://127.0.0.1:PORT/?token=T" -> PORT and T.
 inline unsigned short url_port(const std::string& url) {

@@ -40,7 +40,8 @@ TEST(ServeCli, BadArgumentsAreRefusedSayingWhatToWrite) {
 }
 
 TEST(ServeCli, RunRefusesABadServeAddressBeforeOpeningAnything) {
-  const std::string dir = testing::make_temp_dir("serve-cli");
+  const hilstand::testing::TempDir tmp("hilstand-serve-cli");
+  const std::string dir = tmp.path().string();
   const std::string experiment = testing::short_experiment(dir, 5, 2);
   const std::string db = dir + "/results.db";
   for (const char* bad : {"0.0.0.0:0", "nonsense", "[::1]"}) {
@@ -59,7 +60,7 @@ TEST(ServeCli, ServeFollowsARunBeingWrittenAndCannotStopIt) {
   db.samples(run, 1, 10);
   db.flush();
   testing::Child serve({hilstand(), "serve", "--db", db.path()}, db.dir() + "/serve.log");
-  const std::string url = serve.wait_for_url(20s);
+  const std::string url = testing::wait_for_url(serve, 20s);
   ASSERT_FALSE(url.empty()) << serve.output();
   EXPECT_THAT(serve.output(), HasSubstr("read only"));
   const auto port = testing::url_port(url);
@@ -96,7 +97,8 @@ namespace {
 // detected load with its estimate. On a terminal (util-linux `script` gives
 // one) a line a second: a 15 s virtual-time run with 1 ohm from 5 s.
 TEST(ProgressLine, ShowsTheTimeLeftTheRelayAndADetectedLoad) {
-  const std::string dir = testing::make_temp_dir("progress");
+  const hilstand::testing::TempDir tmp("hilstand-progress");
+  const std::string dir = tmp.path().string();
   ::setenv("HILSTAND_STATE_DIR", (dir + "/state").c_str(), 1);
   const std::string experiment = testing::short_experiment(dir, 15, 5);
   const auto r = hilstand::testing::run_shell(

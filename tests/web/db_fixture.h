@@ -5,28 +5,23 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <filesystem>
 #include <memory>
 #include <string>
 
 #include "store/results_store.h"
+#include "support/temp_dir.h"
+
+#include "support/temp_dir.h"
 
 namespace hilstand::web::testing {
 
-inline std::string make_temp_dir(const std::string& name) {
-  std::string pattern = (std::filesystem::temp_directory_path() / ("hilstand-" + name + "-XXXXXX")).string();
-  return ::mkdtemp(pattern.data());
-}
-
 class TestDb {
  public:
-  TestDb() : dir_(make_temp_dir("web")), path_(dir_ + "/results.db") {
+  TestDb() : path_(tmp_.file("results.db")) {
     store_ = std::make_unique<store::ResultsStore>(path_);
   }
-  ~TestDb() {
-    store_.reset();
-    std::error_code ec;
-    std::filesystem::remove_all(dir_, ec);
-  }
+  ~TestDb() { store_.reset(); }
   TestDb(const TestDb&) = delete;
   TestDb& operator=(const TestDb&) = delete;
 
@@ -35,7 +30,7 @@ class TestDb {
   store::ResultsStore& store() { return *store_; }
 
   std::int64_t begin(const std::string& name, double profile_end_s = 60) {
-    store::RunHeader h;
+    RunHeader h;
     h.experiment_name = name;
     h.experiment_path = dir_ + "/" + name + ".toml";
     h.experiment_text = "[experiment]\nname = \"" + name + "\"\n";
@@ -48,7 +43,7 @@ class TestDb {
   // Samples at 10 Hz from tick `from` to tick `to` (inclusive), time k * 0.1 s.
   void samples(std::int64_t run, long from, long to) {
     for (long k = from; k <= to; ++k) {
-      store::SampleRow s;
+      SampleRow s;
       s.time_s = static_cast<double>(k) * 0.1;
       s.battery_current_a = 20;
       s.cycler_current_a = 20;
@@ -57,7 +52,7 @@ class TestDb {
       s.pack_voltage_v[1] = 20 - 0.0006 * static_cast<double>(k);
       store_->add_sample(run, s);
       for (int p = 1; p <= 2; ++p) {
-        store::EstimateRow e;
+        EstimateRow e;
         e.time_s = s.time_s;
         e.pack = p;
         e.soc = 1 - 0.0001 * static_cast<double>(k);
@@ -67,7 +62,7 @@ class TestDb {
     }
   }
   void prediction(std::int64_t run, double time_s, Verdict v, double p) {
-    store::PredictionRow r;
+    PredictionRow r;
     r.time_s = time_s;
     r.soc_eom_min = 0.1;
     r.soc_eom_median = 0.2;
@@ -82,7 +77,9 @@ class TestDb {
   void flush() { store_->flush(); }
 
  private:
-  std::string dir_, path_;
+  hilstand::testing::TempDir tmp_{"hilstand-web"};
+  std::string dir_ = tmp_.path().string();
+  std::string path_;
   std::unique_ptr<store::ResultsStore> store_;
 };
 

@@ -154,7 +154,7 @@ TEST(LiveServer, AStopNeedsThePostAndTheTokenAndNamesARunningRun) {
   TestDb db;
   const auto done = db.begin("done");
   db.samples(done, 1, 5);
-  db.store().end_run(done, store::RunOutcome::kCompleted, "profile done", std::chrono::system_clock::now());
+  db.store().end_run(done, RunOutcome::kCompleted, "profile done", std::chrono::system_clock::now());
   const auto run = db.begin("running");
   db.samples(run, 1, 5);
   db.flush();

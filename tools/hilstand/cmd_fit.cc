@@ -95,7 +95,7 @@ fit::DataSet from_run(const FitArgs& a, std::int64_t id) {
   s.source = run.uuid.empty() ? fmt::format("run {} pack {} in {}", id, a.pack, a.db)
                               : fmt::format("run {} pack {} in {} (id {} there)", run.uuid, a.pack, a.db, id);
   std::size_t skipped = 0;
-  reader.for_each_sample(id, [&](const store::SampleRow& row) {
+  reader.for_each_sample(id, [&](const SampleRow& row) {
     const double v = row.pack_voltage_v[static_cast<std::size_t>(a.pack - 1)];
     if (!std::isfinite(row.battery_current_a) || !std::isfinite(v)) {
       ++skipped;

@@ -14,13 +14,14 @@
 #include "report/html_report.h"
 #include "report/report_data.h"
 #include "db_args.h"
+#include "run_args.h"
 
 namespace hilstand::cli {
 namespace {
 
 struct SelectionArgs {
   std::string db_path;  // results_db(): --db, else HILSTAND_DB, else results.db
-  std::vector<std::int64_t> run_ids;
+  RunList runs;
   std::optional<std::int64_t> campaign_id;
   std::string analysis;
   report::MetricsOptions metrics;
@@ -28,7 +29,7 @@ struct SelectionArgs {
 
 void add_selection(CLI::App* cmd, SelectionArgs& a) {
   cmd->add_option("--db", a.db_path, kDbHelp);
-  cmd->add_option("runs", a.run_ids, "Run ids (see `hilstand runs`)");
+  add_runs_argument(cmd, a.runs);
   cmd->add_option("--campaign", a.campaign_id, "Every run of this campaign, in its order");
   cmd->add_option("--analysis", a.analysis,
                   "Which analysis of each run: an id, or a name every run has (default: the live one; "
@@ -54,10 +55,12 @@ report::ReportData load(const SelectionArgs& a, const report::ReportOptions& opt
 }
 
 report::RunSelection selection(const SelectionArgs& a) {
-  if (a.run_ids.empty() == !a.campaign_id) {
-    throw InputError("name the runs to report (RUN...) or one campaign (--campaign ID), not both and not neither");
+  const std::vector<std::int64_t> runs = a.runs.all();
+  if (runs.empty() == !a.campaign_id) {
+    throw InputError("name the runs to report (RUN... or --run RUN) or one campaign (--campaign ID), not both and not "
+                     "neither");
   }
-  return {a.run_ids, a.campaign_id, a.analysis};
+  return {runs, a.campaign_id, a.analysis};
 }
 
 struct ReportArgs {

@@ -10,6 +10,7 @@
 #include "analysis/reprocess.h"
 #include "db_args.h"
 #include "pg/pg_analysis_writer.h"
+#include "run_args.h"
 
 namespace hilstand::cli {
 namespace {
@@ -22,7 +23,7 @@ int run_reprocess(analysis::ReprocessRequest request) {
   if (pg::is_postgres_url(request.db_path)) {
     const std::string url = request.db_path;
     request.open_reader = [url] { return open_results_reader(url); };
-    request.write_analysis = [url, &pg_writer](const store::AnalysisHeader& h, const store::AnalysisRows& rows) {
+    request.write_analysis = [url, &pg_writer](const AnalysisHeader& h, const AnalysisRows& rows) {
       pg_writer = std::make_unique<pg::Connection>(url);
       return pg::write_analysis(*pg_writer, h, rows);
     };
@@ -50,7 +51,7 @@ void add_reprocess(CLI::App& app, int& exit_code) {
   request->db_path = "";  // results_db(): --db, else HILSTAND_DB, else results.db
   CLI::App* cmd = app.add_subcommand(
       "reprocess", "Run the prognoser again over a stored run's samples with other settings; store a new analysis");
-  cmd->add_option("RUN", request->run_id, "Run id (see hilstand runs)")->required();
+  add_run_argument(cmd, request->run_id);
   cmd->add_option("--prognoser", request->prognoser_file,
                   "Prognoser settings to change (TOML; see src/analysis/README.md); the rest are the run's own")
       ->check(CLI::ExistingFile);

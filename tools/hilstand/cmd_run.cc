@@ -46,6 +46,7 @@
 #include "analysis/make_analysis.h"
 #include "analysis/prediction_pool.h"
 #include "campaign/campaign.h"
+#include "campaign/unsafe_markers.h"
 #include "common/error.h"
 #include "experiments/experiment.h"
 #include "guard/guard_record.h"
@@ -78,62 +79,6 @@ struct RunArgs {
   std::string channels;  // --channels 1-4
   bool parallel = false;
   LiveViewArgs live;  // --serve, --token-file
-};
-
-// Where hilstand keeps what outlives a run on this machine: the unsafe-stand
-// markers and the journals of runs into a lab store.
-std::filesystem::path state_dir() {
-  if (const char* d = std::getenv("HILSTAND_STATE_DIR"); d && *d) return d;
-  if (const char* d = std::getenv("XDG_STATE_HOME"); d && *d) return std::filesystem::path(d) / "hilstand";
-  if (const char* d = std::getenv("HOME"); d && *d) return std::filesystem::path(d) / ".local/state/hilstand";
-  return std::filesystem::current_path() / ".hilstand-state";
-}
-
-// "This stand was left unsafe": one file per stand in the state directory.
-class UnsafeMarkers {
- public:
-  UnsafeMarkers() : dir_(state_dir()) {}
-
-  static std::string stand_key(const experiments::Experiment& e) {
-    if (e.stand.kind == experiments::StandSpec::Kind::kSimulatedRig) {
-      std::error_code ec;
-      const auto rig = std::filesystem::weakly_canonical(e.stand.rig_path, ec);
-      return fmt::format("rig {} channel {}", ec ? e.stand.rig_path : rig.string(), e.stand.channel);
-    }
-    return fmt::format("cycler {} channel {}", e.stand.cycler_uri, e.stand.channel);
-  }
-  // What the marker of `key` says, if there is one.
-  std::optional<std::string> find(const std::string& key) const {
-    std::ifstream in(path(key));
-    if (!in) return std::nullopt;
-    std::stringstream text;
-    text << in.rdbuf();
-    return text.str();
-  }
-  void write(const std::string& key, const std::string& what) const {
-    std::error_code ec;
-    std::filesystem::create_directories(dir_, ec);
-    std::ofstream out(path(key));
-    out << "stand: " << key << "\n" << what << "\n";
-    out.close();
-    if (!out) {
-      fmt::print(stderr, "hilstand: could not write the unsafe-stand marker {}: the next run will not know\n",
-                 path(key).string());
-    }
-  }
-  void remove(const std::string& key) const {
-    std::error_code ec;
-    std::filesystem::remove(path(key), ec);
-  }
-  std::filesystem::path path(const std::string& key) const {
-    // FNV-1a: a stable name for any key (a std::hash may differ between builds).
-    std::uint64_t h = 14695981039346656037ULL;
-    for (unsigned char c : key) h = (h ^ c) * 1099511628211ULL;
-    return dir_ / fmt::format("unsafe-stand-{:016x}.txt", h);
-  }
-
- private:
-  std::filesystem::path dir_;
 };
 
 // The runs of this process that `hilstand stop` may stop one at a time: each
@@ -411,25 +356,15 @@ int run_run(const RunArgs& a) {
   // A stand an earlier stop could not make safe is not energised again until
   // the operator says it has been looked at.
   const UnsafeMarkers markers;
-  bool refused = false;
-  for (const auto& e : campaign.experiments) {
-    const std::string key = UnsafeMarkers::stand_key(e);
-    const auto marker = markers.find(key);
-    if (!marker) continue;
-    if (a.acknowledge_unsafe) {
-      markers.remove(key);
-      fmt::print(stderr, "hilstand: the unsafe stop on {} is acknowledged (--acknowledge-unsafe); marker removed\n", key);
-      continue;
-    }
-    if (!refused) {
-      fmt::print(stderr,
-                 "hilstand: refusing to start: an earlier run left a stand unsafe (its stop could not show that no "
-                 "resistor is across the string)\n");
-    }
-    refused = true;
-    fmt::print(stderr, "{}(marker {})\n", *marker, markers.path(key).string());
+  const UnsafeStands unsafe = check_unsafe_stands(markers, campaign.experiments, a.acknowledge_unsafe);
+  for (const auto& key : unsafe.acknowledged) {
+    fmt::print(stderr, "hilstand: the unsafe stop on {} is acknowledged (--acknowledge-unsafe); marker removed\n", key);
   }
-  if (refused) {
+  if (!unsafe.refused.empty()) {
+    fmt::print(stderr,
+               "hilstand: refusing to start: an earlier run left a stand unsafe (its stop could not show that no "
+               "resistor is across the string)\n");
+    for (const auto& m : unsafe.refused) fmt::print(stderr, "{}(marker {})\n", m.marker, m.file.string());
     fmt::print(stderr,
                "Check the stand before anything else: the relay board keeps its relays, so power-cycle it or "
                "disconnect the resistor bank, measure that no current flows through the string, and check that the "
@@ -571,30 +506,23 @@ int run_run(const RunArgs& a) {
     for (const auto& candidate : summaries) {
       if (candidate.id == run.run_id) s = &candidate;
     }
-    const std::string outcome(store::to_string(run.result.outcome));
+    const std::string outcome(to_string(run.result.outcome));
     fmt::print("{:>4}  {:<14} {:<11} {:>9} {:>9} {:>13} {:>9}  {}\n", run.run_id, run.name, outcome,
                s ? fmt_opt(s->duration_s, "{:.1f} s") : "-", s ? fmt_opt(s->final_soc, "{:.3f}") : "-",
                s ? fmt_opt(s->first_unsafe_time_s, "{:.0f} s") : "-",
                s ? fmt_opt(s->rp_estimate_ohm, "{:.2f} ohm") : "-", run.result.reason);
     if (run.result.outcome == RunOutcome::kAborted && exit_code == kExitOk) exit_code = kExitAborted;
     if (run.result.outcome == RunOutcome::kFailed && exit_code != kExitUnsafe) exit_code = kExitRunFailed;
-    if (run.result.outcome == RunOutcome::kUnsafeStop) {
-      exit_code = kExitUnsafe;
-      for (const auto& e : campaign.experiments) {
-        if (e.name != run.name || (run.channel != 0 && e.stand.channel != run.channel && campaign.channels.empty())) {
-          continue;
-        }
-        experiments::Experiment on = e;
-        if (run.channel != 0) on.stand.channel = run.channel;  // where it ran
-        const std::string key = UnsafeMarkers::stand_key(on);
-        markers.write(key, fmt::format("run {} ({}) in {}: {}", run.run_id, run.name,
-                                       std::filesystem::absolute(db).string(), run.result.reason));
-        fmt::print(stderr,
-                   "hilstand: {}: {}\nThe next run on this stand refuses to start until it is checked and "
-                   "acknowledged with --acknowledge-unsafe.\n",
-                   key, run.result.reason);
-        break;
+    if (run.result.outcome == RunOutcome::kUnsafeStop) exit_code = kExitUnsafe;
+    if (const auto marked = mark_if_unsafe(markers, campaign, run, db)) {
+      if (!marked->written) {
+        fmt::print(stderr, "hilstand: could not write the unsafe-stand marker {}: the next run will not know\n",
+                   markers.path(marked->key).string());
       }
+      fmt::print(stderr,
+                 "hilstand: {}: {}\nThe next run on this stand refuses to start until it is checked and "
+                 "acknowledged with --acknowledge-unsafe.\n",
+                 marked->key, run.result.reason);
     }
   }
   if (result.stopped && exit_code == kExitOk) exit_code = kExitAborted;

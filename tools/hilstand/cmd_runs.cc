@@ -21,8 +21,8 @@
 #include "common/error.h"
 #include "data/bdf_writer.h"
 #include "db_args.h"
-#include "pg/pg_connection.h"
 #include "store/results_reader.h"
+#include "run_args.h"
 
 namespace hilstand::cli {
 namespace {
@@ -37,20 +37,10 @@ constexpr const char* kDefaultDb = "";  // results_db(): --db, else HILSTAND_DB,
 Value opt(const std::optional<double>& v) { return v ? Value(*v) : Value(); }
 Value opt(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value(); }
 
-// A stand's journal of runs into a lab store (drivers/pg/README.md) notes
-// which runs the server has: run id -> (server, whether its end is there).
-// Empty for any other file, and on PostgreSQL itself.
-std::map<std::int64_t, std::pair<std::string, bool>> forwarding(ResultsReader& reader, const std::string& db) {
-  std::map<std::int64_t, std::pair<std::string, bool>> f;
-  if (pg::is_postgres_url(results_db(db))) return f;
-  for (const auto& row : reader.query("SELECT run_id, target, end_forwarded FROM forwarding").rows) {
-    f[std::get<std::int64_t>(row[0])] = {std::get<std::string>(row[1]), std::get<std::int64_t>(row[2]) != 0};
-  }
-  return f;
-}
-
+// The runs as `hilstand runs` lists them; with a journal's "forwarded" column
+// (drivers/pg/README.md) when the database is one.
 QueryResult runs_table(const std::vector<RunSummary>& runs,
-                       const std::map<std::int64_t, std::pair<std::string, bool>>& forwarded) {
+                       const std::map<std::int64_t, ResultsReader::Forwarded>& forwarded) {
   QueryResult r;
   r.columns = {"id",         "campaign_id", "name",       "outcome",          "reason",
                "started_at_utc", "duration_s", "final_soc", "first_unsafe_time_s", "rp_estimate_ohm"};
@@ -62,7 +52,7 @@ QueryResult runs_table(const std::vector<RunSummary>& runs,
       const auto it = forwarded.find(s.id);
       // "yes": the server has the run, every row and its end; "not yet": it
       // has not (or not all, or not its end: a run still going is "not yet").
-      r.rows.back().push_back(it != forwarded.end() && it->second.second ? "yes" : "not yet");
+      r.rows.back().push_back(it != forwarded.end() && it->second.end_forwarded ? "yes" : "not yet");
     }
   }
   return r;
@@ -120,20 +110,7 @@ void add_runs(CLI::App& app, int& exit_code) {
     require_format(a->format, {"table", "json"});
     exit_code = reading(a->db, [&](ResultsReader& reader) {
       if (a->active) {
-        // The latest committed sample and prediction of each open run (at
-        // most half a second behind the run: the store's batch).
-        const auto r = reader.query(R"(
-          SELECT r.id AS run, json_extract(r.settings_json, '$.stand.channel') AS channel, r.experiment_name AS name,
-                 s.time_s AS run_time_s, s.pack1_voltage_v AS pack1_v, s.pack2_voltage_v AS pack2_v,
-                 CASE WHEN s.relay_closed THEN s.parasitic_resistance_ohm END AS relay_ohm,
-                 p.verdict, p.probability_complete
-          FROM runs r
-          LEFT JOIN samples s ON s.run_id = r.id
-               AND s.time_s = (SELECT max(time_s) FROM samples WHERE run_id = r.id)
-          LEFT JOIN predictions p ON p.run_id = r.id
-               AND p.rowid = (SELECT rowid FROM predictions WHERE run_id = r.id ORDER BY time_s DESC, pack LIMIT 1)
-          WHERE r.outcome = 'running'
-          ORDER BY channel, r.id)");
+        const auto r = reader.active_runs();
         if (a->format == "json") {
           store::write_json(r, std::cout);
         } else if (r.rows.empty()) {
@@ -144,7 +121,7 @@ void add_runs(CLI::App& app, int& exit_code) {
         return kExitOk;
       }
       const auto runs = reader.list_runs();
-      const auto forwarded = forwarding(reader, a->db);
+      const auto forwarded = reader.forwarding();
       if (a->format == "json") {
         store::write_json(runs_table(runs, forwarded), std::cout);
       } else if (runs.empty()) {
@@ -155,8 +132,8 @@ void add_runs(CLI::App& app, int& exit_code) {
         std::string target;
         for (const auto& s : runs) {
           const auto it = forwarded.find(s.id);
-          if (it == forwarded.end() || !it->second.second) ++behind;
-          if (it != forwarded.end()) target = it->second.first;
+          if (it == forwarded.end() || !it->second.end_forwarded) ++behind;
+          if (it != forwarded.end()) target = it->second.target;
         }
         if (!forwarded.empty() && behind > 0) {
           fmt::print("{} run(s) not yet wholly on {}: forwarded by the next `hilstand run` into that store, or by "
@@ -177,7 +154,7 @@ void add_show(CLI::App& app, int& exit_code) {
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand("show", "Show one run: header, summary, row counts and events");
-  cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
+  add_run_argument(cmd, a->run);
   cmd->add_option("--db", a->db, kDbHelp);
   cmd->callback([a, &exit_code] {
     exit_code = reading(a->db, [&](ResultsReader& reader) {
@@ -268,7 +245,7 @@ int export_bdf(ResultsReader& reader, std::int64_t run, const std::string& out_d
   namespace fs = std::filesystem;
   if (out_dir.empty()) throw InputError("--format bdf writes one file per pack: give the directory with --out-dir");
   const store::RunRecord info = reader.run(run);
-  const std::vector<store::SampleRow> samples = reader.samples(run);
+  const std::vector<SampleRow> samples = reader.samples(run);
   std::size_t packs = 0;
   for (const auto& r : samples) {
     for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
@@ -327,7 +304,7 @@ void add_export(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand(
       "export", "Write one table of one run as CSV or JSON to standard output, or its samples as Battery Data Format "
                 "files (one per pack)");
-  cmd->add_option("RUN", a->run, "Run id (see hilstand runs)")->required();
+  add_run_argument(cmd, a->run);
   cmd->add_option("--table", a->table, "samples, events, estimates, predictions, parasitic or steps");
   cmd->add_option("--format", a->format,
                   "csv or json; or bdf: the samples as Battery Data Format CSV, DIR/run<ID>-pack<N>.bdf.csv");

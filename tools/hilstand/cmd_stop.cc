@@ -27,6 +27,7 @@
 #include "common/error.h"
 #include "pg/pg_connection.h"
 #include "store/results_reader.h"
+#include "run_args.h"
 
 namespace hilstand::cli {
 namespace {
@@ -119,7 +120,7 @@ void add_stop(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand(
       "stop", "Stop one run of a `hilstand run` in progress (output off, relays open), leaving its other runs going");
-  cmd->add_option("RUN", a->run, "Run id (see hilstand runs --active)")->required();
+  add_run_argument(cmd, a->run, "Run id (see hilstand runs --active)");
   cmd->add_option("--db", a->db, "The results database the run is written to (default results.db)");
   cmd->callback([a, &exit_code] { exit_code = run_stop(a->db, a->run); });
 }

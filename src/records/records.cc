@@ -1,0 +1,49 @@
+#include "records/records.h"
+
+#include <array>
+
+#include "common/enum_text.h"
+
+namespace hilstand {
+namespace {
+
+// Each enum's values with the text the store writes, once: to_string, the
+// parsers and the lists of all values read these tables.
+constexpr EnumText<EventKind> kEventKinds[] = {
+    {EventKind::kStateChange, "state_change"},
+    {EventKind::kRelaySwitch, "relay_switch"},
+    {EventKind::kDetection, "detection"},
+    {EventKind::kCutoff, "cutoff"},
+    {EventKind::kThrottleRejection, "throttle_rejection"},
+    {EventKind::kReconnect, "reconnect"},
+    {EventKind::kError, "error"},
+    {EventKind::kInfo, "info"},
+    {EventKind::kStep, "step"},
+};
+
+constexpr EnumText<RunOutcome> kOutcomes[] = {
+    {RunOutcome::kRunning, "running"},         {RunOutcome::kCompleted, "completed"},
+    {RunOutcome::kAborted, "aborted"},         {RunOutcome::kFailed, "failed"},
+    {RunOutcome::kInterrupted, "interrupted"}, {RunOutcome::kUnsafeStop, "unsafe_stop"},
+};
+
+template <typename E, std::size_t N>
+constexpr std::array<E, N> values_of(const EnumText<E> (&table)[N]) {
+  std::array<E, N> out{};
+  for (std::size_t k = 0; k < N; ++k) out[k] = table[k].value;
+  return out;
+}
+constexpr auto kAllEventKinds = values_of(kEventKinds);
+constexpr auto kAllOutcomes = values_of(kOutcomes);
+
+}  // namespace
+
+std::string_view to_string(EventKind k) { return text_of(kEventKinds, k); }
+std::optional<EventKind> parse_event_kind(std::string_view s) { return value_of(kEventKinds, s); }
+std::span<const EventKind> all_event_kinds() { return kAllEventKinds; }
+
+std::string_view to_string(RunOutcome o) { return text_of(kOutcomes, o); }
+std::optional<RunOutcome> parse_outcome(std::string_view s) { return value_of(kOutcomes, s); }
+std::span<const RunOutcome> all_outcomes() { return kAllOutcomes; }
+
+}  // namespace hilstand
