@@ -5,7 +5,10 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
-#include <limits>
+#include <memory>
+
+#include "runner/reading_check.h"
+#include "runner/set_point_source.h"
 
 namespace hilstand {
 namespace {
@@ -20,11 +23,6 @@ struct RecorderFailure : std::runtime_error {
 // the battery when the controller cannot (cycler_limits_for, stand.h, which
 // hilstand probe programs too).
 CyclerLimits cycler_limits(const RunPlan& plan) { return cycler_limits_for(plan.limits, plan.packs); }
-
-// A waveform run waits this long past the waveform's length for the cycler to end it.
-constexpr double kWaveformEndGraceS = 5.0;
-// The cycler's test time may stand still this long while it reports the test running.
-constexpr double kTestClockStallS = 2.0;
 
 // Awaits one TickCall on a TickIo: suspends only when the TickIo queued it.
 struct TickAwaiter {
@@ -142,51 +140,6 @@ void Runner::apply(const AnalysisOutput& out) {
   }
 }
 
-bool Runner::over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max) {
-  times_s.push_back(time_s);
-  while (!times_s.empty() && times_s.front() <= time_s - window_s) times_s.pop_front();
-  if (static_cast<int>(times_s.size()) > max) return true;
-  return false;
-}
-
-std::string Runner::implausible(const RunPlan& plan, const StandReading& r, double time_s) {
-  // Checked before the reading is used for anything: a negative or absent
-  // voltage is never a cut-off, and no limit is judged on a value that cannot be.
-  auto finite = [&](double v, const std::string& what) -> std::string {
-    return std::isfinite(v) ? std::string() : fmt::format("{} is not a number ({}) at {:.1f} s", what, v, time_s);
-  };
-  std::string why = finite(r.cycler_current_a, "the cycler current (4,7)");
-  if (why.empty()) why = finite(r.string_voltage_v, "the string voltage (4,7)");
-  if (why.empty()) why = finite(r.battery_current_a, "the battery current (aux input)");
-  for (std::size_t p = 0; why.empty() && p < r.pack_voltage_v.size(); ++p) {
-    why = finite(r.pack_voltage_v[p], fmt::format("pack {} voltage (aux input {})", p + 1, p + 1));
-  }
-  if (!why.empty()) return why;
-  for (std::size_t p = 0; p < r.pack_voltage_v.size(); ++p) {
-    const double v = r.pack_voltage_v[p];
-    if (v < 0 || v > plan.limits.pack_max_voltage_v) {
-      return fmt::format("pack {} voltage {:.3f} V (aux input {}) at {:.1f} s is outside 0..{:.2f} V (the pack limit): "
-                         "the reading is not believed; check the sense wiring",
-                         p + 1, v, p + 1, time_s, plan.limits.pack_max_voltage_v);
-    }
-  }
-  const double string_max_v = static_cast<double>(plan.packs) * plan.limits.pack_max_voltage_v;
-  if (r.string_voltage_v < 0 || r.string_voltage_v > string_max_v) {
-    return fmt::format("string voltage {:.3f} V (4,7) at {:.1f} s is outside 0..{:.2f} V: the reading is not believed",
-                       r.string_voltage_v, time_s, string_max_v);
-  }
-  const double charge_limit_a = plan.limits.max_charge_current_a + plan.plausibility.charge_tolerance_a;
-  if (r.battery_current_a < -charge_limit_a || r.cycler_current_a < -charge_limit_a) {
-    const bool battery = r.battery_current_a < -charge_limit_a;
-    return fmt::format("charge current {:.2f} A ({}) at {:.1f} s: the experiment allows {:.1f} A of charge; is another "
-                       "client driving the channel?",
-                       battery ? -r.battery_current_a : -r.cycler_current_a,
-                       battery ? "battery current, aux input" : "cycler current (4,7)", time_s,
-                       plan.limits.max_charge_current_a);
-  }
-  return {};
-}
-
 double Runner::scheduled_resistance(const RunPlan& plan, double time_s) const {
   // The last step that has started and not ended wins; none: all open.
   double r = kOpenCircuitOhm;
@@ -241,33 +194,15 @@ void Runner::record_steps() {
   }
 }
 
-Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
-  const double tick_s = std::chrono::duration<double>(plan.tick).count();
-  const bool procedure = plan.procedure.has_value();
-  const bool waveform = plan.waveform && !procedure;
-  const double t0 = procedure ? 0.0 : plan.profile.start_s();
-  if (procedure) {
-    program_.emplace(*plan.procedure, plan.packs, static_cast<double>(plan.packs) * plan.limits.pack_max_voltage_v);
-  }
-  // A procedure ends with its last step; its bound (every step has one) only
-  // sizes the loop and the progress line.
-  const double total_s = procedure ? program_->bound_s() : plan.profile.end_s() - t0;
-  // (Each step ends on the first reading at or past its condition, up to a tick late.)
-  // A waveform ends on the cycler's clock, which may run behind ours: a grace to see it end.
-  const long ticks = procedure  ? static_cast<long>(std::ceil(total_s / tick_s) + plan.procedure->steps.size()) + 1
-                     : waveform ? std::lround((total_s + kWaveformEndGraceS) / tick_s)
-                                : std::lround(total_s / tick_s);
-  double last_string_v = std::numeric_limits<double>::quiet_NaN();
-  auto setpoint_at = [&](double time_s) {
-    if (!procedure) return plan.profile.value_at(t0 + time_s);
-    // The procedure's set point, never beyond the experiment's limits (a power
-    // step's current grows as the voltage falls).
-    return std::clamp(program_->setpoint_a(time_s, last_string_v), -plan.limits.max_charge_current_a,
-                      plan.limits.max_discharge_current_a);
-  };
-  double setpoint_a = setpoint_at(0.0);
+void Runner::fail(RunResult& result, double time_s, std::string why) {
+  result.outcome = RunOutcome::kFailed;
+  result.reason = std::move(why);
+  record_event(time_s, EventKind::kError, result.reason);
+}
+
+void Runner::start_playing(const RunPlan& plan, const SetPointSource& source, double setpoint_a) {
   energised_ = true;
-  if (waveform) {
+  if (source.cycler_plays()) {
     const WaveformStarted w = cycler_.start_waveform(waveform_play(plan));
     record_event(0, EventKind::kStateChange,
                  fmt::format("running: waveform {} ({} rows, {:.1f} s; {}) played by the cycler on its own clock, "
@@ -277,247 +212,213 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
     cycler_.start_direct(setpoint_a);
     record_event(0, EventKind::kStateChange, fmt::format("running: direct mode at {:.3f} A", setpoint_a));
   }
-  if (!procedure && !plan.profile.waveform.empty()) {
+  if (!plan.procedure && !plan.profile.waveform.empty()) {
     record_event(0, EventKind::kInfo,
-                 waveform ? fmt::format("profile {}: its {} rows played by the cycler as written", plan.profile.path,
-                                        plan.profile.waveform.size())
-                          : fmt::format("profile {}: {}", plan.profile.path, plan.profile.waveform_conversion));
+                 source.cycler_plays() ? fmt::format("profile {}: its {} rows played by the cycler as written",
+                                                     plan.profile.path, plan.profile.waveform.size())
+                                       : fmt::format("profile {}: {}", plan.profile.path, plan.profile.waveform_conversion));
   }
   accepted_setpoint_a_ = setpoint_a;
-  record_steps();
+}
+
+void Runner::switch_relays(const RunPlan& plan, ReadingCheck& check) {
+  const double wanted_ohm = scheduled_resistance(plan, now_s_);
+  if (wanted_ohm == connected_ohm_) return;
+  if (is_open_circuit(wanted_ohm)) {
+    load_.open_all();
+  } else {
+    energised_ = true;
+    load_.connect(wanted_ohm);
+  }
+  check.relays_switched();
+  record_event(now_s_, EventKind::kRelaySwitch,
+               is_open_circuit(wanted_ohm) ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
+  connected_ohm_ = wanted_ohm;
+}
+
+std::string Runner::take_answer(const RunPlan& plan, SetPointResult taken, double setpoint_a, RunResult& result) {
   const PlausibilitySettings& ps = plan.plausibility;
   const double window_s = std::chrono::duration<double>(ps.window).count();
-  auto fail = [&](double time_s, std::string why) {
-    result.outcome = RunOutcome::kFailed;
-    result.reason = std::move(why);
-    record_event(time_s, EventKind::kError, result.reason);
-  };
+  switch (taken) {
+    case SetPointResult::kOk: accepted_setpoint_a_ = setpoint_a; break;
+    case SetPointResult::kTooFast:
+      ++result.throttle_rejections;
+      record_event(now_s_, EventKind::kThrottleRejection, fmt::format("set point {:.3f} A refused (Result 3)", setpoint_a));
+      if (over_in_window(throttle_times_s_, now_s_, window_s, ps.max_throttle_rejections)) {
+        return fmt::format("throttle storm: more than {} set points refused (Result 3) within {:g} s "
+                           "at {:.1f} s; the profile is no longer the one planned",
+                           ps.max_throttle_rejections, window_s, now_s_);
+      }
+      break;
+    case SetPointResult::kRejected:
+      throw DeviceError("cycler", fmt::format("set point {:.3f} A rejected", setpoint_a));
+  }
+  return {};
+}
 
-  double test_time_s = 0;  // a waveform run's clock: the cycler's test time at the last reading
-  int stalled_ticks = 0;    // readings in a row in which that clock did not move
-  for (long k = 0; k < ticks; ++k) {
-    now_s_ = waveform ? test_time_s : static_cast<double>(k) * tick_s;
+std::string Runner::note_lateness(const RunPlan& plan, std::chrono::nanoseconds lateness, RunResult& result) {
+  if (!pacer_.real_time()) return {};
+  const PlausibilitySettings& ps = plan.plausibility;
+  const double window_s = std::chrono::duration<double>(ps.window).count();
+  result.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
+  if (lateness > ps.late_tick && over_in_window(late_times_s_, now_s_, window_s, ps.max_late_ticks)) {
+    return fmt::format("the stand's replies are too slow to hold 10 Hz: more than {} ticks over {} ms "
+                       "late within {:g} s at {:.1f} s (the last {:.0f} ms late)",
+                       ps.max_late_ticks, ps.late_tick.count(), window_s, now_s_,
+                       std::chrono::duration<double, std::milli>(lateness).count());
+  }
+  return {};
+}
+
+SampleRow Runner::record_sample(const StandReading& reading, double time_s, double setpoint_a) {
+  SampleRow sample;
+  sample.time_s = time_s;
+  sample.set_current_a = setpoint_a;
+  sample.cycler_current_a = reading.cycler_current_a;
+  sample.battery_current_a = reading.battery_current_a;
+  sample.string_voltage_v = reading.string_voltage_v;
+  const std::size_t packs = std::min(reading.pack_voltage_v.size(), sample.pack_voltage_v.size());
+  std::copy_n(reading.pack_voltage_v.begin(), packs, sample.pack_voltage_v.begin());
+  sample.relay_closed = !is_open_circuit(connected_ohm_);
+  if (sample.relay_closed) sample.parasitic_resistance_ohm = connected_ohm_;
+  last_sample_s_ = sample.time_s;
+  try {
+    recorder_.sample(sample);
+  } catch (const std::exception& e) {
+    throw RecorderFailure(e.what());
+  }
+  return sample;
+}
+
+bool Runner::ended_by_cycler(const StandReading& reading, double time_s, const SetPointSource& source,
+                             RunResult& result) {
+  if (source.cycler_plays() && reading.status == ChannelStatus::kEndedNormally) {
+    const bool whole = time_s >= source.total_s() - source.tick_s() - 1e-6;
+    result.outcome = whole ? RunOutcome::kCompleted : RunOutcome::kFailed;
+    result.reason = whole ? fmt::format("waveform played to its end ({:.1f} s on the cycler's clock)", time_s)
+                          : fmt::format("the cycler ended the waveform at {:.1f} s of {:.1f} s ({})", time_s,
+                                        source.total_s(), reading.status_detail);
+    if (!whole) record_event(time_s, EventKind::kError, result.reason);
+    return true;
+  }
+  if (reading.status != ChannelStatus::kRunning) {
+    const bool voltage = reading.status == ChannelStatus::kEndedAtVoltageLimit;
+    result.outcome = voltage ? RunOutcome::kCompleted : RunOutcome::kFailed;
+    result.reached_cutoff = voltage;
+    result.reason = fmt::format("the cycler ended the test at {:.1f} s ({}{})", time_s, reading.status_detail,
+                                voltage ? ": voltage limit" : "");
+    record_event(time_s, voltage ? EventKind::kCutoff : EventKind::kError, result.reason);
+    return true;
+  }
+  return false;
+}
+
+void Runner::end_on(const ReadingVerdict& verdict, double time_s, RunResult& result) {
+  if (verdict.kind != ReadingVerdict::Kind::kCutoff) return fail(result, time_s, verdict.reason);
+  result.outcome = RunOutcome::kCompleted;
+  result.reached_cutoff = true;
+  result.reason = verdict.reason;
+  record_event(time_s, EventKind::kCutoff, result.reason);
+}
+
+bool Runner::resume_after(const DeviceError& e, const RunPlan& plan, const SetPointSource& source, double setpoint_a,
+                          ReadingCheck& check, RunResult& result) {
+  if (!e.link_lost() || result.reconnects >= plan.max_reconnects) return false;
+  record_event(now_s_, EventKind::kError, e.what());
+  load_.open_all();  // relays fail open while the link is down
+  connected_ohm_ = kOpenCircuitOhm;
+  if (!cycler_.reconnect()) return false;
+  ++result.reconnects;
+  check.link_restored();
+  if (source.cycler_plays()) {
+    const WaveformStarted w = cycler_.start_waveform(waveform_play(plan));
+    record_event(now_s_, EventKind::kReconnect,
+                 fmt::format("link re-established (reconnect {} of at most {}): waveform {}: {}", result.reconnects,
+                             plan.max_reconnects, w.name, w.delivery));
+    return true;
+  }
+  const DirectStart found = cycler_.start_direct(setpoint_a);
+  accepted_setpoint_a_ = setpoint_a;
+  record_event(now_s_, EventKind::kReconnect,
+               fmt::format("link re-established (reconnect {} of at most {}): {}; resumed at {:.3f} A",
+                           result.reconnects, plan.max_reconnects, describe(found), setpoint_a));
+  return true;
+}
+
+Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
+  if (plan.procedure) {
+    program_.emplace(*plan.procedure, plan.packs, static_cast<double>(plan.packs) * plan.limits.pack_max_voltage_v);
+  }
+  const std::unique_ptr<SetPointSource> source = make_set_point_source(plan, program_ ? &*program_ : nullptr);
+  double setpoint_a = source->next_set_point(0.0);
+  start_playing(plan, *source, setpoint_a);
+  record_steps();
+  ReadingCheck check(plan);
+
+  for (long k = 0; k < source->ticks(); ++k) {
+    now_s_ = source->tick_start_s(k);
     if (stop_requested_.load() || (run_stop_ && run_stop_->load())) {
       result.outcome = RunOutcome::kAborted;
       result.reason = fmt::format("operator stop at {:.1f} s", now_s_);
       co_return;
     }
     try {
-      const double wanted_ohm = scheduled_resistance(plan, now_s_);
-      if (wanted_ohm != connected_ohm_) {
-        if (is_open_circuit(wanted_ohm)) {
-          load_.open_all();
-        } else {
-          energised_ = true;
-          load_.connect(wanted_ohm);
-        }
-        balance_misses_ = 0;
-        record_event(now_s_, EventKind::kRelaySwitch,
-                     is_open_circuit(wanted_ohm) ? std::string("all open") : fmt::format("{:g} ohm connected", wanted_ohm));
-        connected_ohm_ = wanted_ohm;
-      }
-      setpoint_a = setpoint_at(now_s_);
-      if (k > 0 && !waveform) {
+      switch_relays(plan, check);
+      setpoint_a = source->next_set_point(now_s_);
+      if (k > 0 && !source->cycler_plays()) {
         Task<SetPointResult> set = set_current(setpoint_a);
         const SetPointResult taken = co_await set;
-        switch (taken) {
-          case SetPointResult::kOk: accepted_setpoint_a_ = setpoint_a; break;
-          case SetPointResult::kTooFast:
-            ++result.throttle_rejections;
-            record_event(now_s_, EventKind::kThrottleRejection, fmt::format("set point {:.3f} A refused (Result 3)", setpoint_a));
-            if (over_in_window(throttle_times_s_, now_s_, window_s, ps.max_throttle_rejections)) {
-              co_return fail(now_s_, fmt::format("throttle storm: more than {} set points refused (Result 3) within {:g} s "
-                                              "at {:.1f} s; the profile is no longer the one planned",
-                                              ps.max_throttle_rejections, window_s, now_s_));
-            }
-            break;
-          case SetPointResult::kRejected:
-            throw DeviceError("cycler", fmt::format("set point {:.3f} A rejected", setpoint_a));
+        if (std::string why = take_answer(plan, taken, setpoint_a, result); !why.empty()) {
+          co_return fail(result, now_s_, std::move(why));
         }
       }
       load_.keep_alive();
       Task<std::chrono::nanoseconds> tick = wait_for_tick(k + 1);
       const auto lateness = co_await tick;
       next_tick_ = k + 2;
-      if (pacer_.real_time()) {
-        result.tick_lateness_ms.push_back(std::chrono::duration<double, std::milli>(lateness).count());
-        if (lateness > ps.late_tick && over_in_window(late_times_s_, now_s_, window_s, ps.max_late_ticks)) {
-          co_return fail(now_s_, fmt::format("the stand's replies are too slow to hold 10 Hz: more than {} ticks over {} ms "
-                                          "late within {:g} s at {:.1f} s (the last {:.0f} ms late)",
-                                          ps.max_late_ticks, ps.late_tick.count(), window_s, now_s_,
-                                          std::chrono::duration<double, std::milli>(lateness).count()));
-        }
+      if (std::string why = note_lateness(plan, lateness, result); !why.empty()) {
+        co_return fail(result, now_s_, std::move(why));
       }
       Task<StandReading> next = read();
       const StandReading reading = co_await next;
       ++result.ticks;
-      if (waveform) {
-        // The cycler's clock is the run's: believed only while it moves forward.
-        if (!std::isfinite(reading.test_time_s) || reading.test_time_s + 1e-6 < test_time_s) {
-          co_return fail(test_time_s, fmt::format("the cycler's test time went from {:.2f} s to {} s: the test playing "
-                                               "is not the one started (reset or restarted on the tester?)",
-                                               test_time_s, reading.test_time_s));
-        }
-        const bool moved = reading.test_time_s > test_time_s + 1e-9;
-        stalled_ticks = moved || reading.status != ChannelStatus::kRunning ? 0 : stalled_ticks + 1;
-        if (static_cast<double>(stalled_ticks) * tick_s >= kTestClockStallS) {
-          co_return fail(test_time_s, fmt::format("the cycler's test time stood at {:.2f} s for {} readings while the "
-                                               "channel reported its test running: its clock or its replies are stuck",
-                                               test_time_s, stalled_ticks));
-        }
-        // A reading at the same test time as the last carries nothing new (and a
-        // zero time step is nothing to estimate over): not recorded again.
-        if (!moved && reading.status == ChannelStatus::kRunning) continue;
-        test_time_s = reading.test_time_s;
-        // The row in force over the interval the reading closes (half a tick back).
-        setpoint_a = plan.profile.value_at(t0 + std::max(0.0, test_time_s - 0.5 * tick_s));
+      const ReadingTime at = source->clock(reading, k);
+      if (at.kind == ReadingTime::Kind::kClockFault) co_return fail(result, at.time_s, at.reason);
+      if (at.kind == ReadingTime::Kind::kNothingNew) continue;
+      if (at.set_point_a) {
+        setpoint_a = *at.set_point_a;
         accepted_setpoint_a_ = setpoint_a;
       }
-      SampleRow sample;
-      sample.time_s = waveform ? test_time_s : static_cast<double>(k + 1) * tick_s;
-      sample.set_current_a = setpoint_a;
-      sample.cycler_current_a = reading.cycler_current_a;
-      sample.battery_current_a = reading.battery_current_a;
-      sample.string_voltage_v = reading.string_voltage_v;
-      const std::size_t packs = std::min(reading.pack_voltage_v.size(), sample.pack_voltage_v.size());
-      std::copy_n(reading.pack_voltage_v.begin(), packs, sample.pack_voltage_v.begin());
-      sample.relay_closed = !is_open_circuit(connected_ohm_);
-      if (sample.relay_closed) sample.parasitic_resistance_ohm = connected_ohm_;
-      last_sample_s_ = sample.time_s;
-      try {
-        recorder_.sample(sample);
-      } catch (const std::exception& e) {
-        throw RecorderFailure(e.what());
+      const SampleRow sample = record_sample(reading, at.time_s, setpoint_a);
+      if (const ReadingVerdict v = check.plausible(reading, sample.time_s); !v.ok()) {
+        co_return fail(result, sample.time_s, v.reason);
       }
-      if (std::string why = implausible(plan, reading, sample.time_s); !why.empty()) co_return fail(sample.time_s, why);
       apply(analysis_.on_sample(sample));
 
-      if (waveform && reading.status == ChannelStatus::kEndedNormally) {
-        const bool whole = sample.time_s >= total_s - tick_s - 1e-6;
-        result.outcome = whole ? RunOutcome::kCompleted : RunOutcome::kFailed;
-        result.reason = whole ? fmt::format("waveform played to its end ({:.1f} s on the cycler's clock)", sample.time_s)
-                              : fmt::format("the cycler ended the waveform at {:.1f} s of {:.1f} s ({})", sample.time_s,
-                                            total_s, reading.status_detail);
-        if (!whole) record_event(sample.time_s, EventKind::kError, result.reason);
+      if (ended_by_cycler(reading, sample.time_s, *source, result)) co_return;
+      if (const ReadingVerdict v = check.against_plan(reading, sample.time_s, {connected_ohm_, accepted_setpoint_a_});
+          !v.ok()) {
+        co_return end_on(v, sample.time_s, result);
+      }
+      source->observe(sample);
+      record_steps();
+      if (std::string done = source->done(sample.time_s); !done.empty()) {
+        result.outcome = RunOutcome::kCompleted;
+        result.reason = std::move(done);
         co_return;
-      }
-      if (reading.status != ChannelStatus::kRunning) {
-        const bool voltage = reading.status == ChannelStatus::kEndedAtVoltageLimit;
-        result.outcome = voltage ? RunOutcome::kCompleted : RunOutcome::kFailed;
-        result.reached_cutoff = voltage;
-        result.reason = fmt::format("the cycler ended the test at {:.1f} s ({}{})", sample.time_s,
-                                    reading.status_detail, voltage ? ": voltage limit" : "");
-        record_event(sample.time_s, voltage ? EventKind::kCutoff : EventKind::kError, result.reason);
-        co_return;
-      }
-      for (std::size_t p = 0; p < reading.pack_voltage_v.size(); ++p) {
-        if (reading.pack_voltage_v[p] <= plan.limits.pack_min_voltage_v) {
-          result.outcome = RunOutcome::kCompleted;
-          result.reached_cutoff = true;
-          result.reason = fmt::format("pack {} reached {:.3f} V (cut-off {:.2f} V) at {:.1f} s", p + 1,
-                                      reading.pack_voltage_v[p], plan.limits.pack_min_voltage_v, sample.time_s);
-          record_event(sample.time_s, EventKind::kCutoff, result.reason);
-          co_return;
-        }
-      }
-      if (reading.battery_current_a > plan.limits.max_discharge_current_a) {
-        result.outcome = RunOutcome::kFailed;
-        result.reason = fmt::format("battery current {:.2f} A above the {:.1f} A limit at {:.1f} s",
-                                    reading.battery_current_a, plan.limits.max_discharge_current_a, sample.time_s);
-        record_event(sample.time_s, EventKind::kError, result.reason);
-        co_return;
-      }
-      // The relays, by current balance (the board answers nothing): the residual
-      // must be what the connected resistance draws, V / R, or 0 when all is open.
-      const double residual_a = reading.battery_current_a - reading.cycler_current_a;
-      const double expected_a = is_open_circuit(connected_ohm_) ? 0.0 : reading.string_voltage_v / connected_ohm_;
-      const double balance_tol_a = ps.balance_tolerance_a + ps.balance_tolerance_fraction * std::abs(expected_a);
-      balance_misses_ = std::abs(residual_a - expected_a) > balance_tol_a ? balance_misses_ + 1 : 0;
-      if (balance_misses_ >= ps.balance_debounce_samples) {
-        co_return fail(sample.time_s,
-                    fmt::format("current balance off at {:.1f} s: battery minus cycler current is {:.2f} A for {} "
-                                "readings, expected {:.2f} A ({}); {}",
-                                sample.time_s, residual_a, balance_misses_, expected_a,
-                                !is_open_circuit(connected_ohm_) ? fmt::format("{:g} ohm connected at {:.2f} V", connected_ohm_,
-                                                                  reading.string_voltage_v)
-                                                    : std::string("all relays open"),
-                                residual_a > expected_a ? "a resistor we did not connect is across the string (a relay "
-                                                          "stuck closed, or another client closed it)"
-                                                        : "the resistor we connected draws no current (a relay stuck "
-                                                          "open, or the board ignores commands)"));
-      }
-      // The cycler, against the set point it took.
-      const double sp_tol_a = ps.setpoint_tolerance_a + ps.setpoint_tolerance_fraction * std::abs(accepted_setpoint_a_);
-      const double sp_error_a = std::abs(reading.cycler_current_a - accepted_setpoint_a_);
-      setpoint_misses_ = sp_error_a > sp_tol_a ? setpoint_misses_ + 1 : 0;
-      if (sp_error_a > ps.setpoint_outlier_factor * sp_tol_a &&
-          over_in_window(outlier_times_s_, sample.time_s, window_s, ps.max_setpoint_outliers)) {
-        co_return fail(sample.time_s,
-                    fmt::format("the cycler current does not follow its set point: more than {} readings off it by over "
-                                "{:.2f} A within {:g} s, the last {:.2f} A measured (4,7) at {:.1f} s with {:.2f} A set; "
-                                "is another client driving the channel?",
-                                ps.max_setpoint_outliers, ps.setpoint_outlier_factor * sp_tol_a, window_s,
-                                reading.cycler_current_a, sample.time_s, accepted_setpoint_a_));
-      }
-      if (setpoint_misses_ >= ps.setpoint_debounce_samples) {
-        co_return fail(sample.time_s,
-                    fmt::format("the cycler current does not follow its set point: {:.2f} A measured (4,7), {:.2f} A "
-                                "set, for {} readings to {:.1f} s (tolerance {:.2f} A); is another client driving the "
-                                "channel?",
-                                reading.cycler_current_a, accepted_setpoint_a_, setpoint_misses_, sample.time_s,
-                                sp_tol_a));
-      }
-      if (program_) {
-        last_string_v = reading.string_voltage_v;
-        program_->observe(sample);
-        record_steps();
-        if (program_->done()) {
-          result.outcome = RunOutcome::kCompleted;
-          result.reason = fmt::format("procedure done: {} step(s) in {:.1f} s", program_->steps_played(), sample.time_s);
-          co_return;
-        }
       }
       if (progress_ && (k + 1) % 10 == 0) {
-        std::string step;
-        if (program_ && program_->current()) {
-          step = fmt::format("step {} '{}'", program_->steps_played(), program_->current()->name);
-        }
-        progress_({sample.time_s, total_s, reading.pack_voltage_v, analysis_.status_line(), std::move(step)});
+        std::string step = source->progress_step();
+        progress_({sample.time_s, source->total_s(), reading.pack_voltage_v, analysis_.status_line(), std::move(step)});
       }
     } catch (const DeviceError& e) {
-      if (!e.link_lost() || result.reconnects >= plan.max_reconnects) throw;
-      record_event(now_s_, EventKind::kError, e.what());
-      load_.open_all();  // relays fail open while the link is down
-      connected_ohm_ = kOpenCircuitOhm;
-      if (!cycler_.reconnect()) throw;
-      ++result.reconnects;
-      balance_misses_ = setpoint_misses_ = 0;
-      if (waveform) {
-        const WaveformStarted w = cycler_.start_waveform(waveform_play(plan));
-        record_event(now_s_, EventKind::kReconnect,
-                     fmt::format("link re-established (reconnect {} of at most {}): waveform {}: {}", result.reconnects,
-                                 plan.max_reconnects, w.name, w.delivery));
-        continue;
-      }
-      const DirectStart found = cycler_.start_direct(setpoint_a);
-      accepted_setpoint_a_ = setpoint_a;
-      record_event(now_s_, EventKind::kReconnect,
-                   fmt::format("link re-established (reconnect {} of at most {}): {}; resumed at {:.3f} A",
-                               result.reconnects, plan.max_reconnects, describe(found), setpoint_a));
+      if (!resume_after(e, plan, *source, setpoint_a, check, result)) throw;
     }
   }
-  if (program_) {
-    // Cannot happen while every step is bounded; said plainly if it does.
-    co_return fail(now_s_, fmt::format("the procedure did not end within its bound of {:.1f} s", total_s));
-  }
-  if (waveform) {
-    co_return fail(now_s_, fmt::format("the cycler had not ended the {:.1f} s waveform within {:.1f} s of the "
-                                    "controller's clock (its own test time is {:.1f} s): its clock runs slow, or the "
-                                    "test is stuck",
-                                    total_s, total_s + kWaveformEndGraceS, test_time_s));
-  }
+  const SourceEnd end = source->after_last_tick();
+  if (!end.completed) co_return fail(result, now_s_, end.reason);
   result.outcome = RunOutcome::kCompleted;
-  result.reason = fmt::format("profile done ({:.1f} s)", total_s);
+  result.reason = end.reason;
 }
 
 RunResult Runner::run(const RunPlan& plan) {

@@ -200,6 +200,10 @@ class DirectTickIo : public TickIo {
   Pacer& pacer_;
 };
 
+class ReadingCheck;     // reading_check.h
+struct ReadingVerdict;  // reading_check.h
+class SetPointSource;   // set_point_source.h
+
 class Runner {
  public:
   Runner(Cycler& cycler, ParasiticLoad& load, LiveAnalysis& analysis, RunRecorder& recorder, Pacer& pacer,
@@ -229,8 +233,23 @@ class Runner {
   Task<SetPointResult> set_current(double current_a);
   Task<StandReading> read();
   Task<std::chrono::nanoseconds> wait_for_tick(long tick);
-  // Every reading against physics and the experiment; the reason it is not believed, or empty.
-  std::string implausible(const RunPlan& plan, const StandReading& reading, double time_s);
+  // The pieces of the loop's tick (runner.cc), in the order it takes them.
+  void start_playing(const RunPlan& plan, const SetPointSource& source, double setpoint_a);
+  void switch_relays(const RunPlan& plan, ReadingCheck& check);
+  // The cycler's answer to a set point: the reason the run ends, or empty.
+  std::string take_answer(const RunPlan& plan, SetPointResult taken, double setpoint_a, RunResult& result);
+  // How late the tick started (real time): the reason the run ends, or empty.
+  std::string note_lateness(const RunPlan& plan, std::chrono::nanoseconds lateness, RunResult& result);
+  SampleRow record_sample(const StandReading& reading, double time_s, double setpoint_a);
+  // The cycler ended the test on its own: the result says how; false while it runs.
+  bool ended_by_cycler(const StandReading& reading, double time_s, const SetPointSource& source, RunResult& result);
+  // A reading that failed a check: the run ends there (as planned at a cut-off).
+  void end_on(const ReadingVerdict& verdict, double time_s, RunResult& result);
+  // A lost link, re-established and the play resumed when the plan allows;
+  // false when the error is to end the run.
+  bool resume_after(const DeviceError& e, const RunPlan& plan, const SetPointSource& source, double setpoint_a,
+                    ReadingCheck& check, RunResult& result);
+  void fail(RunResult& result, double time_s, std::string why);
   // Reads the stand after the stop: whether it was shown safe, and what was seen.
   // `judge`: the current balance decides (the stand was energised, or the
   // relays did not answer); else the stand is only read, for the final sample.
@@ -243,9 +262,6 @@ class Runner {
   // The record's last rows: the final sample and the state event saying
   // whether the stop left the stand safe.
   void record_final_state(const StopCheck& check, bool output_off, bool relays_opened);
-  // Counts one event at time_s in a window of the last `window` seconds; true
-  // when there are more than `max` in it. O(1) amortised, bounded memory.
-  static bool over_in_window(std::deque<double>& times_s, double time_s, double window_s, int max);
   void record_event(double time_s, EventKind kind, std::string detail);
   void apply(const AnalysisOutput& out);
   double scheduled_resistance(const RunPlan& plan, double time_s) const;
@@ -266,11 +282,8 @@ class Runner {
   double connected_ohm_ = kOpenCircuitOhm;  // as last commanded
   double accepted_setpoint_a_ = 0;  // the last set point the cycler took
   long next_tick_ = 1;              // the pacer's next tick, also after the loop
-  int balance_misses_ = 0;          // consecutive readings off the current balance
-  int setpoint_misses_ = 0;         // consecutive readings off the set point
   std::deque<double> throttle_times_s_;  // rejections within the window (bounded)
   std::deque<double> late_times_s_;      // late ticks within the window (bounded)
-  std::deque<double> outlier_times_s_;   // readings far off the set point within the window (bounded)
   const RunPlan* plan_ = nullptr;  // during run()
   TickIo* io_ = nullptr;           // during run()
   std::optional<ProcedureProgram> program_;  // a procedure run, during run()
