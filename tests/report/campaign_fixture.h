@@ -24,6 +24,7 @@
 #include "model/battery_file.h"
 #include "model/battery_string.h"
 #include "store/results_store.h"
+#include "support/run_header.h"
 
 namespace hilstand::report::testing {
 
@@ -46,22 +47,13 @@ struct FixtureCampaign {
   std::string flight_plan_path;
 };
 
-// The header of a run the tests write by hand, started at a fixed instant.
-inline RunHeader test_run(const std::string& name) {
-  RunHeader h;
-  h.experiment_name = name;
-  h.hilstand_version = "test";
-  h.stand_identity = "test";
-  h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
-  return h;
-}
 
 // A load that comes and goes: one run of 100 s whose live analysis saw a
 // parasitic load from 20 to 40 s (episode 1, R_p median rising from 5.2 to
 // 5.4 ohm) and from 60 to 70 s (episode 2, 10 ohm), and nothing between.
 inline std::int64_t write_two_load_run(const std::string& db_path) {
   store::ResultsStore db(db_path);
-  const RunHeader h = test_run("two-loads");
+  const RunHeader h = hilstand::testing::test_run_header("two-loads");
   const std::int64_t id = db.begin_run(h);
   for (int k = 0; k <= 1000; ++k) {
     const double t = 0.1 * k;

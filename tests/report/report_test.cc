@@ -26,7 +26,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-using testing::test_run;
+using hilstand::testing::test_run_header;
 
 class ReportTest : public ::testing::Test {
  protected:
@@ -204,7 +204,7 @@ TEST(ReportReplay, AProfileThatIsNotThePlansFlightIsAWarning) {
     // (length s, string W at 20 A, ended by a cut-off)
     for (const auto& [length_s, string_w, cutoff] :
          {std::tuple{600.0, 800.0, false}, std::tuple{810.0, 732.0, false}, std::tuple{300.0, 800.0, true}}) {
-      RunHeader h = test_run(fmt::format("run-{:.0f}s", length_s));
+      RunHeader h = test_run_header(fmt::format("run-{:.0f}s", length_s));
       h.settings_json = nlohmann::json{{"flight_plan_path", plan}}.dump();
       const std::int64_t id = db.begin_run(h);
       for (int k = 0; k <= static_cast<int>(length_s * 10); ++k) {
@@ -244,7 +244,7 @@ TEST(ReportSamples, EachPackHasASeriesAsLongAsTheRunNaNWhereItDidNotRead) {
   std::int64_t three = 0, one = 0;
   {
     store::ResultsStore db(db_path);
-    const RunHeader h = test_run("late-pack");
+    const RunHeader h = test_run_header("late-pack");
     three = db.begin_run(h);
     one = db.begin_run(h);
     for (int k = 0; k < 5; ++k) {

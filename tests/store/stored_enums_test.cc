@@ -10,19 +10,11 @@
 #include "records/records.h"
 #include "store/results_reader.h"
 #include "store/results_store.h"
+#include "support/run_header.h"
 #include "support/temp_dir.h"
 
 namespace hilstand::store {
 namespace {
-
-RunHeader header(const std::string& name) {
-  RunHeader h;
-  h.experiment_name = name;
-  h.hilstand_version = "test";
-  h.stand_identity = "test";
-  h.started_at = std::chrono::system_clock::time_point(std::chrono::seconds(1'765'000'000));
-  return h;
-}
 
 TEST(StoredEnums, EveryOutcomeAndEventKindIsStoredAndReadBackAsItself) {
   testing::TempDir dir;
@@ -31,7 +23,7 @@ TEST(StoredEnums, EveryOutcomeAndEventKindIsStoredAndReadBackAsItself) {
   {
     ResultsStore store(db);
     for (RunOutcome o : all_outcomes()) {
-      const std::int64_t id = store.begin_run(header(std::string(to_string(o))));
+      const std::int64_t id = store.begin_run(testing::test_run_header(std::string(to_string(o))));
       for (EventKind k : all_event_kinds()) store.add_event(id, {0.5, k, std::string(to_string(k))});
       if (o != RunOutcome::kRunning) store.end_run(id, o, "reason", std::chrono::system_clock::now());
       runs.push_back({id, o});
