@@ -31,7 +31,7 @@ hilstand_test_suite(report_tests DIR report DEPS hilstand_report hilstand_store 
                     SLOW BrowserTest.*)
 add_dependencies(report_tests hilstand hilstand-sim)  # browser_test reports a real `hilstand run` campaign
 hilstand_test_suite(cli_tests DIR cli DEPS hilstand_data)  # query_test reads an export back with src/data
-add_dependencies(cli_tests hilstand)  # the tests run build/bin/hilstand
+add_dependencies(cli_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand, and its runs start hilstand-sim
 hilstand_test_suite(analysis_tests DIR analysis DEPS hilstand_analysis hilstand_store)
 add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bin/hilstand run and reprocess
 # SLOW: the paper campaign twice at once (8 whole runs) within a 300 s bound, the shipped

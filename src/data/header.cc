@@ -463,127 +463,161 @@ void sign_convention(Assignment& a, const std::vector<HeaderName>& names, Format
 
 }  // namespace
 
+namespace {
+
+// What assign_columns reads from, and the columns it has taken so far.
+struct Columns {
+  const std::vector<HeaderName>& names;
+  Format format;
+  const std::vector<ColumnChoice>& choices;
+  const std::string& path;
+  std::int64_t header_line;
+  std::string all;  // the header's names, for a message
+  std::vector<bool> taken;
+};
+
+// Column `index` as the quantity `role`: its unit (the header's, else the one its name or
+// its format implies) and the scale to hilstand's.
+Assigned make_assigned(const Columns& cols, Role role, int pack, std::size_t index,
+                       std::optional<std::string> unit_override, bool by_hand) {
+  const Format format = cols.format;
+  const HeaderName& n = cols.names[index];
+  std::optional<std::string> unit = unit_override ? unit_override : n.unit;
+  std::string unit_source = unit_override ? "as given" : n.unit ? "from the header" : "";
+  if (!unit) {
+    if (auto u = implied_unit(n.base)) {
+      unit = std::string(*u);
+      unit_source = fmt::format("as '{}' says", n.raw);
+    } else if (auto f = format_unit(format, role, n.base)) {
+      unit = std::string(*f);
+      unit_source = fmt::format("{} unit for {}", format_owner(format), n.raw);
+    }
+  }
+  const Dimension d = dimension_of(role);
+  if (!unit) {
+    throw InputError(cols.path, cols.header_line,
+                     fmt::format("column '{}' ({}) gives no unit: name it with one, e.g. {}, or give --columns "
+                                 "{}={}:UNIT ({})",
+                                 excerpt(n.raw), role_label(role, pack),
+                                 d == Dimension::kTime      ? "time_s or Test_Time(s)"
+                                 : d == Dimension::kCurrent ? "current_a or Current(mA)"
+                                 : d == Dimension::kVoltage ? "voltage_v or Voltage(V)"
+                                                            : "power_w or Power(W)",
+                                 role_label(role, pack), excerpt(n.raw), units_of(d)));
+  }
+  const auto scale = unit_scale(*unit, d);
+  if (!scale) {
+    throw InputError(cols.path, cols.header_line,
+                     fmt::format("column '{}' ({}): '{}' is not a unit of {} (known: {})", excerpt(n.raw),
+                                 role_label(role, pack), excerpt(*unit), role_label(role, pack), units_of(d)));
+  }
+  Assigned a;
+  a.role = role;
+  a.pack = pack;
+  a.index = index;
+  a.scale = *scale;
+  a.clock = find_unit(*unit)->clock;
+  a.note = fmt::format("{}: column '{}' ({}), in {} ({})", role_label(role, pack), n.raw,
+                       by_hand ? "chosen with --columns" : "found by name", symbol(*unit), unit_source);
+  return a;
+}
+
+std::optional<Assigned> pick_column(Columns& cols, Role role, bool required) {
+  const std::vector<HeaderName>& names = cols.names;
+  const std::string& path = cols.path;
+  const std::int64_t header_line = cols.header_line;
+  std::vector<bool>& taken = cols.taken;
+  for (const auto& c : cols.choices) {
+    if (c.role != role) continue;
+    const auto i = find_raw(names, c.column);
+    if (!i) {
+      throw InputError(path, header_line,
+                       fmt::format("--columns {}={}: no such column in the header (it has: {})", role_label(role, 0),
+                                   excerpt(c.column), cols.all));
+    }
+    taken[*i] = true;
+    return make_assigned(cols, role, 0, *i, c.unit, true);
+  }
+  std::vector<std::size_t> found = candidates(names, role, cols.format);
+  found.erase(std::remove_if(found.begin(), found.end(), [&](std::size_t i) { return taken[i]; }), found.end());
+  if (found.size() > 1) {
+    std::vector<std::string> which;
+    for (auto i : found) which.push_back(fmt::format("'{}'", names[i].raw));
+    throw InputError(path, header_line,
+                     fmt::format("{} columns could be the {}: {}; choose one with --columns {}=NAME",
+                                 found.size(), role_label(role, 0), fmt::join(which, ", "), role_label(role, 0)));
+  }
+  if (found.empty()) {
+    if (required) {
+      throw InputError(path, header_line,
+                       fmt::format("no {} column (it has: {}); name one with --columns {}=NAME", role_label(role, 0),
+                                   cols.all, role_label(role, 0)));
+    }
+    return std::nullopt;
+  }
+  taken[found[0]] = true;
+  return make_assigned(cols, role, 0, found[0], std::nullopt, false);
+}
+
+// Pack `pack`'s voltage column, chosen by hand or found by name; none where
+// the header has no such column.
+std::optional<Assigned> pick_pack(Columns& cols, int pack) {
+  const std::vector<HeaderName>& names = cols.names;
+  const std::string& path = cols.path;
+  const std::int64_t header_line = cols.header_line;
+  std::vector<bool>& taken = cols.taken;
+  std::optional<std::size_t> index;
+  std::optional<std::string> unit;
+  bool by_hand = false;
+  for (const auto& c : cols.choices) {
+    if (c.role == Role::kPackVoltage && c.pack == pack) {
+      index = find_raw(names, c.column);
+      if (!index) {
+        throw InputError(path, header_line,
+                         fmt::format("--columns pack{}={}: no such column in the header (it has: {})", pack,
+                                     excerpt(c.column), cols.all));
+      }
+      unit = c.unit;
+      by_hand = true;
+    }
+  }
+  if (!index) {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (pack_number(names[i].base) == pack && !taken[i]) {
+        if (index) {
+          throw InputError(path, header_line,
+                           fmt::format("two columns could be pack {}'s voltage: '{}' and '{}'; choose one with "
+                                       "--columns pack{}=NAME",
+                                       pack, names[*index].raw, names[i].raw, pack));
+        }
+        index = i;
+      }
+    }
+  }
+  if (!index) return std::nullopt;
+  taken[*index] = true;
+  return make_assigned(cols, Role::kPackVoltage, pack, *index, unit, by_hand);
+}
+
+}  // namespace
+
 Assignment assign_columns(const std::vector<HeaderName>& names, Format format, const std::vector<ColumnChoice>& choices,
                           const std::string& path, std::int64_t header_line) {
   std::vector<std::string> raw;
   for (const auto& n : names) raw.push_back(n.raw);
-  const std::string all = excerpt(fmt::format("{}", fmt::join(raw, ", ")), 300);
-
-  auto make = [&](Role role, int pack, std::size_t index, std::optional<std::string> unit_override,
-                  bool by_hand) -> Assigned {
-    const HeaderName& n = names[index];
-    std::optional<std::string> unit = unit_override ? unit_override : n.unit;
-    std::string unit_source = unit_override ? "as given" : n.unit ? "from the header" : "";
-    if (!unit) {
-      if (auto u = implied_unit(n.base)) {
-        unit = std::string(*u);
-        unit_source = fmt::format("as '{}' says", n.raw);
-      } else if (auto f = format_unit(format, role, n.base)) {
-        unit = std::string(*f);
-        unit_source = fmt::format("{} unit for {}", format_owner(format), n.raw);
-      }
-    }
-    const Dimension d = dimension_of(role);
-    if (!unit) {
-      throw InputError(path, header_line,
-                       fmt::format("column '{}' ({}) gives no unit: name it with one, e.g. {}, or give --columns "
-                                   "{}={}:UNIT ({})",
-                                   excerpt(n.raw), role_label(role, pack),
-                                   d == Dimension::kTime      ? "time_s or Test_Time(s)"
-                                   : d == Dimension::kCurrent ? "current_a or Current(mA)"
-                                   : d == Dimension::kVoltage ? "voltage_v or Voltage(V)"
-                                                              : "power_w or Power(W)",
-                                   role_label(role, pack), excerpt(n.raw), units_of(d)));
-    }
-    const auto scale = unit_scale(*unit, d);
-    if (!scale) {
-      throw InputError(path, header_line,
-                       fmt::format("column '{}' ({}): '{}' is not a unit of {} (known: {})", excerpt(n.raw),
-                                   role_label(role, pack), excerpt(*unit), role_label(role, pack), units_of(d)));
-    }
-    Assigned a;
-    a.role = role;
-    a.pack = pack;
-    a.index = index;
-    a.scale = *scale;
-    a.clock = find_unit(*unit)->clock;
-    a.note = fmt::format("{}: column '{}' ({}), in {} ({})", role_label(role, pack), n.raw,
-                         by_hand ? "chosen with --columns" : "found by name", symbol(*unit), unit_source);
-    return a;
-  };
-
-  std::vector<bool> taken(names.size(), false);
-  auto pick = [&](Role role, bool required) -> std::optional<Assigned> {
-    for (const auto& c : choices) {
-      if (c.role != role) continue;
-      const auto i = find_raw(names, c.column);
-      if (!i) {
-        throw InputError(path, header_line,
-                         fmt::format("--columns {}={}: no such column in the header (it has: {})", role_label(role, 0),
-                                     excerpt(c.column), all));
-      }
-      taken[*i] = true;
-      return make(role, 0, *i, c.unit, true);
-    }
-    std::vector<std::size_t> found = candidates(names, role, format);
-    found.erase(std::remove_if(found.begin(), found.end(), [&](std::size_t i) { return taken[i]; }), found.end());
-    if (found.size() > 1) {
-      std::vector<std::string> which;
-      for (auto i : found) which.push_back(fmt::format("'{}'", names[i].raw));
-      throw InputError(path, header_line,
-                       fmt::format("{} columns could be the {}: {}; choose one with --columns {}=NAME",
-                                   found.size(), role_label(role, 0), fmt::join(which, ", "), role_label(role, 0)));
-    }
-    if (found.empty()) {
-      if (required) {
-        throw InputError(path, header_line,
-                         fmt::format("no {} column (it has: {}); name one with --columns {}=NAME", role_label(role, 0),
-                                     all, role_label(role, 0)));
-      }
-      return std::nullopt;
-    }
-    taken[found[0]] = true;
-    return make(role, 0, found[0], std::nullopt, false);
-  };
+  Columns cols{names, format, choices, path, header_line, excerpt(fmt::format("{}", fmt::join(raw, ", ")), 300),
+               std::vector<bool>(names.size(), false)};
 
   Assignment a;
-  a.time = *pick(Role::kTime, true);
-  a.current = pick(Role::kCurrent, false);
-  a.motor_current = pick(Role::kMotorCurrent, false);
-  a.voltage = pick(Role::kVoltage, false);
-  a.power = pick(Role::kPower, false);
+  a.time = *pick_column(cols, Role::kTime, true);
+  a.current = pick_column(cols, Role::kCurrent, false);
+  a.motor_current = pick_column(cols, Role::kMotorCurrent, false);
+  a.voltage = pick_column(cols, Role::kVoltage, false);
+  a.power = pick_column(cols, Role::kPower, false);
   for (int pack = 1; pack <= 8; ++pack) {
-    std::optional<std::size_t> index;
-    std::optional<std::string> unit;
-    bool by_hand = false;
-    for (const auto& c : choices) {
-      if (c.role == Role::kPackVoltage && c.pack == pack) {
-        index = find_raw(names, c.column);
-        if (!index) {
-          throw InputError(path, header_line,
-                           fmt::format("--columns pack{}={}: no such column in the header (it has: {})", pack,
-                                       excerpt(c.column), all));
-        }
-        unit = c.unit;
-        by_hand = true;
-      }
-    }
-    if (!index) {
-      for (std::size_t i = 0; i < names.size(); ++i) {
-        if (pack_number(names[i].base) == pack && !taken[i]) {
-          if (index) {
-            throw InputError(path, header_line,
-                             fmt::format("two columns could be pack {}'s voltage: '{}' and '{}'; choose one with "
-                                         "--columns pack{}=NAME",
-                                         pack, names[*index].raw, names[i].raw, pack));
-          }
-          index = i;
-        }
-      }
-    }
-    if (!index) break;  // packs are numbered from 1 without a gap
-    taken[*index] = true;
-    a.packs.push_back(make(Role::kPackVoltage, pack, *index, unit, by_hand));
+    std::optional<Assigned> p = pick_pack(cols, pack);
+    if (!p) break;  // packs are numbered from 1 without a gap
+    a.packs.push_back(std::move(*p));
   }
 
   sign_convention(a, names, format);

@@ -353,6 +353,113 @@ std::pair<std::string, std::int64_t> find_header(Lines& lines, const std::string
 
 namespace {
 
+// The columns the reader fills, each noted in `rec`: the time, then the
+// other quantities the header has.
+std::vector<Used> use_columns(const Assignment& a, const std::vector<HeaderName>& names, Recording& rec) {
+  std::vector<Used> used;
+  auto use = [&](const Assigned& col, std::vector<double>* out) {
+    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, col.clock, out});
+    rec.columns.push_back({col.role, col.pack, names[col.index].raw, col.scale});
+    rec.notes.push_back(col.note);
+  };
+  use(a.time, &rec.time_s);
+  if (a.current) use(*a.current, &rec.current_a);
+  if (a.voltage) use(*a.voltage, &rec.voltage_v);
+  if (a.power) use(*a.power, &rec.power_w);
+  if (a.motor_current) use(*a.motor_current, &rec.motor_current_a);
+  rec.pack_voltage_v.resize(a.packs.size());
+  for (std::size_t k = 0; k < a.packs.size(); ++k) use(a.packs[k], &rec.pack_voltage_v[k]);
+  return used;
+}
+
+// How each row's current gets hilstand's sign, noted in `rec`.
+RowSign row_sign(const Assignment& a, const std::vector<HeaderName>& names, Format format,
+                 const ReadOptions& options, Recording& rec) {
+  // The sign of a discharge current: the user's word, else the format's.
+  const DischargeSign discharge = options.discharge.value_or(a.discharge);
+  rec.discharge = discharge;
+  // A Maccor export gives the current without its sign, and the step's mode
+  // (C, D, R, ...) in a column of its own: the mode gives the sign, unless the
+  // user gave the convention.
+  // (A plain index and flag: g++ 12 warns of an optional read in the row loop.)
+  const bool use_mode = !options.discharge && a.mode_column.has_value();
+  const std::size_t mode_col = a.mode_column.value_or(0);
+  // Where the file's current is signed by its format's convention, the rows
+  // whose sign the mode column contradicts are counted and said.
+  const RowSign sign{discharge == DischargeSign::kNegative ? -1.0 : 1.0, use_mode, mode_col,
+                     format != Format::kMaccor};
+  if (use_mode) {
+    rec.notes.push_back(fmt::format("the current's sign from column '{}': {} (each row's step)", names[mode_col].raw,
+                                    format == Format::kMaccor ? "C charge, D discharge"
+                                                              : "charge (Chg) or discharge (DChg, discharge)"));
+  } else if (a.current || a.motor_current || a.power) {
+    rec.notes.push_back(fmt::format("discharge is {} in the file ({}); hilstand counts it positive",
+                                    discharge == DischargeSign::kNegative ? "negative" : "positive",
+                                    options.discharge ? "as given" : a.discharge_why));
+  }
+  return sign;
+}
+
+// What the rows gave beside their values: the bad rows (the first
+// kMaxProblems of them said) and the counts the notes give.
+struct RowTally {
+  std::vector<std::string> problems;
+  std::size_t problem_count = 0;
+  std::size_t rows = 0;
+  std::size_t sign_disagreements = 0;
+};
+
+// The rows from `line` on into `rec`'s columns; with `on_block`, handed on
+// `block_rows` at a time.
+RowTally read_rows(Lines& lines, std::optional<Line> line, Separator sep, const std::vector<HeaderName>& names,
+                   const std::vector<Used>& used, const RowSign& sign, const std::string& path,
+                   std::size_t block_rows, const std::function<void(const Recording&)>* on_block, Recording& rec) {
+  RowTally tally;
+  auto problem = [&](std::int64_t number, std::string what) {
+    if (++tally.problem_count <= kMaxProblems) tally.problems.push_back(fmt::format("{}:{}: {}", path, number, what));
+  };
+  std::vector<std::string_view> fields;
+  const std::size_t width = names.size();
+  const bool header_ends_empty = !names.empty() && names.back().raw.empty();
+  std::vector<double> values(used.size());
+  double last_time = -std::numeric_limits<double>::infinity();
+  auto hand_on = [&] {
+    (*on_block)(rec);
+    for (auto& u : used) u.out->clear();
+    rec.lines.clear();
+  };
+  for (; line; line = lines.next()) {
+    split_fields(line->text, sep, fields);
+    // A trailing separator (an empty last field) is tolerated in a row, and
+    // its absence in a row where the header has one (Maccor's trailing tab).
+    if (fields.size() == width + 1 && trim_blanks(fields.back()).empty()) fields.pop_back();
+    if (fields.size() + 1 == width && header_ends_empty) fields.emplace_back();
+    if (fields.size() != width) {
+      problem(line->number, fmt::format("{} fields where the header has {}", fields.size(), width));
+      continue;
+    }
+    std::string what;
+    if (!row_values(fields, used, sign, values, tally.sign_disagreements, what)) {
+      problem(line->number, std::move(what));
+      continue;
+    }
+    if (values[0] < last_time) {
+      problem(line->number, fmt::format("time {} s is before the previous row's {} s; rows must be in time order "
+                                        "(a row may repeat the previous row's time, not go back)",
+                                        values[0], last_time));
+      continue;
+    }
+    if (values[0] == last_time) ++rec.repeated_times;
+    last_time = values[0];
+    for (std::size_t u = 0; u < used.size(); ++u) used[u].out->push_back(values[u]);
+    rec.lines.push_back(line->number);
+    ++tally.rows;
+    if (on_block != nullptr && rec.size() >= block_rows) hand_on();
+  }
+  if (on_block != nullptr && rec.size() > 0) hand_on();
+  return tally;
+}
+
 // The rows of `lines` into a Recording; with `on_block`, handed on
 // `block_rows` at a time and the returned Recording left without rows.
 Recording read_lines(Lines& lines, const std::string& path, const ReadOptions& options, std::size_t block_rows,
@@ -383,108 +490,31 @@ Recording read_lines(Lines& lines, const std::string& path, const ReadOptions& o
 
   // Which column fills each quantity, and its unit.
   const Assignment a = assign_columns(names, format, options.columns, path, header->number);
-  std::vector<Used> used;
-  auto use = [&](const Assigned& col, std::vector<double>* out) {
-    used.push_back({col.role, col.pack, col.index, names[col.index].raw, col.scale, col.clock, out});
-    rec.columns.push_back({col.role, col.pack, names[col.index].raw, col.scale});
-    rec.notes.push_back(col.note);
-  };
-  use(a.time, &rec.time_s);
-  if (a.current) use(*a.current, &rec.current_a);
-  if (a.voltage) use(*a.voltage, &rec.voltage_v);
-  if (a.power) use(*a.power, &rec.power_w);
-  if (a.motor_current) use(*a.motor_current, &rec.motor_current_a);
-  rec.pack_voltage_v.resize(a.packs.size());
-  for (std::size_t k = 0; k < a.packs.size(); ++k) use(a.packs[k], &rec.pack_voltage_v[k]);
-
-  // The sign of a discharge current: the user's word, else the format's.
-  const DischargeSign discharge = options.discharge.value_or(a.discharge);
-  rec.discharge = discharge;
-  // A Maccor export gives the current without its sign, and the step's mode
-  // (C, D, R, ...) in a column of its own: the mode gives the sign, unless the
-  // user gave the convention.
-  // (A plain index and flag: g++ 12 warns of an optional read in the row loop.)
-  const bool use_mode = !options.discharge && a.mode_column.has_value();
-  const std::size_t mode_col = a.mode_column.value_or(0);
-  // Where the file's current is signed by its format's convention, the rows
-  // whose sign the mode column contradicts are counted and said.
-  const RowSign sign{discharge == DischargeSign::kNegative ? -1.0 : 1.0, use_mode, mode_col,
-                     format != Format::kMaccor};
-  std::size_t sign_disagreements = 0;
-  if (use_mode) {
-    rec.notes.push_back(fmt::format("the current's sign from column '{}': {} (each row's step)", names[mode_col].raw,
-                                    format == Format::kMaccor ? "C charge, D discharge"
-                                                              : "charge (Chg) or discharge (DChg, discharge)"));
-  } else if (a.current || a.motor_current || a.power) {
-    rec.notes.push_back(fmt::format("discharge is {} in the file ({}); hilstand counts it positive",
-                                    discharge == DischargeSign::kNegative ? "negative" : "positive",
-                                    options.discharge ? "as given" : a.discharge_why));
-  }
+  const std::vector<Used> used = use_columns(a, names, rec);
+  const RowSign sign = row_sign(a, names, format, options, rec);
 
   // Rows.
-  std::vector<std::string> problems;
-  std::size_t problem_count = 0;
-  auto problem = [&](std::int64_t line, std::string what) {
-    if (++problem_count <= kMaxProblems) problems.push_back(fmt::format("{}:{}: {}", path, line, what));
-  };
-  const std::size_t width = names.size();
-  const bool header_ends_empty = !names.empty() && names.back().raw.empty();
-  std::vector<double> values(used.size());
-  std::optional<Line> line = first_row;
-  double last_time = -std::numeric_limits<double>::infinity();
-  std::size_t rows = 0;
-  auto hand_on = [&] {
-    (*on_block)(rec);
-    for (auto& u : used) u.out->clear();
-    rec.lines.clear();
-  };
-  for (; line; line = lines.next()) {
-    split_fields(line->text, sep, fields);
-    // A trailing separator (an empty last field) is tolerated in a row, and
-    // its absence in a row where the header has one (Maccor's trailing tab).
-    if (fields.size() == width + 1 && trim_blanks(fields.back()).empty()) fields.pop_back();
-    if (fields.size() + 1 == width && header_ends_empty) fields.emplace_back();
-    if (fields.size() != width) {
-      problem(line->number, fmt::format("{} fields where the header has {}", fields.size(), width));
-      continue;
+  const RowTally tally = read_rows(lines, first_row, sep, names, used, sign, path, block_rows, on_block, rec);
+  if (tally.problem_count > 0) {
+    std::string message = fmt::format("{} bad row{} (columns: {}):", tally.problem_count,
+                                      tally.problem_count == 1 ? "" : "s", names_list(raw_names));
+    for (const auto& p : tally.problems) message += "\n  " + p;
+    if (tally.problem_count > kMaxProblems) {
+      message += fmt::format("\n  ... and {} more", tally.problem_count - kMaxProblems);
     }
-    std::string what;
-    if (!row_values(fields, used, sign, values, sign_disagreements, what)) {
-      problem(line->number, std::move(what));
-      continue;
-    }
-    if (values[0] < last_time) {
-      problem(line->number, fmt::format("time {} s is before the previous row's {} s; rows must be in time order "
-                                        "(a row may repeat the previous row's time, not go back)",
-                                        values[0], last_time));
-      continue;
-    }
-    if (values[0] == last_time) ++rec.repeated_times;
-    last_time = values[0];
-    for (std::size_t u = 0; u < used.size(); ++u) used[u].out->push_back(values[u]);
-    rec.lines.push_back(line->number);
-    ++rows;
-    if (on_block != nullptr && rec.size() >= block_rows) hand_on();
-  }
-  if (on_block != nullptr && rec.size() > 0) hand_on();
-  if (problem_count > 0) {
-    std::string message = fmt::format("{} bad row{} (columns: {}):", problem_count, problem_count == 1 ? "" : "s",
-                                      names_list(raw_names));
-    for (const auto& p : problems) message += "\n  " + p;
-    if (problem_count > kMaxProblems) message += fmt::format("\n  ... and {} more", problem_count - kMaxProblems);
     throw InputError(message);
   }
-  if (rows == 0) throw InputError(path, header->number, "no data rows after the header");
+  if (tally.rows == 0) throw InputError(path, header->number, "no data rows after the header");
   if (rec.repeated_times > 0) {
     rec.notes.push_back(fmt::format("{} row{} at the same time as the row before (a step change at the same test "
                                     "time): kept in file order, each an instantaneous change",
                                     rec.repeated_times, rec.repeated_times == 1 ? "" : "s"));
   }
-  if (sign_disagreements > 0) {
+  if (tally.sign_disagreements > 0) {
     rec.notes.push_back(fmt::format("{} row{} where column '{}' contradicts the sign {} gives the current: the step's "
                                     "word taken",
-                                    sign_disagreements, sign_disagreements == 1 ? "" : "s", names[mode_col].raw,
-                                    a.discharge_why));
+                                    tally.sign_disagreements, tally.sign_disagreements == 1 ? "" : "s",
+                                    names[sign.mode_col].raw, a.discharge_why));
   }
   return rec;
 }

@@ -112,6 +112,181 @@ std::optional<double> read_current(Context& c, const toml::table& t, std::string
 
 void read_steps(Context& c, const toml::array& list, std::vector<std::size_t> loops, const std::string& where);
 
+// One step as its kind's reader sees it.
+struct Step {
+  Context& c;
+  const toml::table& t;
+  const std::string& name;
+  const std::string& what;  // "step 'NAME':", to begin a message
+  const std::string& kind;
+};
+
+// Each key the step has that a step of its kind does not take: `own`, and
+// duration and the until_* conditions.
+void check_keys(const Step& s, std::initializer_list<std::string_view> own) {
+  const std::initializer_list<std::string_view> conditions = {"duration", "until_pack_voltage_below",
+                                                              "until_pack_voltage_above", "until_string_voltage_below",
+                                                              "until_string_voltage_above", "until_charge"};
+  const std::string& k = s.kind;
+  std::vector<std::string_view> keys = {"kind", "name"};
+  keys.insert(keys.end(), own.begin(), own.end());
+  keys.insert(keys.end(), conditions.begin(), conditions.end());
+  for (const auto& [key, node] : s.t) {
+    if (std::find(keys.begin(), keys.end(), key.str()) == keys.end()) {
+      std::string allowed;
+      for (const auto& a : own) allowed += fmt::format("{}'{}'", allowed.empty() ? "" : ", ", a);
+      fail(s.c, &node,
+           fmt::format("{} unknown key '{}' for kind = \"{}\" (a {} step takes {}{}duration and until_* conditions)",
+                       s.what, excerpt(key.str()), k, k, allowed, allowed.empty() ? "" : ", "));
+    }
+  }
+}
+
+// A loop's steps, unrolled: read once per pass.
+void read_loop(const Step& s, const std::vector<std::size_t>& loops) {
+  Context& c = s.c;
+  const toml::table& t = s.t;
+  const std::string& what = s.what;
+  TomlReader& r = c.rd.toml();
+  check_keys(s, {"repeat", "step"});
+  std::optional<std::int64_t> repeat = r.integer(t, "repeat");
+  if (!repeat) c.ok = false;
+  if (repeat && (*repeat < 1 || *repeat > kMaxRepeat)) {
+    fail(c, r.node(t, "repeat"), fmt::format("{} 'repeat' = {} is out of range: expected 1..{}", what, *repeat, kMaxRepeat));
+    repeat.reset();
+  }
+  // A bad repeat count still has its steps checked, once.
+  if (!repeat) repeat = 1;
+  const toml::array* inner = t.get_as<toml::array>("step");
+  if (!inner || inner->empty() || !inner->is_array_of_tables()) {
+    fail(c, &t, fmt::format("{} a loop needs its steps: one [[...step]] table each under it", what));
+    return;
+  }
+  ProcedureLoop loop;
+  loop.name = s.name;
+  loop.repeat = static_cast<int>(*repeat);
+  loop.until = read_conditions(c, t, what);
+  const std::size_t index = c.p.loops.size();
+  loop.first_step = c.p.steps.size();
+  c.p.loops.push_back(loop);
+  std::vector<std::size_t> nested = loops;
+  nested.push_back(index);
+  for (int pass = 1; pass <= loop.repeat && !c.too_many; ++pass) {
+    // The loop's steps are read again each pass: the same checks, one report
+    // (problems are reported on the first pass only).
+    const std::size_t before = r.diagnostics().size();
+    read_steps(c, *inner, nested, loop.repeat > 1 ? fmt::format(" (pass {} of {})", pass, loop.repeat) : "");
+    if (r.diagnostics().size() != before) break;
+  }
+  c.p.loops[index].end_step = c.p.steps.size();
+}
+
+// Each kind's reader fills its part of `step`; false where the step is not read.
+bool read_current_step(const Step& s, ProcedureStep& step) {
+  check_keys(s, {"current"});
+  step.kind = ProcedureStep::Kind::kCurrent;
+  const auto i = read_current(s.c, s.t, "current", true, s.what);
+  if (!i) return false;
+  step.current_a = *i;
+  return true;
+}
+
+bool read_power_step(const Step& s, ProcedureStep& step) {
+  Context& c = s.c;
+  const toml::table& t = s.t;
+  TomlReader& r = c.rd.toml();
+  check_keys(s, {"power"});
+  step.kind = ProcedureStep::Kind::kPower;
+  const auto w = r.quantity(t, "power", Dimension::kPower, true);
+  if (!w) {
+    c.ok = false;
+    return false;
+  }
+  // At the cut-off voltage the string draws the most current for this power.
+  const double packs = static_cast<double>(std::max<std::size_t>(c.e.battery.packs.size(), 1));
+  const double worst_a = std::abs(*w) / (packs * c.e.safety.pack_min_voltage_v);
+  const double limit_a = *w >= 0 ? c.e.safety.max_discharge_current_a : c.e.safety.max_charge_current_a;
+  if (worst_a > limit_a) {
+    fail(c, r.node(t, "power"),
+         fmt::format("{} 'power' = {:g} W draws up to {:.2f} A at the cut-off ({:g} V for the string), beyond the "
+                     "experiment's {:g} A {} limit ([safety])",
+                     s.what, *w, worst_a, packs * c.e.safety.pack_min_voltage_v, limit_a,
+                     *w >= 0 ? "discharge" : "charge"));
+    return false;
+  }
+  step.power_w = *w;
+  return true;
+}
+
+bool read_pulses_step(const Step& s, ProcedureStep& step) {
+  Context& c = s.c;
+  const toml::table& t = s.t;
+  const std::string& what = s.what;
+  check_keys(s, {"high", "low", "high_duration", "low_duration", "count"});
+  step.kind = ProcedureStep::Kind::kPulses;
+  const auto high = read_current(c, t, "high", true, what);
+  const auto low = read_current(c, t, "low", false, what);
+  const auto positive = [](double v) { return v > 0; };
+  const auto high_s = c.rd.quantity(t, "high_duration", Dimension::kTime, true, positive, "a time > 0 s", "s");
+  const auto low_s = c.rd.quantity(t, "low_duration", Dimension::kTime, true, positive, "a time > 0 s", "s");
+  const auto count = c.rd.number(t, "count", true, [](double v) { return v >= 1 && v <= 1e6 && v == std::floor(v); },
+                                 "a whole number of pulses, 1 to 1000000");
+  if (!high || (t.contains("low") && !low) || !high_s || !low_s || !count) {
+    c.ok = false;
+    return false;
+  }
+  step.high_a = *high;
+  step.low_a = low.value_or(0.0);
+  step.high_s = *high_s;
+  step.low_s = *low_s;
+  step.count = static_cast<int>(*count);
+  return true;
+}
+
+bool read_profile_step(const Step& s, ProcedureStep& step) {
+  Context& c = s.c;
+  const toml::table& t = s.t;
+  const std::string& what = s.what;
+  TomlReader& r = c.rd.toml();
+  check_keys(s, {"file"});
+  step.kind = ProcedureStep::Kind::kProfile;
+  const auto path = c.rd.file(t, "file", "current profile");
+  if (!path) {
+    c.ok = false;
+    return false;
+  }
+  LoadProfile profile;
+  try {
+    profile = load_profile(*path);
+    add_input(c.e.inputs, {InputRole::kProfile, *path, read_file_bytes(*path)});
+  } catch (const InputError& err) {
+    fail(c, r.node(t, "file"), fmt::format("{} current profile '{}' could not be loaded:\n{}", what, *path, err.what()));
+    return false;
+  }
+  if (profile.kind != LoadProfile::Kind::kCurrent) {
+    fail(c, r.node(t, "file"), fmt::format("{} '{}' is a power profile (power_w); a profile step replays current: give "
+                                           "a profile with a current_a column", what, *path));
+    return false;
+  }
+  const SafetyLimits& limits = c.e.safety;
+  for (std::size_t i = 0; i < profile.value.size(); ++i) {
+    const double a = profile.value[i];
+    if (a > limits.max_discharge_current_a || a < -limits.max_charge_current_a) {
+      fail(c, r.node(t, "file"),
+           fmt::format("{} '{}' sample {} (t = {:g} s) is {:g} A, outside the experiment's limits ({:g} A discharge, "
+                       "{:g} A charge)",
+                       what, *path, i + 1, profile.time_s[i], a, limits.max_discharge_current_a,
+                       limits.max_charge_current_a));
+      return false;
+    }
+  }
+  step.profile_path = *path;
+  const double t0 = profile.start_s();
+  for (double ts : profile.time_s) step.profile_time_s.push_back(ts - t0);
+  step.profile_current_a = std::move(profile.value);
+  return true;
+}
+
 void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>& loops, const std::string& label) {
   TomlReader& r = c.rd.toml();
   const auto kind_text = r.string(t, "kind");
@@ -122,56 +297,10 @@ void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>&
   const std::string name = r.string(t, "name", false).value_or(label);
   const std::string what = fmt::format("step '{}':", name);
   const std::string& k = *kind_text;
-  const std::initializer_list<std::string_view> conditions = {"duration", "until_pack_voltage_below",
-                                                              "until_pack_voltage_above", "until_string_voltage_below",
-                                                              "until_string_voltage_above", "until_charge"};
-  auto check_keys = [&](std::initializer_list<std::string_view> own) {
-    std::vector<std::string_view> keys = {"kind", "name"};
-    keys.insert(keys.end(), own.begin(), own.end());
-    keys.insert(keys.end(), conditions.begin(), conditions.end());
-    for (const auto& [key, node] : t) {
-      if (std::find(keys.begin(), keys.end(), key.str()) == keys.end()) {
-        std::string allowed;
-        for (const auto& a : own) allowed += fmt::format("{}'{}'", allowed.empty() ? "" : ", ", a);
-        fail(c, &node,
-             fmt::format("{} unknown key '{}' for kind = \"{}\" (a {} step takes {}{}duration and until_* conditions)",
-                         what, excerpt(key.str()), k, k, allowed, allowed.empty() ? "" : ", "));
-      }
-    }
-  };
+  const Step s{c, t, name, what, k};
 
   if (k == "loop") {
-    check_keys({"repeat", "step"});
-    std::optional<std::int64_t> repeat = r.integer(t, "repeat");
-    if (!repeat) c.ok = false;
-    if (repeat && (*repeat < 1 || *repeat > kMaxRepeat)) {
-      fail(c, r.node(t, "repeat"), fmt::format("{} 'repeat' = {} is out of range: expected 1..{}", what, *repeat, kMaxRepeat));
-      repeat.reset();
-    }
-    // A bad repeat count still has its steps checked, once.
-    if (!repeat) repeat = 1;
-    const toml::array* inner = t.get_as<toml::array>("step");
-    if (!inner || inner->empty() || !inner->is_array_of_tables()) {
-      fail(c, &t, fmt::format("{} a loop needs its steps: one [[...step]] table each under it", what));
-      return;
-    }
-    ProcedureLoop loop;
-    loop.name = name;
-    loop.repeat = static_cast<int>(*repeat);
-    loop.until = read_conditions(c, t, what);
-    const std::size_t index = c.p.loops.size();
-    loop.first_step = c.p.steps.size();
-    c.p.loops.push_back(loop);
-    std::vector<std::size_t> nested = loops;
-    nested.push_back(index);
-    for (int pass = 1; pass <= loop.repeat && !c.too_many; ++pass) {
-      // The loop's steps are read again each pass: the same checks, one report
-      // (problems are reported on the first pass only).
-      const std::size_t before = r.diagnostics().size();
-      read_steps(c, *inner, nested, loop.repeat > 1 ? fmt::format(" (pass {} of {})", pass, loop.repeat) : "");
-      if (r.diagnostics().size() != before) break;
-    }
-    c.p.loops[index].end_step = c.p.steps.size();
+    read_loop(s, loops);
     return;
   }
 
@@ -179,91 +308,18 @@ void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>&
   step.name = name;
   step.loops = loops;
   step.source_line = static_cast<std::size_t>(t.source().begin.line);
+  bool read = true;
   if (k == "rest") {
-    check_keys({});
+    check_keys(s, {});
     step.kind = ProcedureStep::Kind::kRest;
   } else if (k == "current") {
-    check_keys({"current"});
-    step.kind = ProcedureStep::Kind::kCurrent;
-    const auto i = read_current(c, t, "current", true, what);
-    if (!i) return;
-    step.current_a = *i;
+    read = read_current_step(s, step);
   } else if (k == "power") {
-    check_keys({"power"});
-    step.kind = ProcedureStep::Kind::kPower;
-    const auto w = r.quantity(t, "power", Dimension::kPower, true);
-    if (!w) {
-      c.ok = false;
-      return;
-    }
-    // At the cut-off voltage the string draws the most current for this power.
-    const double packs = static_cast<double>(std::max<std::size_t>(c.e.battery.packs.size(), 1));
-    const double worst_a = std::abs(*w) / (packs * c.e.safety.pack_min_voltage_v);
-    const double limit_a = *w >= 0 ? c.e.safety.max_discharge_current_a : c.e.safety.max_charge_current_a;
-    if (worst_a > limit_a) {
-      fail(c, r.node(t, "power"),
-           fmt::format("{} 'power' = {:g} W draws up to {:.2f} A at the cut-off ({:g} V for the string), beyond the "
-                       "experiment's {:g} A {} limit ([safety])",
-                       what, *w, worst_a, packs * c.e.safety.pack_min_voltage_v, limit_a,
-                       *w >= 0 ? "discharge" : "charge"));
-      return;
-    }
-    step.power_w = *w;
+    read = read_power_step(s, step);
   } else if (k == "pulses") {
-    check_keys({"high", "low", "high_duration", "low_duration", "count"});
-    step.kind = ProcedureStep::Kind::kPulses;
-    const auto high = read_current(c, t, "high", true, what);
-    const auto low = read_current(c, t, "low", false, what);
-    const auto positive = [](double v) { return v > 0; };
-    const auto high_s = c.rd.quantity(t, "high_duration", Dimension::kTime, true, positive, "a time > 0 s", "s");
-    const auto low_s = c.rd.quantity(t, "low_duration", Dimension::kTime, true, positive, "a time > 0 s", "s");
-    const auto count = c.rd.number(t, "count", true, [](double v) { return v >= 1 && v <= 1e6 && v == std::floor(v); },
-                                   "a whole number of pulses, 1 to 1000000");
-    if (!high || (t.contains("low") && !low) || !high_s || !low_s || !count) {
-      c.ok = false;
-      return;
-    }
-    step.high_a = *high;
-    step.low_a = low.value_or(0.0);
-    step.high_s = *high_s;
-    step.low_s = *low_s;
-    step.count = static_cast<int>(*count);
+    read = read_pulses_step(s, step);
   } else if (k == "profile") {
-    check_keys({"file"});
-    step.kind = ProcedureStep::Kind::kProfile;
-    const auto path = c.rd.file(t, "file", "current profile");
-    if (!path) {
-      c.ok = false;
-      return;
-    }
-    LoadProfile profile;
-    try {
-      profile = load_profile(*path);
-      add_input(c.e.inputs, {InputRole::kProfile, *path, read_file_bytes(*path)});
-    } catch (const InputError& err) {
-      fail(c, r.node(t, "file"), fmt::format("{} current profile '{}' could not be loaded:\n{}", what, *path, err.what()));
-      return;
-    }
-    if (profile.kind != LoadProfile::Kind::kCurrent) {
-      fail(c, r.node(t, "file"), fmt::format("{} '{}' is a power profile (power_w); a profile step replays current: give "
-                                             "a profile with a current_a column", what, *path));
-      return;
-    }
-    const SafetyLimits& s = c.e.safety;
-    for (std::size_t i = 0; i < profile.value.size(); ++i) {
-      const double a = profile.value[i];
-      if (a > s.max_discharge_current_a || a < -s.max_charge_current_a) {
-        fail(c, r.node(t, "file"),
-             fmt::format("{} '{}' sample {} (t = {:g} s) is {:g} A, outside the experiment's limits ({:g} A discharge, "
-                         "{:g} A charge)",
-                         what, *path, i + 1, profile.time_s[i], a, s.max_discharge_current_a, s.max_charge_current_a));
-        return;
-      }
-    }
-    step.profile_path = *path;
-    const double t0 = profile.start_s();
-    for (double ts : profile.time_s) step.profile_time_s.push_back(ts - t0);
-    step.profile_current_a = std::move(profile.value);
+    read = read_profile_step(s, step);
   } else {
     fail(c, r.node(t, "kind"),
          fmt::format("{} kind = \"{}\" is not a step: expected \"rest\", \"current\", \"power\", \"pulses\", "
@@ -271,6 +327,7 @@ void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>&
                      what, excerpt(k)));
     return;
   }
+  if (!read) return;
   step.until = read_conditions(c, t, what);
   if (!std::isfinite(step_bound_s(step))) {
     fail(c, &t,
