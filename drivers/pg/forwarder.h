@@ -29,7 +29,7 @@
 #include <vector>
 
 #include "pg/pg_connection.h"
-#include "store/sqlite.h"
+#include "store/journal.h"
 
 namespace hilstand::pg {
 
@@ -99,8 +99,7 @@ class Forwarder {
   std::string url_;
   std::string display_url_;
   ForwardOptions options_;
-  std::unique_ptr<store::Database> journal_;        // read-only, one snapshot per pass
-  std::unique_ptr<store::Database> journal_notes_;  // writes the forwarding table only
+  std::unique_ptr<store::Journal> journal_;  // one snapshot per pass; writes the forwarding notes only
   std::unique_ptr<Connection> pg_;
   std::map<std::int64_t, Run> runs_;  // by journal run id; valid for one server connection
   std::map<std::int64_t, std::int64_t> campaigns_;  // journal campaign id -> server id

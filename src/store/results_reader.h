@@ -129,6 +129,8 @@ struct CampaignRecord {
   std::int64_t id = 0;
   std::string name;
   std::vector<std::int64_t> run_ids;
+  // The rest of its row: the campaign file as read, and (schema version 7) its UUID.
+  std::string file_path, file_text, file_sha256, created_at_utc, notes, uuid;
 };
 
 enum class ExportTable { kSamples, kEvents, kEstimates, kPredictions, kParasitic, kSteps };
@@ -242,12 +244,14 @@ class ResultsReader {
   //
   // The run's row. Throws InputError naming the database when there is no such run.
   RunRecord run(std::int64_t run_id);
+  std::optional<RunRecord> find_run(std::int64_t run_id);  // nullopt when there is no such run
   // The files the run read, by role then path; empty for a run from before
   // schema version 7. A role this hilstand does not know is a StoreError.
   std::vector<StoredInput> run_inputs(std::int64_t run_id);
   // The campaign and its run ids. Throws InputError naming the database when
   // there is no such campaign.
   CampaignRecord campaign(std::int64_t campaign_id);
+  std::optional<CampaignRecord> find_campaign(std::int64_t campaign_id);  // nullopt when there is no such campaign
   // The run's samples in time order, each handed to `each` as it is stepped
   // (one row in memory), or all of them.
   void for_each_sample(std::int64_t run_id, const std::function<void(const SampleRow&)>& each);

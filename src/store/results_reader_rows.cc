@@ -17,6 +17,13 @@ using namespace row_columns;
 }  // namespace
 
 RunRecord ResultsReader::run(std::int64_t run_id) {
+  if (std::optional<RunRecord> r = find_run(run_id)) return std::move(*r);
+  throw InputError(path(), 0,
+                   fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs", run_id,
+                               path()));
+}
+
+std::optional<RunRecord> ResultsReader::find_run(std::int64_t run_id) {
   auto s = conn_->prepare("SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
               "r.experiment_text, r.experiment_sha256, r.hilstand_version, r.stand_identity, r.started_at_utc, "
               "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name, r.uuid, r.stand_host, "
@@ -24,11 +31,7 @@ RunRecord ResultsReader::run(std::int64_t run_id) {
               "FROM runs r LEFT JOIN campaigns c ON c.id = r.campaign_id WHERE r.id = ?",
               "reading the run");
   s->bind(1, run_id);
-  if (!s->step()) {
-    throw InputError(path(), 0,
-                     fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs", run_id,
-                                 path()));
-  }
+  if (!s->step()) return std::nullopt;
   RunRecord r;
   r.id = s->column_int(0);
   r.campaign_id = col_int(*s, 1);
@@ -72,17 +75,28 @@ std::vector<StoredInput> ResultsReader::run_inputs(std::int64_t run_id) {
 }
 
 CampaignRecord ResultsReader::campaign(std::int64_t campaign_id) {
-  auto c = conn_->prepare("SELECT name FROM campaigns WHERE id = ?", "reading the campaign");
+  if (std::optional<CampaignRecord> c = find_campaign(campaign_id)) return std::move(*c);
+  throw InputError(path(), 0,
+                   fmt::format("there is no campaign {} in this database; "
+                               "`hilstand query \"SELECT id, name FROM campaigns\" --db {}` lists them",
+                               campaign_id, path()));
+}
+
+std::optional<CampaignRecord> ResultsReader::find_campaign(std::int64_t campaign_id) {
+  auto c = conn_->prepare("SELECT name, file_path, file_text, file_sha256, created_at_utc, notes, uuid FROM campaigns "
+                          "WHERE id = ?",
+                          "reading the campaign");
   c->bind(1, campaign_id);
-  if (!c->step()) {
-    throw InputError(path(), 0,
-                     fmt::format("there is no campaign {} in this database; "
-                                 "`hilstand query \"SELECT id, name FROM campaigns\" --db {}` lists them",
-                                 campaign_id, path()));
-  }
+  if (!c->step()) return std::nullopt;
   CampaignRecord out;
   out.id = campaign_id;
   out.name = col_text(*c, 0);
+  out.file_path = col_text(*c, 1);
+  out.file_text = col_text(*c, 2);
+  out.file_sha256 = col_text(*c, 3);
+  out.created_at_utc = col_text(*c, 4);
+  out.notes = col_text(*c, 5);
+  out.uuid = col_text(*c, 6);
   auto r = conn_->prepare("SELECT id FROM runs WHERE campaign_id = ? ORDER BY campaign_position, id",
               "reading the campaign's runs");
   r->bind(1, campaign_id);

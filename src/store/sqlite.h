@@ -137,4 +137,20 @@ class Transaction {
   bool done_ = false;
 };
 
+// BEGIN (deferred) on construction: every read on the connection until the
+// destructor sees one snapshot of the file, taken at the first of them. The
+// destructor ends it (COMMIT: nothing was written, so an error there loses
+// nothing and is ignored). While it is held the writer's checkpoints cannot
+// pass the snapshot: hold one for a batch of reads, not longer.
+class ReadTransaction {
+ public:
+  ReadTransaction(Database& db, std::string_view operation);
+  ~ReadTransaction();
+  ReadTransaction(const ReadTransaction&) = delete;
+  ReadTransaction& operator=(const ReadTransaction&) = delete;
+
+ private:
+  Database& db_;
+};
+
 }  // namespace hilstand::store

@@ -4,6 +4,7 @@ hilstand_bench(hilstand-bench-macnet SOURCES macnet_bench.cc DEPS hilstand_macne
 hilstand_bench(hilstand-bench-sim SOURCES sim_bench.cc DEPS hilstand_macnet hilstand_process)
 add_dependencies(hilstand-bench-sim hilstand-sim)
 hilstand_bench(hilstand-bench-report SOURCES report_bench.cc DEPS hilstand_report hilstand_store hilstand_model hilstand_demand)
+target_include_directories(hilstand-bench-report PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/report: its campaign fixture, tests/support
 hilstand_bench(hilstand-bench-store SOURCES store_bench.cc DEPS hilstand_store)
 hilstand_bench(hilstand-bench-data SOURCES data_bench.cc DEPS hilstand_data fmt::fmt)
 hilstand_bench(hilstand-bench-fit SOURCES fit_bench.cc DEPS hilstand_fit hilstand_model)
