@@ -18,15 +18,6 @@ namespace {
 constexpr std::size_t kSteps = store::kRowTables.size();  // marks[kSteps]: the highest step_index on the server
 constexpr std::size_t kMarks = kSteps + 1;
 
-std::string joined(std::span<const std::string_view> columns) {
-  std::string s;
-  for (const std::string_view c : columns) {
-    if (!s.empty()) s += ", ";
-    s += c;
-  }
-  return s;
-}
-
 Param to_param(const store::Value& v) {
   if (std::holds_alternative<std::monostate>(v)) return std::nullopt;
   if (const auto* i = std::get_if<std::int64_t>(&v)) return param(*i);
@@ -238,7 +229,7 @@ std::int64_t Forwarder::forward_table(Run& run, std::size_t t, std::int64_t budg
         data += '\n';
       });
   if (n > 0) {
-    pg_->copy_in(fmt::format("COPY {} (run_id, {}, source_rowid) FROM STDIN", spec.name, joined(spec.columns)), data,
+    pg_->copy_in(fmt::format("COPY {} (run_id, {}, source_rowid) FROM STDIN", spec.name, spec.column_list()), data,
                  fmt::format("forwarding {}", spec.name));
     marks[t] = last;
   }

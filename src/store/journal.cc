@@ -46,15 +46,6 @@ std::size_t slot(ExportTable table) {
   throw std::invalid_argument("a run's steps are not a row table of the journal (Journal::steps_after reads them)");
 }
 
-std::string joined(std::span<const std::string_view> columns) {
-  std::string s;
-  for (const std::string_view c : columns) {
-    if (!s.empty()) s += ", ";
-    s += c;
-  }
-  return s;
-}
-
 // A prepared statement of the journal's, ready for new bindings, and reset
 // again when done with (so it holds no read of the file between uses), also
 // when a caller's callback throws.
@@ -72,6 +63,15 @@ class Reuse {
 };
 
 }  // namespace
+
+std::string RowTable::column_list() const {
+  std::string s;
+  for (const std::string_view c : columns) {
+    if (!s.empty()) s += ", ";
+    s += c;
+  }
+  return s;
+}
 
 const RowTable& row_table(ExportTable table) { return kTables[slot(table)]; }
 
@@ -191,7 +191,7 @@ std::int64_t Journal::read_rows_after(ExportTable table, std::int64_t run_id, st
     rows_after_[t] = std::make_unique<Statement>(
         *db_,
         fmt::format("SELECT rowid, {} FROM {} WHERE run_id = ? AND rowid > ? ORDER BY rowid LIMIT ?",
-                    joined(spec.columns), spec.name),
+                    spec.column_list(), spec.name),
         "reading rows from the journal");
   }
   Reuse s(*rows_after_[t]);

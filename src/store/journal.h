@@ -41,6 +41,8 @@ struct RowTable {
   std::string_view name;
   std::span<const std::string_view> columns;
   int analysis_column = -1;  // index in `columns` of analysis_id; -1 for samples, which have none
+  // The columns as a statement lists them: "time_s, set_current_a, ...".
+  std::string column_list() const;
 };
 // The description of one of kRowTables; std::invalid_argument for kSteps.
 const RowTable& row_table(ExportTable table);
