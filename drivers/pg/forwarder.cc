@@ -25,6 +25,13 @@ Param to_param(const store::Value& v) {
   return std::get<std::string>(v);
 }
 
+// "$1, $2, ..., $n".
+std::string placeholders(std::size_t n) {
+  std::string s;
+  for (std::size_t i = 1; i <= n; ++i) s += fmt::format("{}${}", i > 1 ? ", " : "", i);
+  return s;
+}
+
 std::string hex(const std::string& bytes) {
   static constexpr char digits[] = "0123456789abcdef";
   std::string out = "\\x";
@@ -86,41 +93,29 @@ void Forwarder::reset_server() {
 
 Forwarder::Run& Forwarder::run_for(std::int64_t journal_id, ForwardPass& pass) {
   if (auto it = runs_.find(journal_id); it != runs_.end()) return it->second;
-  const std::optional<store::RunRecord> r = journal_->run(journal_id);
+  const std::optional<store::Record> r = journal_->record("runs", journal_id);
   if (!r) throw store::StoreError(journal_path_, "forwarding", 0, fmt::format("run {} vanished", journal_id));
   Run run;
   run.journal_id = journal_id;
-  run.uuid = r->uuid;
+  run.uuid = r->text("uuid");
   if (run.uuid.empty()) {
     throw store::StoreError(journal_path_, "forwarding", 0, fmt::format("run {} has no UUID", journal_id));
   }
 
   std::optional<std::int64_t> campaign;
-  if (r->campaign_id) {
-    const std::int64_t jc = *r->campaign_id;
-    if (auto it = campaigns_.find(jc); it != campaigns_.end()) {
+  if (const auto* jc = std::get_if<std::int64_t>(&r->at("campaign_id"))) {
+    if (auto it = campaigns_.find(*jc); it != campaigns_.end()) {
       campaign = it->second;
     } else {
-      const std::optional<store::CampaignRecord> c = journal_->campaign(jc);
-      if (!c || c->uuid.empty()) {
-        throw store::StoreError(journal_path_, "forwarding", 0, fmt::format("campaign {} is missing or has no UUID", jc));
-      }
-      const std::vector<Param> p = {param(c->uuid),        param(c->name),           param(c->file_path),
-                                    param(c->file_text),   param(c->file_sha256),    param(c->created_at_utc),
-                                    param(c->notes)};
-      pg_->exec_params("INSERT INTO campaigns (uuid, name, file_path, file_text, file_sha256, created_at_utc, notes) "
-                       "VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT (uuid) DO NOTHING",
-                       p, "forwarding a campaign");
-      Result id = pg_->exec_params("SELECT id FROM campaigns WHERE uuid = $1", {p[0]}, "finding a campaign");
-      campaign = id.int64(0, 0);
-      campaigns_[jc] = *campaign;
+      campaign = forward_campaign(*jc);
+      campaigns_[*jc] = *campaign;
     }
   }
 
   Result existing = pg_->exec_params("SELECT id, experiment_sha256, started_at_utc FROM runs WHERE uuid = $1",
                                      {param(run.uuid)}, "finding a run on the server");
   if (existing.rows() == 1) {
-    if (existing.text(0, 1) != r->experiment_sha256 || existing.text(0, 2) != r->started_at_utc) {
+    if (existing.text(0, 1) != r->text("experiment_sha256") || existing.text(0, 2) != r->text("started_at_utc")) {
       throw store::StoreError(
           journal_path_, "forwarding", 0,
           fmt::format("run {} (UUID {}) is on the server with another experiment or start time: two different runs "
@@ -129,18 +124,21 @@ Forwarder::Run& Forwarder::run_for(std::int64_t journal_id, ForwardPass& pass) {
     }
     run.server_id = existing.int64(0, 0);
   } else {
-    // The run, its inputs and (by the trigger) its live analysis, together.
+    // The run, its inputs and (by the trigger) its live analysis, together:
+    // every column of its header as the journal has it, the campaign the
+    // server's; its end goes with its last rows (forward_end).
     PgTransaction tx(*pg_, "forwarding a run");
-    Result id = pg_->exec_params(
-        "INSERT INTO runs (campaign_id, campaign_position, experiment_name, experiment_path, experiment_text, "
-        "experiment_sha256, hilstand_version, stand_identity, started_at_utc, settings_json, seed, stand_host, "
-        "cycler_serial, channel, uuid) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15) "
-        "RETURNING id",
-        {campaign ? param(*campaign) : std::nullopt, param(r->campaign_position), param(r->experiment_name),
-         param(r->experiment_path), param(r->experiment_text), param(r->experiment_sha256),
-         param(r->hilstand_version), param(r->stand_identity), param(r->started_at_utc), param(r->settings_json),
-         param(r->seed), param(r->stand_host), param(r->cycler_serial), param(r->channel), param(run.uuid)},
-        "forwarding a run");
+    std::vector<std::string_view> columns;
+    std::vector<Param> values;
+    for (std::size_t i = 0; i < r->table->columns.size(); ++i) {
+      const store::Column& c = r->table->columns[i];
+      if (c.primary_key || c.set_at_end) continue;
+      columns.push_back(c.name);
+      values.push_back(c.name == "campaign_id" ? (campaign ? param(*campaign) : std::nullopt) : to_param(r->values[i]));
+    }
+    Result id = pg_->exec_params(fmt::format("INSERT INTO runs ({}) VALUES ({}) RETURNING id",
+                                             fmt::join(columns, ", "), placeholders(columns.size())),
+                                 values, "forwarding a run");
     run.server_id = id.int64(0, 0);
     for (const store::StoredInput& in : journal_->inputs(journal_id)) {
       pg_->exec_params("INSERT INTO input_files (sha256, size_bytes, content) VALUES ($1, $2, decode($3, 'hex')) "
@@ -170,6 +168,26 @@ Forwarder::Run& Forwarder::run_for(std::int64_t journal_id, ForwardPass& pass) {
   run.end_forwarded = ended.text(0, 0) != "running";
   record(run);
   return runs_.emplace(journal_id, std::move(run)).first->second;
+}
+
+std::int64_t Forwarder::forward_campaign(std::int64_t journal_id) {
+  const std::optional<store::Record> c = journal_->record("campaigns", journal_id);
+  if (!c || c->text("uuid").empty()) {
+    throw store::StoreError(journal_path_, "forwarding", 0,
+                            fmt::format("campaign {} is missing or has no UUID", journal_id));
+  }
+  std::vector<std::string_view> columns;
+  std::vector<Param> values;
+  for (std::size_t i = 0; i < c->table->columns.size(); ++i) {
+    if (c->table->columns[i].primary_key) continue;
+    columns.push_back(c->table->columns[i].name);
+    values.push_back(to_param(c->values[i]));
+  }
+  pg_->exec_params(fmt::format("INSERT INTO campaigns ({}) VALUES ({}) ON CONFLICT (uuid) DO NOTHING",
+                               fmt::join(columns, ", "), placeholders(columns.size())),
+                   values, "forwarding a campaign");
+  return pg_->exec_params("SELECT id FROM campaigns WHERE uuid = $1", {param(c->text("uuid"))}, "finding a campaign")
+      .int64(0, 0);
 }
 
 void Forwarder::record(const Run& run) {

@@ -88,6 +88,8 @@ class Forwarder {
   void open();
   void reset_server();
   Run& run_for(std::int64_t journal_id, ForwardPass& pass);
+  // The journal's campaign on the server (copied unless its UUID is there); the server's id.
+  std::int64_t forward_campaign(std::int64_t journal_id);
   void map_analyses(Run& run);
   // Notes in the journal's `forwarding` table that the run is on the server,
   // and whether its end is (what `hilstand runs` shows of a journal).

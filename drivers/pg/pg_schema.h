@@ -27,8 +27,4 @@ struct PgSchemaCheck {
 // database at once (an advisory lock orders them).
 PgSchemaCheck check_and_migrate(Connection& c, bool may_write);
 
-// The tables the schema creates, in creation order (for tests comparing it
-// with SQLite's).
-const char* const* schema_tables();
-
 }  // namespace hilstand::pg

@@ -8,35 +8,32 @@
 #include "store/results_store.h"  // format_utc
 #include "store/row_columns.h"
 #include "store/sqlite_connection.h"
+#include "store/tables.h"
 
 namespace hilstand::store {
 namespace {
 
 using namespace row_columns;
 
-// The columns of both schemas (version 7) but run_id, as the tables have them.
-constexpr std::string_view kSampleColumns[] = {
-    "time_s", "set_current_a", "cycler_current_a", "battery_current_a", "string_voltage_v", "pack1_voltage_v",
-    "pack2_voltage_v", "relay_closed", "parasitic_resistance_ohm", "pack3_voltage_v", "pack4_voltage_v",
-    "pack5_voltage_v", "pack6_voltage_v", "pack7_voltage_v", "pack8_voltage_v"};
-constexpr std::string_view kEventColumns[] = {"time_s", "kind", "detail", "analysis_id"};
-constexpr std::string_view kEstimateColumns[] = {
-    "time_s", "pack", "soc", "soc_std", "voltage_est_v", "innovation_v", "nis", "analysis_id"};
-constexpr std::string_view kPredictionColumns[] = {
-    "time_s", "pack", "soc_eom_min", "soc_eom_median", "soc_eom_max", "eod_time_min_s", "eod_time_median_s",
-    "eod_time_max_s", "verdict", "probability_complete", "analysis_id"};
-constexpr std::string_view kParasiticColumns[] = {
-    "time_s", "i_p_a", "R_p_ohm", "R_p_median_ohm", "analysis_id", "episode"};
-
-// In the order of kRowTables.
-constexpr RowTable kTables[] = {
-    {"samples", kSampleColumns},
-    {"events", kEventColumns, 3},
-    {"estimates", kEstimateColumns, 7},
-    {"predictions", kPredictionColumns, 10},
-    {"parasitic_estimates", kParasiticColumns, 4},
-};
-static_assert(std::size(kTables) == kRowTables.size());
+// One RowTable per kRowTables entry, from the table's description: every
+// column but run_id, and where analysis_id is among them.
+std::vector<RowTable> make_row_tables() {
+  constexpr std::string_view kRunId[] = {"run_id"};
+  // The tables' names, in the order of kRowTables.
+  constexpr std::string_view kNames[] = {"samples", "events", "estimates", "predictions", "parasitic_estimates"};
+  static_assert(std::size(kNames) == kRowTables.size());
+  std::vector<RowTable> out;
+  for (const std::string_view name : kNames) {
+    RowTable r;
+    r.name = name;
+    r.columns = table(r.name).names(kRunId);
+    for (std::size_t i = 0; i < r.columns.size(); ++i) {
+      if (r.columns[i] == "analysis_id") r.analysis_column = static_cast<int>(i);
+    }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
 
 // The index of `table` in kRowTables.
 std::size_t slot(ExportTable table) {
@@ -64,6 +61,20 @@ class Reuse {
 
 }  // namespace
 
+const Value& Record::at(std::string_view column) const {
+  const int i = table->index_of(column);
+  if (i < 0) throw std::invalid_argument(fmt::format("table {} has no column {}", table->name, column));
+  return values.at(static_cast<std::size_t>(i));
+}
+
+std::string Record::text(std::string_view column) const {
+  const Value& v = at(column);
+  if (const auto* s = std::get_if<std::string>(&v)) return *s;
+  if (const auto* i = std::get_if<std::int64_t>(&v)) return std::to_string(*i);
+  if (const auto* d = std::get_if<double>(&v)) return fmt::format("{}", *d);
+  return {};
+}
+
 std::string RowTable::column_list() const {
   std::string s;
   for (const std::string_view c : columns) {
@@ -73,7 +84,10 @@ std::string RowTable::column_list() const {
   return s;
 }
 
-const RowTable& row_table(ExportTable table) { return kTables[slot(table)]; }
+const RowTable& row_table(ExportTable t) {
+  static const std::vector<RowTable> tables = make_row_tables();
+  return tables[slot(t)];
+}
 
 Journal::Journal(std::string path) : Journal(std::make_unique<Database>(std::move(path), OpenMode::kReadOnly)) {}
 
@@ -146,6 +160,17 @@ std::optional<CampaignRecord> Journal::campaign(std::int64_t campaign_id) {
   return reader_->find_campaign(campaign_id);
 }
 
+std::optional<Record> Journal::record(std::string_view name, std::int64_t id) {
+  const Table& t = table(name);
+  Statement s(*db_, fmt::format("SELECT {} FROM {} WHERE id = ?", t.column_list(), t.name),
+              fmt::format("reading a row of {} from the journal", t.name));
+  s.bind(1, id);
+  if (!s.step()) return std::nullopt;
+  Record r{&t, {}};
+  for (int c = 0; c < static_cast<int>(t.columns.size()); ++c) r.values.push_back(s.column_value(c));
+  return r;
+}
+
 std::vector<StoredInput> Journal::inputs(std::int64_t run_id) { return reader_->run_inputs(run_id); }
 
 std::vector<AnalysisRecord> Journal::analyses(std::int64_t run_id) {
@@ -186,7 +211,7 @@ std::vector<StepRow> Journal::steps_after(std::int64_t run_id, std::int64_t afte
 std::int64_t Journal::read_rows_after(ExportTable table, std::int64_t run_id, std::int64_t after_rowid,
                                       std::int64_t limit, const std::function<void(const JournalRow&)>& each) {
   const std::size_t t = slot(table);
-  const RowTable& spec = kTables[t];
+  const RowTable& spec = row_table(kRowTables[t]);
   if (!rows_after_[t]) {
     rows_after_[t] = std::make_unique<Statement>(
         *db_,
@@ -214,7 +239,7 @@ std::int64_t Journal::count_rows_after(ExportTable table, std::int64_t run_id, s
   const std::size_t t = slot(table);
   if (!count_after_[t]) {
     count_after_[t] = std::make_unique<Statement>(
-        *db_, fmt::format("SELECT COUNT(*) FROM {} WHERE run_id = ? AND rowid > ?", kTables[t].name),
+        *db_, fmt::format("SELECT COUNT(*) FROM {} WHERE run_id = ? AND rowid > ?", row_table(kRowTables[t]).name),
         "counting rows not yet forwarded");
   }
   Reuse s(*count_after_[t]);

@@ -25,6 +25,7 @@
 #include "records/records.h"
 #include "store/results_reader.h"
 #include "store/sqlite.h"
+#include "store/tables.h"
 
 namespace hilstand::store {
 
@@ -34,12 +35,11 @@ inline constexpr std::array<ExportTable, 5> kRowTables = {ExportTable::kSamples,
                                                           ExportTable::kEstimates, ExportTable::kPredictions,
                                                           ExportTable::kParasitic};
 
-// One of those tables: its name and its columns but run_id, the same in the
-// SQLite schema and the PostgreSQL one (version 7), in the order a JournalRow
-// holds them.
+// One of those tables: its name and its columns but run_id, from its
+// description (store/tables.h), in the order a JournalRow holds them.
 struct RowTable {
   std::string_view name;
-  std::span<const std::string_view> columns;
+  std::vector<std::string_view> columns;
   int analysis_column = -1;  // index in `columns` of analysis_id; -1 for samples, which have none
   // The columns as a statement lists them: "time_s, set_current_a, ...".
   std::string column_list() const;
@@ -53,6 +53,16 @@ struct JournalRow {
   std::int64_t rowid = 0;
   std::vector<Value> values;                // row_table(t).columns, in that order
   std::optional<std::int64_t> analysis_id;  // the analysis_id column; nullopt when NULL or the table has none
+};
+
+// A row of a record table (campaigns, runs), every column its description
+// (store/tables.h) names, in that order, with the values as SQLite stores them.
+struct Record {
+  const Table* table = nullptr;
+  std::vector<Value> values;
+  // The value of `column`; std::invalid_argument for a column the table lacks.
+  const Value& at(std::string_view column) const;
+  std::string text(std::string_view column) const;  // "" for NULL
 };
 
 // A journal run as it stands now: what its end is, once it has one.
@@ -109,6 +119,9 @@ class Journal {
   std::optional<RunRecord> run(std::int64_t run_id);
   // A campaign's row (ResultsReader::find_campaign); nullopt when there is none.
   std::optional<CampaignRecord> campaign(std::int64_t campaign_id);
+  // The row of `table` (campaigns or runs) whose id is `id`, every described
+  // column, to copy as it is; nullopt when there is none.
+  std::optional<Record> record(std::string_view table, std::int64_t id);
   // The files the run read with their bytes, by role then path (ResultsReader::run_inputs).
   std::vector<StoredInput> inputs(std::int64_t run_id);
   // The run's analyses, by id (the live one was made with the run, so first).

@@ -3,12 +3,79 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <stdexcept>
 
 #include "store/results_store.h"
 #include "store/sha256.h"
+#include "store/tables.h"
 #include "store/uuid.h"
 
 namespace hilstand::store {
+namespace {
+
+// The columns a header gives: all but the id (the database's) and those set
+// when the run ends.
+bool from_header(const Column& c) { return !c.primary_key && !c.set_at_end; }
+
+// INSERT INTO table (every column a header gives) VALUES (?, ...).
+std::string header_insert(const Table& t) {
+  std::string columns, params;
+  for (const Column& c : t.columns) {
+    if (!from_header(c)) continue;
+    columns += fmt::format("{}{}", columns.empty() ? "" : ", ", c.name);
+    params += params.empty() ? "?" : ", ?";
+  }
+  return fmt::format("INSERT INTO {} ({}) VALUES ({})", t.name, columns, params);
+}
+
+template <typename ValueOf>
+void bind_header(Statement& s, const Table& t, const ValueOf& value_of) {
+  int p = 1;
+  for (const Column& c : t.columns) {
+    if (from_header(c)) s.bind(p++, value_of(c.name));
+  }
+}
+
+Value optional_value(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value(); }
+
+// The value of a runs column from the run's header: where a header field
+// meets its column. A column described (tables.cc) and not given here stops
+// the first write, which every store test makes.
+Value run_value(std::string_view column, const RunHeader& h, const std::string& uuid) {
+  if (column == "campaign_id") return optional_value(h.campaign_id);
+  if (column == "campaign_position") return optional_value(h.campaign_position);
+  if (column == "experiment_name") return h.experiment_name;
+  if (column == "experiment_path") return h.experiment_path;
+  if (column == "experiment_text") return h.experiment_text;
+  if (column == "experiment_sha256") return sha256_hex(h.experiment_text);
+  if (column == "hilstand_version") return h.hilstand_version;
+  if (column == "stand_identity") return h.stand_identity;
+  if (column == "started_at_utc") return format_utc(h.started_at);
+  if (column == "settings_json") return h.settings_json;
+  if (column == "seed") return optional_value(h.seed);
+  if (column == "uuid") return uuid;
+  if (column == "stand_host") return h.stand_host;
+  if (column == "cycler_serial") return h.cycler_serial;
+  if (column == "channel") return optional_value(h.channel);
+  throw std::logic_error(fmt::format("runs.{} is described (store/tables.cc) but a run header gives no value for it "
+                                     "(row_writer.cc, run_value)",
+                                     column));
+}
+
+Value campaign_value(std::string_view column, const CampaignHeader& c, const std::string& uuid) {
+  if (column == "name") return c.name;
+  if (column == "file_path") return c.file_path;
+  if (column == "file_text") return c.file_text;
+  if (column == "file_sha256") return sha256_hex(c.file_text);
+  if (column == "created_at_utc") return format_utc(c.created_at);
+  if (column == "notes") return c.notes;
+  if (column == "uuid") return uuid;
+  throw std::logic_error(fmt::format("campaigns.{} is described (store/tables.cc) but a campaign header gives no "
+                                     "value for it (row_writer.cc, campaign_value)",
+                                     column));
+}
+
+}  // namespace
 
 RowWriter::RowWriter(Database& db)
     : insert_sample(db,
@@ -36,16 +103,8 @@ RowWriter::RowWriter(Database& db)
                   "INSERT INTO steps (run_id, step_index, name, kind, started_s, ended_s, end_reason, charge_c) "
                   "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                   "inserting a procedure step"),
-      insert_campaign(db,
-                      "INSERT INTO campaigns (name, file_path, file_text, file_sha256, created_at_utc, notes, uuid) "
-                      "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                      "creating a campaign"),
-      insert_run(db,
-                 "INSERT INTO runs (campaign_id, campaign_position, experiment_name, experiment_path, "
-                 "experiment_text, experiment_sha256, hilstand_version, stand_identity, started_at_utc, "
-                 "settings_json, seed, uuid, stand_host, cycler_serial, channel) "
-                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                 "writing the run header"),
+      insert_campaign(db, header_insert(table("campaigns")), "creating a campaign"),
+      insert_run(db, header_insert(table("runs")), "writing the run header"),
       end_run(db,
               "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ?, "
               "cycler_serial = CASE WHEN ?5 = '' THEN cycler_serial ELSE ?5 END "
@@ -106,21 +165,16 @@ void RowWriter::write_sample(std::int64_t run, const SampleRow& r) {
 }
 
 std::int64_t RowWriter::write_campaign(const CampaignHeader& c) {
-  Statement& s = insert_campaign;
-  s.bind(1, c.name).bind(2, c.file_path).bind(3, c.file_text).bind(4, sha256_hex(c.file_text));
-  s.bind(5, format_utc(c.created_at)).bind(6, c.notes).bind(7, c.uuid.empty() ? new_uuid_v4() : c.uuid);
-  s.run();
+  const std::string uuid = c.uuid.empty() ? new_uuid_v4() : c.uuid;
+  bind_header(insert_campaign, table("campaigns"), [&](std::string_view column) { return campaign_value(column, c, uuid); });
+  insert_campaign.run();
   return db_.last_insert_rowid();
 }
 
 std::int64_t RowWriter::write_run(const RunHeader& h) {
-  Statement& s = insert_run;
-  s.bind(1, h.campaign_id).bind(2, h.campaign_position).bind(3, h.experiment_name).bind(4, h.experiment_path);
-  s.bind(5, h.experiment_text).bind(6, sha256_hex(h.experiment_text)).bind(7, h.hilstand_version);
-  s.bind(8, h.stand_identity).bind(9, format_utc(h.started_at)).bind(10, h.settings_json).bind(11, h.seed);
-  s.bind(12, h.uuid.empty() ? new_uuid_v4() : h.uuid).bind(13, h.stand_host).bind(14, h.cycler_serial);
-  s.bind(15, h.channel);
-  s.run();
+  const std::string uuid = h.uuid.empty() ? new_uuid_v4() : h.uuid;
+  bind_header(insert_run, table("runs"), [&](std::string_view column) { return run_value(column, h, uuid); });
+  insert_run.run();
   const std::int64_t id = db_.last_insert_rowid();
   for (const InputFile& f : h.inputs) write_run_input(id, to_string(f.role), f.path, f.content);
   return id;

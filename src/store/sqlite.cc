@@ -139,6 +139,13 @@ Statement& Statement::bind(int index, std::optional<std::int64_t> v) {
   return v ? bind(index, *v) : bind_null(index);
 }
 
+Statement& Statement::bind(int index, const Value& v) {
+  if (const auto* i = std::get_if<std::int64_t>(&v)) return bind(index, *i);
+  if (const auto* d = std::get_if<double>(&v)) return bind(index, *d);
+  if (const auto* t = std::get_if<std::string>(&v)) return bind(index, std::string_view(*t));
+  return bind_null(index);
+}
+
 Statement& Statement::bind_null(int index) {
   check_bind(sqlite3_bind_null(stmt_, index), index);
   return *this;

@@ -90,6 +90,7 @@ class Statement {
   Statement& bind(int index, const std::string& v) { return bind(index, std::string_view(v)); }
   Statement& bind(int index, std::optional<double> v);
   Statement& bind(int index, std::optional<std::int64_t> v);
+  Statement& bind(int index, const Value& v);  // as it is: NULL, integer, real or text
   Statement& bind_null(int index);
   Statement& bind_blob(int index, std::string_view bytes);
 

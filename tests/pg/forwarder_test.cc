@@ -16,6 +16,7 @@
 #include "pg/pg_schema.h"
 #include "store/results_store.h"
 #include "store/sqlite.h"
+#include "store/tables.h"
 #include "support/pg_server.h"
 
 namespace hilstand::pg {
@@ -112,6 +113,56 @@ class ForwarderTest : public ::testing::Test {
 };
 std::unique_ptr<TestPostgres> ForwarderTest::server_;
 int ForwarderTest::n_ = 0;
+
+// Every column the tables' descriptions (store/tables.h) give a run and a
+// campaign arrives on the server as the journal has it: a column added to a
+// description is forwarded with no change to the forwarder.
+TEST_F(ForwarderTest, RunsAndCampaignsArriveWithEveryDescribedColumnAsTheJournalHasIt) {
+  {
+    store::ResultsStore s(journal_);
+    CampaignHeader ch;
+    ch.name = "paper";
+    ch.file_path = "c.toml";
+    ch.file_text = "[campaign]\nname = \"paper\"\n";
+    ch.notes = "campaign notes";
+    auto h = header("described");
+    h.campaign_id = s.create_campaign(ch);
+    h.campaign_position = 3;
+    h.seed = 99;
+    h.cycler_serial = "MC-17";
+    const auto run = s.begin_run(h);
+    add_ticks(s, run, 0, 20);
+    s.end_run(run, RunOutcome::kAborted, "stopped by the operator", std::chrono::system_clock::now());
+    s.begin_run(header("still open"));
+  }
+  Forwarder f(journal_, url_);
+  ASSERT_TRUE(f.pass().caught_up);
+
+  Connection c(url_);
+  store::Database db(journal_, store::OpenMode::kReadOnly);
+  for (const std::string_view name : {"campaigns", "runs"}) {
+    const store::Table& t = store::table(name);
+    constexpr std::string_view kIds[] = {"id", "campaign_id"};  // the server numbers its own
+    const std::string columns = t.column_list(kIds);
+    store::Statement local(db, fmt::format("SELECT {} FROM {} ORDER BY id", columns, name), "journal");
+    Result remote = c.exec(fmt::format("SELECT {} FROM {} ORDER BY id", columns, name), "server");
+    int row = 0;
+    for (; local.step(); ++row) {
+      ASSERT_LT(row, remote.rows()) << name;
+      for (int k = 0; k < remote.columns(); ++k) {
+        const std::string there = remote.is_null(row, k) ? "NULL" : remote.text(row, k);
+        const std::string here = local.is_null(k) ? "NULL" : local.column_text(k);
+        EXPECT_EQ(there, here) << name << "." << t.names(kIds)[static_cast<std::size_t>(k)] << " of row " << row;
+      }
+    }
+    EXPECT_EQ(row, remote.rows()) << name;
+    EXPECT_GT(row, 0) << name;
+  }
+  EXPECT_EQ(c.exec("SELECT COUNT(*) FROM runs r JOIN campaigns k ON k.id = r.campaign_id WHERE k.name = 'paper'",
+                   "campaign")
+                .int64(0, 0),
+            1);
+}
 
 TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
   std::int64_t open_run = 0;

@@ -1,0 +1,145 @@
+// The table descriptions (store/tables.h) are what the migrations make: a new
+// file and a file migrated from version 1 hold exactly the described tables,
+// each with the described columns in order (type, NOT NULL, default, primary
+// key, reference) and the described CHECK clauses. A migration that adds a
+// column the descriptions lack, or a description no migration made, fails here.
+
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+
+#include <map>
+#include <set>
+
+#include "records/records.h"
+#include "store/results_store.h"
+#include "store/schema.h"
+#include "store/sqlite.h"
+#include "store/tables.h"
+#include "support/temp_dir.h"
+
+namespace hilstand::store {
+namespace {
+
+std::string type_name(ColumnType t) {
+  switch (t) {
+    case ColumnType::kInteger: return "INTEGER";
+    case ColumnType::kReal: return "REAL";
+    case ColumnType::kText: return "TEXT";
+    case ColumnType::kBlob: return "BLOB";
+  }
+  return "?";
+}
+
+// SQL with its runs of white space as one space, to find a clause in it.
+std::string squeezed(const std::string& sql) {
+  std::string out;
+  for (const char c : sql) {
+    const bool space = c == ' ' || c == '\n' || c == '\t';
+    if (space && (out.empty() || out.back() == ' ')) continue;
+    out += space ? ' ' : c;
+  }
+  return out;
+}
+
+// Every difference between the file's tables and the descriptions, one line each.
+std::vector<std::string> differences(const std::string& file) {
+  std::vector<std::string> found;
+  Database db(file, OpenMode::kReadOnly);
+  std::set<std::string> in_file;
+  Statement objects(db, "SELECT name FROM sqlite_schema WHERE type = 'table' AND name NOT LIKE 'sqlite_%'", "tables");
+  while (objects.step()) in_file.insert(objects.column_text(0));
+  for (const Table& t : tables()) {
+    if (!in_file.erase(std::string(t.name))) {
+      found.push_back(fmt::format("{} is described but not in the file", t.name));
+      continue;
+    }
+    Statement info(db, "SELECT name, type, \"notnull\", dflt_value, pk FROM pragma_table_info(?) ORDER BY cid", "info");
+    info.bind(1, std::string(t.name));
+    std::size_t i = 0;
+    int key_columns = 0;
+    for (; info.step(); ++i) {
+      if (info.column_int(4) > 0) ++key_columns;
+      if (i >= t.columns.size()) {
+        found.push_back(fmt::format("{}.{} is in the file, not described", t.name, info.column_text(0)));
+        continue;
+      }
+      const Column& c = t.columns[i];
+      const std::string where = fmt::format("{}.{} (column {})", t.name, c.name, i);
+      if (info.column_text(0) != c.name) found.push_back(fmt::format("{} is {} in the file", where, info.column_text(0)));
+      if (info.column_text(1) != type_name(c.type)) found.push_back(fmt::format("{}: type {}", where, info.column_text(1)));
+      // A primary key is NOT NULL by its nature; SQLite reports notnull only where written.
+      if ((info.column_int(2) != 0) != c.not_null) found.push_back(fmt::format("{}: notnull {}", where, info.column_int(2)));
+      const std::string dflt = info.is_null(3) ? "" : info.column_text(3);
+      if (dflt != c.default_sql) found.push_back(fmt::format("{}: default '{}'", where, dflt));
+      if ((info.column_int(4) == 1 && !t.constraints.starts_with("PRIMARY KEY")) != c.primary_key) {
+        found.push_back(fmt::format("{}: pk {}", where, info.column_int(4)));
+      }
+    }
+    if (i < t.columns.size()) found.push_back(fmt::format("{}.{} is described, not in the file", t.name, t.columns[i].name));
+    if (t.constraints.starts_with("PRIMARY KEY") && key_columns < 2) {
+      found.push_back(fmt::format("{}: the file has no key of several columns", t.name));
+    }
+
+    std::map<std::string, std::string> references;  // column -> "table(column)"
+    Statement fk(db, "SELECT \"from\", \"table\", \"to\" FROM pragma_foreign_key_list(?)", "foreign keys");
+    fk.bind(1, std::string(t.name));
+    while (fk.step()) references[fk.column_text(0)] = fmt::format("{}({})", fk.column_text(1), fk.column_text(2));
+    Statement sql(db, "SELECT sql FROM sqlite_schema WHERE name = ?", "sql");
+    sql.bind(1, std::string(t.name));
+    sql.step();
+    const std::string create = squeezed(sql.column_text(0));
+    for (const Column& c : t.columns) {
+      const auto it = references.find(std::string(c.name));
+      const std::string in_file_ref = it == references.end() ? "" : it->second;
+      if (in_file_ref != c.references) found.push_back(fmt::format("{}.{}: references '{}'", t.name, c.name, in_file_ref));
+      const std::string check = check_clause(c);
+      if (!check.empty() && create.find(check) == std::string::npos) {
+        found.push_back(fmt::format("{}.{}: the file lacks {}", t.name, c.name, check));
+      }
+    }
+    if (!t.constraints.empty() && create.find(t.constraints) == std::string::npos) {
+      found.push_back(fmt::format("{}: the file lacks {}", t.name, t.constraints));
+    }
+  }
+  for (const std::string& extra : in_file) found.push_back(fmt::format("{} is in the file, not described", extra));
+  return found;
+}
+
+TEST(Tables, ANewFileHoldsExactlyTheDescribedTables) {
+  testing::TempDir dir;
+  const std::string file = dir.file("results.db");
+  { ResultsStore store(file); }
+  const std::vector<std::string> found = differences(file);
+  EXPECT_TRUE(found.empty()) << fmt::format("{}", fmt::join(found, "\n"));
+}
+
+TEST(Tables, AFileMigratedFromVersionOneHoldsExactlyTheDescribedTables) {
+  testing::TempDir dir;
+  const std::string file = dir.file("results.db");
+  {
+    Database db(file, OpenMode::kReadWriteCreate);
+    db.exec(migration_sql(1), "version 1");
+    db.exec(fmt::format("PRAGMA application_id = {}; PRAGMA user_version = 1;", kApplicationId), "identity");
+  }
+  { ResultsStore store(file); }
+  const std::vector<std::string> found = differences(file);
+  EXPECT_TRUE(found.empty()) << fmt::format("{}", fmt::join(found, "\n"));
+}
+
+TEST(Tables, TheOutcomeCheckAllowsEveryOutcomeAndTheDescriptionsCanBeLookedUp) {
+  const Table& runs = table("runs");
+  const int outcome = runs.index_of("outcome");
+  ASSERT_GE(outcome, 0);
+  const std::string check = check_clause(runs.columns[static_cast<std::size_t>(outcome)]);
+  for (const RunOutcome o : all_outcomes()) EXPECT_NE(check.find(fmt::format("'{}'", to_string(o))), std::string::npos);
+  EXPECT_EQ(check_clause(runs.columns[0]), "");
+  EXPECT_EQ(runs.index_of("no_such_column"), -1);
+  const std::string_view except[] = {"id", "campaign_id"};
+  EXPECT_TRUE(runs.column_list(except).starts_with("campaign_position, experiment_name, "));
+  EXPECT_EQ(runs.names(except).size(), runs.columns.size() - 2);
+  EXPECT_THROW(table("no_such_table"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace hilstand::store
