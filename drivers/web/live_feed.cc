@@ -297,11 +297,11 @@ FeedUpdate LiveFeed::poll(const std::function<bool(std::int64_t)>& wanted) {
   return out;
 }
 
-std::optional<std::string> LiveFeed::state(std::int64_t run_id) const {
+std::optional<RunOutcome> LiveFeed::state(std::int64_t run_id) const {
   for (const auto& r : runs_) {
     if (r.id != run_id) continue;
-    if (r.outcome == RunOutcome::kRunning && !writer_active_) return std::string("interrupted");
-    return std::string(to_string(r.outcome));
+    if (r.outcome == RunOutcome::kRunning && !writer_active_) return RunOutcome::kInterrupted;
+    return r.outcome;
   }
   return std::nullopt;
 }
@@ -312,7 +312,7 @@ std::string LiveFeed::overview_json() const {
   for (const auto& r : runs_) ended += r.outcome != RunOutcome::kRunning;
   std::size_t skip = ended > options_.max_finished_runs ? ended - options_.max_finished_runs : 0;
   for (const auto& r : runs_) {
-    const std::string state = *this->state(r.id);
+    const std::string state(to_string(*this->state(r.id)));
     if (r.outcome != RunOutcome::kRunning && skip > 0) {
       --skip;
       continue;
@@ -358,7 +358,7 @@ std::optional<std::string> LiveFeed::run_json(std::int64_t run_id) {
   const auto& s = m->status;
   j["info"] = {{"id", s.id},
                {"name", s.name},
-               {"state", *state(run_id)},
+               {"state", to_string(*state(run_id))},
                {"reason", s.reason},
                {"started_at_utc", s.started_at_utc},
                {"ended_at_utc", s.ended_at_utc ? json(*s.ended_at_utc) : json(nullptr)},

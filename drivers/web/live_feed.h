@@ -56,7 +56,7 @@ class LiveFeed {
   std::optional<std::string> run_json(std::int64_t run_id);
   // The run's outcome as the page shows it (a run the file says is running
   // but that no process writes is interrupted); nullopt for no such run.
-  std::optional<std::string> state(std::int64_t run_id) const;
+  std::optional<RunOutcome> state(std::int64_t run_id) const;
 
  private:
   struct Model;  // a run's rows, in live_feed.cc

@@ -17,6 +17,7 @@
 #include "web/assets.h"
 #include "web/live_feed.h"
 #include "web/request_target.h"
+#include "web/routes.h"
 #include "web/sse.h"
 #include "web/token.h"
 
@@ -84,6 +85,7 @@ class LiveServer::Impl {
   std::set<std::shared_ptr<SseClient>> clients;  // the server thread's only
   std::chrono::steady_clock::time_point last_sent{};
   unsigned short bound_port = 0;  // set before the thread starts, read by any
+  RouteContext routes;            // what handle() answers with (routes.h), set with bound_port
 
   struct AtomicStats {
     std::atomic<std::int64_t> requests{0}, sse_clients{0}, sse_clients_total{0}, clients_dropped{0}, polls{0},
@@ -314,6 +316,19 @@ LiveServer::Impl::Impl(ServerOptions options) : o(std::move(options)), page(page
                                                                     : ""));
   }
   bound_port = acceptor.local_endpoint().port();
+
+  routes.db_path = o.db_path;
+  routes.served_by = o.served_by;
+  routes.token = o.token;
+  routes.every_request_needs_token = every_request_needs_token;
+  routes.listen_host = o.listen.host;
+  routes.port = bound_port;
+  routes.page = &page;
+  routes.overview_json = [this] { return feed->overview_json(); };
+  routes.run_json = [this](std::int64_t run) { return feed->run_json(run); };
+  routes.state = [this](std::int64_t run) { return feed->state(run); };
+  routes.stop_run = o.stop_run;
+  routes.stop_all = o.stop_all;
 }
 
 LiveServer::Impl::~Impl() {
@@ -408,121 +423,19 @@ void LiveServer::Impl::keepalive() {
 }
 
 void LiveServer::Impl::handle(std::shared_ptr<Session> session, http::request<http::string_body>& req) {
-  std::string error;
-  const auto target = parse_target(std::string_view(req.target().data(), req.target().size()), error);
-  if (!target) {
-    session->reply(http::status::bad_request, error);
+  Request request;
+  request.method = std::string(req.method_string());
+  request.target = std::string(req.target());
+  if (auto it = req.find("X-Hilstand-Token"); it != req.end()) request.token_header = std::string(it->value());
+  request.host = std::string(req[http::field::host]);
+  Reply reply = route(request, routes);
+  if (reply.stop == StopCount::kAccepted) ++stats.stops_accepted;
+  if (reply.stop == StopCount::kRefused) ++stats.stops_refused;
+  if (reply.stream) {
+    open_stream(std::move(session), *reply.stream);
     return;
   }
-  auto given_token = [&]() -> std::string {
-    auto it = req.find("X-Hilstand-Token");
-    if (it != req.end()) return std::string(it->value());
-    if (const std::string* t = target->param("token")) return *t;
-    return {};
-  };
-  const bool token_ok = token_matches(given_token(), o.token);
-  if (every_request_needs_token && !token_ok) {
-    session->reply(http::status::forbidden,
-                   "this server needs its token on every request: open the address hilstand printed, with ?token=...");
-    return;
-  }
-  const bool is_get = req.method() == http::verb::get;
-
-  if (target->path == "/stop") {
-    if (req.method() != http::verb::post) {
-      session->reply(http::status::method_not_allowed, "/stop takes POST only", "text/plain; charset=utf-8", "POST");
-      return;
-    }
-    if (!o.stop_run && !o.stop_all) {
-      ++stats.stops_refused;
-      session->reply(http::status::forbidden,
-                     fmt::format("{} only reads the database and cannot stop a run: stop it from the `hilstand run` "
-                                 "that drives it (its page, or Ctrl-C in its terminal)",
-                                 o.served_by));
-      return;
-    }
-    if (!token_ok) {
-      ++stats.stops_refused;
-      session->reply(http::status::forbidden,
-                     "refused: a stop needs the token; open the page with the address hilstand printed on its "
-                     "terminal (http://HOST:PORT/?token=...)");
-      return;
-    }
-    const std::string* run_text = target->param("run");
-    if (!run_text) {
-      ++stats.stops_accepted;
-      if (o.stop_all) o.stop_all();
-      session->reply(http::status::accepted, "stopping every run safely, as Ctrl-C does");
-      return;
-    }
-    const auto run = parse_run_id(*run_text);
-    if (!run) {
-      session->reply(http::status::bad_request, fmt::format("run '{}' is not a run id (a whole number)", *run_text));
-      return;
-    }
-    const auto state = feed->state(*run);
-    if (!state) {
-      session->reply(http::status::not_found, fmt::format("there is no run {} in {}", *run, o.db_path));
-      return;
-    }
-    if (*state != "running") {
-      session->reply(http::status::conflict, fmt::format("run {} is not running ({})", *run, *state));
-      return;
-    }
-    if (!o.stop_run || !o.stop_run(*run)) {
-      session->reply(http::status::conflict, fmt::format("run {} is not run by this controller", *run));
-      return;
-    }
-    ++stats.stops_accepted;
-    session->reply(http::status::accepted, fmt::format("stopping run {} safely, as Ctrl-C does", *run));
-    return;
-  }
-
-  if (!is_get) {
-    session->reply(http::status::method_not_allowed,
-                   fmt::format("{} takes GET only; the only request that changes anything is POST /stop",
-                               target->path),
-                   "text/plain; charset=utf-8", "GET");
-    return;
-  }
-  if (!every_request_needs_token) {
-    // A loopback server answers only to its own names, so a web page whose
-    // name was pointed at 127.0.0.1 (DNS rebinding) cannot read it.
-    const std::string host(req[http::field::host]);
-    const std::string port = fmt::format(":{}", bound_port);
-    if (host != "127.0.0.1" + port && host != "localhost" + port && host != "[::1]" + port &&
-        host != o.listen.host + port) {
-      session->reply(http::status::misdirected_request,
-                     fmt::format("this server answers to 127.0.0.1{} or localhost{}, not to '{}'", port, port, host));
-      return;
-    }
-  }
-  if (target->path == "/") {
-    session->reply(http::status::ok, page, "text/html; charset=utf-8");
-  } else if (target->path == "/events") {
-    open_stream(session, *target);
-  } else if (target->path == "/api/runs") {
-    session->reply(http::status::ok, feed->overview_json(), "application/json");
-  } else if (target->path.rfind("/api/runs/", 0) == 0) {
-    const auto run = parse_run_id(std::string_view(target->path).substr(10));
-    if (!run) {
-      session->reply(http::status::bad_request, "write /api/runs/ID with a run id");
-      return;
-    }
-    try {
-      auto j = feed->run_json(*run);
-      if (!j) {
-        session->reply(http::status::not_found, fmt::format("there is no run {} in {}", *run, o.db_path));
-      } else {
-        session->reply(http::status::ok, std::move(*j), "application/json");
-      }
-    } catch (const std::exception& e) {
-      session->reply(http::status::internal_server_error, fmt::format("reading run {}: {}", *run, e.what()));
-    }
-  } else {
-    session->reply(http::status::not_found,
-                   fmt::format("nothing at {}: the page is at /, its events at /events", target->path));
-  }
+  session->reply(static_cast<http::status>(reply.status), std::move(reply.body), reply.content_type, reply.allow);
 }
 
 void LiveServer::Impl::open_stream(std::shared_ptr<Session> session, const RequestTarget& target) {
