@@ -30,6 +30,7 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenSSL 3 REQUIRED COMPONENTS Crypto)  # SHA-256 of stored experiment files
 find_package(PostgreSQL REQUIRED)  # libpq: the lab store (drivers/pg)
+find_package(EXPAT REQUIRED)  # Maccor procedure files are XML (src/maccor)
 find_package(Ceres REQUIRED)  # hilstand fit: Levenberg-Marquardt with automatic derivatives (src/fit)
 
 function(hilstand_warnings target)

@@ -12,6 +12,8 @@ hilstand_module(hilstand_records DIR src/records LAYER 1 DEPS hilstand_common)
 hilstand_module(hilstand_model DIR src/model LAYER 1 DEPS hilstand_common Eigen3::Eigen)
 # Recorded lab data (Maccor, Arbin, Battery Data Format, NASA, hilstand files) read by column name and unit.
 hilstand_module(hilstand_data DIR src/data LAYER 1 DEPS hilstand_common PRIVATE fmt::fmt)
+# The lab's own Maccor procedure files (.000, XML read with expat): read, checked, described.
+hilstand_module(hilstand_maccor DIR src/maccor LAYER 1 DEPS hilstand_common PRIVATE EXPAT::EXPAT fmt::fmt)
 hilstand_module(hilstand_estimation DIR src/estimation LAYER 2 DEPS hilstand_model)
 # Recorded data checked against the pack it is used with (units, sign, charge balance).
 hilstand_module(hilstand_datacheck DIR src/datacheck LAYER 2 DEPS hilstand_data hilstand_model PRIVATE hilstand_common fmt::fmt)
@@ -62,6 +64,7 @@ target_link_libraries(hilstand_cli_deps INTERFACE hilstand_prognosis)  # hilstan
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_analysis)  # hilstand reprocess
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_fit)  # hilstand fit
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_web)  # hilstand run --serve, hilstand serve
+target_link_libraries(hilstand_cli_deps INTERFACE hilstand_maccor)  # hilstand validate PROC.000
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_guard)  # hilstand runs: the guardians' records
 target_link_libraries(hilstand_cli_deps INTERFACE hilstand_pg)  # --db postgresql://, hilstand sync
 

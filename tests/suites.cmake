@@ -6,6 +6,7 @@ hilstand_test_suite(data_tests DIR data DEPS hilstand_data hilstand_store)  # te
 hilstand_test_suite(runner_tests DIR runner DEPS hilstand_runner hilstand_model)
 hilstand_test_suite(campaign_tests DIR campaign DEPS hilstand_campaign hilstand_store)  # fake stands, a real SQLite file
 hilstand_test_suite(transport_tests DIR transport DEPS hilstand_transport hilstand_common)
+hilstand_test_suite(maccor_tests DIR maccor SKIP_UNDER_TSAN DEPS hilstand_maccor fmt::fmt)
 hilstand_test_suite(macnet_tests DIR macnet DEPS hilstand_macnet hilstand_stand)  # macnet_stand_test: the cycler role on MacNet
 hilstand_test_suite(relay_tests DIR relay DEPS hilstand_relay)
 hilstand_test_suite(guard_tests DIR guard DEPS hilstand_guard hilstand_relay hilstand_transport)  # build/bin/hilstand-guard against a board on loopback

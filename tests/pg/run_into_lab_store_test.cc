@@ -143,8 +143,17 @@ TEST_F(RunIntoLabStore, AServerCrashDuringARealTimeRunLosesNothing) {
   }
   const std::int64_t before = server_scalar("SELECT COUNT(*) FROM samples");
   server_.kill();
-  std::this_thread::sleep_for(std::chrono::seconds(10));
+  // The server stays down while the run goes on into its journal: until the
+  // journal has 5 s more of samples than when the server went (or 30 s).
+  const std::int64_t at_kill = journal_scalar("SELECT COUNT(*) FROM samples");
+  std::int64_t while_down = 0;
+  for (const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+       while_down < 50 && std::chrono::steady_clock::now() < deadline;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    while_down = journal_scalar("SELECT COUNT(*) FROM samples") - at_kill;
+  }
   server_.start();
+  EXPECT_GE(while_down, 50) << "the run did not go on while the server was down";
   run.join();
   ASSERT_EQ(status, 0) << out;
   EXPECT_GT(before, 50);

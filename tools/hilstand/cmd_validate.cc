@@ -3,10 +3,14 @@
 
 #include <fmt/format.h>
 
+#include <fstream>
 #include <memory>
+#include <optional>
+#include <sstream>
 
 #include "commands.h"
 #include "experiments/experiment.h"
+#include "maccor/procedure_check.h"
 #include "stand/validate_stand.h"
 
 namespace hilstand::cli {
@@ -41,7 +45,44 @@ std::string describe(const experiments::Experiment& e) {
                      e.flight_plan_path.empty() ? "; no flight plan (estimated, not predicted)" : "");
 }
 
-int run_validate(const std::string& path) {
+struct ProcedureOptions {
+  std::optional<double> max_current_a;
+  std::optional<double> capacity_ah;
+};
+
+// Whether the file is a Maccor procedure (by its content: .000 is only the
+// editor's habit), read far enough to tell.
+bool is_procedure_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string head(4096, '\0');
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  head.resize(static_cast<std::size_t>(in.gcount()));
+  return maccor::looks_like_procedure(head);
+}
+
+// A Maccor procedure: read completely or refused, then its steps as a table
+// and what the tester would refuse or what could not end.
+int validate_procedure(const std::string& path, const ProcedureOptions& options) {
+  const maccor::ReadProcedure read = maccor::read_procedure(path);
+  if (!read.ok()) {
+    for (const auto& d : read.problems) fmt::print(stderr, "{}\n", d.format());
+    fmt::print(stderr, "{}: {} problem(s) reading the procedure; nothing of it was used\n", path, read.problems.size());
+    return kExitBadInput;
+  }
+  maccor::ChannelLimits limits;
+  limits.max_current_a = options.max_current_a;
+  limits.capacity_ah = options.capacity_ah;
+  const auto problems = maccor::check_procedure(*read.procedure, limits);
+  fmt::print("{}", maccor::steps_table(*read.procedure, problems));
+  if (!limits.max_current_a) fmt::print("(currents not checked against a channel's range: give --max-current A)\n");
+  if (limits.max_current_a && !limits.capacity_ah) {
+    fmt::print("(C-rates not checked against the range: give --capacity AH, the cell's)\n");
+  }
+  return problems.empty() ? kExitOk : kExitBadInput;
+}
+
+int run_validate(const std::string& path, const ProcedureOptions& options) {
+  if (is_procedure_file(path)) return validate_procedure(path, options);
   // The checks `hilstand run` makes before it opens anything, and no others.
   const auto loaded = read_checked_plan(path);
   if (!loaded.ok()) {
@@ -71,9 +112,16 @@ int run_validate(const std::string& path) {
 
 void add_validate(CLI::App& app, int& exit_code) {
   auto path = std::make_shared<std::string>();
-  CLI::App* cmd = app.add_subcommand("validate", "Check an experiment or campaign file; exit 0 when valid, 2 if not");
-  cmd->add_option("FILE", *path, "Experiment or campaign file (TOML)")->required();
-  cmd->callback([path, &exit_code] { exit_code = run_validate(*path); });
+  auto options = std::make_shared<ProcedureOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "validate", "Check an experiment, campaign or Maccor procedure file; exit 0 when valid, 2 if not");
+  cmd->add_option("FILE", *path, "Experiment or campaign file (TOML), or a Maccor procedure (.000)")->required();
+  cmd->add_option("--max-current", options->max_current_a,
+                  "A procedure: the channel's current range, A (a step beyond it is a problem)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--capacity", options->capacity_ah, "A procedure: the cell's capacity, Ah, for its C-rates")
+      ->check(CLI::PositiveNumber);
+  cmd->callback([path, options, &exit_code] { exit_code = run_validate(*path, *options); });
 }
 
 }  // namespace hilstand::cli
