@@ -106,7 +106,7 @@ function(hilstand_fuzzer)
   add_custom_command(
     OUTPUT ${bin}
     COMMAND ${HILSTAND_CLANGXX} -fsanitize=fuzzer,address,undefined ${objs} -Wl,--start-group ${libs}
-            -Wl,--end-group -ltomlplusplus -lfmt -o ${bin}
+            -Wl,--end-group -ltomlplusplus -lfmt -lexpat -o ${bin}
     DEPENDS ${objs} ${libs}
     COMMENT "Linking the ${ARG_NAME} fuzzer"
     VERBATIM)
@@ -136,6 +136,7 @@ set(_readers src/experiments src/demand src/model src/common)  # in link order
 hilstand_fuzzer(NAME macnet_codec CORPUS macnet SOURCES drivers/macnet/codec.cc ARGS -max_len=4096)
 hilstand_fuzzer(NAME relay_codec CORPUS relay SOURCES drivers/relay/relay_codec.cc ARGS -max_len=256)
 hilstand_fuzzer(NAME waveform CORPUS waveform SOURCES src/model/mwf.cc ARGS -max_len=4096)
+hilstand_fuzzer(NAME procedure CORPUS procedure MODULES src/maccor src/common ARGS -max_len=8192)
 hilstand_fuzzer(NAME scpi_codec CORPUS scpi SOURCES drivers/eload/scpi_codec.cc ARGS -max_len=2048)
 hilstand_fuzzer(NAME profile CORPUS profile MODULES src/model src/common ARGS -max_len=8192)
 hilstand_fuzzer(NAME recording CORPUS recording MODULES src/data src/common ARGS -max_len=8192)
