@@ -70,4 +70,44 @@ TEST(ProcedureCli, AProcedureThatDoesNotReadNamesTheLineStepAndFieldAndExitsTwo)
   EXPECT_THAT(r.output, HasSubstr("nothing of it was used"));
 }
 
+const std::string kCharacterize = std::string(HILSTAND_SOURCE_DIR) + "/experiments/characterize-pack.000";
+const std::string kPack = std::string(HILSTAND_SOURCE_DIR) + "/profiles/batteries/edge540-pack.toml";
+
+// The dry run of the shipped characterization procedure on the pack it was
+// written for: every step with what ended it, the loop's pulses until the
+// voltage end takes the run out of the loop, End reached; its records read
+// back as recorded data.
+TEST(ProcedureCli, TheShippedCharacterizationDryRunsToItsEndOnThePack) {
+  hilstand::testing::TempDir dir;
+  const std::string out = dir.file("records.csv");
+  const auto r = run("simulate --battery " + kPack + " --procedure " + kCharacterize + " --out " + out);
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("11 steps on"));
+  EXPECT_THAT(r.output, HasSubstr("voltage <= 17.2 V"));     // the C/2 discharge ended on its voltage
+  EXPECT_THAT(r.output, HasSubstr("current <= 0.325 A"));    // the CC-CV charge on its current
+  EXPECT_THAT(r.output, HasSubstr("voltage <= 17.3 V"));     // the last pulse left the loop
+  EXPECT_THAT(r.output, HasSubstr("reached End: "));
+  EXPECT_THAT(r.output, HasSubstr("  step 9: loop count = 30"));  // never reached 30 pulses
+  const auto inspect = run("inspect " + out);
+  EXPECT_EQ(inspect.status, 0) << inspect.output;
+  EXPECT_THAT(inspect.output, HasSubstr("current                -3.25 .. 20           A"));
+}
+
+TEST(ProcedureCli, ADryRunOfWhatCannotBeExecutedIsRefusedBeforeItStarts) {
+  hilstand::testing::TempDir dir;
+  const std::string path = dir.write(
+      "formula.000",
+      std::string(kHeader) +
+          "    <TestStep><StepType>Chg Func</StepType><StepMode>Current </StepMode><StepValue>0|CRATE</StepValue>"
+          "<Limits/><Ends><EndEntry><EndType>Voltage </EndType><SpecialType> </SpecialType><Oper>&gt;= </Oper>"
+          "<Step>002</Step><Value>4.2</Value></EndEntry></Ends><Reports/></TestStep>\r\n"
+          "    <TestStep><StepType>  End   </StepType><StepMode>        </StepMode><StepValue></StepValue>"
+          "</TestStep>\r\n" +
+          kFooter);
+  const auto r = run("simulate --battery " + kPack + " --procedure " + path);
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("step 1 (Chg Func): a formula step is not executed"));
+  EXPECT_EQ(run("simulate --battery " + kPack).status, 2);  // neither a profile nor a procedure
+}
+
 }  // namespace

@@ -1,0 +1,90 @@
+#pragma once
+// A Maccor procedure executed step by step against a cell, in virtual time:
+// `hilstand simulate --procedure PROC.000` runs it on a battery model, so a
+// procedure is tried before it goes near a tester. Each tick the step's
+// control mode sets the current (its limits as clamps: a current step with a
+// voltage limit holds that voltage once it reaches it, CC-CV), every end
+// entry is checked and the first that holds ends the step and takes its
+// goto; Do and Loop count their passes, AdvCycle the cycles, and the report
+// entries write data records. What a step cannot be executed from (a
+// formula, a waveform) is refused before the first tick.
+//
+// Currents are hilstand's sign: positive for discharge.
+
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "maccor/procedure_file.h"
+
+namespace hilstand::maccor {
+
+// What the procedure runs against. The terminal voltage depends on the state
+// only (the model has no feedthrough), so `voltage_after` is what a
+// constant-voltage step solves for.
+class Cell {
+ public:
+  virtual ~Cell() = default;
+  virtual double voltage() const = 0;
+  // The terminal voltage after `dt_s` at `current_a`, leaving the state as it is.
+  virtual double voltage_after(double current_a, double dt_s) const = 0;
+  virtual void advance(double current_a, double dt_s) = 0;
+  virtual double soc() const = 0;
+};
+
+struct ExecutionOptions {
+  double dt_s = 0.1;
+  double capacity_ah = 0;  // the cell's, for C-rates; 0: a C-rate is refused
+  // The largest current a constant-voltage step may draw when the step gives
+  // no current limit; 0: 2C (needs capacity_ah).
+  double max_current_a = 0;
+  double max_test_time_s = 30 * 86400.0;  // virtual time; the run stops there, saying so
+  std::size_t max_transitions = 10'000'000;  // steps entered, against loops of steps that take no time
+};
+
+// One step as executed (a step in a loop once per pass).
+struct ExecutedStep {
+  int step = 0;
+  int cycle = 0;
+  double start_s = 0, end_s = 0;  // test time
+  std::string ended_by;           // the end entry that fired ("voltage <= 3 V"), or why it ended
+  int next_step = 0;              // 0: the test ended
+  double charge_ah = 0;           // moved in the step, discharge positive
+  double energy_wh = 0;
+  double end_voltage_v = 0;
+  double end_soc = 0;
+};
+
+// One data record, as a report entry (or a step's start and end) writes it.
+struct RecordRow {
+  double test_time_s = 0, step_time_s = 0;
+  int step = 0, cycle = 0;
+  double current_a = 0, voltage_v = 0;
+  double charge_ah = 0, energy_wh = 0;  // since the step began
+};
+
+struct Execution {
+  std::vector<ExecutedStep> steps;
+  std::vector<RecordRow> records;
+  double duration_s = 0;
+  double final_soc = 0;
+  bool reached_end = false;  // an End step ended it (else: `stopped` says why)
+  std::string stopped;
+  std::vector<int> never_ran;  // steps never entered
+  struct EndNeverFired {
+    int step = 0;
+    std::size_t entry = 0;  // its index in Step::ends
+  };
+  std::vector<EndNeverFired> ends_never_fired;  // of the steps that ran
+};
+
+// What in `p` cannot be executed, one sentence each (a formula step, a
+// waveform step, a C-rate with no capacity, a resistance charge); empty: it can.
+std::vector<std::string> unsupported(const ProcedureFile& p, const ExecutionOptions& options);
+
+// Runs `p` from its first step on `cell`. Throws std::invalid_argument when
+// `unsupported` is not empty.
+Execution execute(const ProcedureFile& p, Cell& cell, const ExecutionOptions& options = {});
+
+}  // namespace hilstand::maccor
