@@ -31,57 +31,76 @@ struct Reading {
   double dv_dt = 0;                     // over the last tick, V/s
 };
 
-class Executor {
+}  // namespace
+
+class ProcedureRun::Impl {
  public:
-  Executor(const ProcedureFile& p, Cell& cell, const ExecutionOptions& o) : p_(p), cell_(cell), o_(o) {
+  Impl(const ProcedureFile& p, const ExecutionOptions& o, double voltage_v) : p_(p), o_(o), last_voltage_v_(voltage_v) {
     ran_.assign(p.steps.size(), false);
     for (const Step& s : p.steps) fired_.emplace_back(s.ends.size(), false);
     max_current_a_ = o.max_current_a > 0 ? o.max_current_a : 2.0 * o.capacity_ah;
+    enter(p.steps.empty() ? 0 : 1);
   }
 
-  Execution run();
+  double current(const Cell& cell) const { return finished_ ? 0.0 : set_current(p_.steps[index()], cell); }
+  void after_tick(double dt_s, double voltage_v, double current_a, double soc);
+
+  bool finished() const { return finished_; }
+  int step() const { return n_; }
+  int cycle() const { return cycle_; }
+  double test_time_s() const { return t_; }
+  double step_time_s() const { return r_.step_time_s; }
+  const Execution& result() const { return out_; }
 
  private:
+  std::size_t index() const { return static_cast<std::size_t>(n_ - 1); }
   double amps(const Amount& a) const { return a.c_rate ? a.value * o_.capacity_ah : a.value; }
   // The current that makes the voltage after the tick `target`, within
   // [lo, hi]; the voltage after a tick falls as the current rises.
-  double solve(double target, double lo, double hi) const;
-  double set_current(const Step& s) const;
+  double solve(const Cell& cell, double target, double lo, double hi) const;
+  double set_current(const Step& s, const Cell& cell) const;
   bool holds(const EndEntry& e, double now, double before) const;
   std::optional<std::size_t> fired_end(const Step& s, const Reading& r, const Reading& before) const;
   bool report_due(const Step& s, const Reading& r, const RecordRow& last) const;
-  void record(const Step& s, const Reading& r);
-  // Runs a step that takes time; returns the step to go to (0: stop).
-  int run_timed(const Step& s);
-  // Do, Loop, AdvCycle: the step to go to.
-  int pass(const Step& s);
+  void record(const Reading& r);
+  // Goes to step `n`, through the steps that take no time, to the next that
+  // does; or ends the run (an End step, a step the procedure lacks).
+  void enter(int n);
+  int pass(const Step& s);  // Do, Loop, AdvCycle: the step to go to
+  void end_step(std::string ended_by, int next);
+  void stop(std::string why);
 
   const ProcedureFile& p_;
-  Cell& cell_;
   const ExecutionOptions& o_;
   Execution out_;
   double t_ = 0;
+  int n_ = 0;
   int cycle_ = 0;
+  bool finished_ = false;
   double max_current_a_ = 0;
+  double last_voltage_v_ = 0, last_soc_ = 0;
+  std::size_t transitions_ = 0;
+  Reading r_;          // the step in progress
+  ExecutedStep done_;  // its record so far
   std::map<int, int> passes_;  // loop level -> passes completed
   std::vector<bool> ran_;
   std::vector<std::vector<bool>> fired_;
 };
 
-double Executor::solve(double target, double lo, double hi) const {
-  if (cell_.voltage_after(lo, o_.dt_s) <= target) return lo;
-  if (cell_.voltage_after(hi, o_.dt_s) >= target) return hi;
+double ProcedureRun::Impl::solve(const Cell& cell, double target, double lo, double hi) const {
+  if (cell.voltage_after(lo, o_.dt_s) <= target) return lo;
+  if (cell.voltage_after(hi, o_.dt_s) >= target) return hi;
   for (int k = 0; k < kBisections; ++k) {
     const double mid = 0.5 * (lo + hi);
-    (cell_.voltage_after(mid, o_.dt_s) > target ? lo : hi) = mid;
+    (cell.voltage_after(mid, o_.dt_s) > target ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
 }
 
-double Executor::set_current(const Step& s) const {
+double ProcedureRun::Impl::set_current(const Step& s, const Cell& cell) const {
   const double dir = direction(s);
   if (dir == 0) return 0;
-  const double v = cell_.voltage();
+  const double v = cell.voltage();
   double i = 0;
   switch (s.mode) {
     case StepMode::kCurrent: i = dir * amps(*s.value); break;
@@ -89,7 +108,7 @@ double Executor::set_current(const Step& s) const {
     case StepMode::kResistance: i = v / s.value->value; break;
     case StepMode::kVoltage: {
       const double limit = s.current_limit ? amps(*s.current_limit) : max_current_a_;
-      return dir > 0 ? solve(s.value->value, 0, limit) : solve(s.value->value, -limit, 0);
+      return dir > 0 ? solve(cell, s.value->value, 0, limit) : solve(cell, s.value->value, -limit, 0);
     }
     case StepMode::kNone: return 0;
   }
@@ -98,14 +117,14 @@ double Executor::set_current(const Step& s) const {
     // CC-CV: the set current until the voltage would pass the limit, then the
     // current that holds it there.
     const double limit = s.voltage_limit->value;
-    const double after = cell_.voltage_after(i, o_.dt_s);
-    if (dir > 0 && after < limit) i = solve(limit, 0, i);
-    if (dir < 0 && after > limit) i = solve(limit, i, 0);
+    const double after = cell.voltage_after(i, o_.dt_s);
+    if (dir > 0 && after < limit) i = solve(cell, limit, 0, i);
+    if (dir < 0 && after > limit) i = solve(cell, limit, i, 0);
   }
   return i;
 }
 
-bool Executor::holds(const EndEntry& e, double now, double before) const {
+bool ProcedureRun::Impl::holds(const EndEntry& e, double now, double before) const {
   const double v = e.type == EndType::kCurrent || e.type == EndType::kCapacity ? amps(e.value) : e.value.value;
   switch (e.op) {
     case Operator::kLessOrEqual: return now <= v;
@@ -123,7 +142,7 @@ bool Executor::holds(const EndEntry& e, double now, double before) const {
   return false;
 }
 
-std::optional<std::size_t> Executor::fired_end(const Step& s, const Reading& r, const Reading& before) const {
+std::optional<std::size_t> ProcedureRun::Impl::fired_end(const Step& s, const Reading& r, const Reading& before) const {
   for (std::size_t k = 0; k < s.ends.size(); ++k) {
     const EndEntry& e = s.ends[k];
     auto value = [&](const Reading& x) {
@@ -147,7 +166,7 @@ std::optional<std::size_t> Executor::fired_end(const Step& s, const Reading& r, 
   return std::nullopt;
 }
 
-bool Executor::report_due(const Step& s, const Reading& r, const RecordRow& last) const {
+bool ProcedureRun::Impl::report_due(const Step& s, const Reading& r, const RecordRow& last) const {
   for (const ReportEntry& e : s.reports) {
     const double interval = e.type == ReportType::kCurrent && e.value.c_rate ? amps(e.value) : e.value.value;
     double moved = 0;
@@ -165,66 +184,44 @@ bool Executor::report_due(const Step& s, const Reading& r, const RecordRow& last
   return false;
 }
 
-void Executor::record(const Step& s, const Reading& r) {
-  out_.records.push_back({r.test_time_s, r.step_time_s, s.number, cycle_, r.current_a, r.voltage_v, r.charge_ah,
+void ProcedureRun::Impl::record(const Reading& r) {
+  out_.records.push_back({r.test_time_s, r.step_time_s, n_, cycle_, r.current_a, r.voltage_v, r.charge_ah,
                           r.energy_wh});
 }
 
-int Executor::run_timed(const Step& s) {
-  ExecutedStep done;
-  done.step = s.number;
-  done.cycle = cycle_;
-  done.start_s = t_;
-  Reading r;
-  r.test_time_s = t_;
-  r.voltage_v = cell_.voltage();
-  record(s, r);
-  int next = 0;
+void ProcedureRun::Impl::enter(int n) {
   while (true) {
-    if (t_ >= o_.max_test_time_s) {
-      out_.stopped = fmt::format("stopped at the test time limit ({} s) in step {}", o_.max_test_time_s, s.number);
-      done.ended_by = "the test time limit";
-      break;
+    if (n < 0) return stop(fmt::format("stopped at step {}: its Loop has no Do before it", -n));
+    if (n == 0 || n > static_cast<int>(p_.steps.size())) {
+      return stop(fmt::format("stopped: the procedure went to step {}, which it does not have", n));
     }
-    const Reading before = r;
-    const double i = set_current(s);
-    cell_.advance(i, o_.dt_s);
-    t_ += o_.dt_s;
-    r.step_time_s += o_.dt_s;
-    r.test_time_s = t_;
-    r.current_a = i;
-    r.voltage_v = cell_.voltage();
-    r.charge_ah += i * o_.dt_s / 3600.0;
-    r.energy_wh += i * r.voltage_v * o_.dt_s / 3600.0;
-    r.dv_dt = (r.voltage_v - before.voltage_v) / o_.dt_s;
-    const double soc = cell_.soc();
-    if (!std::isfinite(r.voltage_v) || soc < -0.05 || soc > 1.05) {
-      out_.stopped = fmt::format("stopped in step {} at {} s: the cell left the model's range (SOC {:.3f}, {:.4g} V); "
-                                 "no end entry of the step fired before it",
-                                 s.number, t_, soc, r.voltage_v);
-      done.ended_by = "the cell left the model's range";
-      break;
+    if (++transitions_ > o_.max_transitions) {
+      return stop(fmt::format("stopped after {} steps entered, at step {} (a loop of steps that take no time?)",
+                              o_.max_transitions, n));
     }
-    if (const auto k = fired_end(s, r, before)) {
-      fired_[static_cast<std::size_t>(s.number - 1)][*k] = true;
-      done.ended_by = describe_end(s.ends[*k]);
-      next = s.ends[*k].goto_step;
-      break;
+    n_ = n;
+    const Step& s = p_.steps[index()];
+    ran_[index()] = true;
+    if (s.type == StepType::kEnd) {
+      out_.reached_end = true;
+      return stop("");
     }
-    if (report_due(s, r, out_.records.back())) record(s, r);
+    if (takes_time(s)) {
+      r_ = Reading{};
+      r_.test_time_s = t_;
+      r_.voltage_v = last_voltage_v_;
+      done_ = ExecutedStep{};
+      done_.step = n;
+      done_.cycle = cycle_;
+      done_.start_s = t_;
+      record(r_);
+      return;
+    }
+    n = pass(s);
   }
-  if (out_.records.back().test_time_s != r.test_time_s || out_.records.back().step != s.number) record(s, r);
-  done.end_s = t_;
-  done.next_step = next;
-  done.charge_ah = r.charge_ah;
-  done.energy_wh = r.energy_wh;
-  done.end_voltage_v = r.voltage_v;
-  done.end_soc = cell_.soc();
-  out_.steps.push_back(done);
-  return next;
 }
 
-int Executor::pass(const Step& s) {
+int ProcedureRun::Impl::pass(const Step& s) {
   switch (s.type) {
     case StepType::kDo:
       passes_[s.level] = 0;
@@ -247,37 +244,30 @@ int Executor::pass(const Step& s) {
         const Step& d = p_.steps[static_cast<std::size_t>(n - 1)];
         if (d.type == StepType::kDo && d.level == s.level) return n + 1;
       }
-      out_.stopped = fmt::format("stopped at step {}: Loop {} has no Do {} before it", s.number, s.level, s.level);
-      return 0;
+      return -s.number;  // no Do: enter() stops, naming the step
     }
     default: return s.number + 1;
   }
 }
 
-Execution Executor::run() {
-  int n = p_.steps.empty() ? 0 : 1;
-  std::size_t transitions = 0;
-  while (n != 0) {
-    if (n < 1 || n > static_cast<int>(p_.steps.size())) {
-      out_.stopped = fmt::format("stopped: the procedure went to step {}, which it does not have", n);
-      break;
-    }
-    if (++transitions > o_.max_transitions) {
-      out_.stopped = fmt::format("stopped after {} steps entered, at step {} (a loop of steps that take no time?)",
-                                 o_.max_transitions, n);
-      break;
-    }
-    const Step& s = p_.steps[static_cast<std::size_t>(n - 1)];
-    ran_[static_cast<std::size_t>(n - 1)] = true;
-    if (s.type == StepType::kEnd) {
-      out_.reached_end = true;
-      break;
-    }
-    n = takes_time(s) ? run_timed(s) : pass(s);
-    if (n == 0 && out_.stopped.empty()) out_.stopped = "stopped: a step ended with nowhere to go";
-  }
+void ProcedureRun::Impl::end_step(std::string ended_by, int next) {
+  if (out_.records.back().test_time_s != r_.test_time_s || out_.records.back().step != n_) record(r_);
+  done_.ended_by = std::move(ended_by);
+  done_.end_s = t_;
+  done_.next_step = next;
+  done_.charge_ah = r_.charge_ah;
+  done_.energy_wh = r_.energy_wh;
+  done_.end_voltage_v = r_.voltage_v;
+  done_.end_soc = last_soc_;
+  out_.steps.push_back(done_);
+}
+
+void ProcedureRun::Impl::stop(std::string why) {
+  if (finished_) return;
+  finished_ = true;
+  if (!out_.reached_end) out_.stopped = std::move(why);
   out_.duration_s = t_;
-  out_.final_soc = cell_.soc();
+  out_.final_soc = last_soc_;
   for (std::size_t i = 0; i < p_.steps.size(); ++i) {
     if (!ran_[i]) {
       out_.never_ran.push_back(static_cast<int>(i) + 1);
@@ -287,10 +277,60 @@ Execution Executor::run() {
       if (!fired_[i][k]) out_.ends_never_fired.push_back({static_cast<int>(i) + 1, k});
     }
   }
-  return std::move(out_);
 }
 
-}  // namespace
+void ProcedureRun::Impl::after_tick(double dt_s, double voltage_v, double current_a, double soc) {
+  if (finished_) return;
+  const Step& s = p_.steps[index()];
+  const Reading before = r_;
+  t_ += dt_s;
+  r_.step_time_s += dt_s;
+  r_.test_time_s = t_;
+  r_.current_a = current_a;
+  r_.voltage_v = voltage_v;
+  r_.charge_ah += current_a * dt_s / 3600.0;
+  r_.energy_wh += current_a * voltage_v * dt_s / 3600.0;
+  r_.dv_dt = (voltage_v - before.voltage_v) / dt_s;
+  last_voltage_v_ = voltage_v;
+  last_soc_ = soc;
+  if (!std::isfinite(voltage_v) || soc < -0.05 || soc > 1.05) {
+    end_step("the cell left the model's range", 0);
+    return stop(fmt::format("stopped in step {} at {} s: the cell left the model's range (SOC {:.3f}, {:.4g} V); "
+                            "no end entry of the step fired before it",
+                            s.number, t_, soc, voltage_v));
+  }
+  if (const auto k = fired_end(s, r_, before)) {
+    fired_[index()][*k] = true;
+    const int next = s.ends[*k].goto_step;
+    end_step(describe_end(s.ends[*k]), next);
+    return enter(next);
+  }
+  if (report_due(s, r_, out_.records.back())) record(r_);
+  if (t_ >= o_.max_test_time_s - 1e-9) {
+    end_step("the test time limit", 0);
+    stop(fmt::format("stopped at the test time limit ({} s) in step {}", o_.max_test_time_s, s.number));
+  }
+}
+
+ProcedureRun::ProcedureRun(const ProcedureFile& p, const ExecutionOptions& options, double voltage_v) {
+  const std::vector<std::string> refused = unsupported(p, options);
+  if (!refused.empty()) throw std::invalid_argument(refused.front());
+  if (!(options.dt_s > 0)) throw std::invalid_argument("the time step must be positive");
+  impl_ = std::make_unique<Impl>(p, options, voltage_v);
+}
+ProcedureRun::~ProcedureRun() = default;
+ProcedureRun::ProcedureRun(ProcedureRun&&) noexcept = default;
+ProcedureRun& ProcedureRun::operator=(ProcedureRun&&) noexcept = default;
+double ProcedureRun::current(const Cell& cell) const { return impl_->current(cell); }
+void ProcedureRun::after_tick(double dt_s, double voltage_v, double current_a, double soc) {
+  impl_->after_tick(dt_s, voltage_v, current_a, soc);
+}
+bool ProcedureRun::finished() const { return impl_->finished(); }
+int ProcedureRun::step() const { return impl_->step(); }
+int ProcedureRun::cycle() const { return impl_->cycle(); }
+double ProcedureRun::test_time_s() const { return impl_->test_time_s(); }
+double ProcedureRun::step_time_s() const { return impl_->step_time_s(); }
+const Execution& ProcedureRun::result() const { return impl_->result(); }
 
 std::vector<std::string> unsupported(const ProcedureFile& p, const ExecutionOptions& options) {
   std::vector<std::string> out;
@@ -321,10 +361,13 @@ std::vector<std::string> unsupported(const ProcedureFile& p, const ExecutionOpti
 }
 
 Execution execute(const ProcedureFile& p, Cell& cell, const ExecutionOptions& options) {
-  const std::vector<std::string> refused = unsupported(p, options);
-  if (!refused.empty()) throw std::invalid_argument(refused.front());
-  if (!(options.dt_s > 0)) throw std::invalid_argument("the time step must be positive");
-  return Executor(p, cell, options).run();
+  ProcedureRun run(p, options, cell.voltage());
+  while (!run.finished()) {
+    const double i = run.current(cell);
+    cell.advance(i, options.dt_s);
+    run.after_tick(options.dt_s, cell.voltage(), i, cell.soc());
+  }
+  return run.result();
 }
 
 }  // namespace hilstand::maccor

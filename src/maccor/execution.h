@@ -12,6 +12,7 @@
 // Currents are hilstand's sign: positive for discharge.
 
 #include <limits>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -83,8 +84,42 @@ struct Execution {
 // waveform step, a C-rate with no capacity, a resistance charge); empty: it can.
 std::vector<std::string> unsupported(const ProcedureFile& p, const ExecutionOptions& options);
 
-// Runs `p` from its first step on `cell`. Throws std::invalid_argument when
-// `unsupported` is not empty.
+// The procedure a tick at a time, for whoever owns the cell's physics (the
+// simulated cycler advances its own string, with the parasitic load across
+// it): current() is what the step sets for the next tick, after_tick() takes
+// what the tick did, checks the end entries and moves on through the steps
+// that take no time. Stepping stops once finished().
+class ProcedureRun {
+ public:
+  // From the cell at `voltage_v`. Throws std::invalid_argument when `unsupported`
+  // is not empty. `p` and `options` must outlive the run.
+  ProcedureRun(const ProcedureFile& p, const ExecutionOptions& options, double voltage_v);
+  ~ProcedureRun();
+  ProcedureRun(ProcedureRun&&) noexcept;
+  ProcedureRun& operator=(ProcedureRun&&) noexcept;
+
+  // The current for the next tick (discharge positive), from the cell's
+  // predictions (a CC-CV or constant-voltage step solves for it); 0 once finished.
+  double current(const Cell& cell) const;
+  // The tick of `dt_s` is done: the cell's voltage and SOC after it, and the current that flowed.
+  void after_tick(double dt_s, double voltage_v, double current_a, double soc);
+
+  bool finished() const;
+  int step() const;   // 1-based, the step in progress (or the last, once finished)
+  int cycle() const;
+  double test_time_s() const;
+  double step_time_s() const;
+  // What happened so far; complete once finished() (never_ran and
+  // ends_never_fired are filled then).
+  const Execution& result() const;
+
+ private:
+  class Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Runs `p` from its first step on `cell` until it ends. Throws
+// std::invalid_argument when `unsupported` is not empty.
 Execution execute(const ProcedureFile& p, Cell& cell, const ExecutionOptions& options = {});
 
 }  // namespace hilstand::maccor
