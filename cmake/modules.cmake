@@ -41,7 +41,7 @@ hilstand_module(hilstand_eload DIR drivers/eload LAYER 7 DEPS hilstand_transport
 hilstand_module(hilstand_process DIR drivers/process LAYER 6 DEPS hilstand_common PRIVATE fmt::fmt Threads::Threads)
 # The guardian of a run (hilstand-guard) and the controller's side of it: relays opened when the controller dies.
 hilstand_module(hilstand_guard DIR drivers/guard LAYER 8 DEPS hilstand_common PRIVATE hilstand_relay hilstand_eload hilstand_macnet hilstand_transport fmt::fmt)
-hilstand_module(hilstand_sim DIR drivers/sim LAYER 8 DEPS hilstand_model hilstand_macnet hilstand_relay hilstand_eload PRIVATE hilstand_transport Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
+hilstand_module(hilstand_sim DIR drivers/sim LAYER 8 DEPS hilstand_model hilstand_macnet hilstand_relay hilstand_eload hilstand_maccor PRIVATE hilstand_transport Boost::boost Threads::Threads fmt::fmt)  # server.cc: Asio
 hilstand_module(hilstand_stand DIR drivers/stand LAYER 9 DEPS hilstand_campaign hilstand_runner hilstand_macnet hilstand_relay hilstand_eload hilstand_experiments PRIVATE hilstand_guard hilstand_sim hilstand_process hilstand_demand)
 
 # The lab store on PostgreSQL (libpq): its schema, the read path, the forwarder from a stand's SQLite journal.

@@ -3,6 +3,7 @@
 #include <fmt/chrono.h>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <ctime>
 #include <filesystem>
@@ -10,6 +11,7 @@
 #include <sstream>
 
 #include "common/version.h"
+#include "maccor/execution.h"
 
 namespace hilstand::sim {
 namespace {
@@ -166,14 +168,19 @@ Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_poin
       switch (f.fnum) {
         case 2: {
           // Start a test with a procedure from the tester's folder (uploaded here
-          // with "hilstand.sim" Upload); only a FastWave procedure is played.
+          // with "hilstand.sim" Upload): a procedure of steps is executed step
+          // by step, a one-step FastWave procedure plays its waveform.
           auto name = p.find("TestName");
           auto proc = p.find("ProcName");
           if (name == p.end() || !name->is_string()) throw ParamError{invalid("Missing key TestName (a string)")};
           if (proc == p.end() || !proc->is_string()) throw ParamError{invalid("Missing key ProcName (a string)")};
           const auto* rows = find_procedure(proc->get<std::string>());
-          r["Result"] = rows ? ch.start_waveform(*rows, name->get<std::string>(), now_s)
-                             : macnet::procedure_result::kNoProcedure;
+          if (const auto steps = step_procedures_.find(proc->get<std::string>()); steps != step_procedures_.end()) {
+            r["Result"] = ch.start_procedure(steps->second, name->get<std::string>(), now_s);
+          } else {
+            r["Result"] = rows ? ch.start_waveform(*rows, name->get<std::string>(), now_s)
+                               : macnet::procedure_result::kNoProcedure;
+          }
           break;
         }
         case 3: r["Result"] = ch.suspend(now_s); break;
@@ -315,6 +322,26 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
   return {request.id, sim_state(wall_now, brief_reply), std::nullopt};
 }
 
+std::string MacNetService::take_procedure(const std::string& name, const std::string& text) {
+  maccor::ReadProcedure read = maccor::parse_procedure(name + ".000", text);
+  if (!read.ok()) return fmt::format("procedure {} refused: {}", name, read.problems.front().format());
+  const bool only_a_waveform = std::all_of(read.procedure->steps.begin(), read.procedure->steps.end(), [](const auto& s) {
+    return s.type == maccor::StepType::kFastWave || s.type == maccor::StepType::kEnd;
+  });
+  if (only_a_waveform) {
+    if (macnet::procedure_waveform(text).empty()) return fmt::format("procedure {}: its FastWave step names no waveform", name);
+    procedures_[name] = text;
+    return {};
+  }
+  maccor::ExecutionOptions options;
+  options.capacity_ah = 1;  // a C-rate is taken in the channel's own capacity when the test starts
+  if (const auto refused = maccor::unsupported(*read.procedure, options); !refused.empty()) {
+    return fmt::format("procedure {} cannot be executed by this simulator: {}", name, refused.front());
+  }
+  step_procedures_[name] = std::make_shared<const maccor::ProcedureFile>(std::move(*read.procedure));
+  return {};
+}
+
 const std::vector<macnet::WaveformRow>* MacNetService::find_procedure(const std::string& name) {
   auto read = [](const std::filesystem::path& path, std::string& text) {
     std::ifstream in(path, std::ios::binary);
@@ -324,18 +351,21 @@ const std::vector<macnet::WaveformRow>* MacNetService::find_procedure(const std:
     text = s.str();
     return true;
   };
-  if (!procedures_.count(name) && !options_.maccor_dir.empty()) {
+  if (!procedures_.count(name) && !step_procedures_.count(name) && !options_.maccor_dir.empty()) {
     // As a tester does: the procedure and the waveform it names, from its folders.
     const std::filesystem::path root(options_.maccor_dir);
     std::string proc, mwf;
-    if (read(root / "Procedur" / (name + ".000"), proc)) {
+    // A procedure the simulator cannot run is not found, as on a tester.
+    if (read(root / "Procedur" / (name + ".000"), proc) && take_procedure(name, proc).empty() &&
+        procedures_.count(name)) {
       const std::string wave = macnet::procedure_waveform(proc);
-      if (!wave.empty() && read(root / "WAVEFORM" / (wave + ".MWF"), mwf)) {
-        auto parsed = macnet::parse_waveform(mwf);
-        if (!parsed.ok()) return nullptr;  // a tester refuses a waveform it cannot read
-        waveforms_[wave] = std::move(parsed.rows);
-        procedures_[name] = std::move(proc);
+      macnet::ParsedWaveform parsed;
+      if (read(root / "WAVEFORM" / (wave + ".MWF"), mwf)) parsed = macnet::parse_waveform(mwf);
+      if (!parsed.ok() || parsed.rows.empty()) {  // a tester refuses a waveform it cannot read
+        procedures_.erase(name);
+        return nullptr;
       }
+      waveforms_[wave] = std::move(parsed.rows);
     }
   }
   const auto found = procedures_.find(name);
@@ -373,12 +403,7 @@ Json MacNetService::upload(const Json& u) {
   const std::string text = std::move(pending);
   partial_.erase(kind + "/" + name);
   if (kind == "procedure") {
-    if (macnet::procedure_waveform(text).empty()) {
-      throw ParamError{invalid(fmt::format("procedure {}: no FastWave step naming a waveform (this simulator plays "
-                                           "only those)",
-                                           name))};
-    }
-    procedures_[name] = text;
+    if (const std::string refused = take_procedure(name, text); !refused.empty()) throw ParamError{invalid(refused)};
   } else if (kind == "waveform") {
     macnet::ParsedWaveform w = macnet::parse_waveform(text);
     if (w.ok()) {

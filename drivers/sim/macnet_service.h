@@ -7,9 +7,11 @@
 #include <chrono>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "maccor/procedure_file.h"
 #include "macnet/codec.h"
 #include "macnet/waveform.h"
 #include "sim/rig.h"
@@ -62,7 +64,12 @@ class MacNetService {
   ServiceOptions options_;
   // What "hilstand.sim" Upload put on the simulated tester, by name: its
   // C:\\Maccor\\Procedur and WAVEFORM folders.
+  // A procedure's text taken into the tester's folder: a one-step FastWave
+  // procedure (procedures_) or one of steps (step_procedures_). The reason it
+  // is refused, or empty.
+  std::string take_procedure(const std::string& name, const std::string& text);
   std::map<std::string, std::string> procedures_;
+  std::map<std::string, std::shared_ptr<const maccor::ProcedureFile>> step_procedures_;
   std::map<std::string, std::vector<macnet::WaveformRow>> waveforms_;
   std::map<std::string, std::string> partial_;  // uploads in parts ("Kind/Name"), until Final
   // foreign_id fault: the ids of its replies count from here, far from any client's.

@@ -34,8 +34,93 @@ SimChannel::SimChannel(const ChannelConfig& config, const NoiseConfig& noise, st
   sample_sensors(BatteryString::kOpen);
 }
 
+// The channel's string as the cell a procedure runs on; the prediction of a
+// tick steps a copy, with the parasitic load as it is.
+class StringCell : public maccor::Cell {
+ public:
+  StringCell(const BatteryString& b, double R_p_ohm) : b_(b), R_p_ohm_(R_p_ohm) {}
+  double voltage() const override { return b_.voltage_v(); }
+  double voltage_after(double current_a, double dt_s) const override {
+    BatteryString next = b_;
+    next.step(current_a, R_p_ohm_, dt_s);
+    return next.voltage_v();
+  }
+  void advance(double, double) override {}  // the channel steps its own string
+  double soc() const override {
+    double lowest = 1e9;
+    for (std::size_t k = 0; k < b_.size(); ++k) lowest = std::min(lowest, b_.pack_soc(k));
+    return lowest;
+  }
+
+ private:
+  const BatteryString& b_;
+  double R_p_ohm_;
+};
+
+struct SimChannel::Procedure {
+  std::shared_ptr<const maccor::ProcedureFile> file;
+  maccor::ExecutionOptions options;
+  std::unique_ptr<maccor::ProcedureRun> run;
+};
+
+const maccor::Execution* SimChannel::procedure_execution() const {
+  return procedure_ ? &procedure_->run->result() : nullptr;
+}
+
+int SimChannel::start_procedure(std::shared_ptr<const maccor::ProcedureFile> procedure, const std::string& test_name,
+                                double now_s) {
+  if (readings_.stat == stat::kActive || readings_.stat == stat::kSuspended) return macnet::procedure_result::kNotAvailable;
+  if (!valid_test_name(test_name) || !procedure || procedure->steps.empty()) return macnet::procedure_result::kNoProcedure;
+  auto p = std::make_shared<Procedure>();
+  p->file = std::move(procedure);
+  p->options.dt_s = kTickS;
+  p->options.capacity_ah = config_.packs.empty() ? 0 : config_.packs.front().params.C_max_c / 3600.0;
+  p->options.max_test_time_s = std::numeric_limits<double>::infinity();
+  if (!maccor::unsupported(*p->file, p->options).empty()) return macnet::procedure_result::kNoProcedure;
+  p->run = std::make_unique<maccor::ProcedureRun>(*p->file, p->options, battery_.voltage_v());
+  wave_.clear();
+  setpoint_ = DirectSetpoint{};
+  current_usable_ = power_usable_ = resistance_usable_ = false;
+  test_name_ = test_name == "Random" ? "SIM" + std::to_string(rng_() % 1000000) : test_name;
+  last_command_s_.reset();
+  last_setpoint_s_ = now_s;
+  test_start_s_ = step_start_s_ = now_s;
+  readings_ = ChannelReadings{};
+  readings_.stat = stat::kActive;
+  readings_.rf1 = rf1::kRest;
+  readings_.rf2 = rf2::kNone;
+  readings_.step = p->run->step();
+  procedure_ = std::move(p);
+  if (procedure_->run->finished()) end_test(procedure_->run->result().reached_end ? rf2::kNormalEnd : rf2::kTimeoutFault);
+  return macnet::procedure_result::kOk;
+}
+
+void SimChannel::step_procedure(double dt_s, double R_p_ohm) {
+  maccor::ProcedureRun& run = *procedure_->run;
+  const StringCell cell(battery_, R_p_ohm);
+  procedure_current_a_ = run.current(cell, dt_s);
+  const int step_before = run.step();
+  battery_.step(procedure_current_a_, R_p_ohm, dt_s);
+  readings_.capacity_ah += std::abs(procedure_current_a_) * dt_s / 3600.0;
+  readings_.energy_wh += std::abs(procedure_current_a_) * battery_.voltage_v() * dt_s / 3600.0;
+  sample_sensors(R_p_ohm);
+  // The end entries act on the cycler's own (noisy) measurement, as a real one's do.
+  run.after_tick(dt_s, readings_.voltage_v, procedure_current_a_, cell.soc());
+  readings_.test_time_s = run.test_time_s();
+  readings_.step = run.step();
+  readings_.cycle = run.cycle();
+  readings_.step_time_s = run.step_time_s();
+  if (run.step() != step_before) readings_.capacity_ah = readings_.energy_wh = 0;  // per step, as the tester counts
+  readings_.rf1 = procedure_current_a_ > 0 ? rf1::kDischarge : procedure_current_a_ < 0 ? rf1::kCharge : rf1::kRest;
+  if (run.finished()) {
+    procedure_current_a_ = 0;
+    end_test(run.result().reached_end ? rf2::kNormalEnd : rf2::kTimeoutFault);
+  }
+}
+
 double SimChannel::load_current_a() const {
   if (readings_.stat != stat::kActive) return 0.0;
+  if (procedure_) return procedure_current_a_;
   // A waveform row at its current, or at constant power against the string's
   // voltage, within the row's limit (mwf::WaveformRow::current_a).
   if (!wave_.empty()) return wave_row_ < wave_.size() ? wave_[wave_row_].current_a(battery_.voltage_v()) : 0.0;
@@ -70,6 +155,7 @@ int SimChannel::start_waveform(const std::vector<macnet::WaveformRow>& rows, con
                                double now_s) {
   if (readings_.stat == stat::kActive || readings_.stat == stat::kSuspended) return macnet::procedure_result::kNotAvailable;
   if (!valid_test_name(test_name) || rows.empty()) return macnet::procedure_result::kNoProcedure;
+  procedure_.reset();
   wave_ = rows;
   wave_end_s_.clear();
   double t = 0;
@@ -99,6 +185,7 @@ int SimChannel::start_direct(const DirectSetpoint& sp, const std::string& test_n
   if (!valid_test_name(test_name)) return direct_result::kCreateFailed;
   if (sp.mode != 'C' && sp.mode != 'D' && sp.mode != 'R') return direct_result::kCreateFailed;
   wave_.clear();
+  procedure_.reset();
   setpoint_ = sp;
   current_usable_ = in_range(sp.current_a, kMaxCurrentA);
   power_usable_ = in_range(sp.power_w, kMaxPowerW);
@@ -157,6 +244,8 @@ int SimChannel::reset() {
   setpoint_ = DirectSetpoint{};
   wave_.clear();
   wave_end_s_.clear();
+  procedure_.reset();
+  procedure_current_a_ = 0;
   last_command_s_.reset();
   readings_.current_a = 0;
   return 0;
@@ -184,6 +273,16 @@ void SimChannel::end_test(int rf2_code) {
 }
 
 void SimChannel::step(double dt_s, double now_s, double R_p_ohm) {
+  if (procedure_ && readings_.stat == stat::kActive) {
+    step_procedure(dt_s, R_p_ohm);
+    if (readings_.stat == stat::kActive) check_limits(procedure_current_a_);
+    return;
+  }
+  if (procedure_) {
+    battery_.step(0.0, R_p_ohm, dt_s);  // ended or suspended: output off
+    sample_sensors(R_p_ohm);
+    return;
+  }
   const bool playing = readings_.stat == stat::kActive && !wave_.empty();
   if (playing) seek_row(now_s - dt_s - test_start_s_);  // the row in force over this step
   const double i_load_a = load_current_a();
@@ -210,25 +309,36 @@ void SimChannel::step(double dt_s, double now_s, double R_p_ohm) {
   }
   sample_sensors(R_p_ohm);
   if (readings_.stat != stat::kActive) return;
-  // Limits act on the cycler's own (noisy) measurement, as a real one would.
-  const double v = readings_.voltage_v;
-  const double i = std::abs(readings_.current_a);
-  if (v < limits_.v_safe_min_v || v > limits_.v_safe_max_v) return end_test(rf2::kVoltageSafety);
-  if ((i_load_a > 0 && i > limits_.i_safe_dis_a) || (i_load_a < 0 && i > limits_.i_safe_chg_a)) {
-    return end_test(rf2::kCurrentSafety);
-  }
-  for (std::size_t k = 0; k < config_.packs.size(); ++k) {
-    if (config_.packs[k].min_voltage_v > 0 && aux_[k] < config_.packs[k].min_voltage_v) {
-      return end_test(rf2::kAuxVoltage);
-    }
-  }
+  if (!check_limits(i_load_a)) return;
   if (playing && wave_row_ < wave_.size()) {
     // The row's end condition ends the FastWave step, and with it this test.
     const macnet::WaveformRow& r = wave_[wave_row_];
+    const double v = readings_.voltage_v;
     const bool below = r.end_operation == "<=" && v <= r.end_value;
     const bool above = r.end_operation == ">=" && v >= r.end_value;
     if (r.end_mode == 'V' && (below || above)) return end_test(rf2::kVoltageEnd);
   }
+}
+
+bool SimChannel::check_limits(double i_load_a) {
+  // Limits act on the cycler's own (noisy) measurement, as a real one would.
+  const double v = readings_.voltage_v;
+  const double i = std::abs(readings_.current_a);
+  if (v < limits_.v_safe_min_v || v > limits_.v_safe_max_v) {
+    end_test(rf2::kVoltageSafety);
+    return false;
+  }
+  if ((i_load_a > 0 && i > limits_.i_safe_dis_a) || (i_load_a < 0 && i > limits_.i_safe_chg_a)) {
+    end_test(rf2::kCurrentSafety);
+    return false;
+  }
+  for (std::size_t k = 0; k < config_.packs.size(); ++k) {
+    if (config_.packs[k].min_voltage_v > 0 && aux_[k] < config_.packs[k].min_voltage_v) {
+      end_test(rf2::kAuxVoltage);
+      return false;
+    }
+  }
+  return true;
 }
 
 void SimChannel::sample_sensors(double R_p_ohm) {

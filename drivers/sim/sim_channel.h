@@ -4,6 +4,7 @@
 // readings. No I/O and no clock of its own: the rig passes the time in.
 
 #include <cstdint>
+#include <memory>
 #include <limits>
 #include <optional>
 #include <random>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "macnet/records.h"
+#include "maccor/execution.h"
 #include "macnet/waveform.h"
 #include "model/battery_string.h"
 #include "sim/rig_file.h"
@@ -60,6 +62,17 @@ class SimChannel {
   // watchdog: the waveform needs no controller. Returns the Result code.
   int start_waveform(const std::vector<macnet::WaveformRow>& rows, const std::string& test_name, double now_s);
   bool playing_waveform() const { return !wave_.empty(); }
+  // (6,2) with a procedure of steps (maccor/procedure_file.h): the channel
+  // runs it on its own clock against its string, as a tester does
+  // (maccor/execution.h: modes, limits, end entries and gotos, loops, cycles),
+  // with the Step, Cycle, StepTime and TestTime of its readings the
+  // procedure's; the test ends at its End step (RF2 193), or when it cannot
+  // go on (RF2 194). No direct-mode watchdog. Returns the Result code.
+  int start_procedure(std::shared_ptr<const maccor::ProcedureFile> procedure, const std::string& test_name,
+                      double now_s);
+  bool running_procedure() const { return procedure_ != nullptr; }
+  // The procedure's execution so far (its steps and records); nullptr when none was started.
+  const maccor::Execution* procedure_execution() const;
   // (6,8). Returns the Result code; a rejected command changes nothing.
   int set_direct(const DirectSetpoint& sp, double now_s);
   int suspend(double now_s);  // (6,3): operator suspend
@@ -89,6 +102,9 @@ class SimChannel {
  private:
   void end_test(int rf2_code);
   void sample_sensors(double R_p_ohm);
+  // The channel's safety limits and the packs' aux minimums on the last
+  // readings; ends the test (false) on the first that is passed.
+  bool check_limits(double i_load_a);
   int rf1_for_mode() const;
   bool valid_test_name(const std::string& name) const;
   // The waveform's row at test time t_s (the last row past the end).
@@ -113,6 +129,10 @@ class SimChannel {
   double step_start_s_ = 0;
   ChannelReadings readings_;
   std::vector<double> aux_;
+  struct Procedure;  // a procedure being run: its file, options and run (sim_channel.cc)
+  void step_procedure(double dt_s, double R_p_ohm);
+  std::shared_ptr<Procedure> procedure_;  // null unless a procedure runs (or ran, until reset)
+  double procedure_current_a_ = 0;        // the current its step set for the tick in progress
   std::vector<macnet::WaveformRow> wave_;  // the waveform playing; empty in direct mode
   std::vector<double> wave_end_s_;         // each row's end on the test clock
   std::size_t wave_row_ = 0;

@@ -42,7 +42,9 @@ class ProcedureRun::Impl {
     enter(p.steps.empty() ? 0 : 1);
   }
 
-  double current(const Cell& cell) const { return finished_ ? 0.0 : set_current(p_.steps[index()], cell); }
+  double current(const Cell& cell, double dt_s) const {
+    return finished_ ? 0.0 : set_current(p_.steps[index()], cell, dt_s);
+  }
   void after_tick(double dt_s, double voltage_v, double current_a, double soc);
 
   bool finished() const { return finished_; }
@@ -57,8 +59,8 @@ class ProcedureRun::Impl {
   double amps(const Amount& a) const { return a.c_rate ? a.value * o_.capacity_ah : a.value; }
   // The current that makes the voltage after the tick `target`, within
   // [lo, hi]; the voltage after a tick falls as the current rises.
-  double solve(const Cell& cell, double target, double lo, double hi) const;
-  double set_current(const Step& s, const Cell& cell) const;
+  double solve(const Cell& cell, double dt_s, double target, double lo, double hi) const;
+  double set_current(const Step& s, const Cell& cell, double dt_s) const;
   bool holds(const EndEntry& e, double now, double before) const;
   std::optional<std::size_t> fired_end(const Step& s, const Reading& r, const Reading& before) const;
   bool report_due(const Step& s, const Reading& r, const RecordRow& last) const;
@@ -87,17 +89,17 @@ class ProcedureRun::Impl {
   std::vector<std::vector<bool>> fired_;
 };
 
-double ProcedureRun::Impl::solve(const Cell& cell, double target, double lo, double hi) const {
-  if (cell.voltage_after(lo, o_.dt_s) <= target) return lo;
-  if (cell.voltage_after(hi, o_.dt_s) >= target) return hi;
+double ProcedureRun::Impl::solve(const Cell& cell, double dt_s, double target, double lo, double hi) const {
+  if (cell.voltage_after(lo, dt_s) <= target) return lo;
+  if (cell.voltage_after(hi, dt_s) >= target) return hi;
   for (int k = 0; k < kBisections; ++k) {
     const double mid = 0.5 * (lo + hi);
-    (cell.voltage_after(mid, o_.dt_s) > target ? lo : hi) = mid;
+    (cell.voltage_after(mid, dt_s) > target ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
 }
 
-double ProcedureRun::Impl::set_current(const Step& s, const Cell& cell) const {
+double ProcedureRun::Impl::set_current(const Step& s, const Cell& cell, double dt_s) const {
   const double dir = direction(s);
   if (dir == 0) return 0;
   const double v = cell.voltage();
@@ -108,7 +110,7 @@ double ProcedureRun::Impl::set_current(const Step& s, const Cell& cell) const {
     case StepMode::kResistance: i = v / s.value->value; break;
     case StepMode::kVoltage: {
       const double limit = s.current_limit ? amps(*s.current_limit) : max_current_a_;
-      return dir > 0 ? solve(cell, s.value->value, 0, limit) : solve(cell, s.value->value, -limit, 0);
+      return dir > 0 ? solve(cell, dt_s, s.value->value, 0, limit) : solve(cell, dt_s, s.value->value, -limit, 0);
     }
     case StepMode::kNone: return 0;
   }
@@ -117,9 +119,9 @@ double ProcedureRun::Impl::set_current(const Step& s, const Cell& cell) const {
     // CC-CV: the set current until the voltage would pass the limit, then the
     // current that holds it there.
     const double limit = s.voltage_limit->value;
-    const double after = cell.voltage_after(i, o_.dt_s);
-    if (dir > 0 && after < limit) i = solve(cell, limit, 0, i);
-    if (dir < 0 && after > limit) i = solve(cell, limit, i, 0);
+    const double after = cell.voltage_after(i, dt_s);
+    if (dir > 0 && after < limit) i = solve(cell, dt_s, limit, 0, i);
+    if (dir < 0 && after > limit) i = solve(cell, dt_s, limit, i, 0);
   }
   return i;
 }
@@ -321,7 +323,7 @@ ProcedureRun::ProcedureRun(const ProcedureFile& p, const ExecutionOptions& optio
 ProcedureRun::~ProcedureRun() = default;
 ProcedureRun::ProcedureRun(ProcedureRun&&) noexcept = default;
 ProcedureRun& ProcedureRun::operator=(ProcedureRun&&) noexcept = default;
-double ProcedureRun::current(const Cell& cell) const { return impl_->current(cell); }
+double ProcedureRun::current(const Cell& cell, double dt_s) const { return impl_->current(cell, dt_s); }
 void ProcedureRun::after_tick(double dt_s, double voltage_v, double current_a, double soc) {
   impl_->after_tick(dt_s, voltage_v, current_a, soc);
 }
@@ -363,7 +365,7 @@ std::vector<std::string> unsupported(const ProcedureFile& p, const ExecutionOpti
 Execution execute(const ProcedureFile& p, Cell& cell, const ExecutionOptions& options) {
   ProcedureRun run(p, options, cell.voltage());
   while (!run.finished()) {
-    const double i = run.current(cell);
+    const double i = run.current(cell, options.dt_s);
     cell.advance(i, options.dt_s);
     run.after_tick(options.dt_s, cell.voltage(), i, cell.soc());
   }

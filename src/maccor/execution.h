@@ -35,7 +35,7 @@ class Cell {
 };
 
 struct ExecutionOptions {
-  double dt_s = 0.1;
+  double dt_s = 0.1;  // execute()'s tick; a ProcedureRun is told each tick's
   double capacity_ah = 0;  // the cell's, for C-rates; 0: a C-rate is refused
   // The largest current a constant-voltage step may draw when the step gives
   // no current limit; 0: 2C (needs capacity_ah).
@@ -98,9 +98,9 @@ class ProcedureRun {
   ProcedureRun(ProcedureRun&&) noexcept;
   ProcedureRun& operator=(ProcedureRun&&) noexcept;
 
-  // The current for the next tick (discharge positive), from the cell's
-  // predictions (a CC-CV or constant-voltage step solves for it); 0 once finished.
-  double current(const Cell& cell) const;
+  // The current for the next tick of `dt_s` (discharge positive), from the
+  // cell's predictions (a CC-CV or constant-voltage step solves for it); 0 once finished.
+  double current(const Cell& cell, double dt_s) const;
   // The tick of `dt_s` is done: the cell's voltage and SOC after it, and the current that flowed.
   void after_tick(double dt_s, double voltage_v, double current_a, double soc);
 
