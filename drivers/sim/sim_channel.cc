@@ -63,6 +63,17 @@ struct SimChannel::Procedure {
   std::unique_ptr<maccor::ProcedureRun> run;
 };
 
+void SimChannel::begin_own_clock_test(const std::string& test_name, double now_s) {
+  setpoint_ = DirectSetpoint{};
+  current_usable_ = power_usable_ = resistance_usable_ = false;
+  test_name_ = test_name == "Random" ? "SIM" + std::to_string(rng_() % 1000000) : test_name;
+  last_command_s_.reset();
+  last_setpoint_s_ = now_s;
+  test_start_s_ = step_start_s_ = now_s;
+  readings_ = ChannelReadings{};
+  readings_.stat = stat::kActive;
+}
+
 const maccor::Execution* SimChannel::procedure_execution() const {
   return procedure_ ? &procedure_->run->result() : nullptr;
 }
@@ -79,14 +90,7 @@ int SimChannel::start_procedure(std::shared_ptr<const maccor::ProcedureFile> pro
   if (!maccor::unsupported(*p->file, p->options).empty()) return macnet::procedure_result::kNoProcedure;
   p->run = std::make_unique<maccor::ProcedureRun>(*p->file, p->options, battery_.voltage_v());
   wave_.clear();
-  setpoint_ = DirectSetpoint{};
-  current_usable_ = power_usable_ = resistance_usable_ = false;
-  test_name_ = test_name == "Random" ? "SIM" + std::to_string(rng_() % 1000000) : test_name;
-  last_command_s_.reset();
-  last_setpoint_s_ = now_s;
-  test_start_s_ = step_start_s_ = now_s;
-  readings_ = ChannelReadings{};
-  readings_.stat = stat::kActive;
+  begin_own_clock_test(test_name, now_s);
   readings_.rf1 = rf1::kRest;
   readings_.rf2 = rf2::kNone;
   readings_.step = p->run->step();
@@ -161,14 +165,7 @@ int SimChannel::start_waveform(const std::vector<macnet::WaveformRow>& rows, con
   double t = 0;
   for (const auto& r : wave_) wave_end_s_.push_back(t += r.duration_s);
   wave_row_ = 0;
-  setpoint_ = DirectSetpoint{};
-  current_usable_ = power_usable_ = resistance_usable_ = false;
-  test_name_ = test_name == "Random" ? "SIM" + std::to_string(rng_() % 1000000) : test_name;
-  last_command_s_.reset();
-  last_setpoint_s_ = now_s;
-  test_start_s_ = step_start_s_ = now_s;
-  readings_ = ChannelReadings{};
-  readings_.stat = stat::kActive;
+  begin_own_clock_test(test_name, now_s);
   readings_.rf1 = wave_[0].state == 'C' ? rf1::kCharge : wave_[0].state == 'D' ? rf1::kDischarge : rf1::kRest;
   readings_.rf2 = rf2::kNone;
   readings_.step = 1;

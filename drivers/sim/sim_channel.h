@@ -129,6 +129,9 @@ class SimChannel {
   double step_start_s_ = 0;
   ChannelReadings readings_;
   std::vector<double> aux_;
+  // A test the channel runs on its own clock (a waveform, a procedure): no
+  // set points, readings from zero, active from now_s.
+  void begin_own_clock_test(const std::string& test_name, double now_s);
   struct Procedure;  // a procedure being run: its file, options and run (sim_channel.cc)
   void step_procedure(double dt_s, double R_p_ohm);
   std::shared_ptr<Procedure> procedure_;  // null unless a procedure runs (or ran, until reset)
