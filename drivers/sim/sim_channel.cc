@@ -87,6 +87,7 @@ int SimChannel::start_procedure(std::shared_ptr<const maccor::ProcedureFile> pro
   p->options.dt_s = kTickS;
   p->options.capacity_ah = config_.packs.empty() ? 0 : config_.packs.front().params.C_max_c / 3600.0;
   p->options.max_test_time_s = std::numeric_limits<double>::infinity();
+  p->options.ignored_ends = ignored_ends_;
   if (!maccor::unsupported(*p->file, p->options).empty()) return macnet::procedure_result::kNoProcedure;
   p->run = std::make_unique<maccor::ProcedureRun>(*p->file, p->options, battery_.voltage_v());
   wave_.clear();

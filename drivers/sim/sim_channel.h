@@ -71,6 +71,10 @@ class SimChannel {
   int start_procedure(std::shared_ptr<const maccor::ProcedureFile> procedure, const std::string& test_name,
                       double now_s);
   bool running_procedure() const { return procedure_ != nullptr; }
+  // A channel that never checks end entry `entry` (0-based) of procedure step
+  // `step` from its next procedure on: a cycler that misses an end, to test
+  // what watches it.
+  void ignore_end(int step, std::size_t entry) { ignored_ends_.emplace_back(step, entry); }
   // The procedure's execution so far (its steps and records); nullptr when none was started.
   const maccor::Execution* procedure_execution() const;
   // (6,8). Returns the Result code; a rejected command changes nothing.
@@ -136,6 +140,7 @@ class SimChannel {
   void step_procedure(double dt_s, double R_p_ohm);
   std::shared_ptr<Procedure> procedure_;  // null unless a procedure runs (or ran, until reset)
   double procedure_current_a_ = 0;        // the current its step set for the tick in progress
+  std::vector<std::pair<int, std::size_t>> ignored_ends_;
   std::vector<macnet::WaveformRow> wave_;  // the waveform playing; empty in direct mode
   std::vector<double> wave_end_s_;         // each row's end on the test clock
   std::size_t wave_row_ = 0;

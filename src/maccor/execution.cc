@@ -163,7 +163,9 @@ std::optional<std::size_t> ProcedureRun::Impl::fired_end(const Step& s, const Re
       }
       return 0.0;
     };
-    if (e.type != EndType::kLoopCount && holds(e, value(r), value(before))) return k;
+    const bool ignored = std::find(o_.ignored_ends.begin(), o_.ignored_ends.end(), std::pair{s.number, k}) !=
+                         o_.ignored_ends.end();
+    if (!ignored && e.type != EndType::kLoopCount && holds(e, value(r), value(before))) return k;
   }
   return std::nullopt;
 }

@@ -15,6 +15,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "maccor/procedure_file.h"
@@ -42,6 +43,9 @@ struct ExecutionOptions {
   double max_current_a = 0;
   double max_test_time_s = 30 * 86400.0;  // virtual time; the run stops there, saying so
   std::size_t max_transitions = 10'000'000;  // steps entered, against loops of steps that take no time
+  // End entries never checked, as (step, index in its ends): a cycler that
+  // misses one, for testing what watches it (shadow.h).
+  std::vector<std::pair<int, std::size_t>> ignored_ends;
 };
 
 // One step as executed (a step in a loop once per pass).

@@ -12,6 +12,7 @@
 
 #include "maccor/execution.h"
 #include "maccor/procedure_file.h"
+#include "maccor/shadow.h"
 #include "model/battery_file.h"
 #include "sim/sim_channel.h"
 #include "sim_fixture.h"
@@ -182,6 +183,40 @@ TEST(ProcedurePlay, ThroughMacNetTheRunAgreesWithTheDryRunOfTheSameProcedure) {
   EXPECT_EQ(cli.other_step, 0);
   EXPECT_LT(tick.largest_v, 0.05);
   EXPECT_LT(cli.largest_v, 0.05);
+}
+
+// A simulated cycler made to ignore one end entry (the C/2 discharge's
+// "voltage <= 17.2 V"), watched by the procedure's shadow on its readings at
+// 10 Hz: the step that went on past its end is the disagreement found, and the
+// safety end that then ends it is consistent with the procedure.
+TEST(ProcedurePlay, AChannelThatIgnoresAnEndEntryIsCaughtByTheShadow) {
+  sim::ChannelConfig c;
+  c.packs = {{"", pack(), 0}};
+  sim::SimChannel ch(c, {}, 1, 0);
+  ch.ignore_end(2, 0);
+  const auto proc = procedure(kCharacterize);
+  ASSERT_EQ(ch.start_procedure(proc, "characterize", 0.0), macnet::procedure_result::kOk);
+  maccor::ShadowOptions so;
+  so.capacity_ah = pack().C_max_c / 3600.0;
+  maccor::ProcedureShadow shadow(*proc, so);
+  std::vector<maccor::Disagreement> found;
+  double t = 0;
+  for (int tick = 1; ch.stat() == stat::kActive && t < 8 * 3600.0; ++tick) {
+    t += sim::SimChannel::kTickS;
+    ch.step(sim::SimChannel::kTickS, t, BatteryString::kOpen);
+    if (tick % 10 != 0) continue;  // the controller polls at 10 Hz
+    const auto& r = ch.readings();
+    for (auto& d : shadow.observe({r.test_time_s, r.step_time_s, r.step, r.voltage_v, -r.current_a, r.capacity_ah})) {
+      found.push_back(std::move(d));
+    }
+  }
+  ASSERT_EQ(found.size(), 1u) << found.back().message;
+  EXPECT_EQ(found[0].kind, maccor::DisagreementKind::kOverranEnd);
+  EXPECT_EQ(found[0].step, 2);
+  std::printf("%s: %s\n", std::string(to_string(found[0].kind)).c_str(), found[0].message.c_str());
+  // The channel went on to its safety end, 17 V, and from there to the End.
+  EXPECT_EQ(ch.readings().rf2, rf2::kNormalEnd);
+  EXPECT_EQ(ch.procedure_execution()->steps[1].ended_by, "voltage <= 17 V (channel safety)");
 }
 
 TEST(ProcedurePlay, AProcedureTheSimulatorCannotRunIsRefusedAtUploadSayingWhy) {
