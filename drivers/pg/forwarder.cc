@@ -199,7 +199,7 @@ void Forwarder::map_analyses(Run& run) {
     if (run.analyses.count(a.id)) continue;
     const std::vector<Param> p = {param(run.server_id),       param(a.name),  param(a.created_at_utc),
                                   param(a.settings_json),     param(a.hilstand_version), param(a.notes)};
-    if (a.kind == "live") {
+    if (a.kind == AnalysisKind::kLive) {
       // Made by the server's trigger with the run; its settings as the journal has them, byte for byte.
       pg_->exec_params("UPDATE analyses SET created_at_utc = $3, settings_json = $4, hilstand_version = $5, "
                        "notes = $6 WHERE run_id = $1 AND kind = 'live' AND name = $2",

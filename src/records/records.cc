@@ -27,6 +27,9 @@ constexpr EnumText<RunOutcome> kOutcomes[] = {
     {RunOutcome::kInterrupted, "interrupted"}, {RunOutcome::kUnsafeStop, "unsafe_stop"},
 };
 
+constexpr EnumText<AnalysisKind> kAnalysisKinds[] = {{AnalysisKind::kLive, "live"},
+                                                     {AnalysisKind::kReprocess, "reprocess"}};
+
 template <typename E, std::size_t N>
 constexpr std::array<E, N> values_of(const EnumText<E> (&table)[N]) {
   std::array<E, N> out{};
@@ -35,6 +38,7 @@ constexpr std::array<E, N> values_of(const EnumText<E> (&table)[N]) {
 }
 constexpr auto kAllEventKinds = values_of(kEventKinds);
 constexpr auto kAllOutcomes = values_of(kOutcomes);
+constexpr auto kAllAnalysisKinds = values_of(kAnalysisKinds);
 
 }  // namespace
 
@@ -45,5 +49,9 @@ std::span<const EventKind> all_event_kinds() { return kAllEventKinds; }
 std::string_view to_string(RunOutcome o) { return text_of(kOutcomes, o); }
 std::optional<RunOutcome> parse_outcome(std::string_view s) { return value_of(kOutcomes, s); }
 std::span<const RunOutcome> all_outcomes() { return kAllOutcomes; }
+
+std::string_view to_string(AnalysisKind k) { return text_of(kAnalysisKinds, k); }
+std::optional<AnalysisKind> parse_analysis_kind(std::string_view s) { return value_of(kAnalysisKinds, s); }
+std::span<const AnalysisKind> all_analysis_kinds() { return kAllAnalysisKinds; }
 
 }  // namespace hilstand

@@ -140,6 +140,13 @@ struct StepRow {
   double charge_c = 0;     // passed during the step, discharge positive
 };
 
+// What an analysis of a run is: the live one the runner makes with the run, or
+// a re-analysis of its samples (hilstand reprocess).
+enum class AnalysisKind { kLive, kReprocess };
+std::string_view to_string(AnalysisKind k);                      // "live", "reprocess"
+std::optional<AnalysisKind> parse_analysis_kind(std::string_view s);  // nullopt for any other text
+std::span<const AnalysisKind> all_analysis_kinds();
+
 // A re-analysis of a run's samples (hilstand reprocess): its identity and
 // what it produced. The live analysis of each run is created with the run.
 struct AnalysisHeader {

@@ -121,7 +121,7 @@ json run_json(const RunData& r) {
   json analysis_settings = json::parse(i.analysis_settings_json, nullptr, false);
   info["analysis"] = {{"id", i.analysis_id},
                       {"name", i.analysis_name},
-                      {"kind", i.analysis_kind},
+                      {"kind", to_string(i.analysis_kind)},
                       {"created_at_utc", i.analysis_created_at_utc},
                       {"count", i.analysis_count},
                       {"settings", analysis_settings.is_discarded() ? json::object() : analysis_settings}};
@@ -248,7 +248,7 @@ void write_html_report(const ReportData& data, const HtmlOptions& options, std::
       for (const auto& r : data.runs) title += fmt::format(" {} {}", r.info.id, r.info.name);
     }
     // A re-analysis says so in the title: it is not what the prognoser said during the run.
-    if (!data.runs.empty() && data.runs.front().info.analysis_kind != "live") {
+    if (!data.runs.empty() && data.runs.front().info.analysis_kind != AnalysisKind::kLive) {
       title += fmt::format(", analysis '{}'", data.runs.front().info.analysis_name);
     }
   }

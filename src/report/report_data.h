@@ -55,7 +55,9 @@ struct RunInfo {
   std::optional<std::int64_t> seed;
   // The analysis shown (see RunSelection::analysis).
   std::int64_t analysis_id = 0;
-  std::string analysis_name, analysis_kind, analysis_created_at_utc, analysis_settings_json;
+  std::string analysis_name;
+  AnalysisKind analysis_kind = AnalysisKind::kLive;
+  std::string analysis_created_at_utc, analysis_settings_json;
   std::size_t analysis_count = 1;  // how many analyses the run has
   // Schema version 7: the run's identity and every file it read, as stored (none before version 7).
   std::string uuid, stand_host, cycler_serial;

@@ -181,8 +181,10 @@ std::vector<AnalysisRecord> Journal::analyses(std::int64_t run_id) {
   s.bind(1, run_id);
   std::vector<AnalysisRecord> out;
   while (s.step()) {
-    out.push_back({s.column_int(0), col_text(s, 1), col_text(s, 2), col_text(s, 3), col_text(s, 4), col_text(s, 5),
-                   col_text(s, 6)});
+    const std::int64_t id = s.column_int(0);
+    out.push_back({id, col_text(s, 1),
+                   parse_column(s, 2, &parse_analysis_kind, path(), "analyses", "kind", id, kAnalysisKinds),
+                   col_text(s, 3), col_text(s, 4), col_text(s, 5), col_text(s, 6)});
   }
   return out;
 }

@@ -79,7 +79,7 @@ struct JournalRun {
 struct AnalysisRecord {
   std::int64_t id = 0;
   std::string name;
-  std::string kind;  // live or reprocess
+  AnalysisKind kind = AnalysisKind::kLive;
   std::string created_at_utc, settings_json, hilstand_version, notes;
 };
 

@@ -223,7 +223,8 @@ AnalysisSummary analysis_from(const std::vector<Value>& row) {
   a.id = opt_int(row[0]).value_or(0);
   a.run_id = opt_int(row[1]).value_or(0);
   a.name = text(row[2]);
-  a.kind = text(row[3]);
+  // The schema's CHECK clause admits only the kinds there are.
+  a.kind = parse_analysis_kind(text(row[3])).value_or(AnalysisKind::kReprocess);
   a.created_at_utc = text(row[4]);
   a.hilstand_version = text(row[5]);
   a.settings_json = text(row[6]);
@@ -258,7 +259,7 @@ AnalysisSummary find_analysis(SqlConnection& db, std::int64_t run_id, std::strin
   };
   if (id_or_name.empty()) {
     for (const auto& a : all) {
-      if (a.kind == "live") return a;
+      if (a.kind == AnalysisKind::kLive) return a;
     }
     throw InputError(db.name(), 0, fmt::format("run {} has no live analysis (is there such a run?)", run_id));
   }
@@ -400,7 +401,7 @@ QueryResult ResultsReader::export_table(std::int64_t run_id, ExportTable table,
     analysis = *analysis_id;
   } else {
     for (const auto& a : list_analyses(run_id)) {
-      if (a.kind == "live") analysis = a.id;
+      if (a.kind == AnalysisKind::kLive) analysis = a.id;
     }
   }
   std::string samples_sql;

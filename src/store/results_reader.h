@@ -75,7 +75,7 @@ struct AnalysisSummary {
   std::int64_t id = 0;
   std::int64_t run_id = 0;
   std::string name;
-  std::string kind;  // live or reprocess
+  AnalysisKind kind = AnalysisKind::kLive;
   std::string created_at_utc;
   std::string hilstand_version;
   std::string settings_json;

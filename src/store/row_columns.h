@@ -45,6 +45,7 @@ constexpr std::string_view kOutcomes = "running, completed, aborted, failed, int
 constexpr std::string_view kEventKinds =
     "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info, step";
 constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
+constexpr std::string_view kAnalysisKinds = "live, reprocess";
 constexpr std::string_view kInputRoles =
     "experiment, profile, flight_plan, aircraft, recorded_demand, battery, rig, campaign, resistance_profile";
 

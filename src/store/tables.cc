@@ -17,7 +17,11 @@ std::vector<std::string_view> outcome_texts() {
   for (const RunOutcome o : all_outcomes()) v.push_back(to_string(o));
   return v;
 }
-std::vector<std::string_view> analysis_kinds() { return {"live", "reprocess"}; }
+std::vector<std::string_view> analysis_kinds() {
+  std::vector<std::string_view> v;
+  for (const AnalysisKind k : all_analysis_kinds()) v.push_back(to_string(k));
+  return v;
+}
 
 constexpr Column kId{.name = "id", .type = kInteger, .primary_key = true};
 constexpr Column kRunId{.name = "run_id", .type = kInteger, .not_null = true, .references = "runs(id)"};

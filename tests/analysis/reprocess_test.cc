@@ -116,7 +116,7 @@ TEST_F(ReprocessTest, ANarrowerBoundGivesANewAnalysisWithNarrowerPredictionsAndL
   store::ResultsReader reader(db_);
   const auto analyses = reader.list_analyses(1);
   ASSERT_EQ(analyses.size(), 3u);
-  EXPECT_EQ(analyses[0].kind, "live");
+  EXPECT_EQ(analyses[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(analyses[1].name, "b20");
   EXPECT_EQ(analyses[2].name, "b30");
   EXPECT_THAT(analyses[1].settings_json, HasSubstr("\"load_bound_fraction\":0.2"));

@@ -107,7 +107,7 @@ TEST_F(AnalysisTest, EveryRunGetsALiveAnalysisHoldingTheRunnersRows) {
   const auto analyses = reader.list_analyses(run);
   ASSERT_EQ(analyses.size(), 1u);
   EXPECT_EQ(analyses[0].name, "live");
-  EXPECT_EQ(analyses[0].kind, "live");
+  EXPECT_EQ(analyses[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(analyses[0].created_at_utc, format_utc(kStart));
   EXPECT_THAT(analyses[0].settings_json, HasSubstr("\"load_bound_fraction\":0.3"));
   EXPECT_EQ(analyses[0].estimate_count, 21);
@@ -134,9 +134,9 @@ TEST_F(AnalysisTest, AReanalysisIsAddedBesideTheLiveOneWhichStaysAsItWas) {
   ResultsReader reader(db_path);
   const auto analyses = reader.list_analyses(run);
   ASSERT_EQ(analyses.size(), 2u);
-  EXPECT_EQ(analyses[0].kind, "live");
+  EXPECT_EQ(analyses[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(analyses[1].id, id);
-  EXPECT_EQ(analyses[1].kind, "reprocess");
+  EXPECT_EQ(analyses[1].kind, AnalysisKind::kReprocess);
   EXPECT_EQ(analyses[1].hilstand_version, "0.2.0");
   EXPECT_EQ(analyses[1].estimate_count, 2);
   EXPECT_DOUBLE_EQ(*analyses[1].first_unsafe_time_s, 0.3);
@@ -163,7 +163,7 @@ TEST_F(AnalysisTest, AReanalysisIsAddedBesideTheLiveOneWhichStaysAsItWas) {
   // By id or name; another run's id or an unknown name is refused with the choices.
   EXPECT_EQ(reader.find_analysis(run, "bound20").id, id);
   EXPECT_EQ(reader.find_analysis(run, std::to_string(id)).name, "bound20");
-  EXPECT_EQ(reader.find_analysis(run, "").kind, "live");
+  EXPECT_EQ(reader.find_analysis(run, "").kind, AnalysisKind::kLive);
   try {
     reader.find_analysis(run, "bound25");
     FAIL() << "found";
@@ -255,7 +255,7 @@ TEST_F(AnalysisTest, AVersion2DatabaseIsMigratedWithItsRowsGivenToEachRunsLiveAn
   ResultsReader reader(db_path);
   const auto a1 = reader.list_analyses(1);
   ASSERT_EQ(a1.size(), 2u);
-  EXPECT_EQ(a1[0].kind, "live");
+  EXPECT_EQ(a1[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(a1[0].created_at_utc, "2026-01-01T00:00:00.000Z");
   EXPECT_EQ(a1[0].hilstand_version, "0.2.0");
   EXPECT_THAT(a1[0].settings_json, HasSubstr("\"seed\":7"));

@@ -283,10 +283,10 @@ TEST_F(JournalTest, ARunsHeaderCampaignInputsAnalysesAndStepsAreItsRows) {
 
   const std::vector<AnalysisRecord> analyses = j.analyses(run);
   ASSERT_EQ(analyses.size(), 2u);
-  EXPECT_EQ(analyses[0].kind, "live");
+  EXPECT_EQ(analyses[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(analyses[1].id, again);
   EXPECT_EQ(analyses[1].name, "again");
-  EXPECT_EQ(analyses[1].kind, "reprocess");
+  EXPECT_EQ(analyses[1].kind, AnalysisKind::kReprocess);
   EXPECT_EQ(analyses[1].hilstand_version, "0.2.0");
   EXPECT_EQ(analyses[1].created_at_utc, format_utc(kStart + std::chrono::seconds(60)));
   EXPECT_EQ(analyses[1].notes, "other R_p prior");

@@ -212,14 +212,14 @@ void add_show(CLI::App& app, int& exit_code) {
       analyses.columns = {"analysis", "name",         "kind",         "created_at_utc", "estimates",
                           "predictions", "first_unsafe_s", "detection_s", "R_p_ohm", "final_soc"};
       for (const auto& an : d->analyses) {
-        analyses.rows.push_back({an.id, an.name, an.kind, an.created_at_utc, an.estimate_count, an.prediction_count,
+        analyses.rows.push_back({an.id, an.name, std::string(to_string(an.kind)), an.created_at_utc, an.estimate_count, an.prediction_count,
                                  opt(an.first_unsafe_time_s), opt(an.first_detection_time_s),
                                  opt(an.rp_estimate_ohm), opt(an.final_soc)});
       }
       fmt::print("analyses (pick one with --analysis ID|NAME in report, metrics, export):\n");
       store::write_table(analyses, std::cout);
       for (const auto& an : d->analyses) {
-        if (an.kind != "live") fmt::print("  {} {}: {}\n", an.id, an.name, an.settings_json);
+        if (an.kind != AnalysisKind::kLive) fmt::print("  {} {}: {}\n", an.id, an.name, an.settings_json);
       }
       return kExitOk;
     });
