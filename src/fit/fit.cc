@@ -332,9 +332,50 @@ std::vector<std::string> region_problems(const BatteryParams& p) {
 
 namespace {
 
-// One solve; `walls`: trial steps outside the region are rejected (region.h).
-FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options,
-                   bool walls) {
+// The least-squares problem of one solve: the scaled parameters, each data
+// set's initial state, their residual blocks and bounds. Built in place (the
+// blocks point into it), never copied.
+class FitProblem {
+ public:
+  FitProblem(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options, bool walls);
+  FitProblem(const FitProblem&) = delete;
+  FitProblem& operator=(const FitProblem&) = delete;
+
+  BatteryParams params() const {
+    BatteryParams p = start;
+    for (std::size_t k = 0; k < kParamCount; ++k) p.*(kParams[k].field) = x[k] * scales[k];
+    return p;
+  }
+  // The RMSE over the rows fitted; each set's figures into `per_set` when given.
+  double rmse(const BatteryParams& p, std::vector<SetResult>* per_set) const;
+
+  const std::vector<DataSet>& sets;
+  const BatteryParams& start;
+  const FitOptions& options;
+  std::array<double, kParamCount> scales{};
+  std::array<double, kParamCount> x{};
+  // Per set: initial SOC, q_cp / kChargeScaleC, q_cs / kChargeScaleC.
+  std::vector<std::array<double, kSetBlocks>> set_x;
+  std::vector<bool> soc_free, rc_free;
+  std::size_t rows = 0;
+  ceres::Problem problem;
+  std::vector<ceres::ResidualBlockId> set_blocks;
+
+ private:
+  bool is_free(Param p) const {
+    return std::find(options.free.begin(), options.free.end(), p) != options.free.end();
+  }
+  void add_residuals(bool walls);
+  void bound_parameters();
+  BatteryState state_of(const BatteryParams& p, std::size_t d) const {
+    BatteryState s = BatteryModel(p).state_at_soc(set_x[d][0]);
+    s.q_cp_c() = set_x[d][1] * kChargeScaleC;
+    s.q_cs_c() = set_x[d][2] * kChargeScaleC;
+    return s;
+  }
+};
+
+void check_inputs(const std::vector<DataSet>& sets, const BatteryParams& start) {
   if (sets.empty()) throw InputError("the fit needs at least one data set");
   for (const auto& d : sets) check_set(d);
   if (const auto problems = check_params(start); !problems.empty()) {
@@ -342,30 +383,26 @@ FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start,
     for (const auto& p : problems) all += "\n  " + p;
     throw InputError(fmt::format("the start parameters are not physical:{}", all));
   }
-  const auto scales = scales_for(start);
-  std::array<double, kParamCount> x{};
+}
+
+FitProblem::FitProblem(const std::vector<DataSet>& sets_in, const BatteryParams& start_in, const FitOptions& options_in,
+                       bool walls)
+    : sets(sets_in), start(start_in), options(options_in), scales(scales_for(start_in)), set_x(sets_in.size()) {
   for (std::size_t k = 0; k < kParamCount; ++k) x[k] = start.*(kParams[k].field) / scales[k];
-  // Per set: initial SOC, q_cp / kChargeScaleC, q_cs / kChargeScaleC.
-  std::vector<std::array<double, kSetBlocks>> set_x(sets.size());
-  std::size_t rows = 0;
   for (std::size_t d = 0; d < sets.size(); ++d) {
     set_x[d] = {sets[d].initial_soc.value_or(sets[d].initial_soc_start.value_or(1.0)), 0.0, 0.0};
     for (std::size_t k = 0; k < sets[d].time_s.size(); ++k) rows += sets[d].is_held_out(k) ? 0 : 1;
   }
   if (rows == 0) throw InputError("every row of every data set is held out: the fit has nothing to fit");
-  double max_dt_s = 0;
-  for (const auto& d : sets) {
-    for (std::size_t k = 1; k < d.time_s.size(); ++k) max_dt_s = std::max(max_dt_s, d.time_s[k] - d.time_s[k - 1]);
-  }
-  auto is_free = [&](Param p) { return std::find(options.free.begin(), options.free.end(), p) != options.free.end(); };
-
-  ceres::Problem::Options problem_options;
-  ceres::Problem problem(problem_options);
   for (std::size_t k = 0; k < kParamCount; ++k) problem.AddParameterBlock(&x[k], 1);
   for (auto& sx : set_x) {
     for (auto& v : sx) problem.AddParameterBlock(&v, 1);
   }
-  std::vector<ceres::ResidualBlockId> set_blocks;
+  add_residuals(walls);
+  bound_parameters();
+}
+
+void FitProblem::add_residuals(bool walls) {
   constexpr int kStride = 8;  // Jet width: the per-pack fit's two parameters in one pass, a full fit in two
   for (std::size_t d = 0; d < sets.size(); ++d) {
     auto* cost = new ceres::DynamicAutoDiffCostFunction<SimulationResidual, kStride>(
@@ -382,21 +419,26 @@ FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start,
     cost->SetNumResiduals(static_cast<int>(sets[d].time_s.size()));
     set_blocks.push_back(problem.AddResidualBlock(cost, nullptr, blocks));
   }
-  {
-    // Strong enough that a 1 % violation outweighs a 10 mV misfit on every row.
-    const double weight = 1.0 * std::sqrt(double(rows));
-    auto* cost = new ceres::DynamicAutoDiffCostFunction<ConstraintPenalty, kStride>(
-        new ConstraintPenalty(start, scales, weight, max_dt_s, walls));
-    std::vector<double*> blocks;
-    for (std::size_t k = 0; k < kParamCount; ++k) {
-      cost->AddParameterBlock(1);
-      blocks.push_back(&x[k]);
-    }
-    cost->SetNumResiduals(ConstraintPenalty::kResiduals);
-    problem.AddResidualBlock(cost, nullptr, blocks);
+  double max_dt_s = 0;
+  for (const auto& d : sets) {
+    for (std::size_t k = 1; k < d.time_s.size(); ++k) max_dt_s = std::max(max_dt_s, d.time_s[k] - d.time_s[k - 1]);
   }
+  // Strong enough that a 1 % violation outweighs a 10 mV misfit on every row.
+  const double weight = 1.0 * std::sqrt(double(rows));
+  auto* cost = new ceres::DynamicAutoDiffCostFunction<ConstraintPenalty, kStride>(
+      new ConstraintPenalty(start, scales, weight, max_dt_s, walls));
+  std::vector<double*> blocks;
+  for (std::size_t k = 0; k < kParamCount; ++k) {
+    cost->AddParameterBlock(1);
+    blocks.push_back(&x[k]);
+  }
+  cost->SetNumResiduals(ConstraintPenalty::kResiduals);
+  problem.AddResidualBlock(cost, nullptr, blocks);
+}
 
-  // Bounds on single parameters (README.md, "Bounds").
+// Bounds on single parameters (README.md, "Bounds"), and which of each set's
+// initial state is free.
+void FitProblem::bound_parameters() {
   for (std::size_t k = 0; k < kParamCount; ++k) {
     const auto p = static_cast<Param>(k);
     if (!is_free(p)) {
@@ -422,7 +464,8 @@ FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start,
         break;  // C_b0..C_b3: any sign; C_b > 0 over SOC 0..1 is the penalty's
     }
   }
-  std::vector<bool> soc_free(sets.size()), rc_free(sets.size());
+  soc_free.resize(sets.size());
+  rc_free.resize(sets.size());
   for (std::size_t d = 0; d < sets.size(); ++d) {
     soc_free[d] = !sets[d].initial_soc.has_value();
     rc_free[d] = !sets[d].rest_at_start;
@@ -437,71 +480,60 @@ FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start,
       problem.SetParameterBlockConstant(&set_x[d][2]);
     }
   }
+}
 
-  FitResult result;
-  result.start = start;
-  auto params_from = [&] {
-    BatteryParams p = start;
-    for (std::size_t k = 0; k < kParamCount; ++k) p.*(kParams[k].field) = x[k] * scales[k];
-    return p;
-  };
-  auto state_of = [&](const BatteryParams& p, std::size_t d) {
-    BatteryState s = BatteryModel(p).state_at_soc(set_x[d][0]);
-    s.q_cp_c() = set_x[d][1] * kChargeScaleC;
-    s.q_cs_c() = set_x[d][2] * kChargeScaleC;
-    return s;
-  };
-  auto overall_rmse = [&](const BatteryParams& p, std::vector<SetResult>* per_set) {
-    double sum = 0;
-    for (std::size_t d = 0; d < sets.size(); ++d) {
-      const auto v = simulate_voltage(p, sets[d].time_s, sets[d].current_a, state_of(p, d), options.integrator);
-      double seen = 0, held = 0;
-      std::size_t n_seen = 0, n_held = 0;
-      for (std::size_t k = 0; k < v.size(); ++k) {
-        const double e = v[k] - sets[d].voltage_v[k];
-        if (sets[d].is_held_out(k)) {
-          held += e * e;
-          ++n_held;
-        } else {
-          seen += e * e;
-          ++n_seen;
-        }
-      }
-      sum += seen;
-      if (per_set) {
-        SetResult s;
-        s.name = sets[d].name;
-        s.initial_soc = set_x[d][0];
-        s.initial_soc_free = soc_free[d];
-        s.rmse_v = n_seen ? std::sqrt(seen / double(n_seen)) : kNaN;
-        s.held_out_rmse_v = n_held ? std::sqrt(held / double(n_held)) : kNaN;
-        s.fitted_rows = n_seen;
-        s.held_out_rows = n_held;
-        s.modelled_v = v;
-        per_set->push_back(std::move(s));
+double FitProblem::rmse(const BatteryParams& p, std::vector<SetResult>* per_set) const {
+  double sum = 0;
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    const auto v = simulate_voltage(p, sets[d].time_s, sets[d].current_a, state_of(p, d), options.integrator);
+    double seen = 0, held = 0;
+    std::size_t n_seen = 0, n_held = 0;
+    for (std::size_t k = 0; k < v.size(); ++k) {
+      const double e = v[k] - sets[d].voltage_v[k];
+      if (sets[d].is_held_out(k)) {
+        held += e * e;
+        ++n_held;
+      } else {
+        seen += e * e;
+        ++n_seen;
       }
     }
-    return std::sqrt(sum / double(rows));
-  };
-  result.start_rmse_v = overall_rmse(start, nullptr);
+    sum += seen;
+    if (per_set) {
+      SetResult s;
+      s.name = sets[d].name;
+      s.initial_soc = set_x[d][0];
+      s.initial_soc_free = soc_free[d];
+      s.rmse_v = n_seen ? std::sqrt(seen / double(n_seen)) : kNaN;
+      s.held_out_rmse_v = n_held ? std::sqrt(held / double(n_held)) : kNaN;
+      s.fitted_rows = n_seen;
+      s.held_out_rows = n_held;
+      s.modelled_v = v;
+      per_set->push_back(std::move(s));
+    }
+  }
+  return std::sqrt(sum / double(rows));
+}
 
+// Levenberg-Marquardt from the start; the solver's account into `result`.
+ceres::Solver::Summary solve(FitProblem& f, FitResult& result) {
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;
   so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   so.linear_solver_type = ceres::DENSE_QR;
-  so.max_num_iterations = options.max_iterations;
+  so.max_num_iterations = f.options.max_iterations;
   so.function_tolerance = 1e-10;
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-10;
   so.num_threads = 1;
   so.logging_type = ceres::SILENT;
   std::unique_ptr<ProgressCallback> callback;
-  if (options.progress) {
-    callback = std::make_unique<ProgressCallback>(options.progress);
+  if (f.options.progress) {
+    callback = std::make_unique<ProgressCallback>(f.options.progress);
     so.callbacks.push_back(callback.get());
   }
   ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
+  ceres::Solve(so, &f.problem, &summary);
   result.solver.name = fmt::format("Ceres Solver {}, Levenberg-Marquardt, automatic derivatives", CERES_VERSION_STRING);
   result.solver.iterations = static_cast<int>(summary.iterations.size()) - 1;
   result.solver.termination = ceres::TerminationTypeToString(summary.termination_type);
@@ -510,126 +542,145 @@ FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start,
   result.solver.final_cost = summary.final_cost;
   result.solver.time_s = summary.total_time_in_seconds;
   result.solver.brief = summary.BriefReport();
+  return summary;
+}
 
-  result.fitted = params_from();
-  result.rmse_v = overall_rmse(result.fitted, &result.sets);
-  result.problems = check_params(result.fitted);
-  for (auto& p : region_problems(result.fitted)) result.problems.push_back(std::move(p));
+// The free blocks at the optimum, with a name and the scale of each: the
+// model's free parameters, then each set's free initial state.
+struct FreeBlocks {
+  std::vector<const double*> blocks;
+  std::vector<std::string> names;
+  std::vector<double> scales;
+};
 
-  // Uncertainty: the covariance of the free blocks at the optimum, (J^T J)^-1
-  // in the scaled variables, times the residual variance.
-  std::vector<const double*> free_blocks;
-  std::vector<std::string> block_names;
-  std::vector<double> block_scales;
-  for (Param p : options.free) {
-    free_blocks.push_back(&x[index(p)]);
-    block_names.emplace_back(param_name(p));
-    block_scales.push_back(scales[index(p)]);
+FreeBlocks free_blocks_of(FitProblem& f) {
+  FreeBlocks out;
+  for (Param p : f.options.free) {
+    out.blocks.push_back(&f.x[index(p)]);
+    out.names.emplace_back(param_name(p));
+    out.scales.push_back(f.scales[index(p)]);
   }
-  for (std::size_t d = 0; d < sets.size(); ++d) {
-    if (soc_free[d]) {
-      free_blocks.push_back(&set_x[d][0]);
-      block_names.push_back(fmt::format("initial SOC of {}", sets[d].name));
-      block_scales.push_back(1.0);
+  for (std::size_t d = 0; d < f.sets.size(); ++d) {
+    if (f.soc_free[d]) {
+      out.blocks.push_back(&f.set_x[d][0]);
+      out.names.push_back(fmt::format("initial SOC of {}", f.sets[d].name));
+      out.scales.push_back(1.0);
     }
-    if (rc_free[d]) {
+    if (f.rc_free[d]) {
       for (int j = 1; j <= 2; ++j) {
-        free_blocks.push_back(&set_x[d][j]);
-        block_names.push_back(fmt::format("initial {} of {}", j == 1 ? "q_cp" : "q_cs", sets[d].name));
-        block_scales.push_back(kChargeScaleC);
+        out.blocks.push_back(&f.set_x[d][j]);
+        out.names.push_back(fmt::format("initial {} of {}", j == 1 ? "q_cp" : "q_cs", f.sets[d].name));
+        out.scales.push_back(kChargeScaleC);
       }
     }
   }
-  const std::size_t m = free_blocks.size();
-  const double dof = double(rows) - double(m);
-  result.residual_sigma_v = dof > 0 ? std::sqrt(2.0 * summary.final_cost / dof) : kNaN;
-  const double variance = result.residual_sigma_v * result.residual_sigma_v;
+  return out;
+}
 
+// The covariance of the free blocks at the optimum, (J^T J)^-1 in the scaled
+// variables times the residual variance, in the blocks' own units; and which
+// of them lie in the null space of J^T J (the data cannot see them).
+struct Covariance {
+  Eigen::MatrixXd cov;
+  std::vector<bool> in_null_space;
+  std::vector<double> null_component;
+};
+
+Covariance covariance_of(FitProblem& f, const FreeBlocks& free, double variance, FitResult& result) {
+  const std::size_t m = free.blocks.size();
   const auto n = static_cast<Eigen::Index>(m);
-  Eigen::MatrixXd cov = Eigen::MatrixXd::Constant(n, n, kNaN);
-  std::vector<bool> in_null_space(m, false);
-  std::vector<double> null_component(m, 0.0);
-  if (m > 0) {
-    // Rank: the eigenvalues of J^T J in the scaled variables. A direction whose
-    // eigenvalue is below 1e-12 of the largest changes the residuals by less
-    // than a millionth of the best-determined one: the data cannot see it.
-    ceres::Problem::EvaluateOptions eo;
-    for (const double* b : free_blocks) eo.parameter_blocks.push_back(const_cast<double*>(b));
-    ceres::CRSMatrix jac;
-    double cost = 0;
-    if (problem.Evaluate(eo, &cost, nullptr, nullptr, &jac)) {
-      Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(n, n);
-      for (int r = 0; r < jac.num_rows; ++r) {
-        for (int a = jac.rows[r]; a < jac.rows[r + 1]; ++a) {
-          for (int b = jac.rows[r]; b < jac.rows[r + 1]; ++b) {
-            JtJ(jac.cols[a], jac.cols[b]) += jac.values[a] * jac.values[b];
-          }
-        }
-      }
-      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(JtJ);
-      const double lambda_max = eig.eigenvalues().cwiseAbs().maxCoeff();
-      for (long i = 0; i < long(m); ++i) {
-        if (!(eig.eigenvalues()(i) > 1e-12 * lambda_max)) {
-          result.covariance_rank_deficient = true;
-          for (long j = 0; j < long(m); ++j) {
-            const double c = std::abs(eig.eigenvectors()(j, i));
-            null_component[std::size_t(j)] = std::max(null_component[std::size_t(j)], c);
-            if (c > 0.1) in_null_space[std::size_t(j)] = true;
-          }
+  Covariance out{Eigen::MatrixXd::Constant(n, n, kNaN), std::vector<bool>(m, false), std::vector<double>(m, 0.0)};
+  if (m == 0) return out;
+  // Rank: the eigenvalues of J^T J in the scaled variables. A direction whose
+  // eigenvalue is below 1e-12 of the largest changes the residuals by less
+  // than a millionth of the best-determined one: the data cannot see it.
+  ceres::Problem::EvaluateOptions eo;
+  for (const double* b : free.blocks) eo.parameter_blocks.push_back(const_cast<double*>(b));
+  ceres::CRSMatrix jac;
+  double cost = 0;
+  if (f.problem.Evaluate(eo, &cost, nullptr, nullptr, &jac)) {
+    Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(n, n);
+    for (int r = 0; r < jac.num_rows; ++r) {
+      for (int a = jac.rows[r]; a < jac.rows[r + 1]; ++a) {
+        for (int b = jac.rows[r]; b < jac.rows[r + 1]; ++b) {
+          JtJ(jac.cols[a], jac.cols[b]) += jac.values[a] * jac.values[b];
         }
       }
     }
-    ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
-    co.null_space_rank = -1;  // a pseudo-inverse; the null space is flagged above
-    co.min_reciprocal_condition_number = 1e-12;
-    co.num_threads = 1;
-    ceres::Covariance covariance(co);
-    if (covariance.Compute(free_blocks, &problem)) {
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> c(n, n);
-      if (covariance.GetCovarianceMatrix(free_blocks, c.data())) {
-        for (long i = 0; i < long(m); ++i) {
-          for (long j = 0; j < long(m); ++j) {
-            cov(i, j) = c(i, j) * variance * block_scales[std::size_t(i)] * block_scales[std::size_t(j)];
-          }
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(JtJ);
+    const double lambda_max = eig.eigenvalues().cwiseAbs().maxCoeff();
+    for (long i = 0; i < long(m); ++i) {
+      if (!(eig.eigenvalues()(i) > 1e-12 * lambda_max)) {
+        result.covariance_rank_deficient = true;
+        for (long j = 0; j < long(m); ++j) {
+          const double c = std::abs(eig.eigenvectors()(j, i));
+          out.null_component[std::size_t(j)] = std::max(out.null_component[std::size_t(j)], c);
+          if (c > 0.1) out.in_null_space[std::size_t(j)] = true;
         }
       }
     }
   }
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  co.null_space_rank = -1;  // a pseudo-inverse; the null space is flagged above
+  co.min_reciprocal_condition_number = 1e-12;
+  co.num_threads = 1;
+  ceres::Covariance covariance(co);
+  if (covariance.Compute(free.blocks, &f.problem)) {
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> c(n, n);
+    if (covariance.GetCovarianceMatrix(free.blocks, c.data())) {
+      for (long i = 0; i < long(m); ++i) {
+        for (long j = 0; j < long(m); ++j) {
+          out.cov(i, j) = c(i, j) * variance * free.scales[std::size_t(i)] * free.scales[std::size_t(j)];
+        }
+      }
+    }
+  }
+  return out;
+}
 
-  const Eigen::MatrixXd cov_hac = hac_scaled(problem, set_blocks, free_blocks, sets, block_scales, result);
+// Each free parameter's uncertainty and whether the data identify it; each
+// set's initial SOC's.
+void add_uncertainty(FitProblem& f, const ceres::Solver::Summary& summary, FitResult& result) {
+  const FitOptions& options = f.options;
+  const FreeBlocks free = free_blocks_of(f);
+  const std::size_t m = free.blocks.size();
+  const double dof = double(f.rows) - double(m);
+  result.residual_sigma_v = dof > 0 ? std::sqrt(2.0 * summary.final_cost / dof) : kNaN;
+  const Covariance c = covariance_of(f, free, result.residual_sigma_v * result.residual_sigma_v, result);
+  const Eigen::MatrixXd cov_hac = hac_scaled(f.problem, f.set_blocks, free.blocks, f.sets, free.scales, result);
   auto sigma_of = [&](std::size_t i) {
-    return in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, cov(long(i), long(i))));
+    return c.in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, c.cov(long(i), long(i))));
   };
   auto sigma_hac_of = [&](std::size_t i) {
-    return in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, cov_hac(long(i), long(i))));
+    return c.in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, cov_hac(long(i), long(i))));
   };
   for (std::size_t i = 0; i < options.free.size(); ++i) {
     const Param p = options.free[i];
     ParamResult r;
     r.param = p;
-    r.start = get(start, p);
+    r.start = get(f.start, p);
     r.fitted = get(result.fitted, p);
     r.sigma = sigma_of(i);
     r.sigma_hac = sigma_hac_of(i);
-    r.null_component = null_component[i];
+    r.null_component = c.null_component[i];
     r.relative_sigma = r.sigma / std::abs(r.fitted);
     std::vector<std::string> why;
-    if (in_null_space[i]) why.emplace_back("the covariance is rank-deficient in its direction");
-    if (!in_null_space[i] && !std::isfinite(r.sigma)) why.emplace_back("no covariance at the optimum");
+    if (c.in_null_space[i]) why.emplace_back("the covariance is rank-deficient in its direction");
+    if (!c.in_null_space[i] && !std::isfinite(r.sigma)) why.emplace_back("no covariance at the optimum");
     if (std::isfinite(r.sigma) && !(r.sigma <= options.max_relative_sigma * std::abs(r.fitted))) {
       why.push_back(fmt::format("1-sigma is {:.0f} % of its value (limit {:.0f} %)",
                                 100 * r.sigma / std::abs(r.fitted), 100 * options.max_relative_sigma));
     }
     // A pseudo-inverse's correlations along a null space say nothing: only
     // those among the parameters the data do determine are reported.
-    for (std::size_t j = 0; j < m && !in_null_space[i]; ++j) {
-      if (j == i || in_null_space[j] || !std::isfinite(cov(long(i), long(j)))) continue;
-      const double denom = std::sqrt(cov(long(i), long(i)) * cov(long(j), long(j)));
+    for (std::size_t j = 0; j < m && !c.in_null_space[i]; ++j) {
+      if (j == i || c.in_null_space[j] || !std::isfinite(c.cov(long(i), long(j)))) continue;
+      const double denom = std::sqrt(c.cov(long(i), long(i)) * c.cov(long(j), long(j)));
       if (!(denom > 0)) continue;
-      const double corr = cov(long(i), long(j)) / denom;
+      const double corr = c.cov(long(i), long(j)) / denom;
       if (std::abs(corr) > options.max_abs_correlation) {
-        why.push_back(fmt::format("correlation {:+.4f} with {}", corr, block_names[j]));
+        why.push_back(fmt::format("correlation {:+.4f} with {}", corr, free.names[j]));
       }
     }
     r.identifiable = why.empty();
@@ -637,13 +688,29 @@ FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start,
     result.params.push_back(r);
   }
   std::size_t i = options.free.size();
-  for (std::size_t d = 0; d < sets.size(); ++d) {
-    if (soc_free[d]) {
+  for (std::size_t d = 0; d < f.sets.size(); ++d) {
+    if (f.soc_free[d]) {
       result.sets[d].initial_soc_sigma = sigma_of(i);
       result.sets[d].initial_soc_sigma_hac = sigma_hac_of(i++);
     }
-    if (rc_free[d]) i += 2;
+    if (f.rc_free[d]) i += 2;
   }
+}
+
+// One solve; `walls`: trial steps outside the region are rejected (region.h).
+FitResult fit_with(const std::vector<DataSet>& sets, const BatteryParams& start, const FitOptions& options,
+                   bool walls) {
+  check_inputs(sets, start);
+  FitProblem f(sets, start, options, walls);
+  FitResult result;
+  result.start = start;
+  result.start_rmse_v = f.rmse(start, nullptr);
+  const ceres::Solver::Summary summary = solve(f, result);
+  result.fitted = f.params();
+  result.rmse_v = f.rmse(result.fitted, &result.sets);
+  result.problems = check_params(result.fitted);
+  for (auto& p : region_problems(result.fitted)) result.problems.push_back(std::move(p));
+  add_uncertainty(f, summary, result);
   return result;
 }
 
