@@ -191,7 +191,127 @@ CallResult<Json> MacNetClient::call(const std::string& method, const Json& param
   return std::move(exchange({{method, params}}).front());
 }
 
-std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair<std::string, Json>>& requests) {
+namespace {
+
+using Requests = std::vector<std::pair<std::string, Json>>;
+
+// A request for a message, cut short: an upload's text is no message.
+std::string describe_request(const std::string& uri, const std::pair<std::string, Json>& request) {
+  std::string text = request.second.dump();
+  if (text.size() > 240) text = fmt::format("{}... ({} bytes)", text.substr(0, 200), text.size());
+  return fmt::format("{} {} {}", uri, request.first, text);
+}
+
+void fail_all(std::vector<CallResult<Json>>& out, CallStatus status, const std::string& message) {
+  for (auto& r : out) {
+    r.status = status;
+    r.message = message;
+  }
+}
+
+}  // namespace
+
+std::int64_t MacNetClient::idle_ms() const {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - last_traffic_).count();
+}
+
+bool MacNetClient::open_for_exchange(std::vector<CallResult<Json>>& out) {
+  if (stream_->is_open() && stream_->peer_closed()) {
+    // A server that closes idle connections: reconnect before writing, rather
+    // than send a request into a closed link. A link in use that closed was lost.
+    ++counters_.closed_by_peer;
+    const auto was_idle_ms = idle_ms();
+    close();
+    if (was_idle_ms < options_.closed_in_use_within.count()) {
+      fail_all(out, CallStatus::kLinkDown,
+               fmt::format("{}: link down: the cycler closed the connection {} ms after the last traffic (a link in "
+                           "use, not an idle one); the next call reconnects",
+                           stream_->uri(), was_idle_ms));
+      return false;
+    }
+  }
+  if (IoResult c = connect(); !c.ok()) {
+    fail_all(out, CallStatus::kLinkDown, c.message);
+    return false;
+  }
+  return true;
+}
+
+bool MacNetClient::send_requests(const Requests& requests, std::vector<std::int64_t>& ids,
+                                 std::vector<CallResult<Json>>& out) {
+  std::string bytes_out;
+  for (std::size_t k = 0; k < requests.size(); ++k) {
+    ids[k] = take_id();
+    if (recent_ids_.size() == kRecentIds) recent_ids_.erase(recent_ids_.begin());
+    recent_ids_.push_back(ids[k]);
+    bytes_out += encode_request({ids[k], requests[k].first, requests[k].second});
+  }
+  const IoResult w = stream_->write(bytes_out, options_.reply_timeout);
+  last_traffic_ = std::chrono::steady_clock::now();
+  if (!w.ok()) {
+    framer_.clear();
+    if (w.status == IoStatus::kTimeout) ++counters_.timeouts;
+    fail_all(out, w.status == IoStatus::kTimeout ? CallStatus::kTimeout : CallStatus::kLinkDown, w.message);
+    return false;
+  }
+  counters_.requests_sent += requests.size();
+  return true;
+}
+
+void MacNetClient::take_replies(const Requests& requests, const std::vector<std::int64_t>& ids,
+                                std::vector<std::size_t>& pending, std::vector<CallResult<Json>>& out) {
+  // A frame is taken from the framer only while a reply is awaited: one
+  // that came with the last awaited reply stays there for the next call.
+  while (!pending.empty()) {
+    Frame f = framer_.next();
+    if (f.status == FrameStatus::kNeedMore) break;
+    if (f.status == FrameStatus::kBad) {
+      ++counters_.bad_frames_dropped;
+      continue;
+    }
+    Parsed<Reply> reply = parse_reply(f.text);
+    if (!reply.ok()) {
+      // NaN or 1e999 makes the reply invalid JSON; marked, it parses, and the
+      // field reader names the reading instead of the call timing out.
+      if (auto marked = mark_non_finite_numbers(f.text)) reply = parse_reply(*marked);
+    }
+    if (!reply.ok()) {
+      ++counters_.bad_frames_dropped;
+      continue;
+    }
+    auto match = std::find_if(pending.begin(), pending.end(),
+                              [&](std::size_t k) { return reply.value->id == Json(ids[k]); });
+    if (match == pending.end()) {
+      // A foreign id is taken only with one request in flight: with several,
+      // nothing but the id says which it answers.
+      if (pending.size() != 1 || !accepts_foreign_id(*reply.value, requests[pending.front()].second, 1, recent_ids_)) {
+        ++counters_.stale_replies_dropped;
+        continue;
+      }
+      ++counters_.foreign_id_replies_accepted;
+      if (const auto server_id = integer_value(reply.value->id);
+          server_id && std::find(server_ids_.begin(), server_ids_.end(), *server_id) == server_ids_.end()) {
+        if (server_ids_.size() == kServerIds) server_ids_.erase(server_ids_.begin());
+        server_ids_.push_back(*server_id);
+      }
+      match = pending.begin();
+    }
+    const std::size_t k = *match;
+    pending.erase(match);
+    ++counters_.replies_matched;
+    if (reply.value->error) {
+      ++counters_.rpc_errors;
+      out[k].status = CallStatus::kRpcError;
+      out[k].rpc_error = reply.value->error;
+      out[k].message = fmt::format("{}: error {} {}", describe_request(stream_->uri(), requests[k]),
+                                   reply.value->error->code, reply.value->error->message);
+    } else {
+      out[k].value = std::move(*reply.value->result);
+    }
+  }
+}
+
+std::vector<CallResult<Json>> MacNetClient::exchange(const Requests& requests) {
   std::vector<CallResult<Json>> out(requests.size());
   if (requests.empty()) return out;
   if (requests.size() > 1 && counters_.foreign_id_replies_accepted > 0) {
@@ -200,117 +320,21 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
     for (std::size_t k = 0; k < requests.size(); ++k) out[k] = std::move(exchange({requests[k]}).front());
     return out;
   }
-  // Messages carry the request, cut short: an upload's text is no message.
-  auto what = [&](std::size_t k) {
-    std::string request = requests[k].second.dump();
-    if (request.size() > 240) request = fmt::format("{}... ({} bytes)", request.substr(0, 200), request.size());
-    return fmt::format("{} {} {}", stream_->uri(), requests[k].first, request);
-  };
-  auto fail_all = [&](const std::vector<std::size_t>& which, CallStatus status, const std::string& message) {
-    for (std::size_t k : which) {
-      out[k].status = status;
-      out[k].message = message;
-    }
-  };
-  std::vector<std::size_t> all(requests.size());
-  for (std::size_t k = 0; k < all.size(); ++k) all[k] = k;
-  const auto idle_ms = [&] {
-    return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - last_traffic_)
-        .count();
-  };
-  if (stream_->is_open() && stream_->peer_closed()) {
-    // A server that closes idle connections: reconnect before writing, rather
-    // than send a request into a closed link. A link in use that closed was lost.
-    ++counters_.closed_by_peer;
-    const auto was_idle_ms = idle_ms();
-    close();
-    if (was_idle_ms < options_.closed_in_use_within.count()) {
-      fail_all(all, CallStatus::kLinkDown,
-               fmt::format("{}: link down: the cycler closed the connection {} ms after the last traffic (a link in "
-                           "use, not an idle one); the next call reconnects",
-                           stream_->uri(), was_idle_ms));
-      return out;
-    }
-  }
-  if (IoResult c = connect(); !c.ok()) {
-    fail_all(all, CallStatus::kLinkDown, c.message);
-    return out;
-  }
+  if (!open_for_exchange(out)) return out;
   // Every request goes out in one write; the replies are matched by id, in
   // whatever order they come (pipelining: the cycler works on them while we wait).
   std::vector<std::int64_t> ids(requests.size());
-  std::string bytes_out;
-  for (std::size_t k = 0; k < requests.size(); ++k) {
-    ids[k] = take_id();
-    if (recent_ids_.size() == kRecentIds) recent_ids_.erase(recent_ids_.begin());
-    recent_ids_.push_back(ids[k]);
-    bytes_out += encode_request({ids[k], requests[k].first, requests[k].second});
-  }
   const auto was_idle_ms = idle_ms();
-  const IoResult w = stream_->write(bytes_out, options_.reply_timeout);
-  last_traffic_ = std::chrono::steady_clock::now();
-  if (!w.ok()) {
-    framer_.clear();
-    if (w.status == IoStatus::kTimeout) ++counters_.timeouts;
-    fail_all(all, w.status == IoStatus::kTimeout ? CallStatus::kTimeout : CallStatus::kLinkDown, w.message);
-    return out;
-  }
-  counters_.requests_sent += requests.size();
-  std::vector<std::size_t> pending = all;  // not yet answered, in request order
+  if (!send_requests(requests, ids, out)) return out;
+  std::vector<std::size_t> pending(requests.size());  // not yet answered, in request order
+  for (std::size_t k = 0; k < pending.size(); ++k) pending[k] = k;
   // The I/O deadline is real time by nature (the bytes travel in real time);
   // only the throttle runs on the injected clock.
   const auto deadline = std::chrono::steady_clock::now() + options_.reply_timeout;
   std::string bytes;
-  while (!pending.empty()) {
-    // A frame is taken from the framer only while a reply is awaited: one
-    // that came with the last awaited reply stays there for the next call.
-    while (!pending.empty()) {
-      Frame f = framer_.next();
-      if (f.status == FrameStatus::kNeedMore) break;
-      if (f.status == FrameStatus::kBad) {
-        ++counters_.bad_frames_dropped;
-        continue;
-      }
-      Parsed<Reply> reply = parse_reply(f.text);
-      if (!reply.ok()) {
-        // NaN or 1e999 makes the reply invalid JSON; marked, it parses, and the
-        // field reader names the reading instead of the call timing out.
-        if (auto marked = mark_non_finite_numbers(f.text)) reply = parse_reply(*marked);
-      }
-      if (!reply.ok()) {
-        ++counters_.bad_frames_dropped;
-        continue;
-      }
-      auto match = std::find_if(pending.begin(), pending.end(),
-                                [&](std::size_t k) { return reply.value->id == Json(ids[k]); });
-      if (match == pending.end()) {
-        // A foreign id is taken only with one request in flight: with several,
-        // nothing but the id says which it answers.
-        if (pending.size() != 1 || !accepts_foreign_id(*reply.value, requests[pending.front()].second, 1, recent_ids_)) {
-          ++counters_.stale_replies_dropped;
-          continue;
-        }
-        ++counters_.foreign_id_replies_accepted;
-        if (const auto server_id = integer_value(reply.value->id);
-            server_id && std::find(server_ids_.begin(), server_ids_.end(), *server_id) == server_ids_.end()) {
-          if (server_ids_.size() == kServerIds) server_ids_.erase(server_ids_.begin());
-          server_ids_.push_back(*server_id);
-        }
-        match = pending.begin();
-      }
-      const std::size_t k = *match;
-      pending.erase(match);
-      ++counters_.replies_matched;
-      if (reply.value->error) {
-        ++counters_.rpc_errors;
-        out[k].status = CallStatus::kRpcError;
-        out[k].rpc_error = reply.value->error;
-        out[k].message = fmt::format("{}: error {} {}", what(k), reply.value->error->code, reply.value->error->message);
-      } else {
-        out[k].value = std::move(*reply.value->result);
-      }
-    }
-    if (pending.empty()) break;
+  while (true) {
+    take_replies(requests, ids, pending, out);
+    if (pending.empty()) return out;
     const auto left = std::chrono::duration_cast<transport::Timeout>(deadline - std::chrono::steady_clock::now());
     IoResult r;
     if (left.count() <= 0) {
@@ -322,29 +346,28 @@ std::vector<CallResult<Json>> MacNetClient::exchange(const std::vector<std::pair
       framer_.feed(bytes);
       last_traffic_ = std::chrono::steady_clock::now();
     }
-    if (!r.ok()) {
-      framer_.clear();
-      for (std::size_t k : pending) {
-        if (r.status == IoStatus::kTimeout) {
-          ++counters_.timeouts;
-          out[k].status = CallStatus::kTimeout;
-          out[k].message = fmt::format("{}: no reply to id {} within {} ms; link closed", what(k), ids[k],
-                                       options_.reply_timeout.count());
-        } else if (r.status == IoStatus::kClosed) {
-          out[k].status = CallStatus::kLinkDown;
-          out[k].message = fmt::format(
-              "{}: {}: the cycler closed the connection before answering (the link had been idle {} ms before this "
-              "request; a server that closes idle connections is reconnected by the next call)",
-              what(k), r.message, was_idle_ms);
-        } else {
-          out[k].status = CallStatus::kLinkDown;
-          out[k].message = fmt::format("{}: {}", what(k), r.message);
-        }
+    if (r.ok()) continue;
+    framer_.clear();
+    for (std::size_t k : pending) {
+      const std::string what = describe_request(stream_->uri(), requests[k]);
+      if (r.status == IoStatus::kTimeout) {
+        ++counters_.timeouts;
+        out[k].status = CallStatus::kTimeout;
+        out[k].message =
+            fmt::format("{}: no reply to id {} within {} ms; link closed", what, ids[k], options_.reply_timeout.count());
+      } else if (r.status == IoStatus::kClosed) {
+        out[k].status = CallStatus::kLinkDown;
+        out[k].message = fmt::format(
+            "{}: {}: the cycler closed the connection before answering (the link had been idle {} ms before this "
+            "request; a server that closes idle connections is reconnected by the next call)",
+            what, r.message, was_idle_ms);
+      } else {
+        out[k].status = CallStatus::kLinkDown;
+        out[k].message = fmt::format("{}: {}", what, r.message);
       }
-      return out;
     }
+    return out;
   }
-  return out;
 }
 
 CallResult<Json> MacNetClient::macnet(int fclass, int fnum, std::optional<int> chan, const Json& extra) {

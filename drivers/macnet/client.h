@@ -168,6 +168,15 @@ class MacNetClient {
   void check_macnet_reply(CallResult<Json>& r, int fclass, int fnum, std::optional<int> chan) const;
   CallResult<ChannelReadings> readings_from(const CallResult<Json>& r, int chan) const;
   CallResult<AuxReadings> aux_from(const CallResult<Json>& r, int chan) const;
+  // exchange() in its parts: the link made ready (false: every request failed,
+  // `out` says why), the requests written with fresh ids, and the replies the
+  // framer holds matched to the requests still pending.
+  bool open_for_exchange(std::vector<CallResult<Json>>& out);
+  bool send_requests(const std::vector<std::pair<std::string, Json>>& requests, std::vector<std::int64_t>& ids,
+                     std::vector<CallResult<Json>>& out);
+  void take_replies(const std::vector<std::pair<std::string, Json>>& requests, const std::vector<std::int64_t>& ids,
+                    std::vector<std::size_t>& pending, std::vector<CallResult<Json>>& out);
+  std::int64_t idle_ms() const;  // since the last traffic
 
   std::unique_ptr<transport::ByteStream> stream_;
   NowFn now_;
