@@ -95,139 +95,142 @@ Reply MacNetService::handle(const macnet::Request& request, WallClock::time_poin
   }
 }
 
+SimChannel& MacNetService::channel_of(const macnet::Function& f) {
+  if (!f.chan) throw ParamError{invalid("Missing key Chan")};
+  if (*f.chan < 0 || static_cast<std::size_t>(*f.chan) >= rig_.channel_count()) {
+    throw ParamError{invalid(
+        fmt::format("Invalid Chan {}: this cycler has channels 0..{}", *f.chan, rig_.channel_count() - 1))};
+  }
+  return rig_.channel(static_cast<std::size_t>(*f.chan));
+}
+
+bool MacNetService::system_function(const macnet::Function& f, Json& r) {
+  if (f.fnum == 1) {
+    r["Version"] = fmt::format("hilstand-sim {}", kVersion);
+    return true;
+  }
+  if (f.fnum != 2) return false;
+  std::size_t aux = 0;
+  for (std::size_t c = 0; c < rig_.channel_count(); ++c) aux += rig_.channel(c).aux_values().size();
+  r["SystemID"] = rig_.config().system_id;
+  r["SystemType"] = 0;  // a lab system: direct mode is allowed
+  r["ControllerBoards"] = 1;
+  r["TestChannels"] = rig_.channel_count();
+  r["AuxBoards"] = 1;
+  r["AuxChannels"] = aux;
+  return true;
+}
+
+bool MacNetService::reading_function(const macnet::Function& f, const Json& p, Json& r, WallClock::time_point wall_now) {
+  if (f.fnum == 1) {
+    // Status of Len channels from Chan (default: all of them).
+    const int first = f.chan.value_or(0);
+    const int len = static_cast<int>(number(p, "Len", static_cast<double>(rig_.channel_count()) - first));
+    if (first < 0 || len < 0 || static_cast<std::size_t>(first + len) > rig_.channel_count()) {
+      throw ParamError{invalid(fmt::format("Invalid Chan/Len {}/{}: this cycler has channels 0..{}", first, len,
+                                           rig_.channel_count() - 1))};
+    }
+    Json list = Json::array();
+    for (int c = first; c < first + len; ++c) {
+      const auto rd = rig_.channel(static_cast<std::size_t>(c)).readings();
+      list.push_back({{"Chan", c}, {"RF1", rd.rf1}, {"RF2", rd.rf2}, {"Stat", rd.stat}});
+    }
+    r["Len"] = len;
+    r["Status"] = list;
+  } else if (f.fnum == 4) {
+    auto aux = channel_of(f).aux_values();
+    for (std::size_t k = 0; k + 1 < aux.size(); ++k) {
+      if (const auto v = rig_.faults().aux_voltage(k, wall_now)) aux[k] = *v;
+    }
+    r["Len"] = aux.size();
+    r["AuxValues"] = aux;
+  } else if (f.fnum == 7) {
+    const auto rd = channel_of(f).readings();
+    macnet::visit_fields(rd, [&](const char* key, const auto& value) { r[key] = value; });
+    r["TesterTime"] = tester_time(rig_.clock_s());
+  } else {
+    return false;
+  }
+  return true;
+}
+
+int MacNetService::start_test(SimChannel& ch, const Json& p, double now_s) {
+  // Start a test with a procedure from the tester's folder (uploaded here
+  // with "hilstand.sim" Upload): a procedure of steps is executed step
+  // by step, a one-step FastWave procedure plays its waveform.
+  auto name = p.find("TestName");
+  auto proc = p.find("ProcName");
+  if (name == p.end() || !name->is_string()) throw ParamError{invalid("Missing key TestName (a string)")};
+  if (proc == p.end() || !proc->is_string()) throw ParamError{invalid("Missing key ProcName (a string)")};
+  const auto* rows = find_procedure(proc->get<std::string>());
+  if (const auto steps = step_procedures_.find(proc->get<std::string>()); steps != step_procedures_.end()) {
+    return ch.start_procedure(steps->second, name->get<std::string>(), now_s);
+  }
+  return rows ? ch.start_waveform(*rows, name->get<std::string>(), now_s) : macnet::procedure_result::kNoProcedure;
+}
+
+bool MacNetService::control_function(const macnet::Function& f, const Json& p, Json& r, WallClock::time_point wall_now) {
+  SimChannel& ch = channel_of(f);
+  const double now_s = rig_.clock_s();
+  switch (f.fnum) {
+    case 2: r["Result"] = start_test(ch, p, now_s); break;
+    case 3: r["Result"] = ch.suspend(now_s); break;
+    case 4: r["Result"] = ch.resume(now_s); break;
+    case 5: r["Result"] = ch.reset(); break;
+    case 7: {
+      auto name = p.find("TestName");
+      if (name == p.end() || !name->is_string()) throw ParamError{invalid("Missing key TestName (a string)")};
+      r["Result"] = ch.start_direct(setpoint(p), name->get<std::string>(), now_s);
+      break;
+    }
+    case 8: {
+      const DirectSetpoint sp = setpoint(p);
+      if (rig_.faults().cycler_misbehaves(FaultKind::kThrottle, wall_now)) {
+        r["Result"] = direct_result::kTooFast;
+      } else if (rig_.faults().cycler_misbehaves(FaultKind::kIgnoreSetpoint, wall_now)) {
+        // Taken as far as the wire says, but the output keeps the old set point.
+        DirectSetpoint kept = ch.setpoint();
+        kept.mode = sp.mode;
+        r["Result"] = ch.set_direct(kept, now_s);
+      } else {
+        r["Result"] = ch.set_direct(sp, now_s);
+      }
+      break;
+    }
+    case 9: {
+      const double var = required_number(p, "VarNum");
+      required_number(p, "Value");
+      r["Result"] = (var >= 1 && var <= 15) ? 0 : 2;  // VARs are taken and have no effect here
+      break;
+    }
+    case 10: {
+      SafetyLimits l;
+      const double absent = -1;  // a negative value keeps the previous limit
+      macnet::visit_fields(l, [&](const char* key, double& value) { value = number(p, key, absent); });
+      const SafetyLimits took = ch.set_safety(l);
+      macnet::visit_fields(took, [&](const char* key, double value) { r[key] = value; });
+      break;
+    }
+    default: return false;
+  }
+  return true;
+}
+
 Reply MacNetService::macnet(const macnet::Request& request, WallClock::time_point wall_now) {
   const auto parsed = macnet::parse_function(request.params);
   if (!parsed.ok()) return {request.id, std::nullopt, parsed.error};
   const macnet::Function f = *parsed.value;
-  const Json& p = request.params;
-  const double now_s = rig_.clock_s();
   Json r = header(f);
-
-  auto channel = [&]() -> SimChannel& {
-    if (!f.chan) throw ParamError{invalid("Missing key Chan")};
-    if (*f.chan < 0 || static_cast<std::size_t>(*f.chan) >= rig_.channel_count()) {
-      throw ParamError{invalid(fmt::format("Invalid Chan {}: this cycler has channels 0..{}", *f.chan,
-                                           rig_.channel_count() - 1))};
-    }
-    return rig_.channel(static_cast<std::size_t>(*f.chan));
-  };
-  auto fnum_error = [&]() {
-    return Reply{request.id, std::nullopt, invalid(fmt::format("Invalid FNum {} for FClass {}", f.fnum, f.fclass))};
-  };
-
+  bool known = false;
   switch (f.fclass) {
-    case 1:
-      if (f.fnum == 1) {
-        r["Version"] = fmt::format("hilstand-sim {}", kVersion);
-      } else if (f.fnum == 2) {
-        std::size_t aux = 0;
-        for (std::size_t c = 0; c < rig_.channel_count(); ++c) aux += rig_.channel(c).aux_values().size();
-        r["SystemID"] = rig_.config().system_id;
-        r["SystemType"] = 0;  // a lab system: direct mode is allowed
-        r["ControllerBoards"] = 1;
-        r["TestChannels"] = rig_.channel_count();
-        r["AuxBoards"] = 1;
-        r["AuxChannels"] = aux;
-      } else {
-        return fnum_error();
-      }
-      break;
-    case 4:
-      if (f.fnum == 1) {
-        // Status of Len channels from Chan (default: all of them).
-        const int first = f.chan.value_or(0);
-        const int len = static_cast<int>(number(p, "Len", static_cast<double>(rig_.channel_count()) - first));
-        if (first < 0 || len < 0 || static_cast<std::size_t>(first + len) > rig_.channel_count()) {
-          throw ParamError{invalid(fmt::format("Invalid Chan/Len {}/{}: this cycler has channels 0..{}", first, len,
-                                               rig_.channel_count() - 1))};
-        }
-        Json list = Json::array();
-        for (int c = first; c < first + len; ++c) {
-          const auto rd = rig_.channel(static_cast<std::size_t>(c)).readings();
-          list.push_back({{"Chan", c}, {"RF1", rd.rf1}, {"RF2", rd.rf2}, {"Stat", rd.stat}});
-        }
-        r["Len"] = len;
-        r["Status"] = list;
-      } else if (f.fnum == 4) {
-        auto aux = channel().aux_values();
-        for (std::size_t k = 0; k + 1 < aux.size(); ++k) {
-          if (const auto v = rig_.faults().aux_voltage(k, wall_now)) aux[k] = *v;
-        }
-        r["Len"] = aux.size();
-        r["AuxValues"] = aux;
-      } else if (f.fnum == 7) {
-        const auto rd = channel().readings();
-        macnet::visit_fields(rd, [&](const char* key, const auto& value) { r[key] = value; });
-        r["TesterTime"] = tester_time(now_s);
-      } else {
-        return fnum_error();
-      }
-      break;
-    case 6: {
-      SimChannel& ch = channel();
-      switch (f.fnum) {
-        case 2: {
-          // Start a test with a procedure from the tester's folder (uploaded here
-          // with "hilstand.sim" Upload): a procedure of steps is executed step
-          // by step, a one-step FastWave procedure plays its waveform.
-          auto name = p.find("TestName");
-          auto proc = p.find("ProcName");
-          if (name == p.end() || !name->is_string()) throw ParamError{invalid("Missing key TestName (a string)")};
-          if (proc == p.end() || !proc->is_string()) throw ParamError{invalid("Missing key ProcName (a string)")};
-          const auto* rows = find_procedure(proc->get<std::string>());
-          if (const auto steps = step_procedures_.find(proc->get<std::string>()); steps != step_procedures_.end()) {
-            r["Result"] = ch.start_procedure(steps->second, name->get<std::string>(), now_s);
-          } else {
-            r["Result"] = rows ? ch.start_waveform(*rows, name->get<std::string>(), now_s)
-                               : macnet::procedure_result::kNoProcedure;
-          }
-          break;
-        }
-        case 3: r["Result"] = ch.suspend(now_s); break;
-        case 4: r["Result"] = ch.resume(now_s); break;
-        case 5: r["Result"] = ch.reset(); break;
-        case 7: {
-          auto name = p.find("TestName");
-          if (name == p.end() || !name->is_string()) throw ParamError{invalid("Missing key TestName (a string)")};
-          r["Result"] = ch.start_direct(setpoint(p), name->get<std::string>(), now_s);
-          break;
-        }
-        case 8: {
-          const DirectSetpoint sp = setpoint(p);
-          if (rig_.faults().cycler_misbehaves(FaultKind::kThrottle, wall_now)) {
-            r["Result"] = direct_result::kTooFast;
-          } else if (rig_.faults().cycler_misbehaves(FaultKind::kIgnoreSetpoint, wall_now)) {
-            // Taken as far as the wire says, but the output keeps the old set point.
-            DirectSetpoint kept = ch.setpoint();
-            kept.mode = sp.mode;
-            r["Result"] = ch.set_direct(kept, now_s);
-          } else {
-            r["Result"] = ch.set_direct(sp, now_s);
-          }
-          break;
-        }
-        case 9: {
-          const double var = required_number(p, "VarNum");
-          required_number(p, "Value");
-          r["Result"] = (var >= 1 && var <= 15) ? 0 : 2;  // VARs are taken and have no effect here
-          break;
-        }
-        case 10: {
-          SafetyLimits l;
-          const double absent = -1;  // a negative value keeps the previous limit
-          macnet::visit_fields(l, [&](const char* key, double& value) { value = number(p, key, absent); });
-          const SafetyLimits took = ch.set_safety(l);
-          macnet::visit_fields(took, [&](const char* key, double value) { r[key] = value; });
-          break;
-        }
-        default: return fnum_error();
-      }
-      break;
-    }
-    default:
-      return {request.id, std::nullopt, invalid(fmt::format("Invalid FClass {}", f.fclass))};
+    case 1: known = system_function(f, r); break;
+    case 4: known = reading_function(f, request.params, r, wall_now); break;
+    case 6: known = control_function(f, request.params, r, wall_now); break;
+    default: return {request.id, std::nullopt, invalid(fmt::format("Invalid FClass {}", f.fclass))};
   }
-  (void)wall_now;
+  if (!known) {
+    return Reply{request.id, std::nullopt, invalid(fmt::format("Invalid FNum {} for FClass {}", f.fnum, f.fclass))};
+  }
   return {request.id, r, std::nullopt};
 }
 

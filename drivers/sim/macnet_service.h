@@ -52,6 +52,15 @@ class MacNetService {
 
  private:
   macnet::Reply macnet(const macnet::Request& request, WallClock::time_point wall_now);
+  // One MacNet function class each (1 system, 4 readings, 6 control), into
+  // the reply `r`; false for a function number the class does not have.
+  bool system_function(const macnet::Function& f, macnet::Json& r);
+  bool reading_function(const macnet::Function& f, const macnet::Json& p, macnet::Json& r,
+                        WallClock::time_point wall_now);
+  bool control_function(const macnet::Function& f, const macnet::Json& p, macnet::Json& r,
+                        WallClock::time_point wall_now);
+  int start_test(SimChannel& ch, const macnet::Json& p, double now_s);  // (6,2): its Result
+  SimChannel& channel_of(const macnet::Function& f);              // ParamError for a missing or bad Chan
   macnet::Reply sim(const macnet::Request& request, WallClock::time_point wall_now);
   // Brief: the clock and counters only, without every channel and relay.
   macnet::Json sim_state(WallClock::time_point wall_now, bool brief = false) const;
