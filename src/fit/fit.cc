@@ -13,6 +13,7 @@
 #include "common/error.h"
 #include "model/battery_file.h"
 #include "fit/region.h"
+#include "fit/covariance.h"
 #include "fit/uncertainty.h"
 #include "model/equations.h"
 
@@ -252,49 +253,6 @@ DataSet synthetic_data_set(std::string name, const BatteryParams& truth, const s
   }
   return d;
 }
-
-namespace {
-
-// The sandwich covariance of the free blocks with the Newey-West correction
-// (uncertainty.h), in each block's own unit; NaN where it cannot be had.
-Eigen::MatrixXd hac_scaled(ceres::Problem& problem, const std::vector<ceres::ResidualBlockId>& set_blocks,
-                           const std::vector<const double*>& free_blocks, const std::vector<DataSet>& sets,
-                           const std::vector<double>& block_scales, FitResult& result) {
-  const auto m = static_cast<Eigen::Index>(free_blocks.size());
-  Eigen::MatrixXd nan = Eigen::MatrixXd::Constant(m, m, kNaN);
-  if (m == 0) return nan;
-  std::vector<Eigen::MatrixXd> jacobians;
-  std::vector<Eigen::VectorXd> residuals;
-  std::vector<std::vector<bool>> counted;
-  for (std::size_t d = 0; d < sets.size(); ++d) {
-    ceres::Problem::EvaluateOptions eo;
-    for (const double* b : free_blocks) eo.parameter_blocks.push_back(const_cast<double*>(b));
-    eo.residual_blocks = {set_blocks[d]};
-    double cost = 0;
-    std::vector<double> r;
-    ceres::CRSMatrix jac;
-    if (!problem.Evaluate(eo, &cost, &r, nullptr, &jac)) return nan;
-    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(jac.num_rows, m);
-    for (int row = 0; row < jac.num_rows; ++row) {
-      for (int a = jac.rows[row]; a < jac.rows[row + 1]; ++a) J(row, jac.cols[a]) = jac.values[a];
-    }
-    jacobians.push_back(std::move(J));
-    residuals.push_back(Eigen::Map<Eigen::VectorXd>(r.data(), Eigen::Index(r.size())));
-    std::vector<bool> c(r.size());
-    for (std::size_t k = 0; k < r.size(); ++k) c[k] = !sets[d].is_held_out(k);
-    counted.push_back(std::move(c));
-  }
-  const detail::HacCovariance hac = detail::hac_covariance(jacobians, residuals, counted);
-  result.hac_lag = hac.lag;
-  result.residual_lag1_autocorrelation = hac.rho;
-  Eigen::MatrixXd out = hac.cov;
-  for (Eigen::Index i = 0; i < m; ++i) {
-    for (Eigen::Index j = 0; j < m; ++j) out(i, j) *= block_scales[std::size_t(i)] * block_scales[std::size_t(j)];
-  }
-  return out;
-}
-
-}  // namespace
 
 std::vector<std::string> region_problems(const BatteryParams& p) {
   std::vector<std::string> problems;
@@ -577,68 +535,6 @@ FreeBlocks free_blocks_of(FitProblem& f) {
   return out;
 }
 
-// The covariance of the free blocks at the optimum, (J^T J)^-1 in the scaled
-// variables times the residual variance, in the blocks' own units; and which
-// of them lie in the null space of J^T J (the data cannot see them).
-struct Covariance {
-  Eigen::MatrixXd cov;
-  std::vector<bool> in_null_space;
-  std::vector<double> null_component;
-};
-
-Covariance covariance_of(FitProblem& f, const FreeBlocks& free, double variance, FitResult& result) {
-  const std::size_t m = free.blocks.size();
-  const auto n = static_cast<Eigen::Index>(m);
-  Covariance out{Eigen::MatrixXd::Constant(n, n, kNaN), std::vector<bool>(m, false), std::vector<double>(m, 0.0)};
-  if (m == 0) return out;
-  // Rank: the eigenvalues of J^T J in the scaled variables. A direction whose
-  // eigenvalue is below 1e-12 of the largest changes the residuals by less
-  // than a millionth of the best-determined one: the data cannot see it.
-  ceres::Problem::EvaluateOptions eo;
-  for (const double* b : free.blocks) eo.parameter_blocks.push_back(const_cast<double*>(b));
-  ceres::CRSMatrix jac;
-  double cost = 0;
-  if (f.problem.Evaluate(eo, &cost, nullptr, nullptr, &jac)) {
-    Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(n, n);
-    for (int r = 0; r < jac.num_rows; ++r) {
-      for (int a = jac.rows[r]; a < jac.rows[r + 1]; ++a) {
-        for (int b = jac.rows[r]; b < jac.rows[r + 1]; ++b) {
-          JtJ(jac.cols[a], jac.cols[b]) += jac.values[a] * jac.values[b];
-        }
-      }
-    }
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(JtJ);
-    const double lambda_max = eig.eigenvalues().cwiseAbs().maxCoeff();
-    for (long i = 0; i < long(m); ++i) {
-      if (!(eig.eigenvalues()(i) > 1e-12 * lambda_max)) {
-        result.covariance_rank_deficient = true;
-        for (long j = 0; j < long(m); ++j) {
-          const double c = std::abs(eig.eigenvectors()(j, i));
-          out.null_component[std::size_t(j)] = std::max(out.null_component[std::size_t(j)], c);
-          if (c > 0.1) out.in_null_space[std::size_t(j)] = true;
-        }
-      }
-    }
-  }
-  ceres::Covariance::Options co;
-  co.algorithm_type = ceres::DENSE_SVD;
-  co.null_space_rank = -1;  // a pseudo-inverse; the null space is flagged above
-  co.min_reciprocal_condition_number = 1e-12;
-  co.num_threads = 1;
-  ceres::Covariance covariance(co);
-  if (covariance.Compute(free.blocks, &f.problem)) {
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> c(n, n);
-    if (covariance.GetCovarianceMatrix(free.blocks, c.data())) {
-      for (long i = 0; i < long(m); ++i) {
-        for (long j = 0; j < long(m); ++j) {
-          out.cov(i, j) = c(i, j) * variance * free.scales[std::size_t(i)] * free.scales[std::size_t(j)];
-        }
-      }
-    }
-  }
-  return out;
-}
-
 // Each free parameter's uncertainty and whether the data identify it; each
 // set's initial SOC's.
 void add_uncertainty(FitProblem& f, const ceres::Solver::Summary& summary, FitResult& result) {
@@ -647,8 +543,13 @@ void add_uncertainty(FitProblem& f, const ceres::Solver::Summary& summary, FitRe
   const std::size_t m = free.blocks.size();
   const double dof = double(f.rows) - double(m);
   result.residual_sigma_v = dof > 0 ? std::sqrt(2.0 * summary.final_cost / dof) : kNaN;
-  const Covariance c = covariance_of(f, free, result.residual_sigma_v * result.residual_sigma_v, result);
-  const Eigen::MatrixXd cov_hac = hac_scaled(f.problem, f.set_blocks, free.blocks, f.sets, free.scales, result);
+  const detail::BlockCovariance c =
+      detail::block_covariance(f.problem, free.blocks, free.scales, result.residual_sigma_v * result.residual_sigma_v);
+  result.covariance_rank_deficient = c.rank_deficient;
+  const detail::HacCovariance hac = detail::hac_scaled(f.problem, f.set_blocks, free.blocks, f.sets, free.scales);
+  result.hac_lag = hac.lag;
+  result.residual_lag1_autocorrelation = hac.rho;
+  const Eigen::MatrixXd& cov_hac = hac.cov;
   auto sigma_of = [&](std::size_t i) {
     return c.in_null_space[i] ? kNaN : std::sqrt(std::max(0.0, c.cov(long(i), long(i))));
   };
