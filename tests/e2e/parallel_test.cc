@@ -245,12 +245,25 @@ TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
   const std::string db = dir_.file("ctrl-c.db");
   auto child = start_hilstand_run(dir_, four_channel_campaign(dir_, stand, "ctrl-c"), db);
   ASSERT_TRUE(all_under_way(stand)) << child->output();
-  // While they run: one line each, by channel, from the database being written.
-  std::this_thread::sleep_for(1s);  // a committed batch of samples and the relay's
+  // While they run: one line each, by channel, from the database being
+  // written, once every run has a committed second of samples and its relay's.
   const std::string listing = dir_.file("active.json");
-  ASSERT_EQ(std::system(fmt::format("{} runs --active --format json --db {} > {}", binary("hilstand"), db, listing).c_str()),
-            0);
-  const auto active = macnet::Json::parse(read_text(listing));
+  macnet::Json active;
+  auto all_listed = [&] {
+    if (std::system(fmt::format("{} runs --active --format json --db {} > {}", binary("hilstand"), db, listing).c_str()) !=
+        0) {
+      return false;
+    }
+    active = macnet::Json::parse(read_text(listing), nullptr, false);
+    if (!active.is_array() || active.size() != 4) return false;
+    for (const auto& a : active) {
+      if (!(a["run_time_s"].is_number() && a["run_time_s"].get<double>() > 1.0 && a["relay_ohm"] == 10.0)) return false;
+    }
+    return true;
+  };
+  for (const auto deadline = Clock::now() + 15s; !all_listed() && Clock::now() < deadline;) {
+    std::this_thread::sleep_for(100ms);
+  }
   ASSERT_EQ(active.size(), 4u) << active.dump();
   for (std::size_t k = 0; k < 4; ++k) {
     EXPECT_EQ(active[k]["channel"], static_cast<int>(k + 1));

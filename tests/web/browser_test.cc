@@ -90,15 +90,16 @@ TEST(LiveBrowser, TheChartsGrowTheVerdictIsTheDatabasesAndStopNeedsTheToken) {
   ASSERT_TRUE(c.wait_for(page, "document.body.dataset.snapshot === '1'", 30s)) << run.output();
   ASSERT_TRUE(c.wait_for(page, "Number(document.querySelector('[data-chart=\"voltage\"]').dataset.points) > 0", 10s));
 
-  // Two screenshots seconds apart: every figure that grows with the samples has more points in the second.
+  // Two screenshots, the second once 3 s more of samples (30 at 10 Hz) are
+  // drawn: every figure that grows with the samples has more points in it.
   const long v1 = points(c, page, "voltage"), s1 = points(c, page, "soc"), w1 = points(c, page, "power");
   EXPECT_GT(c.screenshot(page, artefacts / "live-1.png"), 30000u);
-  std::this_thread::sleep_for(3s);
   ASSERT_TRUE(c.wait_for(
-      page, fmt::format("Number(document.querySelector('[data-chart=\"voltage\"]').dataset.points) > {}", v1), 10s));
+      page, fmt::format("Number(document.querySelector('[data-chart=\"voltage\"]').dataset.points) >= {}", v1 + 30),
+      15s));
   const long v2 = points(c, page, "voltage"), s2 = points(c, page, "soc"), w2 = points(c, page, "power");
   EXPECT_GT(c.screenshot(page, artefacts / "live-2.png"), 30000u);
-  EXPECT_GE(v2 - v1, 20) << "3 s at 10 Hz";
+  EXPECT_GE(v2 - v1, 30);
   EXPECT_GT(s2, s1);
   EXPECT_GT(w2, w1);
   // No sample drawn twice: the page has no more than the database.
@@ -124,11 +125,17 @@ TEST(LiveBrowser, TheChartsGrowTheVerdictIsTheDatabasesAndStopNeedsTheToken) {
   EXPECT_THAT(c.evaluate(tokenless, "document.getElementById('stop-status').textContent").get<std::string>(),
               HasSubstr("needs the token"));
   c.screenshot(tokenless, artefacts / "live-refused.png");
+  // The run goes on: until 1.5 s more of samples are committed, it is still running.
   const double before = scalar(db, fmt::format("SELECT count(*) FROM samples WHERE run_id = {}", run_id));
-  std::this_thread::sleep_for(1500ms);
+  double after = before;
+  for (const auto deadline = std::chrono::steady_clock::now() + 10s;
+       after < before + 15 && std::chrono::steady_clock::now() < deadline;) {
+    std::this_thread::sleep_for(100ms);
+    after = scalar(db, fmt::format("SELECT count(*) FROM samples WHERE run_id = {}", run_id));
+  }
+  EXPECT_GE(after, before + 15) << "the run did not go on after the refused stop";
   EXPECT_TRUE(run.running()) << run.output();
   EXPECT_EQ(text(db, fmt::format("SELECT outcome FROM runs WHERE id = {}", run_id)), "running");
-  EXPECT_GT(scalar(db, fmt::format("SELECT count(*) FROM samples WHERE run_id = {}", run_id)), before);
 
   // With the token: accepted, and the run stops safely as after Ctrl-C.
   EXPECT_EQ(press_stop(c, page, run_id), "202");
