@@ -18,7 +18,7 @@ std::string quantity(const Amount& a, std::string_view unit) {
 
 // "5 s", "15 min", "1 h 30 min", "2 h 0 min 5.5 s".
 std::string duration(double s) {
-  if (s < 60) return fmt::format("{} s", number(s));
+  if (s < 60 || s >= 1e9) return fmt::format("{} s", number(s));  // past 30 years, seconds say it best
   const long whole = static_cast<long>(std::floor(s));
   const double rest = s - static_cast<double>(whole - whole % 60);
   const long h = whole / 3600, m = whole / 60 % 60;

@@ -58,6 +58,11 @@ constexpr EnumText<ReportType> kReportTypes[] = {
     {ReportType::kEnergy, "Wh"},
 };
 
+// More passes than any loop a tester runs; a count beyond is a typo.
+constexpr double kMostLoopPasses = 1e9;
+// Larger than any procedure file: refused before it is parsed.
+constexpr std::size_t kMostProcedureBytes = 64u << 20;
+
 // ---- A small element tree, built with expat ----
 
 struct Node {
@@ -319,9 +324,9 @@ std::optional<EndEntry> StepReader::read_end(const Node& e) {
     }
   } else if (end.type == EndType::kLoopCount) {
     const std::optional<double> n = parse_number(end.value_text);
-    if (!n || *n != std::floor(*n) || *n < 1) {
-      problem(e.line, "EndEntry/Value", fmt::format("loop count '{}' is not a whole number of at least 1",
-                                                    end.value_text));
+    if (!n || *n != std::floor(*n) || *n < 1 || *n > kMostLoopPasses) {
+      problem(e.line, "EndEntry/Value", fmt::format("loop count '{}' is not a whole number from 1 to {}",
+                                                    end.value_text, kMostLoopPasses));
       ok = false;
     } else {
       end.value.value = *n;
@@ -473,6 +478,12 @@ std::optional<double> parse_duration(std::string_view text) {
 
 ReadProcedure parse_procedure(const std::string& path, std::string_view text) {
   ReadProcedure out;
+  if (text.size() > kMostProcedureBytes) {
+    out.problems.push_back({path, 0, 0,
+                            fmt::format("{} bytes: larger than any procedure file (at most {} MiB)", text.size(),
+                                        kMostProcedureBytes >> 20)});
+    return out;
+  }
   std::unique_ptr<Node> root = parse_xml(path, text, out.problems);
   if (!root) return out;
   if (root->name != "MaccorTestProcedure") {
