@@ -11,12 +11,6 @@
 namespace hilstand::maccor {
 namespace {
 
-ProcedureFile read(const std::string& steps) {
-  ReadProcedure r = parse_procedure("p.000", procedure(steps));
-  if (!r.ok()) throw std::runtime_error(r.problems.front().format());
-  return *r.procedure;
-}
-
 const std::string kSafety = end_entry("Voltage", "&gt;=", "004", "4.25") + end_entry("Voltage", "&lt;=", "004", "2.9");
 const std::string kEnd = step("End", "", "", "");
 

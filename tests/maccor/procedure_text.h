@@ -1,10 +1,13 @@
 #pragma once
 // Maccor procedure files written in tests, as the editor writes them (CRLF,
-// padded fields, entities for < and >), a step at a time.
+// padded fields, entities for < and >), a step at a time, and read back.
 
 #include <fmt/format.h>
 
+#include <stdexcept>
 #include <string>
+
+#include "maccor/procedure_file.h"
 
 namespace hilstand::maccor {
 
@@ -41,6 +44,13 @@ inline std::string step(const std::string& type, const std::string& mode, const 
       type, mode, value, limits.empty() ? "<Limits/>" : "<Limits>" + limits + "</Limits>",
       ends.empty() ? "<Ends/>" : "<Ends>" + ends + "</Ends>",
       reports.empty() ? "<Reports/>" : "<Reports>" + reports + "</Reports>");
+}
+
+// The procedure of `steps`, read; a test that writes a bad one fails here.
+inline ProcedureFile read(const std::string& steps) {
+  ReadProcedure r = parse_procedure("p.000", procedure(steps));
+  if (!r.ok()) throw std::runtime_error(r.problems.front().format());
+  return *r.procedure;
 }
 
 }  // namespace hilstand::maccor

@@ -9,35 +9,11 @@
 #include <gtest/gtest.h>
 
 #include "maccor/execution.h"
+#include "linear_cell.h"
 #include "procedure_text.h"
 
 namespace hilstand::maccor {
 namespace {
-
-// V = 3.0 + 1.2 * SOC - R * I over 1 Ah (as in execution_test.cc).
-class LinearCell : public Cell {
- public:
-  explicit LinearCell(double soc) : soc_(soc) {}
-  double voltage() const override { return 3.0 + 1.2 * soc_ - 0.05 * i_; }
-  double voltage_after(double current_a, double dt_s) const override {
-    return 3.0 + 1.2 * (soc_ - current_a * dt_s / 3600.0) - 0.05 * current_a;
-  }
-  void advance(double current_a, double dt_s) override {
-    soc_ -= current_a * dt_s / 3600.0;
-    i_ = current_a;
-  }
-  double soc() const override { return soc_; }
-
- private:
-  double soc_;
-  double i_ = 0;
-};
-
-ProcedureFile read(const std::string& steps) {
-  ReadProcedure r = parse_procedure("p.000", procedure(steps));
-  if (!r.ok()) throw std::runtime_error(r.problems.front().format());
-  return *r.procedure;
-}
 
 // A cycle in a loop: discharge to 3.6 V, rest, CC-CV charge, twice; safety ends to the End.
 const std::string kSafety = end_entry("Voltage", "&lt;=", "007", "3.2");
