@@ -8,7 +8,7 @@
 # Core (src/): no sockets, no main.
 hilstand_module(hilstand_common DIR src/common LAYER 0 DEPS tomlplusplus::tomlplusplus PRIVATE fmt::fmt)
 # The record of a run: the rows the runner produces and the store keeps, the text of each enum value.
-hilstand_module(hilstand_records DIR src/records LAYER 1 DEPS hilstand_common)
+hilstand_module(hilstand_records DIR src/records LAYER 1 DEPS hilstand_common PRIVATE fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_model DIR src/model LAYER 1 DEPS hilstand_common Eigen3::Eigen)
 # Recorded lab data (Maccor, Arbin, Battery Data Format, NASA, hilstand files) read by column name and unit.
 hilstand_module(hilstand_data DIR src/data LAYER 1 DEPS hilstand_common PRIVATE fmt::fmt)
@@ -23,8 +23,8 @@ hilstand_module(hilstand_fit DIR src/fit LAYER 2 DEPS hilstand_model PRIVATE hil
 hilstand_module(hilstand_diagnosis DIR src/diagnosis LAYER 2 DEPS hilstand_model)
 hilstand_module(hilstand_prognosis DIR src/prognosis LAYER 3 DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis hilstand_data Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
 hilstand_module(hilstand_store DIR src/store LAYER 2 DEPS SQLite::SQLite3 hilstand_records hilstand_common Threads::Threads PRIVATE OpenSSL::Crypto fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_experiments DIR src/experiments LAYER 3 DEPS hilstand_model hilstand_common PRIVATE hilstand_demand fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_report DIR src/report LAYER 5 DEPS hilstand_store hilstand_demand hilstand_common nlohmann_json::nlohmann_json PRIVATE fmt::fmt hilstand_analysis)  # analysis: a recorded demand rebuilt as the run made it
+hilstand_module(hilstand_experiments DIR src/experiments LAYER 3 DEPS hilstand_model hilstand_records hilstand_common PRIVATE hilstand_demand fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_report DIR src/report LAYER 5 DEPS hilstand_store hilstand_records hilstand_demand hilstand_common nlohmann_json::nlohmann_json PRIVATE fmt::fmt hilstand_analysis)  # analysis: a recorded demand rebuilt as the run made it
 include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report
 hilstand_module(hilstand_runner DIR src/runner LAYER 3 DEPS hilstand_common hilstand_model hilstand_records)  # no database: the campaign records its rows (campaign/store_recorder.h)
 # The analysis of a run, live or offline (reprocess): the runner's LiveAnalysis role filled by the prognoser.

@@ -47,7 +47,6 @@ void PrognoserAnalysis::predict_on_worker(std::shared_ptr<const PrognoserSnapsho
   pool_->submit(
       [this, snapshot] {
         PrognosisReport report = worker_predictor_->predict(*snapshot);
-        if (test_prediction_delay_.count() > 0) std::this_thread::sleep_for(test_prediction_delay_);
         std::lock_guard lock(mutex_);
         finished_ = std::move(report);
         busy_ = false;
@@ -139,7 +138,6 @@ AnalysisOutput PrognoserAnalysis::on_sample(const SampleRow& s) {
     out.parasitic = row;
   }
   if (r.prediction) {
-    if (test_prediction_delay_.count() > 0) std::this_thread::sleep_for(test_prediction_delay_);  // made inline
     add_prediction(*r.prediction, out);
   }
   if (real_time_) {

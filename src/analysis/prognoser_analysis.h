@@ -38,10 +38,6 @@ class PrognoserAnalysis : public LiveAnalysis {
   bool predicting() const override;  // real time: one was due while the last still ran
   int predictions_stale() const;  // real time: dropped after waiting longer than the pool's max_wait
 
-  // For tests only: each prediction takes this much longer (inline or on the
-  // worker), standing in for a slow machine. Zero, the default, costs nothing.
-  void slow_predictions_for_tests(std::chrono::milliseconds extra) { test_prediction_delay_ = extra; }
-
  private:
   void predict_on_worker(std::shared_ptr<const PrognoserSnapshot> snapshot);
   void take_finished(AnalysisOutput& out);
@@ -56,7 +52,6 @@ class PrognoserAnalysis : public LiveAnalysis {
   std::string status_;
   double onset_s_ = 0;  // the open episode's onset, for the status line
   std::vector<double> voltages_;
-  std::chrono::milliseconds test_prediction_delay_{0};
 
   // Real time only: one prediction in the pool at a time.
   std::optional<MissionPredictor> worker_predictor_;

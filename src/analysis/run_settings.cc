@@ -16,53 +16,29 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-const json& need(const json& j, std::string_view pointer, const std::string& where) {
-  const json::json_pointer p{std::string(pointer)};
-  if (!j.contains(p) || j.at(p).is_null()) {
-    throw InputError(where, 0,
-                     fmt::format("the run's settings (runs.settings_json) have no '{}': it was not recorded by "
-                                 "`hilstand run`; give it in the prognoser file",
-                                 pointer));
-  }
-  return j.at(p);
-}
-
 }  // namespace
 
-RunSettings run_settings(const experiments::Experiment& e) {
+RunSettings run_settings(const records::RunRecord& r) {
   RunSettings s;
-  s.prediction_interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
-  s.load_bound_fraction = e.prognoser.load_bound_fraction;
-  s.detection_threshold_a = e.prognoser.detection_threshold_a;
-  s.initial_soc = e.battery.initial_soc;
-  s.cutoff_v = e.safety.pack_min_voltage_v;
-  s.seed = e.seed;
-  s.flight_plan_path = e.flight_plan_path;
-  s.recorded_demand_path = e.recorded_demand_path;
-  for (const auto& p : e.battery.packs) s.packs.push_back({p.battery_path, p.params.q_max_c, p.params.R_s_ohm});
+  s.prediction_interval_s = r.prognoser.prediction_interval_s;
+  s.load_bound_fraction = r.prognoser.load_bound_fraction;
+  s.detection_threshold_a = r.prognoser.detection_threshold_a;
+  if (r.prognoser.completion_samples) s.completion_samples = *r.prognoser.completion_samples;
+  s.initial_soc = r.initial_soc;
+  s.cutoff_v = r.safety.pack_min_voltage_v;
+  s.seed = r.seed;
+  s.flight_plan_path = r.flight_plan_path;
+  s.recorded_demand_path = r.recorded_demand_path;
+  for (const records::RunRecordPack& p : r.packs) s.packs.push_back({p.battery_path, p.q_max_c, p.R_s_ohm});
   return s;
 }
 
+RunSettings run_settings(const experiments::Experiment& e) { return run_settings(experiments::run_record(e)); }
+
 RunSettings settings_from_run(std::string_view settings_json, const std::string& where) {
-  const json j = json::parse(settings_json, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded() || !j.is_object()) {
-    throw InputError(where, 0, "the run's settings (runs.settings_json) are not a JSON object");
-  }
-  RunSettings s;
-  s.prediction_interval_s = need(j, "/prognoser/prediction_interval_s", where).get<double>();
-  s.load_bound_fraction = need(j, "/prognoser/load_bound_fraction", where).get<double>();
-  s.detection_threshold_a = need(j, "/prognoser/detection_threshold_a", where).get<double>();
-  s.initial_soc = need(j, "/battery/initial_soc", where).get<double>();
-  s.cutoff_v = need(j, "/safety/pack_min_voltage_v", where).get<double>();
-  s.seed = need(j, "/seed", where).get<std::uint64_t>();
-  s.flight_plan_path = need(j, "/flight_plan_path", where).get<std::string>();
-  if (auto it = j.find("recorded_demand_path"); it != j.end() && it->is_string()) s.recorded_demand_path = *it;
-  for (const json& p : need(j, "/battery/packs", where)) {
-    s.packs.push_back({p.at("battery_path").get<std::string>(), p.at("q_max_c").get<double>(),
-                       p.at("R_s_ohm").get<double>()});
-  }
-  if (s.packs.empty()) throw InputError(where, 0, "the run's settings list no battery packs");
-  return s;
+  const records::RunRecord r = records::read_run_record(settings_json, where);
+  records::require_analysis_keys(r, where);
+  return run_settings(r);
 }
 
 namespace {
@@ -91,10 +67,10 @@ void apply(TomlReader& r, RunSettings& s) {
       }
     }
     if (auto v = r.quantity(*t, "prediction_interval", Dimension::kTime, false)) {
-      if (*v > 0) {
+      if (const std::string bad = records::check_prediction_interval(*v); bad.empty()) {
         out.prediction_interval_s = *v;
       } else {
-        r.error(r.node(*t, "prediction_interval"), "prediction_interval must be a positive time");
+        r.error(r.node(*t, "prediction_interval"), "prediction_interval: " + bad);
       }
     }
     if (auto v = r.quantity(*t, "detection_threshold", Dimension::kCurrent, false)) {
@@ -113,7 +89,7 @@ void apply(TomlReader& r, RunSettings& s) {
       }
     }
     if (auto v = r.integer(*t, "completion_samples", false)) {
-      if (*v >= 0 && *v <= 1'000'000) {
+      if (*v >= 0 && static_cast<std::size_t>(*v) <= records::kMaxCompletionSamples) {
         out.completion_samples = static_cast<std::size_t>(*v);
       } else {
         r.error(r.node(*t, "completion_samples"), "completion_samples: expected 0 (no probability) to 1000000");

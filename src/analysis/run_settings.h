@@ -3,7 +3,7 @@
 // prognoser (prognosis/prognoser.h) is built from. The live analysis takes
 // them from the experiment (run_settings); `hilstand run` records the resolved
 // experiment in runs.settings_json, and settings_from_run reads them back from
-// it: this file is the only code that knows that record's keys. A re-analysis
+// it through records/run_record.h, the only code that knows that record's keys. A re-analysis
 // starts from the run's own and changes what a small prognoser file gives
 // (README.md beside this file).
 
@@ -44,12 +44,16 @@ struct RunSettings {
   std::vector<PackSettings> packs;  // in string order
 };
 
-// The settings of the live analysis of `e`, as `hilstand run` uses them.
+// The settings of an analysis of the run `r` records: the one mapping from a
+// run's record to its prognoser's settings.
+RunSettings run_settings(const records::RunRecord& r);
+// The settings of the live analysis of `e`, as `hilstand run` uses them (those
+// of its record, experiments::run_record).
 RunSettings run_settings(const experiments::Experiment& e);
 
 // The settings the live analysis of a run used, from its runs.settings_json
-// (as `hilstand run` writes it; see experiments::settings_json). `where`
-// names the run in messages. Throws InputError naming a missing key.
+// (records::read_run_record). `where` names the run in messages. Throws
+// InputError naming a missing key.
 RunSettings settings_from_run(std::string_view settings_json, const std::string& where);
 
 // Applies a prognoser file (every key optional; see README.md) to `s`.

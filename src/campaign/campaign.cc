@@ -56,7 +56,10 @@ RunHeader run_header(const experiments::Experiment& e, const experiments::Campai
   h.started_at = std::chrono::system_clock::now();
   h.campaign_id = campaign_id;
   h.campaign_position = position;
-  h.settings_json = experiments::settings_json(e);
+  const records::RunRecord record = experiments::run_record(e);
+  h.settings_json = records::to_json(record);
+  h.profile_end_s = record.profile_end_s;
+  h.prediction_interval_s = record.prognoser.prediction_interval_s;
   h.seed = static_cast<std::int64_t>(e.seed);
   h.stand_host = host_name();
   h.channel = e.stand.channel;

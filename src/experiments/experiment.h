@@ -20,6 +20,7 @@
 #include "model/battery_file.h"
 #include "model/battery_model.h"
 #include "model/load_profile.h"
+#include "records/run_record.h"
 
 namespace hilstand::experiments {
 
@@ -77,13 +78,10 @@ struct ParasiticEvent {
 
 // The [safety] table: hilstand::SafetyLimits (common/safety_limits.h); every field is required.
 
-// What the experiment asks of the prognoser; the prognoser's own PrognoserSettings
+// What the experiment asks of the prognoser ([prognoser]) is the run record's
+// (records/run_record.h): the prognoser's own PrognoserSettings
 // (src/prognosis/prognoser.h) is built from it and the battery files.
-struct PrognoserSpec {
-  std::chrono::milliseconds prediction_interval{0};
-  double load_bound_fraction = 0.3;  // the +-30 % demand bounds of Section 4.1
-  double detection_threshold_a = 0;  // parasitic current that counts as a detection
-};
+using PrognoserSpec = records::RunRecordPrognoser;
 
 struct Metadata {
   std::string operator_name;
@@ -177,8 +175,9 @@ void schedule_on_channels(Campaign& c, const std::vector<int>& channels);
 // InputError naming `what` for anything else.
 std::vector<int> parse_channel_list(std::string_view text, std::string_view what);
 
-// The resolved experiment as JSON, for the store's runs.settings_json.
-std::string settings_json(const Experiment& e);
+// The resolved experiment as the store records it with each run
+// (runs.settings_json, written with records::to_json).
+records::RunRecord run_record(const Experiment& e);
 
 // Where the replayed profile and the flight plan the prognoser predicts with
 // differ in length or energy (the string's, from the battery model along the

@@ -297,10 +297,12 @@ void read_prognoser(Reader& rd, const toml::table& root, Experiment& e) {
   TomlReader& r = rd.toml();
   const auto* t = r.table(root, "prognoser");
   if (!t) return;
-  r.check_keys(*t, {"prediction_interval", "load_bound_fraction", "detection_threshold"}, "[prognoser]");
+  r.check_keys(*t, {"prediction_interval", "load_bound_fraction", "detection_threshold", "completion_samples"},
+               "[prognoser]");
   if (auto v = rd.quantity(*t, "prediction_interval", Dimension::kTime, true,
-                           [](double x) { return x >= 0.1 && x <= 3600; }, "0.1 s (one sample) to 1 h", "s")) {
-    e.prognoser.prediction_interval = to_ms(*v);
+                           [](double x) { return records::check_prediction_interval(x).empty(); },
+                           "0.1 s (one sample) to 1 h", "s")) {
+    e.prognoser.prediction_interval_s = *v;
   }
   if (auto v = rd.number(*t, "load_bound_fraction", true, [](double x) { return x >= 0 && x < 1; },
                          "a fraction 0 <= f < 1 (0.3: the paper's +-30 %)")) {
@@ -309,6 +311,13 @@ void read_prognoser(Reader& rd, const toml::table& root, Experiment& e) {
   if (auto v = rd.quantity(*t, "detection_threshold", Dimension::kCurrent, true, [](double x) { return x > 0; },
                            "a positive parasitic current", "A")) {
     e.prognoser.detection_threshold_a = *v;
+  }
+  if (auto v = r.integer(*t, "completion_samples", false)) {
+    if (*v >= 0 && static_cast<std::size_t>(*v) <= records::kMaxCompletionSamples) {
+      e.prognoser.completion_samples = static_cast<std::size_t>(*v);
+    } else {
+      r.error(r.node(*t, "completion_samples"), "completion_samples: expected 0 (no probability) to 1000000");
+    }
   }
 }
 

@@ -44,7 +44,7 @@ std::vector<std::string> replay_warnings(const Experiment& e) {
       string.step(i, kOpenCircuitOhm, dt);
     }
   }
-  const double interval_s = std::chrono::duration<double>(e.prognoser.prediction_interval).count();
+  const double interval_s = e.prognoser.prediction_interval_s;
   return replay_against_demand(replayed, demand, interval_s);
 }
 

@@ -50,6 +50,9 @@ struct RunHeader {
   std::string stand_host;      // the host the run ran on (gethostname)
   std::string cycler_serial;   // the cycler's serial where known, else empty
   std::optional<std::int64_t> channel;  // the stand's channel, 1-based
+  // Schema version 8: from the run's record, what queries filter runs on.
+  std::optional<double> profile_end_s;          // the replayed profile's end; 0: none (a procedure)
+  std::optional<double> prediction_interval_s;  // the live prognoser's
   // Every file the run read, as read (run_inputs; the bytes once in input_files).
   std::vector<InputFile> inputs;
 };

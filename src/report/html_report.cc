@@ -1,12 +1,17 @@
 #include "report/html_report.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cmath>
+#include <filesystem>
+#include <optional>
 #include <string_view>
 
 #include "report/assets.h"
 #include "report/html_text.h"
+#include "common/error.h"
+#include "records/run_record.h"
 
 namespace hilstand::report {
 namespace {
@@ -99,6 +104,19 @@ json calibration_json(const Calibration& c) {
   return {{"count", c.count}, {"brier_score", number_or_null(c.brier_score)}, {"bins", bins}};
 }
 
+// The packs of a run in words: "B1 edge540-pack.toml (q_max 23686 C, R_s
+// 0.0190 ohm), ...; initial SOC 1"; empty when its record names none.
+std::string describe_battery(const records::RunRecord& r) {
+  std::vector<std::string> words;
+  for (std::size_t k = 0; k < r.packs.size(); ++k) {
+    const records::RunRecordPack& p = r.packs[k];
+    words.push_back(fmt::format("B{} {} (q_max {:.0f} C, R_s {:.4f} ohm)", k + 1,
+                                std::filesystem::path(p.battery_path).filename().string(), p.q_max_c, p.R_s_ohm));
+  }
+  if (words.empty()) return {};
+  return fmt::format("{}; initial SOC {}", fmt::join(words, ", "), r.initial_soc);
+}
+
 json run_json(const RunData& r) {
   const auto& i = r.info;
   json info = {{"id", i.id},
@@ -116,8 +134,15 @@ json run_json(const RunData& r) {
                {"outcome", std::string(to_string(i.outcome))},
                {"reason", i.reason},
                {"seed", optional_or_null(i.seed)}};
-  json settings = json::parse(i.settings_json, nullptr, false);
-  info["settings"] = settings.is_discarded() ? json::object() : settings;
+  // The run's record as this hilstand reads it (records/run_record.h); an
+  // object with nothing in it when the run holds none that reads.
+  std::optional<records::RunRecord> record;
+  try {
+    record = records::read_run_record(i.settings_json, fmt::format("run {}", i.id));
+  } catch (const InputError&) {
+  }
+  info["settings"] = record ? json::parse(records::to_json(*record)) : json::object();
+  info["battery"] = record ? describe_battery(*record) : std::string();
   json analysis_settings = json::parse(i.analysis_settings_json, nullptr, false);
   info["analysis"] = {{"id", i.analysis_id},
                       {"name", i.analysis_name},

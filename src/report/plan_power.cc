@@ -3,7 +3,6 @@
 #include "report/plan_power.h"
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 
 #include <filesystem>
 #include <cmath>
@@ -14,35 +13,19 @@
 #include "common/error.h"
 #include "common/input_file.h"
 #include "demand/flight_plan.h"
+#include "records/run_record.h"
 #include "report/run_power.h"
 
 namespace hilstand::report {
 namespace {
 
-std::optional<std::string> find_flight_plan(const nlohmann::json& j) {
-  if (j.is_object()) {
-    if (auto it = j.find("flight_plan_path"); it != j.end() && it->is_string()) {
-      // Empty: the run had no plan (a procedure), so nothing was predicted.
-      if (it->get_ref<const std::string&>().empty()) return std::nullopt;
-      return it->get<std::string>();
-    }
-    if (auto it = j.find("flight_plan"); it != j.end()) {
-      if (it->is_string()) return it->get<std::string>();
-      if (it->is_object()) {
-        for (const char* key : {"path", "file"}) {
-          if (auto p = it->find(key); p != it->end() && p->is_string()) return p->get<std::string>();
-        }
-      }
-    }
-    for (const auto& [key, value] : j.items()) {
-      if (auto found = find_flight_plan(value)) return found;
-    }
-  } else if (j.is_array()) {
-    for (const auto& value : j) {
-      if (auto found = find_flight_plan(value)) return found;
-    }
+// The run's record (records/run_record.h); none when it holds none that reads.
+std::optional<records::RunRecord> stored_record(const RunInfo& info) {
+  try {
+    return records::read_run_record(info.settings_json, fmt::format("run {}", info.id));
+  } catch (const InputError&) {
+    return std::nullopt;
   }
-  return std::nullopt;
 }
 
 }  // namespace
@@ -100,11 +83,9 @@ const PowerDemand* PlanCache::get(const std::string& path, std::string& why_not)
 }
 
 std::optional<std::string> run_recorded_demand(const RunInfo& info) {
-  const nlohmann::json settings = nlohmann::json::parse(info.settings_json, nullptr, /*allow_exceptions=*/false);
-  if (!settings.is_object()) return std::nullopt;
-  const auto it = settings.find("recorded_demand_path");
-  if (it == settings.end() || !it->is_string() || it->get_ref<const std::string&>().empty()) return std::nullopt;
-  return it->get<std::string>();
+  const std::optional<records::RunRecord> r = stored_record(info);
+  if (!r || r->recorded_demand_path.empty()) return std::nullopt;
+  return r->recorded_demand_path;
 }
 
 const PowerDemand* PlanCache::get_recorded(const RunInfo& info, std::string& why_not) {
@@ -126,10 +107,10 @@ const PowerDemand* PlanCache::get_recorded(const RunInfo& info, std::string& why
 }
 
 std::optional<std::string> run_flight_plan(const RunInfo& info) {
-  nlohmann::json settings = nlohmann::json::parse(info.settings_json, nullptr, /*allow_exceptions=*/false);
-  if (settings.is_discarded()) return std::nullopt;
-  auto plan = find_flight_plan(settings);
-  if (!plan) return std::nullopt;
+  const std::optional<records::RunRecord> r = stored_record(info);
+  // Empty: the run had no plan (a procedure), so nothing was predicted.
+  if (!r || r->flight_plan_path.empty()) return std::nullopt;
+  const std::optional<std::string> plan = r->flight_plan_path;
   if (find_input(info.inputs, InputRole::kFlightPlan, *plan) != nullptr) return plan;  // as the run used it
   namespace fs = std::filesystem;
   fs::path p(*plan);

@@ -37,9 +37,8 @@ class PlanCache {
 // The recorded demand profile the run predicted against, from its settings; nullopt when none.
 std::optional<std::string> run_recorded_demand(const RunInfo& info);
 
-// The run's flight plan: a "flight_plan" entry anywhere in its settings (a
-// path, or an object with "path" or "file"), or the runner's
-// "flight_plan_path". A run with the plan stored (schema version 7) gets the
+// The run's flight plan, from its record (records/run_record.h). A run with
+// the plan stored (schema version 7) gets the
 // path as it used it; an older run's relative path is taken beside the
 // experiment file when it is there. nullopt when the settings name none.
 std::optional<std::string> run_flight_plan(const RunInfo& info);

@@ -6,24 +6,6 @@
 (function () {
   'use strict';
 
-  // The packs of a run in words: "B1 edge540-pack.toml (q_max 23686 C, R_s 0.0190 ohm), ...; initial SOC 1".
-  function describeBattery(settings, fallback) {
-    const battery = settings && (settings.battery || settings.packs);
-    if (!battery) return fallback;
-    if (typeof battery === 'string') return battery;
-    const packs = Array.isArray(battery) ? battery : battery.packs;
-    if (!Array.isArray(packs)) return JSON.stringify(battery);
-    const base = (p) => String(p || '').split('/').pop();
-    const words = packs.map((p, k) => {
-      const q = typeof p.q_max_c === 'number' ? `q_max ${p.q_max_c.toFixed(0)} C` : null;
-      const r = typeof p.R_s_ohm === 'number' ? `R_s ${p.R_s_ohm.toFixed(4)} ohm` : null;
-      const extra = [q, r].filter((x) => x).join(', ');
-      return `B${k + 1} ${base(p.battery_path || p.file)}${extra ? ` (${extra})` : ''}`;
-    });
-    const soc = typeof battery.initial_soc === 'number' ? `; initial SOC ${battery.initial_soc}` : '';
-    return words.join(', ') + soc;
-  }
-
   const t0 = performance.now();
   const D = JSON.parse(document.getElementById('report-data').textContent);
   const selftest = /[?&]selftest\b/.test(location.search);
@@ -319,7 +301,7 @@
       const i = r.info, m = r.metrics;
       const link = el('a', { href: `#run-${i.id}`, text: String(i.id) });
       const tr = [link, i.name, i.campaign_position === null ? '–' : i.campaign_position, i.stand_identity,
-        describeBattery(i.settings, '(see experiment)'),
+        (i.battery || '(see experiment)'),
         i.hilstand_version, i.outcome, i.reason, m.result, num(r.samples.t.length ? r.samples.t[r.samples.t.length - 1] : null, 1),
         m.first_unsafe_s === null ? '–' : num(m.first_unsafe_s, 1), r.detection_time_s === null ? '–' : num(r.detection_time_s, 1),
         describeEpisodes(r), analysisLabel(i)];
@@ -446,7 +428,7 @@
     sec.append(el('h2', { text: `Run ${i.id}: ${i.name}` }));
     const kv = [['experiment', `${i.name} (${i.experiment_path || 'no file'})`], ['experiment sha256', i.experiment_sha256],
       ['campaign', i.campaign_id === null ? '–' : `${i.campaign_id} ${i.campaign_name} #${i.campaign_position}`],
-      ['stand', i.stand_identity], ['battery', describeBattery(i.settings, '(see the experiment file below)')],
+      ['stand', i.stand_identity], ['battery', (i.battery || '(see the experiment file below)')],
       ['hilstand version', i.hilstand_version], ['started / ended (UTC)', `${i.started_at_utc} / ${i.ended_at_utc || '–'}`],
       ['seed', i.seed === null ? '–' : i.seed], ['outcome', `${i.outcome}: ${i.reason}`], ['mission', r.metrics.result],
       ['cut-off at', r.cutoff_time_s === null ? '–' : `${num(r.cutoff_time_s, 1)} s`],

@@ -225,7 +225,7 @@ std::vector<RunStatus> ResultsReader::run_statuses() {
   sqlite_only("reading the runs to follow");  // rowid order: SQLite only (SCHEMA.md, PostgreSQL)
   Statement s(*db_,
               "SELECT id, campaign_id, campaign_position, experiment_name, outcome, reason, started_at_utc, "
-              "ended_at_utc, CASE WHEN json_valid(settings_json) THEN json_extract(settings_json, '$.profile_end_s') END FROM runs ORDER BY id",
+              "ended_at_utc, profile_end_s FROM runs ORDER BY id",
               "reading the runs");
   std::vector<RunStatus> out;
   while (s.step()) {

@@ -36,7 +36,10 @@ void bind_header(Statement& s, const Table& t, const ValueOf& value_of) {
   }
 }
 
-Value optional_value(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value(); }
+template <typename T>
+Value optional_value(const std::optional<T>& v) {
+  return v ? Value(*v) : Value();
+}
 
 // The value of a runs column from the run's header: where a header field
 // meets its column. A column described (tables.cc) and not given here stops
@@ -57,6 +60,8 @@ Value run_value(std::string_view column, const RunHeader& h, const std::string& 
   if (column == "stand_host") return h.stand_host;
   if (column == "cycler_serial") return h.cycler_serial;
   if (column == "channel") return optional_value(h.channel);
+  if (column == "profile_end_s") return optional_value(h.profile_end_s);
+  if (column == "prediction_interval_s") return optional_value(h.prediction_interval_s);
   throw std::logic_error(fmt::format("runs.{} is described (store/tables.cc) but a run header gives no value for it "
                                      "(row_writer.cc, run_value)",
                                      column));

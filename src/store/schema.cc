@@ -473,8 +473,29 @@ constexpr const char* kMigration7 =
     ");\n";
 #undef HILSTAND_UUID_V4_SQL
 
+// What queries filter a run on, as columns instead of keys of its record
+// (records/run_record.h): the replayed profile's end (0 with none) and the
+// live prognoser's prediction interval. The runs before read them from their
+// records, once, here.
+constexpr const char* kMigration8 = R"sql(
+ALTER TABLE runs ADD COLUMN profile_end_s REAL;
+ALTER TABLE runs ADD COLUMN prediction_interval_s REAL;
+UPDATE runs SET
+  profile_end_s = CASE WHEN json_valid(settings_json) THEN json_extract(settings_json, '$.profile_end_s') END,
+  prediction_interval_s =
+    CASE WHEN json_valid(settings_json) THEN json_extract(settings_json, '$.prognoser.prediction_interval_s') END;
+-- A run's live analysis used the run's own settings: its record, whole, instead
+-- of keys picked out of it here (the record's keys are known in one place,
+-- records/run_record.cc).
+DROP TRIGGER runs_live_analysis;
+CREATE TRIGGER runs_live_analysis AFTER INSERT ON runs BEGIN
+  INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version)
+  VALUES (NEW.id, 'live', 'live', NEW.started_at_utc, NEW.settings_json, NEW.hilstand_version);
+END;
+)sql";
+
 constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6,
-                                       kMigration7};
+                                       kMigration7, kMigration8};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_voltage_v .. pack8_voltage_v");
 

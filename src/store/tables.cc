@@ -66,6 +66,9 @@ const Column kRuns[] = {
     // and with the end (which keeps the header's when it has none).
     empty_text("cycler_serial"),
     {.name = "channel", .type = kInteger},
+    // Schema version 8: what queries filter a run on, from its record.
+    {.name = "profile_end_s", .type = kReal},
+    {.name = "prediction_interval_s", .type = kReal},
 };
 
 const Column kAnalyses[] = {

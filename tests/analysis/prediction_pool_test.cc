@@ -65,19 +65,19 @@ TEST(PredictionPool, SizedToTheMachineByDefault) {
   EXPECT_EQ(pool.workers(), std::max(1u, std::thread::hardware_concurrency()));
 }
 
-// Two runs in real time on one worker, each prediction made 300 ms slow and
-// one due every 30 s of a run fed far faster than real time: each run keeps
+// Two runs in real time on one worker, each prediction slow (30 000 sampled
+// demands for its completion probability, twelve times the default: about
+// 0.3 s each in a Release build) and one due every 30 s of a run fed far
+// faster than real time: each run keeps
 // at most one prediction in the pool, skips and counts the rest, and
 // finishing waits for the one in flight, whose row is kept.
 TEST(PredictionPool, RunsSharingAPoolSkipAndCountWhatItCannotKeepUpWith) {
   const auto plan = experiments::load_plan(std::string(HILSTAND_SOURCE_DIR) + "/experiments/paper-nominal.toml");
-  const experiments::Experiment& e = plan.experiments.at(0);
+  experiments::Experiment e = plan.experiments.at(0);
+  e.prognoser.completion_samples = 30'000;
   PredictionPool pool(1, 10s);
   std::vector<std::unique_ptr<PrognoserAnalysis>> runs;
-  for (int k = 0; k < 2; ++k) {
-    runs.push_back(make_live_analysis(e, Timing::kRealTime, &pool));
-    runs.back()->slow_predictions_for_tests(300ms);
-  }
+  for (int k = 0; k < 2; ++k) runs.push_back(make_live_analysis(e, Timing::kRealTime, &pool));
   std::vector<std::size_t> predictions(runs.size(), 0);
   for (int tick = 1; tick <= 3000; ++tick) {  // 300 s of run time: 10 predictions due each
     SampleRow s;

@@ -5,6 +5,7 @@
 // export and show pick an analysis.
 
 #include <gmock/gmock.h>
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -273,6 +274,23 @@ TEST(PrognoserFileTest, EveryProblemIsReportedWithItsLine) {
   EXPECT_DOUBLE_EQ(s.prediction_interval_s, 60.0);
   EXPECT_DOUBLE_EQ(s.packs[0].R_s_ohm, 0.02);
   EXPECT_DOUBLE_EQ(s.packs[1].R_s_ohm, 0.025);
+}
+
+// The experiment's own range (0.1 s, one sample, to 1 h): a re-analysis
+// cannot ask for what a run could not.
+TEST(PrognoserFileTest, APredictionIntervalOutsideTheExperimentsRangeIsRefused) {
+  RunSettings s;
+  s.packs.resize(1);
+  for (const char* interval : {"{ value = 50, unit = \"ms\" }", "{ value = 2, unit = \"h\" }"}) {
+    try {
+      apply_prognoser_text("p.toml", fmt::format("[prognoser]\nprediction_interval = {}\n", interval), s);
+      FAIL() << interval << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_THAT(e.what(), HasSubstr("p.toml:2"));
+      EXPECT_THAT(e.what(), HasSubstr("0.1 s (one sample) to 3600 s (1 h)"));
+    }
+  }
+  EXPECT_DOUBLE_EQ(s.prediction_interval_s, 30.0);
 }
 
 TEST(PrognoserFileTest, TheRunsSettingsAreReadAsTheRunnerWroteThem) {

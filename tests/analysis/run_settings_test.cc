@@ -42,7 +42,7 @@ TEST(RunSettings, WhatARunRecordsReadsBackAsTheSettingsItsLiveAnalysisUsed) {
     SCOPED_TRACE(name);
     const experiments::Experiment e = paper_experiment(name);
     const RunSettings live = run_settings(e);
-    expect_same(live, settings_from_run(experiments::settings_json(e), "run 1"));
+    expect_same(live, settings_from_run(records::to_json(experiments::run_record(e)), "run 1"));
     EXPECT_EQ(live.packs.size(), e.battery.packs.size());
     EXPECT_DOUBLE_EQ(live.cutoff_v, e.safety.pack_min_voltage_v);
     EXPECT_EQ(live.flight_plan_path, e.flight_plan_path);

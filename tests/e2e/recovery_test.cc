@@ -37,18 +37,6 @@ std::string joined(const std::vector<std::string>& lines) {
   return out;
 }
 
-// Sets an environment variable for the children started while it lives.
-class ScopedEnv {
- public:
-  ScopedEnv(const char* name, const std::string& value) : name_(name) { ::setenv(name, value.c_str(), 1); }
-  ~ScopedEnv() { ::unsetenv(name_); }
-  ScopedEnv(const ScopedEnv&) = delete;
-  ScopedEnv& operator=(const ScopedEnv&) = delete;
-
- private:
-  const char* name_;
-};
-
 class Recovery : public ::testing::Test {
  protected:
   explicit Recovery(double watchdog_s = 1.0) : watchdog_s_(watchdog_s), stand_(rig_with_watchdog(dir_, watchdog_s)) {}
@@ -162,9 +150,11 @@ TEST_F(Recovery, ACompletedChannelIsResetRecordedAndUsed) {
 }
 
 // A hardware stand is real time whatever the flags say: without --real-time,
-// predictions that take longer than the watchdog (2.5 s each, every 2 s) run
-// on the worker thread, so every tick still goes out and the run completes.
-// Inline, each one held the loop past the 1 s watchdog and the run failed.
+// predictions that take longer than the watchdog (150 000 sampled demands
+// each, about 1.6 s in a Release build and longer under the sanitizers; one
+// due every second) run on the worker thread, so every tick still goes out and
+// the run completes. Inline, each one held the loop past the 1 s watchdog and
+// the run failed.
 TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   ExperimentSpec spec;
   spec.profile_path = constant_profile(dir_, 8, 10.0);
@@ -175,12 +165,12 @@ TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   }());
   const std::string interval = "prediction_interval = { value = 30,";
   ASSERT_NE(text.find(interval), std::string::npos);
-  text.replace(text.find(interval), interval.size(), "prediction_interval = { value = 2,");
+  text.replace(text.find(interval), interval.size(), "prediction_interval = { value = 1,");
+  text.replace(text.find("[prognoser]\n"), 12, "[prognoser]\ncompletion_samples = 150000\n");
   const std::string file = dir_.write("experiment.toml", text);
 
-  ScopedEnv slow("HILSTAND_TEST_PREDICTION_DELAY_MS", "2500");
   auto run = start_hilstand_run(dir_, file, db_, {"--quiet"});  // no --real-time
-  EXPECT_EQ(run->wait(40s), kExitOk) << run->output();
+  EXPECT_EQ(run->wait(90s), kExitOk) << run->output();  // the 8 s run, then the prediction in flight
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
@@ -188,12 +178,15 @@ TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   // Completed means every (6,8) was taken: a watchdog suspension would have
   // ended the run at the next set point (Result 4, direct mode not active).
   // The lateness summary is recorded for real-time runs; its worst tick stayed
-  // far from the 2.5 s a prediction took.
+  // far from the time a prediction took.
   const std::string lateness = joined(event_texts(db_, 1, "info"));
   std::smatch worst;
   ASSERT_TRUE(std::regex_search(lateness, worst, std::regex("worst ([0-9.]+) ms"))) << lateness;
   EXPECT_LT(std::stod(worst[1]), 1000.0) << lateness;  // under the watchdog
   EXPECT_GE(scalar_double(db_, "SELECT count(*) FROM predictions"), 1.0);
+  // And the predictions were slow: one due every second found the last still running.
+  EXPECT_THAT(joined(event_texts(db_, 1, "info")) + joined(event_texts(db_, 1, "error")),
+              HasSubstr("prediction(s) skipped"));
 }
 
 // A failure after the run row exists: the second experiment models three

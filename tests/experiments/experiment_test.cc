@@ -159,7 +159,7 @@ TEST_F(ExperimentTest, ValidFileBecomesPlainStructsInSiUnits) {
   EXPECT_FALSE(e.parasitic[1].until_s.has_value());
   EXPECT_EQ(e.safety.watchdog, std::chrono::milliseconds(2000));
   EXPECT_DOUBLE_EQ(e.safety.pack_min_voltage_v, 17);
-  EXPECT_EQ(e.prognoser.prediction_interval, std::chrono::milliseconds(10000));
+  EXPECT_EQ(e.prognoser.prediction_interval_s, 10.0);
   EXPECT_DOUBLE_EQ(e.prognoser.detection_threshold_a, 0.5);
   EXPECT_EQ(e.metadata.operator_name, "A. Tester");
   EXPECT_THAT(e.metadata.pack_serials, ::testing::ElementsAre("S1", "S2"));
@@ -352,7 +352,7 @@ TEST_F(ExperimentTest, SyntaxErrorIsReportedWithItsPosition) {
 TEST_F(ExperimentTest, SettingsJsonHoldsTheResolvedExperiment) {
   const auto loaded = read_experiment(write("experiments/e.toml", kExperiment));
   ASSERT_TRUE(loaded.ok());
-  const auto j = nlohmann::json::parse(settings_json(*loaded.value));
+  const auto j = nlohmann::json::parse(records::to_json(run_record(*loaded.value)));
   EXPECT_EQ(j["name"], "t-nominal");
   EXPECT_DOUBLE_EQ(j["parasitic"][1]["resistance_ohm"].get<double>(), 5.0);
   EXPECT_DOUBLE_EQ(j["safety"]["watchdog_s"].get<double>(), 2.0);
@@ -366,13 +366,13 @@ TEST_F(ExperimentTest, OnControllerLossIsStopUnlessPlayOnAndIsRecordedWithTheRun
   const auto plain = read_experiment(write("experiments/e.toml", kExperiment));
   ASSERT_TRUE(plain.ok());
   EXPECT_FALSE(plain.value->safety.play_on_controller_loss);
-  EXPECT_EQ(nlohmann::json::parse(settings_json(*plain.value))["safety"]["on_controller_loss"], "stop");
+  EXPECT_EQ(nlohmann::json::parse(records::to_json(run_record(*plain.value)))["safety"]["on_controller_loss"], "stop");
 
   const std::string wd = "watchdog = { value = 2, unit = \"s\" }\n";
   const auto play = read_experiment(variant(wd, wd + "on_controller_loss = \"play_on\"\n", "play.toml"));
   ASSERT_TRUE(play.ok());
   EXPECT_TRUE(play.value->safety.play_on_controller_loss);
-  EXPECT_EQ(nlohmann::json::parse(settings_json(*play.value))["safety"]["on_controller_loss"], "play_on");
+  EXPECT_EQ(nlohmann::json::parse(records::to_json(run_record(*play.value)))["safety"]["on_controller_loss"], "play_on");
 
   const std::string bad = variant(wd, wd + "on_controller_loss = \"pause\"\n", "bad.toml");
   const auto ds = problems(bad);
@@ -702,7 +702,7 @@ TEST_F(ExperimentTest, ProcedureStepsAreReadInOrderWithLoopsUnrolled) {
   // The longest it can last: every step's bound.
   EXPECT_DOUBLE_EQ(planned_duration_s(e), 3 * 3600.0 + 1800.0 + 3 * (60.0 + 60.0) + 10.0);
   // The flight plan is still there when given; recorded with the run.
-  const auto j = nlohmann::json::parse(settings_json(e));
+  const auto j = nlohmann::json::parse(records::to_json(run_record(e)));
   EXPECT_EQ(j["procedure"]["steps"].size(), steps.size());
   EXPECT_EQ(j["procedure"]["steps"][0]["until"][1], "pack voltage <= 17.2 V");
 }
@@ -770,7 +770,7 @@ TEST_F(ExperimentTest, ARecordedProfileCanBeTheDemandAndIsSetAgainstTheReplay) {
     EXPECT_TRUE(loaded.value->flight_plan_path.empty());
     EXPECT_EQ(loaded.value->recorded_demand.time_s.size(), 101u);
     EXPECT_TRUE(replay_warnings(*loaded.value).empty());  // the replay is its own demand
-    const auto j = nlohmann::json::parse(settings_json(*loaded.value));
+    const auto j = nlohmann::json::parse(records::to_json(run_record(*loaded.value)));
     EXPECT_EQ(j["recorded_demand_path"], loaded.value->recorded_demand_path);
   }
   {

@@ -23,7 +23,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
     for (const auto& d : loaded.diagnostics) fuzz::check(!d.message.empty());
     if (loaded.value) {
       fuzz::check(!loaded.value->experiments.empty());
-      for (const auto& e : loaded.value->experiments) (void)experiments::settings_json(e);
+      for (const auto& e : loaded.value->experiments) (void)records::to_json(experiments::run_record(e));
     }
   });
   return 0;

@@ -48,8 +48,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
       fuzz::check(std::isfinite(e.battery.initial_soc) && std::isfinite(e.safety.pack_min_voltage_v) &&
                   std::isfinite(e.safety.pack_max_voltage_v) && std::isfinite(e.safety.max_discharge_current_a) &&
                   std::isfinite(e.safety.max_charge_current_a) && e.safety.watchdog.count() >= 0 &&
-                  e.prognoser.prediction_interval.count() > 0);
-      (void)experiments::settings_json(e);  // what the store writes for the run
+                  e.prognoser.prediction_interval_s > 0);
+      (void)records::to_json(experiments::run_record(e));  // what the store writes for the run
     }
   });
   return 0;

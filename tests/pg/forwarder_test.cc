@@ -319,6 +319,7 @@ class ForwarderFaultTest : public ForwarderTest {
     o.batch_interval_s = 0.2;
     store::ResultsStore s(journal_, o);
     std::atomic<bool> writing{true};
+    std::atomic<int> ticks{0};  // written by every run so far
     std::vector<std::int64_t> runs;
     for (int r = 0; r < 4; ++r) runs.push_back(s.begin_run(header(fmt::format("run{}", r))));
     BackgroundForwarder bg(journal_, url_, {}, 20ms, 200ms);
@@ -327,6 +328,7 @@ class ForwarderFaultTest : public ForwarderTest {
       while (writing) {
         for (auto run : runs) add_ticks(s, run, k, 5);
         k += 5;
+        ticks = k;
         std::this_thread::sleep_for(2ms);
       }
       for (auto run : runs) s.end_run(run, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
@@ -341,7 +343,11 @@ class ForwarderFaultTest : public ForwarderTest {
     } catch (const std::exception& e) {
       fault_error = e.what();
     }
-    std::this_thread::sleep_for(300ms);
+    // The writer goes on past the fault (its rows wait in the journal), until
+    // the forwarder has passed at least once after it.
+    const int after_fault = ticks + 50;
+    const std::int64_t passes = bg.status().passes;
+    EXPECT_TRUE(eventually([&] { return ticks >= after_fault && bg.status().passes > passes; }));
     writing = false;
     writer.join();
     ASSERT_EQ(fault_error, "");
@@ -362,10 +368,13 @@ TEST_F(ForwarderFaultTest, AServerCrashAndRestartLosesNothingAndDuplicatesNothin
 }
 
 TEST_F(ForwarderFaultTest, ADroppedConnectionIsMadeAgain) {
-  run_with_fault([&](BackgroundForwarder&) {
+  run_with_fault([&](BackgroundForwarder& bg) {
     for (int i = 0; i < 3; ++i) {
+      const std::int64_t before = bg.status().rows_forwarded;
       server_->psql("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name = 'hilstand'");
-      std::this_thread::sleep_for(150ms);
+      // Connected again and forwarding, before the next one is dropped.
+      EXPECT_TRUE(eventually([&] { return bg.status().connected && bg.status().rows_forwarded > before; }))
+          << bg.status().last_error;
     }
   });
 }

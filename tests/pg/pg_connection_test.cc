@@ -132,13 +132,13 @@ TEST_F(PgTest, TheSchemaIsCreatedOnceAndRecognisedAfter) {
   const PgSchemaCheck again = check_and_migrate(c, false);
   EXPECT_FALSE(again.created);
   EXPECT_EQ(again.found_version, kPgSchemaVersion);
-  // A run gets its live analysis from the trigger, with the prognoser's settings.
+  // A run gets its live analysis from the trigger, with the run's record as its settings.
   c.exec("INSERT INTO runs (experiment_name, experiment_path, experiment_text, experiment_sha256, hilstand_version, "
          "stand_identity, started_at_utc, settings_json, uuid) VALUES ('e', 'e.toml', '', '', 'v', 's', "
          "'2026-12-22T00:00:00.000Z', '{\"prognoser\": {\"sigma\": 2}, \"safety\": {\"pack_min_voltage_v\": 17}}', 'u1')",
          "inserting a run");
   Result a = c.exec("SELECT name, kind, settings_json::jsonb -> 'prognoser' ->> 'sigma', "
-                    "settings_json::jsonb ->> 'pack_min_voltage_v' FROM analyses",
+                    "settings_json::jsonb -> 'safety' ->> 'pack_min_voltage_v' FROM analyses",
                     "reading analyses");
   ASSERT_EQ(a.rows(), 1);
   EXPECT_EQ(a.text(0, 0), "live");

@@ -4,6 +4,7 @@
 // pg_schema.cc lists. A migration added to one engine and not the other
 // fails here.
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -81,6 +82,58 @@ TEST(SchemaParity, EveryTableAndViewHasTheSameColumnsOnBothEngines) {
   }
   std::error_code ec;
   fs::remove_all(dir, ec);
+}
+
+// A lab store of version 7 (the first on PostgreSQL) is migrated by a writer,
+// its runs' filter columns filled from their records; a reader is told which
+// command migrates it.
+TEST(SchemaParity, AVersionSevenLabStoreIsMigratedWithTheFilterColumnsFilledFromTheRecords) {
+  testing::TestPostgres server;
+  server.create_database("fresh");
+  server.create_database("v7");
+  Connection fresh(server.url("fresh"));
+  check_and_migrate(fresh, true);
+  Connection c(server.url("v7"));
+  check_and_migrate(c, true);
+  // Version 7 as it was: the runs table without the two columns.
+  c.exec("ALTER TABLE runs DROP COLUMN profile_end_s; ALTER TABLE runs DROP COLUMN prediction_interval_s; "
+         "UPDATE hilstand_schema SET version = 7",
+         "making a version 7 store");
+  for (const char* record : {R"({"profile_end_s": 810.0, "prognoser": {"prediction_interval_s": 30.0}})", "{}",
+                             "not json"}) {
+    c.exec_params("INSERT INTO runs (experiment_name, experiment_path, experiment_text, experiment_sha256, "
+                  "hilstand_version, stand_identity, started_at_utc, settings_json, uuid) "
+                  "VALUES ('e', 'e.toml', '', '', 'v7', 'stand', '2026-01-01T00:00:00Z', $1, gen_random_uuid())",
+                  {param(std::string_view(record))}, "a version 7 run");
+  }
+  try {
+    check_and_migrate(c, false);
+    FAIL() << "a reader opened a version 7 store without migrating it";
+  } catch (const PgError& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("schema version 7"));
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("`hilstand sync`"));
+  }
+  const PgSchemaCheck check = check_and_migrate(c, true);
+  EXPECT_EQ(check.found_version, 7);
+  EXPECT_TRUE(check.migrated);
+  Result r = c.exec("SELECT profile_end_s, prediction_interval_s FROM runs ORDER BY id", "reading");
+  ASSERT_EQ(r.rows(), 3);
+  EXPECT_EQ(r.text(0, 0), "810");
+  EXPECT_EQ(r.text(0, 1), "30");
+  for (int row = 1; row < 3; ++row) {
+    EXPECT_TRUE(r.is_null(row, 0)) << row;
+    EXPECT_TRUE(r.is_null(row, 1)) << row;
+  }
+  auto columns = [](Connection& db) {
+    Result cols = db.exec("SELECT column_name, data_type FROM information_schema.columns WHERE table_schema = "
+                          "'public' AND table_name = 'runs' ORDER BY ordinal_position",
+                          "columns");
+    std::vector<std::string> out;
+    for (int i = 0; i < cols.rows(); ++i) out.push_back(cols.text(i, 0) + " " + cols.text(i, 1));
+    return out;
+  };
+  EXPECT_EQ(columns(c), columns(fresh));
+  EXPECT_EQ(c.exec("SELECT version FROM hilstand_schema", "version").int64(0, 0), 8);
 }
 
 }  // namespace

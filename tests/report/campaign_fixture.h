@@ -20,6 +20,7 @@
 #include <fmt/format.h>
 
 #include "demand/flight_plan.h"
+#include "records/run_record.h"
 #include "demand/power_demand.h"
 #include "model/battery_file.h"
 #include "model/battery_string.h"
@@ -100,7 +101,15 @@ inline FixtureCampaign write_fixture_campaign(const std::string& db_path, const 
     h.started_at = now + std::chrono::minutes(15 * static_cast<int>(r));
     h.campaign_id = out.campaign_id;
     h.campaign_position = static_cast<std::int64_t>(r);
-    h.settings_json = fmt::format(R"({{"battery":"profiles/batteries/edge540-pack.toml","flight_plan":"{}"}})", plan_path);
+    records::RunRecord record;  // what `hilstand run` records, with the fields the report reads
+    record.name = name;
+    record.flight_plan_path = plan_path;
+    for (int k = 0; k < 2; ++k) {
+      record.packs.push_back({.battery_path = "profiles/batteries/edge540-pack.toml",
+                              .q_max_c = pack.q_max_c,
+                              .R_s_ohm = pack.R_s_ohm});
+    }
+    h.settings_json = records::to_json(record);
     h.seed = static_cast<std::int64_t>(r);
     const std::int64_t id = db.begin_run(h);
     out.run_ids.push_back(id);

@@ -1,5 +1,6 @@
 // Reports read from a real SQLite results database written through the store's API.
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -178,6 +179,11 @@ TEST_F(ReportTest, TheHtmlIsSelfContainedAndEmbedsTheData) {
   EXPECT_EQ(j["runs"][1]["metrics"]["result"], "cut-off");
   EXPECT_DOUBLE_EQ(j["metrics"]["alpha"].get<double>(), 0.2);
   EXPECT_EQ(j["runs"][0]["info"]["name"], "fixture-nominal");
+  // The packs in words, from the run's record (the page shows this text).
+  const std::string battery = j["runs"][0]["info"]["battery"];
+  EXPECT_THAT(battery, ::testing::MatchesRegex("B1 edge540-pack.toml \\(q_max [0-9]+ C, R_s 0.0[0-9]{3} ohm\\), "
+                                               "B2 edge540-pack.toml .*; initial SOC 1"));
+  EXPECT_EQ(j["runs"][0]["info"]["settings"]["record_version"], 1);
 }
 
 TEST_F(ReportTest, TextThatLooksLikeMarkupCannotCloseTheDataBlock) {

@@ -109,7 +109,8 @@ TEST_F(AnalysisTest, EveryRunGetsALiveAnalysisHoldingTheRunnersRows) {
   EXPECT_EQ(analyses[0].name, "live");
   EXPECT_EQ(analyses[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(analyses[0].created_at_utc, format_utc(kStart));
-  EXPECT_THAT(analyses[0].settings_json, HasSubstr("\"load_bound_fraction\":0.3"));
+  // The live analysis used the run's own settings: its record, whole.
+  EXPECT_EQ(analyses[0].settings_json, R"({"prognoser": {"load_bound_fraction": 0.3}, "seed": 4})");
   EXPECT_EQ(analyses[0].estimate_count, 21);
   EXPECT_EQ(analyses[0].prediction_count, 3);
   EXPECT_EQ(analyses[0].parasitic_count, 16);

@@ -18,7 +18,7 @@ RunHeader header(const std::string& name) {
   h.hilstand_version = "test";
   h.stand_identity = "test";
   h.started_at = std::chrono::system_clock::now();
-  h.settings_json = R"({"profile_end_s": 42.5})";
+  h.profile_end_s = 42.5;
   return h;
 }
 

@@ -218,7 +218,17 @@ TEST_F(StoreWriterTest, AKilledWriterLosesUnderOneSecondOfEveryRunAndTheFileOpen
   ::close(ready[1]);
   char go = 0;
   ASSERT_EQ(::read(ready[0], &go, 1), 1);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // well into the writing
+  {
+    // Well into the writing: the kill comes once every run has rows committed
+    // (a batch or more written), seen through a connection of our own.
+    Database db(db_path, OpenMode::kReadOnly);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (scalar(db, "SELECT COUNT(DISTINCT run_id) FROM samples") < kRuns &&
+           std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    ASSERT_EQ(scalar(db, "SELECT COUNT(DISTINCT run_id) FROM samples"), kRuns) << "no batch was committed";
+  }
   ::kill(child, SIGKILL);
   int status = 0;
   ::waitpid(child, &status, 0);

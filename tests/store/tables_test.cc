@@ -127,6 +127,41 @@ TEST(Tables, AFileMigratedFromVersionOneHoldsExactlyTheDescribedTables) {
   EXPECT_TRUE(found.empty()) << fmt::format("{}", fmt::join(found, "\n"));
 }
 
+// Version 8 made what queries filter runs on columns: a file of version 7
+// gets them filled from each run's record, and a run whose record holds none
+// (or is not JSON) gets NULL.
+TEST(Tables, MigratingToVersionEightFillsTheFilterColumnsFromTheRunsRecords) {
+  testing::TempDir dir;
+  const std::string file = dir.file("results.db");
+  {
+    Database db(file, OpenMode::kReadWriteCreate);
+    for (int v = 1; v <= 7; ++v) db.exec(migration_sql(v), fmt::format("version {}", v));
+    db.exec(fmt::format("PRAGMA application_id = {}; PRAGMA user_version = 7;", kApplicationId), "identity");
+    for (const char* record : {R"({"profile_end_s": 810.0, "prognoser": {"prediction_interval_s": 30.0}})", "{}",
+                               "not json"}) {
+      Statement insert(db,
+                       "INSERT INTO runs (experiment_name, experiment_path, experiment_text, experiment_sha256, "
+                       "hilstand_version, stand_identity, started_at_utc, settings_json) "
+                       "VALUES ('e', 'e.toml', '', '', 'v7', 'stand', '2026-01-01T00:00:00Z', ?)",
+                       "a version 7 run");
+      insert.bind(1, std::string(record));
+      insert.step();
+    }
+  }
+  { ResultsStore store(file); }
+  Database db(file, OpenMode::kReadOnly);
+  Statement s(db, "SELECT profile_end_s, prediction_interval_s FROM runs ORDER BY id", "reading");
+  ASSERT_TRUE(s.step());
+  EXPECT_EQ(s.column_double(0), 810.0);
+  EXPECT_EQ(s.column_double(1), 30.0);
+  for (int run = 2; run <= 3; ++run) {
+    ASSERT_TRUE(s.step());
+    EXPECT_TRUE(s.is_null(0)) << "run " << run;
+    EXPECT_TRUE(s.is_null(1)) << "run " << run;
+  }
+  EXPECT_TRUE(differences(file).empty()) << fmt::format("{}", fmt::join(differences(file), "\n"));
+}
+
 TEST(Tables, TheOutcomeCheckAllowsEveryOutcomeAndTheDescriptionsCanBeLookedUp) {
   const Table& runs = table("runs");
   const int outcome = runs.index_of("outcome");

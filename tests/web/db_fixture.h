@@ -37,7 +37,7 @@ class TestDb {
     h.hilstand_version = "test";
     h.stand_identity = "test stand";
     h.started_at = std::chrono::system_clock::now();
-    h.settings_json = fmt::format(R"({{"profile_end_s": {}}})", profile_end_s);
+    h.profile_end_s = profile_end_s;
     return store_->begin_run(h);
   }
   // Samples at 10 Hz from tick `from` to tick `to` (inclusive), time k * 0.1 s.

@@ -429,19 +429,14 @@ int run_run(const RunArgs& a) {
   if (campaign.parallel) {
     std::chrono::milliseconds interval{30000};
     for (const auto& e : campaign.experiments) {
-      if (e.prognoser.prediction_interval.count() > 0) interval = std::min(interval, e.prognoser.prediction_interval);
+      const auto ms = std::chrono::milliseconds(std::llround(e.prognoser.prediction_interval_s * 1000));
+      if (ms.count() > 0) interval = std::min(interval, ms);
     }
     pool.emplace(0, std::max(interval, std::chrono::milliseconds(1000)), 10);
   }
   options.make_analysis = [&pool](const experiments::Experiment& e, bool real_time) -> std::unique_ptr<LiveAnalysis> {
-    auto live = analysis::make_live_analysis(e, real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline,
-                                             pool ? &*pool : nullptr);
-    // For tests only (read here and nowhere else): every prediction that many
-    // milliseconds slower, to show that a real-time run does not wait for them.
-    if (const char* delay = std::getenv("HILSTAND_TEST_PREDICTION_DELAY_MS")) {
-      live->slow_predictions_for_tests(std::chrono::milliseconds(std::strtol(delay, nullptr, 10)));
-    }
-    return live;
+    return analysis::make_live_analysis(e, real_time ? analysis::Timing::kRealTime : analysis::Timing::kInline,
+                                        pool ? &*pool : nullptr);
   };
   options.log = [&](const std::string& line) {
     if (tty && !a.quiet) fmt::print(stderr, "\r\033[K");
