@@ -1,7 +1,6 @@
 #include "analysis/reprocess.h"
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 
 #include <filesystem>
 
@@ -28,7 +27,7 @@ StoredRun read_run(const ReprocessRequest& request) {
       request.open_reader ? request.open_reader() : std::make_unique<store::ResultsReader>(request.db_path);
   store::ResultsReader& reader = *opened;
   const std::int64_t run_id = request.run_id;
-  const store::RunRecord record = reader.run(run_id);
+  const store::RunsRow record = reader.run(run_id);
   std::vector<InputFile> inputs;
   for (store::StoredInput& in : reader.run_inputs(run_id)) inputs.push_back(std::move(in.file));
   return {record.settings_json, record.ended_at_utc.has_value(), reader.samples(run_id), std::move(inputs)};
@@ -64,7 +63,9 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   if (run.samples.empty()) throw InputError(where, 0, "the run has no samples: there is nothing to analyse");
 
   ReprocessResult result;
-  result.settings = settings_from_run(run.settings_json, where);
+  const records::RunRecord record = records::read_run_record(run.settings_json, where);
+  records::require_analysis_keys(record, where);
+  result.settings = run_settings(record);
   if (!request.prognoser_file.empty()) apply_prognoser_file(request.prognoser_file, result.settings);
   result.name = request.name;
   if (result.name.empty()) {
@@ -88,9 +89,9 @@ ReprocessResult reprocess_run(const ReprocessRequest& request) {
   AnalysisHeader header;
   header.run_id = request.run_id;
   header.name = result.name;
-  nlohmann::ordered_json settings = nlohmann::ordered_json::parse(to_json(result.settings));
-  settings["prognoser_file"] = request.prognoser_file;
-  header.settings_json = settings.dump();
+  records::RunRecord analysed = with_settings(record, result.settings);
+  analysed.prognoser_file = request.prognoser_file;
+  header.settings_json = records::to_json(analysed);
   header.hilstand_version = kVersion;
   header.created_at = request.created_at;
   header.notes = request.notes;

@@ -24,6 +24,7 @@ RunSettings run_settings(const records::RunRecord& r) {
   s.load_bound_fraction = r.prognoser.load_bound_fraction;
   s.detection_threshold_a = r.prognoser.detection_threshold_a;
   if (r.prognoser.completion_samples) s.completion_samples = *r.prognoser.completion_samples;
+  if (r.prognoser.detection_debounce_samples) s.detection_debounce_samples = *r.prognoser.detection_debounce_samples;
   s.initial_soc = r.initial_soc;
   s.cutoff_v = r.safety.pack_min_voltage_v;
   s.seed = r.seed;
@@ -230,23 +231,25 @@ PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction) {
 
 bool has_demand(const RunSettings& s) { return !s.flight_plan_path.empty() || !s.recorded_demand_path.empty(); }
 
-std::string to_json(const RunSettings& s) {
-  nlohmann::ordered_json packs = nlohmann::ordered_json::array();
-  for (const PackSettings& p : s.packs) {
-    packs.push_back({{"battery_path", p.battery_path}, {"q_max_c", p.q_max_c}, {"R_s_ohm", p.R_s_ohm}});
+records::RunRecord with_settings(records::RunRecord r, const RunSettings& s) {
+  r.prognoser.prediction_interval_s = s.prediction_interval_s;
+  r.prognoser.load_bound_fraction = s.load_bound_fraction;
+  r.prognoser.detection_threshold_a = s.detection_threshold_a;
+  r.prognoser.detection_debounce_samples = s.detection_debounce_samples;
+  r.prognoser.completion_samples = s.completion_samples;
+  r.initial_soc = s.initial_soc;
+  r.safety.pack_min_voltage_v = s.cutoff_v;
+  r.seed = s.seed;
+  r.flight_plan_path = s.flight_plan_path;
+  r.recorded_demand_path = s.recorded_demand_path;
+  r.packs.resize(s.packs.size());
+  for (std::size_t k = 0; k < s.packs.size(); ++k) {
+    r.packs[k].battery_path = s.packs[k].battery_path;
+    r.packs[k].q_max_c = s.packs[k].q_max_c;
+    r.packs[k].R_s_ohm = s.packs[k].R_s_ohm;
   }
-  nlohmann::ordered_json j = {{"prediction_interval_s", s.prediction_interval_s},
-                              {"load_bound_fraction", s.load_bound_fraction},
-                              {"detection_threshold_a", s.detection_threshold_a},
-                              {"detection_debounce_samples", s.detection_debounce_samples},
-                              {"completion_samples", s.completion_samples},
-                              {"initial_soc", s.initial_soc},
-                              {"pack_min_voltage_v", s.cutoff_v},
-                              {"seed", s.seed},
-                              {"flight_plan_path", s.flight_plan_path},
-                              {"recorded_demand_path", s.recorded_demand_path},
-                              {"packs", packs}};
-  return j.dump();
+  r.absent.clear();  // every key the analysis used is set now
+  return r;
 }
 
 }  // namespace hilstand::analysis

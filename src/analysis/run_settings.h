@@ -92,7 +92,8 @@ PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction);
 bool has_demand(const RunSettings& s);
 std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what);
 
-// As recorded in analyses.settings_json.
-std::string to_json(const RunSettings& s);
+// The record `r` with the settings `s` (a re-analysis's, a prognoser file
+// applied): what analyses.settings_json holds for it, in the run record's shape.
+records::RunRecord with_settings(records::RunRecord r, const RunSettings& s);
 
 }  // namespace hilstand::analysis

@@ -148,6 +148,11 @@ void read_prognoser(KeyReader& k, const json& p, RunRecordPrognoser& out) {
     k.get(p, "completion_samples", "/prognoser/completion_samples", n);
     out.completion_samples = n;
   }
+  if (p.is_object() && p.contains("detection_debounce_samples")) {
+    int n = 0;
+    k.get(p, "detection_debounce_samples", "/prognoser/detection_debounce_samples", n);
+    out.detection_debounce_samples = n;
+  }
 }
 
 void read_metadata(KeyReader& k, const json& m, RunRecordMetadata& out) {
@@ -231,11 +236,15 @@ std::string to_json(const RunRecord& r) {
                     {"load_bound_fraction", r.prognoser.load_bound_fraction},
                     {"detection_threshold_a", r.prognoser.detection_threshold_a}};
   if (r.prognoser.completion_samples) j["prognoser"]["completion_samples"] = *r.prognoser.completion_samples;
+  if (r.prognoser.detection_debounce_samples) {
+    j["prognoser"]["detection_debounce_samples"] = *r.prognoser.detection_debounce_samples;
+  }
   ordered_json meta = {{"operator", r.metadata.operator_name},
                        {"pack_serials", r.metadata.pack_serials},
                        {"notes", r.metadata.notes}};
   for (const auto& [k, v] : r.metadata.extra) meta[k] = v;
   j["metadata"] = meta;
+  if (!r.prognoser_file.empty()) j["prognoser_file"] = r.prognoser_file;
   return j.dump();
 }
 
@@ -269,6 +278,7 @@ RunRecord read_run_record(std::string_view text, const std::string& where) {
   read_safety(k, k.object("safety"), r.safety);
   read_prognoser(k, k.object("prognoser"), r.prognoser);
   read_metadata(k, k.object("metadata"), r.metadata);
+  if (j.contains("prognoser_file")) k.get("prognoser_file", r.prognoser_file);
   return r;
 }
 

@@ -76,6 +76,9 @@ struct RunRecordPrognoser {
   // The completion probability's sampled demands per prediction (0: none);
   // unset: the prognoser's default. Written only when set.
   std::optional<std::size_t> completion_samples;
+  // Consecutive samples over the threshold that make a detection; unset: the
+  // detector's default. Written only when set (a re-analysis may set it).
+  std::optional<int> detection_debounce_samples;
 };
 inline constexpr std::size_t kMaxCompletionSamples = 1'000'000;
 
@@ -111,6 +114,9 @@ struct RunRecord {
   RunRecordSafety safety;
   RunRecordPrognoser prognoser;
   RunRecordMetadata metadata;
+  // A re-analysis's record (analyses.settings_json): the prognoser file whose
+  // changes it holds. Empty for a run's own; written only when set.
+  std::string prognoser_file;
   // Read from a stored record: the keys (as JSON pointers) the record did not
   // hold, whose fields keep their defaults. Empty for a record `hilstand run`
   // wrote.

@@ -8,7 +8,7 @@
 namespace hilstand::report {
 
 RunInfo read_run_info(store::ResultsReader& reader, std::int64_t run_id) {
-  const store::RunRecord s = reader.run(run_id);
+  const store::RunsRow s = reader.run(run_id);
   RunInfo r;
   r.id = s.id;
   r.campaign_id = s.campaign_id;

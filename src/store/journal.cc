@@ -154,7 +154,7 @@ std::vector<JournalRun> Journal::runs(const std::function<bool(std::int64_t run_
   return out;
 }
 
-std::optional<RunRecord> Journal::run(std::int64_t run_id) { return reader_->find_run(run_id); }
+std::optional<RunsRow> Journal::run(std::int64_t run_id) { return reader_->find_run(run_id); }
 
 std::optional<CampaignRecord> Journal::campaign(std::int64_t campaign_id) {
   return reader_->find_campaign(campaign_id);

@@ -116,7 +116,7 @@ class Journal {
   // a row is not read for the others).
   std::vector<JournalRun> runs(const std::function<bool(std::int64_t run_id)>& wanted = {});
   // A run's row (ResultsReader::find_run); nullopt when there is no such run.
-  std::optional<RunRecord> run(std::int64_t run_id);
+  std::optional<RunsRow> run(std::int64_t run_id);
   // A campaign's row (ResultsReader::find_campaign); nullopt when there is none.
   std::optional<CampaignRecord> campaign(std::int64_t campaign_id);
   // The row of `table` (campaigns or runs) whose id is `id`, every described

@@ -101,7 +101,7 @@ struct RunDetails {
 };
 
 // The runs row of one run, with its campaign's name (ResultsReader::run).
-struct RunRecord {
+struct RunsRow {
   std::int64_t id = 0;
   std::optional<std::int64_t> campaign_id, campaign_position;
   std::string campaign_name;  // empty when the run is in no campaign
@@ -243,8 +243,8 @@ class ResultsReader {
   // come in a defined order, ties broken by rowid (the order they were written).
   //
   // The run's row. Throws InputError naming the database when there is no such run.
-  RunRecord run(std::int64_t run_id);
-  std::optional<RunRecord> find_run(std::int64_t run_id);  // nullopt when there is no such run
+  RunsRow run(std::int64_t run_id);
+  std::optional<RunsRow> find_run(std::int64_t run_id);  // nullopt when there is no such run
   // The files the run read, by role then path; empty for a run from before
   // schema version 7. A role this hilstand does not know is a StoreError.
   std::vector<StoredInput> run_inputs(std::int64_t run_id);

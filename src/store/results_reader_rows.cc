@@ -16,14 +16,14 @@ using namespace row_columns;
 
 }  // namespace
 
-RunRecord ResultsReader::run(std::int64_t run_id) {
-  if (std::optional<RunRecord> r = find_run(run_id)) return std::move(*r);
+RunsRow ResultsReader::run(std::int64_t run_id) {
+  if (std::optional<RunsRow> r = find_run(run_id)) return std::move(*r);
   throw InputError(path(), 0,
                    fmt::format("there is no run {} in this database; `hilstand runs --db {}` lists the runs", run_id,
                                path()));
 }
 
-std::optional<RunRecord> ResultsReader::find_run(std::int64_t run_id) {
+std::optional<RunsRow> ResultsReader::find_run(std::int64_t run_id) {
   auto s = conn_->prepare("SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
               "r.experiment_text, r.experiment_sha256, r.hilstand_version, r.stand_identity, r.started_at_utc, "
               "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name, r.uuid, r.stand_host, "
@@ -32,7 +32,7 @@ std::optional<RunRecord> ResultsReader::find_run(std::int64_t run_id) {
               "reading the run");
   s->bind(1, run_id);
   if (!s->step()) return std::nullopt;
-  RunRecord r;
+  RunsRow r;
   r.id = s->column_int(0);
   r.campaign_id = col_int(*s, 1);
   r.campaign_position = col_int(*s, 2);

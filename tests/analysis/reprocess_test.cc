@@ -120,7 +120,17 @@ TEST_F(ReprocessTest, ANarrowerBoundGivesANewAnalysisWithNarrowerPredictionsAndL
   EXPECT_EQ(analyses[0].kind, AnalysisKind::kLive);
   EXPECT_EQ(analyses[1].name, "b20");
   EXPECT_EQ(analyses[2].name, "b30");
-  EXPECT_THAT(analyses[1].settings_json, HasSubstr("\"load_bound_fraction\":0.2"));
+  // A re-analysis's settings are the run's record with the file's changes:
+  // one shape, read back by the same reader as the run's own.
+  const records::RunRecord b20_record = records::read_run_record(analyses[1].settings_json, "b20");
+  EXPECT_THAT(b20_record.absent, ::testing::IsEmpty());
+  EXPECT_EQ(b20_record.prognoser.load_bound_fraction, 0.2);
+  EXPECT_EQ(b20_record.prognoser.completion_samples, 200u);
+  EXPECT_THAT(b20_record.prognoser_file, HasSubstr("b20.toml"));
+  const records::RunRecord own = records::read_run_record(store::ResultsReader(db_).run(1).settings_json, "run 1");
+  EXPECT_EQ(b20_record.name, own.name);
+  EXPECT_EQ(b20_record.packs.size(), own.packs.size());
+  EXPECT_EQ(settings_from_run(analyses[1].settings_json, "b20").load_bound_fraction, 0.2);
   const auto b20 = predictions(db_, analyses[1].id), b30 = predictions(db_, analyses[2].id),
              lv = predictions(db_, live);
   ASSERT_EQ(b20.size(), b30.size());

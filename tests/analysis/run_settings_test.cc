@@ -23,7 +23,8 @@ experiments::Experiment paper_experiment(const std::string& name) {
 }
 
 void expect_same(const RunSettings& a, const RunSettings& b) {
-  EXPECT_EQ(to_json(a), to_json(b));  // every field, as recorded with an analysis
+  // Every field, as recorded with an analysis.
+  EXPECT_EQ(records::to_json(with_settings({}, a)), records::to_json(with_settings({}, b)));
   EXPECT_DOUBLE_EQ(a.prediction_interval_s, b.prediction_interval_s);
   EXPECT_DOUBLE_EQ(a.load_bound_fraction, b.load_bound_fraction);
   EXPECT_DOUBLE_EQ(a.cutoff_v, b.cutoff_v);

@@ -111,9 +111,9 @@ TEST_F(Parallel, FourRunsAtOnceRecordWhatTheyRecordOneByOne) {
   ASSERT_EQ(runs_seq.size(), 4u);
   for (const auto& r : runs_par) EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
   expect_same_rows(par, seq);
-  // Each on its own channel, as the settings recorded with it say.
+  // Each on its own channel, as its channel column says.
   const auto channels =
-      store::ResultsReader(par).query("SELECT json_extract(settings_json, '$.stand.channel') FROM runs ORDER BY id");
+      store::ResultsReader(par).query("SELECT channel FROM runs ORDER BY id");
   ASSERT_EQ(channels.rows.size(), 4u);
   for (std::size_t k = 0; k < 4; ++k) EXPECT_EQ(std::get<std::int64_t>(channels.rows[k][0]), static_cast<std::int64_t>(k + 1));
 }
@@ -146,7 +146,7 @@ TEST_F(Parallel, OneExperimentOnSeveralChannelsAtOnce) {
   const std::string db = dir_.file("channels.db");
   ASSERT_EQ(run(files[1], db, {"--channels", "2-4"}), 0) << last_output_;
   const auto r = store::ResultsReader(db).query(
-      "SELECT experiment_name, json_extract(settings_json, '$.stand.channel'), outcome FROM runs ORDER BY id");
+      "SELECT experiment_name, channel, outcome FROM runs ORDER BY id");
   ASSERT_EQ(r.rows.size(), 3u);
   for (std::size_t k = 0; k < 3; ++k) {
     EXPECT_EQ(std::get<std::string>(r.rows[k][0]), "rp10");
@@ -162,7 +162,7 @@ TEST_F(Parallel, MoreExperimentsThanChannelsWaitForOneToFree) {
   const std::string db = dir_.file("queue.db");
   ASSERT_EQ(run(campaign("queue", files, true, "channels = [3, 4]\n"), db), 0) << last_output_;
   const auto r = store::ResultsReader(db).query(
-      "SELECT experiment_name, json_extract(settings_json, '$.stand.channel'), outcome FROM runs ORDER BY id");
+      "SELECT experiment_name, channel, outcome FROM runs ORDER BY id");
   ASSERT_EQ(r.rows.size(), 4u);
   std::vector<std::int64_t> used;
   for (const auto& row : r.rows) {

@@ -249,7 +249,7 @@ TEST_F(JournalTest, ARunsHeaderCampaignInputsAnalysesAndStepsAreItsRows) {
     again = s.write_analysis(a, {});
   }
   Journal j(path);
-  const std::optional<RunRecord> r = j.run(run);
+  const std::optional<RunsRow> r = j.run(run);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->experiment_name, "stepped");
   EXPECT_EQ(r->campaign_id, campaign);

@@ -109,7 +109,7 @@ class RunRowsTest : public ::testing::Test {
 
 TEST_F(RunRowsTest, TheRunRowComesWithItsCampaignAndItsOutcomeParsed) {
   ResultsReader reader(db_path);
-  const RunRecord r = reader.run(run);
+  const RunsRow r = reader.run(run);
   EXPECT_EQ(r.id, run);
   EXPECT_EQ(r.experiment_name, "first");
   EXPECT_EQ(r.experiment_path, "experiments/first.toml");
@@ -132,7 +132,7 @@ TEST_F(RunRowsTest, ARunStillRunningHasNoEndAndAnUnknownRunIsAnInputError) {
     ResultsStore store(db_path);
     open_run = store.begin_run(header("open", std::nullopt, 0));
     ResultsReader reader(db_path);
-    const RunRecord r = reader.run(open_run);
+    const RunsRow r = reader.run(open_run);
     EXPECT_EQ(r.outcome, RunOutcome::kRunning);
     EXPECT_FALSE(r.ended_at_utc);
     EXPECT_EQ(r.campaign_name, "");

@@ -78,8 +78,8 @@ TEST(SchemaV7Test, AVersion6DatabaseWithRunsMigratesIntactAndEveryRunAndCampaign
             2);
 
   ResultsReader reader(db_path);
-  const RunRecord a = reader.run(3);
-  const RunRecord b = reader.run(4);
+  const RunsRow a = reader.run(3);
+  const RunsRow b = reader.run(4);
   EXPECT_TRUE(is_canonical_uuid(a.uuid)) << a.uuid;
   EXPECT_TRUE(is_canonical_uuid(b.uuid)) << b.uuid;
   EXPECT_NE(a.uuid, b.uuid);
@@ -137,7 +137,7 @@ TEST(SchemaV7Test, ARunsInputsAreStoredOnceByContentAndReadBackByRoleAndPath) {
   EXPECT_EQ(count(db_path, fmt::format("SELECT size_bytes FROM input_files WHERE sha256 = '{}'", sha256_hex(battery))),
             static_cast<std::int64_t>(battery.size()));
   ResultsReader reader(db_path);
-  const RunRecord r = reader.run(first);
+  const RunsRow r = reader.run(first);
   EXPECT_EQ(r.uuid, "0d5b8ef2-6f4e-4d0a-9a55-3c1f2b7e9a01");
   EXPECT_EQ(r.stand_host, "bench-3");
   EXPECT_EQ(r.cycler_serial, "MC-1234");

@@ -81,7 +81,7 @@ fit::DataSet from_file(const std::string& path, const FitArgs& a, const BatteryF
 
 fit::DataSet from_run(const FitArgs& a, std::int64_t id) {
   store::ResultsReader reader(a.db);
-  const store::RunRecord run = reader.run(id);  // InputError naming the database when there is none
+  const store::RunsRow run = reader.run(id);  // InputError naming the database when there is none
   const std::string where = fmt::format("run {} in {}", id, a.db);
   const analysis::RunSettings settings = analysis::settings_from_run(run.settings_json, where);
   const int packs = static_cast<int>(settings.packs.size());

@@ -170,7 +170,7 @@ void add_show(CLI::App& app, int& exit_code) {
       fmt::print("  started / ended   {} / {}\n", s.started_at_utc, s.ended_at_utc.empty() ? "-" : s.ended_at_utc);
       fmt::print("  experiment        {} (sha256 {})\n", d->experiment_path, d->experiment_sha256);
       fmt::print("  hilstand          {}\n  stand             {}\n", d->hilstand_version, d->stand_identity);
-      const store::RunRecord record = reader.run(a->run);
+      const store::RunsRow record = reader.run(a->run);
       fmt::print("  uuid              {}\n", record.uuid.empty() ? "-" : record.uuid);
       fmt::print("  host              {}\n", record.stand_host.empty() ? "-" : record.stand_host);
       fmt::print("  cycler serial     {}\n", record.cycler_serial.empty() ? "-" : record.cycler_serial);
@@ -244,7 +244,7 @@ std::optional<double> utc_seconds(const std::string& text) {
 int export_bdf(ResultsReader& reader, std::int64_t run, const std::string& out_dir) {
   namespace fs = std::filesystem;
   if (out_dir.empty()) throw InputError("--format bdf writes one file per pack: give the directory with --out-dir");
-  const store::RunRecord info = reader.run(run);
+  const store::RunsRow info = reader.run(run);
   const std::vector<SampleRow> samples = reader.samples(run);
   std::size_t packs = 0;
   for (const auto& r : samples) {
