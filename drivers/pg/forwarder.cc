@@ -318,10 +318,10 @@ ForwardPass Forwarder::pass() {
           }
           ends = jr.outcome != RunOutcome::kRunning;
           if (ends) {
-            pg_->exec_params("UPDATE runs SET outcome = $2, reason = $3, ended_at_utc = $4, cycler_serial = $5 "
-                             "WHERE id = $1",
+            pg_->exec_params("UPDATE runs SET outcome = $2, reason = $3, ended_at_utc = $4, cycler_serial = $5, "
+                             "end_kind = $6 WHERE id = $1",
                              {param(run.server_id), param(to_string(jr.outcome)), param(jr.reason), jr.ended_at_utc,
-                              param(jr.cycler_serial)},
+                              param(jr.cycler_serial), param(to_string(jr.end_kind))},
                              "forwarding a run's end");
           }
           ++next;
@@ -364,7 +364,7 @@ std::vector<RunForwardState> Forwarder::state() {
     RunForwardState r;
     r.journal_run_id = jr.id;
     r.uuid = jr.uuid;
-    r.outcome = std::string(to_string(jr.outcome));
+    r.outcome = jr.outcome;
     const auto it = runs_.find(r.journal_run_id);
     r.end_forwarded = it != runs_.end() && it->second.end_forwarded;
     for (std::size_t t = 0; t < store::kRowTables.size(); ++t) {

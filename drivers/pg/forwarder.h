@@ -55,7 +55,7 @@ struct ForwardPass {
 struct RunForwardState {
   std::int64_t journal_run_id = 0;
   std::string uuid;
-  std::string outcome;            // in the journal
+  RunOutcome outcome = RunOutcome::kRunning;  // in the journal
   std::int64_t rows_behind = 0;   // committed in the journal, not yet on the server
   bool end_forwarded = false;     // the run has ended and the server has its end
 };

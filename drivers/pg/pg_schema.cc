@@ -262,6 +262,7 @@ void verify(Connection& c, const Found& f) {
 constexpr const char* kMigration8 = R"sql(
 ALTER TABLE runs ADD COLUMN profile_end_s DOUBLE PRECISION;
 ALTER TABLE runs ADD COLUMN prediction_interval_s DOUBLE PRECISION;
+ALTER TABLE runs ADD COLUMN end_kind TEXT NOT NULL DEFAULT '' CHECK (end_kind IN ('', 'planned_end', 'cutoff', 'operator_stop', 'implausible_reading', 'cross_check', 'cycler_ended', 'cycler_refused', 'late_tick', 'clock_fault', 'device_error', 'store_error', 'stand_unavailable', 'interrupted', 'error'));
 CREATE FUNCTION pg_temp.hilstand_number_at(settings TEXT, path TEXT[]) RETURNS DOUBLE PRECISION
 LANGUAGE plpgsql AS $$
 BEGIN

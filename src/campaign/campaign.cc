@@ -74,10 +74,11 @@ std::string named_stand(const experiments::Experiment& e) {
 }
 
 // An experiment that cannot even reach its stand still gets a run row saying why.
-RunResult failed_before_start(const std::string& why) {
+RunResult failed_before_start(EndKind kind, const std::string& why) {
   RunResult r;
   r.state = RunState::kFailed;
   r.outcome = RunOutcome::kFailed;
+  r.end_kind = kind;
   r.reason = why;
   r.data_complete = true;
   return r;
@@ -131,7 +132,7 @@ struct RunSink {
   std::function<std::int64_t(const RunHeader&)> begin;
   std::function<void(std::int64_t, const EventRow&)> event;
   // The run's end, with the cycler's serial when the stand was prepared (empty otherwise).
-  std::function<void(std::int64_t, RunOutcome, const std::string&, const std::string&)> end;
+  std::function<void(std::int64_t, const RunResult&)> end;
 };
 
 std::optional<std::int64_t> begin_campaign(const experiments::Campaign& campaign, RunSink& sink) {
@@ -153,8 +154,8 @@ CampaignRun unavailable(const experiments::Experiment& e, const experiments::Cam
   run.name = e.name;
   run.channel = e.stand.channel;
   run.run_id = sink.begin(run_header(e, campaign, named_stand(e), campaign_id, static_cast<std::int64_t>(position)));
-  run.result = failed_before_start(fmt::format("stand not available: {}", ex.what()));
-  sink.end(run.run_id, RunOutcome::kFailed, run.result.reason, "");
+  run.result = failed_before_start(EndKind::kStandUnavailable, fmt::format("stand not available: {}", ex.what()));
+  sink.end(run.run_id, run.result);
   return run;
 }
 
@@ -185,7 +186,7 @@ void finish_run(CampaignRun& run, const experiments::Experiment& e, OpenStand& s
                     counters.foreign_id_replies_accepted));
   }
   try {
-    sink.end(run.run_id, run.result.outcome, run.result.reason, run.result.cycler_serial);
+    sink.end(run.run_id, run.result);
   } catch (const std::exception& ex) {
     // The run stays open in the file (the next open marks it interrupted), or
     // it lost rows: either way its outcome is not reported as complete.
@@ -219,8 +220,8 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
   sink.campaign = [&](const CampaignHeader& h) { return store.create_campaign(h); };
   sink.begin = [&](const RunHeader& h) { return store.begin_run(h); };
   sink.event = [&](std::int64_t id, const EventRow& ev) { store.add_event(id, ev); };
-  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why, const std::string& serial) {
-    store.end_run(id, o, why, std::chrono::system_clock::now(), serial);
+  sink.end = [&](std::int64_t id, const RunResult& r) {
+    store.end_run(id, r.outcome, r.reason, std::chrono::system_clock::now(), r.cycler_serial, r.end_kind);
   };
   CampaignResult result;
   const std::optional<std::int64_t> campaign_id = begin_campaign(campaign, sink);
@@ -260,7 +261,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     // `failed` with the reason, never a row left open for the next start.
     try {
       if (const auto not_ready = stand->connect()) {
-        run.result = failed_before_start(*not_ready);
+        run.result = failed_before_start(EndKind::kStandUnavailable, *not_ready);
       } else {
         stand->on_note([&](const std::string& note) {
           recorder.event({0, EventKind::kInfo, note});
@@ -280,7 +281,7 @@ CampaignResult run_campaign(const experiments::Campaign& campaign, store::Result
     } catch (const std::exception& ex) {
       // Before the runner started (the analysis failing to build) nothing was
       // energised; after, the runner has already stopped the stand safely.
-      run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
+      run.result = failed_before_start(EndKind::kError, fmt::format("{} could not run: {}", e.name, ex.what()));
     }
     finish_run(run, e, *stand, sink, started, log);
     if (options.ended) options.ended(e, run);
@@ -315,8 +316,8 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
   sink.campaign = [&](const CampaignHeader& h) { return writer.create_campaign(h); };
   sink.begin = [&](const RunHeader& h) { return writer.begin_run(h); };
   sink.event = [&](std::int64_t id, const EventRow& ev) { writer.add_event(id, ev); };
-  sink.end = [&](std::int64_t id, RunOutcome o, const std::string& why, const std::string& serial) {
-    writer.end_run(id, o, why, std::chrono::system_clock::now(), serial);
+  sink.end = [&](std::int64_t id, const RunResult& r) {
+    writer.end_run(id, r.outcome, r.reason, std::chrono::system_clock::now(), r.cycler_serial, r.end_kind);
   };
   CampaignResult result;
   const std::optional<std::int64_t> campaign_id = begin_campaign(campaign, sink);
@@ -377,7 +378,7 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
     runs.push_back(std::move(pr));
     try {
       if (const auto not_ready = ref.stand->connect()) {
-        ref.run.result = failed_before_start(*not_ready);
+        ref.run.result = failed_before_start(EndKind::kStandUnavailable, *not_ready);
         end_of(ref, std::nullopt);
         return false;
       }
@@ -402,7 +403,7 @@ CampaignResult run_campaign_parallel(const experiments::Campaign& campaign, stor
       if (options.started) options.started(ref.run.run_id, [&orchestrator, index] { orchestrator.stop(index); });
     } catch (const std::exception& ex) {
       // Nothing was energised: the runner had not started.
-      ref.run.result = failed_before_start(fmt::format("{} could not run: {}", e.name, ex.what()));
+      ref.run.result = failed_before_start(EndKind::kError, fmt::format("{} could not run: {}", e.name, ex.what()));
       end_of(ref, std::nullopt);
       return false;
     }

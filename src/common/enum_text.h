@@ -7,8 +7,11 @@
 //   constexpr EnumText<Verdict> kVerdicts[] = {{Verdict::kSafe, "safe"}, ...};
 //   text_of(kVerdicts, v);  value_of(kVerdicts, "safe");
 
+#include <array>
 #include <cstddef>
 #include <optional>
+#include <span>
+#include <string>
 #include <string_view>
 
 namespace hilstand {
@@ -35,6 +38,25 @@ constexpr std::optional<E> value_of(const EnumText<E> (&table)[N], std::string_v
     if (t == text) return v;
   }
   return std::nullopt;
+}
+
+// Every value of the table, in its order (what all_outcomes() and the like return).
+template <typename E, std::size_t N>
+constexpr std::array<E, N> values_of(const EnumText<E> (&table)[N]) {
+  std::array<E, N> out{};
+  for (std::size_t k = 0; k < N; ++k) out[k] = table[k].value;
+  return out;
+}
+
+// "a, b, c": the text of each value, for a message that lists what is known.
+template <typename E>
+std::string texts_of(std::span<const E> values) {
+  std::string out;
+  for (const E v : values) {
+    if (!out.empty()) out += ", ";
+    out += to_string(v);
+  }
+  return out;
 }
 
 }  // namespace hilstand

@@ -26,6 +26,7 @@ constexpr EnumText<InputRole> kRoles[] = {
     {InputRole::kCampaign, "campaign"},
     {InputRole::kResistanceProfile, "resistance_profile"},
 };
+constexpr auto kAllRoles = values_of(kRoles);
 
 }  // namespace
 
@@ -35,6 +36,7 @@ std::string_view to_string(InputRole r) {
 }
 
 std::optional<InputRole> parse_input_role(std::string_view s) { return value_of(kRoles, s); }
+std::span<const InputRole> all_input_roles() { return kAllRoles; }
 
 std::string read_file_bytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);

@@ -6,6 +6,7 @@
 // its database alone, anywhere.
 
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -25,6 +26,7 @@ enum class InputRole {
 };
 std::string_view to_string(InputRole r);  // "experiment", "profile", "flight_plan", ...
 std::optional<InputRole> parse_input_role(std::string_view s);  // nullopt for any other text
+std::span<const InputRole> all_input_roles();
 
 struct InputFile {
   InputRole role = InputRole::kExperiment;

@@ -3,6 +3,7 @@
 // makes it, the store that keeps it (as its text) and the report that scores it.
 
 #include <optional>
+#include <span>
 #include <string_view>
 
 namespace hilstand {
@@ -13,5 +14,6 @@ enum class Verdict { kSafe, kUncertain, kUnsafe };
 
 std::string_view to_string(Verdict v);  // "safe", "uncertain", "unsafe": the text stored in predictions.verdict
 std::optional<Verdict> parse_verdict(std::string_view text);  // nullopt for any other text
+std::span<const Verdict> all_verdicts();
 
 }  // namespace hilstand

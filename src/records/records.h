@@ -176,4 +176,27 @@ std::string_view to_string(RunOutcome o);
 std::optional<RunOutcome> parse_outcome(std::string_view s);  // nullopt for any other text
 std::span<const RunOutcome> all_outcomes();
 
+// Why a run ended, as a kind that a test, a query or a program matches; the
+// run's reason says the rest in words (schema version 8: runs.end_kind).
+enum class EndKind {
+  kNone,               // "": still running, or ended before schema version 8
+  kPlannedEnd,         // "planned_end": the profile, waveform or procedure ran to its end
+  kCutoff,             // "cutoff": a pack reached the cut-off (the run's check or the cycler's voltage limit)
+  kOperatorStop,       // "operator_stop": hilstand stop, the terminal's Ctrl-C, a signal
+  kImplausibleReading, // "implausible_reading": a reading not believed (not a number, out of range)
+  kCrossCheck,         // "cross_check": a reading that disagrees with what was commanded
+  kCyclerEnded,        // "cycler_ended": the cycler ended the test or waveform itself, early
+  kCyclerRefused,      // "cycler_refused": the cycler did not take a set point
+  kLateTick,           // "late_tick": a tick started too late for the cycler's watchdog
+  kClockFault,         // "clock_fault": the cycler's test time went wrong
+  kDeviceError,        // "device_error": a link or device failed and could not be resumed
+  kStoreError,         // "store_error": the rows could not be recorded
+  kStandUnavailable,   // "stand_unavailable": the stand did not open, so the run never started
+  kInterrupted,        // "interrupted": the writing process died; marked by the next to open the file
+  kError,              // "error": anything else (the reason says what)
+};
+std::string_view to_string(EndKind k);
+std::optional<EndKind> parse_end_kind(std::string_view s);  // nullopt for any other text
+std::span<const EndKind> all_end_kinds();
+
 }  // namespace hilstand

@@ -80,10 +80,12 @@ void Orchestrator::finish_ended() {
       result = e.task->result();
     } catch (const std::exception& ex) {  // Runner::run_async catches every std::exception: not expected
       result.outcome = RunOutcome::kFailed;
+      result.end_kind = EndKind::kError;
       result.state = RunState::kFailed;
       result.reason = fmt::format("the run ended with an error outside its loop: {}", ex.what());
     } catch (...) {
       result.outcome = RunOutcome::kFailed;
+      result.end_kind = EndKind::kError;
       result.state = RunState::kFailed;
       result.reason = "the run ended with an unknown error outside its loop";
     }

@@ -194,8 +194,9 @@ void Runner::record_steps() {
   }
 }
 
-void Runner::fail(RunResult& result, double time_s, std::string why) {
+void Runner::fail(RunResult& result, double time_s, EndKind kind, std::string why) {
   result.outcome = RunOutcome::kFailed;
+  result.end_kind = kind;
   result.reason = std::move(why);
   record_event(time_s, EventKind::kError, result.reason);
 }
@@ -295,6 +296,7 @@ bool Runner::ended_by_cycler(const StandReading& reading, double time_s, const S
   if (source.cycler_plays() && reading.status == ChannelStatus::kEndedNormally) {
     const bool whole = time_s >= source.total_s() - source.tick_s() - 1e-6;
     result.outcome = whole ? RunOutcome::kCompleted : RunOutcome::kFailed;
+    result.end_kind = whole ? EndKind::kPlannedEnd : EndKind::kCyclerEnded;
     result.reason = whole ? fmt::format("waveform played to its end ({:.1f} s on the cycler's clock)", time_s)
                           : fmt::format("the cycler ended the waveform at {:.1f} s of {:.1f} s ({})", time_s,
                                         source.total_s(), reading.status_detail);
@@ -304,6 +306,7 @@ bool Runner::ended_by_cycler(const StandReading& reading, double time_s, const S
   if (reading.status != ChannelStatus::kRunning) {
     const bool voltage = reading.status == ChannelStatus::kEndedAtVoltageLimit;
     result.outcome = voltage ? RunOutcome::kCompleted : RunOutcome::kFailed;
+    result.end_kind = voltage ? EndKind::kCutoff : EndKind::kCyclerEnded;
     result.reached_cutoff = voltage;
     result.reason = fmt::format("the cycler ended the test at {:.1f} s ({}{})", time_s, reading.status_detail,
                                 voltage ? ": voltage limit" : "");
@@ -314,8 +317,9 @@ bool Runner::ended_by_cycler(const StandReading& reading, double time_s, const S
 }
 
 void Runner::end_on(const ReadingVerdict& verdict, double time_s, RunResult& result) {
-  if (verdict.kind != ReadingVerdict::Kind::kCutoff) return fail(result, time_s, verdict.reason);
+  if (verdict.kind != ReadingVerdict::Kind::kCutoff) return fail(result, time_s, EndKind::kCrossCheck, verdict.reason);
   result.outcome = RunOutcome::kCompleted;
+  result.end_kind = EndKind::kCutoff;
   result.reached_cutoff = true;
   result.reason = verdict.reason;
   record_event(time_s, EventKind::kCutoff, result.reason);
@@ -359,6 +363,7 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
     now_s_ = source->tick_start_s(k);
     if (stop_requested_.load() || (run_stop_ && run_stop_->load())) {
       result.outcome = RunOutcome::kAborted;
+      result.end_kind = EndKind::kOperatorStop;
       result.reason = fmt::format("operator stop at {:.1f} s", now_s_);
       co_return;
     }
@@ -369,7 +374,7 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
         Task<SetPointResult> set = set_current(setpoint_a);
         const SetPointResult taken = co_await set;
         if (std::string why = take_answer(plan, taken, setpoint_a, result); !why.empty()) {
-          co_return fail(result, now_s_, std::move(why));
+          co_return fail(result, now_s_, EndKind::kCyclerRefused, std::move(why));
         }
       }
       load_.keep_alive();
@@ -377,13 +382,15 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
       const auto lateness = co_await tick;
       next_tick_ = k + 2;
       if (std::string why = note_lateness(plan, lateness, result); !why.empty()) {
-        co_return fail(result, now_s_, std::move(why));
+        co_return fail(result, now_s_, EndKind::kLateTick, std::move(why));
       }
       Task<StandReading> next = read();
       const StandReading reading = co_await next;
       ++result.ticks;
       const ReadingTime at = source->clock(reading, k);
-      if (at.kind == ReadingTime::Kind::kClockFault) co_return fail(result, at.time_s, at.reason);
+      if (at.kind == ReadingTime::Kind::kClockFault) {
+        co_return fail(result, at.time_s, EndKind::kClockFault, at.reason);
+      }
       if (at.kind == ReadingTime::Kind::kNothingNew) continue;
       if (at.set_point_a) {
         setpoint_a = *at.set_point_a;
@@ -391,7 +398,7 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
       }
       const SampleRow sample = record_sample(reading, at.time_s, setpoint_a);
       if (const ReadingVerdict v = check.plausible(reading, sample.time_s); !v.ok()) {
-        co_return fail(result, sample.time_s, v.reason);
+        co_return fail(result, sample.time_s, EndKind::kImplausibleReading, v.reason);
       }
       apply(analysis_.on_sample(sample));
 
@@ -404,6 +411,7 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
       record_steps();
       if (std::string done = source->done(sample.time_s); !done.empty()) {
         result.outcome = RunOutcome::kCompleted;
+        result.end_kind = EndKind::kPlannedEnd;
         result.reason = std::move(done);
         co_return;
       }
@@ -416,8 +424,12 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
     }
   }
   const SourceEnd end = source->after_last_tick();
-  if (!end.completed) co_return fail(result, now_s_, end.reason);
+  // Not ended in time: the cycler's clock (a waveform it plays) or the procedure's bound.
+  if (!end.completed) {
+    co_return fail(result, now_s_, source->cycler_plays() ? EndKind::kClockFault : EndKind::kError, end.reason);
+  }
   result.outcome = RunOutcome::kCompleted;
+  result.end_kind = EndKind::kPlannedEnd;
   result.reason = end.reason;
 }
 
@@ -441,12 +453,15 @@ Task<RunResult> Runner::run_async(const RunPlan& plan, TickIo& io) {
     recorder_failed_ = true;
     recorder_error_ = e.what();
     result.outcome = RunOutcome::kFailed;
+    result.end_kind = EndKind::kStoreError;
     result.reason = fmt::format("store error at {:.1f} s", now_s_);
   } catch (const DeviceError& e) {
     result.outcome = RunOutcome::kFailed;
+    result.end_kind = EndKind::kDeviceError;
     result.reason = fmt::format("device error at {:.1f} s: {}", now_s_, e.what());
   } catch (const std::exception& e) {
     result.outcome = RunOutcome::kFailed;
+    result.end_kind = EndKind::kError;
     result.reason = fmt::format("error at {:.1f} s: {}", now_s_, e.what());
   }
   Task<> stop = stop_safely(result);

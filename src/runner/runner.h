@@ -89,6 +89,7 @@ WaveformPlay waveform_play(const RunPlan& plan);
 struct RunResult {
   RunState state = RunState::kIdle;
   RunOutcome outcome = RunOutcome::kFailed;  // a cut-off is a completed run (ended as planned)
+  EndKind end_kind = EndKind::kError;        // why, as a kind; `reason` says it in words
   bool reached_cutoff = false;
   // The stop could not make the stand safe (outcome kUnsafeStop): a resistor
   // is still across the string, or the relays could neither be opened nor
@@ -249,7 +250,7 @@ class Runner {
   // false when the error is to end the run.
   bool resume_after(const DeviceError& e, const RunPlan& plan, const SetPointSource& source, double setpoint_a,
                     ReadingCheck& check, RunResult& result);
-  void fail(RunResult& result, double time_s, std::string why);
+  void fail(RunResult& result, double time_s, EndKind kind, std::string why);
   // Reads the stand after the stop: whether it was shown safe, and what was seen.
   // `judge`: the current balance decides (the stand was energised, or the
   // relays did not answer); else the stand is only read, for the final sample.

@@ -103,7 +103,10 @@ Task<> Runner::stop_safely(RunResult& result) {
   }
   result.data_complete = !recorder_failed_;
   if (recorder_failed_) {
-    if (result.outcome == RunOutcome::kCompleted) result.outcome = RunOutcome::kFailed;
+    if (result.outcome == RunOutcome::kCompleted) {
+      result.outcome = RunOutcome::kFailed;
+      result.end_kind = EndKind::kStoreError;
+    }
     result.reason += fmt::format("; the store failed, data did not all reach it: {}", recorder_error_);
   }
   for (const auto& p : problems) result.reason += "; " + p;

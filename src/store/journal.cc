@@ -136,7 +136,7 @@ void Journal::note_forwarded(std::int64_t run_id, std::string_view target, bool 
 std::map<std::int64_t, ResultsReader::Forwarded> Journal::forwarding() { return reader_->forwarding(); }
 
 std::vector<JournalRun> Journal::runs(const std::function<bool(std::int64_t run_id)>& wanted) {
-  Statement s(*db_, "SELECT id, outcome, reason, ended_at_utc, cycler_serial, uuid FROM runs ORDER BY id",
+  Statement s(*db_, "SELECT id, outcome, reason, ended_at_utc, cycler_serial, uuid, end_kind FROM runs ORDER BY id",
               "listing the journal's runs");
   std::vector<JournalRun> out;
   while (s.step()) {
@@ -149,6 +149,7 @@ std::vector<JournalRun> Journal::runs(const std::function<bool(std::int64_t run_
     if (!s.is_null(3)) r.ended_at_utc = s.column_text(3);
     r.cycler_serial = col_text(s, 4);
     r.uuid = col_text(s, 5);
+    r.end_kind = parse_column(s, 6, &parse_end_kind, path(), "runs", "end_kind", id, kEndKinds);
     out.push_back(std::move(r));
   }
   return out;

@@ -70,6 +70,7 @@ struct JournalRun {
   std::int64_t id = 0;
   std::string uuid;
   RunOutcome outcome = RunOutcome::kRunning;
+  EndKind end_kind = EndKind::kNone;
   std::string reason;
   std::optional<std::string> ended_at_utc;  // nullopt while running
   std::string cycler_serial;                // known once the stand was prepared, written with the run's end

@@ -239,7 +239,8 @@ MergeCounts merge_into(ResultsStore& out, const std::string& source_path) {
     if (open) {
       // Its writer died: as the writer opening that file would mark it.
       Statement mark(dst,
-                     "UPDATE runs SET outcome = 'interrupted', reason = 'the writing process stopped before the run "
+                     "UPDATE runs SET outcome = 'interrupted', end_kind = 'interrupted', "
+                     "reason = 'the writing process stopped before the run "
                      "ended (crash, kill or power loss); rows after its last commit are missing' WHERE id = ?",
                      "marking a merged run interrupted");
       mark.bind(1, dst_run);

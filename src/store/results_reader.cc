@@ -1,4 +1,5 @@
 #include "store/results_reader.h"
+#include "store/row_columns.h"
 
 #include <fmt/format.h>
 
@@ -104,13 +105,20 @@ constexpr const char* kSummaryColumns =
     "id, campaign_id, campaign_position, name, outcome, reason, started_at_utc, ended_at_utc, seed, duration_s, "
     "sample_count, final_soc, first_unsafe_time_s, first_detection_time_s, cutoff_time_s, rp_estimate_ohm";
 
-RunSummary summary_from(const std::vector<Value>& row, bool writer_alive) {
+RunSummary summary_from(const std::vector<Value>& row, bool writer_alive, const std::string& db_path) {
   RunSummary s;
   s.id = opt_int(row[0]).value_or(0);
   s.campaign_id = opt_int(row[1]);
   s.campaign_position = opt_int(row[2]);
   s.name = text(row[3]);
-  s.outcome = text(row[4]);
+  if (const std::optional<RunOutcome> o = parse_outcome(text(row[4]))) {
+    s.outcome = *o;
+  } else {
+    throw StoreError(db_path, "reading runs", 0,
+                     fmt::format("runs.outcome of run {} is '{}', which this hilstand does not know (it knows {}); "
+                                 "the file may have been written by a newer hilstand",
+                                 s.id, text(row[4]), row_columns::kOutcomes));
+  }
   s.reason = text(row[5]);
   s.started_at_utc = text(row[6]);
   s.ended_at_utc = text(row[7]);
@@ -122,10 +130,10 @@ RunSummary summary_from(const std::vector<Value>& row, bool writer_alive) {
   s.first_detection_time_s = opt_double(row[13]);
   s.cutoff_time_s = opt_double(row[14]);
   s.rp_estimate_ohm = opt_double(row[15]);
-  if (s.outcome == "running" && !writer_alive) {
+  if (s.outcome == RunOutcome::kRunning && !writer_alive) {
     // The file still says running, but nobody is writing: tell the truth now;
     // the next writer to open the file records it.
-    s.outcome = "interrupted";
+    s.outcome = RunOutcome::kInterrupted;
     s.reason = "the writing process is gone (crash, kill or power loss); not yet marked in the file";
   }
   return s;
@@ -316,7 +324,7 @@ std::vector<RunSummary> ResultsReader::list_runs() {
   auto s = conn_->prepare(fmt::format("SELECT {} FROM run_summary ORDER BY id", kSummaryColumns), "listing runs");
   const QueryResult r = collect(*s);
   std::vector<RunSummary> runs;
-  for (const auto& row : r.rows) runs.push_back(summary_from(row, alive));
+  for (const auto& row : r.rows) runs.push_back(summary_from(row, alive, path()));
   std::vector<RunSummary*> targets;
   for (auto& run : runs) targets.push_back(&run);
   fill_episodes(*conn_, targets, std::nullopt);
@@ -331,14 +339,14 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
     s->bind(1, run_id);
     const QueryResult r = collect(*s);
     if (r.rows.empty()) return std::nullopt;
-    d.summary = summary_from(r.rows[0], alive);
+    d.summary = summary_from(r.rows[0], alive, path());
     fill_episodes(*conn_, {&d.summary}, run_id);
   }
   {
     auto s = conn_->prepare("SELECT runs.experiment_path, runs.experiment_sha256, runs.hilstand_version, runs.stand_identity, "
                 "runs.settings_json, a.estimate_count, a.prediction_count, a.parasitic_count, "
                 "(SELECT COUNT(*) FROM events v WHERE v.run_id = runs.id "
-                "   AND (v.analysis_id IS NULL OR v.analysis_id = a.id)) "
+                "   AND (v.analysis_id IS NULL OR v.analysis_id = a.id)), runs.end_kind "
                 "FROM runs LEFT JOIN analysis_summary a ON a.run_id = runs.id AND a.kind = 'live' "
                 "WHERE runs.id = ?",
                 "reading a run");
@@ -353,6 +361,8 @@ std::optional<RunDetails> ResultsReader::show_run(std::int64_t run_id) {
     d.prediction_count = s->column_int(6);
     d.parasitic_count = s->column_int(7);
     d.event_count = s->column_int(8);
+    d.end_kind = row_columns::parse_column(*s, 9, &parse_end_kind, path(), "runs", "end_kind", run_id, row_columns::kEndKinds);
+    if (d.summary.outcome == RunOutcome::kInterrupted) d.end_kind = EndKind::kInterrupted;  // marked or not yet
   }
   auto e = conn_->prepare("SELECT time_s, kind, detail FROM events v WHERE run_id = ?1 AND (analysis_id IS NULL OR analysis_id = "
               "(SELECT id FROM analyses WHERE run_id = ?1 AND kind = 'live')) ORDER BY time_s, rowid",

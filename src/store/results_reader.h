@@ -54,7 +54,7 @@ struct RunSummary {
   std::optional<std::int64_t> campaign_id;
   std::optional<std::int64_t> campaign_position;
   std::string name;
-  std::string outcome;  // running, completed, aborted, failed, interrupted, unsafe_stop
+  RunOutcome outcome = RunOutcome::kRunning;
   std::string reason;
   std::string started_at_utc;
   std::string ended_at_utc;  // empty while running or when interrupted
@@ -88,6 +88,7 @@ struct AnalysisSummary {
 
 struct RunDetails {
   RunSummary summary;
+  EndKind end_kind = EndKind::kNone;  // runs.end_kind (schema version 8); kInterrupted for a dead writer's run
   std::string experiment_path;
   std::string experiment_sha256;
   std::string hilstand_version;
@@ -110,6 +111,7 @@ struct RunsRow {
   std::string started_at_utc;
   std::optional<std::string> ended_at_utc;  // nullopt while running, or interrupted and not yet marked
   RunOutcome outcome = RunOutcome::kRunning;  // as stored: a dead writer's run still says kRunning here
+  EndKind end_kind = EndKind::kNone;          // schema version 8; kNone for the runs before
   std::string reason;
   std::string settings_json;
   std::optional<std::int64_t> seed;

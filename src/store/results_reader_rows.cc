@@ -27,7 +27,7 @@ std::optional<RunsRow> ResultsReader::find_run(std::int64_t run_id) {
   auto s = conn_->prepare("SELECT r.id, r.campaign_id, r.campaign_position, r.experiment_name, r.experiment_path, "
               "r.experiment_text, r.experiment_sha256, r.hilstand_version, r.stand_identity, r.started_at_utc, "
               "r.ended_at_utc, r.outcome, r.reason, r.settings_json, r.seed, c.name, r.uuid, r.stand_host, "
-              "r.cycler_serial, r.channel "
+              "r.cycler_serial, r.channel, r.end_kind "
               "FROM runs r LEFT JOIN campaigns c ON c.id = r.campaign_id WHERE r.id = ?",
               "reading the run");
   s->bind(1, run_id);
@@ -53,6 +53,7 @@ std::optional<RunsRow> ResultsReader::find_run(std::int64_t run_id) {
   r.stand_host = col_text(*s, 17);
   r.cycler_serial = col_text(*s, 18);
   r.channel = col_int(*s, 19);
+  r.end_kind = parse_column(*s, 20, &parse_end_kind, path(), "runs", "end_kind", r.id, kEndKinds);
   return r;
 }
 

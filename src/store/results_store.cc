@@ -300,7 +300,8 @@ ResultsStore::ResultsStore(std::string path, StoreOptions options) : options_(op
       report_.quick_check = "not needed";
     } else {
       db_->exec(
-          "UPDATE runs SET outcome = 'interrupted', reason = 'the writing process stopped before the run ended "
+          "UPDATE runs SET outcome = 'interrupted', end_kind = 'interrupted', "
+          "reason = 'the writing process stopped before the run ended "
           "(crash, kill or power loss); rows after its last commit are missing' "
           "WHERE ended_at_utc IS NULL AND outcome = 'running'",
           "marking runs left open as interrupted");
@@ -484,7 +485,8 @@ void ResultsStore::flush() {
 }
 
 void ResultsStore::end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-                           std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial) {
+                           std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial,
+                           EndKind kind) {
   if (outcome == RunOutcome::kRunning) {
     throw StoreError(path(), "writing the run's end", 0, "the outcome of an ended run cannot be 'running'");
   }
@@ -492,7 +494,7 @@ void ResultsStore::end_run(std::int64_t run_id, RunOutcome outcome, const std::s
   try {
     Transaction tx(*db_, fmt::format("ending run {}", run_id));
     write_buffer();
-    buffer_->write_end(run_id, outcome, reason, ended_at, cycler_serial);
+    buffer_->write_end(run_id, outcome, reason, ended_at, cycler_serial, kind);
     tx.commit();
   } catch (const StoreError& e) {
     record_failure(e);

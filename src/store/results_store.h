@@ -108,8 +108,10 @@ class ResultsStore {
   // runner must report the store failure, never success) and the next
   // ResultsStore to open the file marks it interrupted. `outcome` must not be
   // kRunning.
+  // `kind` says why as a kind (records.h); the tests' own runs may leave it kNone.
   void end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-               std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {});
+               std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {},
+               EndKind kind = EndKind::kNone);
 
   WriteStatus write_status() const { return status_; }
 

@@ -11,6 +11,7 @@
 #include <string>
 #include <string_view>
 
+#include "common/enum_text.h"
 #include "common/error.h"
 #include "store/results_reader.h"
 
@@ -41,12 +42,12 @@ E parse_column(const Q& s, int i, std::optional<E> (*parse)(std::string_view), c
                                table, column, rowid, excerpt(text), known));
 }
 
-constexpr std::string_view kOutcomes = "running, completed, aborted, failed, interrupted, unsafe_stop";
-constexpr std::string_view kEventKinds =
-    "state_change, relay_switch, detection, cutoff, throttle_rejection, reconnect, error, info, step";
-constexpr std::string_view kVerdicts = "safe, uncertain, unsafe";
-constexpr std::string_view kAnalysisKinds = "live, reprocess";
-constexpr std::string_view kInputRoles =
-    "experiment, profile, flight_plan, aircraft, recorded_demand, battery, rig, campaign, resistance_profile";
+// What each enum column may hold, for the message above: from the enums' own tables.
+inline const std::string kOutcomes = texts_of(all_outcomes());
+inline const std::string kEndKinds = texts_of(all_end_kinds());
+inline const std::string kEventKinds = texts_of(all_event_kinds());
+inline const std::string kVerdicts = texts_of(all_verdicts());
+inline const std::string kAnalysisKinds = texts_of(all_analysis_kinds());
+inline const std::string kInputRoles = texts_of(all_input_roles());
 
 }  // namespace hilstand::store::row_columns

@@ -112,7 +112,7 @@ RowWriter::RowWriter(Database& db)
       insert_run(db, header_insert(table("runs")), "writing the run header"),
       end_run(db,
               "UPDATE runs SET ended_at_utc = ?, outcome = ?, reason = ?, "
-              "cycler_serial = CASE WHEN ?5 = '' THEN cycler_serial ELSE ?5 END "
+              "cycler_serial = CASE WHEN ?5 = '' THEN cycler_serial ELSE ?5 END, end_kind = ?6 "
               "WHERE id = ?4 AND ended_at_utc IS NULL",
               "writing the run's end"),
       insert_analysis(db,
@@ -195,9 +195,11 @@ void RowWriter::write_run_input(std::int64_t run, std::string_view role, const s
 }
 
 void RowWriter::write_end(std::int64_t run, RunOutcome outcome, const std::string& reason,
-                          std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial) {
+                          std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial,
+                          EndKind kind) {
   Statement& s = end_run;
   s.bind(1, format_utc(ended_at)).bind(2, to_string(outcome)).bind(3, reason).bind(4, run).bind(5, cycler_serial);
+  s.bind(6, to_string(kind));
   s.run();
   if (db_.changes() != 1) throw StoreError(db_.path(), fmt::format("ending run {}", run), 0, "no open run with that id");
 }

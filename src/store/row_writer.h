@@ -35,7 +35,7 @@ class RowWriter {
   // A non-empty `cycler_serial` (the cycler's own identification, known once
   // the stand was prepared) is recorded with it.
   void write_end(std::int64_t run, RunOutcome outcome, const std::string& reason,
-                 std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {});
+                 std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial, EndKind kind);
   // The id of the run's live analysis (created with the run by the schema); nullopt when there is no such run.
   std::optional<std::int64_t> find_live_analysis(std::int64_t run);
 

@@ -476,10 +476,12 @@ constexpr const char* kMigration7 =
 // What queries filter a run on, as columns instead of keys of its record
 // (records/run_record.h): the replayed profile's end (0 with none) and the
 // live prognoser's prediction interval. The runs before read them from their
-// records, once, here.
+// records, once, here. And why a run ended as a kind (records.h, EndKind):
+// '' for the runs before, whose reason is prose only.
 constexpr const char* kMigration8 = R"sql(
 ALTER TABLE runs ADD COLUMN profile_end_s REAL;
 ALTER TABLE runs ADD COLUMN prediction_interval_s REAL;
+ALTER TABLE runs ADD COLUMN end_kind TEXT NOT NULL DEFAULT '' CHECK (end_kind IN ('', 'planned_end', 'cutoff', 'operator_stop', 'implausible_reading', 'cross_check', 'cycler_ended', 'cycler_refused', 'late_tick', 'clock_fault', 'device_error', 'store_error', 'stand_unavailable', 'interrupted', 'error'));
 UPDATE runs SET
   profile_end_s = CASE WHEN json_valid(settings_json) THEN json_extract(settings_json, '$.profile_end_s') END,
   prediction_interval_s =

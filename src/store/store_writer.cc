@@ -183,7 +183,8 @@ void StoreWriter::flush(std::int64_t run_id) {
 }
 
 void StoreWriter::end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-                          std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial) {
+                          std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial,
+                          EndKind kind) {
   if (outcome == RunOutcome::kRunning) {
     throw StoreError(path_, "writing the run's end", 0, "the outcome of an ended run cannot be 'running'");
   }
@@ -191,10 +192,11 @@ void StoreWriter::end_run(std::int64_t run_id, RunOutcome outcome, const std::st
   Run& r = run_locked(run_id);
   if (r.end_queued) throw StoreError(path_, fmt::format("ending run {}", run_id), 0, "the run is already being ended");
   r.end_queued = true;
-  End end{outcome, reason, ended_at, cycler_serial};
+  End end{outcome, kind, reason, ended_at, cycler_serial};
   if (r.error) {
     // Its rows are not all in the file: never recorded as complete.
     if (end.outcome == RunOutcome::kCompleted) end.outcome = RunOutcome::kFailed;
+    end.kind = EndKind::kStoreError;
     end.reason += fmt::format("; rows were lost: {}", r.error->what());
   }
   r.queue.push_back(std::move(end));
@@ -358,7 +360,7 @@ void StoreWriter::write_batch(Batch& batch) {
                 } else if constexpr (std::is_same_v<T, StepRow>) {
                   w.write_step(run, row);
                 } else {
-                  w.write_end(run, row.outcome, row.reason, row.ended_at, row.cycler_serial);
+                  w.write_end(run, row.outcome, row.reason, row.ended_at, row.cycler_serial, row.kind);
                 }
               },
               op);
@@ -372,9 +374,10 @@ void StoreWriter::write_batch(Batch& batch) {
           // The run's rows are rolled back, but its end is still written, as failed.
           End end = std::get<End>(unit.ops.back());
           if (end.outcome == RunOutcome::kCompleted) end.outcome = RunOutcome::kFailed;
+          end.kind = EndKind::kStoreError;
           end.reason += fmt::format("; rows were lost: {}", e.what());
           try {
-            w.write_end(run, end.outcome, end.reason, end.ended_at, end.cycler_serial);
+            w.write_end(run, end.outcome, end.reason, end.ended_at, end.cycler_serial, end.kind);
           } catch (const StoreError& e2) {
             if (store_wide(e2, db)) throw;
             unit.has_end = false;  // no open run with that id: nothing to end

@@ -106,14 +106,17 @@ class StoreWriter {
   // rows is still ended (as `failed` when `outcome` says completed, the
   // reason saying why) and then StoreError is thrown, so its outcome is never
   // reported as complete. Throws StoreError also when the end cannot be written.
+  // `kind` says why as a kind (records.h); the tests' own runs may leave it kNone.
   void end_run(std::int64_t run_id, RunOutcome outcome, const std::string& reason,
-               std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {});
+               std::chrono::system_clock::time_point ended_at, const std::string& cycler_serial = {},
+               EndKind kind = EndKind::kNone);
 
   WriterStats stats() const;
 
  private:
   struct End {
     RunOutcome outcome;
+    EndKind kind;
     std::string reason;
     std::chrono::system_clock::time_point ended_at;
     std::string cycler_serial;  // empty: not known

@@ -17,6 +17,11 @@ std::vector<std::string_view> outcome_texts() {
   for (const RunOutcome o : all_outcomes()) v.push_back(to_string(o));
   return v;
 }
+std::vector<std::string_view> end_kinds() {
+  std::vector<std::string_view> v;
+  for (const EndKind k : all_end_kinds()) v.push_back(to_string(k));
+  return v;
+}
 std::vector<std::string_view> analysis_kinds() {
   std::vector<std::string_view> v;
   for (const AnalysisKind k : all_analysis_kinds()) v.push_back(to_string(k));
@@ -69,6 +74,8 @@ const Column kRuns[] = {
     // Schema version 8: what queries filter a run on, from its record.
     {.name = "profile_end_s", .type = kReal},
     {.name = "prediction_interval_s", .type = kReal},
+    // Why it ended, as a kind (records.h, EndKind); '' while running.
+    {.name = "end_kind", .not_null = true, .default_sql = "''", .allowed = end_kinds, .set_at_end = true},
 };
 
 const Column kAnalyses[] = {

@@ -258,7 +258,7 @@ TEST_F(CampaignTest, RunsEveryExperimentInOrderIntoOneCampaign) {
   ASSERT_EQ(runs.size(), 2u);
   for (std::size_t i = 0; i < runs.size(); ++i) {
     EXPECT_EQ(runs[i].id, r.runs[i].run_id);
-    EXPECT_EQ(runs[i].outcome, "completed");
+    EXPECT_EQ(runs[i].outcome, RunOutcome::kCompleted);
     EXPECT_EQ(runs[i].campaign_id, r.campaign_id);
     EXPECT_EQ(runs[i].campaign_position, static_cast<std::int64_t>(i));
     expect_ticks_then_final_sample(runs[i]);
@@ -275,14 +275,16 @@ TEST_F(CampaignTest, AStandThatDoesNotOpenGetsAFailedRunRowWithTheReason) {
   const CampaignResult r = run(campaign_of({"a", "b"}));
   ASSERT_EQ(r.runs.size(), 2u);
   EXPECT_EQ(r.runs[0].result.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.runs[0].result.end_kind, EndKind::kStandUnavailable);
   EXPECT_EQ(r.runs[0].result.reason, "stand not available: bench 3 has no rig");
   EXPECT_EQ(r.runs[1].result.outcome, RunOutcome::kCompleted);  // the next stand is tried
   EXPECT_EQ(stands.closed, (std::vector<std::string>{"b"}));
 
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 2u);
-  EXPECT_EQ(runs[0].outcome, "failed");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kFailed);
   EXPECT_EQ(runs[0].reason, "stand not available: bench 3 has no rig");
+  EXPECT_EQ(store::ResultsReader(db).run(runs[0].id).end_kind, EndKind::kStandUnavailable);  // stored as the kind
   EXPECT_EQ(runs[0].sample_count, 0);
   EXPECT_EQ(stored_stand(runs[0].id), "rigs/a.toml");  // the stand as the experiment names it
   EXPECT_THAT(log, Contains("a: failed: stand not available: bench 3 has no rig"));
@@ -300,7 +302,7 @@ TEST_F(CampaignTest, AStandThatDoesNotConnectFailsItsRunAndIsClosed) {
   EXPECT_EQ(stands.closed, (std::vector<std::string>{"a"}));
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 1u);
-  EXPECT_EQ(runs[0].outcome, "failed");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kFailed);
   EXPECT_EQ(runs[0].reason, reason);
   EXPECT_EQ(runs[0].sample_count, 0);  // nothing was energised
   EXPECT_THAT(log, Contains(fmt::format("run {} (a): failed: {}", runs[0].id, reason)));
@@ -317,7 +319,7 @@ TEST_F(CampaignTest, AnAnalysisThatDoesNotBuildFailsTheRunNamingIt) {
     ASSERT_EQ(r.runs.size(), 1u);
     EXPECT_EQ(r.runs[0].result.reason, "a could not run: flight plan plans/x.toml: no such file");
   }
-  EXPECT_EQ(stored_runs().at(0).outcome, "failed");
+  EXPECT_EQ(stored_runs().at(0).outcome, RunOutcome::kFailed);
   EXPECT_EQ(stands.closed, (std::vector<std::string>{"a"}));
 }
 
@@ -332,7 +334,7 @@ TEST_F(CampaignTest, AnUnsafeStopSkipsTheRestOfTheCampaign) {
   EXPECT_EQ(stands.opened, (std::vector<std::string>{"a"}));
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 1u);
-  EXPECT_EQ(runs[0].outcome, "unsafe_stop");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kUnsafeStop);
   EXPECT_THAT(log, Contains("b not run: an earlier run's stop could not make the stand safe"));
   EXPECT_THAT(log, Contains("c not run: an earlier run's stop could not make the stand safe"));
 }
@@ -347,7 +349,7 @@ TEST_F(CampaignTest, AnOperatorStopAbortsTheRunAndSkipsTheRest) {
   EXPECT_EQ(stands.closed, (std::vector<std::string>{"a"}));
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 1u);
-  EXPECT_EQ(runs[0].outcome, "aborted");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kAborted);
   EXPECT_THAT(log, Contains("stopped: b not run"));
 }
 
@@ -359,7 +361,7 @@ TEST_F(CampaignTest, ASingleExperimentMakesNoCampaignRow) {
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 1u);
   EXPECT_FALSE(runs[0].campaign_id.has_value());
-  EXPECT_EQ(runs[0].outcome, "completed");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kCompleted);
 }
 
 TEST(LatenessSummary, GivesMedianPercentileAndWorst) {
@@ -402,7 +404,7 @@ TEST_F(ParallelCampaignTest, EveryExperimentRunsAtOnceIntoItsOwnRowThroughOneWri
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 3u);
   for (std::size_t i = 0; i < runs.size(); ++i) {
-    EXPECT_EQ(runs[i].outcome, "completed");
+    EXPECT_EQ(runs[i].outcome, RunOutcome::kCompleted);
     expect_ticks_then_final_sample(runs[i]);
     EXPECT_EQ(runs[i].campaign_position, static_cast<std::int64_t>(i));
   }
@@ -416,11 +418,11 @@ TEST_F(ParallelCampaignTest, AStandThatFailsFailsItsRunAloneAndTheOthersComplete
   ASSERT_EQ(r.runs.size(), 3u);
   const auto runs = stored_runs();
   ASSERT_EQ(runs.size(), 3u);
-  EXPECT_EQ(runs[0].outcome, "failed");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kFailed);
   EXPECT_EQ(runs[0].reason, "stand not available: bench 3 has no rig");
-  EXPECT_EQ(runs[1].outcome, "failed");
+  EXPECT_EQ(runs[1].outcome, RunOutcome::kFailed);
   EXPECT_EQ(runs[1].reason, "relay bank: connection refused");
-  EXPECT_EQ(runs[2].outcome, "completed");
+  EXPECT_EQ(runs[2].outcome, RunOutcome::kCompleted);
   expect_ticks_then_final_sample(runs[2]);
 }
 

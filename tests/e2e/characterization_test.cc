@@ -70,7 +70,7 @@ TEST(Characterization, TheFitFindsEachPackAndTheFlightsEndAsWithTheTrueValues) {
   const auto stored = runs(db);
   ASSERT_EQ(stored.size(), 2u);
   for (const auto& r : stored) {
-    EXPECT_EQ(r.outcome, "completed") << r.reason;
+    EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
     EXPECT_THAT(r.reason, HasSubstr("procedure done"));
   }
 

@@ -83,7 +83,7 @@ TEST_F(ScriptedRig, RelayStuckClosedIsAnUnsafeStopAndTheNextRunWaitsForAnAcknowl
   ASSERT_EQ(run(file), kExitUnsafe) << output_;
   auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "unsafe_stop");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kUnsafeStop);
   EXPECT_THAT(all[0].reason, HasSubstr("UNSAFE STOP"));
   EXPECT_THAT(all[0].reason, HasSubstr("stuck closed"));
   EXPECT_THAT(output_, HasSubstr("--acknowledge-unsafe"));
@@ -100,8 +100,8 @@ TEST_F(ScriptedRig, RelayStuckClosedIsAnUnsafeStopAndTheNextRunWaitsForAnAcknowl
   EXPECT_EQ(run(file, {}, "fourth.log"), kExitOk) << output_;
   all = runs(db_);
   ASSERT_EQ(all.size(), 3u);
-  EXPECT_EQ(all[1].outcome, "completed") << all[1].reason;
-  EXPECT_EQ(all[2].outcome, "completed") << all[2].reason;
+  EXPECT_EQ(all[1].outcome, RunOutcome::kCompleted) << all[1].reason;
+  EXPECT_EQ(all[2].outcome, RunOutcome::kCompleted) << all[2].reason;
 }
 
 // A relay that does not close (stuck open, or a board ignoring commands): the
@@ -113,7 +113,7 @@ TEST_F(ScriptedRig, RelayStuckOpenFailsTheRunOnTheCurrentBalance) {
   EXPECT_EQ(run(experiment(rig_path, {{2.0, 10.0}})), kExitFailed) << output_;
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("current balance"));
   EXPECT_THAT(all[0].reason, HasSubstr("10 ohm connected"));
   EXPECT_THAT(all[0].reason, HasSubstr("draws no current"));
@@ -126,7 +126,7 @@ TEST_F(ScriptedRig, CyclerIgnoringItsSetPointsFailsTheRun) {
   EXPECT_EQ(run(experiment(rig_path)), kExitFailed) << output_;
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("does not follow its set point"));
   EXPECT_THAT(all[0].reason, HasSubstr("20.00 A set"));
 }
@@ -139,7 +139,7 @@ TEST_F(ScriptedRig, NegativePackVoltageFailsTheRunAndIsNoCutoff) {
   EXPECT_EQ(run(experiment(rig_path)), kExitFailed) << output_;
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("pack 1 voltage -0.500 V"));
   EXPECT_FALSE(all[0].cutoff_time_s.has_value());
   EXPECT_TRUE(no_cutoff_event(all[0].id));
@@ -152,7 +152,7 @@ TEST_F(ScriptedRig, PackVoltageAboveThePackLimitFailsTheRun) {
   EXPECT_EQ(run(experiment(rig_path)), kExitFailed) << output_;
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("pack 2 voltage 30.000 V"));
 }
 
@@ -163,7 +163,7 @@ TEST_F(ScriptedRig, ThrottleStormEndsTheRunWithThatReason) {
   EXPECT_EQ(run(experiment(rig_path)), kExitFailed) << output_;
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("throttle storm"));
   ASSERT_TRUE(all[0].duration_s.has_value());
   EXPECT_LT(*all[0].duration_s, 6.0);  // 10 s planned
@@ -273,15 +273,15 @@ class SecondClient : public StateDir {
     const auto all = runs(db_);
     EXPECT_FALSE(all.empty());
     if (all.empty()) return "";
-    for (std::size_t k = 0; k + 1 < all.size(); ++k) EXPECT_EQ(all[k].outcome, "aborted");
-    EXPECT_EQ(all.back().outcome, "failed");
+    for (std::size_t k = 0; k + 1 < all.size(); ++k) EXPECT_EQ(all[k].outcome, RunOutcome::kAborted);
+    EXPECT_EQ(all.back().outcome, RunOutcome::kFailed);
     return all.back().reason;
   }
   std::string only_reason() {
     const auto all = runs(db_);
     EXPECT_EQ(all.size(), 1u);
     if (all.empty()) return "";
-    EXPECT_EQ(all[0].outcome, "failed");
+    EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
     return all[0].reason;
   }
   void expect_stand_safe() {

@@ -73,7 +73,7 @@ TEST_F(EloadRun, InjectsResistancesNoRelayCombinationMakesAndAProfileThenEndsWit
   ASSERT_EQ(run(file), 0) << output_;
   const auto rs = runs(db_);
   ASSERT_EQ(rs.size(), 1u);
-  EXPECT_EQ(rs[0].outcome, "completed") << rs[0].reason;
+  EXPECT_EQ(rs[0].outcome, RunOutcome::kCompleted) << rs[0].reason;
   // While connected, the residual current is V / R (the rig's noise is about 11 mA; one tick to switch).
   EXPECT_LT(worst_residual_error_a(5.2, 15.0, 7.5), 0.1);
   EXPECT_LT(worst_residual_error_a(20.2, 25.0, 12), 0.1);
@@ -97,7 +97,7 @@ TEST_F(EloadRun, ALoadThatIgnoresItsCommandsFailsTheRunOnTheCurrentBalance) {
   EXPECT_EQ(run(file), 4) << output_;
   const auto rs = runs(db_);
   ASSERT_EQ(rs.size(), 1u);
-  EXPECT_EQ(rs[0].outcome, "failed");
+  EXPECT_EQ(rs[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(rs[0].reason, HasSubstr("current balance"));
 }
 

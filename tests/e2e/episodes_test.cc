@@ -45,7 +45,7 @@ TEST(Episodes, TwoLoadsThatComeAndGoAreTwoEpisodesInTheDatabase) {
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
   const store::RunSummary& r = all[0];
-  EXPECT_EQ(r.outcome, "completed") << r.reason;
+  EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
   EXPECT_EQ(r.sample_count, 8101);  // 8100, and the final sample after the stop
 
   // The two loads, each its own episode and estimate (RunSummary and the view).

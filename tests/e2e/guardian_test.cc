@@ -168,7 +168,7 @@ TEST_F(Guardian, GuardianKilledTheControllerStopsTheRunSafely) {
   EXPECT_EQ(run->wait(15s), kExitFailed) << run->output();
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("guardian"));
   EXPECT_THAT(stand_.relays_not_open(), IsEmpty());
   EXPECT_EQ(stand_.load_current_a(), 0.0);
@@ -188,7 +188,7 @@ TEST_F(Guardian, AnOperatorStopEndsTheRecordWithTheSafeState) {
   EXPECT_EQ(run->wait(15s), kExitAborted) << run->output();
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "aborted");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kAborted);
   expect_record_ends_safe(all[0].id);
   // The guardian was told the stop was safe: it recorded nothing.
   EXPECT_FALSE(fs::exists(dir_.file("results.db.guardian")));
@@ -203,7 +203,7 @@ TEST_F(Guardian, TheEndOfTheProfileEndsTheRecordWithTheSafeState) {
   EXPECT_EQ(run->wait(30s), kExitOk) << run->output();
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "completed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted);
   expect_record_ends_safe(all[0].id);
   EXPECT_FALSE(fs::exists(dir_.file("results.db.guardian")));
 }

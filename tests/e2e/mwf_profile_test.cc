@@ -88,7 +88,7 @@ TEST_F(MwfProfile, TheUs06WaveformRunsDirectAndAsAWaveformWithTheSameSamples) {
   for (const auto& db : {direct_db, wave_db}) {
     const auto r = runs(db);
     ASSERT_EQ(r.size(), 1u);
-    EXPECT_EQ(r[0].outcome, "completed") << r[0].reason;
+    EXPECT_EQ(r[0].outcome, RunOutcome::kCompleted) << r[0].reason;
   }
   EXPECT_THAT(runs(wave_db)[0].reason, HasSubstr("waveform played to its end (600.0 s"));
   // Each run says what became of the file's rows.

@@ -46,7 +46,7 @@ TEST(Packs, AFourPackStringRunsToTheEndWithEveryPacksVoltageStored) {
 
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted) << all[0].reason;
   const double samples = scalar_double(db, "SELECT COUNT(*) FROM samples");
   EXPECT_GE(samples, 600.0);
   // Every sample has the four packs' voltages, near a full Edge-540T pack's, and nothing beyond B4.

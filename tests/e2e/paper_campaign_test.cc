@@ -43,7 +43,7 @@ TEST(PaperCampaign, EndsAsThePaperSaysAndReplaysIdentically) {
     SCOPED_TRACE(name);
     const store::RunSummary* r = find_run(all, name);
     ASSERT_NE(r, nullptr);
-    EXPECT_EQ(r->outcome, "completed") << r->reason;
+    EXPECT_EQ(r->outcome, RunOutcome::kCompleted) << r->reason;
     ASSERT_TRUE(r->duration_s.has_value());
     if (rp_ohm) {
       ASSERT_TRUE(r->rp_estimate_ohm.has_value());

@@ -109,7 +109,7 @@ TEST_F(Parallel, FourRunsAtOnceRecordWhatTheyRecordOneByOne) {
   const auto runs_par = runs(par), runs_seq = runs(seq);
   ASSERT_EQ(runs_par.size(), 4u);
   ASSERT_EQ(runs_seq.size(), 4u);
-  for (const auto& r : runs_par) EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
+  for (const auto& r : runs_par) EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.name << ": " << r.reason;
   expect_same_rows(par, seq);
   // Each on its own channel, as its channel column says.
   const auto channels =
@@ -129,13 +129,13 @@ TEST_F(Parallel, ARunAtItsLimitsEndsAloneAndTheOthersComplete) {
   EXPECT_EQ(run(campaign("limits", files, true), db), 4) << last_output_;  // a run failed
   for (const auto& r : runs(db)) {
     if (r.name == "rp1") {
-      EXPECT_EQ(r.outcome, "failed");
+      EXPECT_EQ(r.outcome, RunOutcome::kFailed);
       EXPECT_THAT(r.reason, HasSubstr("above the 30.0 A limit"));
       // Ended within a second of its load going on at 20 s; then the stop's
       // readings, 0.9 s, the last of them the final sample.
       EXPECT_LT(r.duration_s.value_or(99), 21.0 + 0.9);
     } else {
-      EXPECT_EQ(r.outcome, "completed") << r.name << ": " << r.reason;
+      EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.name << ": " << r.reason;
       EXPECT_NEAR(r.duration_s.value_or(0), 40.9, 0.2) << r.name;  // the profile, then the stop's final sample
     }
   }
@@ -280,7 +280,7 @@ TEST_F(Parallel, CtrlCStopsEveryRunSafely) {
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 4u);
   for (const auto& r : all) {
-    EXPECT_EQ(r.outcome, "aborted") << r.name << ": " << r.reason;
+    EXPECT_EQ(r.outcome, RunOutcome::kAborted) << r.name << ": " << r.reason;
     const auto kinds = event_kinds(db, r.id);
     EXPECT_TRUE(std::find(kinds.begin(), kinds.end(), "relay_switch") != kinds.end()) << r.name;
   }
@@ -300,19 +300,20 @@ TEST_F(Parallel, OneRunIsStoppedAloneByASignalForIt) {
   EXPECT_THAT(read_text(out), HasSubstr("to stop run 2"));
   // Run 2 (channel 2) ends; its relays (4-6) open; the others keep theirs closed.
   const auto deadline = Clock::now() + 10s;
-  std::string outcome = "running";
-  while (Clock::now() < deadline && outcome == "running") {
+  RunOutcome outcome = RunOutcome::kRunning;
+  while (Clock::now() < deadline && outcome == RunOutcome::kRunning) {
     for (const auto& r : runs(db)) {
       if (r.id == 2) outcome = r.outcome;
     }
     std::this_thread::sleep_for(50ms);
   }
-  EXPECT_EQ(outcome, "aborted") << child->output();
+  EXPECT_EQ(outcome, RunOutcome::kAborted) << child->output();
+  EXPECT_EQ(store::ResultsReader(db).run(2).end_kind, EndKind::kOperatorStop);
   EXPECT_EQ(stand.relays_not_open(), (std::vector<int>{1, 7, 10}));
   EXPECT_EQ(stand.state()["Channels"][1]["LoadCurrent_A"].get<double>(), 0.0);
   for (const auto& r : runs(db)) {
     if (r.id != 2) {
-      EXPECT_EQ(r.outcome, "running") << r.name;
+      EXPECT_EQ(r.outcome, RunOutcome::kRunning) << r.name;
     }
   }
   // A stop for a run that is not running is refused, and changes nothing.

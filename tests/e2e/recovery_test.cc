@@ -64,7 +64,7 @@ class Recovery : public ::testing::Test {
     const auto all = runs(db_);
     ASSERT_FALSE(all.empty());
     const auto& last = all.back();
-    EXPECT_EQ(last.outcome, "completed") << last.reason;
+    EXPECT_EQ(last.outcome, RunOutcome::kCompleted) << last.reason;
     EXPECT_THAT(joined(event_texts(db_, last.id, "info")), HasSubstr(found));
     const auto ch = stand_.channel();
     EXPECT_NE(ch.stat, 2);
@@ -96,7 +96,7 @@ TEST_F(Recovery, TheRunAfterASigkillStartsOnTheSuspendedChannelAndCompletes) {
   EXPECT_THAT(second->output(), HasSubstr("marked interrupted"));
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 2u);
-  EXPECT_EQ(all[0].outcome, "interrupted");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kInterrupted);
   expect_completed_after_finding("found channel 1 suspended (Stat 3, RF1 30, RF2 194");
   EXPECT_EQ(scalar_double(db_, "SELECT count(*) FROM samples WHERE run_id = 2"), 31.0);  // and the final one
 }
@@ -173,7 +173,7 @@ TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   EXPECT_EQ(run->wait(90s), kExitOk) << run->output();  // the 8 s run, then the prediction in flight
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted) << all[0].reason;
   EXPECT_EQ(scalar_double(db_, "SELECT count(*) FROM samples"), 81.0);  // and the final one
   // Completed means every (6,8) was taken: a watchdog suspension would have
   // ended the run at the next set point (Result 4, direct mode not active).
@@ -221,9 +221,9 @@ TEST_F(Recovery, AFailureAfterTheRunRowExistsMarksTheRunFailedAndExits4) {
   EXPECT_EQ(run->wait(40s), kExitFailed) << run->output();
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 2u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted) << all[0].reason;
   EXPECT_EQ(all[1].name, "two");
-  EXPECT_EQ(all[1].outcome, "failed");
+  EXPECT_EQ(all[1].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[1].reason, HasSubstr("auxiliary inputs"));
   EXPECT_THAT(run->output(), ::testing::Not(HasSubstr("marked interrupted")));
   {
@@ -269,7 +269,7 @@ TEST_F(Recovery, AFlightPlanRemovedAfterValidationIsNotReadAgainTheRunUsesTheCop
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 2u);
   EXPECT_EQ(all[1].name, "two");
-  EXPECT_EQ(all[1].outcome, "completed") << all[1].reason;
+  EXPECT_EQ(all[1].outcome, RunOutcome::kCompleted) << all[1].reason;
   store::ResultsReader reader(db_);
   bool stored = false;
   for (const auto& in : reader.run_inputs(2)) {
@@ -335,7 +335,7 @@ TEST_F(Recovery, TheSimulatorDyingMidRunFailsTheRunSayingSo) {
   EXPECT_THAT(run->wait(30s), ::testing::AnyOf(kExitFailed, kExitUnsafe)) << run->output();
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_THAT(all[0].outcome, ::testing::AnyOf("failed", "unsafe_stop"));
+  EXPECT_THAT(all[0].outcome, ::testing::AnyOf(RunOutcome::kFailed, RunOutcome::kUnsafeStop));
   EXPECT_THAT(all[0].reason, HasSubstr("hilstand-sim had exited (status -9)"));
 }
 

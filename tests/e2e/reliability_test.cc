@@ -95,7 +95,7 @@ TEST_F(ShortWatchdog, ControllerKilledTheWatchdogStopsTheCurrentAndTheRunIsInter
   }
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "interrupted");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kInterrupted);
   // Under 1 s of samples is lost (docs/running.md, "Reliability"; run_store_options
   // commits every 0.5 s of run time for it), counted from the last set point
   // the cycler took, and none is missing before that.
@@ -124,7 +124,7 @@ TEST_F(Reliability, LinkDroppedAbortsSafelyByDefault) {
 
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("cycler " + stand_.cycler_uri()));
   EXPECT_THAT(all[0].reason, MatchesRegex(".*(link down|timeout).*"));
   EXPECT_THAT(run->output(), HasSubstr(stand_.cycler_uri()));
@@ -147,7 +147,7 @@ void expect_reconnect_resumes(const TempDir& dir, SimStand& stand, const std::st
 
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted) << all[0].reason;
   EXPECT_THAT(all[0].reason, HasSubstr("profile done"));
   const auto events = store::ResultsReader(db).query(
       "SELECT time_s, detail FROM events WHERE kind = 'reconnect' AND run_id = " + std::to_string(all[0].id));
@@ -210,13 +210,13 @@ TEST_F(Reliability, DatabaseUnwritableMidRunStopsSafelyAndIsNotASuccess) {
 
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_NE(all[0].outcome, "completed");
+  EXPECT_NE(all[0].outcome, RunOutcome::kCompleted);
   // Stopped well before the profile's end.
   EXPECT_LT(scalar_double(db_, "SELECT coalesce(max(time_s), 0) FROM samples"), 50.0);
   {
     store::ResultsStore reopened(db_);  // a run the store could not close is interrupted, never completed
   }
-  EXPECT_THAT(runs(db_)[0].outcome, ::testing::AnyOf("failed", "interrupted"));
+  EXPECT_THAT(runs(db_)[0].outcome, ::testing::AnyOf(RunOutcome::kFailed, RunOutcome::kInterrupted));
 }
 
 // Ctrl-C just as the relay closes: the stop comes at the next tick, the
@@ -237,7 +237,7 @@ TEST_F(Reliability, CtrlCDuringARelaySwitchLeavesTheStandSafe) {
 
   const auto all = runs(db_);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "aborted");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kAborted);
   EXPECT_THAT(all[0].reason, HasSubstr("operator stop"));
   const auto switches = store::ResultsReader(db_).query("SELECT time_s, detail FROM events WHERE kind = 'relay_switch'");
   ASSERT_GE(switches.rows.size(), 1u);

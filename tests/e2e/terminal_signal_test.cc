@@ -43,7 +43,7 @@ TEST(TerminalSignal, CtrlCToTheWholeForegroundGroupAbortsASimulatedRunSafely) {
   EXPECT_EQ(run->wait(20s), 3) << run->output();
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "aborted") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kAborted) << all[0].reason;
   EXPECT_THAT(all[0].reason, HasSubstr("operator stop"));
   EXPECT_THAT(all[0].reason, ::testing::Not(HasSubstr("UNSAFE")));
   ::unsetenv("HILSTAND_STATE_DIR");

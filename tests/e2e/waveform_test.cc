@@ -63,7 +63,7 @@ TEST_F(Waveform, AgreesWithDirectModeSampleForSampleAndHasNoThrottleRejections) 
 
   const auto wave_runs = runs(wave_db);
   ASSERT_EQ(wave_runs.size(), 1u);
-  EXPECT_EQ(wave_runs[0].outcome, "completed") << wave_runs[0].reason;
+  EXPECT_EQ(wave_runs[0].outcome, RunOutcome::kCompleted) << wave_runs[0].reason;
   EXPECT_THAT(wave_runs[0].reason, HasSubstr("waveform played to its end"));
   EXPECT_EQ(scalar_double(wave_db, "SELECT COUNT(*) FROM events WHERE kind = 'throttle_rejection'"), 0.0);
   EXPECT_EQ(scalar_double(wave_db, "SELECT COUNT(*) FROM events WHERE kind = 'state_change' AND detail LIKE "
@@ -122,7 +122,7 @@ TEST_F(Waveform, OnHardwareTheFilesGoToTheTestersMaccorFolderAndPlayFromThere) {
   ASSERT_EQ(run(file, db, "run.log"), kExitOk) << output_;
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted) << all[0].reason;
 
   std::vector<fs::path> mwf, procedures;
   for (const auto& f : fs::directory_iterator(fs::path(maccor) / "WAVEFORM")) mwf.push_back(f.path());
@@ -146,7 +146,7 @@ TEST_F(Waveform, WithoutTheFilesOnTheTesterTheRunSaysWhereToCopyThem) {
   EXPECT_NE(run(file, db, "run.log"), kExitOk);
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "failed");
+  EXPECT_EQ(all[0].outcome, RunOutcome::kFailed);
   EXPECT_THAT(all[0].reason, HasSubstr("(6,2)"));
   EXPECT_THAT(all[0].reason, HasSubstr("C:\\Maccor\\WAVEFORM"));
   EXPECT_THAT(all[0].reason, HasSubstr("waveform_dir"));

@@ -177,7 +177,7 @@ TEST_F(Interop, AShortRealTimeRunCompletesWithTheServersReadings) {
   std::cout << run->output();
   const auto all = runs(db);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].outcome, "completed") << all[0].reason;
+  EXPECT_EQ(all[0].outcome, RunOutcome::kCompleted) << all[0].reason;
   EXPECT_EQ(all[0].sample_count, 41);  // 4 s at 10 Hz, then the stop's final sample (output off)
   EXPECT_EQ(scalar_double(db, "SELECT cycler_current_a FROM samples ORDER BY time_s DESC LIMIT 1"), 0.0);
   // The server's string: 2 packs of 20.5 V and 0.025 ohm, nothing across it.

@@ -132,7 +132,8 @@ TEST_F(ForwarderTest, RunsAndCampaignsArriveWithEveryDescribedColumnAsTheJournal
     h.cycler_serial = "MC-17";
     const auto run = s.begin_run(h);
     add_ticks(s, run, 0, 20);
-    s.end_run(run, RunOutcome::kAborted, "stopped by the operator", std::chrono::system_clock::now());
+    s.end_run(run, RunOutcome::kAborted, "stopped by the operator", std::chrono::system_clock::now(), "",
+              EndKind::kOperatorStop);
     s.begin_run(header("still open"));
   }
   Forwarder f(journal_, url_);

@@ -97,6 +97,7 @@ TEST(SchemaParity, AVersionSevenLabStoreIsMigratedWithTheFilterColumnsFilledFrom
   check_and_migrate(c, true);
   // Version 7 as it was: the runs table without the two columns.
   c.exec("ALTER TABLE runs DROP COLUMN profile_end_s; ALTER TABLE runs DROP COLUMN prediction_interval_s; "
+         "ALTER TABLE runs DROP COLUMN end_kind; "
          "UPDATE hilstand_schema SET version = 7",
          "making a version 7 store");
   for (const char* record : {R"({"profile_end_s": 810.0, "prognoser": {"prediction_interval_s": 30.0}})", "{}",

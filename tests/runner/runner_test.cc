@@ -62,6 +62,7 @@ RunPlan waveform_plan(double current_a, double duration_s) {
 TEST_F(RunnerTest, AWaveformIsHandedOverWholeAndPlaysOnTheCyclersClockWithoutSetPoints) {
   const RunResult r = runner.run(waveform_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
+  EXPECT_EQ(r.end_kind, EndKind::kPlannedEnd) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("waveform played to its end (10.0 s on the cycler's clock)"));
   ASSERT_TRUE(stand.wave.has_value());
   EXPECT_EQ(stand.wave->current_a.size(), 100u);  // one sample a tick
@@ -98,6 +99,7 @@ TEST_F(RunnerTest, AWaveformOnACyclerClockFarBehindOursEndsTheRunAtTheBound) {
   stand.clock_rate = 0.5;
   const RunResult r = runner.run(waveform_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kClockFault) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("had not ended the 10.0 s waveform within 15.0 s of the controller's clock (its own "
                                   "test time is 7.5 s)"));
   expect_left_safe();
@@ -107,6 +109,7 @@ TEST_F(RunnerTest, AWaveformWhoseTestTimeGoesBackEndsTheRun) {
   stand.clock_back_at_read = 30;
   const RunResult r = runner.run(waveform_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kClockFault) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("the cycler's test time went from"));
   EXPECT_EQ(recorder.samples.size(), 29u);  // the reading that went back is not believed
   expect_left_safe();
@@ -116,6 +119,7 @@ TEST_F(RunnerTest, AWaveformWhoseTestTimeStandsStillEndsTheRun) {
   stand.clock_stall_from_read = 30;
   const RunResult r = runner.run(waveform_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kClockFault) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("stood at 3.00 s for 20 readings"));
   EXPECT_EQ(recorder.samples.size(), 30u);  // the repeated readings were not recorded again
   expect_left_safe();
@@ -125,6 +129,7 @@ TEST_F(RunnerTest, AWaveformTheCyclerEndsEarlyFailsTheRun) {
   stand.end_at_read = 40;
   const RunResult r = runner.run(waveform_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCyclerEnded) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("the cycler ended the waveform at 4.0 s of 10.0 s (Stat 4, RF1 31, RF2 193)"));
   expect_left_safe();
 }
@@ -150,6 +155,7 @@ TEST_F(RunnerTest, PackCutoffEndsTheRunAsPlanned) {
   EXPECT_EQ(r.outcome, RunOutcome::kCompleted);
   EXPECT_TRUE(r.reached_cutoff);
   EXPECT_EQ(r.state, RunState::kFinished);
+  EXPECT_EQ(r.end_kind, EndKind::kCutoff) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("reached"));
   EXPECT_LE(std::min(recorder.samples.back().pack_voltage_v[0], recorder.samples.back().pack_voltage_v[1]), 17.0);
   EXPECT_GT(recorder.samples[recorder.samples.size() - 2].pack_voltage_v[0], 17.0);  // within one sample
@@ -173,6 +179,7 @@ TEST_F(RunnerTest, DeviceErrorFailsTheRunSafely) {
   const RunResult r = runner.run(constant_plan(20, 60));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
   EXPECT_EQ(r.state, RunState::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kDeviceError) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("garbage reply"));
   expect_left_safe();
 }
@@ -181,6 +188,7 @@ TEST_F(RunnerTest, LostLinkAbortsWithoutReconnects) {
   stand.lose_link_at_tick = 20;
   const RunResult r = runner.run(constant_plan(20, 60));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kDeviceError) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("connection reset"));
   expect_left_safe();
 }
@@ -202,6 +210,7 @@ TEST_F(RunnerTest, StoreFailureIsNeverReportedAsSuccess) {
   const RunResult r = runner.run(constant_plan(20, 60));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
   EXPECT_FALSE(r.data_complete);
+  EXPECT_EQ(r.end_kind, EndKind::kStoreError) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("store"));
   EXPECT_THAT(r.reason, HasSubstr("disk I/O error"));
   expect_left_safe();
@@ -220,6 +229,7 @@ TEST_F(RunnerTest, CyclerEndingTheTestStopsTheRun) {
   stand.status_detail = "Stat 3, RF1 30, RF2 194";
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCyclerEnded) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("(Stat 3, RF1 30, RF2 194)"));
   expect_left_safe();
 }
@@ -229,6 +239,7 @@ TEST_F(RunnerTest, StandWithoutEnoughAuxInputsIsRefusedBeforeCurrentFlows) {
   plan.packs = 3;  // needs 4 aux inputs, the fake has 3
   const RunResult r = runner.run(plan);
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kDeviceError) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("auxiliary inputs"));
   EXPECT_TRUE(std::find(stand.calls.begin(), stand.calls.end(), "start") == stand.calls.end());
   expect_left_safe();
@@ -245,6 +256,7 @@ TEST_F(CrossCheck, ARelayStuckClosedMakesTheStopUnsafe) {
   EXPECT_EQ(r.outcome, RunOutcome::kUnsafeStop);
   EXPECT_TRUE(r.left_unsafe);
   EXPECT_EQ(r.state, RunState::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCrossCheck) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("UNSAFE STOP"));
   EXPECT_THAT(r.reason, HasSubstr("stuck closed"));
   EXPECT_FALSE(stand.output_on);
@@ -256,6 +268,7 @@ TEST_F(CrossCheck, ARelayThatDoesNotCloseFailsTheRunOnTheCurrentBalance) {
   plan.parasitic = {{2.0, 5.0, std::nullopt}};
   const RunResult r = runner.run(plan);
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCrossCheck) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("current balance"));
   EXPECT_THAT(r.reason, HasSubstr("draws no current"));
   EXPECT_LT(recorder.samples.size(), 40u);  // within the debounce of the switch at 2 s
@@ -266,6 +279,7 @@ TEST_F(CrossCheck, ARelayClosedBehindOurBackFailsTheRun) {
   stand.sneak_close_at_read = 30;  // another client closes 1 ohm across the string at 3 s
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCrossCheck) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("a resistor we did not connect"));
   EXPECT_LT(recorder.samples.size(), 40u);
   expect_left_safe();
@@ -277,6 +291,7 @@ TEST_F(CrossCheck, ACyclerNotFollowingItsSetPointFailsTheRun) {
   plan.profile.value[0] = 0;
   const RunResult r = runner.run(plan);
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCrossCheck) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("does not follow its set point"));
   EXPECT_LE(recorder.samples.size(), 12u);  // the debounce: 1 s
   expect_left_safe();
@@ -286,6 +301,7 @@ TEST_F(CrossCheck, SetPointsSlippingInBetweenOursFailTheRun) {
   stand.foreign_every_reads = 7;  // never two in a row: no debounce would see it
   const RunResult r = runner.run(constant_plan(20, 60));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCrossCheck) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("more than 5 readings off it"));
   EXPECT_EQ(recorder.samples.size(), 42u);  // the 6th outlier, at read 42
   expect_left_safe();
@@ -296,6 +312,7 @@ TEST_F(CrossCheck, NonFiniteReadingFailsTheRunNamingIt) {
   stand.bad_pack1_v = std::numeric_limits<double>::quiet_NaN();
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kImplausibleReading) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("pack 1 voltage (aux input 1) is not a number"));
   expect_left_safe();
 }
@@ -306,6 +323,7 @@ TEST_F(CrossCheck, NegativePackVoltageIsNeverACutoff) {
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
   EXPECT_FALSE(r.reached_cutoff);
+  EXPECT_EQ(r.end_kind, EndKind::kImplausibleReading) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("pack 1 voltage -0.200 V"));
   EXPECT_FALSE(recorder.has_event(EventKind::kCutoff));
 }
@@ -315,6 +333,7 @@ TEST_F(CrossCheck, PackVoltageAboveItsLimitFailsTheRun) {
   stand.bad_pack1_v = 25.0;
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kImplausibleReading) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("outside 0..21.25 V"));
 }
 
@@ -322,6 +341,7 @@ TEST_F(CrossCheck, ChargeCurrentWhenTheExperimentAllowsNoneFailsTheRun) {
   stand.charge_from_read = 20;
   const RunResult r = runner.run(constant_plan(20, 10));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kImplausibleReading) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("charge current 5.00 A"));
   expect_left_safe();
 }
@@ -330,6 +350,7 @@ TEST_F(CrossCheck, ThrottleStormEndsTheRunAfterTheStatedBound) {
   stand.too_fast_from_tick = 20;
   const RunResult r = runner.run(constant_plan(20, 60));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kCyclerRefused) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("throttle storm"));
   EXPECT_EQ(r.throttle_rejections, PlausibilitySettings{}.max_throttle_rejections + 1);
   expect_left_safe();
@@ -340,6 +361,7 @@ TEST_F(CrossCheck, TicksTooLateToHold10HzEndARealTimeRun) {
   pacer.late_from_tick = 30;
   const RunResult r = runner.run(constant_plan(20, 60));
   EXPECT_EQ(r.outcome, RunOutcome::kFailed);
+  EXPECT_EQ(r.end_kind, EndKind::kLateTick) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("too slow to hold 10 Hz"));
   EXPECT_EQ(r.ticks, 29 + PlausibilitySettings{}.max_late_ticks);  // the 11th late tick is not read
   expect_left_safe();
@@ -397,6 +419,7 @@ TEST_F(RunnerTest, ProcedurePlaysItsStepsInOrderAndRecordsWhyEachEnded) {
   const RunResult r = runner.run(procedure_plan(p));
   EXPECT_EQ(r.outcome, RunOutcome::kCompleted) << r.reason;
   EXPECT_FALSE(r.reached_cutoff);
+  EXPECT_EQ(r.end_kind, EndKind::kPlannedEnd) << to_string(r.end_kind);
   EXPECT_THAT(r.reason, HasSubstr("procedure done: 3 step(s)"));
   ASSERT_EQ(recorder.steps.size(), 3u);
   const StepRow& d = recorder.steps[0];

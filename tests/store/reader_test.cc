@@ -92,7 +92,7 @@ TEST_F(ReaderTest, RunSummaryAnswersTheCommonQuestions) {
   EXPECT_EQ(s.id, run);
   EXPECT_EQ(s.campaign_id, campaign);
   EXPECT_EQ(s.name, "paper-rp10");
-  EXPECT_EQ(s.outcome, "completed");
+  EXPECT_EQ(s.outcome, RunOutcome::kCompleted);
   EXPECT_EQ(s.reason, "profile done");
   EXPECT_DOUBLE_EQ(*s.duration_s, 3.0);
   EXPECT_EQ(s.sample_count, 31);
@@ -247,7 +247,7 @@ TEST_F(ReaderTest, ReaderIsNotBlockedByAnOpenWriteTransaction) {
   EXPECT_EQ(std::get<std::int64_t>(r.rows[0][0]), 11);  // sees the committed rows only
   const auto runs = reader.list_runs();
   ASSERT_EQ(runs.size(), 1u);
-  EXPECT_EQ(runs[0].outcome, "running");  // the writer is alive
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kRunning);  // the writer is alive
 }
 
 TEST_F(ReaderTest, QueriesWorkWhileARunIsWriting) {

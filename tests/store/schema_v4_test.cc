@@ -115,8 +115,8 @@ TEST_F(SchemaV4Test, AVersion3DatabaseWithRunsMigratesIntactAndAcceptsUnsafeStop
   EXPECT_DOUBLE_EQ(*runs[0].final_soc, 0.9);       // the live analysis's, not the re-analysis's
   EXPECT_DOUBLE_EQ(*runs[0].rp_estimate_ohm, 5.5);  // no episode recorded: the last median
   EXPECT_TRUE(runs[0].rp_episodes.empty());
-  EXPECT_EQ(runs[1].outcome, "interrupted");
-  EXPECT_EQ(runs[2].outcome, "unsafe_stop");
+  EXPECT_EQ(runs[1].outcome, RunOutcome::kInterrupted);
+  EXPECT_EQ(runs[2].outcome, RunOutcome::kUnsafeStop);
 }
 
 TEST_F(SchemaV4Test, AnOutcomeOutsideTheListIsStillRefused) {

@@ -190,12 +190,14 @@ TEST_F(StoreTest, RunLeftOpenByAKilledWriterIsMarkedInterrupted) {
     ResultsReader reader(db_path);  // before anyone writes: shown as interrupted, not "running"
     const auto runs = reader.list_runs();
     ASSERT_EQ(runs.size(), 1u);
-    EXPECT_EQ(runs[0].outcome, "interrupted");
+    EXPECT_EQ(runs[0].outcome, RunOutcome::kInterrupted);
   }
   ResultsStore store(db_path);
   EXPECT_THAT(store.open_report().interrupted_runs, ElementsAre(id));
   EXPECT_EQ(store.open_report().quick_check, "ok");
-  EXPECT_EQ(count(db_path, "SELECT COUNT(*) FROM runs WHERE outcome = 'interrupted' AND ended_at_utc IS NULL"), 1);
+  EXPECT_EQ(count(db_path, "SELECT COUNT(*) FROM runs WHERE outcome = 'interrupted' AND ended_at_utc IS NULL "
+                           "AND end_kind = 'interrupted'"),
+            1);
   EXPECT_EQ(count(db_path, "SELECT COUNT(*) FROM samples"), 22);  // batches at 1.0 s and 2.0 s
   EXPECT_EQ(count(db_path, "SELECT CAST(ROUND(MAX(time_s) * 10) AS INTEGER) FROM samples"), 21);
 }
@@ -279,7 +281,7 @@ TEST_F(StoreTest, OlderSchemaIsMigratedKeepingItsData) {
   const auto runs = reader.list_runs();
   ASSERT_EQ(runs.size(), 2u);
   EXPECT_EQ(runs[0].name, "old-run");
-  EXPECT_EQ(runs[0].outcome, "completed");
+  EXPECT_EQ(runs[0].outcome, RunOutcome::kCompleted);
   EXPECT_DOUBLE_EQ(*runs[0].duration_s, 0.1);
   EXPECT_FALSE(runs[0].seed.has_value());
   EXPECT_DOUBLE_EQ(*runs[1].rp_estimate_ohm, 50.0);

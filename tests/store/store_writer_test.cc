@@ -239,7 +239,7 @@ TEST_F(StoreWriterTest, AKilledWriterLosesUnderOneSecondOfEveryRunAndTheFileOpen
     ResultsReader reader(db_path);
     const auto runs = reader.list_runs();
     ASSERT_EQ(runs.size(), static_cast<std::size_t>(kRuns));
-    for (const auto& r : runs) EXPECT_EQ(r.outcome, "interrupted");
+    for (const auto& r : runs) EXPECT_EQ(r.outcome, RunOutcome::kInterrupted);
   }
   ResultsStore store(db_path);
   EXPECT_EQ(store.open_report().interrupted_runs.size(), static_cast<std::size_t>(kRuns));

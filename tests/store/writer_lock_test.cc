@@ -99,7 +99,7 @@ TEST_F(WriterLockTest, ALiveDatabaseIsReadByItsWritersNameAndRefusedThroughAHard
   {
     ResultsReader reader(db_path);  // the writer's own name
     ASSERT_EQ(reader.list_runs().size(), 1u);
-    EXPECT_EQ(reader.list_runs()[0].outcome, "running");
+    EXPECT_EQ(reader.list_runs()[0].outcome, RunOutcome::kRunning);
   }
   // SQLite names the WAL after the path, so through another name the live
   // rows are out of sight: refused with the reason, not a disk I/O error.
@@ -210,7 +210,7 @@ TEST_F(WriterLockTest, AQueryWorksBesideAWriterAndLeavesItsWalInPlace) {
   EXPECT_TRUE(fs::exists(db_path + "-wal"));  // still the writer's
   store.end_run(run, RunOutcome::kCompleted, "done", kStart);
   ResultsReader reader(db_path);
-  EXPECT_EQ(reader.list_runs()[0].outcome, "completed");
+  EXPECT_EQ(reader.list_runs()[0].outcome, RunOutcome::kCompleted);
 }
 
 TEST_F(WriterLockTest, PragmasAreRefusedWhateverTheirCaseOrForm) {

@@ -46,7 +46,7 @@ QueryResult runs_table(const std::vector<RunSummary>& runs,
                "started_at_utc", "duration_s", "final_soc", "first_unsafe_time_s", "rp_estimate_ohm"};
   if (!forwarded.empty()) r.columns.push_back("forwarded");
   for (const auto& s : runs) {
-    r.rows.push_back({s.id, opt(s.campaign_id), s.name, s.outcome, s.reason, s.started_at_utc, opt(s.duration_s),
+    r.rows.push_back({s.id, opt(s.campaign_id), s.name, std::string(to_string(s.outcome)), s.reason, s.started_at_utc, opt(s.duration_s),
                       opt(s.final_soc), opt(s.first_unsafe_time_s), opt(s.rp_estimate_ohm)});
     if (!forwarded.empty()) {
       const auto it = forwarded.find(s.id);
@@ -166,7 +166,10 @@ void add_show(CLI::App& app, int& exit_code) {
       const RunSummary& s = d->summary;
       fmt::print("run {}: {}\n", s.id, s.name);
       if (s.campaign_id) fmt::print("  campaign          {} (position {})\n", *s.campaign_id, s.campaign_position.value_or(0));
-      fmt::print("  outcome           {}{}\n", s.outcome, s.reason.empty() ? "" : " (" + s.reason + ")");
+      const std::string why = d->end_kind == EndKind::kNone ? s.reason
+                              : s.reason.empty()                ? std::string(to_string(d->end_kind))
+                                                                : fmt::format("{}: {}", to_string(d->end_kind), s.reason);
+      fmt::print("  outcome           {}{}\n", to_string(s.outcome), why.empty() ? "" : " (" + why + ")");
       fmt::print("  started / ended   {} / {}\n", s.started_at_utc, s.ended_at_utc.empty() ? "-" : s.ended_at_utc);
       fmt::print("  experiment        {} (sha256 {})\n", d->experiment_path, d->experiment_sha256);
       fmt::print("  hilstand          {}\n  stand             {}\n", d->hilstand_version, d->stand_identity);

@@ -83,8 +83,8 @@ int run_stop(const std::string& db_arg, std::int64_t run) {
     store::ResultsReader reader(db.string());
     const auto r = reader.show_run(run);
     if (!r) throw InputError(fmt::format("run {} is not in {}", run, db.string()));
-    if (r->summary.outcome != "running") {
-      fmt::print(stderr, "hilstand: run {} is not running ({}): nothing to stop\n", run, r->summary.outcome);
+    if (r->summary.outcome != RunOutcome::kRunning) {
+      fmt::print(stderr, "hilstand: run {} is not running ({}): nothing to stop\n", run, to_string(r->summary.outcome));
       return kExitFailure;
     }
   }

@@ -69,7 +69,7 @@ void add_sync(CLI::App& app, int& exit_code) {
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     int still_running = 0;
     const auto state = f.state();
-    for (const auto& r : state) still_running += r.outcome == "running" ? 1 : 0;
+    for (const auto& r : state) still_running += r.outcome == RunOutcome::kRunning ? 1 : 0;
     fmt::print("{}: {} runs; {} new on the server, {} ended there now; {} rows forwarded in {:.1f} s{}\n", url,
                state.size(), created, ended, rows, s,
                still_running ? fmt::format("; {} still running (their rows so far are there)", still_running) : "");
