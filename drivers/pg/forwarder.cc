@@ -311,8 +311,9 @@ ForwardPass Forwarder::pass() {
           for (const StepRow& st : journal_->steps_after(run.journal_id, marks[kSteps])) {
             pg_->exec_params("INSERT INTO steps (run_id, step_index, name, kind, started_s, ended_s, end_reason, "
                              "charge_c) VALUES ($1, $2, $3, $4, $5, $6, $7, $8)",
-                             {param(run.server_id), param(std::int64_t{st.index}), param(st.name), param(st.kind),
-                              param(st.started_s), param(st.ended_s), param(st.end_reason), param(st.charge_c)},
+                             {param(run.server_id), param(std::int64_t{st.index}), param(st.name),
+                              param(to_string(st.kind)), param(st.started_s), param(st.ended_s),
+                              param(st.end_reason), param(st.charge_c)},
                              "forwarding a step");
             marks[kSteps] = st.index;
           }

@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include "common/enum_text.h"
+
 #include <algorithm>
 #include <limits>
 
@@ -19,16 +21,20 @@ std::string describe(const StopCondition& c) {
   return "?";
 }
 
-std::string_view to_string(ProcedureStep::Kind k) {
-  switch (k) {
-    case ProcedureStep::Kind::kRest: return "rest";
-    case ProcedureStep::Kind::kCurrent: return "current";
-    case ProcedureStep::Kind::kPower: return "power";
-    case ProcedureStep::Kind::kPulses: return "pulses";
-    case ProcedureStep::Kind::kProfile: return "profile";
-  }
-  return "?";
-}
+namespace {
+
+constexpr EnumText<ProcedureStep::Kind> kStepKinds[] = {
+    {ProcedureStep::Kind::kRest, "rest"},     {ProcedureStep::Kind::kCurrent, "current"},
+    {ProcedureStep::Kind::kPower, "power"},   {ProcedureStep::Kind::kPulses, "pulses"},
+    {ProcedureStep::Kind::kProfile, "profile"},
+};
+constexpr auto kAllStepKinds = values_of(kStepKinds);
+
+}  // namespace
+
+std::string_view to_string(ProcedureStep::Kind k) { return text_of(kStepKinds, k); }
+std::optional<ProcedureStep::Kind> parse_step_kind(std::string_view text) { return value_of(kStepKinds, text); }
+std::span<const ProcedureStep::Kind> all_step_kinds() { return kAllStepKinds; }
 
 double step_bound_s(const ProcedureStep& s) {
   double bound = std::numeric_limits<double>::infinity();

@@ -8,7 +8,10 @@
 // the loop wherever it is. Values in SI units, currents positive for discharge.
 
 #include <cstddef>
+#include <optional>
+#include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace hilstand {
@@ -47,7 +50,11 @@ struct ProcedureStep {
   std::vector<std::size_t> loops;    // the loops (Procedure::loops) this step is in, outermost first
   std::size_t source_line = 0;       // its [[procedure.step]] table in the experiment file
 };
-std::string_view to_string(ProcedureStep::Kind k);  // "rest", "current", "power", "pulses", "profile"
+// "rest", "current", "power", "pulses", "profile": the text an experiment's
+// [[procedure.step]] kind and the steps table (steps.kind) hold.
+std::string_view to_string(ProcedureStep::Kind k);
+std::optional<ProcedureStep::Kind> parse_step_kind(std::string_view text);  // nullopt for any other text
+std::span<const ProcedureStep::Kind> all_step_kinds();
 
 // One pass through a loop's steps, or all of its passes: a loop's stop
 // conditions count from its first pass and end it after the step in progress.

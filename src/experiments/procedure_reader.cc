@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "common/error.h"
+#include "common/enum_text.h"
 #include "experiments/reader.h"
 #include "model/load_profile.h"
 
@@ -309,23 +310,22 @@ void read_step(Context& c, const toml::table& t, const std::vector<std::size_t>&
   step.loops = loops;
   step.source_line = static_cast<std::size_t>(t.source().begin.line);
   bool read = true;
-  if (k == "rest") {
-    check_keys(s, {});
-    step.kind = ProcedureStep::Kind::kRest;
-  } else if (k == "current") {
-    read = read_current_step(s, step);
-  } else if (k == "power") {
-    read = read_power_step(s, step);
-  } else if (k == "pulses") {
-    read = read_pulses_step(s, step);
-  } else if (k == "profile") {
-    read = read_profile_step(s, step);
-  } else {
+  const std::optional<ProcedureStep::Kind> kind = parse_step_kind(k);
+  if (!kind) {
     fail(c, r.node(t, "kind"),
-         fmt::format("{} kind = \"{}\" is not a step: expected \"rest\", \"current\", \"power\", \"pulses\", "
-                     "\"profile\" or \"loop\"",
-                     what, excerpt(k)));
+         fmt::format("{} kind = \"{}\" is not a step: expected one of {} or loop", what, excerpt(k),
+                     texts_of(all_step_kinds())));
     return;
+  }
+  switch (*kind) {
+    case ProcedureStep::Kind::kRest:
+      check_keys(s, {});
+      step.kind = ProcedureStep::Kind::kRest;
+      break;
+    case ProcedureStep::Kind::kCurrent: read = read_current_step(s, step); break;
+    case ProcedureStep::Kind::kPower: read = read_power_step(s, step); break;
+    case ProcedureStep::Kind::kPulses: read = read_pulses_step(s, step); break;
+    case ProcedureStep::Kind::kProfile: read = read_profile_step(s, step); break;
   }
   if (!read) return;
   step.until = read_conditions(c, t, what);

@@ -19,6 +19,7 @@
 
 #include "common/input_file.h"
 #include "common/packs.h"
+#include "common/procedure.h"
 #include "common/verdict.h"
 
 namespace hilstand {
@@ -136,7 +137,7 @@ struct EventRow {
 struct StepRow {
   int index = 0;
   std::string name;
-  std::string kind;        // "rest", "current", "power", "pulses", "profile"
+  ProcedureStep::Kind kind = ProcedureStep::Kind::kRest;
   double started_s = 0;
   double ended_s = 0;
   std::string end_reason;  // "pack voltage <= 17.2 V", "duration 1800 s", "run ended: ..."

@@ -112,7 +112,7 @@ StepRow ProcedureProgram::row(double ended_s, std::string reason) const {
   StepRow r;
   r.index = played_;
   r.name = step.name;
-  r.kind = std::string(to_string(step.kind));
+  r.kind = step.kind;
   r.started_s = step_start_s_;
   r.ended_s = ended_s;
   r.end_reason = std::move(reason);

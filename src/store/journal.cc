@@ -201,7 +201,7 @@ std::vector<StepRow> Journal::steps_after(std::int64_t run_id, std::int64_t afte
     StepRow r;
     r.index = static_cast<int>(s.column_int(0));
     r.name = col_text(s, 1);
-    r.kind = col_text(s, 2);
+    r.kind = parse_column(s, 2, &parse_step_kind, path(), "steps", "kind", run_id, kStepKinds);
     r.started_s = col(s, 3);
     r.ended_s = col(s, 4);
     r.end_reason = col_text(s, 5);

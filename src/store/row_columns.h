@@ -49,5 +49,6 @@ inline const std::string kEventKinds = texts_of(all_event_kinds());
 inline const std::string kVerdicts = texts_of(all_verdicts());
 inline const std::string kAnalysisKinds = texts_of(all_analysis_kinds());
 inline const std::string kInputRoles = texts_of(all_input_roles());
+inline const std::string kStepKinds = texts_of(all_step_kinds());
 
 }  // namespace hilstand::store::row_columns

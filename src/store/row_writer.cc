@@ -152,7 +152,7 @@ void RowWriter::write_event(std::int64_t run, std::optional<std::int64_t> analys
 }
 
 void RowWriter::write_step(std::int64_t run, const StepRow& r) {
-  insert_step.bind(1, run).bind(2, r.index).bind(3, r.name).bind(4, r.kind).bind(5, r.started_s);
+  insert_step.bind(1, run).bind(2, r.index).bind(3, r.name).bind(4, to_string(r.kind)).bind(5, r.started_s);
   insert_step.bind(6, r.ended_s).bind(7, r.end_reason).bind(8, r.charge_c);
   insert_step.run();
 }

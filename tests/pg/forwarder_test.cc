@@ -179,7 +179,8 @@ TEST_F(ForwarderTest, ForwardsEveryRowOnceAndARunsEndOnlyWithItsRows) {
     h.campaign_position = 0;
     const auto done = s.begin_run(h);
     add_ticks(s, done, 0, 300);
-    s.add_step(done, {.index = 1, .name = "rest", .kind = "rest", .started_s = 0, .ended_s = 30, .end_reason = "duration"});
+    s.add_step(done, {.index = 1, .name = "rest", .kind = ProcedureStep::Kind::kRest, .started_s = 0, .ended_s = 30,
+                       .end_reason = "duration"});
     s.end_run(done, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
     open_run = s.begin_run(header("open"));
     add_ticks(s, open_run, 0, 120);

@@ -425,7 +425,7 @@ TEST_F(RunnerTest, ProcedurePlaysItsStepsInOrderAndRecordsWhyEachEnded) {
   const StepRow& d = recorder.steps[0];
   EXPECT_EQ(d.index, 1);
   EXPECT_EQ(d.name, "discharge");
-  EXPECT_EQ(d.kind, "current");
+  EXPECT_EQ(d.kind, ProcedureStep::Kind::kCurrent);
   EXPECT_EQ(d.started_s, 0.0);
   EXPECT_EQ(d.end_reason, "pack voltage <= 20 V");
   // It ended on the first reading at or below 20 V, and not before.

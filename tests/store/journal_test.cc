@@ -236,9 +236,10 @@ TEST_F(JournalTest, ARunsHeaderCampaignInputsAnalysesAndStepsAreItsRows) {
     h.seed = 11;
     h.inputs = {{InputRole::kProfile, "profiles/p.csv", bytes}, {InputRole::kExperiment, "e.toml", "text"}};
     run = s.begin_run(h);
-    s.add_step(run, {.index = 1, .name = "rest", .kind = "rest", .started_s = 0, .ended_s = 30, .end_reason = "duration"});
-    s.add_step(run, {.index = 2, .name = "pulse", .kind = "current", .started_s = 30, .ended_s = 40.5,
-                     .end_reason = "run ended: aborted", .charge_c = kNoValue});
+    s.add_step(run, {.index = 1, .name = "rest", .kind = ProcedureStep::Kind::kRest, .started_s = 0, .ended_s = 30,
+                     .end_reason = "duration"});
+    s.add_step(run, {.index = 2, .name = "pulse", .kind = ProcedureStep::Kind::kCurrent, .started_s = 30,
+                     .ended_s = 40.5, .end_reason = "run ended: aborted", .charge_c = kNoValue});
     s.end_run(run, RunOutcome::kAborted, "operator", kStart + std::chrono::seconds(40));
     AnalysisHeader a;
     a.run_id = run;
@@ -296,7 +297,7 @@ TEST_F(JournalTest, ARunsHeaderCampaignInputsAnalysesAndStepsAreItsRows) {
   ASSERT_EQ(later.size(), 1u);
   EXPECT_EQ(later[0].index, 2);
   EXPECT_EQ(later[0].name, "pulse");
-  EXPECT_EQ(later[0].kind, "current");
+  EXPECT_EQ(later[0].kind, ProcedureStep::Kind::kCurrent);
   EXPECT_EQ(later[0].ended_s, 40.5);
   EXPECT_EQ(later[0].end_reason, "run ended: aborted");
   EXPECT_TRUE(std::isnan(later[0].charge_c));  // none recorded: NULL in the file

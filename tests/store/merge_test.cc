@@ -71,7 +71,7 @@ void make_database(const std::string& path, const std::string& prefix) {
       store.add_parasitic(run, {0.1 * t, 0.1, 5, 5, 1});
     }
     store.add_event(run, {0.5, EventKind::kRelaySwitch, "closed 5 ohm"});
-    store.add_step(run, {1, "relax", "rest", 0, 1.9, "duration 2 s", 0});
+    store.add_step(run, {1, "relax", ProcedureStep::Kind::kRest, 0, 1.9, "duration 2 s", 0});
     store.end_run(run, RunOutcome::kCompleted, "profile done", kStart + std::chrono::seconds(2));
   }
   AnalysisHeader a;

@@ -161,7 +161,7 @@ TEST_F(StoreWriterTest, APostedEventCommitsWithoutTheCallerWaitingAndFlushWaitsF
   writer.post_event(run, {0.0, EventKind::kRelaySwitch, "10 ohm connected"});
   StepRow step;
   step.name = "rest";
-  step.kind = "rest";
+  step.kind = ProcedureStep::Kind::kRest;
   writer.post_step(run, step);
   Database db(db_path, OpenMode::kReadOnly);
   // Urgent: committed within moments, not with the minute's batch.
