@@ -20,11 +20,8 @@ namespace hilstand::analysis {
 
 enum class Timing { kRealTime, kInline };
 
-// What the prognoser is built from besides its settings.
-struct AnalysisInputs {
-  std::vector<BatteryParams> packs;  // in string order
-  PowerDemand demand;                // the string's demand along the flight plan, with the load bounds
-};
+// What the prognoser is built from besides its settings (run_inputs/run_inputs.h).
+using AnalysisInputs = run_inputs::RunInputs;
 
 // A stored run's: the battery files and the flight plan (or recorded demand)
 // named in `s`, from `files` (the copies stored with the run, else the disk).

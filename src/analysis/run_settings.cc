@@ -158,55 +158,6 @@ void apply_prognoser_text(const std::string& path, std::string_view text, RunSet
   apply(r, s);
 }
 
-std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what) {
-  std::error_code ec;
-  if (fs::exists(path, ec)) return path;
-  if (fs::path(path).is_relative() && !fallback_dir.empty()) {
-    const fs::path beside = fs::path(fallback_dir) / path;
-    if (fs::exists(beside, ec)) return beside.lexically_normal().string();
-  }
-  throw InputError(path, 0,
-                   fmt::format("the run's {} is not here (nor beside the database, in '{}'); run from the directory "
-                               "the run was made in, or give it in the prognoser file",
-                               what, fallback_dir.empty() ? "." : fallback_dir));
-}
-
-RunFiles::RunFiles(std::vector<InputFile> stored, std::string fallback_dir)
-    : stored_(std::move(stored)), fallback_dir_(std::move(fallback_dir)) {}
-
-std::string RunFiles::read(InputRole role, const std::string& path, std::string_view what) const {
-  if (const InputFile* f = find_input(stored_, role, path)) return f->content;
-  std::string found;
-  try {
-    found = find_file(path, fallback_dir_, what);
-  } catch (const InputError& e) {
-    if (stored_.empty()) {
-      throw InputError(path, 0,
-                       fmt::format("{} (the run was recorded before schema version 7, so the database holds no copy "
-                                   "of its files)",
-                                   e.what()));
-    }
-    throw InputError(path, 0,
-                     fmt::format("the run's {} is not among the files stored with it (role {}), nor on this machine; "
-                                 "give it in the prognoser file",
-                                 what, to_string(role)));
-  }
-  return read_file_bytes(found);
-}
-
-std::vector<BatteryParams> pack_params(const RunSettings& s, const RunFiles& files) {
-  std::vector<BatteryParams> packs;
-  for (const PackSettings& p : s.packs) {
-    const BatteryFile file = parse_battery_file(
-        p.battery_path, files.read(InputRole::kBattery, p.battery_path, "battery file"),
-        [&](const std::string& cell) { return files.read(InputRole::kBattery, cell, "battery cell file"); });
-    BatteryParams params = file.params;
-    params = apply_overrides(params, PackOverrides{p.q_max_c, p.R_s_ohm});
-    packs.push_back(params);
-  }
-  return packs;
-}
-
 PrognoserSettings prognoser_settings(const RunSettings& a) {
   PrognoserSettings s;
   s.prediction_interval_s = a.prediction_interval_s;
@@ -220,13 +171,6 @@ PrognoserSettings prognoser_settings(const RunSettings& a) {
   s.completion.samples = a.completion_samples;
   s.predict = has_demand(a);  // a procedure run without a plan is estimated only
   return s;  // predict_inline is PrognoserAnalysis's to set (inline unless real time)
-}
-
-PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction) {
-  DemandOptions options;
-  options.lower_fraction = load_bound_fraction;
-  options.upper_fraction = load_bound_fraction;
-  return sample_power_demand(plan, BatteryStringId::kB12, options);
 }
 
 bool has_demand(const RunSettings& s) { return !s.flight_plan_path.empty() || !s.recorded_demand_path.empty(); }

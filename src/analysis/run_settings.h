@@ -19,6 +19,7 @@
 #include "demand/power_demand.h"
 #include "model/battery_model.h"
 #include "prognosis/prognoser.h"
+#include "run_inputs/run_inputs.h"
 
 namespace hilstand::analysis {
 
@@ -62,35 +63,14 @@ RunSettings settings_from_run(std::string_view settings_json, const std::string&
 void apply_prognoser_file(const std::string& path, RunSettings& s);
 void apply_prognoser_text(const std::string& path, std::string_view text, RunSettings& s);
 
-// Where a stored run's files are read from: the copies stored with the run
-// (schema version 7), by role and by the path as the run used it, so a run is
-// re-analysed from its database alone, from any directory. A file the run has
-// no copy of (a run from before version 7, or a file a prognoser file names)
-// is read from the disk: as given, then beside `fallback_dir` (e.g. the
-// database's directory).
-class RunFiles {
- public:
-  RunFiles(std::vector<InputFile> stored, std::string fallback_dir);
-  // The bytes. Throws InputError naming the file and saying what would fix it.
-  std::string read(InputRole role, const std::string& path, std::string_view what) const;
-  bool has_stored() const { return !stored_.empty(); }
+// Where a stored run's files are read from (run_inputs/run_inputs.h).
+using run_inputs::RunFiles;
 
- private:
-  std::vector<InputFile> stored_;
-  std::string fallback_dir_;
-};
-
-// The prognoser's inputs: one parameter set per pack (the file with q_max and
-// R_s applied), the prognoser settings. Throws InputError.
-std::vector<BatteryParams> pack_params(const RunSettings& s, const RunFiles& files);
 // The one place a run's prognoser is configured: `hilstand run` builds its live
 // analysis with these, and `hilstand reprocess` its re-analyses.
 PrognoserSettings prognoser_settings(const RunSettings& s);
-// The B1,2 string's power demand along the plan, with the run's load bounds.
-PowerDemand string_demand(const FlightPlan& plan, double load_bound_fraction);
 // Whether the run predicts at all: it has a flight plan or a recorded demand.
 bool has_demand(const RunSettings& s);
-std::string find_file(const std::string& path, const std::string& fallback_dir, std::string_view what);
 
 // The record `r` with the settings `s` (a re-analysis's, a prognoser file
 // applied): what analyses.settings_json holds for it, in the run record's shape.

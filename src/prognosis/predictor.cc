@@ -1,6 +1,7 @@
 #include "prognosis/predictor.h"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -20,6 +21,24 @@ PackBelief belief_from_sigma_points(const BatteryModel& model, std::vector<Batte
     b.covariance += b.weights[i] * d * d.transpose();
   }
   return b;
+}
+
+const PredictorOptions& checked(const PredictorOptions& o) {
+  if (o.integrator != Integrator::kEuler) {
+    throw std::invalid_argument(
+        "the predictor integrates its trajectories with forward Euler only (as the model and the paper): Runge-Kutta "
+        "is the simulator's and the estimator's option, not the predictor's");
+  }
+  if (!(o.dt_s > 0 && o.dt_s <= 10)) {
+    throw std::invalid_argument("the predictor's step dt_s must be a time in (0, 10] s (0.1 s: one sample)");
+  }
+  if (!(o.cutoff_v > 0 && std::isfinite(o.cutoff_v))) {
+    throw std::invalid_argument("the predictor's cut-off must be a positive voltage per pack");
+  }
+  if (o.combination != SigmaCombination::kOnePackAtATime && o.combination != SigmaCombination::kPaired) {
+    throw std::invalid_argument("the predictor combines sigma points one pack at a time or paired, nothing else");
+  }
+  return o;
 }
 
 PackBelief exact_belief(const BatteryModel& model, const BatteryState& x) {

@@ -47,9 +47,17 @@ enum class SigmaCombination { kOnePackAtATime, kPaired };
 
 struct PredictorOptions {
   double dt_s = 0.1;       // forward Euler step, as the model and the paper
+  // The trajectories' integrator. The batch kernel (trajectory_batch.h)
+  // implements forward Euler only, so the predictor refuses any other rather
+  // than predict with a method it was not asked for.
+  Integrator integrator = Integrator::kEuler;
   double cutoff_v = 17.0;  // per pack (paper Section 6)
   SigmaCombination combination = SigmaCombination::kOnePackAtATime;
 };
+
+// `o` when the predictor implements it; otherwise std::invalid_argument
+// naming the setting and what it takes.
+const PredictorOptions& checked(const PredictorOptions& o);
 
 struct Bounds {
   double min = 0, median = 0, max = 0;
@@ -74,7 +82,8 @@ struct Prediction {
 
 class Predictor {
  public:
-  explicit Predictor(PredictorOptions options = {}) : options_(options) {}
+  // Throws std::invalid_argument for options it does not implement (checked).
+  explicit Predictor(PredictorOptions options = {}) : options_(checked(options)) {}
 
   // The median of each metric is the median-load trajectory from the mean state
   // (the UKF's centre weight may be negative, so a weighted median of sigma

@@ -8,12 +8,11 @@
 #include <cmath>
 #include <limits>
 
-#include "analysis/make_analysis.h"
-#include "analysis/run_settings.h"
 #include "common/error.h"
 #include "common/input_file.h"
 #include "demand/flight_plan.h"
 #include "records/run_record.h"
+#include "run_inputs/run_inputs.h"
 #include "report/run_power.h"
 
 namespace hilstand::report {
@@ -91,12 +90,13 @@ std::optional<std::string> run_recorded_demand(const RunInfo& info) {
 const PowerDemand* PlanCache::get_recorded(const RunInfo& info, std::string& why_not) {
   if (auto it = recorded_.find(info.id); it != recorded_.end()) return it->second.get();
   try {
-    // As the run's own analysis made it (analysis/make_analysis.h), from the
-    // same settings, its files looked for beside the experiment as well.
+    // As the run's own analysis made it (run_inputs/run_inputs.h), from its
+    // record and the files stored with it, looked for beside the experiment as well.
     const std::string where = fmt::format("run {}", info.id);
-    const analysis::RunSettings s = analysis::settings_from_run(info.settings_json, where);
+    const records::RunRecord record = records::read_run_record(info.settings_json, where);
+    records::require_analysis_keys(record, where);
     const std::string dir = std::filesystem::path(info.experiment_path).parent_path().string();
-    analysis::AnalysisInputs inputs = analysis::inputs_from_files(s, analysis::RunFiles(info.inputs, dir));
+    run_inputs::RunInputs inputs = run_inputs::inputs_of(record, run_inputs::RunFiles(info.inputs, dir));
     auto& slot = recorded_[info.id];
     slot = std::make_unique<PowerDemand>(std::move(inputs.demand));
     return slot.get();

@@ -17,6 +17,32 @@ using namespace hilstand::testing;
 
 // The batch must run the very equations of the model: one trajectory of the
 // batch against BatteryString (BatteryModel::step per pack) on the same demand.
+// The kernel integrates with forward Euler only: a predictor asked for
+// anything it does not implement refuses at construction, saying what it takes.
+TEST(Predictor, RefusesASettingItDoesNotImplement) {
+  auto message = [](PredictorOptions o) {
+    try {
+      Predictor p(o);
+      return std::string();
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+  };
+  EXPECT_EQ(message({}), "");  // the defaults: Euler at 0.1 s, as the paper
+  PredictorOptions rk4;
+  rk4.integrator = Integrator::kRk4;
+  EXPECT_NE(message(rk4).find("forward Euler only"), std::string::npos) << message(rk4);
+  PredictorOptions no_step;
+  no_step.dt_s = 0;
+  EXPECT_NE(message(no_step).find("dt_s"), std::string::npos);
+  PredictorOptions no_cutoff;
+  no_cutoff.cutoff_v = std::nan("");
+  EXPECT_NE(message(no_cutoff).find("cut-off"), std::string::npos);
+  PredictorOptions unknown;
+  unknown.combination = static_cast<SigmaCombination>(7);
+  EXPECT_NE(message(unknown).find("combines sigma points"), std::string::npos);
+}
+
 TEST(TrajectoryBatch, RunsTheModelEquationsOfTheString) {
   const PowerDemand d = sample_plan_demand();
   BatteryParams weak = edge_pack();
