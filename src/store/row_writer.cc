@@ -83,31 +83,12 @@ Value campaign_value(std::string_view column, const CampaignHeader& c, const std
 }  // namespace
 
 RowWriter::RowWriter(Database& db)
-    : insert_sample(db,
-                    "INSERT INTO samples (run_id, time_s, set_current_a, cycler_current_a, battery_current_a, "
-                    "string_voltage_v, relay_closed, parasitic_resistance_ohm, pack1_voltage_v, pack2_voltage_v, "
-                    "pack3_voltage_v, pack4_voltage_v, pack5_voltage_v, pack6_voltage_v, pack7_voltage_v, "
-                    "pack8_voltage_v) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    "inserting a sample"),
-      insert_estimate(db,
-                      "INSERT INTO estimates (run_id, time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis, "
-                      "analysis_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                      "inserting an estimate"),
-      insert_prediction(db,
-                        "INSERT INTO predictions (run_id, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, "
-                        "eod_time_min_s, eod_time_median_s, eod_time_max_s, verdict, probability_complete, "
-                        "analysis_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                        "inserting a prediction"),
-      insert_parasitic(db,
-                       "INSERT INTO parasitic_estimates (run_id, time_s, i_p_a, R_p_ohm, R_p_median_ohm, "
-                       "analysis_id, episode) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                       "inserting a parasitic estimate"),
-      insert_event(db, "INSERT INTO events (run_id, time_s, kind, detail, analysis_id) VALUES (?, ?, ?, ?, ?)",
-                   "inserting an event"),
-      insert_step(db,
-                  "INSERT INTO steps (run_id, step_index, name, kind, started_s, ended_s, end_reason, charge_c) "
-                  "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                  "inserting a procedure step"),
+    : insert_sample(db, "samples", sample_fields(), "inserting a sample"),
+      insert_estimate(db, "estimates", estimate_fields(), "inserting an estimate"),
+      insert_prediction(db, "predictions", prediction_fields(), "inserting a prediction"),
+      insert_parasitic(db, "parasitic_estimates", parasitic_fields(), "inserting a parasitic estimate"),
+      insert_event(db, "events", event_fields(), "inserting an event"),
+      insert_step(db, "steps", step_fields(), "inserting a procedure step"),
       insert_campaign(db, header_insert(table("campaigns")), "creating a campaign"),
       insert_run(db, header_insert(table("runs")), "writing the run header"),
       end_run(db,
@@ -127,47 +108,19 @@ RowWriter::RowWriter(Database& db)
       db_(db) {}
 
 void RowWriter::write_estimate(std::int64_t run, std::optional<std::int64_t> analysis, const EstimateRow& r) {
-  insert_estimate.bind(1, run).bind(2, r.time_s).bind(3, r.pack).bind(4, r.soc).bind(5, r.soc_std);
-  insert_estimate.bind(6, r.voltage_est_v).bind(7, r.innovation_v).bind(8, r.nis).bind(9, analysis);
-  insert_estimate.run();
+  insert_estimate.write({run, analysis}, r);
 }
 void RowWriter::write_prediction(std::int64_t run, std::optional<std::int64_t> analysis, const PredictionRow& r) {
-  Statement& s = insert_prediction;
-  s.bind(1, run).bind(2, r.time_s);
-  if (r.pack) s.bind(3, *r.pack); else s.bind_null(3);
-  s.bind(4, r.soc_eom_min).bind(5, r.soc_eom_median).bind(6, r.soc_eom_max).bind(7, r.eod_time_min_s);
-  s.bind(8, r.eod_time_median_s).bind(9, r.eod_time_max_s).bind(10, to_string(r.verdict)).bind(11, r.probability_complete);
-  s.bind(12, analysis);
-  s.run();
+  insert_prediction.write({run, analysis}, r);
 }
 void RowWriter::write_parasitic(std::int64_t run, std::optional<std::int64_t> analysis, const ParasiticRow& r) {
-  insert_parasitic.bind(1, run).bind(2, r.time_s).bind(3, r.i_p_a).bind(4, r.R_p_ohm).bind(5, r.R_p_median_ohm);
-  insert_parasitic.bind(6, analysis);
-  if (r.episode > 0) insert_parasitic.bind(7, r.episode); else insert_parasitic.bind_null(7);
-  insert_parasitic.run();
+  insert_parasitic.write({run, analysis}, r);
 }
 void RowWriter::write_event(std::int64_t run, std::optional<std::int64_t> analysis, const EventRow& e) {
-  insert_event.bind(1, run).bind(2, e.time_s).bind(3, to_string(e.kind)).bind(4, e.detail).bind(5, analysis);
-  insert_event.run();
+  insert_event.write({run, analysis}, e);
 }
-
-void RowWriter::write_step(std::int64_t run, const StepRow& r) {
-  insert_step.bind(1, run).bind(2, r.index).bind(3, r.name).bind(4, to_string(r.kind)).bind(5, r.started_s);
-  insert_step.bind(6, r.ended_s).bind(7, r.end_reason).bind(8, r.charge_c);
-  insert_step.run();
-}
-
-void RowWriter::write_sample(std::int64_t run, const SampleRow& r) {
-  insert_sample.bind(1, run).bind(2, r.time_s).bind(3, r.set_current_a).bind(4, r.cycler_current_a);
-  insert_sample.bind(5, r.battery_current_a).bind(6, r.string_voltage_v);
-  insert_sample.bind(7, r.relay_closed ? 1 : 0).bind(8, r.parasitic_resistance_ohm);
-  // Packs the string lacks stay NULL without a call each: run() clears the
-  // bindings after every row, so a parameter not bound is NULL.
-  for (std::size_t k = 0; k < r.pack_voltage_v.size(); ++k) {
-    if (!std::isnan(r.pack_voltage_v[k])) insert_sample.bind(9 + static_cast<int>(k), r.pack_voltage_v[k]);
-  }
-  insert_sample.run();
-}
+void RowWriter::write_step(std::int64_t run, const StepRow& r) { insert_step.write({run, std::nullopt}, r); }
+void RowWriter::write_sample(std::int64_t run, const SampleRow& r) { insert_sample.write({run, std::nullopt}, r); }
 
 std::int64_t RowWriter::write_campaign(const CampaignHeader& c) {
   const std::string uuid = c.uuid.empty() ? new_uuid_v4() : c.uuid;

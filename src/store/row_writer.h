@@ -10,9 +10,35 @@
 #include <string>
 
 #include "records/records.h"
+#include "store/row_fields.h"
 #include "store/sqlite.h"
 
 namespace hilstand::store {
+
+// The INSERT of one row table, its columns in the described order (row_fields.h).
+template <typename Row>
+class RowInsert {
+ public:
+  RowInsert(Database& db, std::string_view table, std::span<const Field<Row>> fields, std::string_view operation)
+      : fields_(in_table_order(table, fields)),
+        statement_(db,
+                   "INSERT INTO " + std::string(table) + " (" + column_list(fields_) + ") VALUES (" +
+                       placeholders(fields_.size()) + ")",
+                   operation) {}
+  void write(const RowKeys& keys, const Row& row) {
+    for (std::size_t i = 0; i < fields_.size(); ++i) fields_[i]->bind(statement_, static_cast<int>(i) + 1, keys, row);
+    statement_.run();
+  }
+
+ private:
+  static std::string placeholders(std::size_t n) {
+    std::string out;
+    for (std::size_t i = 0; i < n; ++i) out += i == 0 ? "?" : ", ?";
+    return out;
+  }
+  std::vector<const Field<Row>*> fields_;
+  Statement statement_;
+};
 
 class RowWriter {
  public:
@@ -39,7 +65,12 @@ class RowWriter {
   // The id of the run's live analysis (created with the run by the schema); nullopt when there is no such run.
   std::optional<std::int64_t> find_live_analysis(std::int64_t run);
 
-  Statement insert_sample, insert_estimate, insert_prediction, insert_parasitic, insert_event, insert_step;
+  RowInsert<SampleRow> insert_sample;
+  RowInsert<EstimateRow> insert_estimate;
+  RowInsert<PredictionRow> insert_prediction;
+  RowInsert<ParasiticRow> insert_parasitic;
+  RowInsert<EventRow> insert_event;
+  RowInsert<StepRow> insert_step;
   Statement insert_campaign, insert_run, end_run, insert_analysis, find_live;
   Statement insert_input_file, insert_run_input;
 

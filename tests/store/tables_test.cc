@@ -13,6 +13,7 @@
 
 #include "records/records.h"
 #include "store/results_store.h"
+#include "store/row_fields.h"
 #include "store/schema.h"
 #include "store/sqlite.h"
 #include "store/tables.h"
@@ -160,6 +161,25 @@ TEST(Tables, MigratingToVersionEightFillsTheFilterColumnsFromTheRunsRecords) {
     EXPECT_TRUE(s.is_null(1)) << "run " << run;
   }
   EXPECT_TRUE(differences(file).empty()) << fmt::format("{}", fmt::join(differences(file), "\n"));
+}
+
+// The row writers insert every described column from its row's field
+// (store/row_fields.cc); a column without one stops the writer at once.
+TEST(Tables, EveryDescribedColumnOfARowTableHasItsRowsField) {
+  EXPECT_EQ(column_list(in_table_order("samples", sample_fields())).substr(0, 22), "run_id, time_s, set_cu");
+  EXPECT_EQ(in_table_order("estimates", estimate_fields()).size(), table("estimates").columns.size());
+  EXPECT_EQ(in_table_order("predictions", prediction_fields()).size(), table("predictions").columns.size());
+  EXPECT_EQ(in_table_order("parasitic_estimates", parasitic_fields()).size(),
+            table("parasitic_estimates").columns.size());
+  EXPECT_EQ(in_table_order("events", event_fields()).size(), table("events").columns.size());
+  EXPECT_EQ(in_table_order("steps", step_fields()).size(), table("steps").columns.size());
+  try {
+    (void)in_table_order("samples", sample_fields().first(3));
+    FAIL() << "a described column without a field was accepted";
+  } catch (const std::logic_error& e) {
+    EXPECT_NE(std::string(e.what()).find("samples.cycler_current_a is described"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)in_table_order("events", sample_fields()), std::logic_error);
 }
 
 TEST(Tables, TheOutcomeCheckAllowsEveryOutcomeAndTheDescriptionsCanBeLookedUp) {
