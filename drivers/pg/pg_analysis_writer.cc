@@ -4,33 +4,51 @@
 
 #include <cmath>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
 #include "common/verdict.h"
 #include "store/results_store.h"  // format_utc
+#include "store/row_fields.h"
 
 namespace hilstand::pg {
 namespace {
 
-using Param = std::optional<std::string>;
+// One row's parameters, bound by position as an SQLite statement's are, so
+// the rows go through the same field tables (store/row_fields.h). A parameter
+// not bound is NULL.
+class ParamRow {
+ public:
+  explicit ParamRow(std::size_t columns) : params_(columns) {}
+  void bind(int i, double v) { params_[at(i)] = param(v); }
+  void bind(int i, std::int64_t v) { params_[at(i)] = param(v); }
+  void bind(int i, std::string_view v) { params_[at(i)] = param(v); }
+  void bind(int i, const std::string& v) { params_[at(i)] = param(std::string_view(v)); }
+  void bind(int i, const std::optional<std::int64_t>& v) { params_[at(i)] = param(v); }
+  std::vector<Param>& params() { return params_; }
 
-Param num(double v) {
-  if (std::isnan(v)) return std::nullopt;  // kNoValue is NULL, as on SQLite
-  if (std::isinf(v)) return std::string(v > 0 ? "Infinity" : "-Infinity");
-  return fmt::format("{}", v);
-}
-Param num(std::optional<int> v) { return v ? Param(std::to_string(*v)) : std::nullopt; }
+ private:
+  static std::size_t at(int i) { return static_cast<std::size_t>(i - 1); }
+  std::vector<Param> params_;
+};
 
 // Rows of one table as INSERTs of up to kRowsPerInsert rows each (PostgreSQL
 // takes at most 65 535 parameters per statement).
+template <typename Row>
 class MultiInsert {
  public:
-  MultiInsert(Connection& db, std::string head, int columns, std::string operation)
-      : db_(db), head_(std::move(head)), columns_(columns), operation_(std::move(operation)) {}
+  MultiInsert(Connection& db, std::string_view table, std::span<const store::Field<ParamRow, Row>> fields,
+              std::string operation)
+      : db_(db),
+        fields_(store::in_table_order(table, fields)),
+        head_(fmt::format("INSERT INTO {} ({})", table, store::column_list(fields_))),
+        operation_(std::move(operation)) {}
 
-  void add(std::vector<Param> row) {
-    for (auto& p : row) params_.push_back(std::move(p));
+  void add(const store::RowKeys& keys, const Row& row) {
+    ParamRow p(fields_.size());
+    for (std::size_t i = 0; i < fields_.size(); ++i) fields_[i]->bind(p, static_cast<int>(i) + 1, keys, row);
+    for (auto& v : p.params()) params_.push_back(std::move(v));
     if (++rows_ == kRowsPerInsert) flush();
   }
   void flush() {
@@ -39,7 +57,7 @@ class MultiInsert {
     int n = 0;
     for (int r = 0; r < rows_; ++r) {
       sql += r ? ",(" : "(";
-      for (int c = 0; c < columns_; ++c) sql += fmt::format("{}${}", c ? "," : "", ++n);
+      for (std::size_t c = 0; c < fields_.size(); ++c) sql += fmt::format("{}${}", c ? "," : "", ++n);
       sql += ')';
     }
     db_.exec_params(sql, params_, operation_);
@@ -50,8 +68,8 @@ class MultiInsert {
  private:
   static constexpr int kRowsPerInsert = 1000;
   Connection& db_;
+  std::vector<const store::Field<ParamRow, Row>*> fields_;
   std::string head_;
-  int columns_;
   std::string operation_;
   std::vector<Param> params_;
   int rows_ = 0;
@@ -101,39 +119,18 @@ std::int64_t write_analysis(Connection& db, const AnalysisHeader& h, const Analy
       {run, h.name, store::format_utc(h.created_at), h.settings_json, h.hilstand_version, h.notes}, operation);
   const std::string id = std::string(inserted.text(0, 0));
 
-  MultiInsert estimates(db,
-                        "INSERT INTO estimates (run_id, time_s, pack, soc, soc_std, voltage_est_v, innovation_v, nis, "
-                        "analysis_id)",
-                        9, operation);
-  for (const auto& r : rows.estimates) {
-    estimates.add({run, num(r.time_s), std::to_string(r.pack), num(r.soc), num(r.soc_std), num(r.voltage_est_v),
-                   num(r.innovation_v), num(r.nis), id});
-  }
+  const store::RowKeys keys{h.run_id, std::stoll(id)};
+  MultiInsert<EstimateRow> estimates(db, "estimates", store::estimate_fields<ParamRow>(), operation);
+  for (const auto& r : rows.estimates) estimates.add(keys, r);
   estimates.flush();
-  MultiInsert predictions(db,
-                          "INSERT INTO predictions (run_id, time_s, pack, soc_eom_min, soc_eom_median, soc_eom_max, "
-                          "eod_time_min_s, eod_time_median_s, eod_time_max_s, verdict, probability_complete, "
-                          "analysis_id)",
-                          12, operation);
-  for (const auto& r : rows.predictions) {
-    predictions.add({run, num(r.time_s), num(r.pack), num(r.soc_eom_min), num(r.soc_eom_median), num(r.soc_eom_max),
-                     num(r.eod_time_min_s), num(r.eod_time_median_s), num(r.eod_time_max_s),
-                     std::string(to_string(r.verdict)), num(r.probability_complete), id});
-  }
+  MultiInsert<PredictionRow> predictions(db, "predictions", store::prediction_fields<ParamRow>(), operation);
+  for (const auto& r : rows.predictions) predictions.add(keys, r);
   predictions.flush();
-  MultiInsert parasitic(db,
-                        "INSERT INTO parasitic_estimates (run_id, time_s, i_p_a, R_p_ohm, R_p_median_ohm, "
-                        "analysis_id, episode)",
-                        7, operation);
-  for (const auto& r : rows.parasitic) {
-    parasitic.add({run, num(r.time_s), num(r.i_p_a), num(r.R_p_ohm), num(r.R_p_median_ohm), id,
-                   r.episode > 0 ? num(std::optional<int>(r.episode)) : std::nullopt});
-  }
+  MultiInsert<ParasiticRow> parasitic(db, "parasitic_estimates", store::parasitic_fields<ParamRow>(), operation);
+  for (const auto& r : rows.parasitic) parasitic.add(keys, r);
   parasitic.flush();
-  MultiInsert events(db, "INSERT INTO events (run_id, time_s, kind, detail, analysis_id)", 5, operation);
-  for (const auto& e : rows.events) {
-    events.add({run, num(e.time_s), std::string(to_string(e.kind)), e.detail, id});
-  }
+  MultiInsert<EventRow> events(db, "events", store::event_fields<ParamRow>(), operation);
+  for (const auto& e : rows.events) events.add(keys, e);
   events.flush();
   db.exec("COMMIT", operation);
   rollback.committed = true;

@@ -83,12 +83,12 @@ Value campaign_value(std::string_view column, const CampaignHeader& c, const std
 }  // namespace
 
 RowWriter::RowWriter(Database& db)
-    : insert_sample(db, "samples", sample_fields(), "inserting a sample"),
-      insert_estimate(db, "estimates", estimate_fields(), "inserting an estimate"),
-      insert_prediction(db, "predictions", prediction_fields(), "inserting a prediction"),
-      insert_parasitic(db, "parasitic_estimates", parasitic_fields(), "inserting a parasitic estimate"),
-      insert_event(db, "events", event_fields(), "inserting an event"),
-      insert_step(db, "steps", step_fields(), "inserting a procedure step"),
+    : insert_sample(db, "samples", sample_fields<Statement>(), "inserting a sample"),
+      insert_estimate(db, "estimates", estimate_fields<Statement>(), "inserting an estimate"),
+      insert_prediction(db, "predictions", prediction_fields<Statement>(), "inserting a prediction"),
+      insert_parasitic(db, "parasitic_estimates", parasitic_fields<Statement>(), "inserting a parasitic estimate"),
+      insert_event(db, "events", event_fields<Statement>(), "inserting an event"),
+      insert_step(db, "steps", step_fields<Statement>(), "inserting a procedure step"),
       insert_campaign(db, header_insert(table("campaigns")), "creating a campaign"),
       insert_run(db, header_insert(table("runs")), "writing the run header"),
       end_run(db,

@@ -19,7 +19,7 @@ namespace hilstand::store {
 template <typename Row>
 class RowInsert {
  public:
-  RowInsert(Database& db, std::string_view table, std::span<const Field<Row>> fields, std::string_view operation)
+  RowInsert(Database& db, std::string_view table, std::span<const Field<Statement, Row>> fields, std::string_view operation)
       : fields_(in_table_order(table, fields)),
         statement_(db,
                    "INSERT INTO " + std::string(table) + " (" + column_list(fields_) + ") VALUES (" +
@@ -36,7 +36,7 @@ class RowInsert {
     for (std::size_t i = 0; i < n; ++i) out += i == 0 ? "?" : ", ?";
     return out;
   }
-  std::vector<const Field<Row>*> fields_;
+  std::vector<const Field<Statement, Row>*> fields_;
   Statement statement_;
 };
 

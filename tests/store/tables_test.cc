@@ -166,20 +166,20 @@ TEST(Tables, MigratingToVersionEightFillsTheFilterColumnsFromTheRunsRecords) {
 // The row writers insert every described column from its row's field
 // (store/row_fields.cc); a column without one stops the writer at once.
 TEST(Tables, EveryDescribedColumnOfARowTableHasItsRowsField) {
-  EXPECT_EQ(column_list(in_table_order("samples", sample_fields())).substr(0, 22), "run_id, time_s, set_cu");
-  EXPECT_EQ(in_table_order("estimates", estimate_fields()).size(), table("estimates").columns.size());
-  EXPECT_EQ(in_table_order("predictions", prediction_fields()).size(), table("predictions").columns.size());
-  EXPECT_EQ(in_table_order("parasitic_estimates", parasitic_fields()).size(),
+  EXPECT_EQ(column_list(in_table_order("samples", sample_fields<Statement>())).substr(0, 22), "run_id, time_s, set_cu");
+  EXPECT_EQ(in_table_order("estimates", estimate_fields<Statement>()).size(), table("estimates").columns.size());
+  EXPECT_EQ(in_table_order("predictions", prediction_fields<Statement>()).size(), table("predictions").columns.size());
+  EXPECT_EQ(in_table_order("parasitic_estimates", parasitic_fields<Statement>()).size(),
             table("parasitic_estimates").columns.size());
-  EXPECT_EQ(in_table_order("events", event_fields()).size(), table("events").columns.size());
-  EXPECT_EQ(in_table_order("steps", step_fields()).size(), table("steps").columns.size());
+  EXPECT_EQ(in_table_order("events", event_fields<Statement>()).size(), table("events").columns.size());
+  EXPECT_EQ(in_table_order("steps", step_fields<Statement>()).size(), table("steps").columns.size());
   try {
-    (void)in_table_order("samples", sample_fields().first(3));
+    (void)in_table_order("samples", sample_fields<Statement>().first(3));
     FAIL() << "a described column without a field was accepted";
   } catch (const std::logic_error& e) {
     EXPECT_NE(std::string(e.what()).find("samples.cycler_current_a is described"), std::string::npos) << e.what();
   }
-  EXPECT_THROW((void)in_table_order("events", sample_fields()), std::logic_error);
+  EXPECT_THROW((void)in_table_order("events", sample_fields<Statement>()), std::logic_error);
 }
 
 TEST(Tables, TheOutcomeCheckAllowsEveryOutcomeAndTheDescriptionsCanBeLookedUp) {
