@@ -19,7 +19,8 @@ namespace hilstand::store {
 template <typename Row>
 class RowInsert {
  public:
-  RowInsert(Database& db, std::string_view table, std::span<const Field<Statement, Row>> fields, std::string_view operation)
+  RowInsert(Database& db, std::string_view table, std::span<const Field<Statement, Row>> fields,
+            std::string_view operation)
       : fields_(in_table_order(table, fields)),
         statement_(db,
                    "INSERT INTO " + std::string(table) + " (" + column_list(fields_) + ") VALUES (" +
