@@ -109,6 +109,32 @@ TEST(RunRecord, AKeyOfTheWrongTypeANewerVersionOrNoObjectIsRefusedByName) {
   EXPECT_THROW((void)read_run_record("not json", "run 6"), InputError);
 }
 
+// [prognoser] completion_samples: read, recorded with the run (only when
+// given, so a record without it reads as the prognoser's default), refused
+// out of range by line.
+TEST(RunRecord, TheCompletionSampleCountIsAnExperimentKeyRecordedWithTheRun) {
+  const std::string path = testing::source("experiments/paper-nominal.toml");
+  const std::string text = testing::read_text(path);
+  const auto at = text.find("[prognoser]\n");
+  ASSERT_NE(at, std::string::npos);
+  auto with = [&](const std::string& line) {
+    std::string t = text;
+    t.insert(at + 12, line + "\n");
+    return experiments::parse_experiment(path, t);
+  };
+  const auto plain = experiments::parse_experiment(path, text);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE(plain.value->prognoser.completion_samples.has_value());
+  EXPECT_EQ(to_json(experiments::run_record(*plain.value)).find("completion_samples"), std::string::npos);
+  const auto many = with("completion_samples = 20000");
+  ASSERT_TRUE(many.ok());
+  const RunRecord r = read_run_record(to_json(experiments::run_record(*many.value)), "run 1");
+  EXPECT_EQ(r.prognoser.completion_samples, 20000u);
+  const auto bad = with("completion_samples = 2000000");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_THAT(bad.diagnostics.at(0).message, HasSubstr("completion_samples: expected 0 (no probability) to 1000000"));
+}
+
 TEST(RunRecord, OnePredictionIntervalRangeForTheExperimentAndThePrognoserFile) {
   EXPECT_EQ(check_prediction_interval(0.1), "");
   EXPECT_EQ(check_prediction_interval(3600), "");
