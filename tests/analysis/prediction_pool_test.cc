@@ -65,16 +65,17 @@ TEST(PredictionPool, SizedToTheMachineByDefault) {
   EXPECT_EQ(pool.workers(), std::max(1u, std::thread::hardware_concurrency()));
 }
 
-// Two runs in real time on one worker, each prediction slow (30 000 sampled
-// demands for its completion probability, twelve times the default: about
-// 0.3 s each in a Release build) and one due every 30 s of a run fed far
-// faster than real time: each run keeps
+// Two runs in real time on one worker, each prediction slow (10 000 sampled
+// demands for its completion probability, four times the default: about
+// 0.1 s each in a Release build, seconds under ThreadSanitizer, and in every
+// build far longer than feeding the 300 ticks between two predictions) and
+// one due every 30 s of a run fed far faster than real time: each run keeps
 // at most one prediction in the pool, skips and counts the rest, and
 // finishing waits for the one in flight, whose row is kept.
 TEST(PredictionPool, RunsSharingAPoolSkipAndCountWhatItCannotKeepUpWith) {
   const auto plan = experiments::load_plan(std::string(HILSTAND_SOURCE_DIR) + "/experiments/paper-nominal.toml");
   experiments::Experiment e = plan.experiments.at(0);
-  e.prognoser.completion_samples = 30'000;
+  e.prognoser.completion_samples = 10'000;
   PredictionPool pool(1, 10s);
   std::vector<std::unique_ptr<PrognoserAnalysis>> runs;
   for (int k = 0; k < 2; ++k) runs.push_back(make_live_analysis(e, Timing::kRealTime, &pool));

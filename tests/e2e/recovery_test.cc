@@ -7,6 +7,7 @@
 // complete; and a failure after the run row exists ends that run `failed`.
 
 #include <gmock/gmock.h>
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -150,11 +151,20 @@ TEST_F(Recovery, ACompletedChannelIsResetRecordedAndUsed) {
 }
 
 // A hardware stand is real time whatever the flags say: without --real-time,
-// predictions that take longer than the watchdog (150 000 sampled demands
-// each, about 1.6 s in a Release build and longer under the sanitizers; one
-// due every second) run on the worker thread, so every tick still goes out and
-// the run completes. Inline, each one held the loop past the 1 s watchdog and
-// the run failed.
+// predictions that take longer than the watchdog (one due every second) run on
+// the worker thread, so every tick still goes out and the run completes.
+// Inline, each one held the loop past the 1 s watchdog and the run failed.
+// The sampled demands per prediction make it slow for real: 150 000, about
+// 1.6 s in a Release build (10.5 us a sample, hilstand-bench-prognosis); the
+// sanitizers slow the batch kernel by about 4 (AddressSanitizer) and 30
+// (ThreadSanitizer) times, so those builds take fewer for about as long.
+#if defined(HILSTAND_TSAN)
+constexpr int kSlowPredictionSamples = 10'000;
+#elif defined(__SANITIZE_ADDRESS__)
+constexpr int kSlowPredictionSamples = 40'000;
+#else
+constexpr int kSlowPredictionSamples = 150'000;
+#endif
 TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   ExperimentSpec spec;
   spec.profile_path = constant_profile(dir_, 8, 10.0);
@@ -166,7 +176,8 @@ TEST_F(Recovery, SlowPredictionsOnAHardwareStandNeverHoldTheLoop) {
   const std::string interval = "prediction_interval = { value = 30,";
   ASSERT_NE(text.find(interval), std::string::npos);
   text.replace(text.find(interval), interval.size(), "prediction_interval = { value = 1,");
-  text.replace(text.find("[prognoser]\n"), 12, "[prognoser]\ncompletion_samples = 150000\n");
+  text.replace(text.find("[prognoser]\n"), 12,
+               fmt::format("[prognoser]\ncompletion_samples = {}\n", kSlowPredictionSamples));
   const std::string file = dir_.write("experiment.toml", text);
 
   auto run = start_hilstand_run(dir_, file, db_, {"--quiet"});  // no --real-time
