@@ -10,8 +10,7 @@
 
 #include "report/assets.h"
 #include "report/html_text.h"
-#include "common/error.h"
-#include "records/run_record.h"
+#include "report/plan_power.h"
 
 namespace hilstand::report {
 namespace {
@@ -136,11 +135,7 @@ json run_json(const RunData& r) {
                {"seed", optional_or_null(i.seed)}};
   // The run's record as this hilstand reads it (records/run_record.h); an
   // object with nothing in it when the run holds none that reads.
-  std::optional<records::RunRecord> record;
-  try {
-    record = records::read_run_record(i.settings_json, fmt::format("run {}", i.id));
-  } catch (const InputError&) {
-  }
+  const std::optional<records::RunRecord> record = stored_record(i);
   info["settings"] = record ? json::parse(records::to_json(*record)) : json::object();
   info["battery"] = record ? describe_battery(*record) : std::string();
   json analysis_settings = json::parse(i.analysis_settings_json, nullptr, false);

@@ -16,9 +16,7 @@
 #include "report/run_power.h"
 
 namespace hilstand::report {
-namespace {
 
-// The run's record (records/run_record.h); none when it holds none that reads.
 std::optional<records::RunRecord> stored_record(const RunInfo& info) {
   try {
     return records::read_run_record(info.settings_json, fmt::format("run {}", info.id));
@@ -26,8 +24,6 @@ std::optional<records::RunRecord> stored_record(const RunInfo& info) {
     return std::nullopt;
   }
 }
-
-}  // namespace
 
 const PowerDemand* PlanCache::get(const RunInfo& info, const std::string& path, std::string& why_not) {
   const InputFile* stored = find_input(info.inputs, InputRole::kFlightPlan, path);

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "demand/power_demand.h"
+#include "records/run_record.h"
 #include "report/report_data.h"
 
 namespace hilstand::report {
@@ -33,6 +34,10 @@ class PlanCache {
   std::map<std::string, std::pair<std::unique_ptr<PowerDemand>, std::string>> cache_;
   std::map<std::int64_t, std::unique_ptr<PowerDemand>> recorded_;  // by run id
 };
+
+// The run's record (records/run_record.h); nullopt when it holds none that
+// reads (settings that are not a JSON object, or a key of the wrong type).
+std::optional<records::RunRecord> stored_record(const RunInfo& info);
 
 // The recorded demand profile the run predicted against, from its settings; nullopt when none.
 std::optional<std::string> run_recorded_demand(const RunInfo& info);

@@ -12,19 +12,12 @@ namespace {
 
 using enum ColumnType;
 
-std::vector<std::string_view> outcome_texts() {
+// The text of every value an enum column may hold, from the enum's own table
+// (all_outcomes() and the like): what its CHECK clause allows.
+template <auto all_values>
+std::vector<std::string_view> texts() {
   std::vector<std::string_view> v;
-  for (const RunOutcome o : all_outcomes()) v.push_back(to_string(o));
-  return v;
-}
-std::vector<std::string_view> end_kinds() {
-  std::vector<std::string_view> v;
-  for (const EndKind k : all_end_kinds()) v.push_back(to_string(k));
-  return v;
-}
-std::vector<std::string_view> analysis_kinds() {
-  std::vector<std::string_view> v;
-  for (const AnalysisKind k : all_analysis_kinds()) v.push_back(to_string(k));
+  for (const auto value : all_values()) v.push_back(to_string(value));
   return v;
 }
 
@@ -61,7 +54,7 @@ const Column kRuns[] = {
     text("stand_identity"),
     text("started_at_utc"),
     {.name = "ended_at_utc", .set_at_end = true},
-    {.name = "outcome", .not_null = true, .default_sql = "'running'", .allowed = outcome_texts, .set_at_end = true},
+    {.name = "outcome", .not_null = true, .default_sql = "'running'", .allowed = texts<all_outcomes>, .set_at_end = true},
     {.name = "reason", .not_null = true, .default_sql = "''", .set_at_end = true},
     {.name = "settings_json", .not_null = true, .default_sql = "'{}'"},
     {.name = "seed", .type = kInteger},
@@ -75,14 +68,14 @@ const Column kRuns[] = {
     {.name = "profile_end_s", .type = kReal},
     {.name = "prediction_interval_s", .type = kReal},
     // Why it ended, as a kind (records.h, EndKind); '' while running.
-    {.name = "end_kind", .not_null = true, .default_sql = "''", .allowed = end_kinds, .set_at_end = true},
+    {.name = "end_kind", .not_null = true, .default_sql = "''", .allowed = texts<all_end_kinds>, .set_at_end = true},
 };
 
 const Column kAnalyses[] = {
     kId,
     kRunId,
     text("name"),
-    {.name = "kind", .not_null = true, .allowed = analysis_kinds},
+    {.name = "kind", .not_null = true, .allowed = texts<all_analysis_kinds>},
     text("created_at_utc"),
     {.name = "settings_json", .not_null = true, .default_sql = "'{}'"},
     text("hilstand_version"),
