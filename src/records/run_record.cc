@@ -19,24 +19,26 @@ class KeyReader {
  public:
   KeyReader(const json& root, RunRecord& r, const std::string& where) : root_(root), r_(r), where_(where) {}
 
+  // The key `key` of `object`, which stands at `at` in the record ("/stand"; "" for the top).
   template <typename T>
-  void get(const json& object, std::string_view key, std::string_view pointer, T& out) {
+  void get(const json& object, std::string_view at, std::string_view key, T& out) {
     const auto it = object.is_object() ? object.find(std::string(key)) : object.end();
     if (!object.is_object() || it == object.end() || it->is_null()) {
-      r_.absent.emplace_back(pointer);
+      r_.absent.push_back(fmt::format("{}/{}", at, key));
       return;
     }
     try {
       out = it->get<T>();
     } catch (const json::exception&) {
       throw InputError(where_, 0,
-                       fmt::format("the run's settings (runs.settings_json) hold '{}' as {}, not the {} a run records",
-                                   pointer, it->type_name(), expected<T>()));
+                       fmt::format("the run's settings (runs.settings_json) hold '{}/{}' as {}, not the {} a run "
+                                   "records",
+                                   at, key, it->type_name(), expected<T>()));
     }
   }
   template <typename T>
   void get(std::string_view key, T& out) {
-    get(root_, key, fmt::format("/{}", key), out);
+    get(root_, "", key, out);
   }
   void absent(std::string_view pointer) { r_.absent.emplace_back(pointer); }
   const json& object(std::string_view key) const {
@@ -59,24 +61,24 @@ class KeyReader {
 };
 
 void read_stand(KeyReader& k, const json& s, RunRecordStand& out) {
-  k.get(s, "kind", "/stand/kind", out.kind);
-  k.get(s, "rig_path", "/stand/rig_path", out.rig_path);
-  k.get(s, "channel", "/stand/channel", out.channel);
-  k.get(s, "cycler_uri", "/stand/cycler_uri", out.cycler_uri);
-  k.get(s, "relay_uri", "/stand/relay_uri", out.relay_uri);
-  k.get(s, "load", "/stand/load", out.load);
+  k.get(s, "/stand", "kind", out.kind);
+  k.get(s, "/stand", "rig_path", out.rig_path);
+  k.get(s, "/stand", "channel", out.channel);
+  k.get(s, "/stand", "cycler_uri", out.cycler_uri);
+  k.get(s, "/stand", "relay_uri", out.relay_uri);
+  k.get(s, "/stand", "load", out.load);
   if (s.is_object() && s.contains("eload_uri")) {
     std::string uri;
-    k.get(s, "eload_uri", "/stand/eload_uri", uri);
+    k.get(s, "/stand", "eload_uri", uri);
     out.eload_uri = uri;
-    k.get(s, "eload_min_resistance_ohm", "/stand/eload_min_resistance_ohm", out.eload_min_resistance_ohm);
-    k.get(s, "eload_max_resistance_ohm", "/stand/eload_max_resistance_ohm", out.eload_max_resistance_ohm);
-    k.get(s, "eload_watchdog_s", "/stand/eload_watchdog_s", out.eload_watchdog_s);
+    k.get(s, "/stand", "eload_min_resistance_ohm", out.eload_min_resistance_ohm);
+    k.get(s, "/stand", "eload_max_resistance_ohm", out.eload_max_resistance_ohm);
+    k.get(s, "/stand", "eload_watchdog_s", out.eload_watchdog_s);
   }
 }
 
 void read_battery(KeyReader& k, const json& b, RunRecord& r) {
-  k.get(b, "initial_soc", "/battery/initial_soc", r.initial_soc);
+  k.get(b, "/battery", "initial_soc", r.initial_soc);
   if (!b.is_object() || !b.contains("packs")) {
     r.absent.emplace_back("/battery/packs");
     return;
@@ -85,11 +87,11 @@ void read_battery(KeyReader& k, const json& b, RunRecord& r) {
   for (const json& p : b.at("packs")) {
     const std::string at = fmt::format("/battery/packs/{}", n++);
     RunRecordPack pack;
-    k.get(p, "battery_path", at + "/battery_path", pack.battery_path);
-    k.get(p, "q_max_c", at + "/q_max_c", pack.q_max_c);
-    k.get(p, "R_s_ohm", at + "/R_s_ohm", pack.R_s_ohm);
-    k.get(p, "q_max_override", at + "/q_max_override", pack.q_max_override);
-    k.get(p, "R_s_override", at + "/R_s_override", pack.R_s_override);
+    k.get(p, at, "battery_path", pack.battery_path);
+    k.get(p, at, "q_max_c", pack.q_max_c);
+    k.get(p, at, "R_s_ohm", pack.R_s_ohm);
+    k.get(p, at, "q_max_override", pack.q_max_override);
+    k.get(p, at, "R_s_override", pack.R_s_override);
     r.packs.push_back(std::move(pack));
   }
 }
@@ -97,14 +99,14 @@ void read_battery(KeyReader& k, const json& b, RunRecord& r) {
 void read_procedure(KeyReader& k, const json& p, RunRecord& r) {
   if (p.is_null()) return;
   RunRecordProcedure proc;
-  k.get(p, "bound_s", "/procedure/bound_s", proc.bound_s);
+  k.get(p, "/procedure", "bound_s", proc.bound_s);
   std::size_t n = 0;
   for (const json& s : p.value("steps", json::array())) {
     const std::string at = fmt::format("/procedure/steps/{}", n++);
     RunRecordStep step;
-    k.get(s, "name", at + "/name", step.name);
-    k.get(s, "kind", at + "/kind", step.kind);
-    k.get(s, "until", at + "/until", step.until);
+    k.get(s, at, "name", step.name);
+    k.get(s, at, "kind", step.kind);
+    k.get(s, at, "until", step.until);
     proc.steps.push_back(std::move(step));
   }
   r.procedure = std::move(proc);
@@ -119,11 +121,11 @@ void read_parasitic(KeyReader& k, const json& list, RunRecord& r) {
   for (const json& e : list) {
     const std::string at = fmt::format("/parasitic/{}", n++);
     RunRecordParasitic p;
-    k.get(e, "at_s", at + "/at_s", p.at_s);
-    k.get(e, "resistance_ohm", at + "/resistance_ohm", p.resistance_ohm);
+    k.get(e, at, "at_s", p.at_s);
+    k.get(e, at, "resistance_ohm", p.resistance_ohm);
     if (e.is_object() && e.contains("until_s") && !e.at("until_s").is_null()) {
       double until = 0;
-      k.get(e, "until_s", at + "/until_s", until);
+      k.get(e, at, "until_s", until);
       p.until_s = until;
     }
     r.parasitic.push_back(p);
@@ -131,26 +133,26 @@ void read_parasitic(KeyReader& k, const json& list, RunRecord& r) {
 }
 
 void read_safety(KeyReader& k, const json& s, RunRecordSafety& out) {
-  k.get(s, "pack_min_voltage_v", "/safety/pack_min_voltage_v", out.pack_min_voltage_v);
-  k.get(s, "pack_max_voltage_v", "/safety/pack_max_voltage_v", out.pack_max_voltage_v);
-  k.get(s, "max_discharge_current_a", "/safety/max_discharge_current_a", out.max_discharge_current_a);
-  k.get(s, "max_charge_current_a", "/safety/max_charge_current_a", out.max_charge_current_a);
-  k.get(s, "watchdog_s", "/safety/watchdog_s", out.watchdog_s);
-  k.get(s, "on_controller_loss", "/safety/on_controller_loss", out.on_controller_loss);
+  k.get(s, "/safety", "pack_min_voltage_v", out.pack_min_voltage_v);
+  k.get(s, "/safety", "pack_max_voltage_v", out.pack_max_voltage_v);
+  k.get(s, "/safety", "max_discharge_current_a", out.max_discharge_current_a);
+  k.get(s, "/safety", "max_charge_current_a", out.max_charge_current_a);
+  k.get(s, "/safety", "watchdog_s", out.watchdog_s);
+  k.get(s, "/safety", "on_controller_loss", out.on_controller_loss);
 }
 
 void read_prognoser(KeyReader& k, const json& p, RunRecordPrognoser& out) {
-  k.get(p, "prediction_interval_s", "/prognoser/prediction_interval_s", out.prediction_interval_s);
-  k.get(p, "load_bound_fraction", "/prognoser/load_bound_fraction", out.load_bound_fraction);
-  k.get(p, "detection_threshold_a", "/prognoser/detection_threshold_a", out.detection_threshold_a);
+  k.get(p, "/prognoser", "prediction_interval_s", out.prediction_interval_s);
+  k.get(p, "/prognoser", "load_bound_fraction", out.load_bound_fraction);
+  k.get(p, "/prognoser", "detection_threshold_a", out.detection_threshold_a);
   if (p.is_object() && p.contains("completion_samples")) {
     std::size_t n = 0;
-    k.get(p, "completion_samples", "/prognoser/completion_samples", n);
+    k.get(p, "/prognoser", "completion_samples", n);
     out.completion_samples = n;
   }
   if (p.is_object() && p.contains("detection_debounce_samples")) {
     int n = 0;
-    k.get(p, "detection_debounce_samples", "/prognoser/detection_debounce_samples", n);
+    k.get(p, "/prognoser", "detection_debounce_samples", n);
     out.detection_debounce_samples = n;
   }
 }
@@ -162,11 +164,11 @@ void read_metadata(KeyReader& k, const json& m, RunRecordMetadata& out) {
   }
   for (const auto& [key, value] : m.items()) {
     if (key == "operator") {
-      k.get(m, key, "/metadata/operator", out.operator_name);
+      k.get(m, "/metadata", key, out.operator_name);
     } else if (key == "pack_serials") {
-      k.get(m, key, "/metadata/pack_serials", out.pack_serials);
+      k.get(m, "/metadata", key, out.pack_serials);
     } else if (key == "notes") {
-      k.get(m, key, "/metadata/notes", out.notes);
+      k.get(m, "/metadata", key, out.notes);
     } else if (value.is_string()) {
       out.extra[key] = value.get<std::string>();
     }
