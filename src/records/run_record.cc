@@ -290,7 +290,9 @@ void require_analysis_keys(const RunRecord& r, const std::string& where) {
                                      "/safety/pack_min_voltage_v",       "/seed",
                                      "/flight_plan_path",                "/battery/packs"};
   for (std::size_t n = 0; n < r.packs.size(); ++n) {
-    for (const char* key : {"battery_path", "q_max_c", "R_s_ohm"}) needed.push_back(fmt::format("/battery/packs/{}/{}", n, key));
+    for (const char* key : {"battery_path", "q_max_c", "R_s_ohm"}) {
+      needed.push_back(fmt::format("/battery/packs/{}/{}", n, key));
+    }
   }
   for (const std::string& key : needed) {
     if (std::find(r.absent.begin(), r.absent.end(), key) != r.absent.end()) {
