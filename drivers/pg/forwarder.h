@@ -30,6 +30,7 @@
 
 #include "pg/pg_connection.h"
 #include "store/journal.h"
+#include "store/run_copy.h"
 
 namespace hilstand::pg {
 
@@ -84,18 +85,9 @@ class Forwarder {
   const std::string& url_for_messages() const { return display_url_; }
 
  private:
-  struct Run;
   void open();
-  void reset_server();
-  Run& run_for(std::int64_t journal_id, ForwardPass& pass);
-  // The journal's campaign on the server (copied unless its UUID is there); the server's id.
-  std::int64_t forward_campaign(std::int64_t journal_id);
-  void map_analyses(Run& run);
-  // Notes in the journal's `forwarding` table that the run is on the server,
-  // and whether its end is (what `hilstand runs` shows of a journal).
-  void record(const Run& run);
-  // Forwards up to `budget` rows of one table of one run; returns rows sent.
-  std::int64_t forward_table(Run& run, std::size_t table, std::int64_t budget, std::vector<std::int64_t>& marks);
+  // Forgets the server connection and what it said (the next pass reads the marks again).
+  void reset();
 
   std::string journal_path_;
   std::string url_;
@@ -103,9 +95,8 @@ class Forwarder {
   ForwardOptions options_;
   std::unique_ptr<store::Journal> journal_;  // one snapshot per pass; writes the forwarding notes only
   std::unique_ptr<Connection> pg_;
-  std::map<std::int64_t, Run> runs_;  // by journal run id; valid for one server connection
-  std::map<std::int64_t, std::int64_t> campaigns_;  // journal campaign id -> server id
-  std::int64_t resume_at_ = 0;  // the journal run the next pass starts with (round robin)
+  std::unique_ptr<store::RunTarget> target_;  // on pg_
+  std::unique_ptr<store::RunCopier> copier_;  // journal_ to target_; its marks valid for one server connection
 };
 
 // Counters of a BackgroundForwarder, for progress lines and benchmarks.

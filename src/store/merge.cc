@@ -2,58 +2,13 @@
 
 #include <fmt/format.h>
 
-#include <map>
-#include <optional>
-
+#include "store/journal.h"
 #include "store/results_reader.h"
+#include "store/run_copy.h"
 #include "store/sqlite.h"
-#include "store/tables.h"
 
 namespace hilstand::store {
 namespace {
-
-// One table's rows of a run, copied in rowid order with run_id (and
-// analysis_id) replaced. Columns as the source has them: open_for_reading has
-// brought it to this hilstand's schema, the output's.
-std::int64_t copy_rows(Database& src, Database& dst, const std::string& table, std::int64_t src_run,
-                       std::int64_t dst_run, const std::map<std::int64_t, std::int64_t>& analyses) {
-  Statement read(src, fmt::format("SELECT * FROM {} WHERE run_id = ? ORDER BY rowid", table),
-                 fmt::format("reading {}", table));
-  read.bind(1, src_run);
-  const int n = read.column_count();
-  std::string columns, params;
-  int run_col = -1, analysis_col = -1;
-  for (int i = 0; i < n; ++i) {
-    const std::string name = read.column_name(i);
-    if (name == "run_id") run_col = i;
-    if (name == "analysis_id") analysis_col = i;
-    columns += fmt::format("{}{}", i ? ", " : "", name);
-    params += i ? ", ?" : "?";
-  }
-  Statement write(dst, fmt::format("INSERT INTO {} ({}) VALUES ({})", table, columns, params),
-                  fmt::format("writing {}", table));
-  std::int64_t rows = 0;
-  while (read.step()) {
-    for (int i = 0; i < n; ++i) {
-      if (i == run_col) {
-        write.bind(i + 1, dst_run);
-      } else if (i == analysis_col && !read.is_null(i)) {
-        const auto it = analyses.find(read.column_int(i));
-        if (it == analyses.end()) {
-          throw StoreError(src.path(), fmt::format("merging {}", table), 0,
-                           fmt::format("a row of run {} names analysis {}, which is not one of the run's",
-                                       src_run, read.column_int(i)));
-        }
-        write.bind(i + 1, it->second);
-      } else {
-        write.bind(i + 1, read.column_value(i));
-      }
-    }
-    write.run();
-    ++rows;
-  }
-  return rows;
-}
 
 // "?, ?, ?" for `n` parameters.
 std::string placeholders(std::size_t n) {
@@ -62,202 +17,170 @@ std::string placeholders(std::size_t n) {
   return s;
 }
 
-std::optional<std::int64_t> id_by_uuid(Database& db, const std::string& table, const std::string& uuid) {
-  Statement s(db, fmt::format("SELECT id FROM {} WHERE uuid = ?", table), "finding by UUID");
-  s.bind(1, uuid);
-  if (!s.step()) return std::nullopt;
-  return s.column_int(0);
+// INSERT INTO `table` of `row`, its values bound.
+void insert(Database& db, std::string_view table, const RowValues& row, std::string_view operation) {
+  Statement s(db,
+              fmt::format("INSERT INTO {} ({}) VALUES ({})", table, fmt::join(row.columns, ", "),
+                          placeholders(row.columns.size())),
+              operation);
+  for (std::size_t i = 0; i < row.values.size(); ++i) s.bind(static_cast<int>(i) + 1, row.values[i]);
+  s.run();
 }
 
-// The campaigns of the source: each one the output lacks copied; source id -> output id.
-std::map<std::int64_t, std::int64_t> merge_campaigns(Database& src, Database& dst, MergeCounts& counts) {
-  constexpr std::string_view kId[] = {"id"};
-  const Table& campaigns = table("campaigns");
-  const std::vector<std::string_view> columns = campaigns.names(kId);  // read after the id
-  const int uuid = campaigns.index_of("uuid");  // id is the first column: a row's index is the table's
-  std::map<std::int64_t, std::int64_t> ids;
-  Statement read(src, fmt::format("SELECT id, {} FROM campaigns ORDER BY id", campaigns.column_list(kId)),
-                 "reading the campaigns");
-  while (read.step()) {
-    const std::int64_t id = read.column_int(0);
-    const std::string uuid_text = read.column_text(uuid);
-    if (auto present = id_by_uuid(dst, "campaigns", uuid_text)) {
-      ids[id] = *present;
-      ++counts.campaigns_present;
-      continue;
-    }
-    Transaction tx(dst, fmt::format("merging campaign {} ({})", id, uuid_text));
-    Statement write(dst,
-                    fmt::format("INSERT INTO campaigns ({}) VALUES ({})", campaigns.column_list(kId),
-                                placeholders(columns.size())),
-                    "writing a campaign");
-    for (std::size_t i = 1; i <= columns.size(); ++i) {
-      write.bind(static_cast<int>(i), read.column_value(static_cast<int>(i)));
-    }
-    write.run();
-    ids[id] = dst.last_insert_rowid();
-    tx.commit();
-    ++counts.campaigns_added;
-  }
-  return ids;
-}
+// A results file as a target of the copy (merge): it keeps no source rowids,
+// so it takes each pass in one transaction and a run it has is whole.
+class FileTarget final : public RunTarget {
+ public:
+  explicit FileTarget(Database& db) : db_(db) {}
 
-// A run's analyses, in id order: the live one was made with the run (by
-// trigger) and takes the source's, the re-analyses are copied. Source id ->
-// output id.
-std::map<std::int64_t, std::int64_t> merge_analyses(Database& src, Database& dst, std::int64_t src_run,
-                                                    std::int64_t dst_run, MergeCounts& counts) {
-  std::map<std::int64_t, std::int64_t> analyses;
-  constexpr std::string_view kKeys[] = {"id", "run_id"};
-  const Table& analysis_table = table("analyses");
-  const std::vector<std::string_view> columns = analysis_table.names(kKeys);
-  Statement read_analyses(
-      src, fmt::format("SELECT id, {} FROM analyses WHERE run_id = ? ORDER BY id", analysis_table.column_list(kKeys)),
-      "reading the run's analyses");
-  read_analyses.bind(1, src_run);
-  std::string live_sets;  // every column but the keys and the kind, which the trigger set
-  for (const std::string_view column : columns) {
-    if (column != "kind") live_sets += fmt::format("{}{} = ?", live_sets.empty() ? "" : ", ", column);
+  std::unique_ptr<RunTarget::Transaction> begin(std::string_view operation) override {
+    struct Tx : RunTarget::Transaction {
+      Tx(Database& db, std::string_view op) : tx(db, op) {}
+      void commit() override { tx.commit(); }
+      store::Transaction tx;
+    };
+    return std::make_unique<Tx>(db_, operation);
   }
-  const int kind_at = analysis_table.index_of("kind") - 1;  // in a row read after the id: run_id is not read
-  while (read_analyses.step()) {
-    const std::int64_t src_analysis = read_analyses.column_int(0);
-    if (read_analyses.column_text(kind_at) == "live") {
-      Statement live(dst, fmt::format("UPDATE analyses SET {} WHERE run_id = ? AND kind = 'live' RETURNING id", live_sets),
+  std::string describe() const override { return db_.path(); }
+  bool resumes() const override { return false; }
+
+  std::optional<FoundRun> find_run(const std::string& uuid) override {
+    Statement s(db_, "SELECT id, experiment_sha256, started_at_utc FROM runs WHERE uuid = ?", "finding a run");
+    s.bind(1, uuid);
+    if (!s.step()) return std::nullopt;
+    return FoundRun{.id = s.column_int(0),
+                    .experiment_sha256 = s.column_text(1),
+                    .started_at_utc = s.column_text(2),
+                    .end_copied = true};
+  }
+
+  std::pair<std::int64_t, bool> campaign(const Record& campaign) override {
+    Statement s(db_, "SELECT id FROM campaigns WHERE uuid = ?", "finding a campaign");
+    s.bind(1, campaign.text("uuid"));
+    if (s.step()) return {s.column_int(0), false};
+    insert(db_, "campaigns", campaign_row(campaign), "writing a campaign");
+    return {db_.last_insert_rowid(), true};
+  }
+
+  std::int64_t add_run(const Record& run, std::optional<std::int64_t> campaign,
+                       const std::vector<StoredInput>& inputs) override {
+    insert(db_, "runs", run_header(run, campaign), "writing a run");
+    const std::int64_t id = db_.last_insert_rowid();
+    Statement file(db_, "INSERT OR IGNORE INTO input_files (sha256, size_bytes, content) VALUES (?, ?, ?)",
+                   "writing an input file");
+    Statement input(db_, "INSERT INTO run_inputs (run_id, role, path, sha256) VALUES (?, ?, ?, ?)",
+                    "writing a run's input");
+    for (const StoredInput& in : inputs) {
+      file.bind(1, in.sha256).bind(2, static_cast<std::int64_t>(in.file.content.size())).bind_blob(3, in.file.content);
+      file.run();
+      file.reset();
+      input.bind(1, id).bind(2, to_string(in.file.role)).bind(3, in.file.path).bind(4, in.sha256);
+      input.run();
+      input.reset();
+    }
+    return id;
+  }
+
+  std::int64_t analysis(std::int64_t run, const AnalysisRecord& a) override {
+    if (a.kind == AnalysisKind::kLive) {
+      Statement live(db_,
+                     "UPDATE analyses SET created_at_utc = ?, settings_json = ?, hilstand_version = ?, notes = ? "
+                     "WHERE run_id = ? AND kind = 'live' AND name = ?",
                      "copying the live analysis");
-      int p = 1;
-      for (std::size_t i = 0; i < columns.size(); ++i) {
-        if (columns[i] != "kind") live.bind(p++, read_analyses.column_value(static_cast<int>(i) + 1));
-      }
-      live.bind(p, dst_run);
-      if (!live.step()) throw StoreError(dst.path(), "merging a run", 0, "the run's live analysis was not created with it");
-      analyses[src_analysis] = live.column_int(0);
-      live.reset();
+      live.bind(1, a.created_at_utc).bind(2, a.settings_json).bind(3, a.hilstand_version).bind(4, a.notes);
+      live.bind(5, run).bind(6, a.name);
+      live.run();
     } else {
-      Statement add(dst,
-                    fmt::format("INSERT INTO analyses (run_id, {}) VALUES ({})", analysis_table.column_list(kKeys),
-                                placeholders(columns.size() + 1)),
+      Statement add(db_,
+                    "INSERT INTO analyses (run_id, name, kind, created_at_utc, settings_json, hilstand_version, "
+                    "notes) VALUES (?, ?, 'reprocess', ?, ?, ?, ?) ON CONFLICT (run_id, name) DO NOTHING",
                     "copying an analysis");
-      add.bind(1, dst_run);
-      for (std::size_t i = 0; i < columns.size(); ++i) {
-        add.bind(static_cast<int>(i) + 2, read_analyses.column_value(static_cast<int>(i) + 1));
-      }
+      add.bind(1, run).bind(2, a.name).bind(3, a.created_at_utc).bind(4, a.settings_json);
+      add.bind(5, a.hilstand_version).bind(6, a.notes);
       add.run();
-      analyses[src_analysis] = dst.last_insert_rowid();
     }
-    ++counts.rows_added;
+    Statement id(db_, "SELECT id FROM analyses WHERE run_id = ? AND name = ?", "finding an analysis");
+    id.bind(1, run).bind(2, a.name);
+    if (!id.step()) {
+      throw StoreError(db_.path(), "copying an analysis", 0, fmt::format("run {} has no analysis '{}'", run, a.name));
+    }
+    return id.column_int(0);
   }
-  return analyses;
-}
 
-// The bytes of the files a run read, each once (the output may hold them already).
-void merge_input_files(Database& src, Database& dst, std::int64_t src_run, MergeCounts& counts) {
-  Statement files(src,
-                  "SELECT f.sha256, f.size_bytes, f.content FROM input_files f WHERE f.sha256 IN "
-                  "(SELECT sha256 FROM run_inputs WHERE run_id = ?)",
-                  "reading the run's input files");
-  files.bind(1, src_run);
-  Statement store_file(dst, "INSERT OR IGNORE INTO input_files (sha256, size_bytes, content) VALUES (?, ?, ?)",
-                       "writing an input file");
-  while (files.step()) {
-    store_file.bind(1, files.column_text(0)).bind(2, files.column_int(1)).bind_blob(3, files.column_blob(2));
-    store_file.run();
-    counts.rows_added += dst.changes();
+  std::unique_ptr<RowSink> rows(ExportTable table, std::int64_t run) override {
+    struct Sink : RowSink {
+      Sink(Database& db, const RowTable& spec, std::int64_t run)
+          : spec(spec),
+            insert(db,
+                   fmt::format("INSERT INTO {} (run_id, {}) VALUES ({})", spec.name, spec.column_list(),
+                               placeholders(spec.columns.size() + 1)),
+                   fmt::format("writing {}", spec.name)),
+            run(run) {}
+      void add(const JournalRow& row, std::optional<std::int64_t> analysis) override {
+        insert.bind(1, run);
+        for (std::size_t c = 0; c < row.values.size(); ++c) {
+          const int at = static_cast<int>(c) + 2;
+          if (static_cast<int>(c) == spec.analysis_column && analysis) {
+            insert.bind(at, *analysis);
+          } else {
+            insert.bind(at, row.values[c]);
+          }
+        }
+        insert.run();
+        insert.reset();
+      }
+      void finish() override {}
+      const RowTable& spec;
+      Statement insert;
+      std::int64_t run;
+    };
+    return std::make_unique<Sink>(db_, row_table(table), run);
   }
-}
 
-// The runs columns a merge copies as they are (all but the id and the
-// campaign, which is the output's), and where the ones it looks at are in a
-// row read as SELECT id, campaign_id, <these>.
-struct RunColumns {
-  static constexpr std::string_view kRenumbered[] = {"id", "campaign_id"};
-  const Table& runs = table("runs");
-  const std::string list = runs.column_list(kRenumbered);
-  const std::size_t count = runs.columns.size() - 2;
-  // SELECT id, campaign_id, ... keeps the table's order, so a column's index in the row is its own.
-  int at(std::string_view column) const { return runs.index_of(column); }
+  void add_step(std::int64_t run, const StepRow& st) override {
+    Statement s(db_,
+                "INSERT INTO steps (run_id, step_index, name, kind, started_s, ended_s, end_reason, charge_c) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                "writing a step");
+    s.bind(1, run).bind(2, st.index).bind(3, st.name).bind(4, to_string(st.kind)).bind(5, st.started_s);
+    s.bind(6, st.ended_s).bind(7, st.end_reason).bind(8, st.charge_c);
+    s.run();
+  }
+
+  void end_run(std::int64_t run, const JournalRun& end) override {
+    Statement s(db_,
+                "UPDATE runs SET outcome = ?, reason = ?, ended_at_utc = ?, cycler_serial = ?, end_kind = ? "
+                "WHERE id = ?",
+                "writing a run's end");
+    s.bind(1, to_string(end.outcome)).bind(2, end.reason);
+    if (end.ended_at_utc) {
+      s.bind(3, *end.ended_at_utc);
+    } else {
+      s.bind_null(3);
+    }
+    s.bind(4, end.cycler_serial).bind(5, to_string(end.end_kind)).bind(6, run);
+    s.run();
+  }
+
+ private:
+  Database& db_;
 };
 
 }  // namespace
 
 MergeCounts merge_into(ResultsStore& out, const std::string& source_path) {
   out.flush();
-  Database& dst = out.database();
-  std::unique_ptr<Database> src_db = open_for_reading(source_path);
-  Database& src = *src_db;
-  MergeCounts counts;
-  const std::map<std::int64_t, std::int64_t> campaigns = merge_campaigns(src, dst, counts);
-  const bool source_writer_alive = writer_active(source_path);
-
-  const RunColumns c;
-  Statement runs(src, fmt::format("SELECT id, campaign_id, {} FROM runs ORDER BY id", c.list), "reading the runs");
-  while (runs.step()) {
-    const std::int64_t src_run = runs.column_int(0);
-    const std::string uuid = runs.column_text(c.at("uuid"));
-    const std::string sha = runs.column_text(c.at("experiment_sha256"));
-    const std::string name = runs.column_text(c.at("experiment_name"));
-    if (auto present = id_by_uuid(dst, "runs", uuid)) {
-      Statement other(dst, "SELECT experiment_sha256 FROM runs WHERE id = ?", "reading a merged run");
-      other.bind(1, *present);
-      other.step();
-      if (other.column_text(0) != sha) {
-        throw StoreError(dst.path(), fmt::format("merging run {} of {}", src_run, source_path), 0,
-                         fmt::format("run {} '{}' of {} has UUID {}, as run {} of {} has, but their experiments "
-                                     "differ (sha256 {} and {}): two different runs claim one identity; nothing of "
-                                     "it was merged (check where each database came from)",
-                                     src_run, name, source_path, uuid, *present, dst.path(), sha,
-                                     other.column_text(0)));
-      }
-      ++counts.runs_present;
-      continue;
-    }
-    const bool open = runs.is_null(c.at("ended_at_utc")) && runs.column_text(c.at("outcome")) == "running";
-    if (open && source_writer_alive) {
-      throw StoreError(source_path, fmt::format("merging run {}", src_run), 0,
-                       fmt::format("run {} '{}' is still running (its writer holds {}); merge once it has ended",
-                                   src_run, name, source_path));
-    }
-    Transaction tx(dst, fmt::format("merging run {} ({}) of {}", src_run, uuid, source_path));
-    Statement write(dst,
-                    fmt::format("INSERT INTO runs (campaign_id, {}) VALUES ({})", c.list, placeholders(c.count + 1)),
-                    "writing a run");
-    if (runs.is_null(1)) {
-      write.bind_null(1);
-    } else {
-      const auto it = campaigns.find(runs.column_int(1));
-      if (it == campaigns.end()) {
-        throw StoreError(source_path, fmt::format("merging run {}", src_run), 0,
-                         fmt::format("run {} names campaign {}, which is not in the file", src_run,
-                                     runs.column_int(1)));
-      }
-      write.bind(1, it->second);
-    }
-    for (int i = 2; i < static_cast<int>(c.count) + 2; ++i) write.bind(i, runs.column_value(i));
-    write.run();
-    const std::int64_t dst_run = dst.last_insert_rowid();
-    ++counts.rows_added;
-    if (open) {
-      // Its writer died: as the writer opening that file would mark it.
-      Statement mark(dst,
-                     "UPDATE runs SET outcome = 'interrupted', end_kind = 'interrupted', "
-                     "reason = 'the writing process stopped before the run "
-                     "ended (crash, kill or power loss); rows after its last commit are missing' WHERE id = ?",
-                     "marking a merged run interrupted");
-      mark.bind(1, dst_run);
-      mark.run();
-    }
-
-    const std::map<std::int64_t, std::int64_t> analyses = merge_analyses(src, dst, src_run, dst_run, counts);
-    merge_input_files(src, dst, src_run, counts);
-    // Every other table of a run's rows, as described (the journal's forwarding notes stay the journal's).
-    for (const Table& t : tables()) {
-      if (t.index_of("run_id") < 0 || t.name == "analyses" || t.kind == TableKind::kJournal) continue;
-      counts.rows_added += copy_rows(src, dst, std::string(t.name), src_run, dst_run, analyses);
-    }
-    tx.commit();
-    ++counts.runs_added;
-  }
-  return counts;
+  // An older source is brought to this schema first (the copy reads version 7 on).
+  open_for_reading(source_path);
+  Journal source(source_path);
+  FileTarget target(out.database());
+  RunCopier copier(source, target, {.whole_runs = true, .source_writer_alive = writer_active(source_path)});
+  const CopyPass pass = copier.pass();
+  return MergeCounts{.campaigns_added = pass.campaigns_created,
+                     .campaigns_present = pass.campaigns_present,
+                     .runs_added = pass.runs_created,
+                     .runs_present = pass.runs_present,
+                     .rows_added = pass.rows};
 }
 
 }  // namespace hilstand::store

@@ -1,7 +1,9 @@
 #pragma once
 // hilstand merge: the campaigns and runs of several results databases copied
 // into one (a lab's), keyed on their UUIDs (schema version 7), so that
-// merging again, or a database already merged, adds nothing.
+// merging again, or a database already merged, adds nothing. The copy is
+// store/run_copy.h's, the forwarder's; into the lab store it is
+// pg::merge_into_server (drivers/pg/pg_run_target.h).
 
 #include <cstdint>
 #include <string>
@@ -25,9 +27,8 @@ struct MergeCounts {
 // the output has is skipped; with a different experiment (sha256) that is a
 // StoreError naming both runs. A run still `running` in the source is refused
 // while its writer is alive; one whose writer died is copied as interrupted.
-// An older source is migrated on read (open_for_reading). One transaction per
-// run and per campaign, so a failure leaves the output consistent: what was
-// merged before it stays, nothing of the failing run is written.
+// An older source is migrated on read (open_for_reading). One transaction for
+// the source, so a failure leaves the output as it was.
 MergeCounts merge_into(ResultsStore& out, const std::string& source_path);
 
 }  // namespace hilstand::store

@@ -102,7 +102,7 @@ QueryResult collect(SqlQuery& s) {
 }
 
 constexpr const char* kSummaryColumns =
-    "id, campaign_id, campaign_position, name, outcome, reason, started_at_utc, ended_at_utc, seed, duration_s, "
+    "id, campaign_id, campaign_position, experiment_name, outcome, reason, started_at_utc, ended_at_utc, seed, duration_s, "
     "sample_count, final_soc, first_unsafe_time_s, first_detection_time_s, cutoff_time_s, rp_estimate_ohm";
 
 RunSummary summary_from(const std::vector<Value>& row, bool writer_alive, const std::string& db_path) {

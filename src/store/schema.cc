@@ -6,6 +6,7 @@
 
 #include "common/packs.h"
 #include "common/version.h"
+#include "store/views.h"
 
 namespace hilstand::store {
 namespace {
@@ -92,7 +93,8 @@ CREATE INDEX predictions_by_run ON predictions (run_id, time_s);
 CREATE INDEX predictions_by_verdict ON predictions (run_id, verdict, time_s);
 )sql";
 
-// Version 2: the parasitic-load estimates, each run's settings and seed, and the views.
+// Version 2: the parasitic-load estimates, each run's settings and seed; the
+// views run_summary, campaign_summary and event_log (store/views.cc).
 constexpr const char* kMigration2 = R"sql(
 ALTER TABLE runs ADD COLUMN settings_json TEXT NOT NULL DEFAULT '{}';
 ALTER TABLE runs ADD COLUMN seed INTEGER;
@@ -105,45 +107,6 @@ CREATE TABLE parasitic_estimates (
   R_p_median_ohm  REAL
 );
 CREATE INDEX parasitic_by_run ON parasitic_estimates (run_id, time_s);
-
-DROP VIEW IF EXISTS run_summary;
-CREATE VIEW run_summary AS
-SELECT
-  r.id                AS id,
-  r.campaign_id       AS campaign_id,
-  r.campaign_position AS campaign_position,
-  r.experiment_name   AS name,
-  r.outcome           AS outcome,
-  r.reason            AS reason,
-  r.started_at_utc    AS started_at_utc,
-  r.ended_at_utc      AS ended_at_utc,
-  r.seed              AS seed,
-  (SELECT MAX(s.time_s) FROM samples s WHERE s.run_id = r.id) AS duration_s,
-  (SELECT COUNT(*) FROM samples s WHERE s.run_id = r.id) AS sample_count,
-  (SELECT MIN(e.soc) FROM estimates e
-     WHERE e.run_id = r.id
-       AND e.time_s = (SELECT MAX(e2.time_s) FROM estimates e2 WHERE e2.run_id = r.id)) AS final_soc,
-  (SELECT MIN(p.time_s) FROM predictions p WHERE p.run_id = r.id AND p.verdict = 'unsafe') AS first_unsafe_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection') AS first_detection_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
-  (SELECT q.R_p_median_ohm FROM parasitic_estimates q WHERE q.run_id = r.id
-     ORDER BY q.time_s DESC LIMIT 1) AS rp_estimate_ohm
-FROM runs r;
-
-DROP VIEW IF EXISTS campaign_summary;
-CREATE VIEW campaign_summary AS
-SELECT
-  c.id, c.name, c.created_at_utc,
-  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id) AS runs,
-  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id AND r.outcome = 'completed') AS completed,
-  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id AND r.outcome IN ('aborted', 'failed', 'interrupted'))
-    AS not_completed
-FROM campaigns c;
-
-DROP VIEW IF EXISTS event_log;
-CREATE VIEW event_log AS
-SELECT v.run_id, r.experiment_name AS name, v.time_s, v.kind, v.detail
-FROM events v JOIN runs r ON r.id = v.run_id;
 )sql";
 
 // Version 3: analyses. A run's estimates, predictions, parasitic estimates and
@@ -220,51 +183,6 @@ CREATE INDEX predictions_by_verdict ON predictions (analysis_id, verdict, time_s
 CREATE INDEX parasitic_by_analysis ON parasitic_estimates (analysis_id, time_s);
 CREATE INDEX events_by_analysis ON events (analysis_id) WHERE analysis_id IS NOT NULL;
 
--- The live analysis only, as every table read before version 3.
-CREATE VIEW live_estimates AS
-SELECT e.* FROM estimates e JOIN analyses a ON a.id = e.analysis_id AND a.kind = 'live';
-CREATE VIEW live_predictions AS
-SELECT p.* FROM predictions p JOIN analyses a ON a.id = p.analysis_id AND a.kind = 'live';
-CREATE VIEW live_parasitic_estimates AS
-SELECT q.* FROM parasitic_estimates q JOIN analyses a ON a.id = q.analysis_id AND a.kind = 'live';
-
--- What each analysis concluded, side by side (hilstand show).
-CREATE VIEW analysis_summary AS
-SELECT
-  a.id, a.run_id, a.name, a.kind, a.created_at_utc, a.hilstand_version, a.settings_json,
-  (SELECT COUNT(*) FROM estimates e WHERE e.analysis_id = a.id) AS estimate_count,
-  (SELECT COUNT(*) FROM predictions p WHERE p.analysis_id = a.id) AS prediction_count,
-  (SELECT COUNT(*) FROM parasitic_estimates q WHERE q.analysis_id = a.id) AS parasitic_count,
-  (SELECT MIN(e.soc) FROM estimates e
-     WHERE e.analysis_id = a.id
-       AND e.time_s = (SELECT MAX(e2.time_s) FROM estimates e2 WHERE e2.analysis_id = a.id)) AS final_soc,
-  (SELECT MIN(p.time_s) FROM predictions p WHERE p.analysis_id = a.id AND p.verdict = 'unsafe') AS first_unsafe_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.analysis_id = a.id AND v.kind = 'detection') AS first_detection_time_s,
-  (SELECT q.R_p_median_ohm FROM parasitic_estimates q WHERE q.analysis_id = a.id
-     ORDER BY q.time_s DESC LIMIT 1) AS rp_estimate_ohm
-FROM analyses a;
-
--- run_summary as before, from the live analysis.
-DROP VIEW IF EXISTS run_summary;
-CREATE VIEW run_summary AS
-SELECT
-  r.id                AS id,
-  r.campaign_id       AS campaign_id,
-  r.campaign_position AS campaign_position,
-  r.experiment_name   AS name,
-  r.outcome           AS outcome,
-  r.reason            AS reason,
-  r.started_at_utc    AS started_at_utc,
-  r.ended_at_utc      AS ended_at_utc,
-  r.seed              AS seed,
-  (SELECT MAX(s.time_s) FROM samples s WHERE s.run_id = r.id) AS duration_s,
-  (SELECT COUNT(*) FROM samples s WHERE s.run_id = r.id) AS sample_count,
-  s.final_soc, s.first_unsafe_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection'
-     AND (v.analysis_id IS NULL OR v.analysis_id = s.id)) AS first_detection_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
-  s.rp_estimate_ohm
-FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live';
 )sql";
 
 // Version 4: the outcome 'unsafe_stop' (a stop that could not make the stand
@@ -272,15 +190,10 @@ FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live';
 // and go). SQLite cannot change a CHECK constraint in place, so runs is
 // rebuilt by the documented procedure (sqlite.org/lang_altertable.html,
 // "other kinds of table schema changes"): foreign keys are off (check_and_migrate
-// turns them off around the migration), the views that name runs are dropped
-// first so the rename does not trip on them, the rows are copied with their
-// ids, the indexes and the trigger are recreated, then the views.
+// turns them off around the migration), the views are dropped before any
+// migration (check_and_migrate) so the rename does not trip on them, the rows
+// are copied with their ids, and the indexes and the trigger are recreated.
 constexpr const char* kMigration4 = R"sql(
-DROP VIEW IF EXISTS run_summary;
-DROP VIEW IF EXISTS campaign_summary;
-DROP VIEW IF EXISTS event_log;
-DROP VIEW IF EXISTS analysis_summary;
-
 CREATE TABLE runs_v4 (
   id                 INTEGER PRIMARY KEY,
   campaign_id        INTEGER REFERENCES campaigns(id),
@@ -327,78 +240,13 @@ END;
 ALTER TABLE parasitic_estimates ADD COLUMN episode INTEGER;
 CREATE INDEX parasitic_by_episode ON parasitic_estimates (analysis_id, episode, time_s)
   WHERE episode IS NOT NULL;
-DROP VIEW IF EXISTS live_parasitic_estimates;
-CREATE VIEW live_parasitic_estimates AS
-SELECT q.* FROM parasitic_estimates q JOIN analyses a ON a.id = q.analysis_id AND a.kind = 'live';
-
--- Per analysis and episode: its span and its last median estimate.
-CREATE VIEW parasitic_episodes AS
-SELECT q.analysis_id, q.episode, MIN(q.time_s) AS first_time_s, MAX(q.time_s) AS last_time_s,
-       (SELECT q2.R_p_median_ohm FROM parasitic_estimates q2
-          WHERE q2.analysis_id = q.analysis_id AND q2.episode = q.episode AND q2.R_p_median_ohm IS NOT NULL
-          ORDER BY q2.time_s DESC LIMIT 1) AS R_p_ohm
-FROM parasitic_estimates q WHERE q.episode IS NOT NULL
-GROUP BY q.analysis_id, q.episode;
-
-CREATE VIEW analysis_summary AS
-SELECT
-  a.id, a.run_id, a.name, a.kind, a.created_at_utc, a.hilstand_version, a.settings_json,
-  (SELECT COUNT(*) FROM estimates e WHERE e.analysis_id = a.id) AS estimate_count,
-  (SELECT COUNT(*) FROM predictions p WHERE p.analysis_id = a.id) AS prediction_count,
-  (SELECT COUNT(*) FROM parasitic_estimates q WHERE q.analysis_id = a.id) AS parasitic_count,
-  (SELECT MIN(e.soc) FROM estimates e
-     WHERE e.analysis_id = a.id
-       AND e.time_s = (SELECT MAX(e2.time_s) FROM estimates e2 WHERE e2.analysis_id = a.id)) AS final_soc,
-  (SELECT MIN(p.time_s) FROM predictions p WHERE p.analysis_id = a.id AND p.verdict = 'unsafe') AS first_unsafe_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.analysis_id = a.id AND v.kind = 'detection') AS first_detection_time_s,
-  -- The latest episode's last median; with no episode recorded, the last median.
-  (SELECT q.R_p_median_ohm FROM parasitic_estimates q WHERE q.analysis_id = a.id
-     ORDER BY q.episode IS NOT NULL DESC, q.episode DESC, q.time_s DESC LIMIT 1) AS rp_estimate_ohm,
-  (SELECT group_concat(x.line, '; ') FROM (
-     SELECT printf('%#.3g ohm %.1f-%.1f s', pe.R_p_ohm, pe.first_time_s, pe.last_time_s) AS line
-     FROM parasitic_episodes pe WHERE pe.analysis_id = a.id ORDER BY pe.episode) x) AS rp_episodes,
-  (SELECT COUNT(*) FROM parasitic_episodes pe WHERE pe.analysis_id = a.id) AS rp_episode_count
-FROM analyses a;
-
-CREATE VIEW run_summary AS
-SELECT
-  r.id                AS id,
-  r.campaign_id       AS campaign_id,
-  r.campaign_position AS campaign_position,
-  r.experiment_name   AS name,
-  r.outcome           AS outcome,
-  r.reason            AS reason,
-  r.started_at_utc    AS started_at_utc,
-  r.ended_at_utc      AS ended_at_utc,
-  r.seed              AS seed,
-  (SELECT MAX(s.time_s) FROM samples s WHERE s.run_id = r.id) AS duration_s,
-  (SELECT COUNT(*) FROM samples s WHERE s.run_id = r.id) AS sample_count,
-  s.final_soc, s.first_unsafe_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection'
-     AND (v.analysis_id IS NULL OR v.analysis_id = s.id)) AS first_detection_time_s,
-  (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
-  s.rp_estimate_ohm, s.rp_episodes, s.rp_episode_count
-FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live';
-
-CREATE VIEW campaign_summary AS
-SELECT
-  c.id, c.name, c.created_at_utc,
-  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id) AS runs,
-  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id AND r.outcome = 'completed') AS completed,
-  (SELECT COUNT(*) FROM runs r WHERE r.campaign_id = c.id
-     AND r.outcome IN ('aborted', 'failed', 'interrupted', 'unsafe_stop')) AS not_completed
-FROM campaigns c;
-
-CREATE VIEW event_log AS
-SELECT v.run_id, r.experiment_name AS name, v.time_s, v.kind, v.detail
-FROM events v JOIN runs r ON r.id = v.run_id;
 )sql";
 
 // Version 5: up to kMaxPacksPerString packs per string. The further packs are
 // columns beside pack1/pack2 (ADD COLUMN rewrites nothing: old rows read NULL),
 // so queries written against pack1_voltage_v and pack2_voltage_v keep working
-// and a sample stays one row; the view gives one row per pack for queries over
-// any number of packs.
+// and a sample stays one row; the view sample_pack_voltages gives one row per
+// pack for queries over any number of packs.
 constexpr const char* kMigration5 = R"sql(
 ALTER TABLE samples ADD COLUMN pack3_voltage_v REAL;
 ALTER TABLE samples ADD COLUMN pack4_voltage_v REAL;
@@ -406,16 +254,6 @@ ALTER TABLE samples ADD COLUMN pack5_voltage_v REAL;
 ALTER TABLE samples ADD COLUMN pack6_voltage_v REAL;
 ALTER TABLE samples ADD COLUMN pack7_voltage_v REAL;
 ALTER TABLE samples ADD COLUMN pack8_voltage_v REAL;
-
-CREATE VIEW sample_pack_voltages AS
-          SELECT run_id, time_s, 1 AS pack, pack1_voltage_v AS voltage_v FROM samples WHERE pack1_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 2, pack2_voltage_v FROM samples WHERE pack2_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 3, pack3_voltage_v FROM samples WHERE pack3_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 4, pack4_voltage_v FROM samples WHERE pack4_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 5, pack5_voltage_v FROM samples WHERE pack5_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 6, pack6_voltage_v FROM samples WHERE pack6_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 7, pack7_voltage_v FROM samples WHERE pack7_voltage_v IS NOT NULL
-UNION ALL SELECT run_id, time_s, 8, pack8_voltage_v FROM samples WHERE pack8_voltage_v IS NOT NULL;
 )sql";
 
 // Version 6: procedure runs record their steps, one row each as it ended.
@@ -496,8 +334,13 @@ CREATE TRIGGER runs_live_analysis AFTER INSERT ON runs BEGIN
 END;
 )sql";
 
+// Version 9: a run's name is experiment_name in run_summary and event_log, as
+// in runs (they said `name`). Only the views changed, and those every
+// migration makes anew.
+constexpr const char* kMigration9 = "-- the views only\n";
+
 constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6,
-                                       kMigration7, kMigration8};
+                                       kMigration7, kMigration8, kMigration9};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_voltage_v .. pack8_voltage_v");
 
@@ -568,9 +411,13 @@ SchemaCheck check_and_migrate(Database& db, bool may_write) {
   // Another process may have migrated between the check and the write lock.
   read_identity(app, version, objects);
   verify(app, version, objects);
+  // The views are derived from the tables, not history: dropped first, made
+  // as this version has them last (store/views.h).
+  db.exec(drop_views_sql(SqlDialect::kSqlite), "dropping the views for the migration");
   for (int v = version + 1; v <= kSchemaVersion; ++v) {
     db.exec(migration_sql(v), fmt::format("migrating the schema to version {}", v));
   }
+  db.exec(create_views_sql(SqlDialect::kSqlite), fmt::format("creating the views of version {}", kSchemaVersion));
   if (foreign_keys) {
     Statement fk(db, "PRAGMA foreign_key_check", "checking foreign keys after the migration");
     if (fk.step()) {

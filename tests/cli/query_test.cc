@@ -193,7 +193,8 @@ TEST_F(Query, LeavesTheDirectoryOfAClosedDatabaseAsItFoundIt) {
   ASSERT_EQ(before, std::set<std::string>{"results.db"});
   const std::string content = bytes_of(db_);
   for (const char* format : {"table", "csv", "json"}) {
-    const auto r = run("query --db " + db_ + " --format " + format + " \"SELECT name, outcome FROM run_summary\"");
+    const auto r =
+        run("query --db " + db_ + " --format " + format + " \"SELECT experiment_name, outcome FROM run_summary\"");
     EXPECT_EQ(r.status, 0) << r.output;
     EXPECT_THAT(r.output, HasSubstr("short"));
     EXPECT_EQ(listing(dir_ / "db"), before) << format;

@@ -13,6 +13,7 @@
 
 #include "common/input_file.h"
 #include "pg/pg_query.h"
+#include "pg/pg_run_target.h"
 #include "pg/pg_schema.h"
 #include "store/results_store.h"
 #include "store/sqlite.h"
@@ -271,6 +272,42 @@ TEST_F(ForwarderTest, ABacklogGoesInBoundedTransactionsAndStateSaysHowFarBehind)
   int passes = 1;
   while (!f.pass().caught_up) ASSERT_LT(++passes, 100);
   EXPECT_EQ(c.exec("SELECT outcome FROM runs", "outcome").text(0, 0), "completed");
+  expect_same_rows();
+}
+
+// merge into the lab store and the forwarder are one copy: runs the
+// forwarder left half-way are completed by merge from the server's marks,
+// no row twice, and merging again adds nothing.
+TEST_F(ForwarderTest, MergeCompletesRunsTheForwarderLeftHalfWayAndAddsNothingTwice) {
+  {
+    store::ResultsStore s(journal_);
+    for (const char* name : {"first", "second"}) {
+      const auto run = s.begin_run(header(name));
+      add_ticks(s, run, 0, 300);
+      s.end_run(run, RunOutcome::kCompleted, "", std::chrono::system_clock::now());
+    }
+  }
+  ForwardOptions small;
+  small.max_rows_per_transaction = 100;
+  small.max_transactions_per_pass = 1;
+  Forwarder f(journal_, url_, small);
+  ASSERT_FALSE(f.pass().caught_up);
+  ASSERT_EQ(server_count("runs"), 2);  // both headers; the rows of the first in part
+  ASSERT_LT(server_count("samples"), journal_count("samples"));
+
+  const store::MergeCounts merged = merge_into_server(url_, journal_);
+  EXPECT_EQ(merged.runs_added, 0);
+  EXPECT_EQ(merged.runs_present, 0);  // neither was whole there
+  EXPECT_EQ(merged.rows_added + 100, journal_count("samples") + journal_count("events") +
+                                         journal_count("estimates") + journal_count("predictions") +
+                                         journal_count("parasitic_estimates"));
+  expect_same_rows();
+  Connection c(url_);
+  EXPECT_EQ(c.exec("SELECT COUNT(*) FROM runs WHERE outcome = 'completed'", "ended").int64(0, 0), 2);
+
+  const store::MergeCounts again = merge_into_server(url_, journal_);
+  EXPECT_EQ(again.runs_present, 2);
+  EXPECT_EQ(again.rows_added, 0);
   expect_same_rows();
 }
 

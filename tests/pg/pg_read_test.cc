@@ -151,6 +151,27 @@ TEST_F(PgRead, RunsAndShowGiveTheSameContentAsSqlite) {
   EXPECT_THAT(r.output, HasSubstr("paper-rp1"));
 }
 
+// merge into the lab store goes through the forwarder's copy: the server then
+// reads as the file does, and merging again adds nothing.
+TEST_F(PgRead, MergeIntoTheLabStoreGivesTheFilesContentAndMergingAgainAddsNothing) {
+  server_->create_database("merged");
+  const std::string merged = server_->url("merged");
+  const CommandResult first = run("merge " + *sqlite_ + " -o " + merged);
+  ASSERT_EQ(first.status, 0) << first.output;
+  EXPECT_THAT(first.output, HasSubstr("4 run(s) added, 0 already in"));
+  for (const std::string args : {"runs", "show 2", "export 3 --table samples --format csv",
+                                 "export 4 --table parasitic --format csv", "export 1 --table events --format json"}) {
+    const CommandResult a = out(args + " " + db_sqlite());
+    const CommandResult b = out(args + " --db " + merged);
+    ASSERT_EQ(b.status, 0) << args << ": " << b.output;
+    EXPECT_TRUE(a.output == b.output) << args << "\n" << first_difference(a.output, b.output);
+  }
+  const CommandResult again = run("merge " + *sqlite_ + " -o " + merged);
+  ASSERT_EQ(again.status, 0) << again.output;
+  EXPECT_THAT(again.output, HasSubstr("0 run(s) added, 4 already in"));
+  EXPECT_THAT(again.output, HasSubstr("(0 rows)"));
+}
+
 TEST_F(PgRead, ExportGivesTheSameRowsAsSqlite) {
   for (int run_id = 1; run_id <= 4; ++run_id) {
     for (const char* table : {"samples", "events", "estimates", "predictions", "parasitic", "steps"}) {
@@ -198,10 +219,10 @@ TEST_F(PgRead, HilstandDbInTheEnvironmentIsUsedWhenDbIsNotGiven) {
 }
 
 TEST_F(PgRead, QueryReadsButAWriteIsRefusedAndARunawayQueryIsCancelled) {
-  const CommandResult ok = run("query \"SELECT id, name FROM run_summary ORDER BY id\" --format csv " + db_pg());
+  const CommandResult ok = run("query \"SELECT id, experiment_name FROM run_summary ORDER BY id\" --format csv " + db_pg());
   ASSERT_EQ(ok.status, 0) << ok.output;
   EXPECT_THAT(ok.output, HasSubstr("4,paper-rp1"));
-  EXPECT_EQ(ok.output, out("query \"SELECT id, name FROM run_summary ORDER BY id\" --format csv " + db_sqlite()).output);
+  EXPECT_EQ(ok.output, out("query \"SELECT id, experiment_name FROM run_summary ORDER BY id\" --format csv " + db_sqlite()).output);
 
   const CommandResult del = run("query \"DELETE FROM events\" " + db_pg());
   EXPECT_EQ(del.status, 2) << del.output;

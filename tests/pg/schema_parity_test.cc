@@ -134,7 +134,7 @@ TEST(SchemaParity, AVersionSevenLabStoreIsMigratedWithTheFilterColumnsFilledFrom
     return out;
   };
   EXPECT_EQ(columns(c), columns(fresh));
-  EXPECT_EQ(c.exec("SELECT version FROM hilstand_schema", "version").int64(0, 0), 8);
+  EXPECT_EQ(c.exec("SELECT version FROM hilstand_schema", "version").int64(0, 0), kPgSchemaVersion);
 }
 
 }  // namespace

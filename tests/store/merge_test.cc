@@ -114,8 +114,9 @@ std::string dump_run(const std::string& path, const std::string& uuid) {
                                    t)
                      : fmt::format("SELECT * FROM {} WHERE run_id = ? ORDER BY rowid", t));
   }
+  // A run's inputs by their key: the order they were written in carries nothing.
   dump("SELECT i.role, i.path, i.sha256, f.size_bytes, f.content FROM run_inputs i JOIN input_files f "
-       "ON f.sha256 = i.sha256 WHERE i.run_id = ? ORDER BY i.rowid");
+       "ON f.sha256 = i.sha256 WHERE i.run_id = ? ORDER BY i.role, i.path");
   return out;
 }
 

@@ -128,6 +128,36 @@ TEST(Tables, AFileMigratedFromVersionOneHoldsExactlyTheDescribedTables) {
   EXPECT_TRUE(found.empty()) << fmt::format("{}", fmt::join(found, "\n"));
 }
 
+// The views are written once (store/views.cc) and made anew by every
+// migration: a file migrated from any older version, even one holding a view
+// of an old shape, has exactly a new file's views.
+std::map<std::string, std::string> views_of(const std::string& file) {
+  Database db(file, OpenMode::kReadOnly);
+  Statement s(db, "SELECT name, sql FROM sqlite_schema WHERE type = 'view'", "views");
+  std::map<std::string, std::string> views;
+  while (s.step()) views[s.column_text(0)] = s.column_text(1);
+  return views;
+}
+
+TEST(Tables, AFileMigratedFromAnyVersionHasTheViewsOfANewFile) {
+  testing::TempDir dir;
+  const std::string fresh = dir.file("fresh.db");
+  { ResultsStore store(fresh); }
+  const std::map<std::string, std::string> expected = views_of(fresh);
+  ASSERT_EQ(expected.size(), 9u);
+  for (int from = 1; from < kSchemaVersion; ++from) {
+    const std::string file = dir.file(fmt::format("v{}.db", from));
+    {
+      Database db(file, OpenMode::kReadWriteCreate);
+      for (int v = 1; v <= from; ++v) db.exec(migration_sql(v), fmt::format("version {}", v));
+      db.exec("CREATE VIEW run_summary AS SELECT id, experiment_name AS name FROM runs", "an old view");
+      db.exec(fmt::format("PRAGMA application_id = {}; PRAGMA user_version = {};", kApplicationId, from), "identity");
+    }
+    { ResultsStore store(file); }
+    EXPECT_EQ(views_of(file), expected) << "migrated from version " << from;
+  }
+}
+
 // Version 8 made what queries filter runs on columns: a file of version 7
 // gets them filled from each run's record, and a run whose record holds none
 // (or is not JSON) gets NULL.
