@@ -23,11 +23,11 @@ hilstand_module(hilstand_fit DIR src/fit LAYER 2 DEPS hilstand_model PRIVATE hil
 hilstand_module(hilstand_diagnosis DIR src/diagnosis LAYER 2 DEPS hilstand_model)
 hilstand_module(hilstand_prognosis DIR src/prognosis LAYER 3 DEPS hilstand_model hilstand_demand hilstand_estimation hilstand_diagnosis hilstand_data Eigen3::Eigen PRIVATE Boost::headers Threads::Threads)
 hilstand_module(hilstand_store DIR src/store LAYER 2 DEPS SQLite::SQLite3 hilstand_records hilstand_common Threads::Threads PRIVATE OpenSSL::Crypto fmt::fmt nlohmann_json::nlohmann_json)
-hilstand_module(hilstand_experiments DIR src/experiments LAYER 3 DEPS hilstand_model hilstand_records hilstand_common PRIVATE hilstand_demand fmt::fmt nlohmann_json::nlohmann_json)
+hilstand_module(hilstand_experiments DIR src/experiments LAYER 3 DEPS hilstand_model hilstand_records hilstand_common hilstand_maccor PRIVATE hilstand_demand fmt::fmt nlohmann_json::nlohmann_json)
 hilstand_module(hilstand_report DIR src/report LAYER 5 DEPS hilstand_store hilstand_records hilstand_demand hilstand_common nlohmann_json::nlohmann_json PRIVATE fmt::fmt hilstand_run_inputs)  # run_inputs: a recorded demand rebuilt as the run made it
 include(cmake/report_assets.cmake)  # embeds uPlot and the report's script into hilstand_report
 hilstand_module(hilstand_run_inputs DIR src/run_inputs LAYER 3 DEPS hilstand_records hilstand_demand hilstand_model hilstand_common PRIVATE fmt::fmt)  # a stored run's packs and demand, from its record
-hilstand_module(hilstand_runner DIR src/runner LAYER 3 DEPS hilstand_common hilstand_model hilstand_records)  # no database: the campaign records its rows (campaign/store_recorder.h)
+hilstand_module(hilstand_runner DIR src/runner LAYER 3 DEPS hilstand_common hilstand_model hilstand_records hilstand_maccor)  # no database: the campaign records its rows (campaign/store_recorder.h)
 # The analysis of a run, live or offline (reprocess): the runner's LiveAnalysis role filled by the prognoser.
 hilstand_module(hilstand_analysis DIR src/analysis LAYER 4 DEPS hilstand_runner hilstand_run_inputs hilstand_store hilstand_prognosis hilstand_experiments hilstand_demand hilstand_model PRIVATE hilstand_common nlohmann_json::nlohmann_json fmt::fmt)
 # Orchestration: campaigns and runs in the store, stands from a StandProvider (drivers/stand implements it).

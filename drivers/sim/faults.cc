@@ -93,4 +93,14 @@ std::optional<double> FaultSchedule::aux_voltage(std::size_t pack, WallClock::ti
   return v;
 }
 
+std::vector<std::pair<int, std::size_t>> FaultSchedule::ignored_ends(WallClock::time_point wall_now) const {
+  std::vector<std::pair<int, std::size_t>> ends;
+  for (const auto& e : entries_) {
+    if (e.fault.kind == FaultKind::kIgnoreEnd && e.fault.step >= 1 && e.fault.entry >= 1 && active(e, wall_now)) {
+      ends.emplace_back(e.fault.step, static_cast<std::size_t>(e.fault.entry - 1));
+    }
+  }
+  return ends;
+}
+
 }  // namespace hilstand::sim

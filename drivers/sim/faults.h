@@ -48,6 +48,9 @@ class FaultSchedule {
   bool eload_ignores(WallClock::time_point wall_now) const;
   // What the aux input of pack `pack` (0-based) reports instead of the truth, if an aux_voltage fault is active.
   std::optional<double> aux_voltage(std::size_t pack, WallClock::time_point wall_now) const;
+  // The end entries a procedure started now ignores, as (step, index in its
+  // ends), from the active ignore_end faults.
+  std::vector<std::pair<int, std::size_t>> ignored_ends(WallClock::time_point wall_now) const;
 
   std::size_t size() const { return entries_.size(); }
 

@@ -154,7 +154,7 @@ bool MacNetService::reading_function(const macnet::Function& f, const Json& p, J
   return true;
 }
 
-int MacNetService::start_test(SimChannel& ch, const Json& p, double now_s) {
+int MacNetService::start_test(SimChannel& ch, const Json& p, double now_s, WallClock::time_point wall_now) {
   // Start a test with a procedure from the tester's folder (uploaded here
   // with "hilstand.sim" Upload): a procedure of steps is executed step
   // by step, a one-step FastWave procedure plays its waveform.
@@ -164,6 +164,7 @@ int MacNetService::start_test(SimChannel& ch, const Json& p, double now_s) {
   if (proc == p.end() || !proc->is_string()) throw ParamError{invalid("Missing key ProcName (a string)")};
   const auto* rows = find_procedure(proc->get<std::string>());
   if (const auto steps = step_procedures_.find(proc->get<std::string>()); steps != step_procedures_.end()) {
+    for (const auto& [step, entry] : rig_.faults().ignored_ends(wall_now)) ch.ignore_end(step, entry);
     return ch.start_procedure(steps->second, name->get<std::string>(), now_s);
   }
   return rows ? ch.start_waveform(*rows, name->get<std::string>(), now_s) : macnet::procedure_result::kNoProcedure;
@@ -173,7 +174,7 @@ bool MacNetService::control_function(const macnet::Function& f, const Json& p, J
   SimChannel& ch = channel_of(f);
   const double now_s = rig_.clock_s();
   switch (f.fnum) {
-    case 2: r["Result"] = start_test(ch, p, now_s); break;
+    case 2: r["Result"] = start_test(ch, p, now_s, wall_now); break;
     case 3: r["Result"] = ch.suspend(now_s); break;
     case 4: r["Result"] = ch.resume(now_s); break;
     case 5: r["Result"] = ch.reset(); break;
@@ -288,7 +289,7 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
     if (!k) {
       throw ParamError{invalid(fmt::format(
           "Invalid Fault.Kind \"{}\": one of drop, stall, delay, garbage, stick_relay, ignore_setpoint, throttle, "
-          "aux_voltage, foreign_id, ignore_eload",
+          "aux_voltage, foreign_id, ignore_end, ignore_eload",
           kind))};
     }
     fault.kind = *k;
@@ -315,6 +316,11 @@ Reply MacNetService::sim(const macnet::Request& request, WallClock::time_point w
         throw ParamError{invalid(fmt::format("Invalid Fault.Pack {}: the strings have packs 1..{}", fault.pack, packs))};
       }
       fault.voltage_v = required_number(fj, "Voltage_V");
+    }
+    if (fault.kind == FaultKind::kIgnoreEnd) {
+      fault.step = static_cast<int>(required_number(fj, "Step"));
+      fault.entry = static_cast<int>(required_number(fj, "Entry"));
+      if (fault.step < 1 || fault.entry < 1) throw ParamError{invalid("Fault.Step and Fault.Entry are 1-based")};
     }
     if (fault.at.count() < 0 || fault.duration.count() < 0 || fault.delay.count() < 0) {
       throw ParamError{invalid("Fault times cannot be negative")};

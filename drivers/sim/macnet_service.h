@@ -59,7 +59,8 @@ class MacNetService {
                         WallClock::time_point wall_now);
   bool control_function(const macnet::Function& f, const macnet::Json& p, macnet::Json& r,
                         WallClock::time_point wall_now);
-  int start_test(SimChannel& ch, const macnet::Json& p, double now_s);  // (6,2): its Result
+  // (6,2): its Result. A procedure of steps ignores the end entries the active ignore_end faults name.
+  int start_test(SimChannel& ch, const macnet::Json& p, double now_s, WallClock::time_point wall_now);
   SimChannel& channel_of(const macnet::Function& f);              // ParamError for a missing or bad Chan
   macnet::Reply sim(const macnet::Request& request, WallClock::time_point wall_now);
   // Brief: the clock and counters only, without every channel and relay.

@@ -17,7 +17,7 @@ namespace hilstand::sim {
 namespace {
 
 constexpr std::string_view kFaultKinds =
-    "\"drop\", \"stall\", \"delay\", \"garbage\", \"stick_relay\", \"ignore_setpoint\", \"throttle\", \"aux_voltage\", \"foreign_id\" or \"ignore_eload\"";
+    "\"drop\", \"stall\", \"delay\", \"garbage\", \"stick_relay\", \"ignore_setpoint\", \"throttle\", \"aux_voltage\", \"foreign_id\", \"ignore_end\" or \"ignore_eload\"";
 
 std::chrono::duration<double> seconds(double s) { return std::chrono::duration<double>(s); }
 
@@ -257,7 +257,8 @@ void read_channel_group(TomlReader& r, const toml::table& t, const std::filesyst
 }
 
 void read_fault(TomlReader& r, const toml::table& t, const RigConfig& rig, FaultConfig& f) {
-  r.check_keys(t, {"kind", "target", "at", "duration", "delay", "relay", "state", "pack", "voltage"}, "[[fault]]");
+  r.check_keys(t, {"kind", "target", "at", "duration", "delay", "relay", "state", "pack", "voltage", "step", "entry"},
+               "[[fault]]");
   if (auto kind = r.string(t, "kind")) {
     if (auto k = parse_fault_kind(*kind)) {
       f.kind = *k;
@@ -322,8 +323,16 @@ void read_fault(TomlReader& r, const toml::table& t, const RigConfig& rig, Fault
     f.pack = static_cast<int>(pack.value_or(0));
     f.voltage_v = r.quantity(t, "voltage", Dimension::kVoltage, true).value_or(0.0);
   }
+  if (f.kind == FaultKind::kIgnoreEnd) {
+    for (auto [key, out] : {std::pair{"step", &f.step}, std::pair{"entry", &f.entry}}) {
+      const auto v = r.integer(t, key);
+      if (v && *v < 1) r.error(r.node(t, key), fmt::format("'{}' is 1-based: 1 or more", key));
+      *out = static_cast<int>(v.value_or(0));
+    }
+  }
   const bool on_cycler = f.kind == FaultKind::kIgnoreSetpoint || f.kind == FaultKind::kThrottle ||
-                         f.kind == FaultKind::kAuxVoltage || f.kind == FaultKind::kForeignId;
+                         f.kind == FaultKind::kAuxVoltage || f.kind == FaultKind::kForeignId ||
+                         f.kind == FaultKind::kIgnoreEnd;
   if (on_cycler && f.target != FaultTarget::kCycler) {
     r.error(r.node(t, "target"), fmt::format("{} acts on the cycler: target must be \"cycler\"", fault_kind_name(f.kind)));
   }
@@ -345,6 +354,7 @@ std::string_view fault_kind_name(FaultKind k) {
     case FaultKind::kThrottle: return "throttle";
     case FaultKind::kAuxVoltage: return "aux_voltage";
     case FaultKind::kForeignId: return "foreign_id";
+    case FaultKind::kIgnoreEnd: return "ignore_end";
     case FaultKind::kIgnoreEload: return "ignore_eload";
   }
   return "?";
@@ -353,7 +363,7 @@ std::string_view fault_kind_name(FaultKind k) {
 std::optional<FaultKind> parse_fault_kind(std::string_view name) {
   for (FaultKind k : {FaultKind::kDrop, FaultKind::kStall, FaultKind::kDelay, FaultKind::kGarbage,
                       FaultKind::kStickRelay, FaultKind::kIgnoreSetpoint, FaultKind::kThrottle,
-                      FaultKind::kAuxVoltage, FaultKind::kForeignId, FaultKind::kIgnoreEload}) {
+                      FaultKind::kAuxVoltage, FaultKind::kForeignId, FaultKind::kIgnoreEnd, FaultKind::kIgnoreEload}) {
     if (fault_kind_name(k) == name) return k;
   }
   return std::nullopt;

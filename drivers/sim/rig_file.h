@@ -67,6 +67,9 @@ enum class FaultKind {
   kThrottle,        // every (6,8) is answered Result 3 (too fast) and changes nothing, for `duration`
   kAuxVoltage,      // (4,4) reports `voltage_v` for pack `pack` (1-based), for `duration`
   kForeignId,       // MacNet results carry an id of the simulator's own, not the request's, for `duration`
+  // A procedure started (6,2) while it is active never checks end entry
+  // `entry` (1-based) of step `step`: a tester that misses an end.
+  kIgnoreEnd,
   // The electronic load (target eload): answers as if it obeyed, input on
   // and RES read back as set, but conducts nothing, for `duration`.
   kIgnoreEload
@@ -86,6 +89,7 @@ struct FaultConfig {
   bool stuck_closed = false;                  // kStickRelay
   int pack = 0;                               // kAuxVoltage: 1-based
   double voltage_v = 0;                       // kAuxVoltage
+  int step = 0, entry = 0;                    // kIgnoreEnd: 1-based
 };
 
 struct RigConfig {

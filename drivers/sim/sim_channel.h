@@ -3,6 +3,7 @@
 // set point, with the cycler's throttle, watchdog and safety limits, and noisy
 // readings. No I/O and no clock of its own: the rig passes the time in.
 
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <limits>
@@ -74,7 +75,11 @@ class SimChannel {
   // A channel that never checks end entry `entry` (0-based) of procedure step
   // `step` from its next procedure on: a cycler that misses an end, to test
   // what watches it.
-  void ignore_end(int step, std::size_t entry) { ignored_ends_.emplace_back(step, entry); }
+  void ignore_end(int step, std::size_t entry) {
+    if (std::find(ignored_ends_.begin(), ignored_ends_.end(), std::pair{step, entry}) == ignored_ends_.end()) {
+      ignored_ends_.emplace_back(step, entry);
+    }
+  }
   // The procedure's execution so far (its steps and records); nullptr when none was started.
   const maccor::Execution* procedure_execution() const;
   // (6,8). Returns the Result code; a rejected command changes nothing.

@@ -219,6 +219,10 @@ StandReading MacNetCycler::reading_from(const macnet::CallResult<macnet::Channel
   s.string_voltage_v = ch.value.voltage_v;
   s.pack_voltage_v.assign(aux.value.values.begin(), aux.value.values.begin() + static_cast<long>(packs_));
   s.battery_current_a = aux.value.values[packs_];
+  s.cycler_step = CyclerStep{.step = ch.value.step,
+                             .cycle = ch.value.cycle,
+                             .step_time_s = ch.value.step_time_s,
+                             .capacity_ah = std::abs(ch.value.capacity_ah)};
   if (ch.value.stat != kStatActive) {
     s.status = is_voltage_end(ch.value.rf2)                                    ? ChannelStatus::kEndedAtVoltageLimit
                : ch.value.stat == 4 && ch.value.rf2 == macnet::rf2::kNormalEnd ? ChannelStatus::kEndedNormally
@@ -346,28 +350,28 @@ void write_file(const std::filesystem::path& path, const std::string& text) {
 
 }  // namespace
 
-std::string MacNetCycler::deliver(const WaveformFiles& f) {
+std::string MacNetCycler::deliver(const std::vector<TesterFile>& files) {
   const std::string device = fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1);
   switch (delivery_.kind) {
     case WaveformDelivery::Kind::kSimUpload: {
       // In parts well under the link's frame limit (a request is at most 64 KiB).
       constexpr std::size_t kPartBytes = 32 * 1024;
-      for (const auto& [kind, text] : {std::pair{"waveform", &f.mwf}, std::pair{"procedure", &f.procedure}}) {
+      for (const TesterFile& f : files) {
         std::size_t offset = 0;
         do {
-          const std::string part = text->substr(offset, kPartBytes);
-          const bool final = offset + part.size() >= text->size();
+          const std::string part = f.text->substr(offset, kPartBytes);
+          const bool final = offset + part.size() >= f.text->size();
           const auto r = client_.call(
               "hilstand.sim", macnet::Json{{"Upload",
-                                            {{"Kind", kind}, {"Name", f.name}, {"Text", part}, {"Offset", offset},
+                                            {{"Kind", f.kind}, {"Name", f.name}, {"Text", part}, {"Offset", offset},
                                              {"Final", final}}}});
           if (!r.ok()) {
-            throw DeviceError(device, fmt::format("upload of the {} {}: {} ({})", kind, f.name,
+            throw DeviceError(device, fmt::format("upload of the {} {}: {} ({})", f.kind, f.name,
                                                   macnet::to_string(r.status), r.message),
                               link_problem(r.status));
           }
           offset += part.size();
-        } while (offset < text->size());
+        } while (offset < f.text->size());
       }
       return "uploaded to the simulated tester";
     }
@@ -375,67 +379,77 @@ std::string MacNetCycler::deliver(const WaveformFiles& f) {
     case WaveformDelivery::Kind::kOperator: {
       const std::filesystem::path root(delivery_.dir);
       const bool share = delivery_.kind == WaveformDelivery::Kind::kShare;
-      const auto mwf = share ? root / "WAVEFORM" / (f.name + ".MWF") : root / (f.name + ".MWF");
-      const auto proc = share ? root / "Procedur" / (f.name + ".000") : root / (f.name + ".000");
+      std::vector<std::string> written;
       try {
-        write_file(mwf, f.mwf);
-        write_file(proc, f.procedure);
+        for (const TesterFile& f : files) {
+          const auto path = (share ? root / f.folder : root) / (f.name + f.extension);
+          write_file(path, *f.text);
+          written.push_back(path.string());
+        }
       } catch (const std::exception& e) {
-        throw DeviceError(device, fmt::format("the waveform files could not be written to {}: {}", root.string(), e.what()));
+        throw DeviceError(device, fmt::format("the files for the tester could not be written to {}: {}", root.string(),
+                                              e.what()));
       }
-      return share ? fmt::format("copied to the tester's Maccor folder {} ({}, {})", root.string(), mwf.string(),
-                                 proc.string())
-                   : fmt::format("written to {} and {} for the operator", mwf.string(), proc.string());
+      return share ? fmt::format("copied to the tester's Maccor folder {} ({})", root.string(), fmt::join(written, ", "))
+                   : fmt::format("written to {} for the operator", fmt::join(written, " and "));
     }
   }
   return {};
 }
 
-WaveformStarted MacNetCycler::start_waveform(const WaveformPlay& play) {
+WaveformStarted MacNetCycler::start_test(WaveformStarted started, const std::vector<TesterFile>& files,
+                                         std::string_view comment) {
   const std::string device = fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1);
-  const WaveformFiles files = waveform_files(play, delivery_.limits);
-  if (!files.problems.empty()) {
-    std::string all;
-    for (const auto& p : files.problems) {
-      if (!all.empty()) all += "; ";
-      all += p;
-    }
-    throw DeviceError(device, fmt::format("the cycler would refuse waveform {}: {}", files.name, all));
-  }
-  WaveformStarted started{files.name, files.rows, files.duration_s, {}, false};
   if (started_) {
     const auto ch = client_.channel_readings(channel_);
     if (!ch.ok()) fail("channel readings (4,7)", ch.status, ch.message);
-    if (ch.value.stat == kStatActive) {
-      started.resumed = true;
-      started.delivery = "still playing on the cycler";
-      return started;
-    }
-    // Ended or suspended meanwhile: the run reads why and ends; nothing is restarted
-    // half-way through a waveform.
     started.resumed = true;
-    started.delivery = fmt::format("the test is no longer active (Stat {})", ch.value.stat);
+    // Ended or suspended meanwhile: the run reads why and ends; nothing is
+    // restarted half-way through a test.
+    started.delivery = ch.value.stat == kStatActive ? "still running on the cycler"
+                                                    : fmt::format("the test is no longer active (Stat {})", ch.value.stat);
     return started;
   }
   started.delivery = deliver(files);
-  macnet::Json start = {{"TestName", "hilstand"}, {"ProcName", files.name}, {"Comment", "hilstand waveform replay"},
+  macnet::Json start = {{"TestName", "hilstand"}, {"ProcName", started.name}, {"Comment", comment},
                         {"Crate", 1}, {"ChamberNum", 0}, {"StartCycle", 0}, {"TotCycles", 0}, {"Mass", 1},
                         {"VGain", 0}, {"AbsTRepAlign", 0}, {"ParallelR", 0}, {"VDivHiR", 0}, {"VDivLoR", 0}};
   const auto r = client_.macnet(6, 2, channel_, start);
   if (!r.ok()) {
     std::string hint;
     if (r.status == macnet::CallStatus::kRejected && delivery_.kind == WaveformDelivery::Kind::kOperator) {
-      hint = fmt::format("; the files were {}: copy {}.MWF to C:\\Maccor\\WAVEFORM and {}.000 to "
-                         "C:\\Maccor\\Procedur on the tester (or set [stand] waveform_dir to where that folder is "
-                         "mounted), then run again",
-                         started.delivery, files.name, files.name);
+      std::string copies;
+      for (const TesterFile& f : files) {
+        copies += fmt::format("{}{}{} to C:\\Maccor\\{}", copies.empty() ? "" : " and ", f.name, f.extension, f.folder);
+      }
+      hint = fmt::format("; the files were {}: copy {} on the tester (or set [stand] waveform_dir to where that "
+                         "folder is mounted), then run again",
+                         started.delivery, copies);
     }
-    throw DeviceError(device, fmt::format("start test with procedure {} (6,2): {} ({}){}", files.name,
+    throw DeviceError(device, fmt::format("start test with procedure {} (6,2): {} ({}){}", started.name,
                                           macnet::to_string(r.status), r.message, hint),
                       link_problem(r.status));
   }
   started_ = true;
   return started;
+}
+
+WaveformStarted MacNetCycler::start_waveform(const WaveformPlay& play) {
+  const std::string device = fmt::format("cycler {} channel {}", client_.uri(), channel_ + 1);
+  const WaveformFiles files = waveform_files(play, delivery_.limits);
+  if (!files.problems.empty()) {
+    throw DeviceError(device, fmt::format("the cycler would refuse waveform {}: {}", files.name,
+                                          fmt::join(files.problems, "; ")));
+  }
+  return start_test({files.name, files.rows, files.duration_s, {}, false},
+                    {{"waveform", "WAVEFORM", files.name, ".MWF", &files.mwf},
+                     {"procedure", "Procedur", files.name, ".000", &files.procedure}},
+                    "hilstand waveform replay");
+}
+
+WaveformStarted MacNetCycler::start_procedure(const ProcedureDelivery& procedure) {
+  return start_test({procedure.name, 0, 0, {}, false}, {{"procedure", "Procedur", procedure.name, ".000", &procedure.text}},
+                    "hilstand procedure run");
 }
 
 bool MacNetCycler::reconnect() { return client_.connect().status == transport::IoStatus::kOk; }

@@ -88,6 +88,9 @@ class MacNetCycler : public Cycler {
   // and starts them with (6,2). Checked first against what the cycler would
   // refuse; after a reconnect a test still playing is left to play.
   WaveformStarted start_waveform(const WaveformPlay& play) override;
+  // The lab's procedure, delivered as a waveform's files are (its .000 alone)
+  // and started with (6,2) under its own name.
+  WaveformStarted start_procedure(const ProcedureDelivery& procedure) override;
   void set_waveform_delivery(WaveformDelivery d) { delivery_ = std::move(d); }
 
   // Notes for the run record (e.g. the state preparation found the channel in).
@@ -110,7 +113,16 @@ class MacNetCycler : public Cycler {
  private:
   [[noreturn]] void fail(const std::string& what, macnet::CallStatus status, const std::string& message) const;
   void make_channel_idle();
-  std::string deliver(const WaveformFiles& files);
+  // A file for the tester: its kind for the simulator's Upload, its folder
+  // under C:\Maccor, its name and extension there, its text.
+  struct TesterFile {
+    std::string kind, folder, name, extension;
+    const std::string* text;
+  };
+  std::string deliver(const std::vector<TesterFile>& files);
+  // Delivers `files` and starts procedure started.name with (6,2); after a
+  // reconnect, says what the test still running (or not) is doing.
+  WaveformStarted start_test(WaveformStarted started, const std::vector<TesterFile>& files, std::string_view comment);
 
   macnet::MacNetClient& client_;
   int channel_;

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <filesystem>
 #include <functional>
 #include <optional>
 
@@ -116,6 +117,17 @@ RunPlan make_run_plan(const experiments::Experiment& e, int max_reconnects) {
   plan.profile = e.profile;
   plan.procedure = e.procedure;
   plan.waveform = e.replay_mode == experiments::ReplayMode::kWaveform;
+  if (e.cycler_procedure) {
+    CyclerProcedure p;
+    p.file = e.cycler_procedure;
+    const InputFile* text = find_input(e.inputs, InputRole::kProfile, e.cycler_procedure_path);
+    p.delivery = {std::filesystem::path(e.cycler_procedure_path).stem().string(), text ? text->content : std::string()};
+    p.expected_s = e.cycler_procedure_expected_s;
+    // A battery far from its model takes longer; the cycler's own ends still end the test.
+    p.bound_s = std::max(2 * p.expected_s, p.expected_s + 600);
+    p.shadow.capacity_ah = experiments::procedure_capacity_ah(e);
+    plan.cycler_procedure = std::move(p);
+  }
   for (const auto& p : e.parasitic) plan.parasitic.push_back({p.at_s, p.resistance_ohm, p.until_s});
   plan.limits = e.safety;
   plan.packs = e.battery.packs.size();

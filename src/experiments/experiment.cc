@@ -41,13 +41,15 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
   } else if (!has_procedure) {
     detail::read_profile(rd, root, e, profile_ok);
   }
-  if (!has_procedure || root.contains("flight_plan")) detail::read_flight_plan(rd, root, e);
+  // A procedure (hilstand's or the cycler's) may have no flight plan: its runs are estimated, not predicted.
+  if ((!has_procedure && !e.cycler_procedure) || root.contains("flight_plan")) detail::read_flight_plan(rd, root, e);
   detail::read_safety(rd, root, e);
+  detail::check_cycler_procedure(rd, root, e, profile_ok);
   if (has_procedure) detail::read_procedure(rd, root, e, profile_ok);
   detail::read_prognoser(rd, root, e);
   detail::read_parasitic(rd, root, e, profile_ok);
   detail::read_metadata(rd, root, e);
-  if (profile_ok && !e.procedure) detail::check_profile_limits(rd, root, e);
+  if (profile_ok && !e.procedure && !e.cycler_procedure) detail::check_profile_limits(rd, root, e);
   detail::check_battery_validity(rd, root, e);
   // The stand's questions (drivers/stand/validate_stand.h) are answered with the
   // stand's own code: the rig file's reader (its channel, its packs) and the
@@ -62,6 +64,7 @@ Loaded<Experiment> parse_experiment(const std::string& path, std::string_view te
 
 double planned_duration_s(const Experiment& e) {
   if (e.procedure) return procedure_bound_s(*e.procedure);
+  if (e.cycler_procedure) return e.cycler_procedure_expected_s;
   return e.profile.time_s.empty() ? 0.0 : e.profile.end_s() - e.profile.start_s();
 }
 

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -17,6 +18,7 @@
 #include "common/procedure.h"
 #include "common/safety_limits.h"
 #include "common/toml_reader.h"
+#include "maccor/procedure_file.h"
 #include "model/battery_file.h"
 #include "model/battery_model.h"
 #include "model/load_profile.h"
@@ -104,6 +106,12 @@ struct Experiment {
   LoadProfile profile;  // loaded and checked against the safety limits; empty for a procedure
   ReplayMode replay_mode = ReplayMode::kDirect;  // [profile] mode
   std::optional<Procedure> procedure;
+  // [profile] procedure: a Maccor procedure the cycler runs on its own (the
+  // lab's .000 file, read and checked), instead of a profile replayed; its
+  // length on the packs' battery model, from a dry run at read time.
+  std::string cycler_procedure_path;
+  std::shared_ptr<const maccor::ProcedureFile> cycler_procedure;
+  double cycler_procedure_expected_s = 0;
   // What the prognoser predicts against: a flight plan ([flight_plan] file),
   // or a recorded current or power profile ([flight_plan] recorded: a real
   // flight log, demand/recorded_demand.h); a procedure may have neither (its
@@ -122,7 +130,11 @@ struct Experiment {
   std::vector<InputFile> inputs;
 };
 
-// How long the run lasts at most: the profile's length, or the procedure's bound.
+// The smallest pack's capacity, Ah: what a Maccor procedure's C-rates are taken in.
+double procedure_capacity_ah(const Experiment& e);
+
+// How long the run lasts at most: the profile's length, or the procedure's
+// bound; for a Maccor procedure, its length in the dry run.
 double planned_duration_s(const Experiment& e);
 
 struct Campaign {

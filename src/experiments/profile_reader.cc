@@ -142,7 +142,17 @@ void read_profile(Reader& rd, const toml::table& root, Experiment& e, bool& prof
   profile_ok = false;
   const auto* t = r.table(root, "profile");
   if (!t) return;
-  r.check_keys(*t, {"current", "mode"}, "[profile]");
+  r.check_keys(*t, {"current", "mode", "procedure"}, "[profile]");
+  if (t->contains("procedure")) {
+    if (t->contains("current") || t->contains("mode")) {
+      r.error(r.node(*t, "procedure"), "[profile] takes 'procedure' (a Maccor procedure the cycler runs on its own) "
+                                       "or 'current' (a profile to replay, with its 'mode'), not both");
+      return;
+    }
+    // Its length is known once it is dry-run (check_cycler_procedure).
+    read_cycler_procedure(rd, *t, e);
+    return;
+  }
   if (auto mode = t->contains("mode") ? r.string(*t, "mode") : std::nullopt) {
     if (*mode == "waveform") {
       e.replay_mode = ReplayMode::kWaveform;

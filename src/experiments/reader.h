@@ -132,6 +132,14 @@ void read_parasitic(Reader& rd, const toml::table& root, Experiment& e, bool pro
 // The profile's samples against the [safety] current limits; only when profile_ok.
 void check_profile_limits(Reader& rd, const toml::table& root, const Experiment& e);
 
+// [profile] procedure, a Maccor procedure the cycler runs on its own
+// (maccor_procedure_reader.cc): read_cycler_procedure reads and parses the
+// file; check_cycler_procedure, after [battery] and [safety], checks it as
+// the tester would and dry-runs it on the packs' model, which gives the run
+// its expected length (profile_ok then).
+void read_cycler_procedure(Reader& rd, const toml::table& profile, Experiment& e);
+void check_cycler_procedure(Reader& rd, const toml::table& root, Experiment& e, bool& profile_ok);
+
 // The [procedure] table (procedure_reader.cc): its steps unrolled into
 // e.procedure, each checked against e.safety (read first). `ok`: it was read
 // without a problem.

@@ -33,6 +33,10 @@ records::RunRecord run_record(const Experiment& e) {
   r.profile_path = e.profile_path;
   r.profile_end_s = e.profile.time_s.empty() ? 0.0 : e.profile.end_s();
   if (!e.profile.time_s.empty()) r.profile_mode = e.replay_mode == ReplayMode::kWaveform ? "waveform" : "direct";
+  if (e.cycler_procedure) {
+    r.profile_path = e.cycler_procedure_path;
+    r.profile_mode = "procedure";
+  }
   r.flight_plan_path = e.flight_plan_path;
   r.recorded_demand_path = e.recorded_demand_path;
   if (e.procedure) {

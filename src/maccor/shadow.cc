@@ -146,6 +146,7 @@ std::vector<Disagreement> ProcedureShadow::observe(const CyclerReading& r) {
   // The step changed between the last reading and this one.
   const double gap = r.test_time_s - last_->test_time_s;
   bool any_could = false, matched = false;
+  last_step_end_.clear();
   std::string could;  // the ends that could have fired and where they lead
   for (const EndEntry& e : s.ends) {
     if (!could_have_fired(e, *last_, gap)) continue;
@@ -155,6 +156,7 @@ std::vector<Disagreement> ProcedureShadow::observe(const CyclerReading& r) {
     if (leads_to == r.step) {
       passes_ = std::move(passes);
       matched = true;
+      last_step_end_ = describe_end(e);
       break;
     }
     could += fmt::format("{}'{}' (to step {})", could.empty() ? "" : ", ", describe_end(e), leads_to);

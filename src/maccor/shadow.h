@@ -59,6 +59,9 @@ class ProcedureShadow {
   std::vector<Disagreement> observe(const CyclerReading& r);
   // The step the shadow expects the cycler to be in.
   int expected_step() const { return step_; }
+  // The end entry that ended the last step change as the procedure says
+  // ("voltage <= 3 V"); empty when no end could have fired there.
+  const std::string& last_step_end() const { return last_step_end_; }
 
  private:
   // The first step that takes time from `n`, through Do/Loop/AdvCycle with
@@ -75,6 +78,7 @@ class ProcedureShadow {
   std::optional<CyclerReading> last_;  // the last reading in step_
   int overrun_readings_ = 0;           // readings in a row on which an end held clearly
   bool overrun_reported_ = false;
+  std::string last_step_end_;
 };
 
 }  // namespace hilstand::maccor

@@ -19,6 +19,7 @@ constexpr EnumText<EventKind> kEventKinds[] = {
     {EventKind::kError, "error"},
     {EventKind::kInfo, "info"},
     {EventKind::kStep, "step"},
+    {EventKind::kDisagreement, "disagreement"},
 };
 
 constexpr EnumText<RunOutcome> kOutcomes[] = {

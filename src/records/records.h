@@ -121,6 +121,8 @@ enum class EventKind {
   kError,
   kInfo,
   kStep,  // a procedure step began: "step 2 'relax' (rest)"
+  // The cycler and the procedure it runs disagree (maccor/shadow.h): "overran_end: step 3 ..."
+  kDisagreement,
 };
 std::string_view to_string(EventKind k);  // "state_change", "relay_switch", ...
 std::optional<EventKind> parse_event_kind(std::string_view s);  // nullopt for any other text

@@ -106,7 +106,9 @@ struct RunRecord {
   std::vector<RunRecordPack> packs;  // in string order
   std::string profile_path;
   double profile_end_s = 0;   // 0: no replayed profile (a procedure)
-  std::string profile_mode;   // "direct" or "waveform"; empty with no profile
+  // "direct" or "waveform"; "procedure" for a Maccor procedure the cycler
+  // ran (profile_path is its .000 file); empty with no profile.
+  std::string profile_mode;
   std::string flight_plan_path;      // empty: no flight plan
   std::string recorded_demand_path;  // a recorded demand instead of a plan; empty: none
   std::optional<RunRecordProcedure> procedure;

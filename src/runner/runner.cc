@@ -121,6 +121,8 @@ Runner::Runner(Cycler& cycler, ParasiticLoad& load, LiveAnalysis& analysis, RunR
       pacer_(pacer),
       stop_requested_(stop_requested) {}
 
+Runner::~Runner() = default;
+
 void Runner::record_event(double time_s, EventKind kind, std::string detail) {
   try {
     recorder_.event({time_s, kind, std::move(detail)});
@@ -176,16 +178,9 @@ std::string Runner::prepare(const RunPlan& plan) {
   return info.system_id;
 }
 
-void Runner::record_steps() {
-  if (!program_) return;
-  for (std::size_t index : program_->take_begun()) {
-    const ProcedureStep& st = plan_->procedure->steps[index];
-    std::string until;
-    for (const auto& c : st.until) until += (until.empty() ? " until " : " or ") + describe(c);
-    record_event(last_sample_s_, EventKind::kStep,  // it began at that reading (0 for the first)
-                 fmt::format("step {} '{}' ({}){}", program_->steps_played(), st.name, to_string(st.kind), until));
-  }
-  for (const StepRow& row : program_->take_ended()) {
+void Runner::record_source() {
+  for (EventRow& e : source_->take_events()) record_event(e.time_s, e.kind, std::move(e.detail));
+  for (const StepRow& row : source_->take_steps()) {
     try {
       recorder_.step(row);
     } catch (const std::exception& e) {
@@ -203,7 +198,14 @@ void Runner::fail(RunResult& result, double time_s, EndKind kind, std::string wh
 
 void Runner::start_playing(const RunPlan& plan, const SetPointSource& source, double setpoint_a) {
   energised_ = true;
-  if (source.cycler_plays()) {
+  if (plan.cycler_procedure) {
+    const WaveformStarted p = cycler_.start_procedure(plan.cycler_procedure->delivery);
+    record_event(0, EventKind::kStateChange,
+                 fmt::format("running: procedure {} ({} steps; {}) run by the cycler on its own clock, followed "
+                             "step by step (about {:.0f} s on the battery model)",
+                             p.name, plan.cycler_procedure->file->steps.size(), p.delivery,
+                             plan.cycler_procedure->expected_s));
+  } else if (source.cycler_plays()) {
     const WaveformStarted w = cycler_.start_waveform(waveform_play(plan));
     record_event(0, EventKind::kStateChange,
                  fmt::format("running: waveform {} ({} rows, {:.1f} s; {}) played by the cycler on its own clock, "
@@ -294,13 +296,11 @@ SampleRow Runner::record_sample(const StandReading& reading, double time_s, doub
 bool Runner::ended_by_cycler(const StandReading& reading, double time_s, const SetPointSource& source,
                              RunResult& result) {
   if (source.cycler_plays() && reading.status == ChannelStatus::kEndedNormally) {
-    const bool whole = time_s >= source.total_s() - source.tick_s() - 1e-6;
-    result.outcome = whole ? RunOutcome::kCompleted : RunOutcome::kFailed;
-    result.end_kind = whole ? EndKind::kPlannedEnd : EndKind::kCyclerEnded;
-    result.reason = whole ? fmt::format("waveform played to its end ({:.1f} s on the cycler's clock)", time_s)
-                          : fmt::format("the cycler ended the waveform at {:.1f} s of {:.1f} s ({})", time_s,
-                                        source.total_s(), reading.status_detail);
-    if (!whole) record_event(time_s, EventKind::kError, result.reason);
+    const SourceEnd end = source.cycler_ended(time_s, reading.status_detail);
+    result.outcome = end.completed ? RunOutcome::kCompleted : RunOutcome::kFailed;
+    result.end_kind = end.completed ? EndKind::kPlannedEnd : EndKind::kCyclerEnded;
+    result.reason = end.reason;
+    if (!end.completed) record_event(time_s, EventKind::kError, result.reason);
     return true;
   }
   if (reading.status != ChannelStatus::kRunning) {
@@ -334,6 +334,13 @@ bool Runner::resume_after(const DeviceError& e, const RunPlan& plan, const SetPo
   if (!cycler_.reconnect()) return false;
   ++result.reconnects;
   check.link_restored();
+  if (plan.cycler_procedure) {
+    const WaveformStarted p = cycler_.start_procedure(plan.cycler_procedure->delivery);
+    record_event(now_s_, EventKind::kReconnect,
+                 fmt::format("link re-established (reconnect {} of at most {}): procedure {}: {}", result.reconnects,
+                             plan.max_reconnects, p.name, p.delivery));
+    return true;
+  }
   if (source.cycler_plays()) {
     const WaveformStarted w = cycler_.start_waveform(waveform_play(plan));
     record_event(now_s_, EventKind::kReconnect,
@@ -353,10 +360,11 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
   if (plan.procedure) {
     program_.emplace(*plan.procedure, plan.packs, static_cast<double>(plan.packs) * plan.limits.pack_max_voltage_v);
   }
-  const std::unique_ptr<SetPointSource> source = make_set_point_source(plan, program_ ? &*program_ : nullptr);
+  source_ = make_set_point_source(plan, program_ ? &*program_ : nullptr);
+  SetPointSource* const source = source_.get();
   double setpoint_a = source->next_set_point(0.0);
   start_playing(plan, *source, setpoint_a);
-  record_steps();
+  record_source();
   ReadingCheck check(plan);
 
   for (long k = 0; k < source->ticks(); ++k) {
@@ -407,8 +415,11 @@ Task<> Runner::loop(const RunPlan& plan, RunResult& result) {
           !v.ok()) {
         co_return end_on(v, sample.time_s, result);
       }
-      source->observe(sample);
-      record_steps();
+      source->observe(sample, reading);
+      record_source();
+      if (std::string why = source->must_stop(); !why.empty()) {
+        co_return fail(result, sample.time_s, EndKind::kCrossCheck, std::move(why));
+      }
       if (std::string done = source->done(sample.time_s); !done.empty()) {
         result.outcome = RunOutcome::kCompleted;
         result.end_kind = EndKind::kPlannedEnd;
@@ -466,6 +477,7 @@ Task<RunResult> Runner::run_async(const RunPlan& plan, TickIo& io) {
   }
   Task<> stop = stop_safely(result);
   co_await stop;
+  source_.reset();
   program_.reset();
   plan_ = nullptr;
   io_ = nullptr;

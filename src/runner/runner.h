@@ -10,6 +10,7 @@
 #include <deque>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -17,6 +18,8 @@
 #include "common/open_circuit.h"
 #include "common/procedure.h"
 #include "common/safety_limits.h"
+#include "maccor/procedure_file.h"
+#include "maccor/shadow.h"
 #include "model/load_profile.h"
 #include "runner/procedure_program.h"
 #include "records/records.h"
@@ -65,6 +68,21 @@ struct PlausibilitySettings {
   int stop_verify_samples = 8;
 };
 
+// A Maccor procedure the cycler runs on its own ([profile] procedure): the
+// run follows the cycler's step, cycle and test time, and checks each step
+// change against a shadow of the procedure (maccor/shadow.h).
+struct CyclerProcedure {
+  std::shared_ptr<const maccor::ProcedureFile> file;  // as read and checked
+  ProcedureDelivery delivery;
+  // The dry run's length on the experiment's battery model: the progress
+  // line's total. The run waits up to bound_s for the cycler to end the test.
+  double expected_s = 0;
+  double bound_s = 0;
+  maccor::ShadowOptions shadow;
+  // The disagreements that stop the run safely; the others are events.
+  std::vector<maccor::DisagreementKind> stop_on = {maccor::DisagreementKind::kOverranEnd};
+};
+
 struct RunPlan {
   LoadProfile profile;  // current set points, replayed from profile.start_s()
   // When set, the run plays this instead of the profile: steps with stop
@@ -74,6 +92,8 @@ struct RunPlan {
   // start_waveform), instead of a set point a tick: readings, the prognoser
   // and the parasitic schedule then follow the cycler's test time.
   bool waveform = false;
+  // When set, the cycler runs this procedure instead of the profile.
+  std::optional<CyclerProcedure> cycler_procedure;
   std::vector<ParasiticStep> parasitic;
   SafetyLimits limits;  // per pack, from the experiment
   PlausibilitySettings plausibility;
@@ -209,6 +229,9 @@ class Runner {
  public:
   Runner(Cycler& cycler, ParasiticLoad& load, LiveAnalysis& analysis, RunRecorder& recorder, Pacer& pacer,
          const std::atomic<bool>& stop_requested);
+  ~Runner();
+  Runner(const Runner&) = delete;
+  Runner& operator=(const Runner&) = delete;
 
   // Called about once a second of run time.
   void on_progress(std::function<void(const Progress&)> f) { progress_ = std::move(f); }
@@ -266,8 +289,8 @@ class Runner {
   void record_event(double time_s, EventKind kind, std::string detail);
   void apply(const AnalysisOutput& out);
   double scheduled_resistance(const RunPlan& plan, double time_s) const;
-  // The procedure's steps that began and ended, into the recorder.
-  void record_steps();
+  // What the source says happened (steps begun and ended, disagreements), into the recorder.
+  void record_source();
 
   Cycler& cycler_;
   ParasiticLoad& load_;
@@ -288,6 +311,7 @@ class Runner {
   const RunPlan* plan_ = nullptr;  // during run()
   TickIo* io_ = nullptr;           // during run()
   std::optional<ProcedureProgram> program_;  // a procedure run, during run()
+  std::unique_ptr<SetPointSource> source_;   // what the run plays, during loop() and the stop
   bool energised_ = false;          // direct mode was started or a relay connected
   bool started_ = false;            // the loop began (the stand was prepared)
   StopCheck final_check_;           // what the stop's readings showed

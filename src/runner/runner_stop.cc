@@ -10,6 +10,8 @@
 #include <exception>
 #include <limits>
 
+#include "runner/set_point_source.h"
+
 namespace hilstand {
 namespace {
 
@@ -70,10 +72,10 @@ Task<> Runner::stop_safely(RunResult& result) {
     }
     final_check_ = check;
   }
-  if (!recorder_failed_ && program_) {
+  if (!recorder_failed_ && source_) {
     // The step in progress when the run ended, ended for the run's reason.
     try {
-      if (auto row = program_->close(last_sample_s_, result.reason)) recorder_.step(*row);
+      if (auto row = source_->close(last_sample_s_, result.reason)) recorder_.step(*row);
     } catch (const std::exception& e) {
       recorder_failed_ = true;
       recorder_error_ = e.what();

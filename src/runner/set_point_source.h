@@ -1,11 +1,14 @@
 #pragma once
 // What a run plays, tick by tick, behind one interface: a current profile
 // replayed a set point a tick, a waveform the cycler plays on its own clock,
-// or a procedure (ProcedureProgram). Chosen once per run; no I/O here.
+// a procedure of hilstand's steps (ProcedureProgram), or a Maccor procedure
+// the cycler runs on its own, followed step by step beside a shadow of it
+// (maccor/shadow.h). Chosen once per run; no I/O here.
 
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "records/records.h"
 #include "runner/procedure_program.h"
@@ -55,10 +58,22 @@ class SetPointSource {
   virtual double next_set_point(double time_s) = 0;
   // The reading that ends tick k: the sample's time, or why it is not one.
   virtual ReadingTime clock(const StandReading& reading, long k);
-  // A sample that passed every check.
-  virtual void observe(const SampleRow& /*sample*/) {}
+  // A sample that passed every check, and the reading it came from.
+  virtual void observe(const SampleRow& /*sample*/, const StandReading& /*reading*/) {}
   // The plan is over at this sample (a procedure's last step ended): why; empty while it goes on.
   virtual std::string done(double /*time_s*/) const { return {}; }
+  // Why the run must stop now, a check of the cycler against the plan having
+  // failed (a step that went on past its end); empty while it may go on.
+  virtual std::string must_stop() const { return {}; }
+  // What happened since the last call, to record: events (a step began, a
+  // disagreement with the procedure) and the steps that ended.
+  virtual std::vector<EventRow> take_events() { return {}; }
+  virtual std::vector<StepRow> take_steps() { return {}; }
+  // The step in progress when the run ended at `time_s` for `why`, ended so; nullopt: none.
+  virtual std::optional<StepRow> close(double /*time_s*/, const std::string& /*why*/) { return std::nullopt; }
+  // The cycler that plays the plan ended its test normally at `time_s`: a
+  // completed run, or one cut short (`detail`: the cycler's codes).
+  virtual SourceEnd cycler_ended(double time_s, const std::string& detail) const;
   // The progress line's step: "step 3 'pulse (pass 1 of 30)'"; empty for a profile.
   virtual std::string progress_step() const { return {}; }
   // Every tick was taken and the plan did not end on its own.

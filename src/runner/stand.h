@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstddef>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -46,6 +47,16 @@ enum class ChannelStatus {
   kEnded,                // anything else (suspended, a fault, reset on the tester)
 };
 
+// Where the cycler is in a test it runs on its own (a procedure), as its
+// status gives it: the step (1-based, as the procedure numbers them), the
+// cycle, the step's time, and the capacity moved in the step (magnitude).
+struct CyclerStep {
+  int step = 0;
+  int cycle = 0;
+  double step_time_s = 0;
+  double capacity_ah = 0;
+};
+
 // One reading of the channel and its auxiliary inputs, as the stand measures it.
 struct StandReading {
   double test_time_s = 0;           // the cycler's own clock
@@ -55,6 +66,7 @@ struct StandReading {
   std::vector<double> pack_voltage_v;  // one per pack, from the aux inputs
   ChannelStatus status = ChannelStatus::kRunning;
   std::string status_detail;  // when not running, the device's own codes for why ("Stat 3, RF1 30, RF2 194")
+  std::optional<CyclerStep> cycler_step;  // a cycler that reports it (MacNet's Step, Cycle, StepTime, Capacity)
 };
 
 // Limits the cycler enforces on its own, so the battery is protected even when
@@ -113,7 +125,14 @@ struct WaveformPlay {
   std::vector<mwf::WaveformRow> rows;
 };
 
-// What start_waveform did: where the files went and what is playing.
+// A Maccor procedure handed to the cycler to run on its own (the lab's .000
+// file, as read), instead of set points: its name on the tester and its text.
+struct ProcedureDelivery {
+  std::string name;  // the file's stem: the tester finds it as Procedur/NAME.000
+  std::string text;  // the file's bytes, delivered as they are
+};
+
+// What start_waveform or start_procedure did: where the files went and what is playing.
 struct WaveformStarted {
   std::string name;     // the waveform's and the procedure's name on the tester
   std::size_t rows = 0;
@@ -147,6 +166,14 @@ class Cycler {
   // still playing. Throws DeviceError when the cycler cannot (the default).
   virtual WaveformStarted start_waveform(const WaveformPlay& /*play*/) {
     throw DeviceError("cycler", "this cycler cannot play a waveform; use [profile] mode = \"direct\"");
+  }
+  // Delivers the procedure as start_waveform delivers a waveform's files and
+  // starts it (Start Test); from here on read().test_time_s is the run's
+  // clock and read().cycler_step where the cycler is in it. Called again after
+  // a reconnect, it carries on with the test still running. Throws
+  // DeviceError when the cycler cannot (the default).
+  virtual WaveformStarted start_procedure(const ProcedureDelivery& /*procedure*/) {
+    throw DeviceError("cycler", "this cycler cannot run a Maccor procedure ([profile] procedure)");
   }
 };
 

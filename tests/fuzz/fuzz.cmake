@@ -132,7 +132,7 @@ function(hilstand_fuzzer)
   endif()
 endfunction()
 
-set(_readers src/experiments src/demand src/model src/records src/common)  # in link order
+set(_readers src/experiments src/maccor src/demand src/model src/records src/common)  # in link order
 hilstand_fuzzer(NAME macnet_codec CORPUS macnet SOURCES drivers/macnet/codec.cc ARGS -max_len=4096)
 hilstand_fuzzer(NAME relay_codec CORPUS relay SOURCES drivers/relay/relay_codec.cc ARGS -max_len=256)
 hilstand_fuzzer(NAME waveform CORPUS waveform SOURCES src/model/mwf.cc ARGS -max_len=4096)

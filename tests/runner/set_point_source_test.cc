@@ -115,12 +115,12 @@ TEST(ProcedurePlay, ClampsTheSetPointToTheExperimentsLimitsAndEndsWithItsLastSte
   SampleRow s;
   s.time_s = 1.0;
   s.battery_current_a = 100.0;
-  source->observe(s);
+  source->observe(s, StandReading{});
   EXPECT_TRUE(source->done(1.0).empty());
   EXPECT_DOUBLE_EQ(source->next_set_point(1.0), 0.0);  // no charging: -5 A held at 0
   EXPECT_EQ(source->progress_step(), "step 2 'hold'");
   s.time_s = 2.0;
-  source->observe(s);
+  source->observe(s, StandReading{});
   EXPECT_EQ(source->done(2.0), "procedure done: 2 step(s) in 2.0 s");
   EXPECT_TRUE(source->progress_step().empty());
   EXPECT_FALSE(source->after_last_tick().completed);
@@ -141,7 +141,7 @@ TEST(ProcedurePlay, APowerStepDividesByTheLastStringVoltageObserved) {
   SampleRow s;
   s.time_s = 0.1;
   s.string_voltage_v = 40.0;
-  source->observe(s);
+  source->observe(s, StandReading{});
   EXPECT_DOUBLE_EQ(source->next_set_point(0.1), 10.0);
 }
 

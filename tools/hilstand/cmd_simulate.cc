@@ -6,6 +6,9 @@
 #include <memory>
 
 #include "commands.h"
+#include "common/packs.h"
+#include "experiments/string_cell.h"
+#include "model/battery_string.h"
 #include "maccor/execution.h"
 #include "maccor/procedure_check.h"
 #include "data_args.h"
@@ -29,6 +32,7 @@ struct SimulateArgs {
   DataArgs data;
   double dt_s = 0;
   double soc0 = 1.0;
+  std::size_t packs = 1;  // a procedure: packs of the battery in series
   std::optional<double> cutoff_v;
   std::string out_path;
   bool rk4 = false;
@@ -44,22 +48,6 @@ LoadProfile read_profile(const std::string& path, const DataArgs& args, const Ba
   if (!d.power_w.empty()) return profile_from_series(path, LoadProfile::Kind::kPower, d.time_s, d.power_w, d.lines);
   throw InputError(path, 0, "a profile needs a current or a power column (current_a, Current(A), power_w, ...)");
 }
-
-// The battery model as the cell a procedure runs on.
-class ModelCell : public maccor::Cell {
- public:
-  ModelCell(const BatteryParams& p, double soc0) : model_(p), x_(model_.state_at_soc(soc0)) {}
-  double voltage() const override { return model_.voltage_v(x_); }
-  double voltage_after(double current_a, double dt_s) const override {
-    return model_.voltage_v(model_.step(x_, current_a, dt_s));
-  }
-  void advance(double current_a, double dt_s) override { x_ = model_.step(x_, current_a, dt_s); }
-  double soc() const override { return model_.soc(x_); }
-
- private:
-  BatteryModel model_;
-  BatteryState x_;
-};
 
 // The largest discharge current a procedure sets, in amperes (for the battery's validity check).
 std::optional<double> largest_discharge(const maccor::ProcedureFile& p, const maccor::ChannelLimits& limits) {
@@ -118,12 +106,13 @@ int run_procedure(const SimulateArgs& a, const BatteryFile& battery) {
   maccor::ChannelLimits limits;
   limits.capacity_ah = options.capacity_ah;
   require_valid(battery.params, a.battery_path, {largest_discharge(proc, limits)});
-  ModelCell cell(battery.params, a.soc0);
+  experiments::StringCell cell(BatteryString(std::vector<BatteryParams>(a.packs, battery.params), a.soc0));
   const maccor::Execution run = maccor::execute(proc, cell, options);
 
-  fmt::print("{}: {} on {} (capacity {:.4g} Ah, from SOC {}), time step {} s\n\n", a.procedure_path,
+  fmt::print("{}: {} on {}{} (capacity {:.4g} Ah, from SOC {}), time step {} s\n\n", a.procedure_path,
              proc.steps.size() == 1 ? "1 step" : fmt::format("{} steps", proc.steps.size()), a.battery_path,
-             options.capacity_ah, a.soc0, options.dt_s);
+             a.packs == 1 ? "" : fmt::format(", {} packs in series", a.packs), options.capacity_ah, a.soc0,
+             options.dt_s);
   fmt::print("{:>4} {:>5} {:>10} {:>10}  {:<36} {:>10} {:>10} {:>8} {:>7}\n", "step", "cycle", "start s", "end s",
              "ended by", "charge Ah", "energy Wh", "end V", "end SOC");
   for (const auto& s : run.steps) {
@@ -204,6 +193,8 @@ void add_simulate(CLI::App& app, int& exit_code) {
   cmd->add_option("--dt", args->dt_s, "Integration step in s (default: the profile's sample spacing)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--soc0", args->soc0, "Initial state of charge, 0..1")->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--packs", args->packs, "A procedure: this many packs of the battery in series (default 1)")
+      ->check(CLI::Range(std::size_t{1}, kMaxPacksPerString));
   cmd->add_option("--cutoff-v", args->cutoff_v, "Stop when the terminal voltage reaches this (V)");
   cmd->add_flag("--rk4", args->rk4, "Integrate with RK4 instead of forward Euler");
   cmd->add_option("--out", args->out_path, "Output CSV (default: standard output)");

@@ -26,6 +26,10 @@ std::string describe(const experiments::Experiment& e) {
   if (e.procedure) {
     load = fmt::format("procedure of {} step(s), at most {:.1f} s", e.procedure->steps.size(),
                        experiments::planned_duration_s(e));
+  } else if (e.cycler_procedure) {
+    load = fmt::format("Maccor procedure {} of {} step(s), run by the cycler: {:.1f} s in its dry run on the packs' "
+                       "model",
+                       e.cycler_procedure_path, e.cycler_procedure->steps.size(), experiments::planned_duration_s(e));
   } else {
     double peak_a = 0;
     for (double v : e.profile.value) peak_a = std::max(peak_a, v);
