@@ -57,11 +57,7 @@ void Forwarder::reset() {
 ForwardPass Forwarder::pass() {
   try {
     open();
-    const store::CopyPass copied = copier_->pass();
-    return ForwardPass{.rows = copied.rows,
-                       .runs_created = copied.runs_created,
-                       .runs_ended = copied.runs_ended,
-                       .caught_up = copied.caught_up};
+    return copier_->pass();
   } catch (const PgError&) {
     reset();
     throw;
@@ -76,17 +72,12 @@ ForwardPass Forwarder::pass() {
 
 std::vector<RunForwardState> Forwarder::state() {
   if (!journal_) journal_ = std::make_unique<store::Journal>(journal_path_);
-  std::vector<RunForwardState> out;
-  if (copier_) {
-    for (const store::RunCopyState& r : copier_->state()) {
-      out.push_back({r.source_run_id, r.uuid, r.outcome, r.rows_behind, r.end_copied});
-    }
-    return out;
-  }
+  if (copier_) return copier_->state();
   // No pass has reached the server since the last failure: everything is behind as far as we know.
+  std::vector<RunForwardState> out;
   const store::ReadTransaction snapshot = journal_->snapshot();
   for (const store::JournalRun& jr : journal_->runs()) {
-    RunForwardState r{.journal_run_id = jr.id, .uuid = jr.uuid, .outcome = jr.outcome};
+    RunForwardState r{.source_run_id = jr.id, .uuid = jr.uuid, .outcome = jr.outcome};
     for (const store::ExportTable t : store::kRowTables) r.rows_behind += journal_->count_rows_after(t, jr.id, 0);
     out.push_back(std::move(r));
   }

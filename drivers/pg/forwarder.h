@@ -44,22 +44,11 @@ struct ForwardOptions {
   ConnectOptions connect;
 };
 
-// What one pass did.
-struct ForwardPass {
-  std::int64_t rows = 0;          // data rows committed on the server
-  std::int64_t runs_created = 0;  // runs new to the server
-  std::int64_t runs_ended = 0;    // runs whose end reached the server
-  bool caught_up = false;         // everything the journal had committed at the pass's start is on the server
-};
-
-// A journal run and how much of it the server holds (after the last pass).
-struct RunForwardState {
-  std::int64_t journal_run_id = 0;
-  std::string uuid;
-  RunOutcome outcome = RunOutcome::kRunning;  // in the journal
-  std::int64_t rows_behind = 0;   // committed in the journal, not yet on the server
-  bool end_forwarded = false;     // the run has ended and the server has its end
-};
+// What one pass did (its campaign and present-run counts stay 0: a journal's
+// runs are each the forwarder's to copy), and how far behind the server is
+// for each journal run: the copy's own (store/run_copy.h).
+using ForwardPass = store::CopyPass;
+using RunForwardState = store::RunCopyState;
 
 class Forwarder {
  public:

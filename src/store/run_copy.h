@@ -130,7 +130,7 @@ struct CopyOptions {
 
 // What one pass did.
 struct CopyPass {
-  std::int64_t rows = 0;          // data rows and steps committed on the target
+  std::int64_t rows = 0;          // data rows committed on the target (a run's steps not counted)
   std::int64_t runs_created = 0;  // runs new to the target
   std::int64_t runs_present = 0;  // runs the target had whole already
   std::int64_t runs_ended = 0;    // runs whose end reached the target in this pass
