@@ -41,7 +41,8 @@ add_dependencies(analysis_tests hilstand hilstand-sim)  # the tests run build/bi
 # tests drive the same processes under the sanitizers.
 hilstand_test_suite(e2e_tests DIR e2e DEPS hilstand_store hilstand_process hilstand_macnet hilstand_transport
                     hilstand_model hilstand_experiments hilstand_maccor
-                    SLOW PaperCampaign.* Characterization.* ParallelCampaign.* MaccorProcedure.TheShippedProcedure*)
+                    SLOW PaperCampaign.* Characterization.* ParallelCampaign.* MaccorProcedure.TheShippedProcedure*
+                         MaccorProcedure.TheParasiticLoad*)
 add_dependencies(e2e_tests hilstand hilstand-sim hilstand-guard)  # the tests run build/bin/hilstand (which starts hilstand-guard) and build/bin/hilstand-sim
 # SLOW: the full-parameter fits of the NASA cell (held out by pieces) and of simulated discharges; the
 # sandwich sigma's coverage over 2 x 50 seeded fits (a 10-seed variant runs in every build).

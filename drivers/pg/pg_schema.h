@@ -12,7 +12,7 @@ namespace hilstand::pg {
 
 // The version this build writes; equal to store::kSchemaVersion
 // (static_assert in pg_schema.cc).
-inline constexpr int kPgSchemaVersion = 9;
+inline constexpr int kPgSchemaVersion = 10;
 
 struct PgSchemaCheck {
   int found_version = 0;  // 0 for an empty database

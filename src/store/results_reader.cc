@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cstring>
 #include <filesystem>
+#include <regex>
 #include <unordered_map>
 
 #include <sys/stat.h>
@@ -103,7 +104,8 @@ QueryResult collect(SqlQuery& s) {
 
 constexpr const char* kSummaryColumns =
     "id, campaign_id, campaign_position, experiment_name, outcome, reason, started_at_utc, ended_at_utc, seed, duration_s, "
-    "sample_count, final_soc, first_unsafe_time_s, first_detection_time_s, cutoff_time_s, rp_estimate_ohm";
+    "sample_count, final_soc, first_unsafe_time_s, first_detection_time_s, cutoff_time_s, rp_estimate_ohm, uuid, "
+    "stand_host, stand_identity, cycler_serial, channel";
 
 RunSummary summary_from(const std::vector<Value>& row, bool writer_alive, const std::string& db_path) {
   RunSummary s;
@@ -130,6 +132,11 @@ RunSummary summary_from(const std::vector<Value>& row, bool writer_alive, const 
   s.first_detection_time_s = opt_double(row[13]);
   s.cutoff_time_s = opt_double(row[14]);
   s.rp_estimate_ohm = opt_double(row[15]);
+  s.uuid = text(row[16]);
+  s.stand_host = text(row[17]);
+  s.stand_identity = text(row[18]);
+  s.cycler_serial = text(row[19]);
+  s.channel = opt_int(row[20]);
   if (s.outcome == RunOutcome::kRunning && !writer_alive) {
     // The file still says running, but nobody is writing: tell the truth now;
     // the next writer to open the file records it.
@@ -318,13 +325,37 @@ Database& ResultsReader::sqlite_only(std::string_view what) {
   return *db_;
 }
 
-std::vector<RunSummary> ResultsReader::list_runs() {
+void check_since(const std::string& since) {
+  static const std::regex kForm(R"(\d{4}-\d{2}-\d{2}(T\d{2}:\d{2}(:\d{2}(\.\d+)?)?Z?)?)");
+  if (!since.empty() && !std::regex_match(since, kForm)) {
+    throw InputError(fmt::format("--since '{}': give a date (2026-12-01) or a UTC time (2026-12-01T08:00:00Z)", since));
+  }
+}
+
+namespace {
+
+bool wanted(const RunSummary& s, const RunFilter& f) {
+  if (!f.host.empty() && s.stand_host != f.host) return false;
+  if (!f.stand.empty() && s.cycler_serial != f.stand && s.stand_identity.find(f.stand) == std::string::npos) {
+    return false;
+  }
+  // ISO 8601 UTC text orders as the times do; a date alone is the start of that day.
+  return f.since.empty() || s.started_at_utc >= f.since;
+}
+
+}  // namespace
+
+std::vector<RunSummary> ResultsReader::list_runs(const RunFilter& filter) {
+  check_since(filter.since);
   // On PostgreSQL no lock tells a live writer from a dead one: a run is shown as stored.
   const bool alive = db_ ? writer_active() : true;
   auto s = conn_->prepare(fmt::format("SELECT {} FROM run_summary ORDER BY id", kSummaryColumns), "listing runs");
   const QueryResult r = collect(*s);
   std::vector<RunSummary> runs;
-  for (const auto& row : r.rows) runs.push_back(summary_from(row, alive, path()));
+  for (const auto& row : r.rows) {
+    RunSummary run = summary_from(row, alive, path());
+    if (wanted(run, filter)) runs.push_back(std::move(run));
+  }
   std::vector<RunSummary*> targets;
   for (auto& run : runs) targets.push_back(&run);
   fill_episodes(*conn_, targets, std::nullopt);

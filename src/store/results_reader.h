@@ -67,7 +67,20 @@ struct RunSummary {
   std::optional<double> cutoff_time_s;
   std::optional<double> rp_estimate_ohm;  // the latest episode's last median R_p estimate
   std::vector<ParasiticEpisode> rp_episodes;  // the live analysis's, in order; empty when none was recorded
+  // Whose run it is (schema version 7 on; empty before): where it ran.
+  std::string uuid, stand_host, stand_identity, cycler_serial;
+  std::optional<std::int64_t> channel;
 };
+
+// Which runs ResultsReader::list_runs gives; an empty field takes every run.
+struct RunFilter {
+  std::string host = {};   // stand_host equal to it
+  std::string stand = {};  // cycler_serial equal to it, or a part of stand_identity (the stand and its address)
+  // started_at_utc at or after it: a date (2026-12-01) or a UTC time (2026-12-01T08:00:00Z).
+  std::string since = {};
+};
+// Throws InputError naming --since and the form when `since` is not a date or UTC time as above.
+void check_since(const std::string& since);
 
 // One analysis of a run (the analysis_summary view): the live one the runner
 // made, or a re-analysis (hilstand reprocess).
@@ -194,7 +207,7 @@ class ResultsReader {
   const std::string& path() const { return conn_->name(); }
   SqlEngine engine() const { return conn_->engine(); }
 
-  std::vector<RunSummary> list_runs();
+  std::vector<RunSummary> list_runs(const RunFilter& filter = {});
   std::optional<RunDetails> show_run(std::int64_t run_id);  // nullopt when there is no such run
   // A stand's journal of runs into a lab store notes which runs the server
   // has: run id -> where, and whether the run's end is there too. Empty for

@@ -339,8 +339,13 @@ END;
 // migration makes anew.
 constexpr const char* kMigration9 = "-- the views only\n";
 
+// Version 10: run_summary says whose run it is: its uuid, stand_host,
+// stand_identity (the stand and its address), cycler_serial and channel, as
+// runs has them. The views only.
+constexpr const char* kMigration10 = "-- the views only\n";
+
 constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4, kMigration5, kMigration6,
-                                       kMigration7, kMigration8, kMigration9};
+                                       kMigration7, kMigration8, kMigration9, kMigration10};
 static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
 static_assert(kMaxPacksPerString == 8, "migration 5 makes the columns pack1_voltage_v .. pack8_voltage_v");
 

@@ -13,7 +13,7 @@ namespace hilstand::store {
 // PRAGMA application_id: "HILS". Tells a hilstand database from any other SQLite file.
 inline constexpr std::int64_t kApplicationId = 0x48494C53;
 // PRAGMA user_version: the schema this build writes. See SCHEMA.md for the history.
-inline constexpr int kSchemaVersion = 9;
+inline constexpr int kSchemaVersion = 10;
 
 struct SchemaCheck {
   int found_version = 0;   // 0 for an empty file

@@ -50,7 +50,7 @@ SELECT
   {rp_episodes} AS rp_episodes,
   (SELECT COUNT(*) FROM parasitic_episodes pe WHERE pe.analysis_id = a.id) AS rp_episode_count
 FROM analyses a)sql"},
-    // One row per run, from its live analysis.
+    // One row per run, from its live analysis, with whose it is (host, stand, channel).
     View{"run_summary", R"sql(
 SELECT
   r.id                AS id,
@@ -68,7 +68,8 @@ SELECT
   (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'detection'
      AND (v.analysis_id IS NULL OR v.analysis_id = s.id)) AS first_detection_time_s,
   (SELECT MIN(v.time_s) FROM events v WHERE v.run_id = r.id AND v.kind = 'cutoff') AS cutoff_time_s,
-  s.rp_estimate_ohm, s.rp_episodes, s.rp_episode_count
+  s.rp_estimate_ohm, s.rp_episodes, s.rp_episode_count,
+  r.uuid, r.stand_host, r.stand_identity, r.cycler_serial, r.channel
 FROM runs r LEFT JOIN analysis_summary s ON s.run_id = r.id AND s.kind = 'live')sql"},
     View{"campaign_summary", R"sql(
 SELECT

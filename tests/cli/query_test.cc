@@ -227,6 +227,28 @@ TEST_F(Query, EveryCommandTakesARunAsRunOrDashDashRun) {
   }
 }
 
+// `runs` says whose runs they are, and lists one host's, one stand's or those since a time.
+TEST_F(Query, RunsShowsWhoseRunsAndFiltersByHostStandAndStart) {
+  record_a_run();
+  char host[256] = {};
+  ASSERT_EQ(::gethostname(host, sizeof host - 1), 0);
+  const auto all = run("runs --db " + db_);
+  ASSERT_EQ(all.status, 0) << all.output;
+  EXPECT_THAT(all.output, HasSubstr("stand_host"));
+  EXPECT_THAT(all.output, HasSubstr(host));
+  const auto mine =
+      run("runs --db " + db_ + " --format json --host " + quoted(host) + " --stand HILSTAND-SIM-EDGE540");
+  EXPECT_EQ(mine.status, 0) << mine.output;
+  EXPECT_THAT(mine.output, HasSubstr("\"short\""));
+  const auto other = run("runs --db " + db_ + " --host not-" + quoted(host));
+  EXPECT_EQ(other.status, 0) << other.output;
+  EXPECT_THAT(other.output, HasSubstr("match --host, --stand and --since as given"));
+  EXPECT_THAT(run("runs --db " + db_ + " --since 2999-01-01").output, HasSubstr("match --host"));
+  const auto bad = run("runs --db " + db_ + " --since yesterday");
+  EXPECT_EQ(bad.status, 2) << bad.output;
+  EXPECT_THAT(bad.output, HasSubstr("give a date (2026-12-01) or a UTC time"));
+}
+
 TEST_F(Query, RefusesPragmasWhateverTheirCase) {
   record_a_run();
   for (const char* sql : {"PRAGMA query_only = 0", "pRaGmA user_version", "/* x */ PRAGMA journal_mode=DELETE",

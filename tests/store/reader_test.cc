@@ -13,6 +13,7 @@
 #include <sstream>
 #include <thread>
 
+#include "common/error.h"
 #include "store/results_store.h"
 #include "store/schema.h"
 #include "support/temp_dir.h"
@@ -163,6 +164,62 @@ TEST_F(ReaderTest, ParasiticExportCarriesTheEpisodeOfEachEstimate) {
   std::ostringstream csv;
   write_csv(reader.export_table(run, ExportTable::kParasitic), csv);
   EXPECT_EQ(csv.str(), "time_s,i_p_a,R_p_ohm,R_p_median_ohm,episode\n1,2,10,10,1\n1.1,2,10.2,10.1,1\n5,4,5,5,2\n");
+}
+
+// Whose runs a store holds (a lab store holds many stands'): each run's host,
+// stand and channel, and the runs of one host, one stand or since a time.
+TEST_F(ReaderTest, RunsSayWhoseTheyAreAndAreFilteredByHostStandAndStart) {
+  struct Stand {
+    const char* host;
+    const char* identity;
+    const char* serial;
+    std::int64_t channel;
+    int day;
+  };
+  const Stand stands[] = {{"bench-1", "cycler tcp://192.168.1.20:57570, relays serial:///dev/ttyUSB0", "MC-17", 1, 0},
+                          {"bench-1", "cycler tcp://192.168.1.20:57570, relays serial:///dev/ttyUSB0", "MC-17", 2, 1},
+                          {"bench-2", "hilstand-sim rig.toml (lab)", "HILSTAND-SIM", 1, 2}};
+  {
+    ResultsStore store(db_path);
+    for (const Stand& st : stands) {
+      RunHeader h = header(st.host);
+      h.stand_host = st.host;
+      h.stand_identity = st.identity;
+      h.channel = st.channel;
+      h.started_at = kStart + std::chrono::hours(24 * st.day);
+      const std::int64_t run = store.begin_run(h);
+      store.end_run(run, RunOutcome::kCompleted, "done", h.started_at + std::chrono::seconds(1), st.serial);
+    }
+  }
+  ResultsReader reader(db_path);
+  const std::vector<RunSummary> all = reader.list_runs();
+  ASSERT_EQ(all.size(), 3u);
+  EXPECT_EQ(all[1].stand_host, "bench-1");
+  EXPECT_EQ(all[1].cycler_serial, "MC-17");
+  EXPECT_EQ(all[1].channel, 2);
+  EXPECT_EQ(all[2].stand_identity, "hilstand-sim rig.toml (lab)");
+  EXPECT_EQ(all[2].uuid.size(), 36u);
+
+  auto ids = [&](const RunFilter& f) {
+    std::vector<std::int64_t> out;
+    for (const RunSummary& r : reader.list_runs(f)) out.push_back(r.id);
+    return out;
+  };
+  EXPECT_EQ(ids({.host = "bench-1"}), (std::vector<std::int64_t>{1, 2}));
+  EXPECT_EQ(ids({.stand = "MC-17"}), (std::vector<std::int64_t>{1, 2}));
+  EXPECT_EQ(ids({.stand = "192.168.1.20"}), (std::vector<std::int64_t>{1, 2}));
+  EXPECT_EQ(ids({.stand = "HILSTAND-SIM"}), (std::vector<std::int64_t>{3}));
+  // kStart is 2027-01-15T08:00:00Z: the second run started a day later.
+  EXPECT_EQ(ids({.since = "2027-01-16"}), (std::vector<std::int64_t>{2, 3}));
+  EXPECT_EQ(ids({.since = "2027-01-16T08:00:00.001Z"}), (std::vector<std::int64_t>{3}));
+  EXPECT_EQ(ids({.host = "bench-1", .since = "2027-01-16"}), (std::vector<std::int64_t>{2}));
+  EXPECT_TRUE(ids({.host = "bench-9"}).empty());
+  try {
+    reader.list_runs({.since = "yesterday"});
+    FAIL() << "--since yesterday was taken";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("--since 'yesterday': give a date (2026-12-01)"));
+  }
 }
 
 // A table cuts long text to keep a terminal readable, and says so and how to see it whole.

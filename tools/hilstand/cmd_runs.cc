@@ -42,12 +42,15 @@ Value opt(const std::optional<std::int64_t>& v) { return v ? Value(*v) : Value()
 QueryResult runs_table(const std::vector<RunSummary>& runs,
                        const std::map<std::int64_t, ResultsReader::Forwarded>& forwarded) {
   QueryResult r;
+  // Whose run it is last: where it ran (a lab store holds many stands' runs).
   r.columns = {"id",         "campaign_id", "name",       "outcome",          "reason",
-               "started_at_utc", "duration_s", "final_soc", "first_unsafe_time_s", "rp_estimate_ohm"};
+               "started_at_utc", "duration_s", "final_soc", "first_unsafe_time_s", "rp_estimate_ohm",
+               "stand_host", "cycler_serial", "channel"};
   if (!forwarded.empty()) r.columns.push_back("forwarded");
   for (const auto& s : runs) {
-    r.rows.push_back({s.id, opt(s.campaign_id), s.name, std::string(to_string(s.outcome)), s.reason, s.started_at_utc, opt(s.duration_s),
-                      opt(s.final_soc), opt(s.first_unsafe_time_s), opt(s.rp_estimate_ohm)});
+    r.rows.push_back({s.id, opt(s.campaign_id), s.name, std::string(to_string(s.outcome)), s.reason, s.started_at_utc,
+                      opt(s.duration_s), opt(s.final_soc), opt(s.first_unsafe_time_s), opt(s.rp_estimate_ohm),
+                      s.stand_host, s.cycler_serial, opt(s.channel)});
     if (!forwarded.empty()) {
       const auto it = forwarded.find(s.id);
       // "yes": the server has the run, every row and its end; "not yet": it
@@ -98,9 +101,16 @@ void add_runs(CLI::App& app, int& exit_code) {
     std::string db = kDefaultDb;
     std::string format = "table";
     bool active = false;
+    store::RunFilter filter;
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand("runs", "List the runs in a results database");
+  cmd->add_option("--host", a->filter.host, "Only the runs of this host (the stand's computer, as `show` names it)");
+  cmd->add_option("--stand", a->filter.stand,
+                  "Only the runs of this stand: its cycler's serial, or a part of its name or address "
+                  "(\"tcp://192.168.1.20\", the rig file)");
+  cmd->add_option("--since", a->filter.since,
+                  "Only the runs started at or after this: a date (2026-12-01) or a UTC time (2026-12-01T08:00:00Z)");
   cmd->add_option("--db", a->db, kDbHelp);
   cmd->add_option("--format", a->format, "table or json");
   cmd->add_flag("--active", a->active,
@@ -108,6 +118,7 @@ void add_runs(CLI::App& app, int& exit_code) {
                 "latest verdict (read while they run)");
   cmd->callback([a, &exit_code] {
     require_format(a->format, {"table", "json"});
+    store::check_since(a->filter.since);
     exit_code = reading(a->db, [&](ResultsReader& reader) {
       if (a->active) {
         const auto r = reader.active_runs();
@@ -120,12 +131,14 @@ void add_runs(CLI::App& app, int& exit_code) {
         }
         return kExitOk;
       }
-      const auto runs = reader.list_runs();
+      const auto runs = reader.list_runs(a->filter);
       const auto forwarded = reader.forwarding();
       if (a->format == "json") {
         store::write_json(runs_table(runs, forwarded), std::cout);
       } else if (runs.empty()) {
-        fmt::print("no runs in {}\n", reader.path());
+        const store::RunFilter& f = a->filter;
+        const bool filtered = !f.host.empty() || !f.stand.empty() || !f.since.empty();
+        fmt::print("no runs in {}{}\n", reader.path(), filtered ? " match --host, --stand and --since as given" : "");
       } else {
         store::write_table(runs_table(runs, forwarded), std::cout);
         std::size_t behind = 0;
