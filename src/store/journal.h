@@ -1,8 +1,9 @@
 #pragma once
-// A stand's journal of runs for a lab store (an SQLite results database that
-// drivers/pg/forwarder.h copies to PostgreSQL), as the forwarder reads it and
-// notes in it what was forwarded. The forwarder asks these questions and keeps
-// the server's SQL; every SQLite statement of the journal side is here.
+// A results file as the copy of runs reads it (store/run_copy.h: the
+// forwarder of a stand's journal to the lab store, and `hilstand merge`), and
+// the forwarder's notes in it of what was forwarded. The copy asks these
+// questions and its targets keep their own SQL; every SQLite statement of the
+// source side is here.
 //
 // The reads go through one read-only connection, the typed reads of
 // ResultsReader where it has them (a run's row, its campaign, its inputs);
